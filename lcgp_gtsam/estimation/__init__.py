@@ -1,0 +1,3 @@
+from lcgp_gtsam.estimation.noise import RangeNoise
+
+__all__ = ["RangeNoise"]
