@@ -1,0 +1,125 @@
+name: scale-20robots
+description: 'Scaling benchmark: 20 robots in an S-corridor world of side 35.0 m (case-5
+  density); the first three robots are anchors.'
+dimension: 2
+bounds:
+  x: [0.0, 35.0]
+  y: [0.0, 35.0]
+obstacles:
+- circle_row:
+    from: [0, 0]
+    to: [0, 35.0]
+    count: 65
+    radius: 0.75
+- circle_row:
+    from: [35.0, 0]
+    to: [35.0, 35.0]
+    count: 65
+    radius: 0.75
+- circle_row:
+    from: [0, 0]
+    to: [35.0, 0]
+    count: 65
+    radius: 0.75
+- circle_row:
+    from: [0, 35.0]
+    to: [35.0, 35.0]
+    count: 65
+    radius: 0.75
+- circle_row:
+    from: [11.666666666666666, 0]
+    to: [11.666666666666666, 28.0]
+    count: 65
+    radius: 0.75
+- circle_row:
+    from: [23.333333333333332, 7.0]
+    to: [23.333333333333332, 35.0]
+    count: 65
+    radius: 0.75
+robots:
+- name: r0
+  start: [2.0, 2.0]
+  goal: [25.0, 33.0]
+  anchor: true
+- name: r1
+  start: [4.0, 2.0]
+  goal: [27.0, 33.0]
+  anchor: true
+- name: r2
+  start: [6.0, 2.0]
+  goal: [29.0, 33.0]
+  anchor: true
+- name: r3
+  start: [8.0, 2.0]
+  goal: [31.0, 33.0]
+  anchor: false
+- name: r4
+  start: [10.0, 2.0]
+  goal: [33.0, 33.0]
+  anchor: false
+- name: r5
+  start: [2.0, 4.0]
+  goal: [25.0, 31.0]
+  anchor: false
+- name: r6
+  start: [4.0, 4.0]
+  goal: [27.0, 31.0]
+  anchor: false
+- name: r7
+  start: [6.0, 4.0]
+  goal: [29.0, 31.0]
+  anchor: false
+- name: r8
+  start: [8.0, 4.0]
+  goal: [31.0, 31.0]
+  anchor: false
+- name: r9
+  start: [10.0, 4.0]
+  goal: [33.0, 31.0]
+  anchor: false
+- name: r10
+  start: [2.0, 6.0]
+  goal: [25.0, 29.0]
+  anchor: false
+- name: r11
+  start: [4.0, 6.0]
+  goal: [27.0, 29.0]
+  anchor: false
+- name: r12
+  start: [6.0, 6.0]
+  goal: [29.0, 29.0]
+  anchor: false
+- name: r13
+  start: [8.0, 6.0]
+  goal: [31.0, 29.0]
+  anchor: false
+- name: r14
+  start: [10.0, 6.0]
+  goal: [33.0, 29.0]
+  anchor: false
+- name: r15
+  start: [2.0, 8.0]
+  goal: [25.0, 27.0]
+  anchor: false
+- name: r16
+  start: [4.0, 8.0]
+  goal: [27.0, 27.0]
+  anchor: false
+- name: r17
+  start: [6.0, 8.0]
+  goal: [29.0, 27.0]
+  anchor: false
+- name: r18
+  start: [8.0, 8.0]
+  goal: [31.0, 27.0]
+  anchor: false
+- name: r19
+  start: [10.0, 8.0]
+  goal: [33.0, 27.0]
+  anchor: false
+sensing_radius: 8.0
+noise: {model: gaussian, sigma: 0.25}
+constraints: {e_optimality: 0.25, a_optimality: null}
+robot_radius: 0.2
+roadmap: {samples: 850, max_edge: 2.0, neighbors: 9, margin: 0.1}
+seed: 0

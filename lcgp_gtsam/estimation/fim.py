@@ -1,0 +1,171 @@
+"""Fisher information matrix of a range-only network and its optimality measures.
+
+``fim_gtsam`` is the project's *definition* of the FIM (localizability.md, section 1, "The same
+matrix from GTSAM"): the non-anchor block of the Hessian of the range-factor graph linearized at
+the true positions. ``fim_numpy``/``fim_batch`` assemble the same matrix (the grounded, weighted
+rigidity Laplacian) directly with numpy, because the planner needs thousands of FIMs per second;
+the tests hold the two to 1e-9 relative agreement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.graph import (
+    COINCIDENT_TOLERANCE,
+    build_range_graph,
+    check_anchors,
+    check_positions,
+    check_radius,
+    norm_last,
+)
+from lcgp_gtsam.estimation.noise import RangeNoise
+
+#: F is treated as singular when lambda_min <= SINGULAR_RTOL * max(1, lambda_max).
+SINGULAR_RTOL = 1e-12
+
+
+def fim_gtsam(
+    positions: np.ndarray, anchors: np.ndarray, sensing_radius: float, noise: RangeNoise
+) -> np.ndarray:
+    """The FIM by definition: GTSAM Hessian of the range factors at the true positions.
+
+    The graph holds range factors only (no anchor priors), so the Hessian carries no prior
+    terms at all; anchors are known, so their rows and columns are dropped (not marginalized).
+    Returns the (d * n_nonanchor)-square block of the non-anchors, in robot index order.
+
+    GTSAM's ``hessian(ordering)`` silently skips keys that no factor touches, so the ordering
+    lists (in index order) every robot that has a factor, and robots without any measurement
+    get zero rows and columns, which is their exact (zero) information.
+    """
+    pos = check_positions(positions)
+    n, d = pos.shape
+    anc = check_anchors(anchors, n)
+    rg = build_range_graph(pos, anc, sensing_radius, noise, anchor_sigma=None)
+    na = np.flatnonzero(~anc)
+    full = np.zeros((n * d, n * d))
+    if rg.pairs.shape[0]:
+        linear = rg.graph.linearize(rg.values(pos))
+        present = np.unique(rg.pairs)
+        hessian, _ = linear.hessian(rg.ordering(present))
+        cols = (present[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+        full[np.ix_(cols, cols)] = hessian
+    keep = (na[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+    return full[np.ix_(keep, keep)]
+
+
+def fim_batch(
+    positions_batch: np.ndarray,
+    anchors: np.ndarray,
+    sensing_radius: float,
+    noise: RangeNoise,
+) -> np.ndarray:
+    """FIMs of B networks that share the anchor set: (B, n, d) positions -> (B, D, D).
+
+    Vectorized assembly of the grounded weighted rigidity Laplacian (doc section 1): every
+    measured pair adds w u u^T to the diagonal block of each non-anchor end and -w u u^T to the
+    off-diagonal blocks between two non-anchors. Raises ``InputError`` for coincident robots.
+    """
+    pb = np.asarray(positions_batch, dtype=float)
+    if pb.ndim != 3:
+        raise InputError("positions_batch", f"expected a (B, n, d) array, got shape {pb.shape}")
+    b, n, d = pb.shape
+    if d not in (2, 3):
+        raise InputError("positions_batch", f"dimension must be 2 or 3, got {d}")
+    if not np.all(np.isfinite(pb)):
+        raise InputError("positions_batch", "contains NaN or infinite coordinates")
+    anc = check_anchors(anchors, n)
+    r = check_radius(sensing_radius)
+    na = np.flatnonzero(~anc)
+    k = na.shape[0]
+    if k == 0 or b == 0:
+        return np.zeros((b, k * d, k * d))
+    # Rows: the non-anchors; columns: all robots (their neighbours).
+    diff = pb[:, na, None, :] - pb[:, None, :, :]  # (B, k, n, d)
+    dist = norm_last(diff)  # (B, k, n)
+    self_mask = na[:, None] == np.arange(n)[None, :]  # (k, n)
+    measured = (dist < r) & ~self_mask[None]
+    if np.any(measured & (dist < COINCIDENT_TOLERANCE)):
+        bb, ii, jj = np.argwhere(measured & (dist < COINCIDENT_TOLERANCE))[0]
+        raise InputError(
+            "positions",
+            f"robots {int(na[ii])} and {int(jj)} coincide"
+            + (f" in network {int(bb)}" if b > 1 else "")
+            + "; a range between them has no defined direction",
+        )
+    safe = np.where(measured, dist, 1.0)
+    scale = np.where(measured, np.sqrt(noise.weight(safe)) / safe, 0.0)  # sqrt(w) / L
+    a = diff * scale[..., None]  # (B, k, n, d): sqrt(w) u, zero for unmeasured pairs
+    outer = a[..., :, None] * a[..., None, :]  # (B, k, n, d, d) = w u u^T
+    diag = outer.sum(axis=2)  # (B, k, d, d): sum over all neighbours, anchors included
+    blocks = -outer[:, :, na]  # (B, k, k, d, d): off-diagonal blocks between non-anchors
+    idx = np.arange(k)
+    blocks[:, idx, idx] = diag  # the (i, i) entry of `outer[:, :, na]` is zero (self pair)
+    return blocks.transpose(0, 1, 3, 2, 4).reshape(b, k * d, k * d)
+
+
+def fim_numpy(
+    positions: np.ndarray, anchors: np.ndarray, sensing_radius: float, noise: RangeNoise
+) -> np.ndarray:
+    """The FIM of one network by vectorized numpy assembly (equal to :func:`fim_gtsam`)."""
+    pos = check_positions(positions)
+    return fim_batch(pos[None], anchors, sensing_radius, noise)[0]
+
+
+def _check_square(fim: np.ndarray) -> np.ndarray:
+    arr = np.asarray(fim, dtype=float)
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+        raise InputError("F", f"expected a square matrix, got shape {arr.shape}")
+    return arr
+
+
+def is_singular_spectrum(lam_min: np.ndarray, lam_max: np.ndarray) -> np.ndarray:
+    """The one singularity rule used everywhere: lambda_min <= 1e-12 * max(1, lambda_max)."""
+    return np.asarray(lam_min) <= SINGULAR_RTOL * np.maximum(1.0, np.asarray(lam_max))
+
+
+def e_optimality(fim: np.ndarray) -> float:
+    """E-optimality lambda_min(F); +inf for an empty F (nothing to localize, nothing fails)."""
+    arr = _check_square(fim)
+    if arr.shape[0] == 0:
+        return float("inf")
+    return float(np.linalg.eigvalsh(arr)[0])
+
+
+def _trace_inverse(arr: np.ndarray) -> float:
+    """trace(F^-1), or +inf when F is singular by the shared rule or Cholesky fails."""
+    if arr.shape[0] == 0:
+        return 0.0
+    lam = np.linalg.eigvalsh(arr)
+    if is_singular_spectrum(lam[0], lam[-1]):
+        return float("inf")
+    try:
+        chol = scipy.linalg.cholesky(arr, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    inv_l = scipy.linalg.solve_triangular(
+        chol, np.eye(arr.shape[0]), lower=True, check_finite=False
+    )
+    return float(np.sum(inv_l * inv_l))  # trace(L^-T L^-1) = ||L^-1||_F^2
+
+
+def a_optimality(fim: np.ndarray) -> float:
+    """A-optimality -trace(F^-1): -inf when F is singular, 0.0 for an empty F."""
+    return -_trace_inverse(_check_square(fim))
+
+
+def crlb(fim: np.ndarray, dimension: int) -> float:
+    """Cramer-Rao bound on the per-robot RMS position error: sqrt(trace(F^-1) / n_nonanchor).
+
+    ``dimension`` is d, needed to count the non-anchors (F is (d n) x (d n)). Returns inf when
+    F is singular and 0.0 when there are no non-anchors.
+    """
+    arr = _check_square(fim)
+    if dimension not in (2, 3) or arr.shape[0] % dimension:
+        raise InputError("dimension", f"must be 2 or 3 and divide F's size {arr.shape[0]}")
+    n_na = arr.shape[0] // dimension
+    if n_na == 0:
+        return 0.0
+    return float(np.sqrt(_trace_inverse(arr) / n_na))

@@ -1,0 +1,532 @@
+"""The localizability constraint (LC) and a fast exact check for adding one robot.
+
+The planner asks, thousands of times per timestep, "if the next robot stood at x, would the
+network still satisfy the LC?". :class:`IncrementalLCChecker` answers that for a whole batch of
+candidate positions at once, exactly, without eigen-decomposing each candidate's FIM
+(localizability.md, section 3):
+
+E-optimality (lambda_min(F_new) >= beta), with M = F_old - beta I positive definite::
+
+    lambda_min(F_new) >= beta  <=>  S = A_a A_a^T + A_n (I_k + G)^-1 A_n^T - beta I  is PSD,
+    G = U^T M^-1 U  (k x k, k = number of non-anchor neighbours).
+
+Per candidate the pipeline is (all stages vectorized over candidates, every stage exact):
+
+1. Lemma 1: fewer than d neighbours -> F_new singular -> reject.
+2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
+   block), so A A^T - beta I not PSD -> reject.
+3. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve: for
+   every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent of the concave
+   g / (1 + g) at g = 1/t - 1), hence S >= A_a A_a^T - beta I + (2t - t^2) A_n A_n^T
+   - t^2 A_n G A_n^T, and A_n G A_n^T = V^T M^-1 V (V = U A_n^T, m x d) costs one GEMM for
+   the whole batch. A bound that is PSD with a safety margin accepts the candidate.
+4. The rest get the exact Schur test: one batched Cholesky of [[I + G, A_n^T], [A_n, C]]
+   (padded to the largest k of the batch) whose trailing block yields A_n (I + G)^-1 A_n^T.
+
+A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
+identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_optimality`.
+
+Fallbacks (documented behaviour): when F_old's lambda_min is not safely above beta (including a
+planned network that itself violates the E bound) the E test is done on the full F_new with a
+batched eigvalsh; when F_old is singular or badly conditioned the A value is computed from the
+full F_new's spectrum. Both are exact, only slower; note that adding a robot can raise
+lambda_min, so a violating F_old does not imply a violating F_new.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import (
+    a_optimality,
+    e_optimality,
+    fim_numpy,
+    is_singular_spectrum,
+)
+from lcgp_gtsam.estimation.graph import (
+    COINCIDENT_TOLERANCE,
+    check_anchors,
+    check_positions,
+    check_radius,
+)
+from lcgp_gtsam.estimation.noise import RangeNoise
+
+#: The interpolation parameters t of the lower-bound family of stage 3 (t = 1 is I - G).
+_BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
+#: A lower bound must clear zero by this (relative to the scale of A A^T) to accept.
+_BOUND_MARGIN_RTOL = 1e-9
+#: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
+_FULL_CHUNK = 1024
+
+
+@dataclass(frozen=True)
+class LocalizabilityConstraint:
+    """User bounds on the FIM: lambda_min(F) >= e_optimality and -trace(F^-1) >= a_optimality.
+
+    A bound that is None is disabled; an E bound <= 0 is disabled too, since lambda_min of a PSD
+    matrix is never negative. The constraint is trivial when no bound is active.
+    """
+
+    e_optimality: float | None = None
+    a_optimality: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("e_optimality", "a_optimality"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int | float) and math.isfinite(value)):
+                raise InputError(name, f"must be a finite number or None, got {value!r}")
+
+    @property
+    def e_active(self) -> bool:
+        """Whether the E bound can fail (beta > 0)."""
+        return self.e_optimality is not None and self.e_optimality > 0
+
+    @property
+    def a_active(self) -> bool:
+        """Whether the A bound is set."""
+        return self.a_optimality is not None
+
+    @property
+    def is_trivial(self) -> bool:
+        """True when no bound is active: every configuration satisfies the constraint."""
+        return not (self.e_active or self.a_active)
+
+    def values(self, fim: np.ndarray) -> dict[str, float]:
+        """The two measures of F: ``lambda_min`` (E) and ``a_opt`` (-trace(F^-1))."""
+        return {"lambda_min": e_optimality(fim), "a_opt": a_optimality(fim)}
+
+    def margin(self, fim: np.ndarray) -> float:
+        """Smallest slack over the active bounds (>= 0 iff satisfied); +inf when trivial."""
+        slack = math.inf
+        if self.e_active:
+            slack = min(slack, e_optimality(fim) - float(self.e_optimality))  # type: ignore[arg-type]
+        if self.a_active:
+            slack = min(slack, a_optimality(fim) - float(self.a_optimality))  # type: ignore[arg-type]
+        return slack
+
+    def satisfied(self, fim: np.ndarray) -> bool:
+        """Whether F meets every active bound (an empty F has lambda_min = inf, a_opt = 0)."""
+        if self.e_active and not e_optimality(fim) >= self.e_optimality:
+            return False
+        return not (self.a_active and not a_optimality(fim) >= self.a_optimality)
+
+
+#: OpenBLAS runs a GEMM multithreaded above m * n * k = 4 * 65536; on a small shared machine
+#: the thread wake-up then costs milliseconds, far more than the product itself.
+_SINGLE_THREAD_GEMM_FLOPS = 4 * 65536
+
+
+def _rowwise_gemm(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``x @ y`` for a tall ``x``, in row chunks small enough for single-threaded OpenBLAS."""
+    rows = max(1, _SINGLE_THREAD_GEMM_FLOPS // max(1, y.shape[0] * y.shape[1]))
+    if x.shape[0] <= rows:
+        return x @ y
+    out = np.empty((x.shape[0], y.shape[1]))
+    for start in range(0, x.shape[0], rows):
+        np.matmul(x[start : start + rows], y, out=out[start : start + rows])
+    return out
+
+
+def _min_eig_small(s: np.ndarray) -> np.ndarray:
+    """lambda_min of a stack of 2x2 (closed form) or 3x3 symmetric matrices."""
+    if s.shape[-1] == 2:
+        half_tr = 0.5 * (s[..., 0, 0] + s[..., 1, 1])
+        half_diff = 0.5 * (s[..., 0, 0] - s[..., 1, 1])
+        return half_tr - np.hypot(half_diff, s[..., 0, 1])
+    return np.linalg.eigvalsh(s)[..., 0]
+
+
+def _psd_small(s: np.ndarray) -> np.ndarray:
+    """PSD test of a stack of 2x2 or 3x3 symmetric matrices: all principal minors >= 0.
+
+    Sylvester's criterion over *all* principal minors is exact for semidefiniteness and needs
+    no eigen-decomposition, which matters when it runs on every candidate.
+    """
+    s00, s11 = s[..., 0, 0], s[..., 1, 1]
+    s01 = s[..., 0, 1]
+    if s.shape[-1] == 2:
+        return (s00 >= 0) & (s11 >= 0) & (s00 * s11 - s01 * s01 >= 0)
+    s22, s02, s12 = s[..., 2, 2], s[..., 0, 2], s[..., 1, 2]
+    m01 = s00 * s11 - s01 * s01
+    m02 = s00 * s22 - s02 * s02
+    m12 = s11 * s22 - s12 * s12
+    det = s00 * m12 - s01 * (s01 * s22 - s12 * s02) + s02 * (s01 * s12 - s11 * s02)
+    return (s00 >= 0) & (s11 >= 0) & (s22 >= 0) & (m01 >= 0) & (m02 >= 0) & (m12 >= 0) & (det >= 0)
+
+
+def _inv_small(s: np.ndarray) -> np.ndarray:
+    """Inverse of a stack of 2x2 (closed form) or 3x3 matrices."""
+    if s.shape[-1] == 2:
+        det = s[..., 0, 0] * s[..., 1, 1] - s[..., 0, 1] * s[..., 1, 0]
+        out = np.empty_like(s)
+        out[..., 0, 0] = s[..., 1, 1]
+        out[..., 1, 1] = s[..., 0, 0]
+        out[..., 0, 1] = -s[..., 0, 1]
+        out[..., 1, 0] = -s[..., 1, 0]
+        return out / det[..., None, None]
+    return np.linalg.inv(s)
+
+
+@dataclass
+class _Geometry:
+    """Candidate-to-planned geometry, planned robots sorted non-anchors first.
+
+    ``comp[p]`` is the (c, n_planned) array of component p of a_j = sqrt(w_j) (x - x_j) / L_j
+    (zero for non-neighbours). Component-major storage keeps every per-component operation on
+    contiguous memory, which is several times faster than reducing over a trailing axis of 2.
+    """
+
+    comp: np.ndarray  # (d, c, n_planned)
+    neighbours: np.ndarray  # (c, n_planned) bool
+    coincident: np.ndarray  # (c,) bool: within COINCIDENT_TOLERANCE of a planned robot
+
+    def take(self, idx: np.ndarray) -> _Geometry:
+        """The geometry of a subset of the candidates."""
+        return _Geometry(self.comp[:, idx], self.neighbours[idx], self.coincident[idx])
+
+    @property
+    def a(self) -> np.ndarray:
+        """The a_j in (c, n_planned, d) layout (for the matrix stages)."""
+        return self.comp.transpose(1, 2, 0)
+
+
+class IncrementalLCChecker:
+    """Exact LC check of one more (non-anchor) robot against a fixed planned network.
+
+    Build one per (timestep, planned set); the O(m^3) work (F_old, its inverses) happens here
+    once, and :meth:`check` costs a few small vectorized operations per candidate.
+
+    Behaviour at the edges: candidates within 1e-9 of a planned robot are rejected (the FIM is
+    undefined there); a planned set of anchors only works (F_old is empty); a planned set whose
+    own F_old violates the constraint is handled by the exact full-matrix fallback.
+    ``fallback_rtol``: the Schur route is used only when lambda_min(F_old) - beta exceeds
+    ``fallback_rtol * max(lambda_max(F_old), beta)``.
+    """
+
+    def __init__(
+        self,
+        planned_positions: np.ndarray,
+        planned_anchors: np.ndarray,
+        sensing_radius: float,
+        noise: RangeNoise,
+        constraint: LocalizabilityConstraint,
+        *,
+        fallback_rtol: float = 1e-9,
+    ) -> None:
+        pos = np.asarray(planned_positions, dtype=float)
+        if pos.ndim == 2 and pos.shape[0] == 0:
+            if pos.shape[1] not in (2, 3):
+                raise InputError("planned_positions", "dimension must be 2 or 3")
+        else:
+            pos = check_positions(pos, "planned_positions")
+        n, d = pos.shape
+        anchors = check_anchors(planned_anchors, n, "planned_anchors")
+        if not isinstance(constraint, LocalizabilityConstraint):
+            raise InputError("constraint", "must be a LocalizabilityConstraint")
+        self.positions = pos
+        self.anchors = anchors
+        self.sensing_radius = check_radius(sensing_radius)
+        self.noise = noise
+        self.constraint = constraint
+        self.dimension = d
+        na = np.flatnonzero(~anchors)
+        n_na = na.shape[0]
+        self._n_na = n_na
+        m = d * n_na
+        self._m = m
+        # Non-anchors first (in index order, matching F_old's blocks), then the anchors.
+        self._sorted_t = np.ascontiguousarray(
+            pos[np.concatenate([na, np.flatnonzero(anchors)])].T
+        )  # (d, n)
+        self.fim_old = (
+            fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
+        )
+        if m:
+            lam = np.linalg.eigvalsh(self.fim_old)
+            self.lambda_min_old, self.lambda_max_old = float(lam[0]), float(lam[-1])
+        else:
+            self.lambda_min_old, self.lambda_max_old = math.inf, 0.0
+
+        # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite.
+        self._beta = float(constraint.e_optimality) if constraint.e_active else 0.0  # type: ignore[arg-type]
+        self._minv4: np.ndarray | None = None
+        self._minv_cm: np.ndarray | None = None
+        self.e_fallback = False
+        if constraint.e_active and m:
+            scale = max(self.lambda_max_old, self._beta)
+            minv = None
+            if self.lambda_min_old - self._beta > fallback_rtol * scale:
+                minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m))
+            if minv is None:
+                self.e_fallback = True
+            else:
+                self._minv4 = minv.reshape(n_na, d, n_na, d)
+                # Component-major copy (index p * n_na + j) for the bound stage.
+                self._minv_cm = np.ascontiguousarray(
+                    self._minv4.transpose(1, 0, 3, 2).reshape(m, m)
+                )
+
+        # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route.
+        self._finv4: np.ndarray | None = None
+        self._finv2_4: np.ndarray | None = None
+        self._tr_finv = 0.0
+        self.a_fallback = False
+        if m:
+            well_conditioned = self.lambda_min_old > 1e-7 * max(1.0, self.lambda_max_old)
+            finv = self._spd_inverse(self.fim_old) if well_conditioned else None
+            if finv is None:
+                self.a_fallback = True
+            else:
+                self._finv4 = finv.reshape(n_na, d, n_na, d)
+                self._finv2_4 = (finv @ finv).reshape(n_na, d, n_na, d)
+                self._tr_finv = float(np.trace(finv))
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _spd_inverse(mat: np.ndarray) -> np.ndarray | None:
+        """Symmetric inverse via Cholesky, or None when the matrix is not numerically SPD."""
+        try:
+            chol = scipy.linalg.cho_factor(mat, lower=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            return None
+        inv = scipy.linalg.cho_solve(chol, np.eye(mat.shape[0]), check_finite=False)
+        return 0.5 * (inv + inv.T)
+
+    def _candidates(self, candidates: np.ndarray) -> np.ndarray:
+        cand = np.asarray(candidates, dtype=float)
+        if cand.ndim == 1:
+            cand = cand[None, :]
+        if cand.ndim != 2 or cand.shape[1] != self.dimension:
+            raise InputError(
+                "candidates",
+                f"expected a (c, {self.dimension}) array, got shape {np.shape(candidates)}",
+            )
+        if not np.all(np.isfinite(cand)):
+            raise InputError("candidates", "contains NaN or infinite coordinates")
+        return cand
+
+    def _geometry(self, cand: np.ndarray) -> _Geometry:
+        """Same arithmetic as ``fim_batch`` so the neighbour sets agree bit for bit."""
+        diff = cand.T[:, :, None] - self._sorted_t[:, None, :]  # (d, c, n): x - x_j
+        sq = diff[0] * diff[0] + diff[1] * diff[1]
+        if self.dimension == 3:
+            sq = sq + diff[2] * diff[2]
+        dist = np.sqrt(sq)
+        neighbours = dist < self.sensing_radius
+        coincident = np.any(dist < COINCIDENT_TOLERANCE, axis=1)
+        safe = np.where(neighbours & (dist >= COINCIDENT_TOLERANCE), dist, 1.0)
+        scale = np.where(neighbours, np.sqrt(self.noise.weight(safe)) / safe, 0.0)
+        return _Geometry(comp=diff * scale[None], neighbours=neighbours, coincident=coincident)
+
+    @staticmethod
+    def _compact(a_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gather each candidate's non-anchor neighbours into (c, kmax) indices and a_j.
+
+        Padding slots point at a non-neighbour, whose a_j is zero, so they add identity rows to
+        I + G and change nothing else: padding to the batch's largest k is exact.
+        """
+        mask_n = np.any(a_n != 0.0, axis=2)
+        k = mask_n.sum(axis=1)
+        kmax = int(k.max()) if k.size else 0
+        order = np.argsort(~mask_n, axis=1, kind="stable")[:, :kmax]
+        a_c = np.take_along_axis(a_n, order[..., None], axis=1)
+        return order, a_c
+
+    @staticmethod
+    def _gram_blocks(blocks4: np.ndarray, idx: np.ndarray, a_c: np.ndarray) -> np.ndarray:
+        """G_jl = a_j^T B_(j,l) a_l for each candidate, with B stored as (n, d, n, d)."""
+        if idx.shape[1] == 0:
+            return np.zeros((idx.shape[0], 0, 0))
+        sub = blocks4[idx[:, :, None], :, idx[:, None, :], :]  # (c, k, k, d, d)
+        return np.einsum("cjp,cjlpq,clq->cjl", a_c, sub, a_c)
+
+    def _full_fim(self, a: np.ndarray) -> np.ndarray:
+        """F_new for every candidate (c, m + d, m + d): blockdiag(F_old, 0) + B B^T.
+
+        Column j of B is robot j's range to the candidate: a_j in robot j's block (non-anchors
+        only) and -a_j in the candidate's block.
+        """
+        c, n, d = a.shape
+        m, n_na = self._m, self._n_na
+        b = np.zeros((c, m + d, n))
+        rows = (np.arange(n_na)[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+        b[:, rows, np.repeat(np.arange(n_na), d)] = a[:, :n_na, :].reshape(c, -1)
+        b[:, m:, :] = -a.transpose(0, 2, 1)
+        full = b @ b.transpose(0, 2, 1)
+        full[:, :m, :m] += self.fim_old
+        return full
+
+    def _full_spectra(self, a: np.ndarray) -> np.ndarray:
+        """Eigenvalues of every candidate's full F_new, chunked to bound memory."""
+        out = np.empty((a.shape[0], self._m + self.dimension))
+        for start in range(0, a.shape[0], _FULL_CHUNK):
+            sl = slice(start, start + _FULL_CHUNK)
+            out[sl] = np.linalg.eigvalsh(self._full_fim(a[sl]))
+        return out
+
+    # ------------------------------------------------------------------ E bound
+    def _e_ok(self, geo: _Geometry) -> np.ndarray:
+        """E test lambda_min(F_new) >= beta for candidates that passed the Lemma 1 filter."""
+        if self.e_fallback:
+            return self._full_spectra(geo.a)[:, 0] >= self._beta
+        d, c, _ = geo.comp.shape
+        n_na, beta = self._n_na, self._beta
+        eye = np.eye(d)
+        an = geo.comp[:, :, :n_na]
+        aa = geo.comp[:, :, n_na:]
+        # prod[p][q] = a_p a_q per neighbour; n1 = A_n A_n^T, c0 = A_a A_a^T - beta I.
+        prod: dict[tuple[int, int], np.ndarray] = {}
+        n1 = np.empty((c, d, d))
+        c0 = np.empty((c, d, d))
+        for p in range(d):
+            for q in range(p, d):
+                prod[p, q] = prod[q, p] = an[p] * an[q]
+                n1[:, p, q] = n1[:, q, p] = prod[p, q].sum(axis=1)
+                c0[:, p, q] = c0[:, q, p] = (aa[p] * aa[q]).sum(axis=1)
+        c0 -= beta * eye
+        # Stage 2 (interlacing): the candidate's own block must already clear beta.
+        ok = _psd_small(c0 + n1)
+        if self._minv_cm is None:  # no planned non-anchors: S = A A^T - beta I exactly
+            return ok
+        todo = np.flatnonzero(ok)
+        if todo.size == 0:
+            return ok
+        ct = todo.size
+        n1, c0 = n1[todo], c0[todo]
+        # Stage 3: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
+        # stored component-major (index p * n_na + j) to match self._minv_cm.
+        v = np.empty((d, ct, d, n_na))
+        for p in range(d):
+            for r in range(d):
+                v[r, :, p, :] = prod[p, r][todo]
+        v = v.reshape(d, ct, d * n_na)
+        w = _rowwise_gemm(v.reshape(d * ct, -1), self._minv_cm).reshape(d, ct, -1)
+        n2 = np.empty((ct, d, d))  # A_n G A_n^T = V^T M^-1 V
+        for r in range(d):
+            for s in range(r, d):
+                n2[:, r, s] = n2[:, s, r] = np.einsum("cm,cm->c", v[r], w[s])
+        ts = _BOUND_TS[:, None, None, None]
+        margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
+        bounds = (c0 - margin[:, None, None] * eye)[None] + (2 * ts - ts * ts) * n1[None]
+        bounds -= (ts * ts) * n2[None]
+        accepted = np.any(_psd_small(bounds), axis=0)
+        rest = np.flatnonzero(~accepted)
+        if rest.size:
+            a_n = geo.comp[:, todo[rest], :n_na].transpose(1, 2, 0)
+            ok[todo[rest]] = self._e_exact(a_n, n1[rest], c0[rest])
+        return ok
+
+    def _e_exact(self, a_n: np.ndarray, n1: np.ndarray, c0: np.ndarray) -> np.ndarray:
+        """Stage 4: the exact Schur test, one batched Cholesky per call.
+
+        The trailing d x d block of the Cholesky factor of [[I + G, A_n^T], [A_n, C]] gives
+        C - A_n (I + G)^-1 A_n^T; with C = A_n A_n^T + I the matrix is positive definite
+        (because (I + G)^-1 <= I), so the factorization cannot fail.
+        """
+        d = self.dimension
+        idx, a_c = self._compact(a_n)
+        k = idx.shape[1]
+        if k == 0:
+            return _psd_small(c0)
+        gram = self._gram_blocks(self._minv4, idx, a_c)  # type: ignore[arg-type]
+        aug = np.empty((a_n.shape[0], k + d, k + d))
+        aug[:, :k, :k] = gram
+        aug[:, np.arange(k), np.arange(k)] += 1.0
+        aug[:, :k, k:] = a_c
+        aug[:, k:, :k] = a_c.transpose(0, 2, 1)
+        cap = n1 + np.eye(d)
+        aug[:, k:, k:] = cap
+        chol = np.linalg.cholesky(aug)
+        tail = chol[:, k:, k:]
+        x = cap - tail @ tail.transpose(0, 2, 1)  # = A_n (I + G)^-1 A_n^T
+        return _psd_small(c0 + x)
+
+    # ------------------------------------------------------------------ A bound
+    def _a_values(self, a: np.ndarray) -> np.ndarray:
+        """-trace(F_new^-1) for each candidate, (c, n, d) layout (-inf when singular).
+
+        Block inverse of F_new = [[P, Q], [Q^T, R]] with P = F_old + U U^T, Q = -U A_n^T:
+        trace(F_new^-1) = trace(P^-1) + trace(S^-1 Y^T K Y) + trace(S^-1), where
+        H = U^T F_old^-1 U, K = U^T F_old^-2 U, Y = (I + H)^-1 A_n^T,
+        trace(P^-1) = trace(F_old^-1) - trace((I + H)^-1 K) (Woodbury) and
+        S = A_a A_a^T + A_n Y is the Schur complement of P.
+        """
+        c, _, d = a.shape
+        if c == 0:
+            return np.zeros(0)
+        if self.a_fallback:
+            lam = self._full_spectra(a)
+            singular = is_singular_spectrum(lam[:, 0], lam[:, -1])
+            with np.errstate(divide="ignore"):
+                tr = np.sum(1.0 / np.where(singular[:, None], 1.0, lam), axis=1)
+            return np.where(singular, -np.inf, -tr)
+        a_n = a[:, : self._n_na, :]
+        a_a = a[:, self._n_na :, :]
+        schur = np.einsum("cjp,cjq->cpq", a_a, a_a)
+        tr = np.zeros(c)
+        extra = None
+        if self._m:
+            idx, a_c = self._compact(a_n)
+            k = idx.shape[1]
+            tr += self._tr_finv
+            if k:
+                h = self._gram_blocks(self._finv4, idx, a_c)  # type: ignore[arg-type]
+                kk = self._gram_blocks(self._finv2_4, idx, a_c)  # type: ignore[arg-type]
+                h[:, np.arange(k), np.arange(k)] += 1.0
+                z = np.linalg.solve(h, np.concatenate([a_c, kk], axis=2))
+                y = z[:, :, :d]
+                tr -= np.trace(z[:, :, d:], axis1=1, axis2=2)
+                schur += np.einsum("cjp,cjq->cpq", a_c, y)
+                extra = np.einsum("cjp,cjl,clq->cpq", y, kk, y)
+        if d == 2:
+            lo = _min_eig_small(schur)
+            hi = np.trace(schur, axis1=1, axis2=2) - lo
+        else:
+            lam_s = np.linalg.eigvalsh(schur)
+            lo, hi = lam_s[:, 0], lam_s[:, -1]
+        singular = is_singular_spectrum(lo, hi)
+        sinv = _inv_small(np.where(singular[:, None, None], np.eye(d), schur))
+        tr += np.trace(sinv, axis1=1, axis2=2)
+        if extra is not None:
+            tr += np.einsum("cpq,cqp->c", sinv, extra)
+        return np.where(singular | ~np.isfinite(tr), -np.inf, -tr)
+
+    # ------------------------------------------------------------------ public API
+    def neighbour_counts(self, candidates: np.ndarray) -> np.ndarray:
+        """Number of planned robots (anchors included) in sensing range of each candidate."""
+        return self._geometry(self._candidates(candidates)).neighbours.sum(axis=1)
+
+    def check(self, candidates: np.ndarray) -> np.ndarray:
+        """For each candidate x (c, d): does the planned network plus x satisfy the LC?"""
+        geo = self._geometry(self._candidates(candidates))
+        ok = ~geo.coincident
+        if self.constraint.is_trivial:
+            return ok
+        # Lemma 1: fewer than d neighbours -> F_new singular -> both bounds fail.
+        ok &= geo.neighbours.sum(axis=1) >= self.dimension
+        if self.constraint.e_active:
+            idx = np.flatnonzero(ok)
+            if idx.size:
+                ok[idx] = self._e_ok(geo.take(idx))
+        if self.constraint.a_active:
+            idx = np.flatnonzero(ok)
+            if idx.size:
+                ok[idx] = self._a_values(geo.take(idx).a) >= self.constraint.a_optimality
+        return ok
+
+    def lambda_min(self, candidates: np.ndarray) -> np.ndarray:
+        """Exact lambda_min of each candidate's F_new (batched eigvalsh; NaN if coincident)."""
+        geo = self._geometry(self._candidates(candidates))
+        lam = self._full_spectra(geo.a)[:, 0]
+        return np.where(geo.coincident, np.nan, lam)
+
+    def a_optimality(self, candidates: np.ndarray) -> np.ndarray:
+        """Exact -trace(F_new^-1) of each candidate (Woodbury route; NaN if coincident)."""
+        geo = self._geometry(self._candidates(candidates))
+        vals = self._a_values(geo.a)
+        return np.where(geo.coincident, np.nan, vals)

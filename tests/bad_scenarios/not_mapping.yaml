@@ -1,0 +1,3 @@
+# expect: expected a YAML mapping of scenario fields at top level
+- just
+- a list

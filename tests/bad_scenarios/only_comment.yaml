@@ -1,0 +1,2 @@
+# expect: file is empty
+# nothing here
