@@ -171,4 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the package module so plugins register into the same COMMANDS table.
+    from lcgp_gtsam.cli import main as _main
+
+    sys.exit(_main())

@@ -1,0 +1,125 @@
+"""``plan(scenario, planner=...)``: one entry point for LCGP and every baseline.
+
+Planners register themselves in ``PLANNERS`` under their command-line name. Each receives the
+scenario and options and returns a ``PlanResult`` with the same fields and timing split, so
+results are comparable like for like. The LC profile of the plan (lambda_min per timestep) is
+computed afterwards, outside the timed planning.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import fim_batch
+from lcgp_gtsam.planning.graph import roadmap_robot_planner
+from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
+from lcgp_gtsam.planning.result import PlanResult
+from lcgp_gtsam.roadmap import build_roadmap
+from lcgp_gtsam.scenario import Scenario
+from lcgp_gtsam.world import World
+
+PlannerFn = Callable[..., PlanResult]
+PLANNERS: dict[str, PlannerFn] = {}
+
+
+def register_planner(name: str) -> Callable[[PlannerFn], PlannerFn]:
+    def wrap(fn: PlannerFn) -> PlannerFn:
+        PLANNERS[name] = fn
+        return fn
+
+    return wrap
+
+
+def lambda_min_profile(
+    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
+) -> np.ndarray:
+    """lambda_min(F) at every timestep of (n, T, d) trajectories (inf with no non-anchors).
+
+    With ``planned``, only those robots form the network (the partial plan of a failure).
+    """
+    anchors = scenario.anchors
+    if planned is not None:
+        trajectories, anchors = trajectories[planned], anchors[planned]
+    if anchors.all():
+        return np.full(trajectories.shape[1], np.inf)
+    batch = np.transpose(trajectories, (1, 0, 2))
+    fims = fim_batch(batch, anchors, scenario.sensing_radius, scenario.noise)
+    return np.linalg.eigvalsh(fims)[:, 0]
+
+
+def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
+    def run(
+        scenario: Scenario,
+        *,
+        order: Sequence[str] | None = None,
+        max_orderings: int = 10,
+        seed: int | None = None,
+        max_expansions: int | None = None,
+    ) -> PlanResult:
+        t0 = time.perf_counter()
+        world = World.from_scenario(scenario)
+        roadmap = build_roadmap(scenario, world)
+        t1 = time.perf_counter()
+        stats: dict[str, Any] = {}
+        robot_planner = roadmap_robot_planner(
+            scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions, stats=stats
+        )
+        ok, attempts, last = plan_prioritized(
+            scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
+        )
+        t2 = time.perf_counter()
+        network = ok if ok is not None else last
+        traj, planned = assemble(scenario, network)
+        reason = None
+        if ok is None:
+            a = attempts[-1]
+            reason = (f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
+                      f"(after {len(attempts)} ordering(s))")
+        return PlanResult(
+            planner=name,
+            scenario=scenario,
+            success=ok is not None,
+            trajectories=traj,
+            planned=planned,
+            attempts=attempts,
+            timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
+            reason=reason,
+            lambda_min=lambda_min_profile(scenario, traj, planned),
+            info={"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
+                  "search": stats},
+        )
+
+    return run
+
+
+register_planner("lcgp")(_roadmap_planner("lcgp", enforce_lc=True))
+register_planner("astar")(_roadmap_planner("astar", enforce_lc=False))
+
+
+def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
+    """Plan trajectories for every robot of ``scenario`` with the named planner.
+
+    Options common to all planners: ``seed`` (defaults to the scenario's), ``order`` (robot
+    names; anchors always go first), ``max_orderings`` (prioritized planners).
+    """
+    _load_baselines()
+    if planner not in PLANNERS:
+        raise InputError("planner", f"unknown planner {planner!r} (choose from "
+                                    f"{', '.join(sorted(PLANNERS))})")
+    return PLANNERS[planner](scenario, **options)
+
+
+def _load_baselines() -> None:
+    import importlib
+
+    for mod in ("lcgp_gtsam.planning.rrt", "lcgp_gtsam.planning.potential_field"):
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise

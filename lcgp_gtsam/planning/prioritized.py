@@ -1,0 +1,125 @@
+"""Prioritized planning (paper Algorithm 1) with reordering on failure.
+
+Robots are planned one after another in planning order, anchors first; each conditions on the
+trajectories of the robots before it (a ``PlannedNetwork``). When a robot finds no valid path,
+a new order is tried (see ``next_order``), never repeating an order,
+up to ``max_orderings``; orders that repeat a prefix known to fail are skipped. Every
+attempt is reported. Which robots are anchors never changes.
+
+The per-robot planner is a callable, so LCGP, prioritized A* and RRT share this loop.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure
+from lcgp_gtsam.scenario import Scenario
+
+#: plan_robot(robot index, planned network) -> positions (T_i + 1, d); raises PlanningFailure
+RobotPlanner = Callable[[int, PlannedNetwork], np.ndarray]
+
+
+def next_order(
+    scenario: Scenario,
+    order: list[int],
+    failed: int,
+    failed_at: int | None,
+    doomed: set[tuple[int, ...]],
+    tried: set[tuple[int, ...]],
+    rng: np.random.Generator,
+) -> list[int] | None:
+    """The next planning order to try after robot ``failed`` failed in ``order``.
+
+    Planning is deterministic, so an order that starts with a prefix that already failed (the
+    robots up to and including a failing one) would fail the same way: such orders are skipped.
+    Tried first: the failing robot moved to the front of its group, or to the back when its
+    start itself was not valid (t = 0: it needs more planned robots around it to be
+    localizable); then the other of the two; then seeded random permutations.
+    """
+    anchors = [i for i in order if scenario.robots[i].anchor]
+    others = [i for i in order if not scenario.robots[i].anchor]
+    is_anchor = scenario.robots[failed].anchor
+    group = anchors if is_anchor else others
+    rest = [i for i in group if i != failed]
+
+    def with_group(g: list[int]) -> list[int]:
+        return g + others if is_anchor else anchors + g
+
+    front, back = with_group([failed, *rest]), with_group([*rest, failed])
+    candidates = [back, front] if failed_at == 0 else [front, back]
+    candidates += [with_group(list(rng.permutation(group))) for _ in range(500)]
+    for cand in candidates:
+        cand = [int(i) for i in cand]
+        key = tuple(cand)
+        if key in tried or any(key[: len(p)] == p for p in doomed):
+            continue
+        return cand
+    return None
+
+
+def plan_prioritized(
+    scenario: Scenario,
+    plan_robot: RobotPlanner,
+    *,
+    order: Sequence[str] | None = None,
+    max_orderings: int = 10,
+    seed: int | None = None,
+) -> tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork]:
+    """Run prioritized planning with reordering.
+
+    Returns (the successful network or None, every attempt, the last attempt's network, which
+    holds the robots planned before the failure).
+    """
+    rng = np.random.default_rng(scenario.seed if seed is None else seed)
+    current = scenario.planning_order(order)
+    tried: set[tuple[int, ...]] = set()
+    doomed: set[tuple[int, ...]] = set()  # order prefixes known to fail
+    attempts: list[OrderingAttempt] = []
+    names = scenario.robot_names
+    network = PlannedNetwork(scenario.dimension)
+    while current is not None and len(attempts) < max_orderings:
+        tried.add(tuple(current))
+        network = PlannedNetwork(scenario.dimension)
+        attempt = OrderingAttempt(order=[names[i] for i in current], success=False)
+        t0 = time.perf_counter()
+        failed: int | None = None
+        failed_at: int | None = None
+        for i in current:
+            try:
+                traj = plan_robot(i, network)
+            except PlanningFailure as exc:
+                attempt.failed_robot = exc.robot
+                attempt.failed_timestep = exc.timestep
+                attempt.reason = exc.reason
+                failed, failed_at = i, exc.timestep
+                break
+            network.add(i, scenario.robots[i].anchor, traj)
+        attempt.search_time = time.perf_counter() - t0
+        attempt.robots_planned = len(network)
+        attempts.append(attempt)
+        if failed is None:
+            attempt.success = True
+            return network, attempts, network
+        doomed.add(tuple(current[: current.index(failed) + 1]))
+        current = next_order(scenario, current, failed, failed_at, doomed, tried, rng)
+    return None, attempts, network
+
+
+def assemble(scenario: Scenario, network: PlannedNetwork) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectories (n, T + 1, d) in file order and the planned mask; unplanned robots wait at
+    their start."""
+    n = len(scenario.robots)
+    T = network.end + 1
+    traj = np.repeat(scenario.starts[:, None, :], T, axis=1)
+    planned = np.zeros(n, dtype=bool)
+    if len(network):
+        stacked = network.stacked()
+        for k, i in enumerate(network.robots):
+            traj[i] = stacked[k]
+            planned[i] = True
+    return traj, planned

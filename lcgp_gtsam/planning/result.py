@@ -1,0 +1,140 @@
+"""What every planner returns: trajectories, timing, every ordering tried, and why it failed.
+
+One result type for LCGP and the baselines keeps comparisons like for like: the same files
+(``trajectories.csv``, ``plan.json``) and the same fields, whatever produced them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lcgp_gtsam.scenario import Scenario
+
+
+class PlanningFailure(Exception):
+    """A robot found no valid path. Carries who, when and why, for the report."""
+
+    def __init__(self, robot: str, timestep: int | None, reason: str) -> None:
+        self.robot = robot
+        self.timestep = timestep
+        self.reason = reason
+        at = f" at t={timestep}" if timestep is not None else ""
+        super().__init__(f"robot {robot} failed{at}: {reason}")
+
+
+@dataclass
+class OrderingAttempt:
+    """One pass of prioritized planning over one planning order."""
+
+    order: list[str]
+    success: bool
+    failed_robot: str | None = None
+    failed_timestep: int | None = None
+    reason: str | None = None
+    search_time: float = 0.0
+    robots_planned: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "order": self.order,
+            "success": self.success,
+            "failed_robot": self.failed_robot,
+            "failed_timestep": self.failed_timestep,
+            "reason": self.reason,
+            "search_time_s": round(self.search_time, 6),
+            "robots_planned": self.robots_planned,
+        }
+
+
+@dataclass
+class PlanResult:
+    """A multi-robot plan (or the best partial one, when planning failed).
+
+    ``trajectories`` has shape (n_robots, T + 1, d) in the scenario's file order, every robot
+    padded to the common length by holding its last position (its goal, when it arrived).
+    ``planned`` flags the robots that have a trajectory (all of them on success); rows of the
+    others hold their start position.
+    """
+
+    planner: str
+    scenario: Scenario
+    success: bool
+    trajectories: np.ndarray
+    planned: np.ndarray
+    attempts: list[OrderingAttempt]
+    timing: dict[str, float]
+    reason: str | None = None
+    lambda_min: np.ndarray | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def num_timesteps(self) -> int:
+        """Number of configurations, start and goal included (T + 1)."""
+        return int(self.trajectories.shape[1])
+
+    @property
+    def orderings_tried(self) -> int:
+        return len(self.attempts)
+
+    def path_lengths(self) -> np.ndarray:
+        """Distance travelled by each robot (straight segments between timesteps)."""
+        steps = np.diff(self.trajectories, axis=1)
+        return np.linalg.norm(steps, axis=2).sum(axis=1)
+
+    def arrival_times(self) -> np.ndarray:
+        """First timestep from which each robot stays at its final position."""
+        traj = self.trajectories
+        last = traj[:, -1:, :]
+        moving = np.any(np.abs(traj - last) > 0, axis=2)
+        out = np.zeros(len(traj), dtype=int)
+        for i, row in enumerate(moving):
+            idx = np.flatnonzero(row)
+            out[i] = idx[-1] + 1 if len(idx) else 0
+        return out
+
+    def summary(self) -> str:
+        """One line: what happened, for the command line."""
+        if self.success:
+            ad = float(self.path_lengths().mean())
+            return (
+                f"{self.planner}: planned {len(self.trajectories)} robots in "
+                f"{self.timing.get('total', 0.0):.3f} s, {self.num_timesteps - 1} timesteps, "
+                f"{self.orderings_tried} ordering(s), mean distance {ad:.2f} m"
+            )
+        return f"{self.planner}: planning failed: {self.reason}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The content of ``plan.json`` (without the trajectories, which go to a CSV)."""
+        names = self.scenario.robot_names
+        lengths = self.path_lengths()
+        arrivals = self.arrival_times()
+        out: dict[str, Any] = {
+            "planner": self.planner,
+            "scenario": self.scenario.name,
+            "success": self.success,
+            "reason": self.reason,
+            "timing_s": {k: round(v, 6) for k, v in self.timing.items()},
+            "orderings_tried": self.orderings_tried,
+            "orderings": [a.to_dict() for a in self.attempts],
+            "timesteps": self.num_timesteps,
+            "robots": [
+                {
+                    "name": n,
+                    "anchor": bool(self.scenario.robots[i].anchor),
+                    "planned": bool(self.planned[i]),
+                    "path_length_m": round(float(lengths[i]), 6),
+                    "arrival_t": int(arrivals[i]),
+                }
+                for i, n in enumerate(names)
+            ],
+            "mean_path_length_m": round(float(lengths[self.planned].mean()), 6)
+            if self.planned.any()
+            else None,
+        }
+        if self.lambda_min is not None:
+            out["lambda_min"] = [None if not np.isfinite(v) else float(v) for v in self.lambda_min]
+        out.update(self.info)
+        return out

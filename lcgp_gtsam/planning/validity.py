@@ -1,0 +1,93 @@
+"""The valid sets of one robot: which roadmap nodes it may occupy at each timestep.
+
+For the robot being planned, a node is valid at t when it keeps the footprint separation from
+every planned robot at t (vertex conflicts) and, for a non-anchor under LCGP, when it is in the
+connected set and the LC-SAT set (paper eqs. connected / LC-SAT / valid): the network of the
+planned robots at t plus this robot at the node satisfies the localizability constraint.
+Reachability is the search's business. Results are memoized per timestep and computed in
+batches with the fast exact incremental check; after the network's last motion every timestep
+shares one entry, so the static valid set is computed once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
+from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.planning.network import PlannedNetwork
+
+UNKNOWN, INVALID, VALID = -1, 0, 1
+
+
+class ValidSets:
+    """Lazily evaluated, memoized node validity for one robot against a planned network."""
+
+    def __init__(
+        self,
+        nodes: np.ndarray,
+        network: PlannedNetwork,
+        *,
+        min_separation: float,
+        constraint: LocalizabilityConstraint | None,
+        sensing_radius: float,
+        noise: RangeNoise,
+        require_connected: bool,
+    ) -> None:
+        self.nodes = nodes
+        self.network = network
+        self.min_separation = min_separation
+        self.constraint = constraint
+        self.sensing_radius = sensing_radius
+        self.noise = noise
+        self.require_connected = require_connected
+        self._memo: dict[int, np.ndarray] = {}
+        self._checkers: dict[int, IncrementalLCChecker] = {}
+        self.lc_checks = 0
+        self.lc_rejections = 0
+
+    def key(self, t: int) -> int:
+        return min(t, self.network.end)
+
+    def valid(self, nodes: np.ndarray, t: int) -> np.ndarray:
+        """Validity of ``nodes`` (int array) at timestep t, computing unknown ones in one batch."""
+        k = self.key(t)
+        memo = self._memo.get(k)
+        if memo is None:
+            memo = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
+            self._memo[k] = memo
+        vals = memo[nodes]
+        todo = nodes[vals == UNKNOWN]
+        if len(todo):
+            todo = np.unique(todo)
+            memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
+            vals = memo[nodes]
+        return vals == VALID
+
+    def _evaluate(self, nodes: np.ndarray, t: int) -> np.ndarray:
+        pts = self.nodes[nodes]
+        others = self.network.at(t)
+        if len(others) == 0:
+            return np.ones(len(nodes), dtype=bool)
+        d = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)
+        ok = np.all(d >= self.min_separation, axis=1)
+        if self.require_connected:
+            ok &= np.any(d < self.sensing_radius, axis=1)
+        if self.constraint is not None and not self.constraint.is_trivial and ok.any():
+            idx = np.flatnonzero(ok)
+            passed = self._checker(t, others).check(pts[idx])
+            self.lc_checks += len(idx)
+            self.lc_rejections += int((~passed).sum())
+            ok[idx] = passed
+        return ok
+
+    def _checker(self, t: int, others: np.ndarray) -> IncrementalLCChecker:
+        """One incremental checker per timestep: its setup (M^-1) is shared by all batches."""
+        checker = self._checkers.get(t)
+        if checker is None:
+            assert self.constraint is not None
+            checker = IncrementalLCChecker(
+                others, self.network.anchor_mask, self.sensing_radius, self.noise, self.constraint
+            )
+            self._checkers[t] = checker
+        return checker

@@ -1,0 +1,279 @@
+"""LCGP and prioritized A*: hand-made cases with known answers, brute force, and the checker."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lcgp_gtsam.check import check_trajectories
+from lcgp_gtsam.estimation.fim import fim_gtsam
+from lcgp_gtsam.planning import plan
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.search import NoPath, search_path
+from lcgp_gtsam.scenario import Scenario, load_scenario
+
+
+def lam_min(scn: Scenario, positions: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh(fim_gtsam(positions, scn.anchors, scn.sensing_radius,
+                                              scn.noise))[0])
+
+
+def corridor(**kw) -> Scenario:
+    """A 30 x 10 box: anchors cross it as a triangle; one non-anchor goes the same way."""
+    data = {
+        "name": "corridor",
+        "bounds": {"x": [0, 30], "y": [0, 10]},
+        "robots": [
+            {"name": "a0", "start": [2, 2], "goal": [26, 2], "anchor": True},
+            {"name": "a1", "start": [2, 6], "goal": [26, 6], "anchor": True},
+            {"name": "a2", "start": [5, 4], "goal": [29, 4], "anchor": True},
+            {"name": "n0", "start": [1, 4], "goal": [28, 8]},
+        ],
+        "sensing_radius": 6.0,
+        "constraints": {"e_optimality": 2.0},
+        "roadmap": {"samples": 300, "max_edge": 2.5, "neighbors": 8},
+    }
+    data.update(kw)
+    return Scenario.from_dict(data)
+
+
+def test_lcgp_keeps_lc_at_every_timestep_and_astar_does_not_need_to():
+    scn = corridor()
+    res = plan(scn, "lcgp")
+    assert res.success, res.reason
+    rep = check_trajectories(scn, res.trajectories, "roadmap")
+    assert rep.ok, rep.text()
+    for t in range(res.num_timesteps):
+        assert lam_min(scn, res.trajectories[:, t]) >= 2.0 - 1e-9
+    ref = plan(scn, "astar")
+    assert ref.success
+    assert check_trajectories(scn, ref.trajectories, "roadmap").geometry_ok
+
+
+def test_robot_must_wait_for_the_network_to_move():
+    """The anchors hold still for 8 timesteps, then move right as a triangle. The non-anchor
+    cannot leave their range, so it waits (waits cost no distance) and arrives no earlier
+    than the network lets it; at every timestep its LC holds (checked with GTSAM)."""
+    from lcgp_gtsam.planning.validity import ValidSets
+    from lcgp_gtsam.roadmap import build_roadmap
+
+    scn = corridor(sensing_radius=8.0, constraints={"e_optimality": 3.0})
+    rm = build_roadmap(scn)
+    hold, speed, steps = 8, 1.5, 14
+    net = PlannedNetwork(2)
+    for k in range(3):
+        start = scn.starts[k]
+        xs = [start[0]] * hold + [start[0] + speed * j for j in range(1, steps + 1)]
+        net.add(k, True, np.column_stack([xs, np.full(len(xs), start[1])]))
+    valid = ValidSets(rm.positions, net, min_separation=0.4, constraint=scn.constraints,
+                      sensing_radius=8.0, noise=scn.noise, require_connected=True)
+    start, goal = rm.start_nodes[3], rm.goal_nodes[3]
+    goal_pos = np.array([net.at(net.end)[:, 0].mean() + 1.0, 4.0])
+    goal = int(np.argmin(np.linalg.norm(rm.positions - goal_pos, axis=1)))
+    path, _ = search_path(rm.positions, rm.neighbors, start, goal, rm.distances_to(goal),
+                          rm.hops_to(goal), valid, net, 0.4)
+    hops = int(rm.hops_to(goal)[start])
+    traj = rm.positions[path]
+    assert len(path) - 1 > hops  # later than its unconstrained fewest-hop path
+    assert np.any(np.all(traj[1:hold + 1] == traj[:hold], axis=1)), "it should wait"
+    for t, p in enumerate(traj):
+        network = np.vstack([net.at(t), p[None]])
+        assert lam_min(scn, network) >= 3.0 - 1e-9
+    # and it could not have gone ahead at t = 1 beyond the anchors' range
+    assert np.max(traj[: hold + 1, 0]) < scn.starts[:3, 0].max() + 8.0
+
+
+def test_detour_when_the_shortest_path_breaks_the_lc():
+    """In the corridor the non-anchor's unconstrained plan leaves the anchors' triangle and
+    breaks the LC; LCGP finds a different, longer path that keeps it at every timestep."""
+    scn = corridor()
+    free = plan(scn, "astar")
+    res = plan(scn, "lcgp")
+    assert res.success, res.reason
+    lam_free = [lam_min(scn, free.trajectories[:, t]) for t in range(free.num_timesteps)]
+    assert min(lam_free) < 2.0
+    for t in range(res.num_timesteps):
+        assert lam_min(scn, res.trajectories[:, t]) >= 2.0 - 1e-9
+    n0 = scn.robot_index("n0")
+    # anchors are planned identically (no LC on them): only the non-anchor changed
+    np.testing.assert_array_equal(res.trajectories[:3, : free.num_timesteps],
+                                  free.trajectories[:3, : res.num_timesteps])
+    assert res.path_lengths()[n0] > free.path_lengths()[n0] + 1e-6
+
+
+def test_impossible_case_fails_with_robot_and_reason():
+    """The non-anchor's goal is out of every anchor's range: no valid path can exist."""
+    scn = corridor(robots=[
+        {"name": "a0", "start": [2, 2], "goal": [2, 2], "anchor": True},
+        {"name": "a1", "start": [2, 6], "goal": [2, 6], "anchor": True},
+        {"name": "a2", "start": [5, 4], "goal": [5, 4], "anchor": True},
+        {"name": "n0", "start": [4, 7], "goal": [28, 8]},
+    ])
+    res = plan(scn, "lcgp", max_orderings=3)
+    assert not res.success
+    assert res.attempts and all(a.failed_robot == "n0" for a in res.attempts)
+    assert "n0" in res.reason and "goal is not reachable within its valid set" in res.reason
+    assert len(res.attempts) == 1  # the only non-anchor: no other order exists
+
+
+def test_anchors_never_change_with_reordering(case_files):
+    scn = load_scenario(case_files[4])
+    res = plan(scn, "lcgp", max_orderings=4)
+    for a in res.attempts:
+        assert a.order[:3] == ["r0", "r1", "r2"]
+        assert sorted(a.order) == sorted(scn.robot_names)
+    assert len({tuple(a.order) for a in res.attempts}) == len(res.attempts)
+
+
+# -- search against brute force on tiny roadmaps -----------------------------------------------
+
+
+class TableValid:
+    """A validity oracle from a fixed table: valid[t][node] for t <= end, then static."""
+
+    def __init__(self, table: np.ndarray) -> None:
+        self.table = table
+
+    def valid(self, nodes: np.ndarray, t: int) -> np.ndarray:
+        return self.table[min(t, len(self.table) - 1)][nodes]
+
+
+def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep, horizon):
+    """Exhaustive DFS over all node sequences up to ``horizon``: best (distance, time)."""
+    end = len(table) - 1
+    best = None
+
+    def at(t):
+        return other[min(t, len(other) - 1)]
+
+    def clear(p0, p1, t):
+        a0, a1 = at(t), at(t + 1)
+        for s in np.linspace(0, 1, 41):
+            if np.linalg.norm((p0 + s * (p1 - p0)) - (a0 + s * (a1 - a0))) < min_sep - 1e-9:
+                return False
+        return True
+
+    def stays(t):
+        return all(table[min(k, end)][goal] and (k >= end or clear(positions[goal],
+                   positions[goal], k)) for k in range(t, end + 1))
+
+    def dfs(v, t, dist):
+        nonlocal best
+        if best is not None and (dist, t) >= best:
+            return
+        if v == goal and stays(t):
+            best = (dist, t)
+            return
+        if t == horizon:
+            return
+        for u in [v, *nbrs[v]]:
+            if table[min(t + 1, end)][u] and clear(positions[v], positions[u], t):
+                dfs(u, t + 1, dist + float(np.linalg.norm(positions[u] - positions[v])))
+
+    if table[0][start]:
+        dfs(start, 0, 0.0)
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_search_matches_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    # a 3 x 3 grid with diagonals dropped at random
+    pos = np.array([[x, y] for y in range(3) for x in range(3)], dtype=float) * 2.0
+    edges = set()
+    for u, v in itertools.combinations(range(9), 2):
+        d = np.linalg.norm(pos[u] - pos[v])
+        if d < 2.1 or (d < 2.9 and rng.random() < 0.5):
+            edges.add((u, v))
+    nbrs = tuple(np.array(sorted({b for a, b in edges if a == v} | {a for a, b in edges
+                                                                     if b == v}))
+                 for v in range(9))
+    end = 4
+    table = rng.random((end + 1, 9)) < 0.75
+    table[:, 0] |= rng.random() < 0.8
+    # one planned robot walking a random walk on the grid for `end` steps
+    walk = [int(rng.integers(9))]
+    for _ in range(end):
+        walk.append(int(rng.choice([walk[-1], *nbrs[walk[-1]]])))
+    other = pos[walk]
+    net = PlannedNetwork(2)
+    net.add(99, True, other)
+    start, goal = 0, 8
+    import networkx as nx
+    g = nx.Graph()
+    g.add_nodes_from(range(9))
+    g.add_weighted_edges_from((u, v, float(np.linalg.norm(pos[u] - pos[v]))) for u, v in edges)
+    h = np.array([nx.dijkstra_path_length(g, v, goal) for v in range(9)])
+    hops = np.array([nx.shortest_path_length(g, v, goal) for v in range(9)])
+    min_sep = 0.4
+    expected = brute_force(pos, nbrs, start, goal, table, other, min_sep, horizon=end + 9)
+    try:
+        path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net, min_sep)
+    except NoPath:
+        assert expected is None
+        return
+    assert expected is not None
+    dist = float(np.linalg.norm(np.diff(pos[path], axis=0), axis=1).sum())
+    assert (round(dist, 9), len(path) - 1) == (round(expected[0], 9), expected[1])
+
+
+# -- the checker catches corrupted trajectories -----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_plan():
+    scn = corridor()
+    res = plan(scn, "lcgp")
+    assert res.success
+    return scn, res.trajectories.copy()
+
+
+def test_checker_accepts_the_plan(good_plan):
+    scn, traj = good_plan
+    assert check_trajectories(scn, traj, "roadmap").ok
+
+
+def test_checker_catches_collision(good_plan):
+    scn, traj = good_plan
+    bad = traj.copy()
+    bad[3, 5] = bad[2, 5] + np.array([0.1, 0.0])
+    rep = check_trajectories(scn, bad, "continuous")
+    assert rep.counts.get("collision", 0) >= 1
+    assert any(v.kind == "collision" and set(v.robots) == {"a2", "n0"} for v in rep.violations)
+
+
+def test_checker_catches_swap_between_timesteps():
+    scn = corridor()
+    traj = np.repeat(scn.starts[:, None, :], 3, axis=1)
+    traj[:, -1] = scn.goals
+    # n0 and a2 swap places in one step: never together at a timestep, but they meet midway
+    traj[3, 1], traj[2, 1] = scn.starts[2], scn.starts[3]
+    rep = check_trajectories(scn, traj[:, :2], "continuous")
+    assert any(v.kind == "collision" and v.t == 0 for v in rep.violations)
+
+
+def test_checker_catches_teleport_and_obstacle(case_files):
+    scn = load_scenario(case_files[3])
+    res = plan(scn, "astar")
+    traj = res.trajectories.copy()
+    assert check_trajectories(scn, traj, "roadmap").geometry_ok
+    bad = traj.copy()
+    bad[4, 10] = [35 / 3, 10.0]  # on the left divider
+    rep = check_trajectories(scn, bad, "roadmap")
+    assert rep.counts.get("obstacle", 0) >= 1 and rep.counts.get("teleport", 0) >= 1
+    jump = traj.copy()
+    jump[4, 10:] = traj[4, -1]  # jumps to the goal
+    assert check_trajectories(scn, jump, "roadmap").counts.get("teleport", 0) >= 1
+
+
+def test_checker_catches_lc_violation(good_plan):
+    scn, traj = good_plan
+    bad = traj.copy()
+    bad[3, 4] = bad[0, 4] + np.array([0.0, 0.5]) * 0 + (bad[1, 4] - bad[0, 4]) * 2.0
+    rep = check_trajectories(scn, bad, "continuous")
+    assert rep.lc_violating_timesteps >= 1 and not rep.lc_ok[4]
