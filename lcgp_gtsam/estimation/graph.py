@@ -147,11 +147,10 @@ class RangeGraph:
     dimension: int
     sigmas: np.ndarray = field(default_factory=lambda: np.zeros(0))
     has_anchor_priors: bool = True
-    _robot_of: dict[int, int] = field(default_factory=dict, repr=False)
+    _robot_of: dict[int, int] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not self._robot_of:
-            self._robot_of = {int(k): i for i, k in enumerate(self.keys)}
+        self._robot_of = {int(k): i for i, k in enumerate(self.keys)}
 
     @property
     def num_robots(self) -> int:

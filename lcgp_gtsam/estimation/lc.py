@@ -15,13 +15,15 @@ Per candidate the pipeline is (all stages vectorized over candidates, every stag
 1. Lemma 1: fewer than d neighbours -> F_new singular -> reject.
 2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
    block), so A A^T - beta I not PSD -> reject.
-3. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve: for
-   every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent of the concave
-   g / (1 + g) at g = 1/t - 1), hence S >= A_a A_a^T - beta I + (2t - t^2) A_n A_n^T
-   - t^2 A_n G A_n^T, and A_n G A_n^T = V^T M^-1 V (V = U A_n^T, m x d) costs one GEMM for
-   the whole batch. A bound that is PSD with a safety margin accepts the candidate.
+3. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve. For
+   every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent line of the convex
+   1 / (1 + g) at g = 1/t - 1 lies below it, and G is symmetric PSD), hence
+   S >= A_a A_a^T - beta I + (2t - t^2) A_n A_n^T - t^2 A_n G A_n^T, where
+   A_n G A_n^T = V^T M^-1 V (V = U A_n^T, m x d) costs one GEMM for the whole batch. A bound
+   that is PSD with a safety margin accepts the candidate.
 4. The rest get the exact Schur test: one batched Cholesky of [[I + G, A_n^T], [A_n, C]]
-   (padded to the largest k of the batch) whose trailing block yields A_n (I + G)^-1 A_n^T.
+   (padded, exactly, to the non-anchors that neighbour any candidate of the batch) whose
+   trailing block yields A_n (I + G)^-1 A_n^T.
 
 A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
 identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_optimality`.
@@ -36,10 +38,10 @@ lambda_min, so a violating F_old does not imply a violating F_new.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import (
@@ -78,7 +80,8 @@ class LocalizabilityConstraint:
     def __post_init__(self) -> None:
         for name in ("e_optimality", "a_optimality"):
             value = getattr(self, name)
-            if value is not None and not (isinstance(value, int | float) and math.isfinite(value)):
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if value is not None and not (ok and math.isfinite(value)):
                 raise InputError(name, f"must be a finite number or None, got {value!r}")
 
     @property
@@ -203,9 +206,15 @@ class IncrementalLCChecker:
 
     Behaviour at the edges: candidates within 1e-9 of a planned robot are rejected (the FIM is
     undefined there); a planned set of anchors only works (F_old is empty); a planned set whose
-    own F_old violates the constraint is handled by the exact full-matrix fallback.
+    own F_old violates the E bound is handled by the exact full-matrix fallback (F_new can
+    still satisfy it: a new robot can raise lambda_min); the A route never needs F_old to
+    satisfy anything, only to be well conditioned (lambda_min > 1e-7 max(1, lambda_max)),
+    else it falls back to F_new's spectrum too.
+
     ``fallback_rtol``: the Schur route is used only when lambda_min(F_old) - beta exceeds
-    ``fallback_rtol * max(lambda_max(F_old), beta)``.
+    ``fallback_rtol * max(lambda_max(F_old), beta)``. ``screen=False`` skips the lower-bound
+    stage and sends every candidate that survives stages 1-2 to the exact Schur test (same
+    answers, for benchmarking the exact route alone).
     """
 
     def __init__(
@@ -217,6 +226,7 @@ class IncrementalLCChecker:
         constraint: LocalizabilityConstraint,
         *,
         fallback_rtol: float = 1e-9,
+        screen: bool = True,
     ) -> None:
         pos = np.asarray(planned_positions, dtype=float)
         if pos.ndim == 2 and pos.shape[0] == 0:
@@ -234,6 +244,7 @@ class IncrementalLCChecker:
         self.noise = noise
         self.constraint = constraint
         self.dimension = d
+        self.screen = bool(screen)
         na = np.flatnonzero(~anchors)
         n_na = na.shape[0]
         self._n_na = n_na
@@ -254,7 +265,7 @@ class IncrementalLCChecker:
 
         # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite.
         self._beta = float(constraint.e_optimality) if constraint.e_active else 0.0  # type: ignore[arg-type]
-        self._minv4: np.ndarray | None = None
+        self._minv_pq: np.ndarray | None = None
         self._minv_cm: np.ndarray | None = None
         self.e_fallback = False
         if constraint.e_active and m:
@@ -265,36 +276,67 @@ class IncrementalLCChecker:
             if minv is None:
                 self.e_fallback = True
             else:
-                self._minv4 = minv.reshape(n_na, d, n_na, d)
-                # Component-major copy (index p * n_na + j) for the bound stage.
+                self._minv_pq = self._component_blocks(minv, n_na, d)
+                # Component-major layout (index p * n_na + j) for the bound stage's GEMM.
                 self._minv_cm = np.ascontiguousarray(
-                    self._minv4.transpose(1, 0, 3, 2).reshape(m, m)
+                    self._minv_pq.transpose(0, 2, 1, 3).reshape(m, m)
                 )
 
-        # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route.
-        self._finv4: np.ndarray | None = None
-        self._finv2_4: np.ndarray | None = None
+        # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
+        # lazily so that E-only checkers (the common case) do not pay for them.
+        self._finv_pq: np.ndarray | None = None
+        self._finv2_pq: np.ndarray | None = None
         self._tr_finv = 0.0
-        self.a_fallback = False
-        if m:
-            well_conditioned = self.lambda_min_old > 1e-7 * max(1.0, self.lambda_max_old)
-            finv = self._spd_inverse(self.fim_old) if well_conditioned else None
-            if finv is None:
-                self.a_fallback = True
-            else:
-                self._finv4 = finv.reshape(n_na, d, n_na, d)
-                self._finv2_4 = (finv @ finv).reshape(n_na, d, n_na, d)
-                self._tr_finv = float(np.trace(finv))
+        self._a_ready = False
+        self._a_fallback = False
+        if constraint.a_active:
+            self._prepare_a()
+
+    def _prepare_a(self) -> None:
+        if self._a_ready:
+            return
+        self._a_ready = True
+        if not self._m:
+            return
+        well_conditioned = self.lambda_min_old > 1e-7 * max(1.0, self.lambda_max_old)
+        finv = self._spd_inverse(self.fim_old) if well_conditioned else None
+        if finv is None:
+            self._a_fallback = True
+            return
+        n_na, d = self._n_na, self.dimension
+        self._finv_pq = self._component_blocks(finv, n_na, d)
+        self._finv2_pq = self._component_blocks(finv @ finv, n_na, d)
+        self._tr_finv = float(np.trace(finv))
+
+    @property
+    def a_fallback(self) -> bool:
+        """Whether A values come from the full F_new spectrum (F_old singular/ill-conditioned)."""
+        self._prepare_a()
+        return self._a_fallback
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
+    def _component_blocks(mat: np.ndarray, n: int, d: int) -> np.ndarray:
+        """(d n) x (d n) robot-blocked matrix -> (d, d, n, n): [p, q][j, l] = mat[j d + p, l d + q].
+
+        The per-candidate Gram matrices are then sums of d^2 elementwise products of contiguous
+        (n, n) slices, with no gather.
+        """
+        return np.ascontiguousarray(mat.reshape(n, d, n, d).transpose(1, 3, 0, 2))
+
+    @staticmethod
     def _spd_inverse(mat: np.ndarray) -> np.ndarray | None:
-        """Symmetric inverse via Cholesky, or None when the matrix is not numerically SPD."""
+        """Symmetrized inverse of an SPD matrix, or None when Cholesky says it is not SPD.
+
+        The Cholesky factorization is the positive-definiteness test; the inverse itself comes
+        from ``np.linalg.inv``, which on this small size avoids the multithreaded triangular
+        solves that cost milliseconds of thread wake-up on a loaded machine.
+        """
         try:
-            chol = scipy.linalg.cho_factor(mat, lower=True, check_finite=False)
+            np.linalg.cholesky(mat)
         except np.linalg.LinAlgError:
             return None
-        inv = scipy.linalg.cho_solve(chol, np.eye(mat.shape[0]), check_finite=False)
+        inv = np.linalg.inv(mat)
         return 0.5 * (inv + inv.T)
 
     def _candidates(self, candidates: np.ndarray) -> np.ndarray:
@@ -324,26 +366,45 @@ class IncrementalLCChecker:
         return _Geometry(comp=diff * scale[None], neighbours=neighbours, coincident=coincident)
 
     @staticmethod
-    def _compact(a_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Gather each candidate's non-anchor neighbours into (c, kmax) indices and a_j.
+    def _union_columns(mask_n: np.ndarray) -> np.ndarray:
+        """Non-anchors that neighbour at least one candidate of the batch.
 
-        Padding slots point at a non-neighbour, whose a_j is zero, so they add identity rows to
-        I + G and change nothing else: padding to the batch's largest k is exact.
+        The k x k systems are padded to this union: a padded slot has a_j = 0, so it adds an
+        identity row and column to I + G and changes nothing else (padding is exact). For a
+        batch of nearby candidates in a large network the union is much smaller than n.
         """
-        mask_n = np.any(a_n != 0.0, axis=2)
-        k = mask_n.sum(axis=1)
-        kmax = int(k.max()) if k.size else 0
-        order = np.argsort(~mask_n, axis=1, kind="stable")[:, :kmax]
-        a_c = np.take_along_axis(a_n, order[..., None], axis=1)
-        return order, a_c
+        return np.flatnonzero(mask_n.any(axis=0))
 
     @staticmethod
-    def _gram_blocks(blocks4: np.ndarray, idx: np.ndarray, a_c: np.ndarray) -> np.ndarray:
-        """G_jl = a_j^T B_(j,l) a_l for each candidate, with B stored as (n, d, n, d)."""
-        if idx.shape[1] == 0:
-            return np.zeros((idx.shape[0], 0, 0))
-        sub = blocks4[idx[:, :, None], :, idx[:, None, :], :]  # (c, k, k, d, d)
-        return np.einsum("cjp,cjlpq,clq->cjl", a_c, sub, a_c)
+    def _grams(an: np.ndarray, *blocks: np.ndarray) -> list[np.ndarray]:
+        """G_jl = a_j^T B_(j,l) a_l per candidate for each B; ``an`` (d, c, k), B (d, d, k, k).
+
+        G = sum_p diag(a_p) (sum_q B_pq diag(a_q)): 3 d^2 elementwise operations on contiguous
+        (c, k, k) arrays, no gather and no transposes.
+        """
+        d = an.shape[0]
+        out = []
+        for b in blocks:
+            gram = None
+            for p in range(d):
+                row = b[p, 0][None] * an[0][:, None, :]
+                for q in range(1, d):
+                    row += b[p, q][None] * an[q][:, None, :]
+                row *= an[p][:, :, None]
+                gram = row if gram is None else gram + row
+            out.append(gram)
+        return out
+
+    @staticmethod
+    def _chunk(k: int) -> int:
+        """Candidates per chunk so that the (chunk, k, k) work arrays stay in cache (~300 kB)."""
+        return int(np.clip(40_000 // (k * k + 1), 16, 4096))
+
+    @staticmethod
+    def _sub_blocks(blocks: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        if cols.shape[0] == blocks.shape[-1]:
+            return blocks
+        return blocks[:, :, cols[:, None], cols[None, :]]
 
     def _full_fim(self, a: np.ndarray) -> np.ndarray:
         """F_new for every candidate (c, m + d, m + d): blockdiag(F_old, 0) + B B^T.
@@ -398,6 +459,9 @@ class IncrementalLCChecker:
             return ok
         ct = todo.size
         n1, c0 = n1[todo], c0[todo]
+        if not self.screen:
+            ok[todo] = self._e_exact(geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na], n1, c0)
+            return ok
         # Stage 3: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
         # stored component-major (index p * n_na + j) to match self._minv_cm.
         v = np.empty((d, ct, d, n_na))
@@ -417,28 +481,47 @@ class IncrementalLCChecker:
         accepted = np.any(_psd_small(bounds), axis=0)
         rest = np.flatnonzero(~accepted)
         if rest.size:
-            a_n = geo.comp[:, todo[rest], :n_na].transpose(1, 2, 0)
-            ok[todo[rest]] = self._e_exact(a_n, n1[rest], c0[rest])
+            sel = todo[rest]
+            ok[sel] = self._e_exact(
+                geo.comp[:, sel, :n_na], geo.neighbours[sel, :n_na], n1[rest], c0[rest]
+            )
         return ok
 
-    def _e_exact(self, a_n: np.ndarray, n1: np.ndarray, c0: np.ndarray) -> np.ndarray:
+    def _e_exact(
+        self, an: np.ndarray, mask_n: np.ndarray, n1: np.ndarray, c0: np.ndarray
+    ) -> np.ndarray:
         """Stage 4: the exact Schur test, one batched Cholesky per call.
 
-        The trailing d x d block of the Cholesky factor of [[I + G, A_n^T], [A_n, C]] gives
-        C - A_n (I + G)^-1 A_n^T; with C = A_n A_n^T + I the matrix is positive definite
-        (because (I + G)^-1 <= I), so the factorization cannot fail.
+        ``an`` (d, c, n_na) are the non-anchor a_j by component. The trailing d x d block of
+        the Cholesky factor of [[I + G, A_n^T], [A_n, C]] gives C - A_n (I + G)^-1 A_n^T; with
+        C = A_n A_n^T + I the matrix is positive definite (as (I + G)^-1 <= I), so the
+        factorization cannot fail, and S = c0 + C - (that block).
         """
-        d = self.dimension
-        idx, a_c = self._compact(a_n)
-        k = idx.shape[1]
+        c = an.shape[1]
+        cols = self._union_columns(mask_n)
+        k = cols.shape[0]
         if k == 0:
             return _psd_small(c0)
-        gram = self._gram_blocks(self._minv4, idx, a_c)  # type: ignore[arg-type]
-        aug = np.empty((a_n.shape[0], k + d, k + d))
-        aug[:, :k, :k] = gram
+        an = an[:, :, cols]
+        blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
+        step = self._chunk(k)
+        out = np.empty(c, dtype=bool)
+        for s in range(0, c, step):
+            sl = slice(s, s + step)
+            out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
+        return out
+
+    def _e_exact_block(
+        self, an: np.ndarray, n1: np.ndarray, c0: np.ndarray, blocks: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`_e_exact` on one cache-sized chunk (``an``, ``blocks`` restricted to k)."""
+        d, c, k = an.shape
+        aug = np.empty((c, k + d, k + d))
+        aug[:, :k, :k] = self._grams(an, blocks)[0]
         aug[:, np.arange(k), np.arange(k)] += 1.0
-        aug[:, :k, k:] = a_c
-        aug[:, k:, :k] = a_c.transpose(0, 2, 1)
+        for p in range(d):
+            aug[:, :k, k + p] = an[p]
+            aug[:, k + p, :k] = an[p]
         cap = n1 + np.eye(d)
         aug[:, k:, k:] = cap
         chol = np.linalg.cholesky(aug)
@@ -447,8 +530,8 @@ class IncrementalLCChecker:
         return _psd_small(c0 + x)
 
     # ------------------------------------------------------------------ A bound
-    def _a_values(self, a: np.ndarray) -> np.ndarray:
-        """-trace(F_new^-1) for each candidate, (c, n, d) layout (-inf when singular).
+    def _a_values(self, geo: _Geometry) -> np.ndarray:
+        """-trace(F_new^-1) for each candidate (-inf when singular).
 
         Block inverse of F_new = [[P, Q], [Q^T, R]] with P = F_old + U U^T, Q = -U A_n^T:
         trace(F_new^-1) = trace(P^-1) + trace(S^-1 Y^T K Y) + trace(S^-1), where
@@ -456,33 +539,59 @@ class IncrementalLCChecker:
         trace(P^-1) = trace(F_old^-1) - trace((I + H)^-1 K) (Woodbury) and
         S = A_a A_a^T + A_n Y is the Schur complement of P.
         """
-        c, _, d = a.shape
+        d, c, _ = geo.comp.shape
         if c == 0:
             return np.zeros(0)
-        if self.a_fallback:
-            lam = self._full_spectra(a)
+        self._prepare_a()
+        if self._a_fallback:
+            lam = self._full_spectra(geo.a)
             singular = is_singular_spectrum(lam[:, 0], lam[:, -1])
-            with np.errstate(divide="ignore"):
-                tr = np.sum(1.0 / np.where(singular[:, None], 1.0, lam), axis=1)
+            tr = np.sum(1.0 / np.where(singular[:, None], 1.0, lam), axis=1)
             return np.where(singular, -np.inf, -tr)
-        a_n = a[:, : self._n_na, :]
-        a_a = a[:, self._n_na :, :]
-        schur = np.einsum("cjp,cjq->cpq", a_a, a_a)
-        tr = np.zeros(c)
+        n_na = self._n_na
+        aa = geo.comp[:, :, n_na:]
+        s_anchor = np.empty((c, d, d))
+        for p in range(d):
+            for q in range(p, d):
+                s_anchor[:, p, q] = s_anchor[:, q, p] = (aa[p] * aa[q]).sum(axis=1)
+        if self._m == 0:
+            return self._a_block(s_anchor, None, None, None)
+        cols = self._union_columns(geo.neighbours[:, :n_na])
+        k = cols.shape[0]
+        if k == 0:
+            return self._a_block(s_anchor, None, None, None)
+        an = geo.comp[:, :, cols]
+        finv = self._sub_blocks(self._finv_pq, cols)  # type: ignore[arg-type]
+        finv2 = self._sub_blocks(self._finv2_pq, cols)  # type: ignore[arg-type]
+        out = np.empty(c)
+        step = self._chunk(k)
+        for s in range(0, c, step):
+            sl = slice(s, s + step)
+            out[sl] = self._a_block(s_anchor[sl], an[:, sl], finv, finv2)
+        return out
+
+    def _a_block(
+        self,
+        s_anchor: np.ndarray,
+        an: np.ndarray | None,
+        finv: np.ndarray | None,
+        finv2: np.ndarray | None,
+    ) -> np.ndarray:
+        """:meth:`_a_values` on one chunk; ``an`` None when no non-anchor neighbours exist."""
+        c, d, _ = s_anchor.shape
+        tr = np.full(c, self._tr_finv)
+        schur = s_anchor.copy()
         extra = None
-        if self._m:
-            idx, a_c = self._compact(a_n)
-            k = idx.shape[1]
-            tr += self._tr_finv
-            if k:
-                h = self._gram_blocks(self._finv4, idx, a_c)  # type: ignore[arg-type]
-                kk = self._gram_blocks(self._finv2_4, idx, a_c)  # type: ignore[arg-type]
-                h[:, np.arange(k), np.arange(k)] += 1.0
-                z = np.linalg.solve(h, np.concatenate([a_c, kk], axis=2))
-                y = z[:, :, :d]
-                tr -= np.trace(z[:, :, d:], axis1=1, axis2=2)
-                schur += np.einsum("cjp,cjq->cpq", a_c, y)
-                extra = np.einsum("cjp,cjl,clq->cpq", y, kk, y)
+        if an is not None:
+            k = an.shape[2]
+            a_c = an.transpose(1, 2, 0)  # (c, k, d)
+            h, kk = self._grams(an, finv, finv2)  # type: ignore[arg-type]
+            h[:, np.arange(k), np.arange(k)] += 1.0
+            z = np.linalg.solve(h, np.concatenate([a_c, kk], axis=2))
+            y = z[:, :, :d]
+            tr -= np.trace(z[:, :, d:], axis1=1, axis2=2)
+            schur += a_c.transpose(0, 2, 1) @ y
+            extra = y.transpose(0, 2, 1) @ (kk @ y)
         if d == 2:
             lo = _min_eig_small(schur)
             hi = np.trace(schur, axis1=1, axis2=2) - lo
@@ -516,7 +625,7 @@ class IncrementalLCChecker:
         if self.constraint.a_active:
             idx = np.flatnonzero(ok)
             if idx.size:
-                ok[idx] = self._a_values(geo.take(idx).a) >= self.constraint.a_optimality
+                ok[idx] = self._a_values(geo.take(idx)) >= self.constraint.a_optimality
         return ok
 
     def lambda_min(self, candidates: np.ndarray) -> np.ndarray:
@@ -528,5 +637,5 @@ class IncrementalLCChecker:
     def a_optimality(self, candidates: np.ndarray) -> np.ndarray:
         """Exact -trace(F_new^-1) of each candidate (Woodbury route; NaN if coincident)."""
         geo = self._geometry(self._candidates(candidates))
-        vals = self._a_values(geo.a)
+        vals = self._a_values(geo)
         return np.where(geo.coincident, np.nan, vals)

@@ -144,7 +144,7 @@ def localize(
     is a GTSAM ``IndeterminantLinearSystemException``. Coincident robots raise ``InputError``.
     """
     pos = check_positions(positions)
-    n, d = pos.shape
+    n = pos.shape[0]
     anc = check_anchors(anchors, n)
     r = check_radius(sensing_radius)
     if isinstance(rng, int | np.integer):

@@ -60,6 +60,7 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         max_orderings: int = 10,
         seed: int | None = None,
         max_expansions: int | None = None,
+        objective: str = "distance",
     ) -> PlanResult:
         t0 = time.perf_counter()
         world = World.from_scenario(scenario)
@@ -67,7 +68,8 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         t1 = time.perf_counter()
         stats: dict[str, Any] = {}
         robot_planner = roadmap_robot_planner(
-            scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions, stats=stats
+            scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions,
+            objective=objective, stats=stats,
         )
         ok, attempts, last = plan_prioritized(
             scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed

@@ -25,6 +25,7 @@ def roadmap_robot_planner(
     *,
     enforce_lc: bool,
     max_expansions: int | None = None,
+    objective: str = "distance",
     stats: dict | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``."""
@@ -60,12 +61,15 @@ def roadmap_robot_planner(
                 network,
                 min_sep,
                 max_expansions=max_expansions,
+                objective=objective,
             )
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
                 stats["lc_checks"] += valid.lc_checks
-            raise PlanningFailure(robot.name, exc.timestep, exc.reason) from None
+            blocked = valid.separation_rejections + exc.stats.motion_rejections
+            cause = "localizability" if valid.lc_rejections > blocked else "collision"
+            raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause) from None
         if stats is not None:
             stats["expanded"] += st.expanded
             stats["lc_checks"] += valid.lc_checks

@@ -28,7 +28,7 @@ def next_order(
     scenario: Scenario,
     order: list[int],
     failed: int,
-    failed_at: int | None,
+    cause: str,
     doomed: set[tuple[int, ...]],
     tried: set[tuple[int, ...]],
     rng: np.random.Generator,
@@ -37,9 +37,10 @@ def next_order(
 
     Planning is deterministic, so an order that starts with a prefix that already failed (the
     robots up to and including a failing one) would fail the same way: such orders are skipped.
-    Tried first: the failing robot moved to the front of its group, or to the back when its
-    start itself was not valid (t = 0: it needs more planned robots around it to be
-    localizable); then the other of the two; then seeded random permutations.
+    Tried first: when the failing robot was short of localizability (its valid sets were cut
+    by the LC more than by other robots), it is moved to the back of its group, where more
+    planned robots support it; when it was blocked by other robots, it is moved to the front.
+    Then the other of the two; then seeded random permutations.
     """
     anchors = [i for i in order if scenario.robots[i].anchor]
     others = [i for i in order if not scenario.robots[i].anchor]
@@ -51,7 +52,7 @@ def next_order(
         return g + others if is_anchor else anchors + g
 
     front, back = with_group([failed, *rest]), with_group([*rest, failed])
-    candidates = [back, front] if failed_at == 0 else [front, back]
+    candidates = [back, front] if cause == "localizability" else [front, back]
     candidates += [with_group(list(rng.permutation(group))) for _ in range(500)]
     for cand in candidates:
         cand = [int(i) for i in cand]
@@ -79,6 +80,9 @@ def plan_prioritized(
     current = scenario.planning_order(order)
     tried: set[tuple[int, ...]] = set()
     doomed: set[tuple[int, ...]] = set()  # order prefixes known to fail
+    # Planning is deterministic: a robot's trajectory depends only on the robots before it,
+    # so an order sharing a prefix with an earlier attempt reuses those trajectories.
+    cache: dict[tuple[int, ...], np.ndarray] = {}
     attempts: list[OrderingAttempt] = []
     names = scenario.robot_names
     network = PlannedNetwork(scenario.dimension)
@@ -88,16 +92,21 @@ def plan_prioritized(
         attempt = OrderingAttempt(order=[names[i] for i in current], success=False)
         t0 = time.perf_counter()
         failed: int | None = None
-        failed_at: int | None = None
-        for i in current:
-            try:
-                traj = plan_robot(i, network)
-            except PlanningFailure as exc:
-                attempt.failed_robot = exc.robot
-                attempt.failed_timestep = exc.timestep
-                attempt.reason = exc.reason
-                failed, failed_at = i, exc.timestep
-                break
+        cause = "unknown"
+        for k, i in enumerate(current):
+            prefix = tuple(current[: k + 1])
+            traj = cache.get(prefix)
+            if traj is None:
+                try:
+                    traj = plan_robot(i, network)
+                except PlanningFailure as exc:
+                    attempt.failed_robot = exc.robot
+                    attempt.failed_timestep = exc.timestep
+                    attempt.reason = exc.reason
+                    attempt.cause = cause = exc.cause
+                    failed = i
+                    break
+                cache[prefix] = traj
             network.add(i, scenario.robots[i].anchor, traj)
         attempt.search_time = time.perf_counter() - t0
         attempt.robots_planned = len(network)
@@ -106,7 +115,7 @@ def plan_prioritized(
             attempt.success = True
             return network, attempts, network
         doomed.add(tuple(current[: current.index(failed) + 1]))
-        current = next_order(scenario, current, failed, failed_at, doomed, tried, rng)
+        current = next_order(scenario, current, failed, cause, doomed, tried, rng)
     return None, attempts, network
 
 

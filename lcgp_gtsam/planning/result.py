@@ -17,10 +17,14 @@ from lcgp_gtsam.scenario import Scenario
 class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
 
-    def __init__(self, robot: str, timestep: int | None, reason: str) -> None:
+    def __init__(
+        self, robot: str, timestep: int | None, reason: str, cause: str = "unknown"
+    ) -> None:
         self.robot = robot
         self.timestep = timestep
         self.reason = reason
+        #: what limited the robot most: "localizability" or "collision" (or "unknown")
+        self.cause = cause
         at = f" at t={timestep}" if timestep is not None else ""
         super().__init__(f"robot {robot} failed{at}: {reason}")
 
@@ -34,6 +38,7 @@ class OrderingAttempt:
     failed_robot: str | None = None
     failed_timestep: int | None = None
     reason: str | None = None
+    cause: str | None = None
     search_time: float = 0.0
     robots_planned: int = 0
 
@@ -44,6 +49,7 @@ class OrderingAttempt:
             "failed_robot": self.failed_robot,
             "failed_timestep": self.failed_timestep,
             "reason": self.reason,
+            "cause": self.cause,
             "search_time_s": round(self.search_time, 6),
             "robots_planned": self.robots_planned,
         }

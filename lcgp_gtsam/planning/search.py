@@ -39,6 +39,7 @@ class SearchStats:
     max_t: int = 0
     best_h: float = np.inf
     best_node: int = -1
+    motion_rejections: int = 0
 
 
 class NoPath(Exception):
@@ -62,6 +63,7 @@ def search_path(
     network: PlannedNetwork,
     min_separation: float,
     max_expansions: int | None = None,
+    objective: str = "distance",
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none."""
     end = network.end
@@ -89,14 +91,26 @@ def search_path(
             goal_ok[s] = ok
         return goal_ok[t]
 
+    if objective not in ("distance", "time"):
+        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    time_first = objective == "time"
+
+    def cost(g_dist: float, t: int) -> tuple[float, float]:
+        return (t, g_dist) if time_first else (g_dist, t)
+
+    def priority(g_dist: float, t: int, u: int) -> tuple[float, float, float]:
+        """Lexicographic f = g + h over (distance, time) or (time, distance), deepest first."""
+        f_dist = round(g_dist + float(heuristic[u]), 9)
+        f_time = t + int(hops[u])
+        return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g_dist)
+
     counter = itertools.count()
-    # heap entries: (f_dist, f_time, -g_dist, tie, g_dist, t, node): lexicographic
-    # (distance, time) with h = (roadmap distance, roadmap hops), deepest first among ties
-    heap: list[tuple[float, int, float, int, float, int, int]] = [
-        (round(float(heuristic[start]), 9), int(hops[start]), 0.0, next(counter), 0.0, 0, start)
+    # heap entries: (priority..., tie, g_dist, t, node)
+    heap: list[tuple[float, float, float, int, float, int, int]] = [
+        (*priority(0.0, 0, start), next(counter), 0.0, 0, start)
     ]
     parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, 0): None}
-    best_g: dict[tuple[int, int], tuple[float, int]] = {(start, 0): (0.0, 0)}
+    best_g: dict[tuple[int, int], tuple[float, float]] = {(start, 0): cost(0.0, 0)}
     closed: set[tuple[int, int]] = set()
 
     while heap:
@@ -126,19 +140,20 @@ def search_path(
             continue
         ok = motions_clear(positions[v], positions[cand], network.at(t), network.at(t1),
                            min_separation)
+        stats.motion_rejections += int((~ok).sum())
         for u in cand[ok]:
             u = int(u)
             k1 = (u, min(t1, end))
             if k1 in closed:
                 continue
             g1 = g + float(np.linalg.norm(positions[u] - positions[v])) if u != v else g
+            c1 = cost(g1, t1)
             prev = best_g.get(k1)
-            if prev is not None and prev <= (g1, t1):
+            if prev is not None and prev <= c1:
                 continue
-            best_g[k1] = (g1, t1)
+            best_g[k1] = c1
             parent[(u, t1)] = (v, t)
-            f = round(g1 + float(heuristic[u]), 9)
-            heapq.heappush(heap, (f, t1 + int(hops[u]), -g1, next(counter), g1, t1, u))
+            heapq.heappush(heap, (*priority(g1, t1, u), next(counter), g1, t1, u))
 
     if max_expansions is not None and stats.expanded >= max_expansions:
         raise NoPath(stats.max_t, f"search budget of {max_expansions} expansions exhausted", stats)

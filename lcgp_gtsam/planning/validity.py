@@ -45,6 +45,7 @@ class ValidSets:
         self._checkers: dict[int, IncrementalLCChecker] = {}
         self.lc_checks = 0
         self.lc_rejections = 0
+        self.separation_rejections = 0
 
     def key(self, t: int) -> int:
         return min(t, self.network.end)
@@ -71,6 +72,7 @@ class ValidSets:
             return np.ones(len(nodes), dtype=bool)
         d = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)
         ok = np.all(d >= self.min_separation, axis=1)
+        self.separation_rejections += int((~ok).sum())
         if self.require_connected:
             ok &= np.any(d < self.sensing_radius, axis=1)
         if self.constraint is not None and not self.constraint.is_trivial and ok.any():
