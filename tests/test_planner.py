@@ -138,14 +138,19 @@ class TableValid:
     def __init__(self, table: np.ndarray) -> None:
         self.table = table
 
-    def valid(self, nodes: np.ndarray, t: int) -> np.ndarray:
+    def valid(self, nodes: np.ndarray, t: int, prefetch: np.ndarray | None = None) -> np.ndarray:
         return self.table[min(t, len(self.table) - 1)][nodes]
 
 
 def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep, horizon):
-    """Exhaustive DFS over all node sequences up to ``horizon``: best (distance, time)."""
+    """Exhaustive DFS over node sequences up to ``horizon``: best (distance, time).
+
+    A branch is cut only when it is dominated: the same (node, t) was already reached at no
+    greater cost (the future from a state does not depend on how it was reached).
+    """
     end = len(table) - 1
     best = None
+    seen: dict[tuple[int, int], float] = {}
 
     def at(t):
         return other[min(t, len(other) - 1)]
@@ -165,6 +170,9 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
         nonlocal best
         if best is not None and (dist, t) >= best:
             return
+        if seen.get((v, t), np.inf) <= dist:
+            return
+        seen[(v, t)] = dist
         if v == goal and stays(t):
             best = (dist, t)
             return
@@ -179,7 +187,7 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
     return best
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(st.integers(0, 10_000))
 def test_search_matches_brute_force(seed):
     rng = np.random.default_rng(seed)

@@ -84,6 +84,8 @@ def _edge_clearance_ok(scn: Scenario, p: np.ndarray, q: np.ndarray) -> bool:
     s = np.linspace(0, 1, max(2, int(np.linalg.norm(q - p) / 0.005) + 2))[:, None]
     pts = p[None, :2] + s * (q - p)[None, :2]
     circles = scn.circle_obstacles()
+    mid, half = (p[:2] + q[:2]) / 2, np.linalg.norm(q[:2] - p[:2]) / 2
+    circles = circles[np.linalg.norm(circles[:, :2] - mid, axis=1) < half + circles[:, 2] + 1.0]
     if len(circles):
         d = np.linalg.norm(pts[:, None, :] - circles[None, :, :2], axis=2) - circles[None, :, 2]
         if d.min() < scn.robot_radius:

@@ -17,19 +17,19 @@ def closest_approach(
 ) -> np.ndarray:
     """Minimum distance over s in [0, 1] between a0 + s (a1 - a0) and b0 + s (b1 - b0).
 
-    Arrays broadcast against each other over their leading axes; the last axis is the
+    Float arrays broadcast against each other over their leading axes; the last axis is the
     coordinate axis.
     """
-    p = np.asarray(a0, dtype=float) - np.asarray(b0, dtype=float)
-    v = (np.asarray(a1, dtype=float) - np.asarray(a0, dtype=float)) - (
-        np.asarray(b1, dtype=float) - np.asarray(b0, dtype=float)
-    )
-    vv = np.einsum("...k,...k->...", v, v)
-    pv = np.einsum("...k,...k->...", p, v)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(vv > 0, np.clip(-pv / np.where(vv > 0, vv, 1.0), 0.0, 1.0), 0.0)
+    p = a0 - b0
+    v = (a1 - a0) - (b1 - b0)
+    vv = (v * v).sum(-1)
+    pv = (p * v).sum(-1)
+    moving = vv > 0
+    s = np.zeros_like(vv)
+    np.divide(-pv, vv, out=s, where=moving)
+    np.clip(s, 0.0, 1.0, out=s)
     closest = p + s[..., None] * v
-    return np.sqrt(np.einsum("...k,...k->...", closest, closest))
+    return np.sqrt((closest * closest).sum(-1))
 
 
 def motions_clear(

@@ -21,6 +21,7 @@ class PlannedNetwork:
     anchors: list[bool] = field(default_factory=list)
     _trajectories: list[np.ndarray] = field(default_factory=list)
     _stack: np.ndarray | None = None
+    _end: int = 0
 
     def add(self, robot: int, anchor: bool, trajectory: np.ndarray) -> None:
         traj = np.asarray(trajectory, dtype=float).reshape(-1, self.dimension)
@@ -28,6 +29,7 @@ class PlannedNetwork:
         self.anchors.append(bool(anchor))
         self._trajectories.append(traj)
         self._stack = None
+        self._end = max(self._end, len(traj) - 1)
 
     def __len__(self) -> int:
         return len(self.robots)
@@ -35,7 +37,7 @@ class PlannedNetwork:
     @property
     def end(self) -> int:
         """Last timestep at which a planned robot may still move; static from here on."""
-        return max((len(t) - 1 for t in self._trajectories), default=0)
+        return self._end
 
     @property
     def anchor_mask(self) -> np.ndarray:

@@ -132,3 +132,39 @@ def assemble(scenario: Scenario, network: PlannedNetwork) -> tuple[np.ndarray, n
             traj[i] = stacked[k]
             planned[i] = True
     return traj, planned
+
+
+def localizable_order(scenario: Scenario) -> list[str]:
+    """A planning order in which every non-anchor's start and goal satisfy the LC together
+    with the robots ordered before it (at their starts, resp. goals), where possible.
+
+    Greedy: anchors in file order, then repeatedly the first remaining non-anchor (file order)
+    whose start and goal both pass; if none does, the one with the largest smaller margin.
+    A plan in file order is doomed when a non-anchor's start already violates the LC (paper
+    case 5 at beta = 0.25); this order avoids that failure before any search is run.
+    """
+    from lcgp_gtsam.estimation.lc import IncrementalLCChecker
+
+    c = scenario.constraints
+    names = scenario.robot_names
+    anchors = [i for i in range(len(names)) if scenario.robots[i].anchor]
+    remaining = [i for i in range(len(names)) if not scenario.robots[i].anchor]
+    if c.is_trivial:
+        return [names[i] for i in anchors + remaining]
+    chosen = list(anchors)
+    while remaining:
+        mask = scenario.anchors[chosen]
+        margins = []
+        for pts in (scenario.starts, scenario.goals):
+            chk = IncrementalLCChecker(pts[chosen], mask, scenario.sensing_radius,
+                                       scenario.noise, c)
+            cand = pts[remaining]
+            ok = chk.check(cand)
+            lam = chk.lambda_min(cand) if c.e_active else np.where(ok, 1.0, -1.0)
+            beta = float(c.e_optimality) if c.e_active else 0.0
+            margins.append(np.where(ok, np.maximum(lam - beta, 0.0), np.minimum(lam - beta, 0)))
+        margin = np.minimum(margins[0], margins[1])
+        feasible = np.flatnonzero(margin >= 0)
+        k = int(feasible[0]) if len(feasible) else int(np.argmax(margin))
+        chosen.append(remaining.pop(k))
+    return [names[i] for i in chosen]

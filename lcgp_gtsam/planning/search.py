@@ -104,6 +104,17 @@ def search_path(
         f_time = t + int(hops[u])
         return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g_dist)
 
+    two_hop: dict[int, np.ndarray] = {}
+
+    def ball(v: int) -> np.ndarray:
+        """Nodes within two roadmap edges of v: the frontier the next expansions will ask."""
+        b = two_hop.get(v)
+        if b is None:
+            nb = neighbors[v]
+            b = np.unique(np.concatenate([nb, *(neighbors[u] for u in nb)])) if len(nb) else nb
+            two_hop[v] = b
+        return b
+
     counter = itertools.count()
     # heap entries: (priority..., tie, g_dist, t, node)
     heap: list[tuple[float, float, float, int, float, int, int]] = [
@@ -134,19 +145,28 @@ def search_path(
             cand = cand[cand != v]  # waiting in the static layer leads back to the same state
         if len(cand) == 0:
             continue
-        ok = valid.valid(cand, t1)
+        ok = valid.valid(cand, t1, prefetch=ball(v))
         cand = cand[ok]
         if len(cand) == 0:
             continue
-        ok = motions_clear(positions[v], positions[cand], network.at(t), network.at(t1),
-                           min_separation)
-        stats.motion_rejections += int((~ok).sum())
-        for u in cand[ok]:
-            u = int(u)
+        here = positions[v]
+        step = np.sqrt(((positions[cand] - here) ** 2).sum(axis=1))
+        others0, others1 = network.at(t), network.at(t1)
+        if len(others0):
+            # Only robots that could come within min_separation during the step matter
+            # (triangle inequality on both displacements).
+            reach = min_separation + step.max() + np.sqrt(((others1 - others0) ** 2).sum(1))
+            near = np.sqrt(((others0 - here) ** 2).sum(axis=1)) < reach
+            if near.any():
+                ok = motions_clear(here, positions[cand], others0[near], others1[near],
+                                   min_separation)
+                stats.motion_rejections += int((~ok).sum())
+                cand, step = cand[ok], step[ok]
+        for u, du in zip(cand.tolist(), step.tolist(), strict=True):
             k1 = (u, min(t1, end))
             if k1 in closed:
                 continue
-            g1 = g + float(np.linalg.norm(positions[u] - positions[v])) if u != v else g
+            g1 = g + du
             c1 = cost(g1, t1)
             prev = best_g.get(k1)
             if prev is not None and prev <= c1:

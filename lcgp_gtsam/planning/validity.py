@@ -50,8 +50,13 @@ class ValidSets:
     def key(self, t: int) -> int:
         return min(t, self.network.end)
 
-    def valid(self, nodes: np.ndarray, t: int) -> np.ndarray:
-        """Validity of ``nodes`` (int array) at timestep t, computing unknown ones in one batch."""
+    def valid(self, nodes: np.ndarray, t: int, prefetch: np.ndarray | None = None) -> np.ndarray:
+        """Validity of ``nodes`` (int array) at timestep t, computing unknown ones in one batch.
+
+        When something must be computed, the unknown nodes of ``prefetch`` (typically the
+        search's next frontier) are computed in the same batch: one larger call to the LC
+        check costs far less than several small ones.
+        """
         k = self.key(t)
         memo = self._memo.get(k)
         if memo is None:
@@ -60,6 +65,8 @@ class ValidSets:
         vals = memo[nodes]
         todo = nodes[vals == UNKNOWN]
         if len(todo):
+            if prefetch is not None:
+                todo = np.concatenate((todo, prefetch[memo[prefetch] == UNKNOWN]))
             todo = np.unique(todo)
             memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
             vals = memo[nodes]

@@ -1,0 +1,141 @@
+"""Localization metrics of a Monte Carlo evaluation, as pure array functions.
+
+Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|, n robots):
+
+- per-robot error ``err_{k,t,i} = ||x^_{k,t,i} - x_{t,i}||`` (Euclidean, metres);
+- timestep error, honest variant: ``e_{k,t} = (1/m) sum_{i in NA} err_{k,t,i}``;
+  paper variant: ``e_{k,t} = (1/n) sum_{i in NA} err_{k,t,i}`` (anchors count with error 0);
+- ``ALE_k = mean_t e_{k,t}`` and ``MLE_k = max_t e_{k,t}``, both over the *localized* timesteps
+  of the trial only. A timestep whose FIM is singular, or whose solve GTSAM reported as
+  indeterminant or failed, has no estimate: it is counted, never averaged in as a huge number;
+- ``AD = (1/n) sum_i sum_t ||x_{t+1,i} - x_{t,i}||``, the mean path length per robot (all robots,
+  anchors too, as in the paper's Table I); it does not depend on the trial;
+- ``CRLB_t = sqrt(trace(F_t^-1) / m)``, the Cramer-Rao lower bound on the per-robot RMS position
+  error at t (``inf`` when F_t is singular); ``RMS_t = sqrt(mean_{k,i} err_{k,t,i}^2)`` over the
+  trials that localized t is the empirical quantity it bounds.
+
+Across trials every statistic is reported as mean, sample standard deviation (ddof = 1) and a
+95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import scipy.stats
+
+CONFIDENCE = 0.95
+
+
+def mean_std_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str, Any]:
+    """Mean, sample std and t-distribution confidence interval of the finite ``values``.
+
+    NaN entries (trials without any estimate) are left out and the count that remains is
+    returned as ``n``. With fewer than two values std and the interval are NaN, because one
+    sample says nothing about spread; a constant sample gets a zero-width interval.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n == 0:
+        nan = float("nan")
+        return {"mean": nan, "std": nan, "ci95_low": nan, "ci95_high": nan, "n": 0}
+    if np.all(v == v[0]):  # exact, instead of a rounding-noise spread (AD is the same in all)
+        c = float(v[0])
+        spread = 0.0 if n >= 2 else float("nan")
+        return {"mean": c, "std": spread, "ci95_low": c if n >= 2 else float("nan"),
+                "ci95_high": c if n >= 2 else float("nan"), "n": n}
+    mean = float(np.mean(v))
+    if n < 2:
+        nan = float("nan")
+        return {"mean": mean, "std": nan, "ci95_low": nan, "ci95_high": nan, "n": n}
+    std = float(np.std(v, ddof=1))
+    half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
+    return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
+
+
+def ci_half_width(values: np.ndarray, axis: int = 0, confidence: float = CONFIDENCE) -> np.ndarray:
+    """Half-width of the t confidence interval of the mean along ``axis``, ignoring NaN.
+
+    Vectorized companion of :func:`mean_std_ci` for the per-timestep table (NaN where fewer
+    than two finite values exist).
+    """
+    v = np.asarray(values, dtype=float)
+    n = np.sum(np.isfinite(v), axis=axis)
+    std = nan_std(v, axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tq = np.where(n >= 2, scipy.stats.t.ppf(0.5 + confidence / 2, np.maximum(n - 1, 1)), np.nan)
+        return tq * std / np.sqrt(n)
+
+
+def nan_mean(v: np.ndarray, axis: int) -> np.ndarray:
+    """Mean over finite entries along ``axis``; NaN (without a warning) where there are none."""
+    finite = np.isfinite(v)
+    n = finite.sum(axis=axis)
+    s = np.where(finite, v, 0.0).sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / np.maximum(n, 1), np.nan)
+
+
+def nan_std(v: np.ndarray, axis: int) -> np.ndarray:
+    """Sample std (ddof = 1) over finite entries along ``axis``; NaN below two entries."""
+    finite = np.isfinite(v)
+    n = finite.sum(axis=axis)
+    mean = nan_mean(v, axis)
+    dev = np.where(finite, v - np.expand_dims(mean, axis), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n >= 2, np.sqrt((dev * dev).sum(axis=axis) / np.maximum(n - 1, 1)), np.nan)
+
+
+def nan_max(v: np.ndarray, axis: int) -> np.ndarray:
+    """Max over finite entries along ``axis``; NaN where there are none."""
+    finite = np.isfinite(v)
+    m = np.where(finite, v, -np.inf).max(axis=axis)
+    return np.where(finite.any(axis=axis), m, np.nan)
+
+
+def robot_errors(estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Euclidean errors ``||x^ - x||`` over the last axis (NaN where the estimate is NaN)."""
+    diff = np.asarray(estimates, dtype=float) - np.asarray(truth, dtype=float)
+    return np.sqrt(np.sum(diff * diff, axis=-1))
+
+
+def timestep_errors(errors: np.ndarray, n_robots: int | None = None) -> np.ndarray:
+    """``e_{k,t}`` from (N, S, m) non-anchor errors: NaN where the timestep was not localized.
+
+    ``n_robots=None`` is the honest variant (divide by m, the non-anchors); an integer n is the
+    paper's variant (divide by all n robots, the anchors' zero errors included).
+    """
+    err = np.asarray(errors, dtype=float)
+    m = err.shape[-1]
+    total = err.sum(axis=-1)  # NaN propagates from an unlocalized timestep
+    return total / float(m if n_robots is None else n_robots)
+
+
+def trial_metrics(e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-trial ALE, MLE and localized-timestep count from (N, S) timestep errors.
+
+    Only finite ``e`` enter (unlocalizable timesteps are excluded); a trial with no localized
+    timestep gets NaN for both, and is left out of the across-trial statistics.
+    """
+    return nan_mean(e, axis=1), nan_max(e, axis=1), np.isfinite(e).sum(axis=1)
+
+
+def path_lengths(trajectories: np.ndarray) -> np.ndarray:
+    """Length of each robot's polyline through its (T, d) waypoints: (n, T, d) -> (n,)."""
+    steps = np.diff(np.asarray(trajectories, dtype=float), axis=1)
+    return np.sqrt(np.sum(steps * steps, axis=2)).sum(axis=1)
+
+
+def average_distance(trajectories: np.ndarray) -> float:
+    """AD: total path length divided by the number of robots (the paper's Table I column)."""
+    return float(path_lengths(trajectories).mean())
+
+
+def rms_per_timestep(errors: np.ndarray) -> np.ndarray:
+    """``RMS_t``: root mean square over trials and non-anchors of (N, S, m) errors, NaN-aware."""
+    err = np.asarray(errors, dtype=float)
+    sq = (err * err).reshape(err.shape[0], err.shape[1], -1).transpose(1, 0, 2)
+    return np.sqrt(nan_mean(sq.reshape(sq.shape[0], -1), axis=1))
