@@ -1,0 +1,71 @@
+"""``lcgp reproduce`` end to end on one small case: structure and consistency of the outputs."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from lcgp_gtsam.cli import main
+from lcgp_gtsam.io import load_plan_dir
+from lcgp_gtsam.reproduce import paper_table
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    code = main(["reproduce", "--out", str(out), "--cases", "1", "--trials", "4",
+                 "--planners", "lcgp,astar,potential-field", "--sweep-bounds", "0,0.25",
+                 "--no-figures"])
+    assert code == 0
+    return out
+
+
+def test_table_structure(run):
+    table = pd.read_csv(run / "table1.csv")
+    assert list(table["planner"]) == ["lcgp", "astar", "potential-field"]
+    for col in ("planning_time_s", "orderings", "ale_m", "mle_m", "ad_m", "ale_ci95_low",
+                "mle_ci95_high", "lc_violating_timesteps", "unlocalizable_timesteps",
+                "crlb_mean_m", "variant_ale_m", "paper_ale_m", "paper_mle_m", "paper_ad_m"):
+        assert col in table.columns, col
+    md = (run / "table1.md").read_text()
+    assert md.count("\n") == 2 + len(table)
+    lcgp = table[table["planner"] == "lcgp"].iloc[0]
+    assert lcgp["lc_violating_timesteps"] == 0
+    assert lcgp["paper_ale_m"] == paper_table().query("case == 1 and planner == 'lcgp'")[
+        "ale_m"].iloc[0]
+
+
+def test_numbers_trace_to_the_per_case_files(run):
+    table = pd.read_csv(run / "table1.csv").set_index("planner")
+    for planner in ("lcgp", "astar"):
+        d = run / "case1" / planner
+        scn, traj, meta = load_plan_dir(d)
+        summary = json.loads((d / "evaluation" / "summary.json").read_text())
+        row = table.loc[planner]
+        assert traj.shape[:2] == (len(scn.robots), row["timesteps"])
+        assert row["ale_m"] == pytest.approx(summary["ale"]["mean"])
+        assert row["mle_m"] == pytest.approx(summary["mle"]["mean"])
+        assert row["ale_ci95_low"] == pytest.approx(summary["ale"]["ci95_low"])
+        assert row["ad_m"] == pytest.approx(meta["mean_path_length_m"], abs=1e-4)
+        assert row["planning_time_s"] == pytest.approx(meta["timing_s"]["total"], abs=1e-3)
+        assert row["orderings"] == meta["orderings_tried"]
+        assert summary["trials"] == 4 and row["trials"] == 4
+        paper = json.loads((d / "evaluation-paper" / "summary.json").read_text())
+        assert row["variant_ale_m"] == pytest.approx(paper["ale"]["mean"])
+        assert "violating timesteps" in (d / "check.txt").read_text()
+
+
+def test_sweep_file(run):
+    sweep = pd.read_csv(run / "sweep.csv")
+    assert list(sweep["bound"]) == [0.0, 0.25]
+    assert sweep["success"].all()
+    # bound 0 is the unconstrained roadmap plan; a positive bound is met at every timestep
+    assert (sweep["min_lambda_min"].iloc[1]) >= 0.25 - 1e-9
+
+
+def test_bad_arguments_exit_2(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--cases", "9"]) == 2
+    assert "--cases" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path), "--planners", "dijkstra"]) == 2
