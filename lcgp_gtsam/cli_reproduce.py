@@ -39,6 +39,8 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sweep-bounds", default="0,0.1,0.25,0.5,1,2,4,8",
                    help="E-optimality bounds of the case-3 trade-off sweep ('' to skip)")
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the plans and finished trials already in --out")
     p.add_argument("--scenarios", help="folder of the case files (default data/scenarios)")
 
 
@@ -65,6 +67,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         figures=not args.no_figures,
         max_orderings=args.max_orderings,
         order="auto" if args.order == "auto" else None,
+        resume=args.resume,
     )
     print(f"wrote {result.out}/table1.md, table1.csv"
           + (", sweep.csv" if result.sweep is not None else "")

@@ -36,7 +36,8 @@ def trajectories_frame(names: list[str], trajectories: np.ndarray) -> pd.DataFra
 
 
 def write_trajectories(path: str | Path, names: list[str], trajectories: np.ndarray) -> None:
-    trajectories_frame(names, trajectories).to_csv(path, index=False, float_format="%.9g")
+    # default float format is the shortest repr: the file round-trips the plan exactly
+    trajectories_frame(names, trajectories).to_csv(path, index=False)
 
 
 def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
@@ -121,3 +122,39 @@ def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str
         except json.JSONDecodeError as exc:
             raise InputError(str(d / PLAN), f"not valid JSON ({exc.msg})") from None
     return scenario, traj, meta
+
+
+def load_plan_result(directory: str | Path):
+    """A ``PlanResult`` read back from a plan directory written by ``write_plan``."""
+    from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
+
+    scenario, traj, meta = load_plan_dir(directory)
+    if not meta:
+        raise InputError(str(directory), f"has no {PLAN}")
+    names = scenario.robot_names
+    planned = np.array([r.get("planned", True) for r in meta.get("robots", [])] or
+                       [True] * len(names), dtype=bool)
+    attempts = [
+        OrderingAttempt(order=a["order"], success=a["success"],
+                        failed_robot=a.get("failed_robot"),
+                        failed_timestep=a.get("failed_timestep"), reason=a.get("reason"),
+                        cause=a.get("cause"), search_time=a.get("search_time_s", 0.0),
+                        robots_planned=a.get("robots_planned", 0))
+        for a in meta.get("orderings", [])
+    ]
+    lam = meta.get("lambda_min")
+    known = {"planner", "scenario", "success", "reason", "timing_s", "orderings_tried",
+             "orderings", "timesteps", "robots", "mean_path_length_m", "lambda_min"}
+    return PlanResult(
+        planner=meta["planner"],
+        scenario=scenario,
+        success=bool(meta["success"]),
+        trajectories=traj,
+        planned=planned,
+        attempts=attempts,
+        timing={k: float(v) for k, v in meta.get("timing_s", {}).items()},
+        reason=meta.get("reason"),
+        lambda_min=None if lam is None else np.array(
+            [np.inf if v is None else v for v in lam], dtype=float),
+        info={k: v for k, v in meta.items() if k not in known},
+    )

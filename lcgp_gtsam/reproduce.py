@@ -30,7 +30,7 @@ import pandas as pd
 from lcgp_gtsam.check import check_trajectories
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.evaluation import evaluate
-from lcgp_gtsam.io import write_plan
+from lcgp_gtsam.io import PLAN, load_plan_result, write_plan
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.scenario import Scenario, load_scenario
 
@@ -153,22 +153,26 @@ def table_markdown(table: pd.DataFrame) -> str:
 def _plan_case(
     scn: Scenario, planner: str, plan_dir: Path, source_text: str | None, *, trials: int,
     paper_trials: int, seed: int, workers: int, dask_address: str | None,
-    plan_options: dict[str, Any],
+    plan_options: dict[str, Any], resume: bool = False,
 ):
     options = dict(plan_options) if planner in GRAPH_PLANNERS + ("rrt",) else {}
-    res = plan(scn, planner, **options)
-    write_plan(plan_dir, res, source_text)
+    if resume and (plan_dir / PLAN).is_file():
+        res = load_plan_result(plan_dir)
+    else:
+        res = plan(scn, planner, **options)
+        write_plan(plan_dir, res, source_text)
     motion = "roadmap" if planner in GRAPH_PLANNERS else "continuous"
     rep = check_trajectories(scn, res.trajectories, motion)
     (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
         ev = evaluate(scn, res.trajectories, trials=trials, seed=seed, workers=workers,
-                      dask_address=dask_address, out_dir=plan_dir / "evaluation")
+                      dask_address=dask_address, out_dir=plan_dir / "evaluation",
+                      resume=resume)
         if paper_trials > 0:
             ev_paper = evaluate(scn, res.trajectories, trials=paper_trials, seed=seed,
                                 workers=workers, dask_address=dask_address, paper_metrics=True,
-                                out_dir=plan_dir / "evaluation-paper")
+                                out_dir=plan_dir / "evaluation-paper", resume=resume)
     return res, rep, ev, ev_paper
 
 
@@ -221,6 +225,7 @@ def reproduce(
     figures: bool = True,
     max_orderings: int = 10,
     order: str | None = None,
+    resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
     """Plan, check and evaluate every case with every planner; write the table and figures.
@@ -229,6 +234,8 @@ def reproduce(
     own variant (default trials // 4, at least 1; each is an ensemble of ten solves).
     ``order="auto"`` plans with ``localizable_order`` instead of file order. The trade-off
     sweep runs on ``sweep_case`` (default: case 3 when it is included, else the first case).
+    ``resume``: reuse plan directories already in ``out`` and complete their evaluations
+    (finished Monte Carlo chunks are kept), so an interrupted run picks up where it stopped.
     """
     t_start = time.perf_counter()
     unknown = [c for c in cases if c not in CASE_FILES]
@@ -262,7 +269,7 @@ def reproduce(
             res, rep, ev, ev_paper = _plan_case(
                 scn, planner, out / f"case{case}" / planner, path.read_text(), trials=trials,
                 paper_trials=paper_trials, seed=seed, workers=workers,
-                dask_address=dask_address, plan_options=plan_options)
+                dask_address=dask_address, plan_options=plan_options, resume=resume)
             results[(case, planner)] = res
             rows.append(_row(case, scn, planner, res, rep, ev, ev_paper))
             table = _with_paper(pd.DataFrame(rows))

@@ -69,3 +69,19 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--cases", "9"]) == 2
     assert "--cases" in capsys.readouterr().err
     assert main(["reproduce", "--out", str(tmp_path), "--planners", "dijkstra"]) == 2
+
+
+def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(run, copy)
+    before = pd.read_csv(copy / "table1.csv")
+    # simulate an interruption: one evaluation lost its chunks and summary
+    shutil.rmtree(copy / "case1" / "astar" / "evaluation")
+    code = main(["reproduce", "--out", str(copy), "--cases", "1", "--trials", "4",
+                 "--planners", "lcgp,astar,potential-field", "--sweep-bounds", "",
+                 "--no-figures", "--resume"])
+    assert code == 0
+    after = pd.read_csv(copy / "table1.csv")
+    pd.testing.assert_frame_equal(before, after)
