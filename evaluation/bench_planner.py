@@ -3,6 +3,10 @@
 Targets (issue 4): LCGP plans all five cases, the time of the five together (roadmap and all
 orderings included) at most 3 s on a 2-core machine, and 100 robots in under 60 s.
 Run: python evaluation/bench_planner.py [--planners lcgp,astar,rrt,potential-field] [--scale]
+  [--order file|auto] [--anchor-release 0|auto|K]
+Defaults are the paper's rules (file order, unconstrained anchors); ``--order auto
+--anchor-release auto`` are LCGP's documented heuristics (planning.prioritized.resolve_order,
+planning.graph), printed in the header so results are reported with the settings used.
 """
 
 from __future__ import annotations
@@ -19,14 +23,17 @@ CASES = sorted(DATA.glob("case*.yaml"))
 SCALE = [DATA / f"scale-{n}robots.yaml" for n in (20, 50, 100)]
 
 
-def run(paths: list[Path], planners: list[str]) -> dict[str, float]:
+def run(paths: list[Path], planners: list[str], options: dict | None = None) -> dict[str, float]:
     print(f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
           f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}")
     totals: dict[str, float] = {}
     for path in paths:
         scn = load_scenario(path)
         for name in planners:
-            res = plan(scn, name)
+            opts = dict(options or {})
+            if name != "lcgp":
+                opts.pop("anchor_release", None)
+            res = plan(scn, name, **opts)
             motion = "roadmap" if name in ("lcgp", "astar") else "continuous"
             rep = check_trajectories(scn, res.trajectories, motion)
             t = res.timing
@@ -42,16 +49,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--planners", default="lcgp,astar,rrt,potential-field")
     parser.add_argument("--scale", action="store_true", help="also the 20/50/100-robot family")
+    parser.add_argument("--order", default="file", help="file (paper) or auto")
+    parser.add_argument("--anchor-release", default="0", help="LCGP: 0 (paper), auto or K")
     args = parser.parse_args()
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
-    totals = run(CASES, planners)
+    release = args.anchor_release if args.anchor_release == "auto" else int(args.anchor_release)
+    options = {"order": args.order, "anchor_release": release}
+    print(f"settings: order={args.order} anchor_release={args.anchor_release} (lcgp)")
+    totals = run(CASES, planners, options)
     print()
     for name, total in totals.items():
         extra = f"  (target 3 s: {total / 3.0:.2f}x)" if name == "lcgp" else ""
         print(f"five cases, {name:<16} {total:8.3f} s{extra}")
     if args.scale:
         print()
-        run(SCALE, [p for p in planners if p in ("lcgp", "astar")])
+        run(SCALE, [p for p in planners if p in ("lcgp", "astar")], options)
 
 
 if __name__ == "__main__":

@@ -285,3 +285,47 @@ def test_checker_catches_lc_violation(good_plan):
     bad[3, 4] = bad[0, 4] + np.array([0.0, 0.5]) * 0 + (bad[1, 4] - bad[0, 4]) * 2.0
     rep = check_trajectories(scn, bad, "continuous")
     assert rep.lc_violating_timesteps >= 1 and not rep.lc_ok[4]
+
+
+# -- planner options: anchor release and the "auto" order -------------------------------------
+
+
+def test_anchor_release_holds_anchors_and_plan_stays_valid():
+    scn = corridor()
+    res = plan(scn, "lcgp", anchor_release=3)
+    assert res.success, res.reason
+    assert check_trajectories(scn, res.trajectories, "roadmap").ok
+    for k in range(3):  # anchors wait at their start for 3 timesteps
+        np.testing.assert_array_equal(res.trajectories[k, :4], np.repeat(scn.starts[k][None], 4, 0))
+    # the default is the paper's unconstrained anchors, identical to prioritized A*
+    free, base = plan(scn, "astar"), plan(scn, "lcgp")
+    n = min(free.num_timesteps, base.num_timesteps)
+    np.testing.assert_array_equal(base.trajectories[:3, :n], free.trajectories[:3, :n])
+
+
+def test_release_search_is_complete_and_waits():
+    """With a release time the search still finds the best path among those that respect it."""
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    nbrs = (np.array([1]), np.array([0, 2]), np.array([1]))
+    table = np.ones((1, 3), dtype=bool)
+    net = PlannedNetwork(2)
+    h, hops = np.array([2.0, 1.0, 0.0]), np.array([2, 1, 0])
+
+    class Valid:
+        def valid(self, nodes, t, prefetch=None):
+            return table[0][nodes]
+
+    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, 0.1, release=4)
+    assert path == [0, 0, 0, 0, 0, 1, 2]
+
+
+def test_auto_order_starts_localizable(case_files):
+    """Case 5 in file order is doomed at t=0 (r3's start violates the LC with only the anchors);
+    the auto order avoids it, and anchors stay first and unchanged."""
+    scn = load_scenario(case_files[5])
+    res = plan(scn, "lcgp", order="auto", max_orderings=1)
+    first = res.attempts[0]
+    assert first.order[:3] == ["r0", "r1", "r2"]
+    assert not (first.failed_robot == "r3" and first.failed_timestep == 0)
+    with pytest.raises(Exception, match="ordering policy"):
+        plan(scn, "lcgp", order="bogus")

@@ -61,6 +61,7 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         seed: int | None = None,
         max_expansions: int | None = None,
         objective: str = "distance",
+        anchor_release: int | str = 0,
     ) -> PlanResult:
         t0 = time.perf_counter()
         world = World.from_scenario(scenario)
@@ -69,7 +70,7 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         stats: dict[str, Any] = {}
         robot_planner = roadmap_robot_planner(
             scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions,
-            objective=objective, stats=stats,
+            objective=objective, stats=stats, anchor_release=anchor_release,
         )
         ok, attempts, last = plan_prioritized(
             scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
@@ -93,7 +94,7 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
             reason=reason,
             lambda_min=lambda_min_profile(scenario, traj, planned),
             info={"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-                  "search": stats},
+                  "search": stats, "initial_order": attempts[0].order if attempts else None},
         )
 
     return run
@@ -107,7 +108,9 @@ def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResul
     """Plan trajectories for every robot of ``scenario`` with the named planner.
 
     Options common to all planners: ``seed`` (defaults to the scenario's), ``order`` (robot
-    names; anchors always go first), ``max_orderings`` (prioritized planners).
+    names, or a policy, see ``prioritized.resolve_order``; anchors always go first),
+    ``max_orderings`` (prioritized planners). LCGP also takes ``anchor_release`` (int or
+    ``"auto"``, default 0: the paper's unconstrained anchors; see ``planning.graph``).
     """
     _load_baselines()
     if planner not in PLANNERS:

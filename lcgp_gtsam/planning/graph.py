@@ -4,16 +4,30 @@ LCGP restricts each non-anchor to its valid sets (connected and LC-SAT at every 
 anchors only need reachability, as in the paper. Prioritized A* is the same search with no
 localizability term at all, so its planning time contains no LC work. Both share the
 (node, timestep) search, the inter-robot collision model and the reordering loop.
+
+Anchor release (LCGP option, off by default): the paper's footnote allows heuristic constraints
+on anchors. Planned first and unconstrained, the anchors race ahead at full speed and every
+non-anchor must trail behind them, so the network strings out into a long, nearly collinear
+chain behind its only grounding; the robots at its back lose localizability when the chain
+turns (paper cases 4 and 5). ``anchor_release=k`` holds each anchor at its start for k
+timesteps (waits, with the usual validity and collision checks), so that robots leaving at
+once can travel ahead of the anchors and the network forms around them. ``"auto"`` picks
+k = ceil(sensing_radius / (2 * mean roadmap edge length)): the time a robot needs to cover half
+a sensing radius. If an anchor has no path under its release time (never seen), it is planned
+without it. Which robots are anchors and their trajectories never depend on the planning order.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import RobotPlanner
 from lcgp_gtsam.planning.result import PlanningFailure
-from lcgp_gtsam.planning.search import NoPath, search_path
+from lcgp_gtsam.planning.search import NoPath, SearchStats, search_path
 from lcgp_gtsam.planning.validity import ValidSets
 from lcgp_gtsam.roadmap import Roadmap
 from lcgp_gtsam.scenario import Scenario
@@ -27,10 +41,12 @@ def roadmap_robot_planner(
     max_expansions: int | None = None,
     objective: str = "distance",
     stats: dict | None = None,
+    anchor_release: int | str = 0,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``."""
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
+    release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
     if stats is not None:
         stats.setdefault("expanded", 0)
         stats.setdefault("lc_checks", 0)
@@ -50,8 +66,8 @@ def roadmap_robot_planner(
             noise=scenario.noise,
             require_connected=constrained,
         )
-        try:
-            nodes, st = search_path(
+        def search(hold: int) -> tuple[list[int], SearchStats]:
+            return search_path(
                 roadmap.positions,
                 roadmap.neighbors,
                 roadmap.start_nodes[i],
@@ -62,7 +78,17 @@ def roadmap_robot_planner(
                 min_sep,
                 max_expansions=max_expansions,
                 objective=objective,
+                release=hold,
             )
+
+        try:
+            if robot.anchor and release:
+                try:
+                    nodes, st = search(release)
+                except NoPath:
+                    nodes, st = search(0)
+            else:
+                nodes, st = search(0)
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
@@ -76,3 +102,16 @@ def roadmap_robot_planner(
         return roadmap.positions[np.asarray(nodes)]
 
     return plan_robot
+
+
+def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | str) -> int:
+    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``)."""
+    if value == "auto":
+        edges = roadmap.graph.edges(data="length")
+        lengths = np.array([w for _, _, w in edges], dtype=float)
+        if not len(lengths):
+            return 0
+        return math.ceil(scenario.sensing_radius / (2.0 * float(lengths.mean())))
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
+    return int(value)

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure
 from lcgp_gtsam.scenario import Scenario
@@ -63,11 +64,28 @@ def next_order(
     return None
 
 
+def resolve_order(scenario: Scenario, order: str | Sequence[str] | None) -> list[int]:
+    """Planning order (robot indices, anchors first) from robot names or a named policy.
+
+    ``None`` or ``"file"``: the scenario's own order, else file order (the paper's rule).
+    ``"auto"``: ``localizable_order`` (greedy: each non-anchor's start and goal satisfy the LC
+    together with the robots before it, where possible). Anchors never change.
+    """
+    if isinstance(order, str):
+        if order == "file":
+            return scenario.planning_order(None)
+        if order == "auto":
+            return scenario.planning_order(localizable_order(scenario))
+        raise InputError("order", f"unknown ordering policy {order!r} (give robot names, "
+                                  f"'file' or 'auto')")
+    return scenario.planning_order(order)
+
+
 def plan_prioritized(
     scenario: Scenario,
     plan_robot: RobotPlanner,
     *,
-    order: Sequence[str] | None = None,
+    order: str | Sequence[str] | None = None,
     max_orderings: int = 10,
     seed: int | None = None,
 ) -> tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork]:
@@ -77,7 +95,7 @@ def plan_prioritized(
     holds the robots planned before the failure).
     """
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
-    current = scenario.planning_order(order)
+    current: list[int] | None = resolve_order(scenario, order)
     tried: set[tuple[int, ...]] = set()
     doomed: set[tuple[int, ...]] = set()  # order prefixes known to fail
     # Planning is deterministic: a robot's trajectory depends only on the robots before it,

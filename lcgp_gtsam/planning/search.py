@@ -18,6 +18,11 @@ search stops after exhausting (nodes x (end + 1)) states at most.
 
 A robot may stop at its goal at t only if staying there is valid for every timestep up to
 ``end``; after that the network is static and the goal stays valid.
+
+``release`` (default 0) holds the robot at its start until that timestep (waits only); the
+static layer then begins at max(end, release). The search stays complete for the paths that
+respect the release time. LCGP uses it only as a heuristic constraint on anchors (paper
+footnote on anchor behaviour), see ``graph.roadmap_robot_planner``.
 """
 
 from __future__ import annotations
@@ -25,12 +30,17 @@ from __future__ import annotations
 import heapq
 import itertools
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from lcgp_gtsam.planning.motion import motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.validity import ValidSets
+
+#: Radius (in roadmap edges) of the validity prefetch around an expanded node; 3 measured best
+#: on the paper cases (2: more small LC batches, 4+: more unused candidates).
+PREFETCH_HOPS = 3
 
 
 @dataclass
@@ -64,9 +74,12 @@ def search_path(
     min_separation: float,
     max_expansions: int | None = None,
     objective: str = "distance",
+    release: int = 0,
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none."""
     end = network.end
+    release = max(int(release), 0)
+    layer = max(end, release)  # from here on every state (v, t) equals (v, layer)
     stats = SearchStats()
     if not np.isfinite(heuristic[start]):
         raise NoPath(0, "the goal is not connected to the start on the roadmap", stats)
@@ -104,17 +117,44 @@ def search_path(
         f_time = t + int(hops[u])
         return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g_dist)
 
-    two_hop: dict[int, np.ndarray] = {}
+    balls: dict[int, np.ndarray] = {}
 
     def ball(v: int) -> np.ndarray:
-        """Nodes within two roadmap edges of v: the frontier the next expansions will ask."""
-        b = two_hop.get(v)
+        """Nodes within PREFETCH_HOPS roadmap edges of v: the frontier the next expansions
+        will ask about (one larger LC batch costs far less than several small ones)."""
+        b = balls.get(v)
         if b is None:
-            nb = neighbors[v]
-            b = np.unique(np.concatenate([nb, *(neighbors[u] for u in nb)])) if len(nb) else nb
-            two_hop[v] = b
+            b = np.array([v])
+            for _ in range(PREFETCH_HOPS):
+                b = np.unique(np.concatenate([b, *(neighbors[u] for u in b)]))
+            balls[v] = b
         return b
 
+    # Per node, computed once per search: successors (v itself first, i.e. the wait) with
+    # finite heuristic and their step lengths.
+    succ: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def successors(v: int) -> tuple[np.ndarray, np.ndarray]:
+        out = succ.get(v)
+        if out is None:
+            cand = np.concatenate(([v], neighbors[v])).astype(np.intp)
+            cand = cand[np.isfinite(heuristic[cand])]
+            step = np.sqrt(((positions[cand] - positions[v]) ** 2).sum(axis=1))
+            out = succ[v] = (cand, step)
+        return out
+
+    # Per timestep: planned positions at t and t + 1 and how far each planned robot moves.
+    motion_at: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def planned_motion(t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        k = min(t, end)
+        out = motion_at.get(k)
+        if out is None:
+            o0, o1 = network.at(k), network.at(k + 1)
+            out = motion_at[k] = (o0, o1, np.sqrt(((o1 - o0) ** 2).sum(axis=1)))
+        return out
+
+    has_planned = len(network) > 0
     counter = itertools.count()
     # heap entries: (priority..., tie, g_dist, t, node)
     heap: list[tuple[float, float, float, int, float, int, int]] = [
@@ -123,15 +163,17 @@ def search_path(
     parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, 0): None}
     best_g: dict[tuple[int, int], tuple[float, float]] = {(start, 0): cost(0.0, 0)}
     closed: set[tuple[int, int]] = set()
+    heappop, heappush = heapq.heappop, heapq.heappush
 
     while heap:
-        _, _, _, _, g, t, v = heapq.heappop(heap)
-        key = (v, min(t, end))
+        _, _, _, _, g, t, v = heappop(heap)
+        key = (v, t if t < layer else layer)
         if key in closed:
             continue
         closed.add(key)
         stats.expanded += 1
-        stats.max_t = max(stats.max_t, t)
+        if t > stats.max_t:
+            stats.max_t = t
         if heuristic[v] < stats.best_h:
             stats.best_h, stats.best_node = float(heuristic[v]), v
         if v == goal and can_stop_at_goal(t):
@@ -139,31 +181,35 @@ def search_path(
         if max_expansions is not None and stats.expanded >= max_expansions:
             break
         t1 = t + 1
-        cand = np.concatenate(([v], neighbors[v]))
-        cand = cand[np.isfinite(heuristic[cand])]
-        if t >= end:
-            cand = cand[cand != v]  # waiting in the static layer leads back to the same state
+        cand, step = successors(v)
+        if t < release:
+            cand, step = cand[:1], step[:1]  # held at the start: waits only
+        elif t >= layer:
+            cand, step = cand[1:], step[1:]  # waiting in the static layer: the same state
         if len(cand) == 0:
             continue
-        ok = valid.valid(cand, t1, prefetch=ball(v))
-        cand = cand[ok]
-        if len(cand) == 0:
-            continue
-        here = positions[v]
-        step = np.sqrt(((positions[cand] - here) ** 2).sum(axis=1))
-        others0, others1 = network.at(t), network.at(t1)
-        if len(others0):
+        ok = valid.valid(cand, t1, prefetch=partial(ball, v))
+        if not ok.all():
+            cand, step = cand[ok], step[ok]
+            if len(cand) == 0:
+                continue
+        if has_planned:
+            others0, others1, moved = planned_motion(t)
+            here = positions[v]
             # Only robots that could come within min_separation during the step matter
             # (triangle inequality on both displacements).
-            reach = min_separation + step.max() + np.sqrt(((others1 - others0) ** 2).sum(1))
-            near = np.sqrt(((others0 - here) ** 2).sum(axis=1)) < reach
+            reach = (min_separation + float(step.max())) + moved
+            dx = others0 - here
+            near = (dx * dx).sum(axis=1) < reach * reach
             if near.any():
                 ok = motions_clear(here, positions[cand], others0[near], others1[near],
                                    min_separation)
-                stats.motion_rejections += int((~ok).sum())
-                cand, step = cand[ok], step[ok]
+                if not ok.all():
+                    stats.motion_rejections += int(len(ok) - ok.sum())
+                    cand, step = cand[ok], step[ok]
+        k_t1 = t1 if t1 < layer else layer
         for u, du in zip(cand.tolist(), step.tolist(), strict=True):
-            k1 = (u, min(t1, end))
+            k1 = (u, k_t1)
             if k1 in closed:
                 continue
             g1 = g + du
@@ -173,11 +219,11 @@ def search_path(
                 continue
             best_g[k1] = c1
             parent[(u, t1)] = (v, t)
-            heapq.heappush(heap, (*priority(g1, t1, u), next(counter), g1, t1, u))
+            heappush(heap, (*priority(g1, t1, u), next(counter), g1, t1, u))
 
     if max_expansions is not None and stats.expanded >= max_expansions:
         raise NoPath(stats.max_t, f"search budget of {max_expansions} expansions exhausted", stats)
-    if stats.max_t < end:
+    if stats.max_t < layer:
         reason = (f"its valid set ran out at t={stats.max_t + 1}: no valid, collision-free "
                   f"state is reachable then ({stats.expanded} states explored; closest approach "
                   f"{stats.best_h:.2f} m of roadmap distance to the goal)")

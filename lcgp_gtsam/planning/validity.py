@@ -11,6 +11,8 @@ shares one entry, so the static valid set is computed once.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
@@ -50,22 +52,32 @@ class ValidSets:
     def key(self, t: int) -> int:
         return min(t, self.network.end)
 
-    def valid(self, nodes: np.ndarray, t: int, prefetch: np.ndarray | None = None) -> np.ndarray:
+    def valid(
+        self,
+        nodes: np.ndarray,
+        t: int,
+        prefetch: np.ndarray | Callable[[], np.ndarray] | None = None,
+    ) -> np.ndarray:
         """Validity of ``nodes`` (int array) at timestep t, computing unknown ones in one batch.
 
         When something must be computed, the unknown nodes of ``prefetch`` (typically the
-        search's next frontier) are computed in the same batch: one larger call to the LC
-        check costs far less than several small ones.
+        search's next frontier; an array, or a callable returning one, called only then) are
+        computed in the same batch: one larger call to the LC check costs far less than
+        several small ones.
         """
-        k = self.key(t)
+        k = t if t < self.network.end else self.network.end
         memo = self._memo.get(k)
         if memo is None:
             memo = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
             self._memo[k] = memo
         vals = memo[nodes]
+        if vals.min() != UNKNOWN:
+            return vals == VALID
         todo = nodes[vals == UNKNOWN]
         if len(todo):
             if prefetch is not None:
+                if callable(prefetch):
+                    prefetch = prefetch()
                 todo = np.concatenate((todo, prefetch[memo[prefetch] == UNKNOWN]))
             todo = np.unique(todo)
             memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
