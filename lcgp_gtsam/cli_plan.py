@@ -19,7 +19,11 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="plan directory to write")
     p.add_argument("--max-orderings", type=int, default=10,
                    help="prioritized planners: planning orders to try (default 10)")
-    p.add_argument("--order", help="comma-separated robot names (anchors always go first)")
+    p.add_argument("--order", help="comma-separated robot names, or 'file' (default) or 'auto' "
+                                   "(localizable_order); anchors always go first")
+    p.add_argument("--anchor-release", default="0",
+                   help="lcgp: hold anchors at their start for k timesteps, or 'auto' "
+                        "(default 0: the paper's unconstrained anchors)")
     p.add_argument("--seed", type=int, help="seed (default: the scenario's)")
 
 
@@ -36,7 +40,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     options: dict = {"max_orderings": args.max_orderings}
     if args.seed is not None:
         options["seed"] = args.seed
-    if args.order:
+    if args.anchor_release != "0":
+        if args.planner != "lcgp":
+            raise InputError("--anchor-release", "applies to --planner lcgp only")
+        release = args.anchor_release
+        if release != "auto":
+            try:
+                release = int(release)
+            except ValueError:
+                raise InputError("--anchor-release",
+                                 f"expected an integer or 'auto', got {release!r}") from None
+            if release < 0:
+                raise InputError("--anchor-release", f"must be at least 0, got {release}")
+        options["anchor_release"] = release
+    if args.order in ("file", "auto"):
+        options["order"] = args.order
+    elif args.order:
         names = [n.strip() for n in args.order.split(",") if n.strip()]
         unknown = [n for n in names if n not in scn.robot_names]
         if unknown or sorted(names) != sorted(scn.robot_names):

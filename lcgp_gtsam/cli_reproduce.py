@@ -22,6 +22,20 @@ def _float_list(text: str, flag: str) -> list[float]:
         raise InputError(flag, f"expected comma-separated numbers, got {text!r}") from None
 
 
+def _release(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(
+            "--anchor-release", f"expected an integer or 'auto', got {text!r}"
+        ) from None
+    if value < 0:
+        raise InputError("--anchor-release", f"must be at least 0, got {value}")
+    return value
+
+
 def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--trials", type=int, default=20,
@@ -34,8 +48,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planners", default="lcgp,astar,rrt,potential-field")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-orderings", type=int, default=10)
-    p.add_argument("--order", choices=["file", "auto"], default="file",
-                   help="initial planning order: file order, or localizable_order (auto)")
+    p.add_argument("--order", choices=["file", "auto"], default="auto",
+                   help="initial planning order of the prioritized planners: localizable_order "
+                        "(auto, default) or file order (the paper's rule)")
+    p.add_argument("--anchor-release", default="auto",
+                   help="LCGP anchors wait k timesteps at their start ('auto', default; 0 = "
+                        "the paper's unconstrained anchors)")
     p.add_argument("--sweep-bounds", default="0,0.1,0.25,0.5,1,2,4,8",
                    help="E-optimality bounds of the case-3 trade-off sweep ('' to skip)")
     p.add_argument("--no-figures", action="store_true")
@@ -66,7 +84,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sweep=bounds,
         figures=not args.no_figures,
         max_orderings=args.max_orderings,
-        order="auto" if args.order == "auto" else None,
+        order=args.order,
+        anchor_release=_release(args.anchor_release),
         resume=args.resume,
     )
     print(f"wrote {result.out}/table1.md, table1.csv"

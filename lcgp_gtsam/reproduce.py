@@ -156,6 +156,8 @@ def _plan_case(
     plan_options: dict[str, Any], resume: bool = False,
 ):
     options = dict(plan_options) if planner in GRAPH_PLANNERS + ("rrt",) else {}
+    if planner != "lcgp":
+        options.pop("anchor_release", None)
     if resume and (plan_dir / PLAN).is_file():
         res = load_plan_result(plan_dir)
     else:
@@ -179,13 +181,14 @@ def _plan_case(
 def run_sweep(
     scn: Scenario, out: Path, bounds: Sequence[float], *, trials: int, seed: int, workers: int,
     dask_address: str | None, max_orderings: int, log: Callable[[str], None],
+    lcgp_options: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
     """LCGP on one scenario at several E-optimality bounds; stops after the first failure."""
     rows = []
     for beta in bounds:
         s = scn.with_changes(constraints={"e_optimality": float(beta),
                                           "a_optimality": scn.constraints.a_optimality})
-        res = plan(s, "lcgp", max_orderings=max_orderings)
+        res = plan(s, "lcgp", max_orderings=max_orderings, **(lcgp_options or {}))
         row: dict[str, Any] = {"bound": float(beta), "success": bool(res.success),
                                "planning_time_s": round(res.timing["total"], 4),
                                "orderings": res.orderings_tried, "reason": res.reason or ""}
@@ -224,7 +227,8 @@ def reproduce(
     sweep_case: int | None = None,
     figures: bool = True,
     max_orderings: int = 10,
-    order: str | None = None,
+    order: str | None = "auto",
+    anchor_release: int | str = "auto",
     resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
@@ -232,7 +236,9 @@ def reproduce(
 
     ``trials``: Monte Carlo trials per plan (ours); ``paper_trials``: trials of the paper's
     own variant (default trials // 4, at least 1; each is an ensemble of ten solves).
-    ``order="auto"`` plans with ``localizable_order`` instead of file order. The trade-off
+    ``order`` ("auto": ``localizable_order``; "file" or None: file order, the paper's rule) is
+    used by every prioritized planner; ``anchor_release`` (LCGP only; "auto" or timesteps, 0 for
+    the paper's unconstrained anchors) holds the anchors at their starts. The trade-off
     sweep runs on ``sweep_case`` (default: case 3 when it is included, else the first case).
     ``resume``: reuse plan directories already in ``out`` and complete their evaluations
     (finished Monte Carlo chunks are kept), so an interrupted run picks up where it stopped.
@@ -260,16 +266,16 @@ def reproduce(
         scn = load_scenario(path)
         scenarios[case] = scn
         plan_options: dict[str, Any] = {"max_orderings": max_orderings}
-        if order == "auto":
-            from lcgp_gtsam.planning.prioritized import localizable_order
-
-            plan_options["order"] = localizable_order(scn)
+        if order is not None:
+            plan_options["order"] = order
         for planner in planners:
             t0 = time.perf_counter()
             res, rep, ev, ev_paper = _plan_case(
                 scn, planner, out / f"case{case}" / planner, path.read_text(), trials=trials,
                 paper_trials=paper_trials, seed=seed, workers=workers,
-                dask_address=dask_address, plan_options=plan_options, resume=resume)
+                dask_address=dask_address,
+                plan_options={**plan_options, "anchor_release": anchor_release},
+                resume=resume)
             results[(case, planner)] = res
             rows.append(_row(case, scn, planner, res, rep, ev, ev_paper))
             table = _with_paper(pd.DataFrame(rows))
@@ -286,7 +292,8 @@ def reproduce(
         log(f"trade-off sweep on case {sweep_case}")
         sweep_df = run_sweep(scenarios[sweep_case], out / "sweep", sweep, trials=trials,
                              seed=seed, workers=workers, dask_address=dask_address,
-                             max_orderings=min(3, max_orderings), log=log)
+                             max_orderings=min(3, max_orderings), log=log,
+                             lcgp_options={"order": order, "anchor_release": anchor_release})
 
     written: list[Path] = []
     if figures:

@@ -17,8 +17,9 @@ import numpy as np
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_batch
 from lcgp_gtsam.planning.graph import roadmap_robot_planner
+from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
-from lcgp_gtsam.planning.result import PlanResult
+from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
 from lcgp_gtsam.roadmap import build_roadmap
 from lcgp_gtsam.scenario import Scenario
 from lcgp_gtsam.world import World
@@ -52,11 +53,45 @@ def lambda_min_profile(
     return np.linalg.eigvalsh(fims)[:, 0]
 
 
+def prioritized_result(
+    name: str,
+    scenario: Scenario,
+    outcome: tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork],
+    times: tuple[float, float, float],
+    info: dict[str, Any],
+) -> PlanResult:
+    """The ``PlanResult`` of a ``plan_prioritized`` run (shared by every prioritized planner).
+
+    ``times`` = (start, setup done, search done) from ``time.perf_counter``: the setup (world,
+    roadmap) and the search of all orderings are reported separately.
+    """
+    ok, attempts, last = outcome
+    t0, t1, t2 = times
+    traj, planned = assemble(scenario, ok if ok is not None else last)
+    reason = None
+    if ok is None:
+        a = attempts[-1]
+        reason = (f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
+                  f"(after {len(attempts)} ordering(s))")
+    return PlanResult(
+        planner=name,
+        scenario=scenario,
+        success=ok is not None,
+        trajectories=traj,
+        planned=planned,
+        attempts=attempts,
+        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
+        reason=reason,
+        lambda_min=lambda_min_profile(scenario, traj, planned),
+        info={**info, "initial_order": attempts[0].order if attempts else None},
+    )
+
+
 def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
     def run(
         scenario: Scenario,
         *,
-        order: Sequence[str] | None = None,
+        order: str | Sequence[str] | None = None,
         max_orderings: int = 10,
         seed: int | None = None,
         max_expansions: int | None = None,
@@ -72,30 +107,13 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
             scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions,
             objective=objective, stats=stats, anchor_release=anchor_release,
         )
-        ok, attempts, last = plan_prioritized(
+        outcome = plan_prioritized(
             scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
         )
         t2 = time.perf_counter()
-        network = ok if ok is not None else last
-        traj, planned = assemble(scenario, network)
-        reason = None
-        if ok is None:
-            a = attempts[-1]
-            reason = (f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
-                      f"(after {len(attempts)} ordering(s))")
-        return PlanResult(
-            planner=name,
-            scenario=scenario,
-            success=ok is not None,
-            trajectories=traj,
-            planned=planned,
-            attempts=attempts,
-            timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
-            reason=reason,
-            lambda_min=lambda_min_profile(scenario, traj, planned),
-            info={"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-                  "search": stats, "initial_order": attempts[0].order if attempts else None},
-        )
+        info = {"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
+                "search": stats, "anchor_release": anchor_release, "objective": objective}
+        return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
 
     return run
 

@@ -39,10 +39,10 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.planning.api import lambda_min_profile, register_planner
+from lcgp_gtsam.planning.api import prioritized_result, register_planner
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.prioritized import RobotPlanner, assemble, plan_prioritized
+from lcgp_gtsam.planning.prioritized import RobotPlanner, plan_prioritized
 from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
 from lcgp_gtsam.scenario import Scenario
 from lcgp_gtsam.world import World
@@ -268,7 +268,7 @@ def plan_rrt(
     scenario: Scenario,
     *,
     seed: int | None = None,
-    order: Sequence[str] | None = None,
+    order: str | Sequence[str] | None = None,
     max_orderings: int = 10,
     step: float = DEFAULT_STEP,
     goal_bias: float = DEFAULT_GOAL_BIAS,
@@ -289,30 +289,13 @@ def plan_rrt(
         scenario, world, step=step, goal_bias=goal_bias, max_iterations=max_iterations,
         seed=seed, stats=stats,
     )
-    ok, attempts, last = plan_prioritized(
+    outcome = plan_prioritized(
         scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
     )
     t2 = time.perf_counter()
-    network = ok if ok is not None else last
-    traj, planned = assemble(scenario, network)
-    reason = None
-    if ok is None:
-        a = attempts[-1]
-        reason = (f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
-                  f"(after {len(attempts)} ordering(s))")
-    return PlanResult(
-        planner="rrt",
-        scenario=scenario,
-        success=ok is not None,
-        trajectories=traj,
-        planned=planned,
-        attempts=attempts,
-        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
-        reason=reason,
-        lambda_min=lambda_min_profile(scenario, traj, planned),
-        info={
-            "rrt": {"step": step, "goal_bias": goal_bias, "max_iterations": max_iterations,
-                    "seed": scenario.seed if seed is None else int(seed)},
-            "search": stats.to_dict(),
-        },
-    )
+    info = {
+        "rrt": {"step": step, "goal_bias": goal_bias, "max_iterations": max_iterations,
+                "seed": scenario.seed if seed is None else int(seed)},
+        "search": stats.to_dict(),
+    }
+    return prioritized_result("rrt", scenario, outcome, (t0, t1, t2), info)
