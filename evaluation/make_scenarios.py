@@ -1,9 +1,9 @@
 """Write the bundled scenario files: the paper's five cases and a family of larger ones.
 
-The five cases are the exact data of the paper's section V (see data/paper_table1.csv for the
-table they reproduce). The scaling family keeps the case-5 density: n robots start in a block
-in the lower-left of a square world of side 35 * sqrt(n / 20) with an S-shaped pair of dividers
-and must reach a block in the upper-right, the first three robots being anchors.
+The five cases are the exact data of the paper's section V (lcgp_gtsam/data/paper_table1.csv
+holds the table they reproduce). The scaling family keeps the case-5 density: n robots start
+in a block in the lower-left of a square world of side 35 * sqrt(n / 20) with an S-shaped pair
+of dividers and must reach a block in the upper-right; every seventh robot is an anchor.
 Run: python evaluation/make_scenarios.py
 """
 
@@ -95,7 +95,11 @@ def case_file(case):
 
 
 def scaled_file(n):
-    """An adversarial1-like world grown so the robot density matches case 5."""
+    """An adversarial1-like world grown so the robot density matches case 5.
+
+    Anchors keep case 5's share (3 of 20): every seventh robot, spread through the block, so
+    the anchors are never collinear and no non-anchor is many hops from one.
+    """
     side = round(S * math.sqrt(n / 20.0), 1)
     count = round(65 * side / S)
     cols = math.ceil(math.sqrt(n))
@@ -104,7 +108,7 @@ def scaled_file(n):
         r, c = divmod(k, cols)
         start = [2.0 + 2.0 * c, 2.0 + 2.0 * r]
         goal = [side - 2.0 - 2.0 * (cols - 1) + 2.0 * c, side - 2.0 - 2.0 * r]
-        robots.append({"name": f"r{k}", "start": start, "goal": goal, "anchor": k < 3})
+        robots.append({"name": f"r{k}", "start": start, "goal": goal, "anchor": k % 7 == 0})
     obstacles = walls(count, side) + [
         row((side / 3, 0), (side / 3, side * 0.8), count),
         row((2 * side / 3, side * 0.2), (2 * side / 3, side), count),
@@ -114,7 +118,7 @@ def scaled_file(n):
     return name, {
         "name": name,
         "description": f"Scaling benchmark: {n} robots in an S-corridor world of side {side} m "
-                       "(case-5 density); the first three robots are anchors.",
+                       "(case-5 density); every seventh robot is an anchor.",
         "dimension": 2,
         "bounds": {"x": [0.0, side], "y": [0.0, side]},
         "obstacles": obstacles,

@@ -1,6 +1,6 @@
 name: scale-100robots
 description: 'Scaling benchmark: 100 robots in an S-corridor world of side 78.3 m
-  (case-5 density); the first three robots are anchors.'
+  (case-5 density); every seventh robot is an anchor.'
 dimension: 2
 bounds:
   x: [0.0, 78.3]
@@ -44,11 +44,11 @@ robots:
 - name: r1
   start: [4.0, 2.0]
   goal: [60.3, 76.3]
-  anchor: true
+  anchor: false
 - name: r2
   start: [6.0, 2.0]
   goal: [62.3, 76.3]
-  anchor: true
+  anchor: false
 - name: r3
   start: [8.0, 2.0]
   goal: [64.3, 76.3]
@@ -68,7 +68,7 @@ robots:
 - name: r7
   start: [16.0, 2.0]
   goal: [72.3, 76.3]
-  anchor: false
+  anchor: true
 - name: r8
   start: [18.0, 2.0]
   goal: [74.3, 76.3]
@@ -96,7 +96,7 @@ robots:
 - name: r14
   start: [10.0, 4.0]
   goal: [66.3, 74.3]
-  anchor: false
+  anchor: true
 - name: r15
   start: [12.0, 4.0]
   goal: [68.3, 74.3]
@@ -124,7 +124,7 @@ robots:
 - name: r21
   start: [4.0, 6.0]
   goal: [60.3, 72.3]
-  anchor: false
+  anchor: true
 - name: r22
   start: [6.0, 6.0]
   goal: [62.3, 72.3]
@@ -152,7 +152,7 @@ robots:
 - name: r28
   start: [18.0, 6.0]
   goal: [74.3, 72.3]
-  anchor: false
+  anchor: true
 - name: r29
   start: [20.0, 6.0]
   goal: [76.3, 72.3]
@@ -180,7 +180,7 @@ robots:
 - name: r35
   start: [12.0, 8.0]
   goal: [68.3, 70.3]
-  anchor: false
+  anchor: true
 - name: r36
   start: [14.0, 8.0]
   goal: [70.3, 70.3]
@@ -208,7 +208,7 @@ robots:
 - name: r42
   start: [6.0, 10.0]
   goal: [62.3, 68.3]
-  anchor: false
+  anchor: true
 - name: r43
   start: [8.0, 10.0]
   goal: [64.3, 68.3]
@@ -236,7 +236,7 @@ robots:
 - name: r49
   start: [20.0, 10.0]
   goal: [76.3, 68.3]
-  anchor: false
+  anchor: true
 - name: r50
   start: [2.0, 12.0]
   goal: [58.3, 66.3]
@@ -264,7 +264,7 @@ robots:
 - name: r56
   start: [14.0, 12.0]
   goal: [70.3, 66.3]
-  anchor: false
+  anchor: true
 - name: r57
   start: [16.0, 12.0]
   goal: [72.3, 66.3]
@@ -292,7 +292,7 @@ robots:
 - name: r63
   start: [8.0, 14.0]
   goal: [64.3, 64.3]
-  anchor: false
+  anchor: true
 - name: r64
   start: [10.0, 14.0]
   goal: [66.3, 64.3]
@@ -320,7 +320,7 @@ robots:
 - name: r70
   start: [2.0, 16.0]
   goal: [58.3, 62.3]
-  anchor: false
+  anchor: true
 - name: r71
   start: [4.0, 16.0]
   goal: [60.3, 62.3]
@@ -348,7 +348,7 @@ robots:
 - name: r77
   start: [16.0, 16.0]
   goal: [72.3, 62.3]
-  anchor: false
+  anchor: true
 - name: r78
   start: [18.0, 16.0]
   goal: [74.3, 62.3]
@@ -376,7 +376,7 @@ robots:
 - name: r84
   start: [10.0, 18.0]
   goal: [66.3, 60.3]
-  anchor: false
+  anchor: true
 - name: r85
   start: [12.0, 18.0]
   goal: [68.3, 60.3]
@@ -404,7 +404,7 @@ robots:
 - name: r91
   start: [4.0, 20.0]
   goal: [60.3, 58.3]
-  anchor: false
+  anchor: true
 - name: r92
   start: [6.0, 20.0]
   goal: [62.3, 58.3]
@@ -432,7 +432,7 @@ robots:
 - name: r98
   start: [18.0, 20.0]
   goal: [74.3, 58.3]
-  anchor: false
+  anchor: true
 - name: r99
   start: [20.0, 20.0]
   goal: [76.3, 58.3]

@@ -1,6 +1,6 @@
 name: scale-20robots
 description: 'Scaling benchmark: 20 robots in an S-corridor world of side 35.0 m (case-5
-  density); the first three robots are anchors.'
+  density); every seventh robot is an anchor.'
 dimension: 2
 bounds:
   x: [0.0, 35.0]
@@ -44,11 +44,11 @@ robots:
 - name: r1
   start: [4.0, 2.0]
   goal: [27.0, 33.0]
-  anchor: true
+  anchor: false
 - name: r2
   start: [6.0, 2.0]
   goal: [29.0, 33.0]
-  anchor: true
+  anchor: false
 - name: r3
   start: [8.0, 2.0]
   goal: [31.0, 33.0]
@@ -68,7 +68,7 @@ robots:
 - name: r7
   start: [6.0, 4.0]
   goal: [29.0, 31.0]
-  anchor: false
+  anchor: true
 - name: r8
   start: [8.0, 4.0]
   goal: [31.0, 31.0]
@@ -96,7 +96,7 @@ robots:
 - name: r14
   start: [10.0, 6.0]
   goal: [33.0, 29.0]
-  anchor: false
+  anchor: true
 - name: r15
   start: [2.0, 8.0]
   goal: [25.0, 27.0]

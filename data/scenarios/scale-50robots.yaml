@@ -1,6 +1,6 @@
 name: scale-50robots
 description: 'Scaling benchmark: 50 robots in an S-corridor world of side 55.3 m (case-5
-  density); the first three robots are anchors.'
+  density); every seventh robot is an anchor.'
 dimension: 2
 bounds:
   x: [0.0, 55.3]
@@ -44,11 +44,11 @@ robots:
 - name: r1
   start: [4.0, 2.0]
   goal: [41.3, 53.3]
-  anchor: true
+  anchor: false
 - name: r2
   start: [6.0, 2.0]
   goal: [43.3, 53.3]
-  anchor: true
+  anchor: false
 - name: r3
   start: [8.0, 2.0]
   goal: [45.3, 53.3]
@@ -68,7 +68,7 @@ robots:
 - name: r7
   start: [16.0, 2.0]
   goal: [53.3, 53.3]
-  anchor: false
+  anchor: true
 - name: r8
   start: [2.0, 4.0]
   goal: [39.3, 51.3]
@@ -96,7 +96,7 @@ robots:
 - name: r14
   start: [14.0, 4.0]
   goal: [51.3, 51.3]
-  anchor: false
+  anchor: true
 - name: r15
   start: [16.0, 4.0]
   goal: [53.3, 51.3]
@@ -124,7 +124,7 @@ robots:
 - name: r21
   start: [12.0, 6.0]
   goal: [49.3, 49.3]
-  anchor: false
+  anchor: true
 - name: r22
   start: [14.0, 6.0]
   goal: [51.3, 49.3]
@@ -152,7 +152,7 @@ robots:
 - name: r28
   start: [10.0, 8.0]
   goal: [47.3, 47.3]
-  anchor: false
+  anchor: true
 - name: r29
   start: [12.0, 8.0]
   goal: [49.3, 47.3]
@@ -180,7 +180,7 @@ robots:
 - name: r35
   start: [8.0, 10.0]
   goal: [45.3, 45.3]
-  anchor: false
+  anchor: true
 - name: r36
   start: [10.0, 10.0]
   goal: [47.3, 45.3]
@@ -208,7 +208,7 @@ robots:
 - name: r42
   start: [6.0, 12.0]
   goal: [43.3, 43.3]
-  anchor: false
+  anchor: true
 - name: r43
   start: [8.0, 12.0]
   goal: [45.3, 43.3]
@@ -236,7 +236,7 @@ robots:
 - name: r49
   start: [4.0, 14.0]
   goal: [41.3, 41.3]
-  anchor: false
+  anchor: true
 sensing_radius: 8.0
 noise: {model: gaussian, sigma: 0.25}
 constraints: {e_optimality: 0.25, a_optimality: null}
