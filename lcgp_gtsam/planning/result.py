@@ -107,7 +107,8 @@ class PlanResult:
             ad = float(self.path_lengths().mean())
             return (
                 f"{self.planner}: planned {len(self.trajectories)} robots in "
-                f"{self.timing.get('total', 0.0):.3f} s, {self.num_timesteps - 1} timesteps, "
+                f"{self.timing.get('total', 0.0):.3f} s, {self.num_timesteps} timesteps "
+                f"({self.num_timesteps - 1} moves), "
                 f"{self.orderings_tried} ordering(s), mean distance {ad:.2f} m"
             )
         return f"{self.planner}: planning failed: {self.reason}"
