@@ -23,7 +23,11 @@ CASES = sorted(DATA.glob("case*.yaml"))
 SCALE = [DATA / f"scale-{n}robots.yaml" for n in (20, 50, 100)]
 
 
-def run(paths: list[Path], planners: list[str], options: dict | None = None) -> dict[str, float]:
+def run(
+    paths: list[Path], planners: list[str], options: dict | None = None, repeat: int = 1
+) -> dict[str, float]:
+    """One row per (scenario, planner); times are the best of ``repeat`` identical runs
+    (planning is deterministic, so only the timing differs between repeats)."""
     print(f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
           f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}")
     totals: dict[str, float] = {}
@@ -33,7 +37,8 @@ def run(paths: list[Path], planners: list[str], options: dict | None = None) -> 
             opts = dict(options or {})
             if name != "lcgp":
                 opts.pop("anchor_release", None)
-            res = plan(scn, name, **opts)
+            runs = [plan(scn, name, **opts) for _ in range(max(1, repeat))]
+            res = min(runs, key=lambda r: r.timing["total"])
             motion = "roadmap" if name in ("lcgp", "astar") else "continuous"
             rep = check_trajectories(scn, res.trajectories, motion)
             t = res.timing
@@ -51,12 +56,13 @@ def main() -> None:
     parser.add_argument("--scale", action="store_true", help="also the 20/50/100-robot family")
     parser.add_argument("--order", default="file", help="file (paper) or auto")
     parser.add_argument("--anchor-release", default="0", help="LCGP: 0 (paper), auto or K")
+    parser.add_argument("--repeat", type=int, default=1, help="best of N runs per row")
     args = parser.parse_args()
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     release = args.anchor_release if args.anchor_release == "auto" else int(args.anchor_release)
     options = {"order": args.order, "anchor_release": release}
     print(f"settings: order={args.order} anchor_release={args.anchor_release} (lcgp)")
-    totals = run(CASES, planners, options)
+    totals = run(CASES, planners, options, args.repeat)
     print()
     for name, total in totals.items():
         extra = f"  (target 3 s: {total / 3.0:.2f}x)" if name == "lcgp" else ""
