@@ -288,7 +288,10 @@ def plan_potential_field(
     if outcome is not None:
         away = np.flatnonzero(~arrived)
         failed = names[int(away[np.argmax(remaining[away])])]
-        who = ", ".join(f"{names[i]} ({remaining[i]:.2f} m)" for i in away)
+        # the farthest three by name, so the one-line reason stays short
+        far = away[np.argsort(-remaining[away], kind="stable")][:3]
+        who = f"{len(away)} robot(s), farthest " + ", ".join(
+            f"{names[i]} ({remaining[i]:.2f} m)" for i in far)
         total = float(remaining.sum())
         if outcome == "stuck":
             reason = (f"stuck in a local minimum at t={t}: the total distance to the goals "
