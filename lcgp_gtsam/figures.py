@@ -29,7 +29,7 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.transforms import blended_transform_factory
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.fim import fim_batch
+from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
 from lcgp_gtsam.plots import ROBOT_COLOR, draw_world
 from lcgp_gtsam.scenario import Scenario
 
@@ -99,9 +99,12 @@ def lc_status(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
                 fims.append(fim_batch(conf[None], anchors, radius, noise)[0])
             except InputError:
                 fims.append(None)
-    return np.array(
-        [f is not None and scenario.constraints.satisfied(f) for f in fims], dtype=bool
-    )
+    ok = np.zeros(len(fims), dtype=bool)
+    good = [k for k, f in enumerate(fims) if f is not None]
+    if good:
+        lam, trace_inv = spectral_measures(np.stack([fims[k] for k in good]))
+        ok[good] = scenario.constraints.satisfied_measures(lam, trace_inv)
+    return ok
 
 
 def edge_colors(

@@ -10,7 +10,6 @@ the tests hold the two to 1e-9 relative agreement.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.graph import (
@@ -134,21 +133,27 @@ def e_optimality(fim: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(arr)[0])
 
 
+def spectral_measures(fims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """lambda_min and trace(F^-1) of a batch (S, D, D) from one batched eigendecomposition.
+
+    trace(F^-1) = sum(1 / lambda_i), +inf where F is singular by the shared rule; an empty F
+    (D = 0) has lambda_min = +inf and trace 0. One ``eigvalsh`` serves both measures, and it
+    avoids triangular solves, which multithreaded OpenBLAS makes slow for small matrices.
+    """
+    arr = np.asarray(fims, dtype=float)
+    S = arr.shape[0]
+    if arr.shape[1] == 0:
+        return np.full(S, np.inf), np.zeros(S)
+    spectra = np.linalg.eigvalsh(arr)
+    singular = is_singular_spectrum(spectra[:, 0], spectra[:, -1])
+    safe = np.where(singular[:, None], 1.0, spectra)
+    trace_inv = np.where(singular, np.inf, np.sum(1.0 / safe, axis=1))
+    return spectra[:, 0], trace_inv
+
+
 def _trace_inverse(arr: np.ndarray) -> float:
-    """trace(F^-1), or +inf when F is singular by the shared rule or Cholesky fails."""
-    if arr.shape[0] == 0:
-        return 0.0
-    lam = np.linalg.eigvalsh(arr)
-    if is_singular_spectrum(lam[0], lam[-1]):
-        return float("inf")
-    try:
-        chol = scipy.linalg.cholesky(arr, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        return float("inf")
-    inv_l = scipy.linalg.solve_triangular(
-        chol, np.eye(arr.shape[0]), lower=True, check_finite=False
-    )
-    return float(np.sum(inv_l * inv_l))  # trace(L^-T L^-1) = ||L^-1||_F^2
+    """trace(F^-1), or +inf when F is singular by the shared rule."""
+    return float(spectral_measures(arr[None])[1][0])
 
 
 def a_optimality(fim: np.ndarray) -> float:

@@ -112,6 +112,15 @@ class LocalizabilityConstraint:
             slack = min(slack, a_optimality(fim) - float(self.a_optimality))  # type: ignore[arg-type]
         return slack
 
+    def satisfied_measures(self, lambda_min: np.ndarray, trace_inv: np.ndarray) -> np.ndarray:
+        """Vectorized verdict from precomputed measures (see ``fim.spectral_measures``)."""
+        ok = np.ones(np.shape(lambda_min), dtype=bool)
+        if self.e_active:
+            ok &= np.asarray(lambda_min) >= float(self.e_optimality)  # type: ignore[arg-type]
+        if self.a_active:
+            ok &= -np.asarray(trace_inv) >= float(self.a_optimality)  # type: ignore[arg-type]
+        return ok
+
     def satisfied(self, fim: np.ndarray) -> bool:
         """Whether F meets every active bound (an empty F has lambda_min = inf, a_opt = 0)."""
         if self.e_active and not e_optimality(fim) >= self.e_optimality:

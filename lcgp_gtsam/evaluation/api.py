@@ -20,6 +20,7 @@ import pandas as pd
 
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import spectral_measures
 from lcgp_gtsam.estimation.lc import LocalizabilityConstraint
 from lcgp_gtsam.evaluation import metrics
 from lcgp_gtsam.evaluation.export import ChunkStore, write_outputs
@@ -235,30 +236,18 @@ def evaluate(
 def fim_measures(fims: np.ndarray, singular: np.ndarray, dimension: int,
                  constraints: LocalizabilityConstraint
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """lambda_min, CRLB and LC verdict of (S, D, D) FIMs from one batched eigendecomposition.
+    """lambda_min, CRLB and LC verdict of (S, D, D) FIMs (``fim.spectral_measures``).
 
-    Same quantities as ``fim.e_optimality``, ``fim.crlb`` and ``constraints.satisfied`` (tests
-    hold them equal), but ``fim.crlb`` inverts F with ``scipy.linalg.solve_triangular``, which
-    multithreaded OpenBLAS turns into ~10 ms per small matrix on a busy 2-core machine; here
-    trace(F^-1) = sum(1 / lambda_i) for all timesteps at once. ``singular`` is the shared rule
-    (``is_singular_spectrum``), already evaluated by the setup.
+    ``singular`` (the setup's evaluation of the shared rule) must agree with the measures'
+    own; it is kept in the signature for the callers that already hold it.
     """
     S = fims.shape[0]
     if fims.shape[1] == 0:
         return np.full(S, np.inf), np.zeros(S), np.ones(S, dtype=bool)
-    spectra = np.linalg.eigvalsh(fims)
-    lam = spectra[:, 0]
-    with np.errstate(divide="ignore"):
-        trace_inv = np.where(singular, np.inf, np.sum(1.0 / np.where(singular[:, None], 1.0,
-                                                                     spectra), axis=1))
-    n_na = fims.shape[1] // dimension
-    bound = np.sqrt(trace_inv / n_na)
-    ok = np.ones(S, dtype=bool)
-    if constraints.e_active:
-        ok &= lam >= float(constraints.e_optimality)  # type: ignore[arg-type]
-    if constraints.a_active:
-        ok &= -trace_inv >= float(constraints.a_optimality)  # type: ignore[arg-type]
-    return lam, bound, ok
+    lam, trace_inv = spectral_measures(fims)
+    trace_inv = np.where(singular, np.inf, trace_inv)
+    bound = np.sqrt(trace_inv / (fims.shape[1] // dimension))
+    return lam, bound, constraints.satisfied_measures(lam, trace_inv)
 
 
 def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fims: np.ndarray,

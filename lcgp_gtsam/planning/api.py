@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.fim import fim_batch
+from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
 from lcgp_gtsam.planning.graph import roadmap_robot_planner
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
@@ -50,7 +50,7 @@ def lambda_min_profile(
         return np.full(trajectories.shape[1], np.inf)
     batch = np.transpose(trajectories, (1, 0, 2))
     fims = fim_batch(batch, anchors, scenario.sensing_radius, scenario.noise)
-    return np.linalg.eigvalsh(fims)[:, 0]
+    return spectral_measures(fims)[0]
 
 
 def prioritized_result(
