@@ -348,3 +348,13 @@ def test_bad_trajectories_raise_input_error(tiny):
         evaluate(scn, bad)
     with pytest.raises(InputError, match="two timesteps"):
         evaluate(scn, traj[:, :1], paper_metrics=True)
+
+
+def test_solves_report_converged_status(tiny):
+    """A well-posed network converges in a few LM iterations: no solve may be labelled
+    max_iterations (guards the LM iteration cap against being mistaken for a status code)."""
+    scn, traj = tiny
+    res = evaluate(scn, traj, trials=3, seed=0)
+    assert res.summary["max_iterations_solves"] == 0
+    assert set(res.errors["status"]) == {"converged"}
+    assert 0 < res.summary["mean_iterations"] < 20

@@ -72,9 +72,19 @@ class LocalizationResult:
         return float(np.sqrt(np.mean(err * err))) if err.size else 0.0
 
 
-def _params(
-    max_iterations: int, relative_tolerance: float, absolute_tolerance: float
+#: Defaults of ``localize``, shared with the Monte Carlo evaluation's batched solver.
+MAX_ITERATIONS = 100
+RELATIVE_TOLERANCE = 1e-5
+ABSOLUTE_TOLERANCE = 1e-5
+ANCHOR_SIGMA = 1e-6
+
+
+def make_lm_params(
+    max_iterations: int = MAX_ITERATIONS,
+    relative_tolerance: float = RELATIVE_TOLERANCE,
+    absolute_tolerance: float = ABSOLUTE_TOLERANCE,
 ) -> gtsam.LevenbergMarquardtParams:
+    """The Levenberg-Marquardt settings ``localize`` uses."""
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(int(max_iterations))
     params.setRelativeErrorTol(float(relative_tolerance))
@@ -124,12 +134,12 @@ def localize(
     rng: np.random.Generator | int | None = None,
     init: str | np.ndarray = "truth",
     init_sigma: float = 0.5,
-    max_iterations: int = 100,
-    relative_tolerance: float = 1e-5,
-    absolute_tolerance: float = 1e-5,
+    max_iterations: int = MAX_ITERATIONS,
+    relative_tolerance: float = RELATIVE_TOLERANCE,
+    absolute_tolerance: float = ABSOLUTE_TOLERANCE,
     lm_params: gtsam.LevenbergMarquardtParams | None = None,
     pairs: np.ndarray | None = None,
-    anchor_sigma: float = 1e-6,
+    anchor_sigma: float = ANCHOR_SIGMA,
 ) -> LocalizationResult:
     """MAP-localize the network at true ``positions`` from noisy ranges.
 
@@ -171,7 +181,7 @@ def localize(
     rg = build_range_graph(
         pos, anc, r, noise, ranges=meas, pairs=pairs_arr, anchor_sigma=anchor_sigma
     )
-    params = lm_params or _params(max_iterations, relative_tolerance, absolute_tolerance)
+    params = lm_params or make_lm_params(max_iterations, relative_tolerance, absolute_tolerance)
     limit = params.getMaxIterations()
     try:
         optimizer = gtsam.LevenbergMarquardtOptimizer(rg.graph, rg.values(start), params)

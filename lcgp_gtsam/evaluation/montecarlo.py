@@ -47,6 +47,8 @@ import numpy as np
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_batch, is_singular_spectrum
 from lcgp_gtsam.estimation.graph import measured_pairs, norm_last, robot_key
+from lcgp_gtsam.estimation.localize import ANCHOR_SIGMA, make_lm_params
+from lcgp_gtsam.estimation.localize import MAX_ITERATIONS as LM_MAX_ITERATIONS
 from lcgp_gtsam.estimation.noise import RangeNoise
 
 INITS = ("truth", "previous", "perturbed")
@@ -55,11 +57,7 @@ PAPER_ENSEMBLE = 10
 #: Status codes stored in the result arrays (index = code); names match LocalizationStatus.
 STATUS_NAMES = ("converged", "max_iterations", "unlocalizable", "failed")
 CONVERGED, MAX_ITERATIONS, UNLOCALIZABLE, FAILED = range(4)
-#: LM settings, the defaults of ``estimation.localize`` (tests hold the two paths equal).
-LM_MAX_ITERATIONS = 100
-LM_RELATIVE_TOLERANCE = 1e-5
-LM_ABSOLUTE_TOLERANCE = 1e-5
-ANCHOR_SIGMA = 1e-6
+# LM settings are estimation.localize's own (make_lm_params, LM_MAX_ITERATIONS, ANCHOR_SIGMA).
 
 
 @dataclass(frozen=True)
@@ -202,11 +200,7 @@ class _Solver:
                                 for i in anchor_idx])
             needs_values = t in steps and not setup.singular[t]
             self.truth_values.append(self.values(t, pos[t, self.na]) if needs_values else None)
-        params = gtsam.LevenbergMarquardtParams()
-        params.setMaxIterations(LM_MAX_ITERATIONS)
-        params.setRelativeErrorTol(LM_RELATIVE_TOLERANCE)
-        params.setAbsoluteErrorTol(LM_ABSOLUTE_TOLERANCE)
-        self.params = params
+        self.params = make_lm_params()
 
     def values(self, t: int, start_na: np.ndarray) -> gtsam.Values:
         """LM start: anchors at their true positions, non-anchors at ``start_na`` (m, d)."""
