@@ -41,25 +41,6 @@ def draw_roadmap(ax: Axes, roadmap: Roadmap) -> Axes:
     return ax
 
 
-def draw_network(
-    ax: Axes,
-    positions: np.ndarray,
-    anchors: np.ndarray,
-    sensing_radius: float,
-    edge_color: str = "tab:green",
-) -> Axes:
-    """Robots (anchors red, others blue) and their range edges at one timestep."""
-    p = np.asarray(positions)[:, :2]
-    d = np.linalg.norm(positions[:, None, :] - positions[None, :, :], axis=-1)
-    i, j = np.nonzero(np.triu(d < sensing_radius, 1))
-    segs = np.stack([p[i], p[j]], axis=1)
-    ax.add_collection(LineCollection(segs, colors=edge_color, lw=0.5, alpha=0.6, zorder=1))
-    ax.scatter(p[~anchors, 0], p[~anchors, 1], s=14, c=ROBOT_COLOR, zorder=3, label="non-anchor")
-    ax.scatter(p[anchors, 0], p[anchors, 1], s=18, c=ANCHOR_COLOR, marker="s", zorder=3,
-               label="anchor")
-    return ax
-
-
 def draw_scenario(ax: Axes, scenario: Scenario, roadmap: Roadmap | None = None) -> Axes:
     """Bounds, obstacles, optional roadmap, starts (filled) and goals (rings)."""
     draw_world(ax, scenario)

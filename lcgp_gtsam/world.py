@@ -116,13 +116,3 @@ class World:
 
     def segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         return bool(self.segments_free(np.asarray(a)[None], np.asarray(b)[None])[0])
-
-    def obstacle_distance(self, points: np.ndarray) -> np.ndarray:
-        """Exact distance from each point to the nearest obstacle footprint (inf if none)."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        if not self.footprints:
-            return np.full(len(p), np.inf)
-        tree = shapely.STRtree(self.footprints)
-        pts = shapely.points(p[:, :2])
-        _, dist = tree.query_nearest(pts, return_distance=True, all_matches=False)
-        return np.asarray(dist, dtype=float)
