@@ -187,7 +187,7 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
     return best
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=int(__import__("os").environ.get("BF_EXAMPLES", "30")), deadline=None)
 @given(st.integers(0, 10_000))
 def test_search_matches_brute_force(seed):
     rng = np.random.default_rng(seed)

@@ -266,22 +266,21 @@ class IncrementalLCChecker:
         self.fim_old = (
             fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
         )
-        if m:
-            lam = np.linalg.eigvalsh(self.fim_old)
-            self.lambda_min_old, self.lambda_max_old = float(lam[0]), float(lam[-1])
-        else:
-            self.lambda_min_old, self.lambda_max_old = math.inf, 0.0
+        self._spectrum: tuple[float, float] | None = None if m else (math.inf, 0.0)
+        # Upper bound on lambda_max(F_old) (Gershgorin: largest absolute row sum), so that the
+        # margin tests below need one Cholesky each instead of an eigendecomposition.
+        self._lambda_max_bound = float(np.abs(self.fim_old).sum(axis=1).max()) if m else 0.0
 
-        # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite.
+        # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite:
+        # lambda_min(F_old) - beta > fallback_rtol * max(lambda_max, beta), tested (with the
+        # bound for lambda_max, so never more permissive) by a Cholesky of the shifted matrix.
         self._beta = float(constraint.e_optimality) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv_pq: np.ndarray | None = None
         self._minv_cm: np.ndarray | None = None
         self.e_fallback = False
         if constraint.e_active and m:
-            scale = max(self.lambda_max_old, self._beta)
-            minv = None
-            if self.lambda_min_old - self._beta > fallback_rtol * scale:
-                minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m))
+            margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
+            minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m), margin)
             if minv is None:
                 self.e_fallback = True
             else:
@@ -307,8 +306,8 @@ class IncrementalLCChecker:
         self._a_ready = True
         if not self._m:
             return
-        well_conditioned = self.lambda_min_old > 1e-7 * max(1.0, self.lambda_max_old)
-        finv = self._spd_inverse(self.fim_old) if well_conditioned else None
+        # well conditioned: lambda_min > 1e-7 max(1, lambda_max) (with the lambda_max bound)
+        finv = self._spd_inverse(self.fim_old, 1e-7 * max(1.0, self._lambda_max_bound))
         if finv is None:
             self._a_fallback = True
             return
@@ -333,16 +332,33 @@ class IncrementalLCChecker:
         """
         return np.ascontiguousarray(mat.reshape(n, d, n, d).transpose(1, 3, 0, 2))
 
-    @staticmethod
-    def _spd_inverse(mat: np.ndarray) -> np.ndarray | None:
-        """Symmetrized inverse of an SPD matrix, or None when Cholesky says it is not SPD.
+    @property
+    def lambda_min_old(self) -> float:
+        """Smallest eigenvalue of F_old (inf without planned non-anchors); computed on demand."""
+        return self._old_spectrum()[0]
 
-        The Cholesky factorization is the positive-definiteness test; the inverse itself comes
-        from ``np.linalg.inv``, which on this small size avoids the multithreaded triangular
-        solves that cost milliseconds of thread wake-up on a loaded machine.
+    @property
+    def lambda_max_old(self) -> float:
+        """Largest eigenvalue of F_old (0 without planned non-anchors); computed on demand."""
+        return self._old_spectrum()[1]
+
+    def _old_spectrum(self) -> tuple[float, float]:
+        if self._spectrum is None:
+            lam = np.linalg.eigvalsh(self.fim_old)
+            self._spectrum = (float(lam[0]), float(lam[-1]))
+        return self._spectrum
+
+    @staticmethod
+    def _spd_inverse(mat: np.ndarray, margin: float = 0.0) -> np.ndarray | None:
+        """Symmetrized inverse of an SPD matrix whose smallest eigenvalue exceeds ``margin``,
+        or None when the Cholesky factorization of ``mat - margin I`` says it does not.
+
+        The Cholesky factorization is the definiteness test; the inverse itself comes from
+        ``np.linalg.inv``, which on this small size avoids the multithreaded triangular solves
+        that cost milliseconds of thread wake-up on a loaded machine.
         """
         try:
-            np.linalg.cholesky(mat)
+            np.linalg.cholesky(mat - margin * np.eye(len(mat)) if margin > 0 else mat)
         except np.linalg.LinAlgError:
             return None
         inv = np.linalg.inv(mat)

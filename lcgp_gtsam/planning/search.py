@@ -10,37 +10,55 @@ roadmap distance to the goal, fewest roadmap hops to the goal), one reverse Dijk
 per robot; both obey the triangle inequality, so the pair is admissible and consistent for the
 lexicographic cost. Among equal priorities the deepest state goes first.
 
+Safe intervals (Phillips and Likhachev, SIPP, ICRA 2011): the search does not expand every
+waiting state (v, t), (v, t + 1), ... one by one. A node's timeline splits into *runs*: maximal
+stretches of timesteps where it is valid and waiting in it is collision free. A search label is
+(node, arrival time, distance); from a label the robot may leave at any timestep of its run, and
+for every neighbour only the earliest arrival in each of the neighbour's runs is generated (a
+later arrival in the same run, at the same distance, can be reached by waiting). A label is
+dominated, and not expanded, when a label already expanded in the same run arrived no later at
+no greater distance. This is exact: the search returns the same optimal cost as the plain
+(node, t) search, with far fewer expansions when robots must wait or detour. Later arrivals
+(into later runs of a neighbour, or after a failed first attempt) are generated lazily by
+continuation entries whose priority bounds the labels they produce, so A*'s order is kept.
+
 Horizon, derived rather than guessed: after the planned network's last motion (``end``) the
-world no longer changes, so every state (v, t >= end) is equivalent to (v, end). The search
-collapses them into one static layer, which makes the state space finite and the search
-complete for a fixed order: if a valid path exists it is found, and when none exists the
-search stops after exhausting (nodes x (end + 1)) states at most.
+world no longer changes, so a run that reaches ``end`` lasts forever and every arrival after
+``end`` is equivalent to one at ``end``. The state space is finite and the search complete for a
+fixed order: if a valid path exists it is found.
 
-A robot may stop at its goal at t only if staying there is valid for every timestep up to
-``end``; after that the network is static and the goal stays valid.
+A robot may stop at its goal only if staying there is valid for every timestep up to ``end``
+(its run at the goal lasts forever); after that the network is static.
 
-``release`` (default 0) holds the robot at its start until that timestep (waits only); the
-static layer then begins at max(end, release). The search stays complete for the paths that
-respect the release time. LCGP uses it only as a heuristic constraint on anchors (paper
-footnote on anchor behaviour), see ``graph.roadmap_robot_planner``.
+``release`` (default 0) holds the robot at its start until that timestep (waits only). The
+search stays complete for the paths that respect the release time. LCGP uses it only as a
+heuristic constraint on anchors (paper footnote on anchor behaviour), see
+``graph.roadmap_robot_planner``.
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
+import sys
 from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
-from lcgp_gtsam.planning.motion import motions_clear
+from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.validity import ValidSets
 
 #: Radius (in roadmap edges) of the validity prefetch around an expanded node; 3 measured best
 #: on the paper cases (2: more small LC batches, 4+: more unused candidates).
 PREFETCH_HOPS = 3
+#: Timesteps of wait-collision checks computed at once for one node (vectorized over time).
+WAIT_CHUNK = 16
+#: Run end of a run that reaches the network's end: the node stays valid forever.
+FOREVER = sys.maxsize
+
+_LABEL, _RETRY, _LATER = 0, 1, 2
 
 
 @dataclass
@@ -50,6 +68,7 @@ class SearchStats:
     best_h: float = np.inf
     best_node: int = -1
     motion_rejections: int = 0
+    dominated: int = 0
 
 
 class NoPath(Exception):
@@ -77,45 +96,22 @@ def search_path(
     release: int = 0,
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none."""
+    if objective not in ("distance", "time"):
+        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    time_first = objective == "time"
     end = network.end
     release = max(int(release), 0)
-    layer = max(end, release)  # from here on every state (v, t) equals (v, layer)
+    layer = max(end, release)
     stats = SearchStats()
     if not np.isfinite(heuristic[start]):
         raise NoPath(0, "the goal is not connected to the start on the roadmap", stats)
     if not valid.valid(np.array([start]), 0)[0]:
         raise NoPath(0, "its start is not in its valid set at t=0", stats)
 
-    goal_ok: dict[int, bool] = {}  # filled from `end` downwards, so keys are contiguous
-
-    def can_stop_at_goal(t: int) -> bool:
-        """Staying at the goal from t through the network's end is valid and collision free."""
-        if t >= end:
-            return True
-        lowest = min(goal_ok, default=end + 1)
-        ok = goal_ok.get(lowest, True)
-        here = positions[goal]
-        for s in range(lowest - 1, t - 1, -1):
-            if ok:
-                ok = bool(valid.valid(np.array([goal]), s)[0])
-            if ok and s < end:
-                ok = bool(motions_clear(here, here[None], network.at(s), network.at(s + 1),
-                                       min_separation)[0])
-            goal_ok[s] = ok
-        return goal_ok[t]
-
-    if objective not in ("distance", "time"):
-        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
-    time_first = objective == "time"
-
-    def cost(g_dist: float, t: int) -> tuple[float, float]:
-        return (t, g_dist) if time_first else (g_dist, t)
-
-    def priority(g_dist: float, t: int, u: int) -> tuple[float, float, float]:
-        """Lexicographic f = g + h over (distance, time) or (time, distance), deepest first."""
-        f_dist = round(g_dist + float(heuristic[u]), 9)
-        f_time = t + int(hops[u])
-        return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g_dist)
+    has_planned = len(network) > 0
+    if has_planned:
+        stacked = network.stacked()  # (m, end + 1, d)
+        moved = np.sqrt(((stacked[:, 1:] - stacked[:, :-1]) ** 2).sum(axis=2))  # (m, end)
 
     balls: dict[int, np.ndarray] = {}
 
@@ -130,97 +126,198 @@ def search_path(
             balls[v] = b
         return b
 
-    # Per node, computed once per search: successors (v itself first, i.e. the wait) with
-    # finite heuristic and their step lengths.
+    vcache: dict[tuple[int, int], bool] = {}
+
+    def is_valid(u: int, s: int, around: int) -> bool:
+        """Validity of node u at timestep s (prefetching the ball around ``around``)."""
+        k = s if s < end else end
+        r = vcache.get((u, k))
+        if r is None:
+            r = vcache[(u, k)] = bool(valid.valid(np.array([u]), k, partial(ball, around))[0])
+        return r
+
+    def valid_batch(cand: np.ndarray, s: int, around: int) -> np.ndarray:
+        k = s if s < end else end
+        ok = valid.valid(cand, k, partial(ball, around))
+        for u, r in zip(cand.tolist(), ok.tolist(), strict=True):
+            vcache[(u, k)] = r
+        return ok
+
+    wait_memo: dict[int, np.ndarray] = {}
+
+    def wait_clear(v: int, s: int) -> bool:
+        """Waiting at v from s to s + 1 keeps the separation from every planned robot."""
+        if s >= end:
+            return True  # static world: the separation is part of validity
+        arr = wait_memo.get(v)
+        if arr is None:
+            arr = wait_memo[v] = np.full(end, -1, dtype=np.int8)
+        x = arr[s]
+        if x < 0:
+            b = min(end, s + WAIT_CHUNK)
+            o0, o1 = stacked[:, s:b], stacked[:, s + 1 : b + 1]  # (m, K, d)
+            p = positions[v]
+            near = ((o0 - p) ** 2).sum(axis=2) < (min_separation + moved[:, s:b]) ** 2
+            clear = np.ones(b - s, dtype=bool)
+            if near.any():
+                jm, jk = np.nonzero(near)
+                dist = closest_approach(p, p, o0[jm, jk], o1[jm, jk])
+                hit = jk[dist < min_separation]
+                clear[hit] = False
+            arr[s:b] = clear
+            x = arr[s]
+        return bool(x)
+
+    run_memo: dict[tuple[int, int], int] = {}
+
+    def run_end(v: int, t: int) -> int:
+        """Last timestep of the run of v that contains t (v valid at t), or FOREVER."""
+        if t >= end:
+            return FOREVER
+        e = run_memo.get((v, t))
+        if e is not None:
+            return e
+        s = t
+        while s < end and wait_clear(v, s) and is_valid(v, s + 1, v):
+            s += 1
+        e = FOREVER if s >= end else s
+        for k in range(t, min(s, end) + 1):
+            run_memo[(v, k)] = e
+        return e
+
+    def moves_clear(v: int, cand: np.ndarray, step: np.ndarray, s: int) -> np.ndarray:
+        """Moves v -> cand[i] during timestep s keep the separation from the planned robots."""
+        if not has_planned:
+            return np.ones(len(cand), dtype=bool)
+        k = s if s < end else end
+        o0 = stacked[:, k]
+        o1 = stacked[:, k + 1] if k < end else o0
+        mv = moved[:, k] if k < end else 0.0
+        here = positions[v]
+        # Only robots that could come within min_separation during the step matter
+        # (triangle inequality on both displacements).
+        reach = (min_separation + float(step.max())) + mv
+        dx = o0 - here
+        near = (dx * dx).sum(axis=1) < reach * reach
+        if not near.any():
+            return np.ones(len(cand), dtype=bool)
+        ok = motions_clear(here, positions[cand], o0[near], o1[near], min_separation)
+        stats.motion_rejections += int(len(ok) - ok.sum())
+        return ok
+
     succ: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def successors(v: int) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbours of v with finite heuristic and their step lengths (computed once)."""
         out = succ.get(v)
         if out is None:
-            cand = np.concatenate(([v], neighbors[v])).astype(np.intp)
+            cand = np.asarray(neighbors[v], dtype=np.intp)
             cand = cand[np.isfinite(heuristic[cand])]
             step = np.sqrt(((positions[cand] - positions[v]) ** 2).sum(axis=1))
             out = succ[v] = (cand, step)
         return out
 
-    # Per timestep: planned positions at t and t + 1 and how far each planned robot moves.
-    motion_at: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    def priority(g: float, t: int, u: int) -> tuple[float, float, float]:
+        """Lexicographic f = g + h over (distance, time) or (time, distance), deepest first."""
+        f_dist = round(g + float(heuristic[u]), 9)
+        f_time = t + int(hops[u])
+        return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g)
 
-    def planned_motion(t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        k = min(t, end)
-        out = motion_at.get(k)
-        if out is None:
-            o0, o1 = network.at(k), network.at(k + 1)
-            out = motion_at[k] = (o0, o1, np.sqrt(((o1 - o0) ** 2).sum(axis=1)))
-        return out
-
-    has_planned = len(network) > 0
+    # labels[i] = (node, arrival, distance, parent label, departure from the parent, step length)
+    labels: list[tuple[int, int, float, int, int, float]] = [(start, 0, 0.0, -1, -1, 0.0)]
+    window: dict[int, int] = {}  # expanded label -> last timestep it may depart
+    closed: dict[tuple[int, int], list[tuple[int, float]]] = {}
+    best_at: dict[tuple[int, int], float] = {}
     counter = itertools.count()
-    # heap entries: (priority..., tie, g_dist, t, node)
-    heap: list[tuple[float, float, float, int, float, int, int]] = [
-        (*priority(0.0, 0, start), next(counter), 0.0, 0, start)
-    ]
-    parent: dict[tuple[int, int], tuple[int, int] | None] = {(start, 0): None}
-    best_g: dict[tuple[int, int], tuple[float, float]] = {(start, 0): cost(0.0, 0)}
-    closed: set[tuple[int, int]] = set()
+    heap: list[tuple] = [(*priority(0.0, 0, start), next(counter), _LABEL, 0)]
     heappop, heappush = heapq.heappop, heapq.heappush
 
+    def push_label(u: int, a: int, g: float, parent: int, dep: int, du: float) -> None:
+        gr = round(g, 9)
+        labels.append((u, a, g, parent, dep, du))
+        lid = len(labels) - 1
+        prev = best_at.get((u, a))
+        if prev is not None and prev <= gr:
+            # dominated at birth, but the parent's later departures may still reach later
+            # runs of u that nothing else reaches
+            if window[parent] > dep:
+                heappush(heap, (*priority(g, a + 1, u), next(counter), _LATER, lid))
+            return
+        best_at[(u, a)] = gr
+        heappush(heap, (*priority(g, a, u), next(counter), _LABEL, lid))
+
+    def scan(parent: int, u: int, du: float, s: int) -> None:
+        """From the parent label, the earliest departure >= s that reaches u validly."""
+        v, _, g, _, _, _ = labels[parent]
+        last = window[parent]
+        step = np.array([du])
+        while s <= last:
+            if is_valid(u, s + 1, v) and moves_clear(v, np.array([u]), step, s)[0]:
+                push_label(u, s + 1, g + du, parent, s, du)
+                return
+            s += 1
+
+    found: int | None = None
     while heap:
-        _, _, _, _, g, t, v = heappop(heap)
-        key = (v, t if t < layer else layer)
-        if key in closed:
+        entry = heappop(heap)
+        kind = entry[4]
+        if kind == _RETRY:
+            _, _, _, _, _, parent, u, du, s = entry
+            scan(parent, u, du, s)
             continue
-        closed.add(key)
+        lid = entry[5]
+        v, t, g, parent, dep, du = labels[lid]
+        if kind == _LATER:
+            # the parent's later departures that reach v's next run
+            e = run_end(v, t)
+            if e != FOREVER and e < window[parent]:
+                scan(parent, v, du, e)
+            continue
+        e = run_end(v, t)
+        if parent >= 0 and window[parent] > dep:
+            # later runs of v reachable from the parent: bounded below by this label
+            heappush(heap, (*priority(g, t + 1, v), next(counter), _LATER, lid))
+        key = (v, e)
+        gr = round(g, 9)
+        bucket = closed.get(key)
+        if bucket is not None and any(t0 <= t and g0 <= gr for t0, g0 in bucket):
+            stats.dominated += 1
+            continue
+        if bucket is None:
+            closed[key] = [(t, gr)]
+        else:
+            bucket.append((t, gr))
         stats.expanded += 1
-        if t > stats.max_t:
-            stats.max_t = t
+        e_eff = layer if e == FOREVER else e
+        if e_eff > stats.max_t:
+            stats.max_t = e_eff
         if heuristic[v] < stats.best_h:
             stats.best_h, stats.best_node = float(heuristic[v]), v
-        if v == goal and can_stop_at_goal(t):
-            return _unwind(parent, (v, t)), stats
+        if v == goal and e == FOREVER:
+            found = lid
+            break
         if max_expansions is not None and stats.expanded >= max_expansions:
             break
-        t1 = t + 1
+        s0 = max(t, release)
+        last = e if e != FOREVER else max(s0, layer)
+        if s0 > last:
+            continue
+        window[lid] = last
         cand, step = successors(v)
-        if t < release:
-            cand, step = cand[:1], step[:1]  # held at the start: waits only
-        elif t >= layer:
-            cand, step = cand[1:], step[1:]  # waiting in the static layer: the same state
         if len(cand) == 0:
             continue
-        ok = valid.valid(cand, t1, prefetch=partial(ball, v))
-        if not ok.all():
-            cand, step = cand[ok], step[ok]
-            if len(cand) == 0:
-                continue
-        if has_planned:
-            others0, others1, moved = planned_motion(t)
-            here = positions[v]
-            # Only robots that could come within min_separation during the step matter
-            # (triangle inequality on both displacements).
-            reach = (min_separation + float(step.max())) + moved
-            dx = others0 - here
-            near = (dx * dx).sum(axis=1) < reach * reach
-            if near.any():
-                ok = motions_clear(here, positions[cand], others0[near], others1[near],
-                                   min_separation)
-                if not ok.all():
-                    stats.motion_rejections += int(len(ok) - ok.sum())
-                    cand, step = cand[ok], step[ok]
-        k_t1 = t1 if t1 < layer else layer
-        for u, du in zip(cand.tolist(), step.tolist(), strict=True):
-            k1 = (u, k_t1)
-            if k1 in closed:
-                continue
-            g1 = g + du
-            c1 = cost(g1, t1)
-            prev = best_g.get(k1)
-            if prev is not None and prev <= c1:
-                continue
-            best_g[k1] = c1
-            parent[(u, t1)] = (v, t)
-            heappush(heap, (*priority(g1, t1, u), next(counter), g1, t1, u))
+        ok = valid_batch(cand, s0 + 1, v)
+        if ok.any():
+            ok[ok] = moves_clear(v, cand[ok], step[ok], s0)
+        for u, du_, good in zip(cand.tolist(), step.tolist(), ok.tolist(), strict=True):
+            if good:
+                push_label(u, s0 + 1, g + du_, lid, s0, du_)
+            elif s0 < last:
+                heappush(heap, (*priority(g + du_, s0 + 2, u), next(counter), _RETRY,
+                                lid, u, du_, s0 + 1))
 
+    if found is not None:
+        return _unwind(labels, found), stats
     if max_expansions is not None and stats.expanded >= max_expansions:
         raise NoPath(stats.max_t, f"search budget of {max_expansions} expansions exhausted", stats)
     if stats.max_t < layer:
@@ -234,12 +331,17 @@ def search_path(
     raise NoPath(end, reason, stats)
 
 
-def _unwind(
-    parent: dict[tuple[int, int], tuple[int, int] | None], state: tuple[int, int]
-) -> list[int]:
+def _unwind(labels: list[tuple[int, int, float, int, int, float]], lid: int) -> list[int]:
+    """Nodes per timestep: each label's node is held from its arrival until the next
+    label's departure."""
+    chain: list[tuple[int, int, int]] = []
+    while lid >= 0:
+        node, arrival, _, parent, dep, _ = labels[lid]
+        chain.append((node, arrival, dep))
+        lid = parent
+    chain.reverse()
     path: list[int] = []
-    cur: tuple[int, int] | None = state
-    while cur is not None:
-        path.append(cur[0])
-        cur = parent[cur]
-    return path[::-1]
+    for k, (node, arrival, _) in enumerate(chain):
+        leave = chain[k + 1][2] if k + 1 < len(chain) else arrival
+        path.extend([node] * (leave - arrival + 1))
+    return path
