@@ -25,6 +25,7 @@ import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.prioritized import RobotPlanner
 from lcgp_gtsam.planning.result import PlanningFailure
 from lcgp_gtsam.planning.search import NoPath, SearchStats, search_path
@@ -47,6 +48,13 @@ def roadmap_robot_planner(
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
+    edges = roadmap.graph.edges(data="length")
+    occupancy = NetworkOccupancy(
+        roadmap.positions,
+        min_separation=min_sep,
+        sensing_radius=scenario.sensing_radius,
+        max_step=max((float(w) for _, _, w in edges), default=0.0),
+    )
     if stats is not None:
         stats.setdefault("expanded", 0)
         stats.setdefault("lc_checks", 0)
@@ -65,6 +73,8 @@ def roadmap_robot_planner(
             sensing_radius=scenario.sensing_radius,
             noise=scenario.noise,
             require_connected=constrained,
+            occupancy=occupancy,
+            reach=roadmap.hops_to(roadmap.start_nodes[i]) if constrained else None,
         )
         def search(hold: int) -> tuple[list[int], SearchStats]:
             return search_path(
@@ -79,6 +89,7 @@ def roadmap_robot_planner(
                 max_expansions=max_expansions,
                 objective=objective,
                 release=hold,
+                occupancy=valid.occupancy,
             )
 
         try:

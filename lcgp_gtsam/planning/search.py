@@ -48,6 +48,7 @@ import numpy as np
 
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.validity import ValidSets
 
 #: Radius (in roadmap edges) of the validity prefetch around an expanded node; 3 measured best
@@ -94,8 +95,14 @@ def search_path(
     max_expansions: int | None = None,
     objective: str = "distance",
     release: int = 0,
+    occupancy: NetworkOccupancy | None = None,
 ) -> tuple[list[int], SearchStats]:
-    """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none."""
+    """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
+
+    ``occupancy`` (synced with ``network``, built for these ``positions`` with a ``max_step``
+    of at least the longest edge) answers the wait and crowding questions from tables; without
+    it they are computed per query, with the same answers.
+    """
     if objective not in ("distance", "time"):
         raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
     time_first = objective == "time"
@@ -149,6 +156,8 @@ def search_path(
         """Waiting at v from s to s + 1 keeps the separation from every planned robot."""
         if s >= end:
             return True  # static world: the separation is part of validity
+        if occupancy is not None:
+            return not occupancy.wait_blocked[s, v]
         arr = wait_memo.get(v)
         if arr is None:
             arr = wait_memo[v] = np.full(end, -1, dtype=np.int8)
@@ -190,6 +199,8 @@ def search_path(
         if not has_planned:
             return np.ones(len(cand), dtype=bool)
         k = s if s < end else end
+        if occupancy is not None and not occupancy.crowded[k, v]:
+            return np.ones(len(cand), dtype=bool)
         o0 = stacked[:, k]
         o1 = stacked[:, k + 1] if k < end else o0
         mv = moved[:, k] if k < end else 0.0

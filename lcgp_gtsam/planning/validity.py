@@ -18,6 +18,7 @@ import numpy as np
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
 from lcgp_gtsam.estimation.noise import RangeNoise
 from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 
 UNKNOWN, INVALID, VALID = -1, 0, 1
 
@@ -35,6 +36,8 @@ class ValidSets:
         sensing_radius: float,
         noise: RangeNoise,
         require_connected: bool,
+        occupancy: NetworkOccupancy | None = None,
+        reach: np.ndarray | None = None,
     ) -> None:
         self.nodes = nodes
         self.network = network
@@ -43,6 +46,10 @@ class ValidSets:
         self.sensing_radius = sensing_radius
         self.noise = noise
         self.require_connected = require_connected
+        # hops from the robot's start per node: nodes with reach > t cannot be occupied at t
+        self.reach = None if reach is None else np.asarray(reach)
+        # the geometric half from precomputed tables when given (synced with ``network``)
+        self.occupancy = occupancy.sync(network) if occupancy is not None else None
         self._memo: dict[int, np.ndarray] = {}
         self._checkers: dict[int, IncrementalLCChecker] = {}
         self.lc_checks = 0
@@ -70,6 +77,11 @@ class ValidSets:
         if memo is None:
             memo = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
             self._memo[k] = memo
+            if self.reach is not None and k < self.network.end:
+                # first question about timestep k: answer it for every node the robot can
+                # occupy by then, in one batch
+                first = np.union1d(nodes, np.flatnonzero(self.reach <= k))
+                memo[first] = np.where(self._evaluate(first, k), VALID, INVALID)
         vals = memo[nodes]
         if vals.min() != UNKNOWN:
             return vals == VALID
@@ -89,12 +101,31 @@ class ValidSets:
         others = self.network.at(t)
         if len(others) == 0:
             return np.ones(len(nodes), dtype=bool)
-        d = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)
-        ok = np.all(d >= self.min_separation, axis=1)
-        self.separation_rejections += int((~ok).sum())
-        if self.require_connected:
-            ok &= np.any(d < self.sensing_radius, axis=1)
-        if self.constraint is not None and not self.constraint.is_trivial and ok.any():
+        lc = self.constraint is not None and not self.constraint.is_trivial
+        occ = self.occupancy
+        if occ is not None:
+            row = occ.row(t)
+            ok = ~occ.too_close[row, nodes]
+            self.separation_rejections += int((~ok).sum())
+            if self.require_connected or lc:
+                count = occ.in_range[row, nodes]
+                if self.require_connected:
+                    ok &= count > 0
+                if lc:  # Lemma 1: fewer than d robots in range -> singular FIM, LC fails
+                    lemma = ok & (count < others.shape[1])
+                    if self.require_connected:
+                        lemma &= count > 0
+                    n_lemma = int(lemma.sum())
+                    self.lc_checks += n_lemma  # counted as the checker would have
+                    self.lc_rejections += n_lemma
+                    ok &= ~lemma
+        else:
+            d = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)
+            ok = np.all(d >= self.min_separation, axis=1)
+            self.separation_rejections += int((~ok).sum())
+            if self.require_connected:
+                ok &= np.any(d < self.sensing_radius, axis=1)
+        if lc and ok.any():
             idx = np.flatnonzero(ok)
             passed = self._checker(t, others).check(pts[idx])
             self.lc_checks += len(idx)

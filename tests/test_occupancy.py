@@ -1,0 +1,112 @@
+"""The occupancy tables against brute force, and the search with and without them."""
+
+from __future__ import annotations
+
+import itertools
+
+import networkx as nx
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lcgp_gtsam.planning.motion import closest_approach, motions_clear
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.search import NoPath, search_path
+
+MIN_SEP, RADIUS, STEP = 0.4, 3.0, 1.5
+
+
+def random_network(rng: np.random.Generator, nodes: np.ndarray, robots: int) -> PlannedNetwork:
+    """Robots walking random 0-1.5 m steps (some waiting, some ending early) near the nodes."""
+    net = PlannedNetwork(2)
+    for k in range(robots):
+        length = int(rng.integers(0, 12))
+        start = nodes[rng.integers(len(nodes))] + rng.normal(0, 0.3, 2)
+        steps = rng.normal(0, 0.8, (length, 2)) * (rng.random((length, 1)) < 0.8)
+        net.add(100 + k, bool(rng.random() < 0.3), np.vstack([start, start + np.cumsum(steps, 0)]))
+    return net
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_tables_match_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    nodes = rng.uniform(0, 8, (120, 2))
+    net = random_network(rng, nodes, int(rng.integers(1, 6)))
+    occ = NetworkOccupancy(nodes, min_separation=MIN_SEP, sensing_radius=RADIUS, max_step=STEP)
+    # robots join one at a time (the network's end grows), as in prioritized planning
+    grown = PlannedNetwork(2)
+    for k, robot in enumerate(net.robots):
+        grown.add(robot, net.anchors[k], net.trajectory(robot))
+        occ.sync(grown)
+    assert occ.end == net.end
+    for t in range(net.end + 3):
+        others = net.at(t)
+        d = np.linalg.norm(nodes[:, None] - others[None], axis=2)
+        row = occ.row(t)
+        np.testing.assert_array_equal(occ.too_close[row], (d < MIN_SEP).any(axis=1))
+        np.testing.assert_array_equal(occ.in_range[row], (d < RADIUS).sum(axis=1))
+        o0, o1 = net.at(t), net.at(t + 1)
+        passing = closest_approach(nodes[:, None], nodes[:, None], o0[None], o1[None])
+        expected = (passing < MIN_SEP).any(axis=1)
+        got = occ.wait_blocked[row] | occ.too_close[row] | occ.too_close[occ.row(t + 1)]
+        np.testing.assert_array_equal(got, expected)
+        # every move of <= STEP that is not clear starts from a crowded node
+        ends = nodes + rng.uniform(-1, 1, nodes.shape) * STEP / np.sqrt(2)
+        for v in range(len(nodes)):
+            if not motions_clear(nodes[v], ends[v][None], o0, o1, MIN_SEP)[0]:
+                assert occ.crowded[row, v]
+
+
+def grid(n: int, rng: np.random.Generator):
+    pos = np.array([[x, y] for y in range(n) for x in range(n)], dtype=float) * 1.0
+    edges = [
+        (u, v) for u, v in itertools.combinations(range(n * n), 2)
+        if np.linalg.norm(pos[u] - pos[v]) < 1.5 and rng.random() < 0.85
+    ]
+    nbrs = tuple(
+        np.array(sorted({b for a, b in edges if a == v} | {a for a, b in edges if b == v}),
+                 dtype=np.intp)
+        for v in range(n * n)
+    )
+    g = nx.Graph()
+    g.add_nodes_from(range(n * n))
+    g.add_weighted_edges_from((u, v, float(np.linalg.norm(pos[u] - pos[v]))) for u, v in edges)
+    return pos, nbrs, g
+
+
+class TableValid:
+    def __init__(self, table: np.ndarray) -> None:
+        self.table = table
+
+    def valid(self, nodes, t, prefetch=None):
+        return self.table[min(t, len(self.table) - 1)][nodes]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000))
+def test_search_is_the_same_with_tables(seed):
+    """The tables only replace per-query geometry: the search returns the same path."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 7))
+    pos, nbrs, g = grid(n, rng)
+    net = random_network(rng, pos, int(rng.integers(1, 5)))
+    goal = n * n - 1
+    lengths = nx.single_source_dijkstra_path_length(g, goal)
+    h = np.array([lengths.get(v, np.inf) for v in range(n * n)])
+    hop_len = nx.single_source_shortest_path_length(g, goal)
+    hops = np.array([hop_len.get(v, 10**6) for v in range(n * n)])
+    occ = NetworkOccupancy(pos, min_separation=MIN_SEP, sensing_radius=RADIUS, max_step=STEP)
+    occ.sync(net)
+    # validity includes the vertex separation (the ValidSets contract), plus random cuts
+    table = (rng.random((net.end + 1, n * n)) < 0.85) & ~occ.too_close
+    results = []
+    for tables in (None, occ):
+        try:
+            path, _ = search_path(pos, nbrs, 0, goal, h, hops, TableValid(table), net, MIN_SEP,
+                                  occupancy=tables)
+            results.append(path)
+        except NoPath as exc:
+            results.append(exc.reason)
+    assert results[0] == results[1]
