@@ -9,9 +9,12 @@ scenario: the plain Halton sequence has no randomness, and the scrambled one is 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import networkx as nx
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 from scipy.stats import qmc
 
@@ -44,21 +47,26 @@ class Roadmap:
     def has_edge(self, u: int, v: int) -> bool:
         return u == v or self.graph.has_edge(u, v)
 
+    @cached_property
+    def _csr(self) -> csr_matrix:
+        """The edge lengths as a symmetric sparse matrix, for scipy's C shortest paths."""
+        n = self.num_nodes
+        edges = np.array([(u, v, w) for u, v, w in self.graph.edges(data="length")],
+                         dtype=float).reshape(-1, 3)
+        u, v, w = edges[:, 0].astype(np.intp), edges[:, 1].astype(np.intp), edges[:, 2]
+        return csr_matrix((np.concatenate([w, w]), (np.concatenate([u, v]),
+                                                    np.concatenate([v, u]))), shape=(n, n))
+
     def distances_to(self, node: int) -> np.ndarray:
         """Exact roadmap distance from every node to ``node`` (inf where unreachable)."""
-        lengths = nx.single_source_dijkstra_path_length(self.graph, node, weight="length")
-        out = np.full(self.num_nodes, np.inf)
-        for v, d in lengths.items():
-            out[v] = d
-        return out
-
+        return dijkstra(self._csr, directed=False, indices=int(node))
 
     def hops_to(self, node: int) -> np.ndarray:
         """Fewest roadmap edges from every node to ``node`` (a large number where unreachable)."""
-        lengths = nx.single_source_shortest_path_length(self.graph, node)
+        hops = dijkstra(self._csr, directed=False, indices=int(node), unweighted=True)
         out = np.full(self.num_nodes, np.iinfo(np.int32).max // 2, dtype=np.int64)
-        for v, d in lengths.items():
-            out[v] = d
+        finite = np.isfinite(hops)
+        out[finite] = hops[finite].astype(np.int64)
         return out
 
 
