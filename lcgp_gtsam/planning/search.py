@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 import sys
 from dataclasses import dataclass
 from functools import partial
@@ -194,6 +195,30 @@ def search_path(
             run_memo[(v, k)] = e
         return e
 
+    near_memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list] | None] = {}
+
+    def near_motions(v: int, k: int) -> tuple[np.ndarray, np.ndarray, list] | None:
+        """The planned robots' motions during step k that a move out of v could come within
+        the separation of (triangle inequality on both displacements), or None."""
+        key = (v, k)
+        if key in near_memo:
+            return near_memo[key]
+        o0 = stacked[:, k]
+        o1 = stacked[:, k + 1] if k < end else o0
+        mv = moved[:, k] if k < end else 0.0
+        _, step = successors(v)
+        reach = (min_separation + (float(step.max()) if len(step) else 0.0)) + mv
+        dx = o0 - positions[v]
+        near = (dx * dx).sum(axis=1) < reach * reach
+        out = None
+        if near.any():
+            a0, a1 = o0[near], o1[near]
+            out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
+        near_memo[key] = out
+        return out
+
+    planar = positions.shape[1] == 2
+
     def moves_clear(v: int, cand: np.ndarray, step: np.ndarray, s: int) -> np.ndarray:
         """Moves v -> cand[i] during timestep s keep the separation from the planned robots."""
         if not has_planned:
@@ -201,18 +226,14 @@ def search_path(
         k = s if s < end else end
         if occupancy is not None and not occupancy.crowded[k, v]:
             return np.ones(len(cand), dtype=bool)
-        o0 = stacked[:, k]
-        o1 = stacked[:, k + 1] if k < end else o0
-        mv = moved[:, k] if k < end else 0.0
-        here = positions[v]
-        # Only robots that could come within min_separation during the step matter
-        # (triangle inequality on both displacements).
-        reach = (min_separation + float(step.max())) + mv
-        dx = o0 - here
-        near = (dx * dx).sum(axis=1) < reach * reach
-        if not near.any():
+        near = near_motions(v, k)
+        if near is None:
             return np.ones(len(cand), dtype=bool)
-        ok = motions_clear(here, positions[cand], o0[near], o1[near], min_separation)
+        if planar and len(cand) == 1:
+            ok = np.array([_move_clear_2d(positions[v].tolist(), positions[cand[0]].tolist(),
+                                          near[2], min_separation)])
+        else:
+            ok = motions_clear(positions[v], positions[cand], near[0], near[1], min_separation)
         stats.motion_rejections += int(len(ok) - ok.sum())
         return ok
 
@@ -340,6 +361,26 @@ def search_path(
               f"is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap distance "
               f"to the goal ({stats.expanded} states explored)")
     raise NoPath(end, reason, stats)
+
+
+def _move_clear_2d(
+    here: list[float], to: list[float], others: list, min_separation: float
+) -> bool:
+    """``motions_clear`` for one planar move, in scalar arithmetic (the same operations as
+    ``motion.closest_approach``): far cheaper than numpy for the few robots near one node."""
+    hx, hy = here
+    ux, uy = to[0] - hx, to[1] - hy
+    for (ax, ay), (bx, by) in others:
+        px, py = hx - ax, hy - ay
+        vx, vy = ux - (bx - ax), uy - (by - ay)
+        vv = vx * vx + vy * vy
+        s = 0.0
+        if vv > 0:
+            s = min(max(-(px * vx + py * vy) / vv, 0.0), 1.0)
+        cx, cy = px + s * vx, py + s * vy
+        if math.sqrt(cx * cx + cy * cy) < min_separation:
+            return False
+    return True
 
 
 def _unwind(labels: list[tuple[int, int, float, int, int, float]], lid: int) -> list[int]:
