@@ -82,12 +82,13 @@ def main() -> None:
         print(f"\nscaling family: order={args.order} anchor_release={scale_release} (lcgp)")
         run(SCALE, [p for p in planners if p in ("lcgp", "astar")],
             {**options, "anchor_release": parse_release(scale_release)}, rows=SCALE_ROWS)
-        previous = None
-        for n, name, seconds in SCALE_ROWS:
-            ratio = f"  ({seconds / previous:.1f}x the previous size)" if previous else ""
+        previous: dict[str, tuple[int, float]] = {}
+        for n, name, seconds in sorted(SCALE_ROWS, key=lambda row: (row[1], row[0])):
+            last = previous.get(name)
+            ratio = f"  ({seconds / last[1]:.1f}x the {last[0]}-robot time)" if last else ""
             target = f"  (target 60 s: {seconds / 60:.2f}x)" if n == 100 else ""
             print(f"{n:>4} robots, {name:<8} {seconds:8.2f} s{ratio}{target}")
-            previous = seconds if name == "lcgp" else previous
+            previous[name] = (n, seconds)
 
 
 def parse_release(value: str) -> int | str:
