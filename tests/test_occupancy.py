@@ -110,3 +110,45 @@ def test_search_is_the_same_with_tables(seed):
         except NoPath as exc:
             results.append(exc.reason)
     assert results[0] == results[1]
+
+
+def test_valid_sets_with_tables_and_reach_prefetch_equal_plain_and_gtsam(case_files):
+    """ValidSets answers do not depend on the tables or on the reach-ordered prefetch, and agree
+    with the definition: separation, a planned robot in range, lambda_min of the GTSAM FIM."""
+    from lcgp_gtsam.estimation.fim import fim_gtsam
+    from lcgp_gtsam.planning import plan
+    from lcgp_gtsam.planning.validity import ValidSets
+    from lcgp_gtsam.roadmap import build_roadmap
+    from lcgp_gtsam.scenario import load_scenario
+
+    scn = load_scenario(case_files[3])
+    res = plan(scn, "lcgp", order="auto", anchor_release="auto")
+    order = [scn.robot_names.index(name) for name in res.attempts[-1].order]
+    rm = build_roadmap(scn)
+    net = PlannedNetwork(2)
+    for i in order[:5]:
+        net.add(i, scn.robots[i].anchor, res.trajectories[i])
+    robot = order[5]
+    min_sep = 2 * scn.robot_radius
+    common = dict(min_separation=min_sep, constraint=scn.constraints,
+                  sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
+    occ = NetworkOccupancy(rm.positions, min_separation=min_sep,
+                           sensing_radius=scn.sensing_radius, max_step=2.0)
+    fast = ValidSets(rm.positions, net, occupancy=occ, reach=rm.hops_to(rm.start_nodes[robot]),
+                     **common)
+    plain = ValidSets(rm.positions, net, **common)
+    nodes = np.arange(rm.num_nodes)
+    rng = np.random.default_rng(0)
+    for t in range(0, net.end + 2, 7):
+        got = fast.valid(nodes, t)
+        np.testing.assert_array_equal(got, plain.valid(nodes, t))
+        others = net.at(t)
+        for v in rng.choice(rm.num_nodes, 12, replace=False):
+            d = np.linalg.norm(others - rm.positions[v], axis=1)
+            expected = bool((d >= min_sep).all() and (d < scn.sensing_radius).any())
+            if expected:
+                pos = np.vstack([others, rm.positions[v]])
+                anchors = np.append(net.anchor_mask, False)
+                f = fim_gtsam(pos, anchors, scn.sensing_radius, scn.noise)
+                expected = np.linalg.eigvalsh(f)[0] >= scn.constraints.e_optimality
+            assert got[v] == expected, (t, v)
