@@ -46,6 +46,7 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
@@ -196,6 +197,18 @@ def search_path(
         return e
 
     near_memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list] | None] = {}
+    step_trees: dict[int, tuple[cKDTree, np.ndarray, np.ndarray, list, list, float]] = {}
+
+    def step_tree(k: int) -> tuple[cKDTree, np.ndarray, np.ndarray, list, list, float]:
+        """The planned robots' positions at the start of step k in a KD-tree, their ends of the
+        step, and the longest displacement during it."""
+        out = step_trees.get(k)
+        if out is None:
+            o0 = stacked[:, k]
+            o1 = stacked[:, k + 1] if k < end else o0
+            longest = float(moved[:, k].max()) if k < end and len(moved) else 0.0
+            out = step_trees[k] = (cKDTree(o0), o0, o1, o0.tolist(), o1.tolist(), longest)
+        return out
 
     def near_motions(v: int, k: int) -> tuple[np.ndarray, np.ndarray, list] | None:
         """The planned robots' motions during step k that a move out of v could come within
@@ -203,17 +216,13 @@ def search_path(
         key = (v, k)
         if key in near_memo:
             return near_memo[key]
-        o0 = stacked[:, k]
-        o1 = stacked[:, k + 1] if k < end else o0
-        mv = moved[:, k] if k < end else 0.0
+        tree, o0, o1, l0, l1, longest = step_tree(k)
         _, step = successors(v)
-        reach = (min_separation + (float(step.max()) if len(step) else 0.0)) + mv
-        dx = o0 - positions[v]
-        near = (dx * dx).sum(axis=1) < reach * reach
+        reach = min_separation + (float(step.max()) if len(step) else 0.0) + longest
+        idx = tree.query_ball_point(positions[v], reach)
         out = None
-        if near.any():
-            a0, a1 = o0[near], o1[near]
-            out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
+        if idx:
+            out = (o0[idx], o1[idx], [(l0[j], l1[j]) for j in idx])
         near_memo[key] = out
         return out
 
