@@ -142,8 +142,10 @@ class TableValid:
         return self.table[min(t, len(self.table) - 1)][nodes]
 
 
-def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep, horizon):
-    """Exhaustive DFS over node sequences up to ``horizon``: best (distance, time).
+def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep, horizon,
+                release=0, time_first=False):
+    """Exhaustive DFS over node sequences up to ``horizon``: best (distance, time), or best
+    (time, distance) with ``time_first``; no move before ``release``.
 
     A branch is cut only when it is dominated: the same (node, t) was already reached at no
     greater cost (the future from a state does not depend on how it was reached).
@@ -166,9 +168,12 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
         return all(table[min(k, end)][goal] and (k >= end or clear(positions[goal],
                    positions[goal], k)) for k in range(t, end + 1))
 
+    def key(dist, t):
+        return (t, dist) if time_first else (dist, t)
+
     def dfs(v, t, dist):
         nonlocal best
-        if best is not None and (dist, t) >= best:
+        if best is not None and key(dist, t) >= key(*best):
             return
         if seen.get((v, t), np.inf) <= dist:
             return
@@ -178,7 +183,7 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
             return
         if t == horizon:
             return
-        for u in [v, *nbrs[v]]:
+        for u in [v, *nbrs[v]] if t >= release else [v]:
             if table[min(t + 1, end)][u] and clear(positions[v], positions[u], t):
                 dfs(u, t + 1, dist + float(np.linalg.norm(positions[u] - positions[v])))
 
@@ -187,7 +192,7 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
     return best
 
 
-@settings(max_examples=int(__import__("os").environ.get("BF_EXAMPLES", "30")), deadline=None)
+@settings(max_examples=int(__import__("os").environ.get("BF_EXAMPLES", "120")), deadline=None)
 @given(st.integers(0, 10_000))
 def test_search_matches_brute_force(seed):
     rng = np.random.default_rng(seed)
@@ -219,15 +224,20 @@ def test_search_matches_brute_force(seed):
     h = np.array([nx.dijkstra_path_length(g, v, goal) for v in range(9)])
     hops = np.array([nx.shortest_path_length(g, v, goal) for v in range(9)])
     min_sep = 0.4
-    expected = brute_force(pos, nbrs, start, goal, table, other, min_sep, horizon=end + 9)
+    release = int(rng.choice([0, 0, 1, 2, 3]))
+    objective = "time" if rng.random() < 0.3 else "distance"
+    expected = brute_force(pos, nbrs, start, goal, table, other, min_sep, horizon=end + 9,
+                           release=release, time_first=objective == "time")
     try:
-        path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net, min_sep)
+        path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net, min_sep,
+                              release=release, objective=objective)
     except NoPath:
         assert expected is None
         return
     assert expected is not None
     dist = float(np.linalg.norm(np.diff(pos[path], axis=0), axis=1).sum())
     assert (round(dist, 9), len(path) - 1) == (round(expected[0], 9), expected[1])
+    assert all(n == start for n in path[: release + 1])
 
 
 # -- the checker catches corrupted trajectories -----------------------------------------------
@@ -329,3 +339,23 @@ def test_auto_order_starts_localizable(case_files):
     assert not (first.failed_robot == "r3" and first.failed_timestep == 0)
     with pytest.raises(Exception, match="ordering policy"):
         plan(scn, "lcgp", order="bogus")
+
+
+@pytest.mark.parametrize("objective", ["distance", "time"])
+def test_search_enters_the_next_run_when_a_pass_blocks_the_wait(objective):
+    """Line s - v - g: a planned robot cuts past v during step 1 (waiting at v from t=1 to 2 is
+    blocked though v is valid at both), g opens at t=3. The only plan waits at s and enters v at
+    t=2, the start of v's second run, from the last timestep s is valid (found by review)."""
+    pos = np.array([[-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
+    nbrs = (np.array([1]), np.array([0, 2]), np.array([1]))
+    h, hops = np.array([2.0, 1.0, 0.0]), np.array([2, 1, 0])
+    net = PlannedNetwork(2)
+    net.add(7, False, np.array([[0, 1], [0, 1], [1, 0], [1, 0], [1, 0]], float))
+    table = np.array([[1, 1, 0], [1, 1, 0], [0, 1, 0], [0, 1, 1], [0, 1, 1]], bool)
+
+    class Valid:
+        def valid(self, nodes, t, prefetch=None):
+            return table[min(t, 4)][nodes]
+
+    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, 0.8, objective=objective)
+    assert path == [0, 0, 1, 2]

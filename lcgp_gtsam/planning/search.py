@@ -311,7 +311,7 @@ def search_path(
         if kind == _LATER:
             # the parent's later departures that reach v's next run
             e = run_end(v, t)
-            if e != FOREVER and e < window[parent]:
+            if e != FOREVER and e <= window[parent]:
                 scan(parent, v, du, e)
             continue
         e = run_end(v, t)
