@@ -58,6 +58,9 @@ from lcgp_gtsam.planning.validity import ValidSets
 PREFETCH_HOPS = 3
 #: Timesteps of wait-collision checks computed at once for one node (vectorized over time).
 WAIT_CHUNK = 16
+#: From this many planned robots on, the robots near a node are found with a per-step KD-tree
+#: (4 us against 9 us per query at 100 robots; below, building the trees costs more than it saves).
+KD_TREE_MIN_ROBOTS = 40
 #: Run end of a run that reaches the network's end: the node stays valid forever.
 FOREVER = sys.maxsize
 
@@ -216,13 +219,23 @@ def search_path(
         key = (v, k)
         if key in near_memo:
             return near_memo[key]
-        tree, o0, o1, l0, l1, longest = step_tree(k)
         _, step = successors(v)
-        reach = min_separation + (float(step.max()) if len(step) else 0.0) + longest
-        idx = tree.query_ball_point(positions[v], reach)
+        longest_step = float(step.max()) if len(step) else 0.0
         out = None
-        if idx:
-            out = (o0[idx], o1[idx], [(l0[j], l1[j]) for j in idx])
+        if len(stacked) < KD_TREE_MIN_ROBOTS:
+            o0 = stacked[:, k]
+            o1 = stacked[:, k + 1] if k < end else o0
+            reach = (min_separation + longest_step) + (moved[:, k] if k < end else 0.0)
+            dx = o0 - positions[v]
+            near = (dx * dx).sum(axis=1) < reach * reach
+            if near.any():
+                a0, a1 = o0[near], o1[near]
+                out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
+        else:
+            tree, o0, o1, l0, l1, longest = step_tree(k)
+            idx = tree.query_ball_point(positions[v], min_separation + longest_step + longest)
+            if idx:
+                out = (o0[idx], o1[idx], [(l0[j], l1[j]) for j in idx])
         near_memo[key] = out
         return out
 
