@@ -53,7 +53,9 @@ def roadmap_robot_planner(
         roadmap.positions,
         min_separation=min_sep,
         sensing_radius=scenario.sensing_radius,
-        max_step=max((float(w) for _, _, w in edges), default=0.0),
+        # the longest edge, widened by 1e-9 (relative) against rounding between the edge
+        # lengths and the search's own step lengths
+        max_step=max((float(w) for _, _, w in edges), default=0.0) * (1.0 + 1e-9),
     )
     if stats is not None:
         stats.setdefault("expanded", 0)

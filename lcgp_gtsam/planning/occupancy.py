@@ -91,7 +91,12 @@ class NetworkOccupancy:
         self.end = end
 
     def _pairs(self, centres: np.ndarray, radii: np.ndarray | float) -> tuple[np.ndarray, ...]:
-        """(row, node) pairs with the node within radius of centres[row] (KD-tree superset)."""
+        """(row, node) pairs with the node within radius of centres[row] (KD-tree superset).
+
+        The radii are widened by a relative 1e-9 so that rounding in the tree's distances can
+        never drop a node on the boundary; callers filter exactly where it matters.
+        """
+        radii = np.asarray(radii, dtype=float) * (1.0 + 1e-9) + 1e-12
         hits = self.tree.query_ball_point(centres, radii, return_sorted=False)
         counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=len(hits))
         rows = np.repeat(np.arange(len(hits)), counts)

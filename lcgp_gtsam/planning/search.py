@@ -233,7 +233,9 @@ def search_path(
                 out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
         else:
             tree, o0, o1, l0, l1, longest = step_tree(k)
-            idx = tree.query_ball_point(positions[v], min_separation + longest_step + longest)
+            # widened by 1e-9 (relative) so rounding in the tree never drops a boundary robot
+            reach = (min_separation + longest_step + longest) * (1.0 + 1e-9) + 1e-12
+            idx = tree.query_ball_point(positions[v], reach)
             if idx:
                 out = (o0[idx], o1[idx], [(l0[j], l1[j]) for j in idx])
         near_memo[key] = out
