@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
@@ -35,9 +36,18 @@ class World:
 
     dimension: int
     bounds: np.ndarray  # (d, 2): lower, upper per axis
-    footprints: tuple[Geometry, ...]  # exact obstacle footprints (not inflated)
+    polygons: tuple[Geometry, ...]  # exact polygon footprints (not inflated)
+    circles: np.ndarray  # (k, 3) disc obstacles (cx, cy, r), not inflated
     clearance: float  # the robot radius
     inflated: Geometry  # union of the inflated footprints, prepared
+
+    @cached_property
+    def footprints(self) -> tuple[Geometry, ...]:
+        """Exact obstacle footprints (not inflated), discs as fine polygons; built on first use
+        only, since planning needs just the inflated union."""
+        discs = shapely.buffer(shapely.points(self.circles[:, :2]), self.circles[:, 2],
+                               quad_segs=4 * QUAD_SEGS) if len(self.circles) else []
+        return (*self.polygons, *discs)
 
     @classmethod
     def build(
@@ -50,18 +60,18 @@ class World:
     ) -> World:
         """Inflate and union the obstacles once; ``circles`` (cx, cy, r) are added as discs."""
         shapes = [_circumscribed_buffer(g, clearance) if clearance > 0 else g for g in footprints]
-        exact = list(footprints)
-        if circles is not None and len(circles):
-            centres = shapely.points(circles[:, :2])
-            shapes.extend(shapely.buffer(centres, (circles[:, 2] + clearance) * _CIRCUMSCRIBE,
+        discs = np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3)
+        if len(discs):
+            centres = shapely.points(discs[:, :2])
+            shapes.extend(shapely.buffer(centres, (discs[:, 2] + clearance) * _CIRCUMSCRIBE,
                                          quad_segs=QUAD_SEGS))
-            exact.extend(shapely.buffer(centres, circles[:, 2], quad_segs=4 * QUAD_SEGS))
         union = shapely.union_all(shapes) if shapes else shapely.GeometryCollection()
         shapely.prepare(union)
         return cls(
             dimension=dimension,
             bounds=np.asarray(bounds, dtype=float).reshape(dimension, 2),
-            footprints=tuple(exact),
+            polygons=tuple(footprints),
+            circles=discs,
             clearance=float(clearance),
             inflated=union,
         )
