@@ -69,6 +69,11 @@ _LABEL, _RETRY, _LATER = 0, 1, 2
 
 @dataclass
 class SearchStats:
+    """Counters of one search: ``expanded`` labels (a label is a node with an arrival time),
+    ``dominated`` labels dropped at expansion, ``max_t`` the latest timestep some expanded
+    label could stay until (its run's end, the static layer for runs that last), ``best_h`` and
+    ``best_node`` the closest approach to the goal, ``motion_rejections`` moves refused."""
+
     expanded: int = 0
     max_t: int = 0
     best_h: float = np.inf
@@ -104,9 +109,11 @@ def search_path(
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
 
-    ``occupancy`` (synced with ``network``, built for these ``positions`` with a ``max_step``
-    of at least the longest edge) answers the wait and crowding questions from tables; without
-    it they are computed per query, with the same answers.
+    ``valid`` must include the vertex separation from the planned robots (the ``ValidSets``
+    contract): waits are then checked only for passes during a step. ``occupancy`` (synced with
+    ``network``, built for these ``positions`` with a ``max_step`` of at least the longest edge)
+    answers the wait and crowding questions from tables; without it they are computed per
+    query, with the same answers.
     """
     if objective not in ("distance", "time"):
         raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
