@@ -34,7 +34,13 @@ def test_tables_match_brute_force(seed):
     rng = np.random.default_rng(seed)
     nodes = rng.uniform(0, 8, (120, 2))
     net = random_network(rng, nodes, int(rng.integers(1, 6)))
-    occ = NetworkOccupancy(nodes, min_separation=MIN_SEP, sensing_radius=RADIUS, max_step=STEP)
+    # a random roadmap: each node joined to some of the nodes within STEP
+    close = np.linalg.norm(nodes[:, None] - nodes[None], axis=2) < STEP
+    np.fill_diagonal(close, False)
+    close &= rng.random(close.shape) < 0.7
+    close |= close.T
+    nbrs = tuple(np.flatnonzero(row) for row in close)
+    occ = NetworkOccupancy(nodes, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS)
     # robots join one at a time (the network's end grows), as in prioritized planning
     grown = PlannedNetwork(2)
     for k, robot in enumerate(net.robots):
@@ -52,11 +58,14 @@ def test_tables_match_brute_force(seed):
         expected = (passing < MIN_SEP).any(axis=1)
         got = occ.wait_blocked[row] | occ.too_close[row] | occ.too_close[occ.row(t + 1)]
         np.testing.assert_array_equal(got, expected)
-        # every move of <= STEP that is not clear starts from a crowded node
-        ends = nodes + rng.uniform(-1, 1, nodes.shape) * STEP / np.sqrt(2)
+        # every move along a directed edge: blocked exactly when it is not clear
         for v in range(len(nodes)):
-            if not motions_clear(nodes[v], ends[v][None], o0, o1, MIN_SEP)[0]:
-                assert occ.crowded[row, v]
+            eids = occ.edge_offset[v] + np.arange(len(nbrs[v]))
+            np.testing.assert_array_equal(occ.edge_from[eids], v)
+            np.testing.assert_array_equal(occ.edge_to[eids], nbrs[v])
+            if len(nbrs[v]):
+                clear = motions_clear(nodes[v], nodes[nbrs[v]], o0, o1, MIN_SEP)
+                np.testing.assert_array_equal(occ.move_blocked[row, eids], ~clear)
 
 
 def grid(n: int, rng: np.random.Generator):
@@ -97,7 +106,7 @@ def test_search_is_the_same_with_tables(seed):
     h = np.array([lengths.get(v, np.inf) for v in range(n * n)])
     hop_len = nx.single_source_shortest_path_length(g, goal)
     hops = np.array([hop_len.get(v, 10**6) for v in range(n * n)])
-    occ = NetworkOccupancy(pos, min_separation=MIN_SEP, sensing_radius=RADIUS, max_step=STEP)
+    occ = NetworkOccupancy(pos, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS)
     occ.sync(net)
     # validity includes the vertex separation (the ValidSets contract), plus random cuts
     table = (rng.random((net.end + 1, n * n)) < 0.85) & ~occ.too_close
@@ -132,8 +141,8 @@ def test_valid_sets_with_tables_and_reach_prefetch_equal_plain_and_gtsam(case_fi
     min_sep = 2 * scn.robot_radius
     common = dict(min_separation=min_sep, constraint=scn.constraints,
                   sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
-    occ = NetworkOccupancy(rm.positions, min_separation=min_sep,
-                           sensing_radius=scn.sensing_radius, max_step=2.0)
+    occ = NetworkOccupancy(rm.positions, rm.neighbors, min_separation=min_sep,
+                           sensing_radius=scn.sensing_radius)
     fast = ValidSets(rm.positions, net, occupancy=occ, reach=rm.hops_to(rm.start_nodes[robot]),
                      **common)
     plain = ValidSets(rm.positions, net, **common)

@@ -48,14 +48,11 @@ def roadmap_robot_planner(
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
-    edges = roadmap.graph.edges(data="length")
     occupancy = NetworkOccupancy(
         roadmap.positions,
+        roadmap.neighbors,
         min_separation=min_sep,
         sensing_radius=scenario.sensing_radius,
-        # the longest edge, widened by 1e-9 (relative) against rounding between the edge
-        # lengths and the search's own step lengths
-        max_step=max((float(w) for _, _, w in edges), default=0.0) * (1.0 + 1e-9),
     )
     if stats is not None:
         stats.setdefault("expanded", 0)

@@ -1,24 +1,27 @@
-"""Where the planned robots are, per roadmap node and timestep: the cheap half of validity.
+"""Where the planned robots are, per roadmap node, edge and timestep: the cheap half of validity.
 
 For the robot being planned, every (node, t) question that does not involve the Fisher
 information is geometric: is a planned robot within the footprint separation (a vertex
 conflict), how many planned robots are within sensing range (the connected set, and Lemma 1's
 d-neighbour minimum), can a planned robot pass through the node's footprint while the robot
-waits there, and is any planned robot close enough that a move out of the node needs the exact
-motion check at all. Asking these per query costs a small numpy call each, thousands of times
-per robot; here they are tables over (timestep, node), filled with KD-tree range queries when a
-robot joins the network (one batch of queries per robot, not per search state) and shared by
-every later robot of the same planning order.
+waits there, and does a move along a roadmap edge during a step come within the separation of
+a planned robot's own motion during that step. Asking these per query costs a small numpy call
+each, hundreds of thousands of times per robot at scale; here they are tables over
+(timestep, node) and (timestep, directed edge), filled with KD-tree range queries when a robot
+joins the network (one batch of queries per robot, not per search state) and shared by every
+later robot of the same planning order.
 
 Tables have rows 0..end (the network's last motion). After ``end`` every planned robot is at
 rest, so row ``end`` holds for all later timesteps. ``wait_blocked[s]`` only records passes
-during a step (both endpoints are vertex conflicts, already in ``too_close``); ``crowded[s]``
-marks nodes from which some move of at most ``max_step`` could come within the separation of a
-planned robot during step s (triangle inequality on both displacements), so moves from all
-other nodes are clear without computing anything.
+during a step (both endpoints are vertex conflicts, already in ``too_close``);
+``move_blocked[s, e]`` is exactly ``not motion.motions_clear`` for the move along directed edge
+e during step s (its endpoints included). Directed edge ids follow ``neighbors``: the edges
+out of v are ``edge_offset[v]`` .. ``edge_offset[v + 1] - 1``, in the order of ``neighbors[v]``.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -33,16 +36,26 @@ class NetworkOccupancy:
     def __init__(
         self,
         nodes: np.ndarray,
+        neighbors: Sequence[np.ndarray],
         *,
         min_separation: float,
         sensing_radius: float,
-        max_step: float,
     ) -> None:
         self.nodes = np.asarray(nodes, dtype=float)
         self.tree = cKDTree(self.nodes)
         self.min_separation = float(min_separation)
         self.sensing_radius = float(sensing_radius)
-        self.max_step = float(max_step)
+        degree = np.array([len(nb) for nb in neighbors], dtype=np.intp)
+        if len(degree) != len(self.nodes):
+            raise ValueError("neighbors must have one entry per node")
+        self.edge_offset = np.concatenate([[0], np.cumsum(degree)]).astype(np.intp)
+        self.edge_from = np.repeat(np.arange(len(self.nodes), dtype=np.intp), degree)
+        self.edge_to = (np.concatenate([np.asarray(nb, dtype=np.intp) for nb in neighbors])
+                        if degree.sum() else np.zeros(0, dtype=np.intp))
+        a, b = self.nodes[self.edge_from], self.nodes[self.edge_to]
+        self.edge_length = np.sqrt(((b - a) ** 2).sum(axis=1))
+        self._half_edge = 0.5 * float(self.edge_length.max()) if len(a) else 0.0
+        self.edge_tree = cKDTree(0.5 * (a + b)) if len(a) else None
         self.network: PlannedNetwork | None = None
         self._reset()
 
@@ -53,7 +66,7 @@ class NetworkOccupancy:
         self.too_close = np.zeros((1, n), dtype=bool)
         self.in_range = np.zeros((1, n), dtype=np.int16)
         self.wait_blocked = np.zeros((1, n), dtype=bool)
-        self.crowded = np.zeros((1, n), dtype=bool)
+        self.move_blocked = np.zeros((1, len(self.edge_from)), dtype=bool)
 
     def sync(self, network: PlannedNetwork) -> NetworkOccupancy:
         """Bring the tables up to date with ``network`` (a new network starts from scratch)."""
@@ -84,20 +97,24 @@ class NetworkOccupancy:
 
         self.too_close = held(self.too_close)
         self.in_range = held(self.in_range)
-        self.crowded = held(self.crowded)
+        self.move_blocked = held(self.move_blocked)
         self.wait_blocked = np.concatenate(
             [self.wait_blocked, np.zeros((extra, len(self.nodes)), dtype=bool)]
         )
         self.end = end
 
-    def _pairs(self, centres: np.ndarray, radii: np.ndarray | float) -> tuple[np.ndarray, ...]:
-        """(row, node) pairs with the node within radius of centres[row] (KD-tree superset).
+    def _pairs(
+        self, centres: np.ndarray, radii: np.ndarray | float, tree: cKDTree | None = None
+    ) -> tuple[np.ndarray, ...]:
+        """(row, point) pairs with the point of ``tree`` (default: the nodes) within radius of
+        centres[row] (a KD-tree superset).
 
         The radii are widened by a relative 1e-9 so that rounding in the tree's distances can
-        never drop a node on the boundary; callers filter exactly where it matters.
+        never drop a point on the boundary; callers filter exactly where it matters.
         """
         radii = np.asarray(radii, dtype=float) * (1.0 + 1e-9) + 1e-12
-        hits = self.tree.query_ball_point(centres, radii, return_sorted=False)
+        tree = self.tree if tree is None else tree
+        hits = tree.query_ball_point(centres, radii, return_sorted=False)
         counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=len(hits))
         rows = np.repeat(np.arange(len(hits)), counts)
         cols = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=int(counts.sum()))
@@ -140,8 +157,31 @@ class NetworkOccupancy:
                 dist = closest_approach(p, p, a0[rows], a1[rows])
                 hit = dist < self.min_separation
                 self.wait_blocked[rows[hit], cols[hit]] = True
-            # moves: nodes close enough that a move of <= max_step may need the exact check
-            rows, cols = self._pairs(a0, self.min_separation + self.max_step + seg)
-            self.crowded[rows, cols] = True
-        rows, cols = self._pairs(pts[last:], self.min_separation + self.max_step)
-        self.crowded[last:, cols] = True
+            # moves along edges during the robot's own moving steps
+            self._block_moves(a0, a1, np.arange(last))
+        # moves along edges once it is at rest (all later steps: rows last..end)
+        self._block_moves(pts[last:], pts[last:], None, rest_from=last)
+
+    def _block_moves(
+        self, a0: np.ndarray, a1: np.ndarray, steps: np.ndarray | None, rest_from: int = 0
+    ) -> None:
+        """Mark the directed edges whose move during step steps[i] comes within the separation
+        of the motion a0[i] -> a1[i] (``steps`` None: one rest position for rows rest_from..).
+
+        Two points closer than the separation at some instant have midpoints (of the edge and
+        of the motion) closer than separation + half of each length: the KD-tree superset.
+        """
+        if self.edge_tree is None:
+            return
+        seg = np.sqrt(((a1 - a0) ** 2).sum(axis=1))
+        rows, cols = self._pairs(0.5 * (a0 + a1), self.min_separation + self._half_edge
+                                 + 0.5 * seg, self.edge_tree)
+        if not len(rows):
+            return
+        dist = closest_approach(self.nodes[self.edge_from[cols]], self.nodes[self.edge_to[cols]],
+                                a0[rows], a1[rows])
+        hit = dist < self.min_separation
+        if steps is None:
+            self.move_blocked[rest_from:, cols[hit]] = True
+        else:
+            self.move_blocked[steps[rows[hit]], cols[hit]] = True

@@ -46,7 +46,6 @@ from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
@@ -58,9 +57,6 @@ from lcgp_gtsam.planning.validity import ValidSets
 PREFETCH_HOPS = 3
 #: Timesteps of wait-collision checks computed at once for one node (vectorized over time).
 WAIT_CHUNK = 16
-#: From this many planned robots on, the robots near a node are found with a per-step KD-tree
-#: (4 us against 9 us per query at 100 robots; below, building the trees costs more than it saves).
-KD_TREE_MIN_ROBOTS = 40
 #: Run end of a run that reaches the network's end: the node stays valid forever.
 FOREVER = sys.maxsize
 
@@ -111,9 +107,8 @@ def search_path(
 
     ``valid`` must include the vertex separation from the planned robots (the ``ValidSets``
     contract): waits are then checked only for passes during a step. ``occupancy`` (synced with
-    ``network``, built for these ``positions`` with a ``max_step`` of at least the longest edge)
-    answers the wait and crowding questions from tables; without it they are computed per
-    query, with the same answers.
+    ``network``, built for these ``positions`` and ``neighbors``) answers the wait and move
+    questions from tables; without it they are computed per query, with the same answers.
     """
     if objective not in ("distance", "time"):
         raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
@@ -207,56 +202,40 @@ def search_path(
         return e
 
     near_memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list] | None] = {}
-    step_trees: dict[int, tuple[cKDTree, np.ndarray, np.ndarray, list, list, float]] = {}
-
-    def step_tree(k: int) -> tuple[cKDTree, np.ndarray, np.ndarray, list, list, float]:
-        """The planned robots' positions at the start of step k in a KD-tree, their ends of the
-        step, and the longest displacement during it."""
-        out = step_trees.get(k)
-        if out is None:
-            o0 = stacked[:, k]
-            o1 = stacked[:, k + 1] if k < end else o0
-            longest = float(moved[:, k].max()) if k < end and len(moved) else 0.0
-            out = step_trees[k] = (cKDTree(o0), o0, o1, o0.tolist(), o1.tolist(), longest)
-        return out
 
     def near_motions(v: int, k: int) -> tuple[np.ndarray, np.ndarray, list] | None:
         """The planned robots' motions during step k that a move out of v could come within
-        the separation of (triangle inequality on both displacements), or None."""
+        the separation of (triangle inequality on both displacements), or None. Only without
+        ``occupancy``, whose move table answers the same question for every edge at once."""
         key = (v, k)
         if key in near_memo:
             return near_memo[key]
-        _, step = successors(v)
+        _, step, _ = successors(v)
         longest_step = float(step.max()) if len(step) else 0.0
         out = None
-        if len(stacked) < KD_TREE_MIN_ROBOTS:
-            o0 = stacked[:, k]
-            o1 = stacked[:, k + 1] if k < end else o0
-            reach = (min_separation + longest_step) + (moved[:, k] if k < end else 0.0)
-            dx = o0 - positions[v]
-            near = (dx * dx).sum(axis=1) < reach * reach
-            if near.any():
-                a0, a1 = o0[near], o1[near]
-                out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
-        else:
-            tree, o0, o1, l0, l1, longest = step_tree(k)
-            # widened by 1e-9 (relative) so rounding in the tree never drops a boundary robot
-            reach = (min_separation + longest_step + longest) * (1.0 + 1e-9) + 1e-12
-            idx = tree.query_ball_point(positions[v], reach)
-            if idx:
-                out = (o0[idx], o1[idx], [(l0[j], l1[j]) for j in idx])
+        o0 = stacked[:, k]
+        o1 = stacked[:, k + 1] if k < end else o0
+        reach = (min_separation + longest_step) + (moved[:, k] if k < end else 0.0)
+        dx = o0 - positions[v]
+        near = (dx * dx).sum(axis=1) < reach * reach
+        if near.any():
+            a0, a1 = o0[near], o1[near]
+            out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
         near_memo[key] = out
         return out
 
     planar = positions.shape[1] == 2
 
-    def moves_clear(v: int, cand: np.ndarray, step: np.ndarray, s: int) -> np.ndarray:
-        """Moves v -> cand[i] during timestep s keep the separation from the planned robots."""
+    def moves_clear(v: int, cand: np.ndarray, eids: np.ndarray, s: int) -> np.ndarray:
+        """Moves v -> cand[i] (directed edges eids[i]) during timestep s keep the separation
+        from the planned robots."""
         if not has_planned:
             return np.ones(len(cand), dtype=bool)
         k = s if s < end else end
-        if occupancy is not None and not occupancy.crowded[k, v]:
-            return np.ones(len(cand), dtype=bool)
+        if occupancy is not None:
+            ok = ~occupancy.move_blocked[k, eids]
+            stats.motion_rejections += int(len(ok) - ok.sum())
+            return ok
         near = near_motions(v, k)
         if near is None:
             return np.ones(len(cand), dtype=bool)
@@ -268,16 +247,19 @@ def search_path(
         stats.motion_rejections += int(len(ok) - ok.sum())
         return ok
 
-    succ: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    succ: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def successors(v: int) -> tuple[np.ndarray, np.ndarray]:
-        """Neighbours of v with finite heuristic and their step lengths (computed once)."""
+    def successors(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Neighbours of v with finite heuristic, their step lengths and directed edge ids
+        (the occupancy's; local indices without it), computed once."""
         out = succ.get(v)
         if out is None:
             cand = np.asarray(neighbors[v], dtype=np.intp)
-            cand = cand[np.isfinite(heuristic[cand])]
+            keep = np.flatnonzero(np.isfinite(heuristic[cand]))
+            cand = cand[keep]
             step = np.sqrt(((positions[cand] - positions[v]) ** 2).sum(axis=1))
-            out = succ[v] = (cand, step)
+            eids = keep + (occupancy.edge_offset[v] if occupancy is not None else 0)
+            out = succ[v] = (cand, step, eids)
         return out
 
     def priority(g: float, t: int, u: int) -> tuple[float, float, float]:
@@ -286,8 +268,9 @@ def search_path(
         f_time = t + int(hops[u])
         return (f_time, f_dist, -t) if time_first else (f_dist, f_time, -g)
 
-    # labels[i] = (node, arrival, distance, parent label, departure from the parent, step length)
-    labels: list[tuple[int, int, float, int, int, float]] = [(start, 0, 0.0, -1, -1, 0.0)]
+    # labels[i] = (node, arrival, distance, parent label, departure from the parent, step
+    # length, directed edge id from the parent)
+    labels: list[tuple[int, int, float, int, int, float, int]] = [(start, 0, 0.0, -1, -1, 0.0, -1)]
     window: dict[int, int] = {}  # expanded label -> last timestep it may depart
     closed: dict[tuple[int, int], list[tuple[int, float]]] = {}
     best_at: dict[tuple[int, int], float] = {}
@@ -295,9 +278,9 @@ def search_path(
     heap: list[tuple] = [(*priority(0.0, 0, start), next(counter), _LABEL, 0)]
     heappop, heappush = heapq.heappop, heapq.heappush
 
-    def push_label(u: int, a: int, g: float, parent: int, dep: int, du: float) -> None:
+    def push_label(u: int, a: int, g: float, parent: int, dep: int, du: float, eid: int) -> None:
         gr = round(g, 9)
-        labels.append((u, a, g, parent, dep, du))
+        labels.append((u, a, g, parent, dep, du, eid))
         lid = len(labels) - 1
         prev = best_at.get((u, a))
         if prev is not None and prev <= gr:
@@ -309,14 +292,14 @@ def search_path(
         best_at[(u, a)] = gr
         heappush(heap, (*priority(g, a, u), next(counter), _LABEL, lid))
 
-    def scan(parent: int, u: int, du: float, s: int) -> None:
+    def scan(parent: int, u: int, du: float, eid: int, s: int) -> None:
         """From the parent label, the earliest departure >= s that reaches u validly."""
-        v, _, g, _, _, _ = labels[parent]
+        v, _, g, _, _, _, _ = labels[parent]
         last = window[parent]
-        step = np.array([du])
+        target, edge = np.array([u]), np.array([eid])
         while s <= last:
-            if is_valid(u, s + 1, v) and moves_clear(v, np.array([u]), step, s)[0]:
-                push_label(u, s + 1, g + du, parent, s, du)
+            if is_valid(u, s + 1, v) and moves_clear(v, target, edge, s)[0]:
+                push_label(u, s + 1, g + du, parent, s, du, eid)
                 return
             s += 1
 
@@ -325,16 +308,16 @@ def search_path(
         entry = heappop(heap)
         kind = entry[4]
         if kind == _RETRY:
-            _, _, _, _, _, parent, u, du, s = entry
-            scan(parent, u, du, s)
+            _, _, _, _, _, parent, u, du, eid, s = entry
+            scan(parent, u, du, eid, s)
             continue
         lid = entry[5]
-        v, t, g, parent, dep, du = labels[lid]
+        v, t, g, parent, dep, du, eid = labels[lid]
         if kind == _LATER:
             # the parent's later departures that reach v's next run
             e = run_end(v, t)
             if e != FOREVER and e <= window[parent]:
-                scan(parent, v, du, e)
+                scan(parent, v, du, eid, e)
             continue
         e = run_end(v, t)
         if parent >= 0 and window[parent] > dep:
@@ -366,18 +349,19 @@ def search_path(
         if s0 > last:
             continue
         window[lid] = last
-        cand, step = successors(v)
+        cand, step, eids = successors(v)
         if len(cand) == 0:
             continue
         ok = valid_batch(cand, s0 + 1, v)
         if ok.any():
-            ok[ok] = moves_clear(v, cand[ok], step[ok], s0)
-        for u, du_, good in zip(cand.tolist(), step.tolist(), ok.tolist(), strict=True):
+            ok[ok] = moves_clear(v, cand[ok], eids[ok], s0)
+        for u, du_, e_, good in zip(cand.tolist(), step.tolist(), eids.tolist(), ok.tolist(),
+                                    strict=True):
             if good:
-                push_label(u, s0 + 1, g + du_, lid, s0, du_)
+                push_label(u, s0 + 1, g + du_, lid, s0, du_, e_)
             elif s0 < last:
                 heappush(heap, (*priority(g + du_, s0 + 2, u), next(counter), _RETRY,
-                                lid, u, du_, s0 + 1))
+                                lid, u, du_, e_, s0 + 1))
 
     if found is not None:
         return _unwind(labels, found), stats
@@ -414,12 +398,12 @@ def _move_clear_2d(
     return True
 
 
-def _unwind(labels: list[tuple[int, int, float, int, int, float]], lid: int) -> list[int]:
+def _unwind(labels: list[tuple[int, int, float, int, int, float, int]], lid: int) -> list[int]:
     """Nodes per timestep: each label's node is held from its arrival until the next
     label's departure."""
     chain: list[tuple[int, int, int]] = []
     while lid >= 0:
-        node, arrival, _, parent, dep, _ = labels[lid]
+        node, arrival, _, parent, dep, _, _ = labels[lid]
         chain.append((node, arrival, dep))
         lid = parent
     chain.reverse()
