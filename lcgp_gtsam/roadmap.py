@@ -57,6 +57,11 @@ class Roadmap:
         return csr_matrix((np.concatenate([w, w]), (np.concatenate([u, v]),
                                                     np.concatenate([v, u]))), shape=(n, n))
 
+    @property
+    def adjacency(self) -> csr_matrix:
+        """Sparse symmetric adjacency (entries are the edge lengths, all positive)."""
+        return self._csr
+
     def distances_to(self, node: int) -> np.ndarray:
         """Exact roadmap distance from every node to ``node`` (inf where unreachable)."""
         return dijkstra(self._csr, directed=False, indices=int(node))

@@ -121,8 +121,8 @@ def test_search_is_the_same_with_tables(seed):
     assert results[0] == results[1]
 
 
-def test_valid_sets_with_tables_and_reach_prefetch_equal_plain_and_gtsam(case_files):
-    """ValidSets answers do not depend on the tables or on the reach-ordered prefetch, and agree
+def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case_files):
+    """ValidSets answers do not depend on the tables or on the reachable-set batches, and agree
     with the definition: separation, a planned robot in range, lambda_min of the GTSAM FIM."""
     from lcgp_gtsam.estimation.fim import fim_gtsam
     from lcgp_gtsam.planning import plan
@@ -143,7 +143,8 @@ def test_valid_sets_with_tables_and_reach_prefetch_equal_plain_and_gtsam(case_fi
                   sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
     occ = NetworkOccupancy(rm.positions, rm.neighbors, min_separation=min_sep,
                            sensing_radius=scn.sensing_radius)
-    fast = ValidSets(rm.positions, net, occupancy=occ, reach=rm.hops_to(rm.start_nodes[robot]),
+    fast = ValidSets(rm.positions, net, occupancy=occ, start=rm.start_nodes[robot],
+                     adjacency=rm.adjacency,
                      **common)
     plain = ValidSets(rm.positions, net, **common)
     nodes = np.arange(rm.num_nodes)
@@ -161,3 +162,60 @@ def test_valid_sets_with_tables_and_reach_prefetch_equal_plain_and_gtsam(case_fi
                 f = fim_gtsam(pos, anchors, scn.sensing_radius, scn.noise)
                 expected = np.linalg.eigvalsh(f)[0] >= scn.constraints.e_optimality
             assert got[v] == expected, (t, v)
+
+
+def test_reachable_batches_are_forward_reachability_and_cover_every_search_question(case_files):
+    """R_k (the batches of ValidSets) is forward reachability through the valid sets, computed
+    independently here from plain validity; and the search never asks outside of it."""
+    from lcgp_gtsam.planning.graph import resolve_anchor_release
+    from lcgp_gtsam.planning.prioritized import resolve_order
+    from lcgp_gtsam.planning.validity import ValidSets
+    from lcgp_gtsam.roadmap import build_roadmap
+    from lcgp_gtsam.scenario import load_scenario
+
+    scn = load_scenario(case_files[4])
+    rm = build_roadmap(scn)
+    min_sep = 2 * scn.robot_radius
+    common = dict(min_separation=min_sep, constraint=scn.constraints,
+                  sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
+    occ = NetworkOccupancy(rm.positions, rm.neighbors, min_separation=min_sep,
+                           sensing_radius=scn.sensing_radius)
+    net = PlannedNetwork(2)
+    release = resolve_anchor_release(scn, rm, "auto")
+    checked = 0
+    for i in resolve_order(scn, "auto"):
+        robot = scn.robots[i]
+        goal = rm.goal_nodes[i]
+        if robot.anchor:
+            valid = ValidSets(rm.positions, net, min_separation=min_sep, constraint=None,
+                              sensing_radius=scn.sensing_radius, noise=scn.noise,
+                              require_connected=False, occupancy=occ)
+        else:
+            valid = ValidSets(rm.positions, net, occupancy=occ, start=rm.start_nodes[i],
+                              adjacency=rm.adjacency, **common)
+        try:
+            path, _ = search_path(rm.positions, rm.neighbors, rm.start_nodes[i], goal,
+                                  rm.distances_to(goal), rm.hops_to(goal), valid, net, min_sep,
+                                  occupancy=occ, release=release if robot.anchor else 0)
+        except NoPath as exc:
+            raise AssertionError(exc.reason) from None
+        if not robot.anchor and net.end > 1:
+            assert valid.outside_front == 0
+            plain = ValidSets(rm.positions, net, **common)
+            every = np.arange(rm.num_nodes)
+            reach = np.zeros(rm.num_nodes, dtype=bool)
+            reach[rm.start_nodes[i]] = True
+            for j in range(min(valid._front_k, net.end - 1) + 1):
+                if j:
+                    grown = reach.copy()
+                    for v in np.flatnonzero(reach):
+                        grown[rm.neighbors[v]] = True
+                    reach = grown
+                reach &= plain.valid(every, j)
+                # every node of R_j was evaluated, and found valid, in the batch of timestep j
+                assert (valid._memo[j][reach] == 1).all()
+                if j == valid._front_k:
+                    np.testing.assert_array_equal(valid._front, reach)
+            checked += 1
+        net.add(i, robot.anchor, rm.positions[np.asarray(path)])
+    assert checked >= 3

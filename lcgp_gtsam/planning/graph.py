@@ -73,7 +73,8 @@ def roadmap_robot_planner(
             noise=scenario.noise,
             require_connected=constrained,
             occupancy=occupancy,
-            reach=roadmap.hops_to(roadmap.start_nodes[i]) if constrained else None,
+            start=roadmap.start_nodes[i] if constrained else None,
+            adjacency=roadmap.adjacency if constrained else None,
         )
         def search(hold: int) -> tuple[list[int], SearchStats]:
             return search_path(

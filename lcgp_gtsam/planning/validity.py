@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+from scipy.sparse import csr_matrix
 
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
 from lcgp_gtsam.estimation.noise import RangeNoise
@@ -37,7 +38,8 @@ class ValidSets:
         noise: RangeNoise,
         require_connected: bool,
         occupancy: NetworkOccupancy | None = None,
-        reach: np.ndarray | None = None,
+        start: int | None = None,
+        adjacency: csr_matrix | None = None,
     ) -> None:
         self.nodes = nodes
         self.network = network
@@ -46,8 +48,13 @@ class ValidSets:
         self.sensing_radius = sensing_radius
         self.noise = noise
         self.require_connected = require_connected
-        # hops from the robot's start per node: nodes with reach > t cannot be occupied at t
-        self.reach = None if reach is None else np.asarray(reach)
+        # forward reachability from the robot's start through the valid sets (see ``_advance``)
+        if (start is None) != (adjacency is None):
+            raise ValueError("give both start and adjacency, or neither")
+        self.start = None if start is None else int(start)
+        self.adjacency = adjacency
+        self._front: np.ndarray | None = None  # R_k as a node mask, k = self._front_k
+        self._front_k = -1
         # the geometric half from precomputed tables when given (synced with ``network``)
         self.occupancy = occupancy.sync(network) if occupancy is not None else None
         self._memo: dict[int, np.ndarray] = {}
@@ -55,6 +62,7 @@ class ValidSets:
         self.lc_checks = 0
         self.lc_rejections = 0
         self.separation_rejections = 0
+        self.outside_front = 0  # nodes asked about before the end outside the reachable batches
 
     def key(self, t: int) -> int:
         return min(t, self.network.end)
@@ -73,20 +81,16 @@ class ValidSets:
         several small ones.
         """
         k = t if t < self.network.end else self.network.end
-        memo = self._memo.get(k)
-        if memo is None:
-            memo = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
-            self._memo[k] = memo
-            if self.reach is not None and k < self.network.end:
-                # first question about timestep k: answer it for every node the robot can
-                # occupy by then, in one batch
-                first = np.union1d(nodes, np.flatnonzero(self.reach <= k))
-                memo[first] = np.where(self._evaluate(first, k), VALID, INVALID)
+        if self.adjacency is not None and k > self._front_k and k < self.network.end:
+            self._advance(k)
+        memo = self._row(k)
         vals = memo[nodes]
         if vals.min() != UNKNOWN:
             return vals == VALID
         todo = nodes[vals == UNKNOWN]
         if len(todo):
+            if k < self.network.end and self.adjacency is not None:
+                self.outside_front += len(todo)  # never, when the asker is the search
             if prefetch is not None:
                 if callable(prefetch):
                     prefetch = prefetch()
@@ -95,6 +99,37 @@ class ValidSets:
             memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
             vals = memo[nodes]
         return vals == VALID
+
+    def _row(self, k: int) -> np.ndarray:
+        memo = self._memo.get(k)
+        if memo is None:
+            memo = self._memo[k] = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
+        return memo
+
+    def _advance(self, k: int) -> None:
+        """Evaluate, one batch per timestep, every node the robot could occupy up to k.
+
+        R_0 = {start} if valid, R_j = valid nodes of D_j = R_(j-1) plus its roadmap neighbours
+        (a move or a wait from a node of R_(j-1)). Every state the search asks about at j is in
+        D_j: it asks about a node at j only from a state valid at j - 1 (its own node when
+        waiting, a neighbour when moving), and such a node is in R_(j-1) by induction. So one
+        LC batch per timestep answers the whole search, on far fewer nodes than everything
+        within j hops (collisions between moving robots are ignored here, so R is a superset).
+        """
+        while self._front_k < k:
+            j = self._front_k + 1
+            if self._front is None:
+                cand = np.array([self.start], dtype=np.intp)
+            else:
+                grown = self._front | (self.adjacency @ self._front.astype(np.float64) > 0)
+                cand = np.flatnonzero(grown)
+            memo = self._row(j)
+            todo = cand[memo[cand] == UNKNOWN]
+            if len(todo):
+                memo[todo] = np.where(self._evaluate(todo, j), VALID, INVALID)
+            front = np.zeros(len(self.nodes), dtype=bool)
+            front[cand[memo[cand] == VALID]] = True
+            self._front, self._front_k = front, j
 
     def _evaluate(self, nodes: np.ndarray, t: int) -> np.ndarray:
         pts = self.nodes[nodes]
