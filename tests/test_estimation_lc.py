@@ -325,3 +325,35 @@ def test_checker_equals_brute_force(scn):
         )
         > 1e8
     )
+
+
+@pytest.mark.parametrize("screen", [True, False])
+def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(screen):
+    """A 12 x 10 grid network, 2.5 m spacing, radius 4 m: each candidate sees a handful of
+    robots while a batch spread over the whole network sees them all, so the exact stage builds
+    per-candidate systems from gathered blocks of M^-1 (checked below). Decisions must still
+    equal the full FIM's lambda_min."""
+    from lcgp_gtsam.estimation import lc
+
+    rng = np.random.default_rng(3)
+    gx, gy = np.meshgrid(np.arange(12) * 2.5, np.arange(10) * 2.5)
+    pos = np.stack([gx.ravel(), gy.ravel()], 1) + rng.normal(0, 0.3, (120, 2))
+    anchors = np.zeros(120, bool)
+    anchors[::9] = True
+    noise = RangeNoise("gaussian", 0.25)
+    cands = rng.uniform(pos.min(0) - 3, pos.max(0) + 3, (400, 2))
+    lam, _ = brute(pos, anchors, 4.0, noise, cands)
+    # below lambda_min(F_old), so that the Schur route (not the full-FIM fallback) decides
+    lam_old = e_optimality(fim_numpy(pos, anchors, 4.0, noise))
+    con = LocalizabilityConstraint(e_optimality=0.99 * lam_old)
+    checker = IncrementalLCChecker(pos, anchors, 4.0, noise, con, screen=screen)
+    assert not checker.e_fallback
+    # the batch's union of non-anchor neighbours far exceeds each candidate's own
+    own = (np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).sum(1)
+    union = int(((np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0)
+                 .any(0)).sum())
+    assert (union + 2) ** 3 > lc._GATHER_OVERHEAD * np.mean((own + 2.0) ** 3)
+    got = checker.check(cands)
+    want, exempt = expected_and_exempt(lam, np.full_like(lam, np.nan), con)
+    np.testing.assert_array_equal(got[~exempt], want[~exempt])
+    assert 0.5 < want.mean() < 0.95

@@ -62,6 +62,13 @@ from lcgp_gtsam.estimation.noise import RangeNoise
 _BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
 #: A lower bound must clear zero by this (relative to the scale of A A^T) to accept.
 _BOUND_MARGIN_RTOL = 1e-9
+#: Candidates per chunk of the exact Schur stage (bounds the gathered (d, d, c, k, k) blocks).
+_EXACT_CHUNK = 32
+#: A batch shares one system over the union of its candidates' neighbours unless that costs this
+#: many times more than per-candidate systems (measured: gathering M^-1 per candidate costs about
+#: twice a shared system of the same size); likewise a chunk, with _UNION_FACTOR on the sizes.
+_GATHER_OVERHEAD = 2.0
+_UNION_FACTOR = 1.5
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
 
@@ -402,7 +409,8 @@ class IncrementalLCChecker:
 
     @staticmethod
     def _grams(an: np.ndarray, *blocks: np.ndarray) -> list[np.ndarray]:
-        """G_jl = a_j^T B_(j,l) a_l per candidate for each B; ``an`` (d, c, k), B (d, d, k, k).
+        """G_jl = a_j^T B_(j,l) a_l per candidate for each B; ``an`` (d, c, k), B (d, d, k, k)
+        shared by the candidates or (d, d, c, k, k) per candidate.
 
         G = sum_p diag(a_p) (sum_q B_pq diag(a_q)): 3 d^2 elementwise operations on contiguous
         (c, k, k) arrays, no gather and no transposes.
@@ -411,10 +419,11 @@ class IncrementalLCChecker:
         out = []
         for b in blocks:
             gram = None
+            shared = b.ndim == 4  # (d, d, k, k) for all candidates, else (d, d, c, k, k)
             for p in range(d):
-                row = b[p, 0][None] * an[0][:, None, :]
+                row = (b[p, 0][None] if shared else b[p, 0]) * an[0][:, None, :]
                 for q in range(1, d):
-                    row += b[p, q][None] * an[q][:, None, :]
+                    row += (b[p, q][None] if shared else b[p, q]) * an[q][:, None, :]
                 row *= an[p][:, :, None]
                 gram = row if gram is None else gram + row
             out.append(gram)
@@ -515,25 +524,59 @@ class IncrementalLCChecker:
     def _e_exact(
         self, an: np.ndarray, mask_n: np.ndarray, n1: np.ndarray, c0: np.ndarray
     ) -> np.ndarray:
-        """Stage 4: the exact Schur test, one batched Cholesky per call.
+        """Stage 4: the exact Schur test, one batched Cholesky per chunk of candidates.
 
         ``an`` (d, c, n_na) are the non-anchor a_j by component. The trailing d x d block of
         the Cholesky factor of [[I + G, A_n^T], [A_n, C]] gives C - A_n (I + G)^-1 A_n^T; with
         C = A_n A_n^T + I the matrix is positive definite (as (I + G)^-1 <= I), so the
         factorization cannot fail, and S = c0 + C - (that block).
+
+        Candidates are chunked in order of their neighbour count. A chunk's systems are built
+        on the union of its candidates' non-anchor neighbours with M^-1's blocks shared (small
+        networks), or, when that union is much larger than the candidates' own neighbour sets
+        (large networks, batches spread over a large area), on each candidate's own neighbours
+        with M^-1's blocks gathered per candidate, so the systems stay as small as the sensing
+        graph's degree. Either way a padded slot has a_j = 0: it adds an identity row and
+        column to I + G and changes nothing else (padding is exact).
         """
         c = an.shape[1]
-        cols = self._union_columns(mask_n)
-        k = cols.shape[0]
-        if k == 0:
-            return _psd_small(c0)
-        an = an[:, :, cols]
-        blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
-        step = self._chunk(k)
+        counts = mask_n.sum(axis=1)
         out = np.empty(c, dtype=bool)
-        for s in range(0, c, step):
-            sl = slice(s, s + step)
-            out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
+        cols = self._union_columns(mask_n)
+        d = an.shape[0]
+        # cost model: a Cholesky per candidate, cubic in its system size
+        shared_cost = float(len(cols) + d) ** 3
+        own_cost = float(np.mean((counts.astype(float) + d) ** 3)) if c else 0.0
+        if shared_cost <= _GATHER_OVERHEAD * own_cost:
+            # the whole batch shares one system size and M^-1's blocks (small networks)
+            if len(cols) == 0:
+                return _psd_small(c0)
+            blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
+            an = an[:, :, cols]
+            step = self._chunk(len(cols))
+            for s in range(0, c, step):
+                sl = slice(s, s + step)
+                out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
+            return out
+        order = np.argsort(counts, kind="stable")
+        for s in range(0, c, _EXACT_CHUNK):
+            sel = order[s : s + _EXACT_CHUNK]
+            k = int(counts[sel[-1]])
+            if k == 0:
+                out[sel] = _psd_small(c0[sel])
+                continue
+            own = mask_n[sel]
+            cols = self._union_columns(own)
+            if len(cols) <= _UNION_FACTOR * k:
+                blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
+                out[sel] = self._e_exact_block(an[:, sel][:, :, cols], n1[sel], c0[sel], blocks)
+                continue
+            # each candidate's neighbour columns first (stable: in index order), then padding
+            # by non-neighbour columns, whose a_j are zero
+            idx = np.argsort(~own, axis=1, kind="stable")[:, :k]  # (cs, k)
+            a_own = np.take_along_axis(an[:, sel], idx[None], axis=2)  # (d, cs, k)
+            blocks = self._minv_pq[:, :, idx[:, :, None], idx[:, None, :]]  # type: ignore[index]
+            out[sel] = self._e_exact_block(a_own, n1[sel], c0[sel], blocks)
         return out
 
     def _e_exact_block(
