@@ -15,7 +15,13 @@ Per candidate the pipeline is (all stages vectorized over candidates, every stag
 1. Lemma 1: fewer than d neighbours -> F_new singular -> reject.
 2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
    block), so A A^T - beta I not PSD -> reject.
-3. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve. For
+3a. A lower bound needing no product with M^-1: U's columns (a_j in robot j's block) are
+   disjoint, so U^T U = D = diag(|a_j|^2) and G <= mu D for any mu >= lambda_max(M^-1) (here
+   its Gershgorin bound, kept from the setup). Inversion is operator monotone, so
+   (I + G)^-1 >= (I + mu D)^-1 and S >= A_a A_a^T - beta I + sum_j a_j a_j^T / (1 + mu |a_j|^2):
+   O(k) per candidate. In a large, well-conditioned network this alone accepts most
+   candidates (76% of those reaching it in the 100-robot scenario).
+3b. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve. For
    every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent line of the convex
    1 / (1 + g) at g = 1/t - 1 lies below it, and G is symmetric PSD), hence
    S >= A_a A_a^T - beta I + (2t - t^2) A_n A_n^T - t^2 A_n G A_n^T, where
@@ -284,6 +290,7 @@ class IncrementalLCChecker:
         self._beta = float(constraint.e_optimality) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv_pq: np.ndarray | None = None
         self._minv_cm: np.ndarray | None = None
+        self._mu = math.inf
         self.e_fallback = False
         if constraint.e_active and m:
             margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
@@ -296,6 +303,9 @@ class IncrementalLCChecker:
                 self._minv_cm = np.ascontiguousarray(
                     self._minv_pq.transpose(0, 2, 1, 3).reshape(m, m)
                 )
+                # mu >= lambda_max(M^-1) (Gershgorin), widened against the rounding of the
+                # computed inverse, for stage 3a
+                self._mu = float(np.abs(minv).sum(axis=1).max()) * (1.0 + 1e-6)
 
         # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
         # lazily so that E-only checkers (the common case) do not pay for them.
@@ -491,12 +501,26 @@ class IncrementalLCChecker:
         todo = np.flatnonzero(ok)
         if todo.size == 0:
             return ok
-        ct = todo.size
-        n1, c0 = n1[todo], c0[todo]
         if not self.screen:
-            ok[todo] = self._e_exact(geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na], n1, c0)
+            ok[todo] = self._e_exact(geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na],
+                                     n1[todo], c0[todo])
             return ok
-        # Stage 3: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
+        margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
+        # Stage 3a: S >= c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2), no M^-1 product needed.
+        weight = 1.0 / (1.0 + self._mu * (an[:, todo] ** 2).sum(axis=0))  # (ct, n_na)
+        lb = c0[todo] - margin[todo, None, None] * eye
+        for p in range(d):
+            for q in range(p, d):
+                x = (prod[p, q][todo] * weight).sum(axis=1)
+                lb[:, p, q] += x
+                if q != p:
+                    lb[:, q, p] += x
+        todo = todo[~_psd_small(lb)]
+        if todo.size == 0:
+            return ok
+        ct = todo.size
+        n1, c0, margin = n1[todo], c0[todo], margin[todo]
+        # Stage 3b: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
         # stored component-major (index p * n_na + j) to match self._minv_cm.
         v = np.empty((d, ct, d, n_na))
         for p in range(d):
@@ -509,7 +533,6 @@ class IncrementalLCChecker:
             for s in range(r, d):
                 n2[:, r, s] = n2[:, s, r] = np.einsum("cm,cm->c", v[r], w[s])
         ts = _BOUND_TS[:, None, None, None]
-        margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
         bounds = (c0 - margin[:, None, None] * eye)[None] + (2 * ts - ts * ts) * n1[None]
         bounds -= (ts * ts) * n2[None]
         accepted = np.any(_psd_small(bounds), axis=0)
