@@ -48,6 +48,7 @@ import numbers
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import (
@@ -367,19 +368,27 @@ class IncrementalLCChecker:
 
     @staticmethod
     def _spd_inverse(mat: np.ndarray, margin: float = 0.0) -> np.ndarray | None:
-        """Symmetrized inverse of an SPD matrix whose smallest eigenvalue exceeds ``margin``,
-        or None when the Cholesky factorization of ``mat - margin I`` says it does not.
+        """Symmetric inverse of an SPD matrix whose smallest eigenvalue exceeds ``margin``,
+        or None when it does not.
 
-        The Cholesky factorization is the definiteness test; the inverse itself comes from
-        ``np.linalg.inv``, which on this small size avoids the multithreaded triangular solves
-        that cost milliseconds of thread wake-up on a loaded machine.
+        One Cholesky factorization (LAPACK potrf) and the inverse from it (potri): about a third
+        of the work of a general inverse. It also certifies the margin in almost every case:
+        lambda_min(mat) = 1 / lambda_max(inverse) >= 1 / (the inverse's largest absolute row
+        sum); only when that certificate is too weak is ``mat - margin I`` factored as well.
         """
-        try:
-            np.linalg.cholesky(mat - margin * np.eye(len(mat)) if margin > 0 else mat)
-        except np.linalg.LinAlgError:
+        chol, info = lapack.dpotrf(mat, lower=1, clean=0)
+        if info != 0:
             return None
-        inv = np.linalg.inv(mat)
-        return 0.5 * (inv + inv.T)
+        inv, info = lapack.dpotri(chol, lower=1)
+        if info != 0:
+            return None
+        inv = np.tril(inv) + np.tril(inv, -1).T
+        if margin > 0 and not float(np.abs(inv).sum(axis=1).max()) * margin < 0.5:
+            try:
+                np.linalg.cholesky(mat - margin * np.eye(len(mat)))
+            except np.linalg.LinAlgError:
+                return None
+        return inv
 
     def _candidates(self, candidates: np.ndarray) -> np.ndarray:
         cand = np.asarray(candidates, dtype=float)
