@@ -219,3 +219,41 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
             checked += 1
         net.add(i, robot.anchor, rm.positions[np.asarray(path)])
     assert checked >= 3
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(["distance", "time"]), st.integers(0, 3))
+def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
+    """Two independent exact searches (the vectorized time sweep and SIPP) on larger random
+    instances: the same optimal (distance, arrival), or both fail."""
+    from lcgp_gtsam.planning.sweep import sweep_path
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 8))
+    pos, nbrs, g = grid(n, rng)
+    net = random_network(rng, pos, int(rng.integers(1, 6)))
+    goal = n * n - 1
+    lengths = nx.single_source_dijkstra_path_length(g, goal)
+    h = np.array([lengths.get(v, np.inf) for v in range(n * n)])
+    hop_len = nx.single_source_shortest_path_length(g, goal)
+    hops = np.array([hop_len.get(v, 10**6) for v in range(n * n)])
+    occ = NetworkOccupancy(pos, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS).sync(net)
+    table = (rng.random((net.end + 1, n * n)) < 0.85) & ~occ.too_close
+    outcomes = []
+    for method in ("sipp", "sweep"):
+        try:
+            if method == "sweep":
+                path, _ = sweep_path(pos, 0, goal, h, TableValid(table), net, occ,
+                                     objective=objective, release=release)
+            else:
+                path, _ = search_path(pos, nbrs, 0, goal, h, hops, TableValid(table), net,
+                                      MIN_SEP, occupancy=occ, objective=objective,
+                                      release=release)
+        except NoPath:
+            outcomes.append(None)
+            continue
+        assert path[0] == 0 and path[-1] == goal
+        assert all(p == 0 for p in path[: release + 1])
+        steps = np.linalg.norm(np.diff(pos[path], axis=0), axis=1)
+        outcomes.append((round(float(steps.sum()), 9), len(path) - 1))
+    assert outcomes[0] == outcomes[1]

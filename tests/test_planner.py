@@ -13,7 +13,9 @@ from lcgp_gtsam.check import check_trajectories
 from lcgp_gtsam.estimation.fim import fim_gtsam
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.search import NoPath, search_path
+from lcgp_gtsam.planning.sweep import sweep_path
 from lcgp_gtsam.scenario import Scenario, load_scenario
 
 
@@ -192,9 +194,10 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
     return best
 
 
+@pytest.mark.parametrize("method", ["sipp", "sweep"])
 @settings(max_examples=int(__import__("os").environ.get("BF_EXAMPLES", "120")), deadline=None)
-@given(st.integers(0, 10_000))
-def test_search_matches_brute_force(seed):
+@given(seed=st.integers(0, 10_000))
+def test_search_matches_brute_force(method, seed):
     rng = np.random.default_rng(seed)
     # a 3 x 3 grid with diagonals dropped at random
     pos = np.array([[x, y] for y in range(3) for x in range(3)], dtype=float) * 2.0
@@ -226,11 +229,17 @@ def test_search_matches_brute_force(seed):
     min_sep = 0.4
     release = int(rng.choice([0, 0, 1, 2, 3]))
     objective = "time" if rng.random() < 0.3 else "distance"
+    occ = NetworkOccupancy(pos, nbrs, min_separation=min_sep, sensing_radius=3.0).sync(net)
+    table &= ~occ.too_close  # validity includes the vertex separation (the ValidSets contract)
     expected = brute_force(pos, nbrs, start, goal, table, other, min_sep, horizon=end + 9,
                            release=release, time_first=objective == "time")
     try:
-        path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net, min_sep,
-                              release=release, objective=objective)
+        if method == "sweep":
+            path, _ = sweep_path(pos, start, goal, h, TableValid(table), net, occ,
+                                 release=release, objective=objective)
+        else:
+            path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net,
+                                  min_sep, release=release, objective=objective)
     except NoPath:
         assert expected is None
         return

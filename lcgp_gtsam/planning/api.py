@@ -97,6 +97,7 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         max_expansions: int | None = None,
         objective: str = "distance",
         anchor_release: int | str = 0,
+        search: str = "sweep",
     ) -> PlanResult:
         t0 = time.perf_counter()
         world = World.from_scenario(scenario)
@@ -105,14 +106,15 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         stats: dict[str, Any] = {}
         robot_planner = roadmap_robot_planner(
             scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions,
-            objective=objective, stats=stats, anchor_release=anchor_release,
+            objective=objective, stats=stats, anchor_release=anchor_release, search=search,
         )
         outcome = plan_prioritized(
             scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
         )
         t2 = time.perf_counter()
         info = {"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-                "search": stats, "anchor_release": anchor_release, "objective": objective}
+                "search": {"method": search, **stats}, "anchor_release": anchor_release,
+                "objective": objective}
         return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
 
     return run

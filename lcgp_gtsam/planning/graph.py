@@ -29,6 +29,7 @@ from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.prioritized import RobotPlanner
 from lcgp_gtsam.planning.result import PlanningFailure
 from lcgp_gtsam.planning.search import NoPath, SearchStats, search_path
+from lcgp_gtsam.planning.sweep import sweep_path
 from lcgp_gtsam.planning.validity import ValidSets
 from lcgp_gtsam.roadmap import Roadmap
 from lcgp_gtsam.scenario import Scenario
@@ -43,8 +44,17 @@ def roadmap_robot_planner(
     objective: str = "distance",
     stats: dict | None = None,
     anchor_release: int | str = 0,
+    search: str = "sweep",
 ) -> RobotPlanner:
-    """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``."""
+    """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
+
+    ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
+    edges per timestep) or ``"sipp"`` (``search.search_path``, label-setting on safe
+    intervals, which alone honours ``max_expansions``). Both return optimal paths for the same
+    objective; ties between equally good paths may be broken differently.
+    """
+    if search not in ("sweep", "sipp"):
+        raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
@@ -73,10 +83,17 @@ def roadmap_robot_planner(
             noise=scenario.noise,
             require_connected=constrained,
             occupancy=occupancy,
-            start=roadmap.start_nodes[i] if constrained else None,
-            adjacency=roadmap.adjacency if constrained else None,
+            # the label-setting search asks one state at a time: batch its questions over the
+            # forward reachable set (the sweep asks exactly that set, one batch per timestep)
+            start=roadmap.start_nodes[i] if constrained and search == "sipp" else None,
+            adjacency=roadmap.adjacency if constrained and search == "sipp" else None,
         )
-        def search(hold: int) -> tuple[list[int], SearchStats]:
+
+        def run(hold: int) -> tuple[list[int], SearchStats]:
+            if search == "sweep":
+                return sweep_path(roadmap.positions, roadmap.start_nodes[i], goal,
+                                  heuristics[goal][0], valid, network, occupancy,
+                                  objective=objective, release=hold)
             return search_path(
                 roadmap.positions,
                 roadmap.neighbors,
@@ -95,11 +112,11 @@ def roadmap_robot_planner(
         try:
             if robot.anchor and release:
                 try:
-                    nodes, st = search(release)
+                    nodes, st = run(release)
                 except NoPath:
-                    nodes, st = search(0)
+                    nodes, st = run(0)
             else:
-                nodes, st = search(0)
+                nodes, st = run(0)
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded

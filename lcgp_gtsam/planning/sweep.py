@@ -1,0 +1,249 @@
+"""Optimal (node, timestep) planning for one robot as a forward sweep over time, vectorized.
+
+The same problem, objective and answers as the label-setting search (``search.search_path``):
+moves along a roadmap edge and waits take one timestep, states must be valid (``ValidSets``)
+and every motion must keep the footprint separation from the planned robots during the step;
+cost is lexicographic, distance first and arrival time second (or the reverse with
+``objective="time"``); a robot may stop at its goal only if staying there is valid until the
+planned network is at rest (``end``), after which the world is static.
+
+Why a sweep: the best distance to be at node v at timestep t+1 depends only on layer t,
+
+    g[t+1][v] = min(g[t][v] if the wait at v during t is clear,
+                    min over clear moves u -> v during t of g[t][u] + |uv|),   v valid at t+1,
+
+so each timestep is one vectorized pass over the directed roadmap edges (numpy on every edge at
+once instead of a Python loop per search state). Validity is asked for exactly the nodes one
+clear move or wait away from a reachable state, one batch per timestep: the forward reachable
+set, which the label-setting search also ends up evaluating, since its runs walk every timestep
+to ``end``. After ``end`` the world is static and the rest is one Dijkstra (scipy, compiled) to
+the goal over the static valid graph.
+
+Exact and complete for a fixed order, like the label-setting search: every (node, t) layer up
+to ``end`` is exhausted and the static continuation is a shortest path. Ties (equal distance
+to 1e-9 m) go to the earlier arrival; within the static layer, to fewer hops (a 1e-12 m per hop
+weight). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge move checks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.search import NoPath, SearchStats
+
+#: Static-layer Dijkstra: weight per hop added to the edge length, so that among paths of equal
+#: length (to this resolution) the one with fewer hops (the earlier arrival) wins.
+HOP_EPS = 1e-12
+_WAIT, _NONE = -1, -2
+
+
+def sweep_path(
+    positions: np.ndarray,
+    start: int,
+    goal: int,
+    heuristic: np.ndarray,
+    valid,
+    network: PlannedNetwork,
+    occupancy: NetworkOccupancy,
+    objective: str = "distance",
+    release: int = 0,
+) -> tuple[list[int], SearchStats]:
+    """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
+
+    ``heuristic`` (roadmap distance to the goal) only prunes nodes that cannot reach the goal
+    (infinite). ``valid`` must include the vertex separation (the ``ValidSets`` contract);
+    ``occupancy`` must be built for ``positions`` and the roadmap's neighbours and is synced
+    with ``network`` here.
+    """
+    if objective not in ("distance", "time"):
+        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    occ = occupancy.sync(network)
+    end = network.end
+    release = max(int(release), 0)
+    n = len(positions)
+    stats = SearchStats()
+    if not np.isfinite(heuristic[start]):
+        raise NoPath(0, "the goal is not connected to the start on the roadmap", stats)
+    if not valid.valid(np.array([start]), 0)[0]:
+        raise NoPath(0, "its start is not in its valid set at t=0", stats)
+    ef, et, el = occ.edge_from, occ.edge_to, occ.edge_length
+    offset = occ.edge_offset
+    useful = np.isfinite(heuristic)
+    edge_useful = useful[et]
+
+    g = np.full(n, np.inf)
+    g[start] = 0.0
+    live = np.array([start], dtype=np.intp)
+    preds: list[np.ndarray] = []  # preds[t][v]: how (v, t + 1) was reached
+    goal_g = [0.0 if start == goal else np.inf]
+    goal_valid = [bool(valid.valid(np.array([goal]), 0)[0])]
+    _note(stats, heuristic, live, 0)
+    for t in range(end):
+        # clear waits and moves out of the live states during step t
+        waits = live[~occ.wait_blocked[t, live]]
+        if t >= release:
+            moves = _edges_out(offset, live)
+            moves = moves[edge_useful[moves]]
+            blocked = occ.move_blocked[t, moves]
+            stats.motion_rejections += int(blocked.sum())
+            moves = moves[~blocked]
+        else:
+            moves = np.zeros(0, dtype=np.intp)
+        cand = np.unique(np.concatenate([waits, et[moves], [goal]]))
+        ok = valid.valid(cand, t + 1)
+        is_valid = np.zeros(n, dtype=bool)
+        is_valid[cand[ok]] = True
+        goal_valid.append(bool(is_valid[goal]))
+        waits = waits[is_valid[waits]]
+        moves = moves[is_valid[et[moves]]]
+        new_g = np.full(n, np.inf)
+        new_g[waits] = g[waits]
+        cost = g[ef[moves]] + el[moves]
+        np.minimum.at(new_g, et[moves], cost)
+        pred = np.full(n, _NONE, dtype=np.int32)
+        best = moves[cost == new_g[et[moves]]]
+        targets, first = np.unique(et[best], return_index=True)
+        pred[targets] = best[first]
+        pred[waits[g[waits] == new_g[waits]]] = _WAIT  # ties: wait rather than move
+        preds.append(pred)
+        g = new_g
+        live = np.flatnonzero(np.isfinite(g))
+        goal_g.append(float(g[goal]))
+        if len(live) == 0:
+            reason = (f"its valid set ran out at t={t + 1}: no valid, collision-free state is "
+                      f"reachable then ({stats.expanded} states explored; closest approach "
+                      f"{stats.best_h:.2f} m of roadmap distance to the goal)")
+            raise NoPath(t + 1, reason, stats)
+        _note(stats, heuristic, live, t + 1)
+
+    # the goal may be the last stop at layer t only if staying there is valid until end
+    stay = np.zeros(end + 1, dtype=bool)
+    ok_after = True
+    for t in range(end, -1, -1):
+        ok_after = ok_after and goal_valid[t] and (t == end or not occ.wait_blocked[t, goal])
+        stay[t] = ok_after
+    layer_g = np.where(stay, np.array(goal_g), np.inf)
+    best_layer = _best_layer(layer_g, objective)
+
+    # static continuation from layer end: Dijkstra to the goal over the static valid graph
+    static = _static_distances(occ, valid, goal, end, useful, objective)
+    hold = max(release, end)
+    finite = live[np.isfinite(static[0][live])] if static is not None else live[:0]
+    best_static = None
+    if len(finite):
+        total = g[finite] + static[0][finite]
+        if objective == "time":
+            key = np.lexsort((total, static[2][finite]))
+        else:
+            key = np.lexsort((static[2][finite], np.round(total, 9)))
+        v = int(finite[key[0]])
+        best_static = (float(total[key[0]]), hold + int(static[2][v]), v)
+
+    use_static = best_static is not None and (
+        best_layer is None
+        or (objective == "distance" and round(best_static[0], 9) < round(layer_g[best_layer], 9))
+    )
+    if best_layer is None and best_static is None:
+        reason = (f"the goal is not reachable within its valid set, even after every planned "
+                  f"robot is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap "
+                  f"distance to the goal ({stats.expanded} states explored)")
+        raise NoPath(end, reason, stats)
+    if use_static:
+        assert best_static is not None and static is not None
+        v = best_static[2]
+        path = _unwind(preds, ef, v, end, start)
+        path.extend([v] * (hold - end))
+        nxt = static[1]
+        while v != goal:
+            v = int(nxt[v])
+            path.append(v)
+        return path, stats
+    assert best_layer is not None
+    return _unwind(preds, ef, goal, best_layer, start), stats
+
+
+def _note(stats: SearchStats, heuristic: np.ndarray, live: np.ndarray, t: int) -> None:
+    stats.expanded += len(live)
+    stats.max_t = t
+    k = int(np.argmin(heuristic[live]))
+    if heuristic[live[k]] < stats.best_h:
+        stats.best_h, stats.best_node = float(heuristic[live[k]]), int(live[k])
+
+
+def _edges_out(offset: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Directed edge ids out of ``nodes`` (the occupancy's CSR layout), concatenated."""
+    lo, hi = offset[nodes], offset[nodes + 1]
+    counts = hi - lo
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.intp)
+    shift = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total, dtype=np.intp) + shift
+
+
+def _best_layer(layer_g: np.ndarray, objective: str) -> int | None:
+    """The arrival layer: least distance then earliest, or earliest (then least distance)."""
+    finite = np.flatnonzero(np.isfinite(layer_g))
+    if not len(finite):
+        return None
+    if objective == "time":
+        return int(finite[0])
+    rounded = np.round(layer_g[finite], 9)
+    return int(finite[np.flatnonzero(rounded == rounded.min())[0]])
+
+
+def _static_distances(
+    occ: NetworkOccupancy, valid, goal: int, end: int, useful: np.ndarray, objective: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(distance to the goal, next node toward it, hops) over the static valid graph, where
+    the planned robots are at rest: edges between valid nodes whose move stays clear."""
+    nodes = np.flatnonzero(useful)
+    ok = np.zeros(len(useful), dtype=bool)
+    ok[nodes[valid.valid(nodes, end)]] = True
+    if not ok[goal]:
+        return None
+    e = np.flatnonzero(ok[occ.edge_from] & ok[occ.edge_to] & ~occ.move_blocked[occ.row(end)])
+    if objective == "time":
+        weight = 1.0 + 1e-6 * occ.edge_length[e]
+    else:
+        weight = occ.edge_length[e] + HOP_EPS
+    n = len(useful)
+    # reversed edges: distances from the goal in this graph are distances to it in the roadmap
+    graph = csr_matrix((weight, (occ.edge_to[e], occ.edge_from[e])), shape=(n, n))
+    dist, nxt = dijkstra(graph, directed=True, indices=goal, return_predecessors=True)
+    reach = np.isfinite(dist)
+    # length and hops of each node's path along the predecessor tree, by pointer jumping
+    parent = np.where(reach & (nxt >= 0), nxt, np.arange(n))
+    step = occ.nodes[parent] - occ.nodes
+    length = np.where(reach, np.sqrt((step * step).sum(axis=1)), np.inf)
+    hops = np.where(parent != np.arange(n), 1, 0).astype(np.int64)
+    while True:
+        up = parent[parent]
+        if np.array_equal(up, parent):
+            break
+        length = length + np.where(parent != np.arange(n), length[parent], 0.0)
+        hops = hops + np.where(parent != np.arange(n), hops[parent], 0)
+        parent = up
+    hops = np.where(reach, hops, np.iinfo(np.int64).max // 4)
+    return length, nxt, hops
+
+
+def _unwind(preds: list[np.ndarray], edge_from: np.ndarray, node: int, layer: int,
+            start: int) -> list[int]:
+    """Nodes per timestep 0..layer ending at ``node``, from the per-layer predecessors."""
+    path = [node]
+    v = node
+    for t in range(layer - 1, -1, -1):
+        p = int(preds[t][v])
+        if p == _NONE:
+            raise AssertionError("broken predecessor chain")  # pragma: no cover
+        if p != _WAIT:
+            v = int(edge_from[p])
+        path.append(v)
+    path.reverse()
+    assert path[0] == start
+    return path
