@@ -178,7 +178,11 @@ def localizable_order(scenario: Scenario) -> list[str]:
                                        scenario.noise, c)
             cand = pts[remaining]
             ok = chk.check(cand)
-            lam = chk.lambda_min(cand) if c.e_active else np.where(ok, 1.0, -1.0)
+            # lambda_min only where the check failed: a passing candidate's margin is >= 0
+            # whatever its value, which is all the choice below looks at
+            lam = np.where(ok, np.inf, -1.0)
+            if c.e_active and not ok.all():
+                lam[~ok] = chk.lambda_min(cand[~ok])
             beta = float(c.e_optimality) if c.e_active else 0.0
             margins.append(np.where(ok, np.maximum(lam - beta, 0.0), np.minimum(lam - beta, 0)))
         margin = np.minimum(margins[0], margins[1])

@@ -93,7 +93,11 @@ def sweep_path(
             moves = moves[~blocked]
         else:
             moves = np.zeros(0, dtype=np.intp)
-        cand = np.unique(np.concatenate([waits, et[moves], [goal]]))
+        mark = np.zeros(n, dtype=bool)  # the nodes to ask about, each once (no sort)
+        mark[waits] = True
+        mark[et[moves]] = True
+        mark[goal] = True
+        cand = np.flatnonzero(mark)
         ok = valid.valid(cand, t + 1)
         is_valid = np.zeros(n, dtype=bool)
         is_valid[cand[ok]] = True
@@ -107,7 +111,7 @@ def sweep_path(
         pred = np.full(n, _NONE, dtype=np.int32)
         best = moves[cost == new_g[et[moves]]]
         targets, first = np.unique(et[best], return_index=True)
-        pred[targets] = best[first]
+        pred[targets] = best[first]  # the first (lowest id) of equally good moves
         pred[waits[g[waits] == new_g[waits]]] = _WAIT  # ties: wait rather than move
         preds.append(pred)
         g = new_g

@@ -95,7 +95,10 @@ class ValidSets:
                 if callable(prefetch):
                     prefetch = prefetch()
                 todo = np.concatenate((todo, prefetch[memo[prefetch] == UNKNOWN]))
-            todo = np.unique(todo)
+            # unique nodes, by a mask (O(N), no sort)
+            mark = np.zeros(len(self.nodes), dtype=bool)
+            mark[todo] = True
+            todo = np.flatnonzero(mark)
             memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
             vals = memo[nodes]
         return vals == VALID
