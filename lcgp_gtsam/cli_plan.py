@@ -24,6 +24,9 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--anchor-release", default="0",
                    help="lcgp: hold anchors at their start for k timesteps, or 'auto' "
                         "(default 0: the paper's unconstrained anchors)")
+    p.add_argument("--search", choices=("sweep", "sipp"),
+                   help="lcgp/astar: the (node, t) search, a vectorized time sweep or SIPP "
+                        "(defaults: sweep for lcgp, sipp for astar; the same optimal costs)")
     p.add_argument("--seed", type=int, help="seed (default: the scenario's)")
 
 
@@ -53,6 +56,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             if release < 0:
                 raise InputError("--anchor-release", f"must be at least 0, got {release}")
         options["anchor_release"] = release
+    if args.search is not None:
+        if args.planner not in ("lcgp", "astar"):
+            raise InputError("--search", "applies to --planner lcgp or astar only")
+        options["search"] = args.search
     if args.order in ("file", "auto"):
         options["order"] = args.order
     elif args.order:

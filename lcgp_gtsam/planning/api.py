@@ -87,7 +87,7 @@ def prioritized_result(
     )
 
 
-def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
+def _roadmap_planner(name: str, enforce_lc: bool, default_search: str) -> PlannerFn:
     def run(
         scenario: Scenario,
         *,
@@ -97,8 +97,9 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
         max_expansions: int | None = None,
         objective: str = "distance",
         anchor_release: int | str = 0,
-        search: str = "sweep",
+        search: str | None = None,
     ) -> PlanResult:
+        search = default_search if search is None else search
         t0 = time.perf_counter()
         world = World.from_scenario(scenario)
         roadmap = build_roadmap(scenario, world)
@@ -120,8 +121,11 @@ def _roadmap_planner(name: str, enforce_lc: bool) -> PlannerFn:
     return run
 
 
-register_planner("lcgp")(_roadmap_planner("lcgp", enforce_lc=True))
-register_planner("astar")(_roadmap_planner("astar", enforce_lc=False))
+# LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
+# walks at once; A* without the LC explores far less than that, which label-setting A* on safe
+# intervals exploits (at 100 robots: 17 s as a sweep, 11 s as SIPP).
+register_planner("lcgp")(_roadmap_planner("lcgp", enforce_lc=True, default_search="sweep"))
+register_planner("astar")(_roadmap_planner("astar", enforce_lc=False, default_search="sipp"))
 
 
 def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
@@ -130,7 +134,9 @@ def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResul
     Options common to all planners: ``seed`` (defaults to the scenario's), ``order`` (robot
     names, or a policy, see ``prioritized.resolve_order``; anchors always go first),
     ``max_orderings`` (prioritized planners). LCGP also takes ``anchor_release`` (int or
-    ``"auto"``, default 0: the paper's unconstrained anchors; see ``planning.graph``).
+    ``"auto"``, default 0: the paper's unconstrained anchors; see ``planning.graph``). LCGP
+    and A* take ``search`` (``"sweep"``, LCGP's default, or ``"sipp"``, A*'s default; the same
+    optimal costs, see ``planning.graph.roadmap_robot_planner``) and ``objective``.
     """
     _load_baselines()
     if planner not in PLANNERS:
