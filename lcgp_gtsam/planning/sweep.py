@@ -27,6 +27,8 @@ weight). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge m
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -35,6 +37,8 @@ from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.search import NoPath, SearchStats
 
+#: Cost bounds of the successive sweeps, as multiples of the start's heuristic (then unbounded).
+BOUND_GROWTH = (1.1, 1.3)
 #: Static-layer Dijkstra: weight per hop added to the edge length, so that among paths of equal
 #: length (to this resolution) the one with fewer hops (the earlier arrival) wins.
 HOP_EPS = 1e-12
@@ -54,13 +58,51 @@ def sweep_path(
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
 
-    ``heuristic`` (roadmap distance to the goal) only prunes nodes that cannot reach the goal
-    (infinite). ``valid`` must include the vertex separation (the ``ValidSets`` contract);
-    ``occupancy`` must be built for ``positions`` and the roadmap's neighbours and is synced
-    with ``network`` here.
+    ``heuristic`` is the exact roadmap distance to the goal (consistent). For the distance
+    objective the sweep is cost-bounded: states with g + h above a bound C are not expanded, so
+    validity (the LC) is never asked about nodes far off every good path. Since f = g + h never
+    decreases along a path, every state with f <= C is still reached with its exact g, so a path
+    of cost <= C found this way is optimal; otherwise C grows (BOUND_GROWTH, then unbounded, so
+    completeness and the failure report are those of the full sweep). ``valid`` must include the
+    vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
+    ``positions`` and the roadmap's neighbours and is synced with ``network`` here.
     """
     if objective not in ("distance", "time"):
         raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    bounds = [math.inf]
+    h0 = float(heuristic[start])
+    if objective == "distance" and np.isfinite(h0) and h0 > 0:
+        bounds = [h0 * f for f in BOUND_GROWTH] + [math.inf]
+    k = 0
+    while True:
+        bound = bounds[k]
+        try:
+            path, stats, cost = _sweep(positions, start, goal, heuristic, valid, network,
+                                       occupancy, objective, release, bound)
+        except NoPath:
+            if bound == math.inf:
+                raise
+        else:
+            if round(cost, 9) <= round(bound, 9):
+                return path, stats
+            # a path exists; every state on a better one has f < cost: bound by it
+            bounds[k + 1 : k + 1] = [cost]
+        k += 1
+
+
+def _sweep(
+    positions: np.ndarray,
+    start: int,
+    goal: int,
+    heuristic: np.ndarray,
+    valid,
+    network: PlannedNetwork,
+    occupancy: NetworkOccupancy,
+    objective: str,
+    release: int,
+    bound: float,
+) -> tuple[list[int], SearchStats, float]:
+    """One sweep expanding only states with g + h <= bound: (path, stats, its cost)."""
     occ = occupancy.sync(network)
     end = network.end
     release = max(int(release), 0)
@@ -88,6 +130,9 @@ def sweep_path(
         if t >= release:
             moves = _edges_out(offset, live)
             moves = moves[edge_useful[moves]]
+            if bound < math.inf:
+                f = g[ef[moves]] + el[moves] + heuristic[et[moves]]
+                moves = moves[np.round(f, 9) <= round(bound, 9)]
             blocked = occ.move_blocked[t, moves]
             stats.motion_rejections += int(blocked.sum())
             moves = moves[~blocked]
@@ -165,9 +210,9 @@ def sweep_path(
         while v != goal:
             v = int(nxt[v])
             path.append(v)
-        return path, stats
+        return path, stats, best_static[0]
     assert best_layer is not None
-    return _unwind(preds, ef, goal, best_layer, start), stats
+    return _unwind(preds, ef, goal, best_layer, start), stats, float(layer_g[best_layer])
 
 
 def _note(stats: SearchStats, heuristic: np.ndarray, live: np.ndarray, t: int) -> None:
