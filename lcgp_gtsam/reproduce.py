@@ -32,6 +32,7 @@ from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.evaluation import evaluate
 from lcgp_gtsam.io import PLAN, load_plan_result, write_plan
 from lcgp_gtsam.planning import plan
+from lcgp_gtsam.planning.result import TIMING_DECIMALS
 from lcgp_gtsam.scenario import Scenario, load_scenario
 
 PLANNERS = ("lcgp", "astar", "rrt", "potential-field")
@@ -83,7 +84,10 @@ def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict
         "env": ENV.get(case, ""),
         "planner": planner,
         "success": bool(res.success),
-        "planning_time_s": round(res.timing["total"], 4),
+        # from the value as plan.json stores it, so that a resumed run (which reads plan.json)
+        # writes the same table: rounding 0.1234499 to 4 places directly gives 0.1234, through
+        # the stored 0.12345 it gives 0.1235
+        "planning_time_s": round(round(res.timing["total"], TIMING_DECIMALS), 4),
         "orderings": res.orderings_tried if planner in GRAPH_PLANNERS + ("rrt",) else None,
         "timesteps": res.num_timesteps,
         "ad_m": round(float(res.path_lengths().mean()), 4) if res.success else float("nan"),

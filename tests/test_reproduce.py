@@ -85,3 +85,22 @@ def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
     assert code == 0
     after = pd.read_csv(copy / "table1.csv")
     pd.testing.assert_frame_equal(before, after)
+
+
+def test_table_time_is_the_same_from_a_fresh_and_a_reloaded_plan(tmp_path, case_files):
+    """A resumed run reads plan.json (timings at 6 decimals): the table must not change by a
+    double rounding (0.12344999 -> 0.1234 directly, 0.12345 -> 0.1235 through the file)."""
+    from lcgp_gtsam.check import check_trajectories
+    from lcgp_gtsam.io import load_plan_result, write_plan
+    from lcgp_gtsam.planning import plan
+    from lcgp_gtsam.reproduce import _row
+    from lcgp_gtsam.scenario import load_scenario
+
+    scn = load_scenario(case_files[1])
+    res = plan(scn, "astar")
+    res.timing["total"] = 0.12344999
+    write_plan(tmp_path / "p", res, None)
+    again = load_plan_result(tmp_path / "p")
+    rep = check_trajectories(scn, res.trajectories, "roadmap")
+    rows = [_row(1, scn, "astar", r, rep, None, None) for r in (res, again)]
+    assert rows[0]["planning_time_s"] == rows[1]["planning_time_s"] == 0.1235

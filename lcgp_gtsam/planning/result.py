@@ -13,6 +13,9 @@ import numpy as np
 
 from lcgp_gtsam.scenario import Scenario
 
+#: Decimal places of the timings written to plan.json.
+TIMING_DECIMALS = 6
+
 
 class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
@@ -123,7 +126,7 @@ class PlanResult:
             "scenario": self.scenario.name,
             "success": self.success,
             "reason": self.reason,
-            "timing_s": {k: round(v, 6) for k, v in self.timing.items()},
+            "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in self.timing.items()},
             "orderings_tried": self.orderings_tried,
             "orderings": [a.to_dict() for a in self.attempts],
             "timesteps": self.num_timesteps,
