@@ -1,9 +1,11 @@
-"""Roadmap planners: LCGP (paper section IV) and prioritized A*, one search, two settings.
+"""Roadmap planners: LCGP (paper section IV) and prioritized A*, one planner, two settings.
 
 LCGP restricts each non-anchor to its valid sets (connected and LC-SAT at every timestep);
-anchors only need reachability, as in the paper. Prioritized A* is the same search with no
+anchors only need reachability, as in the paper. Prioritized A* is the same planner with no
 localizability term at all, so its planning time contains no LC work. Both share the
-(node, timestep) search, the inter-robot collision model and the reordering loop.
+(node, timestep) problem, the inter-robot collision model and the reordering loop; each robot
+is solved exactly by either of two searches with the same optimal costs (``search``): the time
+sweep (LCGP's default) or A* on safe intervals (A*'s default).
 
 Anchor release (LCGP option, off by default): the paper's footnote allows heuristic constraints
 on anchors. Planned first and unconstrained, the anchors race ahead at full speed and every
