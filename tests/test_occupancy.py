@@ -6,6 +6,7 @@ import itertools
 
 import networkx as nx
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -257,3 +258,28 @@ def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
         steps = np.linalg.norm(np.diff(pos[path], axis=0), axis=1)
         outcomes.append((round(float(steps.sum()), 9), len(path) - 1))
     assert outcomes[0] == outcomes[1]
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e5])
+def test_sweep_static_ties_go_to_fewer_hops_at_any_scale(scale):
+    """Two static routes of exactly equal length, 2 and 3 hops, at coordinates up to 2e5 m
+    (where a per-hop weight of 1e-12 m is below float resolution): both searches arrive after
+    2 steps."""
+    from lcgp_gtsam.planning.sweep import sweep_path
+
+    x = np.array([0.0, 0.25, 0.5, 1.5, 2.0]) * scale  # goal, x1, a, b, start on a line
+    pos = np.column_stack([x, np.zeros(5)])
+    goal, x1, a, b, v = range(5)
+    pairs = [(v, a), (a, x1), (x1, goal), (v, b), (b, goal)]
+    nbrs = tuple(np.array(sorted({q for p, q in pairs if p == i} | {p for p, q in pairs
+                                                                   if q == i}), dtype=np.intp)
+                 for i in range(5))
+    h = np.abs(x - x[goal])
+    hops = np.array([0, 1, 2, 1, 2])
+    net = PlannedNetwork(2)  # nobody planned: all of it is the static continuation
+    occ = NetworkOccupancy(pos, nbrs, min_separation=0.4, sensing_radius=3.0).sync(net)
+    table = np.ones((1, 5), dtype=bool)
+    sipp, _ = search_path(pos, nbrs, v, goal, h, hops, TableValid(table), net, 0.4,
+                          occupancy=occ)
+    sweep, _ = sweep_path(pos, v, goal, h, TableValid(table), net, occ)
+    assert sipp == sweep == [v, b, goal]

@@ -21,8 +21,9 @@ the goal over the static valid graph.
 
 Exact and complete for a fixed order, like the label-setting search: every (node, t) layer up
 to ``end`` is exhausted and the static continuation is a shortest path. Ties (equal distance
-to 1e-9 m) go to the earlier arrival; within the static layer, to fewer hops (a 1e-12 m per hop
-weight). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge move checks.
+to 1e-9 m) go to the earlier arrival, also in the static layer (a second Dijkstra, by hops,
+over the edges on shortest paths; for the time objective by length over the fewest-hop
+edges). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge move checks.
 """
 
 from __future__ import annotations
@@ -39,9 +40,8 @@ from lcgp_gtsam.planning.search import NoPath, SearchStats
 
 #: Cost bounds of the successive sweeps, as multiples of the start's heuristic (then unbounded).
 BOUND_GROWTH = (1.1, 1.3)
-#: Static-layer Dijkstra: weight per hop added to the edge length, so that among paths of equal
-#: length (to this resolution) the one with fewer hops (the earlier arrival) wins.
-HOP_EPS = 1e-12
+#: Distances closer than this are ties (the label-setting search rounds to 1e-9 m likewise).
+TIE_TOL = 1e-9
 _WAIT, _NONE = -1, -2
 
 
@@ -256,14 +256,27 @@ def _static_distances(
     if not ok[goal]:
         return None
     e = np.flatnonzero(ok[occ.edge_from] & ok[occ.edge_to] & ~occ.move_blocked[occ.row(end)])
-    if objective == "time":
-        weight = 1.0 + 1e-6 * occ.edge_length[e]
-    else:
-        weight = occ.edge_length[e] + HOP_EPS
     n = len(useful)
-    # reversed edges: distances from the goal in this graph are distances to it in the roadmap
-    graph = csr_matrix((weight, (occ.edge_to[e], occ.edge_from[e])), shape=(n, n))
-    dist, nxt = dijkstra(graph, directed=True, indices=goal, return_predecessors=True)
+    src, dst, w = occ.edge_from[e], occ.edge_to[e], occ.edge_length[e]
+
+    def from_goal(sel: np.ndarray, weight: np.ndarray | None):
+        # reversed edges: distances from the goal here are distances to it in the roadmap
+        graph = csr_matrix((np.ones(int(sel.sum())) if weight is None else weight[sel],
+                            (dst[sel], src[sel])), shape=(n, n))
+        return dijkstra(graph, directed=True, indices=goal, return_predecessors=True,
+                        unweighted=weight is None)
+
+    # Lexicographic, in two exact passes: the primary cost to the goal, then the secondary
+    # one over the edges that keep the primary optimal (to TIE_TOL for distances).
+    every = np.ones(len(e), dtype=bool)
+    if objective == "time":
+        first, _ = from_goal(every, None)  # fewest hops
+        tight = np.isfinite(first[dst]) & (first[dst] + 1 == first[src])
+        dist, nxt = from_goal(tight, w)
+    else:
+        first, _ = from_goal(every, w)  # shortest
+        tight = np.isfinite(first[dst]) & (w + first[dst] <= first[src] + TIE_TOL)
+        dist, nxt = from_goal(tight, None)
     reach = np.isfinite(dist)
     # length and hops of each node's path along the predecessor tree, by pointer jumping
     parent = np.where(reach & (nxt >= 0), nxt, np.arange(n))
