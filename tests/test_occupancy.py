@@ -244,8 +244,10 @@ def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
     for method in ("sipp", "sweep"):
         try:
             if method == "sweep":
+                from_0 = nx.single_source_dijkstra_path_length(g, 0)
+                d_start = np.array([from_0.get(v, np.inf) for v in range(n * n)])
                 path, _ = sweep_path(pos, 0, goal, h, TableValid(table), net, occ,
-                                     objective=objective, release=release)
+                                     objective=objective, release=release, from_start=d_start)
             else:
                 path, _ = search_path(pos, nbrs, 0, goal, h, hops, TableValid(table), net,
                                       MIN_SEP, occupancy=occ, objective=objective,

@@ -235,8 +235,10 @@ def test_search_matches_brute_force(method, seed):
                            release=release, time_first=objective == "time")
     try:
         if method == "sweep":
+            d_start = np.array([nx.dijkstra_path_length(g, start, v) if nx.has_path(g, start, v)
+                                else np.inf for v in range(9)])
             path, _ = sweep_path(pos, start, goal, h, TableValid(table), net, occ,
-                                 release=release, objective=objective)
+                                 release=release, objective=objective, from_start=d_start)
         else:
             path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net,
                                   min_sep, release=release, objective=objective)

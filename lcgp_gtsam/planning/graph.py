@@ -95,7 +95,8 @@ def roadmap_robot_planner(
             if search == "sweep":
                 return sweep_path(roadmap.positions, roadmap.start_nodes[i], goal,
                                   heuristics[goal][0], valid, network, occupancy,
-                                  objective=objective, release=hold)
+                                  objective=objective, release=hold,
+                                  from_start=roadmap.distances_to(roadmap.start_nodes[i]))
             return search_path(
                 roadmap.positions,
                 roadmap.neighbors,

@@ -55,6 +55,7 @@ def sweep_path(
     occupancy: NetworkOccupancy,
     objective: str = "distance",
     release: int = 0,
+    from_start: np.ndarray | None = None,
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
 
@@ -66,6 +67,8 @@ def sweep_path(
     completeness and the failure report are those of the full sweep). ``valid`` must include the
     vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
     ``positions`` and the roadmap's neighbours and is synced with ``network`` here.
+    ``from_start`` (optional, the roadmap distance from the start) bounds the static layer's
+    validity questions too: a node u on a path of cost <= C has d(start, u) + h(u) <= C.
     """
     if objective not in ("distance", "time"):
         raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
@@ -78,7 +81,7 @@ def sweep_path(
         bound = bounds[k]
         try:
             path, stats, cost = _sweep(positions, start, goal, heuristic, valid, network,
-                                       occupancy, objective, release, bound)
+                                       occupancy, objective, release, bound, from_start)
         except NoPath:
             if bound == math.inf:
                 raise
@@ -101,6 +104,7 @@ def _sweep(
     objective: str,
     release: int,
     bound: float,
+    from_start: np.ndarray | None = None,
 ) -> tuple[list[int], SearchStats, float]:
     """One sweep expanding only states with g + h <= bound: (path, stats, its cost)."""
     occ = occupancy.sync(network)
@@ -179,7 +183,10 @@ def _sweep(
     best_layer = _best_layer(layer_g, objective)
 
     # static continuation from layer end: Dijkstra to the goal over the static valid graph
-    static = _static_distances(occ, valid, goal, end, useful, objective)
+    candidates = useful
+    if bound < math.inf and from_start is not None:
+        candidates = useful & (from_start + heuristic <= bound + TIE_TOL)
+    static = _static_distances(occ, valid, goal, end, candidates, objective)
     hold = max(release, end)
     finite = live[np.isfinite(static[0][live])] if static is not None else live[:0]
     best_static = None
