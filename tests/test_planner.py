@@ -370,3 +370,21 @@ def test_search_enters_the_next_run_when_a_pass_blocks_the_wait(objective):
 
     path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, 0.8, objective=objective)
     assert path == [0, 0, 1, 2]
+
+
+def test_planning_runs_on_one_blas_thread(monkeypatch):
+    """Planners run with BLAS limited to one thread (lcgp_gtsam.threads: with the other cores
+    busy, multithreaded OpenBLAS made planning 30x slower on the development machine)."""
+    from threadpoolctl import threadpool_info
+
+    from lcgp_gtsam.planning import api
+
+    seen = []
+
+    def spy(scenario, **options):
+        seen.extend(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
+        return "planned"
+
+    monkeypatch.setitem(api.PLANNERS, "spy", spy)
+    assert api.plan(corridor(), "spy") == "planned"
+    assert seen and all(n == 1 for n in seen)

@@ -50,6 +50,7 @@ from lcgp_gtsam.estimation.graph import measured_pairs, norm_last, robot_key
 from lcgp_gtsam.estimation.localize import ANCHOR_SIGMA, make_lm_params
 from lcgp_gtsam.estimation.localize import MAX_ITERATIONS as LM_MAX_ITERATIONS
 from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.threads import single_threaded_blas
 
 INITS = ("truth", "previous", "perturbed")
 #: The paper's Table I averages this many noisy solves per timestep into one estimate.
@@ -317,7 +318,8 @@ def run_trial(setup: TrialSetup, seed: np.random.SeedSequence
 def run_chunk(setup: TrialSetup, trials: Sequence[int],
               seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
     """Run several trials in a row (the unit of parallel work and of the chunk files)."""
-    outs = [run_trial(setup, s) for s in seeds]
+    with single_threaded_blas():  # small matrices, often beside other workers
+        outs = [run_trial(setup, s) for s in seeds]
     return ChunkResult(
         trials=np.asarray(trials, dtype=np.int64),
         estimates=np.stack([o[0] for o in outs]),

@@ -22,6 +22,7 @@ from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
 from lcgp_gtsam.roadmap import build_roadmap
 from lcgp_gtsam.scenario import Scenario
+from lcgp_gtsam.threads import single_threaded_blas
 from lcgp_gtsam.world import World
 
 PlannerFn = Callable[..., PlanResult]
@@ -142,7 +143,8 @@ def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResul
     if planner not in PLANNERS:
         raise InputError("planner", f"unknown planner {planner!r} (choose from "
                                     f"{', '.join(sorted(PLANNERS))})")
-    return PLANNERS[planner](scenario, **options)
+    with single_threaded_blas():  # small matrices: see lcgp_gtsam.threads
+        return PLANNERS[planner](scenario, **options)
 
 
 def _load_baselines() -> None:
