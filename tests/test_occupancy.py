@@ -285,3 +285,30 @@ def test_sweep_static_ties_go_to_fewer_hops_at_any_scale(scale):
                           occupancy=occ)
     sweep, _ = sweep_path(pos, v, goal, h, TableValid(table), net, occ)
     assert sipp == sweep == [v, b, goal]
+
+
+def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
+    """A 3-hop zigzag whose edges are each within 1e-9 m of tight, 1.9e-9 m longer in all than
+    the straight 4-hop route of exactly 4 m (found in review): the shortest route wins, as in
+    SIPP, since the zigzag is not a tie as a whole."""
+    from lcgp_gtsam.planning.sweep import sweep_path
+
+    y1 = np.sqrt(0.85e-9)
+    pos = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [8 / 3, y1], [4 / 3, -y1]], float)
+    goal, a1, a2, a3, v0, v1, v2 = range(7)
+    pairs = [(v0, a3), (a3, a2), (a2, a1), (a1, goal), (v0, v1), (v1, v2), (v2, goal), (v1, a2)]
+    nbrs = tuple(np.array(sorted({q for p, q in pairs if p == i} | {p for p, q in pairs
+                                                                   if q == i}), dtype=np.intp)
+                 for i in range(7))
+    g = nx.Graph()
+    g.add_weighted_edges_from((p, q, float(np.linalg.norm(pos[p] - pos[q]))) for p, q in pairs)
+    lengths = nx.single_source_dijkstra_path_length(g, goal)
+    h = np.array([lengths[v] for v in range(7)])
+    hops = np.array([nx.shortest_path_length(g, v, goal) for v in range(7)])
+    net = PlannedNetwork(2)
+    occ = NetworkOccupancy(pos, nbrs, min_separation=1e-6, sensing_radius=3.0).sync(net)
+    table = np.ones((1, 7), dtype=bool)
+    sipp, _ = search_path(pos, nbrs, v0, goal, h, hops, TableValid(table), net, 1e-6,
+                          occupancy=occ)
+    sweep, _ = sweep_path(pos, v0, goal, h, TableValid(table), net, occ)
+    assert sipp == sweep == [v0, a3, a2, a1, goal]

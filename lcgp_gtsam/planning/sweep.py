@@ -281,13 +281,27 @@ def _static_distances(
         tight = np.isfinite(first[dst]) & (first[dst] + 1 == first[src])
         dist, nxt = from_goal(tight, w)
     else:
-        first, _ = from_goal(every, w)  # shortest
+        first, shortest = from_goal(every, w)  # shortest
         tight = np.isfinite(first[dst]) & (w + first[dst] <= first[src] + TIE_TOL)
         dist, nxt = from_goal(tight, None)
     reach = np.isfinite(dist)
-    # length and hops of each node's path along the predecessor tree, by pointer jumping
+    length, hops = _along(occ.nodes, nxt, reach)
+    if objective != "time":
+        # per-edge slack adds up along a path: where the fewest-hop path drifted more than
+        # TIE_TOL from the shortest, follow the shortest-path tree instead (a path can only get
+        # shorter by it, so every node's path stays within TIE_TOL of its shortest)
+        over = reach & (length > first + TIE_TOL)
+        if over.any():
+            nxt = np.where(over, shortest, nxt)
+            length, hops = _along(occ.nodes, nxt, reach)
+    return length, nxt, hops
+
+
+def _along(nodes: np.ndarray, nxt: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Length and hops of each node's path along a next-hop tree, by pointer jumping."""
+    n = len(nxt)
     parent = np.where(reach & (nxt >= 0), nxt, np.arange(n))
-    step = occ.nodes[parent] - occ.nodes
+    step = nodes[parent] - nodes
     length = np.where(reach, np.sqrt((step * step).sum(axis=1)), np.inf)
     hops = np.where(parent != np.arange(n), 1, 0).astype(np.int64)
     while True:
@@ -298,7 +312,7 @@ def _static_distances(
         hops = hops + np.where(parent != np.arange(n), hops[parent], 0)
         parent = up
     hops = np.where(reach, hops, np.iinfo(np.int64).max // 4)
-    return length, nxt, hops
+    return length, hops
 
 
 def _unwind(preds: list[np.ndarray], edge_from: np.ndarray, node: int, layer: int,
