@@ -77,20 +77,30 @@ def sweep_path(
     if objective == "distance" and np.isfinite(h0) and h0 > 0:
         bounds = [h0 * f for f in BOUND_GROWTH] + [math.inf]
     k = 0
+    done = SearchStats()  # the states and rejections of the passes so far, for the totals
     while True:
         bound = bounds[k]
         try:
             path, stats, cost = _sweep(positions, start, goal, heuristic, valid, network,
                                        occupancy, objective, release, bound, from_start)
-        except NoPath:
+        except NoPath as exc:
+            _add_counts(exc.stats, done)
             if bound == math.inf:
                 raise
         else:
+            _add_counts(stats, done)
             if round(cost, 9) <= round(bound, 9):
                 return path, stats
             # a path exists; every state on a better one has f < cost: bound by it
             bounds[k + 1 : k + 1] = [cost]
         k += 1
+
+
+def _add_counts(stats: SearchStats, done: SearchStats) -> None:
+    """Count the earlier passes in ``stats`` too, and remember the total in ``done``."""
+    stats.expanded += done.expanded
+    stats.motion_rejections += done.motion_rejections
+    done.expanded, done.motion_rejections = stats.expanded, stats.motion_rejections
 
 
 def _sweep(
