@@ -86,6 +86,15 @@ def grid(n: int, rng: np.random.Generator):
     return pos, nbrs, g
 
 
+def to_goal(g: nx.Graph, goal: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact roadmap distance and fewest hops to ``goal`` from every node (networkx)."""
+    lengths = nx.single_source_dijkstra_path_length(g, goal)
+    hop_len = nx.single_source_shortest_path_length(g, goal)
+    nodes = range(g.number_of_nodes())
+    return (np.array([lengths.get(v, np.inf) for v in nodes]),
+            np.array([hop_len.get(v, 10**6) for v in nodes]))
+
+
 class TableValid:
     def __init__(self, table: np.ndarray) -> None:
         self.table = table
@@ -103,10 +112,7 @@ def test_search_is_the_same_with_tables(seed):
     pos, nbrs, g = grid(n, rng)
     net = random_network(rng, pos, int(rng.integers(1, 5)))
     goal = n * n - 1
-    lengths = nx.single_source_dijkstra_path_length(g, goal)
-    h = np.array([lengths.get(v, np.inf) for v in range(n * n)])
-    hop_len = nx.single_source_shortest_path_length(g, goal)
-    hops = np.array([hop_len.get(v, 10**6) for v in range(n * n)])
+    h, hops = to_goal(g, goal)
     occ = NetworkOccupancy(pos, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS)
     occ.sync(net)
     # validity includes the vertex separation (the ValidSets contract), plus random cuts
@@ -234,10 +240,7 @@ def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
     pos, nbrs, g = grid(n, rng)
     net = random_network(rng, pos, int(rng.integers(1, 6)))
     goal = n * n - 1
-    lengths = nx.single_source_dijkstra_path_length(g, goal)
-    h = np.array([lengths.get(v, np.inf) for v in range(n * n)])
-    hop_len = nx.single_source_shortest_path_length(g, goal)
-    hops = np.array([hop_len.get(v, 10**6) for v in range(n * n)])
+    h, hops = to_goal(g, goal)
     occ = NetworkOccupancy(pos, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS).sync(net)
     table = (rng.random((net.end + 1, n * n)) < 0.85) & ~occ.too_close
     outcomes = []

@@ -71,11 +71,10 @@ _BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
 _BOUND_MARGIN_RTOL = 1e-9
 #: Candidates per chunk of the exact Schur stage (bounds the gathered (d, d, c, k, k) blocks).
 _EXACT_CHUNK = 32
-#: A batch shares one system over the union of its candidates' neighbours unless that costs this
-#: many times more than per-candidate systems (measured: gathering M^-1 per candidate costs about
-#: twice a shared system of the same size); likewise a chunk, with _UNION_FACTOR on the sizes.
+#: A batch, or a chunk, shares one system over the union of its candidates' neighbours unless
+#: that costs this many times more than per-candidate systems (measured: gathering M^-1 per
+#: candidate costs about twice a shared system of the same size).
 _GATHER_OVERHEAD = 2.0
-_UNION_FACTOR = 1.5
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
 
@@ -573,42 +572,48 @@ class IncrementalLCChecker:
         """
         c = an.shape[1]
         counts = mask_n.sum(axis=1)
-        out = np.empty(c, dtype=bool)
         cols = self._union_columns(mask_n)
-        d = an.shape[0]
-        # cost model: a Cholesky per candidate, cubic in its system size
-        shared_cost = float(len(cols) + d) ** 3
-        own_cost = float(np.mean((counts.astype(float) + d) ** 3)) if c else 0.0
-        if shared_cost <= _GATHER_OVERHEAD * own_cost:
-            # the whole batch shares one system size and M^-1's blocks (small networks)
-            if len(cols) == 0:
-                return _psd_small(c0)
-            blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
-            an = an[:, :, cols]
-            step = self._chunk(len(cols))
-            for s in range(0, c, step):
-                sl = slice(s, s + step)
-                out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
-            return out
+        if self._share(cols, counts, an.shape[0]):  # small networks: the whole batch at once
+            return self._e_exact_shared(an, n1, c0, cols)
+        out = np.empty(c, dtype=bool)
         order = np.argsort(counts, kind="stable")
         for s in range(0, c, _EXACT_CHUNK):
             sel = order[s : s + _EXACT_CHUNK]
-            k = int(counts[sel[-1]])
-            if k == 0:
-                out[sel] = _psd_small(c0[sel])
-                continue
             own = mask_n[sel]
             cols = self._union_columns(own)
-            if len(cols) <= _UNION_FACTOR * k:
-                blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
-                out[sel] = self._e_exact_block(an[:, sel][:, :, cols], n1[sel], c0[sel], blocks)
+            if self._share(cols, counts[sel], an.shape[0]):
+                out[sel] = self._e_exact_shared(an[:, sel], n1[sel], c0[sel], cols)
                 continue
+            k = int(counts[sel[-1]])
             # each candidate's neighbour columns first (stable: in index order), then padding
             # by non-neighbour columns, whose a_j are zero
             idx = np.argsort(~own, axis=1, kind="stable")[:, :k]  # (cs, k)
             a_own = np.take_along_axis(an[:, sel], idx[None], axis=2)  # (d, cs, k)
             blocks = self._minv_pq[:, :, idx[:, :, None], idx[:, None, :]]  # type: ignore[index]
             out[sel] = self._e_exact_block(a_own, n1[sel], c0[sel], blocks)
+        return out
+
+    @staticmethod
+    def _share(cols: np.ndarray, counts: np.ndarray, d: int) -> bool:
+        """Whether one system over the union ``cols`` beats per-candidate systems (cost model:
+        a Cholesky per candidate, cubic in its size; gathering costs _GATHER_OVERHEAD)."""
+        own_cost = float(np.mean((counts.astype(float) + d) ** 3)) if len(counts) else 0.0
+        return float(len(cols) + d) ** 3 <= _GATHER_OVERHEAD * own_cost
+
+    def _e_exact_shared(
+        self, an: np.ndarray, n1: np.ndarray, c0: np.ndarray, cols: np.ndarray
+    ) -> np.ndarray:
+        """The exact test with one system over the neighbour union ``cols`` for all candidates
+        (M^-1's blocks shared), in cache-sized chunks."""
+        if len(cols) == 0:
+            return _psd_small(c0)
+        blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
+        an = an[:, :, cols]
+        out = np.empty(an.shape[1], dtype=bool)
+        step = self._chunk(len(cols))
+        for s in range(0, an.shape[1], step):
+            sl = slice(s, s + step)
+            out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
         return out
 
     def _e_exact_block(
