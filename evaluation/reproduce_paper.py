@@ -2,8 +2,8 @@
 
 For each of the paper's five cases and each planner: plan, verify the plan independently,
 and run Monte Carlo localization; print one row per (case, planner). This is what
-``lcgp reproduce`` does (``lcgp_gtsam.reproduce.reproduce`` also writes the files, the paper's
-numbers beside ours, the trade-off sweep and the figures).
+``lcgp reproduce`` does (``lcgp_gtsam.report.reproduce.reproduce`` also writes the files,
+the paper's numbers beside ours, the trade-off sweep and the figures).
 
 Run from the repository root:  python evaluation/reproduce_paper.py [--trials 20] [--workers 1]
 """

@@ -20,20 +20,20 @@ from typing import Any
 __version__ = "0.1.0"
 
 _EXPORTS = {
-    "Scenario": "lcgp_gtsam.scenario",
-    "load_scenario": "lcgp_gtsam.scenario",
-    "World": "lcgp_gtsam.world",
-    "build_roadmap": "lcgp_gtsam.roadmap",
+    "Scenario": "lcgp_gtsam.model.scenario",
+    "load_scenario": "lcgp_gtsam.model.scenario",
+    "World": "lcgp_gtsam.model.world",
+    "build_roadmap": "lcgp_gtsam.model.roadmap",
     "plan": "lcgp_gtsam.planning",
     "PlanResult": "lcgp_gtsam.planning",
-    "check_trajectories": "lcgp_gtsam.check",
-    "evaluate": "lcgp_gtsam.evaluation",
-    "EvaluationResult": "lcgp_gtsam.evaluation",
-    "reproduce": "lcgp_gtsam.reproduce",
+    "check_trajectories": "lcgp_gtsam.verify",
+    "evaluate": "lcgp_gtsam.montecarlo",
+    "EvaluationResult": "lcgp_gtsam.montecarlo",
+    "reproduce": "lcgp_gtsam.report.reproduce",
     "fim_gtsam": "lcgp_gtsam.estimation.fim",
     "LocalizabilityConstraint": "lcgp_gtsam.estimation.lc",
     "localize": "lcgp_gtsam.estimation",
-    "RangeNoise": "lcgp_gtsam.estimation.noise",
+    "RangeNoise": "lcgp_gtsam.model.noise",
 }
 
 __all__ = ["__version__", *_EXPORTS]

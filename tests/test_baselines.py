@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from lcgp_gtsam.estimation.fim import fim_numpy
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning.api import PLANNERS, plan
-from lcgp_gtsam.planning.potential_field import lambda_min_gradient
-from lcgp_gtsam.planning.rrt import plan_rrt
-from lcgp_gtsam.scenario import Scenario, load_scenario
+from lcgp_gtsam.planning.baselines.potential_field import lambda_min_gradient
+from lcgp_gtsam.planning.baselines.rrt import plan_rrt
 
 SAMPLES = 41  # points per timestep in the independent checks (ends included)
 

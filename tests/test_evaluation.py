@@ -10,10 +10,10 @@ import scipy.stats
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import localize, measured_pairs
-from lcgp_gtsam.evaluation import PAPER_ENSEMBLE, evaluate
-from lcgp_gtsam.evaluation import export as export_mod
-from lcgp_gtsam.evaluation.metrics import mean_std_ci, path_lengths
-from lcgp_gtsam.scenario import Scenario
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.montecarlo import PAPER_ENSEMBLE, evaluate
+from lcgp_gtsam.montecarlo import export as export_mod
+from lcgp_gtsam.montecarlo.metrics import mean_std_ci, path_lengths
 
 FILES = ("errors.csv", "timesteps.csv", "trials.csv", "summary.json", "summary.csv")
 
@@ -193,7 +193,7 @@ def test_fim_measures_equal_the_estimation_package():
     from lcgp_gtsam.estimation import crlb, e_optimality, fim_batch
     from lcgp_gtsam.estimation.fim import is_singular_spectrum
     from lcgp_gtsam.estimation.lc import LocalizabilityConstraint
-    from lcgp_gtsam.evaluation.api import fim_measures
+    from lcgp_gtsam.montecarlo.api import fim_measures
 
     scn = make_scenario()
     traj = straight_trajectories(scn, 5)

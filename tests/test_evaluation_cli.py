@@ -12,7 +12,7 @@ import pytest
 from test_evaluation import make_scenario, straight_trajectories
 
 from lcgp_gtsam import cli
-from lcgp_gtsam.io import write_trajectories
+from lcgp_gtsam.io.plan_dir import write_trajectories
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -162,7 +162,7 @@ def test_missing_dask_is_one_clear_line(plan_dir, capsys, monkeypatch):
 def test_command_line_process_exit_code(plan_dir):
     """The real entry point, in a subprocess: exit status 2 and one line on stderr."""
     proc = subprocess.run(
-        [sys.executable, "-m", "lcgp_gtsam.cli", "evaluate", str(plan_dir), "--trials", "-3"],
+        [sys.executable, "-m", "lcgp_gtsam", "evaluate", str(plan_dir), "--trials", "-3"],
         cwd=ROOT, capture_output=True, text=True, check=False,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )

@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from lcgp_gtsam import figures
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.api import lambda_min_profile
-from lcgp_gtsam.scenario import Scenario
+from lcgp_gtsam.report import figures
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 BAD_T = 4  # the timestep at which the synthetic plan violates the LC
@@ -194,8 +194,8 @@ def test_tradeoff_figure_marks_failed_bounds(tmp_path):
 
 
 def test_real_astar_plan_violations_match_lambda_min(case_files, tmp_path):
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
-    from lcgp_gtsam.scenario import load_scenario
 
     scn = load_scenario(case_files[2])
     res = plan(scn, "astar")

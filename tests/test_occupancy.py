@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.occupancy import NetworkOccupancy
-from lcgp_gtsam.planning.search import NoPath, search_path
+from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, search_path
 
 MIN_SEP, RADIUS, STEP = 0.4, 3.0, 1.5
 
@@ -132,10 +132,10 @@ def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case
     """ValidSets answers do not depend on the tables or on the reachable-set batches, and agree
     with the definition: separation, a planned robot in range, lambda_min of the GTSAM FIM."""
     from lcgp_gtsam.estimation.fim import fim_gtsam
+    from lcgp_gtsam.model.roadmap import build_roadmap
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
-    from lcgp_gtsam.planning.validity import ValidSets
-    from lcgp_gtsam.roadmap import build_roadmap
-    from lcgp_gtsam.scenario import load_scenario
+    from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 
     scn = load_scenario(case_files[3])
     res = plan(scn, "lcgp", order="auto", anchor_release="auto")
@@ -174,11 +174,11 @@ def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case
 def test_reachable_batches_are_forward_reachability_and_cover_every_search_question(case_files):
     """R_k (the batches of ValidSets) is forward reachability through the valid sets, computed
     independently here from plain validity; and the search never asks outside of it."""
-    from lcgp_gtsam.planning.graph import resolve_anchor_release
+    from lcgp_gtsam.model.roadmap import build_roadmap
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning.prioritized import resolve_order
-    from lcgp_gtsam.planning.validity import ValidSets
-    from lcgp_gtsam.roadmap import build_roadmap
-    from lcgp_gtsam.scenario import load_scenario
+    from lcgp_gtsam.planning.roadmap_search.planner import resolve_anchor_release
+    from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 
     scn = load_scenario(case_files[4])
     rm = build_roadmap(scn)
@@ -233,7 +233,7 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
 def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
     """Two independent exact searches (the vectorized time sweep and SIPP) on larger random
     instances: the same optimal (distance, arrival), or both fail."""
-    from lcgp_gtsam.planning.sweep import sweep_path
+    from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 
     rng = np.random.default_rng(seed)
     n = int(rng.integers(3, 8))
@@ -270,7 +270,7 @@ def test_sweep_static_ties_go_to_fewer_hops_at_any_scale(scale):
     """Two static routes of exactly equal length, 2 and 3 hops, at coordinates up to 2e5 m
     (where a per-hop weight of 1e-12 m is below float resolution): both searches arrive after
     2 steps."""
-    from lcgp_gtsam.planning.sweep import sweep_path
+    from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 
     x = np.array([0.0, 0.25, 0.5, 1.5, 2.0]) * scale  # goal, x1, a, b, start on a line
     pos = np.column_stack([x, np.zeros(5)])
@@ -294,7 +294,7 @@ def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
     """A 3-hop zigzag whose edges are each within 1e-9 m of tight, 1.9e-9 m longer in all than
     the straight 4-hop route of exactly 4 m (found in review): the shortest route wins, as in
     SIPP, since the zigzag is not a tie as a whole."""
-    from lcgp_gtsam.planning.sweep import sweep_path
+    from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 
     y1 = np.sqrt(0.85e-9)
     pos = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [8 / 3, y1], [4 / 3, -y1]], float)

@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lcgp_gtsam.check import check_trajectories
 from lcgp_gtsam.estimation.fim import fim_gtsam
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.occupancy import NetworkOccupancy
-from lcgp_gtsam.planning.search import NoPath, search_path
-from lcgp_gtsam.planning.sweep import sweep_path
-from lcgp_gtsam.scenario import Scenario, load_scenario
+from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, search_path
+from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
+from lcgp_gtsam.verify import check_trajectories
 
 
 def lam_min(scn: Scenario, positions: np.ndarray) -> float:
@@ -60,8 +60,8 @@ def test_robot_must_wait_for_the_network_to_move():
     """The anchors hold still for 8 timesteps, then move right as a triangle. The non-anchor
     cannot leave their range, so it waits (waits cost no distance) and arrives no earlier
     than the network lets it; at every timestep its LC holds (checked with GTSAM)."""
-    from lcgp_gtsam.planning.validity import ValidSets
-    from lcgp_gtsam.roadmap import build_roadmap
+    from lcgp_gtsam.model.roadmap import build_roadmap
+    from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 
     scn = corridor(sensing_radius=8.0, constraints={"e_optimality": 3.0})
     rm = build_roadmap(scn)
@@ -373,7 +373,7 @@ def test_search_enters_the_next_run_when_a_pass_blocks_the_wait(objective):
 
 
 def test_planning_runs_on_one_blas_thread(monkeypatch):
-    """Planners run with BLAS limited to one thread (lcgp_gtsam.threads: with the other cores
+    """Planners run with BLAS limited to one thread (lcgp_gtsam._blas_threads: with the other cores
     busy, multithreaded OpenBLAS made planning 30x slower on the development machine)."""
     from threadpoolctl import threadpool_info
 

@@ -7,9 +7,9 @@ import json
 import pandas as pd
 import pytest
 
-from lcgp_gtsam.cli import main
-from lcgp_gtsam.io import load_plan_dir
-from lcgp_gtsam.reproduce import paper_table
+from lcgp_gtsam.cli.main import main
+from lcgp_gtsam.io.plan_dir import load_plan_dir
+from lcgp_gtsam.report.reproduce import paper_table
 
 
 @pytest.fixture(scope="module")
@@ -90,11 +90,11 @@ def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
 def test_table_time_is_the_same_from_a_fresh_and_a_reloaded_plan(tmp_path, case_files):
     """A resumed run reads plan.json (timings at 6 decimals): the table must not change by a
     double rounding (0.12344999 -> 0.1234 directly, 0.12345 -> 0.1235 through the file)."""
-    from lcgp_gtsam.check import check_trajectories
-    from lcgp_gtsam.io import load_plan_result, write_plan
+    from lcgp_gtsam.io.plan_dir import load_plan_result, write_plan
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
-    from lcgp_gtsam.reproduce import _row
-    from lcgp_gtsam.scenario import load_scenario
+    from lcgp_gtsam.report.reproduce import _row
+    from lcgp_gtsam.verify import check_trajectories
 
     scn = load_scenario(case_files[1])
     res = plan(scn, "astar")

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lcgp_gtsam.cli import main
+from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import ScenarioError
-from lcgp_gtsam.scenario import Scenario, ScenarioWarning, load_scenario, parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, ScenarioWarning, load_scenario, parse_scenario
 
 HERE = Path(__file__).resolve().parent
 BAD = sorted((HERE / "bad_scenarios").glob("*.yaml"))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import shapely
 
-from lcgp_gtsam.roadmap import build_roadmap, halton_samples
-from lcgp_gtsam.scenario import Scenario, load_scenario
-from lcgp_gtsam.world import World
+from lcgp_gtsam.model.roadmap import build_roadmap, halton_samples
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.model.world import World
 
 HERE = Path(__file__).resolve().parent
 

@@ -17,7 +17,7 @@ from lcgp_gtsam.estimation.graph import (
 )
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
 from lcgp_gtsam.estimation.localize import LocalizationResult, LocalizationStatus, localize
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
 
 __all__ = [
     "IncrementalLCChecker",

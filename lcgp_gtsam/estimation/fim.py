@@ -20,7 +20,7 @@ from lcgp_gtsam.estimation.graph import (
     check_radius,
     norm_last,
 )
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
 
 #: F is treated as singular when lambda_min <= SINGULAR_RTOL * max(1, lambda_max).
 SINGULAR_RTOL = 1e-12

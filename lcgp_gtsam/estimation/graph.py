@@ -16,7 +16,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
 
 #: Two robots closer than this have no defined bearing; the FIM is undefined (doc section 1).
 COINCIDENT_TOLERANCE = 1e-9

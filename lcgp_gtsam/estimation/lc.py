@@ -63,7 +63,7 @@ from lcgp_gtsam.estimation.graph import (
     check_positions,
     check_radius,
 )
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
 
 #: The interpolation parameters t of the lower-bound family of stage 3 (t = 1 is I - G).
 _BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])

@@ -31,7 +31,7 @@ from lcgp_gtsam.estimation.graph import (
     norm_last,
     pair_distances,
 )
-from lcgp_gtsam.estimation.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeNoise
 
 
 class LocalizationStatus(StrEnum):

@@ -14,16 +14,16 @@ from typing import Any
 
 import numpy as np
 
+from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
-from lcgp_gtsam.planning.graph import roadmap_robot_planner
+from lcgp_gtsam.model.roadmap import build_roadmap
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.world import World
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
-from lcgp_gtsam.roadmap import build_roadmap
-from lcgp_gtsam.scenario import Scenario
-from lcgp_gtsam.threads import single_threaded_blas
-from lcgp_gtsam.world import World
+from lcgp_gtsam.planning.roadmap_search.planner import roadmap_robot_planner
 
 PlannerFn = Callable[..., PlanResult]
 PLANNERS: dict[str, PlannerFn] = {}
@@ -143,14 +143,17 @@ def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResul
     if planner not in PLANNERS:
         raise InputError("planner", f"unknown planner {planner!r} (choose from "
                                     f"{', '.join(sorted(PLANNERS))})")
-    with single_threaded_blas():  # small matrices: see lcgp_gtsam.threads
+    with single_threaded_blas():  # small matrices: see lcgp_gtsam._blas_threads
         return PLANNERS[planner](scenario, **options)
 
 
 def _load_baselines() -> None:
     import importlib
 
-    for mod in ("lcgp_gtsam.planning.rrt", "lcgp_gtsam.planning.potential_field"):
+    for mod in (
+        "lcgp_gtsam.planning.baselines.rrt",
+        "lcgp_gtsam.planning.baselines.potential_field",
+    ):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

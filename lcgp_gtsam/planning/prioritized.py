@@ -17,9 +17,9 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure
-from lcgp_gtsam.scenario import Scenario
 
 #: plan_robot(robot index, planned network) -> positions (T_i + 1, d); raises PlanningFailure
 RobotPlanner = Callable[[int, PlannedNetwork], np.ndarray]

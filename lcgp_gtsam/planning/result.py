@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.scenario import Scenario
+from lcgp_gtsam.model.scenario import Scenario
 
 #: Decimal places of the timings written to plan.json.
 TIMING_DECIMALS = 6

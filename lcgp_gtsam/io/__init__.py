@@ -1,0 +1,1 @@
+"""File formats: plan directories (trajectories.csv, plan.json, scenario.yaml)."""

@@ -1,0 +1,1 @@
+"""The problem model: scenarios, constraints, noise, world geometry and the roadmap (no GTSAM)."""

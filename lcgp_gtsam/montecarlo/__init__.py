@@ -1,0 +1,30 @@
+"""Monte Carlo evaluation of a plan's localization accuracy (issue 6).
+
+``evaluate(scenario, trajectories, ...)`` runs independent noisy-range MAP localization trials
+over every timestep and returns an :class:`EvaluationResult` (tables, summary, ``.write``).
+Metric definitions are in :mod:`lcgp_gtsam.montecarlo.metrics`.
+"""
+
+from lcgp_gtsam.montecarlo.api import EvaluationResult, assemble, evaluate
+from lcgp_gtsam.montecarlo.trials import (
+    INITS,
+    PAPER_ENSEMBLE,
+    STATUS_NAMES,
+    ChunkResult,
+    TrialSetup,
+    make_setup,
+    run_trial,
+)
+
+__all__ = [
+    "INITS",
+    "PAPER_ENSEMBLE",
+    "STATUS_NAMES",
+    "ChunkResult",
+    "EvaluationResult",
+    "TrialSetup",
+    "assemble",
+    "evaluate",
+    "make_setup",
+    "run_trial",
+]

@@ -1,0 +1,351 @@
+"""``evaluate``: Monte Carlo localization statistics of a plan, serial, multi-process or Dask.
+
+The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), the definitions from
+:mod:`lcgp_gtsam.montecarlo.metrics`, the files from :mod:`lcgp_gtsam.montecarlo.export`.
+Whatever runs the trials, the result is assembled from per-trial arrays in trial order, so
+1 worker, N workers, a Dask cluster and an interrupted-then-resumed run give identical output.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from lcgp_gtsam import __version__
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import spectral_measures
+from lcgp_gtsam.estimation.lc import LocalizabilityConstraint
+from lcgp_gtsam.model.scenario import AXES, Scenario
+from lcgp_gtsam.montecarlo import metrics
+from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
+from lcgp_gtsam.montecarlo.trials import (
+    INITS,
+    MAX_ITERATIONS,
+    STATUS_NAMES,
+    UNLOCALIZABLE,
+    ChunkResult,
+    TrialSetup,
+    auto_chunk_trials,
+    connect_dask,
+    dask_threads,
+    make_setup,
+    plan_chunks,
+    run_dask,
+    run_processes,
+    run_serial,
+)
+
+#: Bumped whenever a change would alter the numbers, so stale chunk files are never resumed.
+RESULTS_FORMAT = 1
+
+
+@dataclass
+class EvaluationResult:
+    """Outcome of :func:`evaluate`.
+
+    ``errors``: one row per (trial, evaluated timestep, non-anchor). ``timesteps``: one row per
+    evaluated timestep (FIM measures and error statistics across trials). ``trials``: one row
+    per trial (ALE, MLE, counts). ``summary``: the headline numbers and the settings (what
+    ``summary.json`` holds). ``raw``: the per-trial arrays everything is computed from.
+    ``elapsed`` / ``computed_trials``: wall time and trials actually run (not written to files,
+    so that output files do not depend on the machine or on resuming).
+    """
+
+    summary: dict[str, Any]
+    errors: pd.DataFrame
+    timesteps: pd.DataFrame
+    trials: pd.DataFrame
+    raw: ChunkResult
+    elapsed: float = 0.0
+    computed_trials: int = 0
+    out_dir: Path | None = field(default=None)
+
+    def write(self, directory: str | Path) -> Path:
+        """Write errors.csv, timesteps.csv, trials.csv, summary.json and summary.csv."""
+        return write_outputs(directory, errors=self.errors, timesteps=self.timesteps,
+                             trials=self.trials, summary=self.summary)
+
+    @property
+    def ale(self) -> float:
+        return float(self.summary["ale"]["mean"])
+
+    @property
+    def mle(self) -> float:
+        return float(self.summary["mle"]["mean"])
+
+    @property
+    def ad(self) -> float:
+        return float(self.summary["ad"]["mean"])
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(name, f"expected an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(name, f"must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def _check_trajectories(scenario: Scenario, trajectories: Any, paper_metrics: bool) -> np.ndarray:
+    traj = np.asarray(trajectories, dtype=float)
+    n, d = len(scenario.robots), scenario.dimension
+    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d:
+        raise InputError(
+            "trajectories",
+            f"expected shape ({n}, T, {d}) for the {n} robots of scenario {scenario.name!r}, "
+            f"got {traj.shape}",
+        )
+    if traj.shape[1] < (2 if paper_metrics else 1):
+        raise InputError("trajectories", "the paper's variant needs at least two timesteps "
+                                         "(the goal is not evaluated)" if paper_metrics
+                         else "has no timesteps")
+    if not np.all(np.isfinite(traj)):
+        n_bad, t_bad = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
+        raise InputError("trajectories", f"robot {scenario.robots[n_bad].name} has a NaN or "
+                                         f"infinite coordinate at t={t_bad}")
+    return traj
+
+
+def evaluate(
+    scenario: Scenario,
+    trajectories: np.ndarray,
+    *,
+    trials: int = 100,
+    seed: int = 0,
+    init: str = "truth",
+    workers: int = 1,
+    dask_address: str | None = None,
+    paper_metrics: bool = False,
+    out_dir: str | Path | None = None,
+    resume: bool = False,
+    progress: bool = False,
+    init_sigma: float = 0.5,
+    chunk_trials: int | None = None,
+) -> EvaluationResult:
+    """Monte Carlo MAP localization of ``trajectories`` (n, T, d) in ``scenario``.
+
+    ``trials`` independent trials, trial k seeded with ``SeedSequence(seed).spawn(trials)[k]``.
+    ``init``: LM start "truth" (the paper's setting), "previous" (the previous timestep's
+    estimate, as a robot would; truth at t = 0) or "perturbed" (truth + N(0, init_sigma^2) per
+    coordinate, from the trial's generator). ``paper_metrics``: the paper's Table I variant
+    (ten solves averaged per timestep, error divided by all robots, goal timestep excluded).
+    ``workers`` > 1 runs local processes; ``dask_address`` (e.g. "tcp://host:8786") runs on a
+    Dask cluster instead (``workers`` is then ignored). ``out_dir``: write chunk files while
+    running and the result files at the end; ``resume`` reuses the chunk files there.
+    ``chunk_trials``: trials per task and chunk file (default: about four chunks per worker,
+    at most 10). Bad arguments raise ``InputError``.
+    """
+    if not isinstance(scenario, Scenario):
+        raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    trials = _check_int(trials, "trials", 1)
+    seed = _check_int(seed, "seed", 0)
+    workers = _check_int(workers, "workers", 1)
+    if init not in INITS:
+        raise InputError("init", f"unknown init {init!r} (use {', '.join(INITS)})")
+    if isinstance(init_sigma, bool) or not isinstance(init_sigma, int | float) or not (
+        math.isfinite(init_sigma) and init_sigma > 0
+    ):
+        raise InputError("init_sigma", f"must be a positive number, got {init_sigma!r}")
+    if chunk_trials is not None:
+        chunk_trials = _check_int(chunk_trials, "chunk_trials", 1)
+    if resume and out_dir is None:
+        raise InputError("resume", "needs an output directory (out_dir / --out)")
+    traj = _check_trajectories(scenario, trajectories, paper_metrics)
+    anchors = scenario.anchors
+    if anchors.all():
+        raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
+
+    began = time.perf_counter()
+    setup, fims = make_setup(traj, anchors, scenario.sensing_radius, scenario.noise,
+                             init=init, init_sigma=float(init_sigma), paper_metrics=paper_metrics)
+    S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
+    estimates = np.full((trials, S, m, d), np.nan)
+    status = np.full((trials, S), UNLOCALIZABLE, dtype=np.int8)
+    iterations = np.zeros((trials, S), dtype=np.int32)
+    done = np.zeros(trials, dtype=bool)
+
+    def fill(chunk: ChunkResult) -> int:
+        keep = chunk.trials < trials
+        idx = chunk.trials[keep]
+        estimates[idx] = chunk.estimates[keep]
+        status[idx] = chunk.status[keep]
+        iterations[idx] = chunk.iterations[keep]
+        new = int(np.sum(~done[idx]))
+        done[idx] = True
+        return new
+
+    settings = {
+        "scenario": scenario.name, "seed": seed, "init": init,
+        "init_sigma": float(init_sigma), "paper_metrics": bool(paper_metrics),
+        "noise_model": scenario.noise.model, "noise_sigma": scenario.noise.sigma,
+        "sensing_radius": scenario.sensing_radius, "results_format": RESULTS_FORMAT,
+    }
+    store = None
+    if out_dir is not None:
+        store = ChunkStore(out_dir, f"{setup.token}|{seed}|{RESULTS_FORMAT}", settings, (S, m, d))
+        for chunk in store.start(resume):
+            fill(chunk)
+
+    seeds = np.random.SeedSequence(seed).spawn(trials)
+    todo = np.flatnonzero(~done).tolist()
+    client = connect_dask(dask_address) if dask_address else None
+    computed = 0
+    try:
+        parallelism = dask_threads(client) if client is not None else workers
+        size = chunk_trials or auto_chunk_trials(trials, parallelism)
+        chunks = plan_chunks(todo, seeds, size)
+        if not chunks:
+            results: Any = iter(())
+        elif client is not None:
+            results = run_dask(setup, chunks, client)
+        elif workers > 1 and len(chunks) > 1:
+            results = run_processes(setup, chunks, workers)
+        else:
+            results = run_serial(setup, chunks)
+        from tqdm import tqdm
+
+        with tqdm(total=trials, initial=int(done.sum()), unit="trial", desc=scenario.name,
+                  file=sys.stderr, disable=not progress, dynamic_ncols=True,
+                  mininterval=0.5) as bar:
+            for chunk in results:
+                if store is not None:
+                    store.save(chunk)
+                new = fill(chunk)
+                computed += new
+                bar.update(new)
+    finally:
+        if client is not None:
+            client.close()
+
+    raw = ChunkResult(np.arange(trials), estimates, status, iterations)
+    result = assemble(scenario, traj, setup, fims, raw, settings)
+    result.elapsed = time.perf_counter() - began
+    result.computed_trials = computed
+    if out_dir is not None:
+        result.out_dir = result.write(out_dir)
+    return result
+
+
+def fim_measures(fims: np.ndarray, singular: np.ndarray, dimension: int,
+                 constraints: LocalizabilityConstraint
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """lambda_min, CRLB and LC verdict of (S, D, D) FIMs (``fim.spectral_measures``).
+
+    ``singular`` (the setup's evaluation of the shared rule) must agree with the measures'
+    own; it is kept in the signature for the callers that already hold it.
+    """
+    S = fims.shape[0]
+    if fims.shape[1] == 0:
+        return np.full(S, np.inf), np.zeros(S), np.ones(S, dtype=bool)
+    lam, trace_inv = spectral_measures(fims)
+    trace_inv = np.where(singular, np.inf, trace_inv)
+    bound = np.sqrt(trace_inv / (fims.shape[1] // dimension))
+    return lam, bound, constraints.satisfied_measures(lam, trace_inv)
+
+
+def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fims: np.ndarray,
+             raw: ChunkResult, settings: dict[str, Any]) -> EvaluationResult:
+    """Metrics, tables and summary from the raw per-trial arrays (pure, deterministic)."""
+    paper = bool(settings["paper_metrics"])
+    n = len(scenario.robots)
+    d = setup.dimension
+    na = setup.nonanchors
+    steps = setup.steps
+    N, S = raw.status.shape
+    truth = setup.positions[steps][:, na]  # (S, m, d)
+    err = metrics.robot_errors(raw.estimates, truth[None])  # (N, S, m), NaN if not localized
+    localized = raw.status <= MAX_ITERATIONS
+    e = metrics.timestep_errors(err, n_robots=n if paper else None)
+    ale, mle, n_loc = metrics.trial_metrics(e)
+    ad = metrics.average_distance(trajectories)
+
+    constraints = scenario.constraints
+    singular = setup.singular[steps]
+    lam, bound, lc_ok = fim_measures(fims[steps], singular, d, constraints)
+    n_unloc = (~localized).sum(axis=0)
+
+    timesteps = pd.DataFrame({
+        "t": steps,
+        "lambda_min": lam,
+        "crlb": bound,
+        "lc_ok": lc_ok,
+        "mean_error": metrics.nan_mean(e, axis=0),
+        "std_error": metrics.nan_std(e, axis=0),
+        "ci95": metrics.ci_half_width(e, axis=0),
+        "rms_error": metrics.rms_per_timestep(err),
+        "n_localized": localized.sum(axis=0),
+        "n_unlocalizable": n_unloc,
+    })
+
+    names = np.array(scenario.robot_names, dtype=object)[na]
+    m = na.shape[0]
+    errors = pd.DataFrame({
+        "trial": np.repeat(np.arange(N), S * m),
+        "t": np.tile(np.repeat(steps, m), N),
+        "robot": np.tile(names, N * S),
+        "error": err.reshape(-1),
+    })
+    for k in range(d):
+        errors[f"est_{AXES[k]}"] = raw.estimates[..., k].reshape(-1)
+    for k in range(d):
+        errors[f"true_{AXES[k]}"] = np.broadcast_to(truth[None, ..., k], (N, S, m)).reshape(-1)
+    errors["status"] = np.array(STATUS_NAMES, dtype=object)[np.repeat(raw.status.reshape(-1), m)]
+
+    iters = raw.iterations.astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean_iters = np.where(localized, iters, 0.0).sum(axis=1) / np.maximum(n_loc, 1)
+    trials_df = pd.DataFrame({
+        "trial": np.arange(N),
+        "ale": ale,
+        "mle": mle,
+        "localized_timesteps": n_loc,
+        "unlocalizable_timesteps": S - n_loc,
+        "mean_iterations": np.where(n_loc > 0, mean_iters, np.nan),
+    })
+
+    finite_bound = bound[np.isfinite(bound)]
+    ensemble = setup.ensemble
+    c = constraints
+    summary: dict[str, Any] = {
+        "scenario": scenario.name,
+        "variant": "paper" if paper else "monte_carlo",
+        "robots": n,
+        "non_anchors": int(m),
+        "dimension": d,
+        "timesteps": int(setup.positions.shape[0]),
+        "evaluated_timesteps": int(S),
+        "trials": int(N),
+        "ale": metrics.mean_std_ci(ale),
+        "mle": metrics.mean_std_ci(mle),
+        "ad": metrics.mean_std_ci(np.full(N, ad)),
+        "crlb_mean": float(finite_bound.mean()) if finite_bound.size else float("nan"),
+        "crlb_max": float(finite_bound.max()) if finite_bound.size else float("nan"),
+        "rms_error": float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0))),
+        "lc_violating_timesteps": int((~lc_ok).sum()),
+        "unlocalizable_timesteps": int(singular.sum()),
+        "unlocalizable_solves": int((~localized).sum()),
+        "solver_failures": int((~localized & ~singular[None, :]).sum()),
+        "max_iterations_solves": int((raw.status == MAX_ITERATIONS).sum()),
+        "trials_without_estimate": int((n_loc == 0).sum()),
+        "mean_iterations": float(iters[localized].sum() / max(1, localized.sum()) / ensemble),
+        "seed": settings["seed"],
+        "init": settings["init"],
+        "init_sigma": settings["init_sigma"],
+        "paper_metrics": paper,
+        "ensemble": ensemble,
+        "noise_model": scenario.noise.model,
+        "noise_sigma": scenario.noise.sigma,
+        "sensing_radius": scenario.sensing_radius,
+        "e_optimality": c.e_optimality,
+        "a_optimality": c.a_optimality,
+        "lcgp_gtsam_version": __version__,
+    }
+    return EvaluationResult(summary=summary, errors=errors, timesteps=timesteps,
+                            trials=trials_df, raw=raw)

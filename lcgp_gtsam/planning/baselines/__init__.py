@@ -1,0 +1,1 @@
+"""Baseline planners in continuous space: time-aware RRT and the potential field."""

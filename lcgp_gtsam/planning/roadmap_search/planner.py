@@ -1,0 +1,148 @@
+"""Roadmap planners: LCGP (paper section IV) and prioritized A*, one planner, two settings.
+
+LCGP restricts each non-anchor to its valid sets (connected and LC-SAT at every timestep);
+anchors only need reachability, as in the paper. Prioritized A* is the same planner with no
+localizability term at all, so its planning time contains no LC work. Both share the
+(node, timestep) problem, the inter-robot collision model and the reordering loop; each robot
+is solved exactly by either of two searches with the same optimal costs (``search``): the time
+sweep (LCGP's default) or A* on safe intervals (A*'s default).
+
+Anchor release (LCGP option, off by default): the paper's footnote allows heuristic constraints
+on anchors. Planned first and unconstrained, the anchors race ahead at full speed and every
+non-anchor must trail behind them, so the network strings out into a long, nearly collinear
+chain behind its only grounding; the robots at its back lose localizability when the chain
+turns (paper cases 4 and 5). ``anchor_release=k`` holds each anchor at its start for k
+timesteps (waits, with the usual validity and collision checks), so that robots leaving at
+once can travel ahead of the anchors and the network forms around them. ``"auto"`` picks
+k = ceil(sensing_radius / (2 * mean roadmap edge length)): the time a robot needs to cover half
+a sensing radius. If an anchor has no path under its release time (never seen), it is planned
+without it. Which robots are anchors and their trajectories never depend on the planning order.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.model.roadmap import Roadmap
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.prioritized import RobotPlanner
+from lcgp_gtsam.planning.result import PlanningFailure
+from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, SearchStats, search_path
+from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
+from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
+
+
+def roadmap_robot_planner(
+    scenario: Scenario,
+    roadmap: Roadmap,
+    *,
+    enforce_lc: bool,
+    max_expansions: int | None = None,
+    objective: str = "distance",
+    stats: dict | None = None,
+    anchor_release: int | str = 0,
+    search: str = "sweep",
+) -> RobotPlanner:
+    """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
+
+    ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
+    edges per timestep) or ``"sipp"`` (``search.search_path``, label-setting on safe
+    intervals, which alone honours ``max_expansions``). Both return optimal paths for the same
+    objective; ties between equally good paths may be broken differently.
+    """
+    if search not in ("sweep", "sipp"):
+        raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
+    heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    min_sep = 2.0 * scenario.robot_radius
+    release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
+    occupancy = NetworkOccupancy(
+        roadmap.positions,
+        roadmap.neighbors,
+        min_separation=min_sep,
+        sensing_radius=scenario.sensing_radius,
+    )
+    if stats is not None:
+        stats.setdefault("expanded", 0)
+        stats.setdefault("lc_checks", 0)
+
+    def plan_robot(i: int, network: PlannedNetwork) -> np.ndarray:
+        robot = scenario.robots[i]
+        goal = roadmap.goal_nodes[i]
+        if goal not in heuristics:
+            heuristics[goal] = (roadmap.distances_to(goal), roadmap.hops_to(goal))
+        constrained = enforce_lc and not robot.anchor
+        valid = ValidSets(
+            roadmap.positions,
+            network,
+            min_separation=min_sep,
+            constraint=scenario.constraints if constrained else None,
+            sensing_radius=scenario.sensing_radius,
+            noise=scenario.noise,
+            require_connected=constrained,
+            occupancy=occupancy,
+            # the label-setting search asks one state at a time: batch its questions over the
+            # forward reachable set (the sweep asks exactly that set, one batch per timestep)
+            start=roadmap.start_nodes[i] if constrained and search == "sipp" else None,
+            adjacency=roadmap.adjacency if constrained and search == "sipp" else None,
+        )
+
+        def run(hold: int) -> tuple[list[int], SearchStats]:
+            if search == "sweep":
+                return sweep_path(roadmap.positions, roadmap.start_nodes[i], goal,
+                                  heuristics[goal][0], valid, network, occupancy,
+                                  objective=objective, release=hold,
+                                  from_start=roadmap.distances_to(roadmap.start_nodes[i]))
+            return search_path(
+                roadmap.positions,
+                roadmap.neighbors,
+                roadmap.start_nodes[i],
+                goal,
+                *heuristics[goal],
+                valid,
+                network,
+                min_sep,
+                max_expansions=max_expansions,
+                objective=objective,
+                release=hold,
+                occupancy=valid.occupancy,
+            )
+
+        try:
+            if robot.anchor and release:
+                try:
+                    nodes, st = run(release)
+                except NoPath:
+                    nodes, st = run(0)
+            else:
+                nodes, st = run(0)
+        except NoPath as exc:
+            if stats is not None:
+                stats["expanded"] += exc.stats.expanded
+                stats["lc_checks"] += valid.lc_checks
+            blocked = valid.separation_rejections + exc.stats.motion_rejections
+            cause = "localizability" if valid.lc_rejections > blocked else "collision"
+            raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause) from None
+        if stats is not None:
+            stats["expanded"] += st.expanded
+            stats["lc_checks"] += valid.lc_checks
+        return roadmap.positions[np.asarray(nodes)]
+
+    return plan_robot
+
+
+def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | str) -> int:
+    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``)."""
+    if value == "auto":
+        edges = roadmap.graph.edges(data="length")
+        lengths = np.array([w for _, _, w in edges], dtype=float)
+        if not len(lengths):
+            return 0
+        return math.ceil(scenario.sensing_radius / (2.0 * float(lengths.mean())))
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
+    return int(value)

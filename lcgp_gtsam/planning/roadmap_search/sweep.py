@@ -1,0 +1,342 @@
+"""Optimal (node, timestep) planning for one robot as a forward sweep over time, vectorized.
+
+The same problem, objective and answers as the label-setting search (``search.search_path``):
+moves along a roadmap edge and waits take one timestep, states must be valid (``ValidSets``)
+and every motion must keep the footprint separation from the planned robots during the step;
+cost is lexicographic, distance first and arrival time second (or the reverse with
+``objective="time"``); a robot may stop at its goal only if staying there is valid until the
+planned network is at rest (``end``), after which the world is static.
+
+Why a sweep: the best distance to be at node v at timestep t+1 depends only on layer t,
+
+    g[t+1][v] = min(g[t][v] if the wait at v during t is clear,
+                    min over clear moves u -> v during t of g[t][u] + |uv|),   v valid at t+1,
+
+so each timestep is one vectorized pass over the directed roadmap edges (numpy on every edge at
+once instead of a Python loop per search state). Validity is asked for exactly the nodes one
+clear move or wait away from a reachable state, one batch per timestep: the forward reachable
+set, which the label-setting search also ends up evaluating, since its runs walk every timestep
+to ``end``. After ``end`` the world is static and the rest is one Dijkstra (scipy, compiled) to
+the goal over the static valid graph.
+
+Exact and complete for a fixed order, like the label-setting search: every (node, t) layer up
+to ``end`` is exhausted and the static continuation is a shortest path. Ties (equal distance
+to 1e-9 m) go to the earlier arrival, also in the static layer (a second Dijkstra, by hops,
+over the edges on shortest paths; for the time objective by length over the fewest-hop
+edges). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge move checks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
+from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, SearchStats
+
+#: Cost bounds of the successive sweeps, as multiples of the start's heuristic (then unbounded).
+BOUND_GROWTH = (1.1, 1.3)
+#: Distances closer than this are ties (the label-setting search rounds to 1e-9 m likewise).
+TIE_TOL = 1e-9
+_WAIT, _NONE = -1, -2
+
+
+def sweep_path(
+    positions: np.ndarray,
+    start: int,
+    goal: int,
+    heuristic: np.ndarray,
+    valid,
+    network: PlannedNetwork,
+    occupancy: NetworkOccupancy,
+    objective: str = "distance",
+    release: int = 0,
+    from_start: np.ndarray | None = None,
+) -> tuple[list[int], SearchStats]:
+    """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
+
+    ``heuristic`` is the exact roadmap distance to the goal (consistent). For the distance
+    objective the sweep is cost-bounded: states with g + h above a bound C are not expanded, so
+    validity (the LC) is never asked about nodes far off every good path. Since f = g + h never
+    decreases along a path, every state with f <= C is still reached with its exact g, so a path
+    of cost <= C found this way is optimal; otherwise C grows (BOUND_GROWTH, then unbounded, so
+    completeness and the failure report are those of the full sweep). ``valid`` must include the
+    vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
+    ``positions`` and the roadmap's neighbours and is synced with ``network`` here.
+    ``from_start`` (optional, the roadmap distance from the start) bounds the static layer's
+    validity questions too: a node u on a path of cost <= C has d(start, u) + h(u) <= C.
+    """
+    if objective not in ("distance", "time"):
+        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    bounds = [math.inf]
+    h0 = float(heuristic[start])
+    if objective == "distance" and np.isfinite(h0) and h0 > 0:
+        bounds = [h0 * f for f in BOUND_GROWTH] + [math.inf]
+    k = 0
+    done = SearchStats()  # the states and rejections of the passes so far, for the totals
+    while True:
+        bound = bounds[k]
+        try:
+            path, stats, cost = _sweep(positions, start, goal, heuristic, valid, network,
+                                       occupancy, objective, release, bound, from_start)
+        except NoPath as exc:
+            _add_counts(exc.stats, done)
+            if bound == math.inf:
+                raise
+        else:
+            _add_counts(stats, done)
+            if round(cost, 9) <= round(bound, 9):
+                return path, stats
+            # a path exists; every state on a better one has f < cost: bound by it
+            bounds[k + 1 : k + 1] = [cost]
+        k += 1
+
+
+def _add_counts(stats: SearchStats, done: SearchStats) -> None:
+    """Count the earlier passes in ``stats`` too, and remember the total in ``done``."""
+    stats.expanded += done.expanded
+    stats.motion_rejections += done.motion_rejections
+    done.expanded, done.motion_rejections = stats.expanded, stats.motion_rejections
+
+
+def _sweep(
+    positions: np.ndarray,
+    start: int,
+    goal: int,
+    heuristic: np.ndarray,
+    valid,
+    network: PlannedNetwork,
+    occupancy: NetworkOccupancy,
+    objective: str,
+    release: int,
+    bound: float,
+    from_start: np.ndarray | None = None,
+) -> tuple[list[int], SearchStats, float]:
+    """One sweep expanding only states with g + h <= bound: (path, stats, its cost)."""
+    occ = occupancy.sync(network)
+    end = network.end
+    release = max(int(release), 0)
+    n = len(positions)
+    stats = SearchStats()
+    if not np.isfinite(heuristic[start]):
+        raise NoPath(0, "the goal is not connected to the start on the roadmap", stats)
+    if not valid.valid(np.array([start]), 0)[0]:
+        raise NoPath(0, "its start is not in its valid set at t=0", stats)
+    ef, et, el = occ.edge_from, occ.edge_to, occ.edge_length
+    offset = occ.edge_offset
+    useful = np.isfinite(heuristic)
+    edge_useful = useful[et]
+
+    g = np.full(n, np.inf)
+    g[start] = 0.0
+    live = np.array([start], dtype=np.intp)
+    preds: list[np.ndarray] = []  # preds[t][v]: how (v, t + 1) was reached
+    goal_g = [0.0 if start == goal else np.inf]
+    goal_valid = [bool(valid.valid(np.array([goal]), 0)[0])]
+    _note(stats, heuristic, live, 0)
+    for t in range(end):
+        # clear waits and moves out of the live states during step t
+        waits = live[~occ.wait_blocked[t, live]]
+        if t >= release:
+            moves = _edges_out(offset, live)
+            moves = moves[edge_useful[moves]]
+            if bound < math.inf:
+                f = g[ef[moves]] + el[moves] + heuristic[et[moves]]
+                moves = moves[np.round(f, 9) <= round(bound, 9)]
+            blocked = occ.move_blocked[t, moves]
+            stats.motion_rejections += int(blocked.sum())
+            moves = moves[~blocked]
+        else:
+            moves = np.zeros(0, dtype=np.intp)
+        mark = np.zeros(n, dtype=bool)  # the nodes to ask about, each once (no sort)
+        mark[waits] = True
+        mark[et[moves]] = True
+        mark[goal] = True
+        cand = np.flatnonzero(mark)
+        ok = valid.valid(cand, t + 1)
+        is_valid = np.zeros(n, dtype=bool)
+        is_valid[cand[ok]] = True
+        goal_valid.append(bool(is_valid[goal]))
+        waits = waits[is_valid[waits]]
+        moves = moves[is_valid[et[moves]]]
+        new_g = np.full(n, np.inf)
+        new_g[waits] = g[waits]
+        cost = g[ef[moves]] + el[moves]
+        np.minimum.at(new_g, et[moves], cost)
+        pred = np.full(n, _NONE, dtype=np.int32)
+        best = moves[cost == new_g[et[moves]]]
+        targets, first = np.unique(et[best], return_index=True)
+        pred[targets] = best[first]  # the first (lowest id) of equally good moves
+        pred[waits[g[waits] == new_g[waits]]] = _WAIT  # ties: wait rather than move
+        preds.append(pred)
+        g = new_g
+        live = np.flatnonzero(np.isfinite(g))
+        goal_g.append(float(g[goal]))
+        if len(live) == 0:
+            reason = (f"its valid set ran out at t={t + 1}: no valid, collision-free state is "
+                      f"reachable then ({stats.expanded} states explored; closest approach "
+                      f"{stats.best_h:.2f} m of roadmap distance to the goal)")
+            raise NoPath(t + 1, reason, stats)
+        _note(stats, heuristic, live, t + 1)
+
+    # the goal may be the last stop at layer t only if staying there is valid until end
+    stay = np.zeros(end + 1, dtype=bool)
+    ok_after = True
+    for t in range(end, -1, -1):
+        ok_after = ok_after and goal_valid[t] and (t == end or not occ.wait_blocked[t, goal])
+        stay[t] = ok_after
+    layer_g = np.where(stay, np.array(goal_g), np.inf)
+    best_layer = _best_layer(layer_g, objective)
+
+    # static continuation from layer end: Dijkstra to the goal over the static valid graph
+    candidates = useful
+    if bound < math.inf and from_start is not None:
+        candidates = useful & (from_start + heuristic <= bound + TIE_TOL)
+    static = _static_distances(occ, valid, goal, end, candidates, objective)
+    hold = max(release, end)
+    finite = live[np.isfinite(static[0][live])] if static is not None else live[:0]
+    best_static = None
+    if len(finite):
+        total = g[finite] + static[0][finite]
+        if objective == "time":
+            key = np.lexsort((total, static[2][finite]))
+        else:
+            key = np.lexsort((static[2][finite], np.round(total, 9)))
+        v = int(finite[key[0]])
+        best_static = (float(total[key[0]]), hold + int(static[2][v]), v)
+
+    use_static = best_static is not None and (
+        best_layer is None
+        or (objective == "distance" and round(best_static[0], 9) < round(layer_g[best_layer], 9))
+    )
+    if best_layer is None and best_static is None:
+        reason = (f"the goal is not reachable within its valid set, even after every planned "
+                  f"robot is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap "
+                  f"distance to the goal ({stats.expanded} states explored)")
+        raise NoPath(end, reason, stats)
+    if use_static:
+        assert best_static is not None and static is not None
+        v = best_static[2]
+        path = _unwind(preds, ef, v, end, start)
+        path.extend([v] * (hold - end))
+        nxt = static[1]
+        while v != goal:
+            v = int(nxt[v])
+            path.append(v)
+        return path, stats, best_static[0]
+    assert best_layer is not None
+    return _unwind(preds, ef, goal, best_layer, start), stats, float(layer_g[best_layer])
+
+
+def _note(stats: SearchStats, heuristic: np.ndarray, live: np.ndarray, t: int) -> None:
+    stats.expanded += len(live)
+    stats.max_t = t
+    k = int(np.argmin(heuristic[live]))
+    if heuristic[live[k]] < stats.best_h:
+        stats.best_h, stats.best_node = float(heuristic[live[k]]), int(live[k])
+
+
+def _edges_out(offset: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """Directed edge ids out of ``nodes`` (the occupancy's CSR layout), concatenated."""
+    lo, hi = offset[nodes], offset[nodes + 1]
+    counts = hi - lo
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.intp)
+    shift = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total, dtype=np.intp) + shift
+
+
+def _best_layer(layer_g: np.ndarray, objective: str) -> int | None:
+    """The arrival layer: least distance then earliest, or earliest (then least distance)."""
+    finite = np.flatnonzero(np.isfinite(layer_g))
+    if not len(finite):
+        return None
+    if objective == "time":
+        return int(finite[0])
+    rounded = np.round(layer_g[finite], 9)
+    return int(finite[np.flatnonzero(rounded == rounded.min())[0]])
+
+
+def _static_distances(
+    occ: NetworkOccupancy, valid, goal: int, end: int, useful: np.ndarray, objective: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(distance to the goal, next node toward it, hops) over the static valid graph, where
+    the planned robots are at rest: edges between valid nodes whose move stays clear."""
+    nodes = np.flatnonzero(useful)
+    ok = np.zeros(len(useful), dtype=bool)
+    ok[nodes[valid.valid(nodes, end)]] = True
+    if not ok[goal]:
+        return None
+    e = np.flatnonzero(ok[occ.edge_from] & ok[occ.edge_to] & ~occ.move_blocked[occ.row(end)])
+    n = len(useful)
+    src, dst, w = occ.edge_from[e], occ.edge_to[e], occ.edge_length[e]
+
+    def from_goal(sel: np.ndarray, weight: np.ndarray | None):
+        # reversed edges: distances from the goal here are distances to it in the roadmap
+        graph = csr_matrix((np.ones(int(sel.sum())) if weight is None else weight[sel],
+                            (dst[sel], src[sel])), shape=(n, n))
+        return dijkstra(graph, directed=True, indices=goal, return_predecessors=True,
+                        unweighted=weight is None)
+
+    # Lexicographic, in two exact passes: the primary cost to the goal, then the secondary
+    # one over the edges that keep the primary optimal (to TIE_TOL for distances).
+    every = np.ones(len(e), dtype=bool)
+    if objective == "time":
+        first, _ = from_goal(every, None)  # fewest hops
+        tight = np.isfinite(first[dst]) & (first[dst] + 1 == first[src])
+        dist, nxt = from_goal(tight, w)
+    else:
+        first, shortest = from_goal(every, w)  # shortest
+        tight = np.isfinite(first[dst]) & (w + first[dst] <= first[src] + TIE_TOL)
+        dist, nxt = from_goal(tight, None)
+    reach = np.isfinite(dist)
+    length, hops = _along(occ.nodes, nxt, reach)
+    if objective != "time":
+        # per-edge slack adds up along a path: where the fewest-hop path drifted more than
+        # TIE_TOL from the shortest, follow the shortest-path tree instead (a path can only get
+        # shorter by it, so every node's path stays within TIE_TOL of its shortest)
+        over = reach & (length > first + TIE_TOL)
+        if over.any():
+            nxt = np.where(over, shortest, nxt)
+            length, hops = _along(occ.nodes, nxt, reach)
+    return length, nxt, hops
+
+
+def _along(nodes: np.ndarray, nxt: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Length and hops of each node's path along a next-hop tree, by pointer jumping."""
+    n = len(nxt)
+    parent = np.where(reach & (nxt >= 0), nxt, np.arange(n))
+    step = nodes[parent] - nodes
+    length = np.where(reach, np.sqrt((step * step).sum(axis=1)), np.inf)
+    hops = np.where(parent != np.arange(n), 1, 0).astype(np.int64)
+    while True:
+        up = parent[parent]
+        if np.array_equal(up, parent):
+            break
+        length = length + np.where(parent != np.arange(n), length[parent], 0.0)
+        hops = hops + np.where(parent != np.arange(n), hops[parent], 0)
+        parent = up
+    hops = np.where(reach, hops, np.iinfo(np.int64).max // 4)
+    return length, hops
+
+
+def _unwind(preds: list[np.ndarray], edge_from: np.ndarray, node: int, layer: int,
+            start: int) -> list[int]:
+    """Nodes per timestep 0..layer ending at ``node``, from the per-layer predecessors."""
+    path = [node]
+    v = node
+    for t in range(layer - 1, -1, -1):
+        p = int(preds[t][v])
+        if p == _NONE:
+            raise AssertionError("broken predecessor chain")  # pragma: no cover
+        if p != _WAIT:
+            v = int(edge_from[p])
+        path.append(v)
+    path.reverse()
+    assert path[0] == start
+    return path

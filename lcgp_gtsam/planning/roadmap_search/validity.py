@@ -1,0 +1,183 @@
+"""The valid sets of one robot: which roadmap nodes it may occupy at each timestep.
+
+For the robot being planned, a node is valid at t when it keeps the footprint separation from
+every planned robot at t (vertex conflicts) and, for a non-anchor under LCGP, when it is in the
+connected set and the LC-SAT set (paper eqs. connected / LC-SAT / valid): the network of the
+planned robots at t plus this robot at the node satisfies the localizability constraint.
+Reachability is the search's business. Results are memoized per timestep and computed in
+batches with the fast exact incremental check; after the network's last motion every timestep
+shares one entry, so the static valid set is computed once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.sparse import csr_matrix
+
+from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
+from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
+
+UNKNOWN, INVALID, VALID = -1, 0, 1
+
+
+class ValidSets:
+    """Lazily evaluated, memoized node validity for one robot against a planned network."""
+
+    def __init__(
+        self,
+        nodes: np.ndarray,
+        network: PlannedNetwork,
+        *,
+        min_separation: float,
+        constraint: LocalizabilityConstraint | None,
+        sensing_radius: float,
+        noise: RangeNoise,
+        require_connected: bool,
+        occupancy: NetworkOccupancy | None = None,
+        start: int | None = None,
+        adjacency: csr_matrix | None = None,
+    ) -> None:
+        self.nodes = nodes
+        self.network = network
+        self.min_separation = min_separation
+        self.constraint = constraint
+        self.sensing_radius = sensing_radius
+        self.noise = noise
+        self.require_connected = require_connected
+        # forward reachability from the robot's start through the valid sets (see ``_advance``)
+        if (start is None) != (adjacency is None):
+            raise ValueError("give both start and adjacency, or neither")
+        self.start = None if start is None else int(start)
+        self.adjacency = adjacency
+        self._front: np.ndarray | None = None  # R_k as a node mask, k = self._front_k
+        self._front_k = -1
+        # the geometric half from precomputed tables when given (synced with ``network``)
+        self.occupancy = occupancy.sync(network) if occupancy is not None else None
+        self._memo: dict[int, np.ndarray] = {}
+        self._checkers: dict[int, IncrementalLCChecker] = {}
+        self.lc_checks = 0
+        self.lc_rejections = 0
+        self.separation_rejections = 0
+        self.outside_front = 0  # nodes asked about before the end outside the reachable batches
+
+    def key(self, t: int) -> int:
+        return min(t, self.network.end)
+
+    def valid(
+        self,
+        nodes: np.ndarray,
+        t: int,
+        prefetch: np.ndarray | Callable[[], np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Validity of ``nodes`` (int array) at timestep t, computing unknown ones in one batch.
+
+        When something must be computed, the unknown nodes of ``prefetch`` (typically the
+        search's next frontier; an array, or a callable returning one, called only then) are
+        computed in the same batch: one larger call to the LC check costs far less than
+        several small ones.
+        """
+        k = t if t < self.network.end else self.network.end
+        if self.adjacency is not None and k > self._front_k and k < self.network.end:
+            self._advance(k)
+        memo = self._row(k)
+        vals = memo[nodes]
+        if vals.min() != UNKNOWN:
+            return vals == VALID
+        todo = nodes[vals == UNKNOWN]
+        if len(todo):
+            if k < self.network.end and self.adjacency is not None:
+                self.outside_front += len(todo)  # never, when the asker is the search
+            if prefetch is not None:
+                if callable(prefetch):
+                    prefetch = prefetch()
+                todo = np.concatenate((todo, prefetch[memo[prefetch] == UNKNOWN]))
+            # unique nodes, by a mask (O(N), no sort)
+            mark = np.zeros(len(self.nodes), dtype=bool)
+            mark[todo] = True
+            todo = np.flatnonzero(mark)
+            memo[todo] = np.where(self._evaluate(todo, k), VALID, INVALID)
+            vals = memo[nodes]
+        return vals == VALID
+
+    def _row(self, k: int) -> np.ndarray:
+        memo = self._memo.get(k)
+        if memo is None:
+            memo = self._memo[k] = np.full(len(self.nodes), UNKNOWN, dtype=np.int8)
+        return memo
+
+    def _advance(self, k: int) -> None:
+        """Evaluate, one batch per timestep, every node the robot could occupy up to k.
+
+        R_0 = {start} if valid, R_j = valid nodes of D_j = R_(j-1) plus its roadmap neighbours
+        (a move or a wait from a node of R_(j-1)). Every state the search asks about at j is in
+        D_j: it asks about a node at j only from a state valid at j - 1 (its own node when
+        waiting, a neighbour when moving), and such a node is in R_(j-1) by induction. So one
+        LC batch per timestep answers the whole search, on far fewer nodes than everything
+        within j hops (collisions between moving robots are ignored here, so R is a superset).
+        """
+        while self._front_k < k:
+            j = self._front_k + 1
+            if self._front is None:
+                cand = np.array([self.start], dtype=np.intp)
+            else:
+                grown = self._front | (self.adjacency @ self._front.astype(np.float64) > 0)
+                cand = np.flatnonzero(grown)
+            memo = self._row(j)
+            todo = cand[memo[cand] == UNKNOWN]
+            if len(todo):
+                memo[todo] = np.where(self._evaluate(todo, j), VALID, INVALID)
+            front = np.zeros(len(self.nodes), dtype=bool)
+            front[cand[memo[cand] == VALID]] = True
+            self._front, self._front_k = front, j
+
+    def _evaluate(self, nodes: np.ndarray, t: int) -> np.ndarray:
+        pts = self.nodes[nodes]
+        others = self.network.at(t)
+        if len(others) == 0:
+            return np.ones(len(nodes), dtype=bool)
+        lc = self.constraint is not None and not self.constraint.is_trivial
+        occ = self.occupancy
+        if occ is not None:
+            row = occ.row(t)
+            ok = ~occ.too_close[row, nodes]
+            self.separation_rejections += int((~ok).sum())
+            if self.require_connected or lc:
+                count = occ.in_range[row, nodes]
+                if self.require_connected:
+                    ok &= count > 0
+                if lc:  # Lemma 1: fewer than d robots in range -> singular FIM, LC fails
+                    lemma = ok & (count < others.shape[1])
+                    if self.require_connected:
+                        lemma &= count > 0
+                    n_lemma = int(lemma.sum())
+                    self.lc_checks += n_lemma  # counted as the checker would have
+                    self.lc_rejections += n_lemma
+                    ok &= ~lemma
+        else:
+            d = np.linalg.norm(pts[:, None, :] - others[None, :, :], axis=2)
+            ok = np.all(d >= self.min_separation, axis=1)
+            self.separation_rejections += int((~ok).sum())
+            if self.require_connected:
+                ok &= np.any(d < self.sensing_radius, axis=1)
+        if lc and ok.any():
+            idx = np.flatnonzero(ok)
+            passed = self._checker(t, others).check(pts[idx])
+            self.lc_checks += len(idx)
+            self.lc_rejections += int((~passed).sum())
+            ok[idx] = passed
+        return ok
+
+    def _checker(self, t: int, others: np.ndarray) -> IncrementalLCChecker:
+        """One incremental checker per timestep: its setup (M^-1) is shared by all batches."""
+        checker = self._checkers.get(t)
+        if checker is None:
+            assert self.constraint is not None
+            checker = IncrementalLCChecker(
+                others, self.network.anchor_mask, self.sensing_radius, self.noise, self.constraint
+            )
+            self._checkers[t] = checker
+        return checker

@@ -1,0 +1,1 @@
+"""Reports: the paper reproduction, result figures and scenario drawing."""

@@ -1,0 +1,218 @@
+"""Independent verification of any trajectories against their scenario.
+
+Nothing here calls the planners' code: obstacle clearance is computed from the exact disc and
+polygon geometry (not the inflated world the planners search), inter-robot clearance from
+the closed-form closest approach of two constant-velocity motions written out again here, and
+the LC from the GTSAM FIM (the definition), not the fast incremental check. So a planner bug
+cannot hide behind a shared helper.
+
+Checks: starts and goals; every step is a roadmap edge or a wait (``motion="roadmap"``) or a
+straight segment (``motion="continuous"``); no step leaves the bounds or passes closer than the
+robot radius to an obstacle; no two robots closer than 2 * robot radius at or between
+timesteps; the LC at every timestep.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import shapely
+from scipy.spatial import cKDTree
+
+from lcgp_gtsam.estimation.fim import fim_gtsam
+from lcgp_gtsam.model.roadmap import build_roadmap
+from lcgp_gtsam.model.scenario import Scenario
+
+Motion = Literal["roadmap", "continuous"]
+#: Positions closer than this are "the same point" (CSV round trip keeps 9 significant digits).
+POSITION_TOL = 1e-6
+#: Clearances may fall short of the required value by this much (float round-off).
+CLEARANCE_TOL = 1e-7
+
+
+@dataclass(frozen=True)
+class Violation:
+    kind: str  # start, goal, teleport, bounds, obstacle, collision, lc
+    t: int  # timestep (for a motion: the step t -> t + 1)
+    robots: tuple[str, ...]
+    detail: str
+
+    def __str__(self) -> str:
+        return f"t={self.t} {self.kind} [{', '.join(self.robots)}]: {self.detail}"
+
+
+@dataclass
+class CheckReport:
+    scenario: str
+    motion: str
+    timesteps: int
+    violations: list[Violation] = field(default_factory=list)
+    lambda_min: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    lc_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return dict(Counter(v.kind for v in self.violations))
+
+    @property
+    def geometry_ok(self) -> bool:
+        return not any(v.kind != "lc" for v in self.violations)
+
+    @property
+    def lc_violating_timesteps(self) -> int:
+        return int((~self.lc_ok).sum())
+
+    @property
+    def violating_timesteps(self) -> int:
+        """Timesteps with at least one violation of any kind."""
+        return len({v.t for v in self.violations})
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+    def text(self, limit: int = 10) -> str:
+        lines = [
+            f"check {self.scenario}: {self.timesteps} timesteps, motion model {self.motion}",
+            f"  geometry: {'ok' if self.geometry_ok else 'VIOLATED'}"
+            + "".join(f", {k} {n}" for k, n in sorted(self.counts.items()) if k != "lc"),
+            f"  LC: {self.lc_violating_timesteps} of {self.timesteps} timesteps violate it"
+            + (f" (min lambda_min {np.min(self.lambda_min):.4g})" if len(self.lambda_min) else ""),
+            f"  violating timesteps: {self.violating_timesteps}",
+        ]
+        for v in self.violations[:limit]:
+            lines.append(f"  - {v}")
+        if len(self.violations) > limit:
+            lines.append(f"  ... and {len(self.violations) - limit} more")
+        return "\n".join(lines)
+
+
+def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance from each segment a[k]-b[k] (k, 2) to each point c[j] (j, 2): (k, j)."""
+    ab = (b - a)[:, None, :]
+    ac = c[None, :, :] - a[:, None, :]
+    denom = np.einsum("kjd,kjd->kj", ab, ab)
+    s = np.where(denom > 0, np.einsum("kjd,kjd->kj", ac, ab) / np.where(denom > 0, denom, 1), 0)
+    s = np.clip(s, 0.0, 1.0)
+    return np.linalg.norm(ac - s[..., None] * ab, axis=2)
+
+
+def _pair_min_distance(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """Closest approach of every robot pair during one step: (n, n) matrix.
+
+    Robot i moves p0[i] -> p1[i] at constant velocity over the step; the relative position
+    r(s) = (p0[i] - p0[j]) + s ((p1[i] - p1[j]) - (p0[i] - p0[j])) is minimised over s in [0, 1].
+    """
+    r0 = p0[:, None, :] - p0[None, :, :]
+    r1 = p1[:, None, :] - p1[None, :, :]
+    dv = r1 - r0
+    a = np.sum(dv * dv, axis=2)
+    b = np.sum(r0 * dv, axis=2)
+    s = np.clip(np.divide(-b, a, out=np.zeros_like(a), where=a > 0), 0.0, 1.0)
+    r = r0 + s[..., None] * dv
+    return np.sqrt(np.sum(r * r, axis=2))
+
+
+def check_trajectories(
+    scenario: Scenario, trajectories: np.ndarray, motion: Motion = "roadmap"
+) -> CheckReport:
+    """Verify (n, T, d) trajectories against ``scenario`` (see the module docstring)."""
+    traj = np.asarray(trajectories, dtype=float)
+    n, T, d = traj.shape
+    names = scenario.robot_names
+    rep = CheckReport(scenario=scenario.name, motion=motion, timesteps=T)
+    add = rep.violations.append
+
+    for i, r in enumerate(scenario.robots):
+        if np.linalg.norm(traj[i, 0] - np.array(r.start)) > POSITION_TOL:
+            add(Violation("start", 0, (r.name,), f"starts at {traj[i, 0].round(3).tolist()}, "
+                                                   f"not at its start {list(r.start)}"))
+        if np.linalg.norm(traj[i, -1] - np.array(r.goal)) > POSITION_TOL:
+            add(Violation("goal", T - 1, (r.name,), f"ends at {traj[i, -1].round(3).tolist()}, "
+                                                     f"not at its goal {list(r.goal)}"))
+
+    # Steps: roadmap edges (or waits), or any straight segment for continuous planners.
+    if motion == "roadmap" and T > 1:
+        rm = build_roadmap(scenario)
+        tree = cKDTree(rm.positions)
+        dist, node = tree.query(traj.reshape(-1, d))
+        node = node.reshape(n, T)
+        off = dist.reshape(n, T) > POSITION_TOL
+        for i in range(n):
+            for t in range(T):
+                if off[i, t]:
+                    add(Violation("teleport", t, (names[i],), "position is not a roadmap node"))
+            for t in range(T - 1):
+                u, v = node[i, t], node[i, t + 1]
+                if not (off[i, t] or off[i, t + 1]) and u != v and not rm.graph.has_edge(u, v):
+                    jump = float(np.linalg.norm(traj[i, t + 1] - traj[i, t]))
+                    add(Violation("teleport", t, (names[i],),
+                                  f"step {t}->{t + 1} jumps {jump:.2f} m between nodes that "
+                                  "share no roadmap edge"))
+
+    lo = np.array([b[0] for b in scenario.bounds])
+    hi = np.array([b[1] for b in scenario.bounds])
+    outside = np.any((traj < lo - CLEARANCE_TOL) | (traj > hi + CLEARANCE_TOL), axis=2)
+    for i, t in zip(*np.nonzero(outside), strict=True):
+        add(Violation("bounds", int(t), (names[i],), "outside the bounds"))
+
+    # Obstacles: exact discs and polygons against every step's segment (waits included).
+    radius = scenario.robot_radius
+    circles = scenario.circle_obstacles()
+    polys = [shapely.Polygon(p) for ob in scenario.obstacles for p in ob.polygons()]
+    steps_a = traj[:, :-1, :2].reshape(-1, 2) if T > 1 else traj[:, :, :2].reshape(-1, 2)
+    steps_b = traj[:, 1:, :2].reshape(-1, 2) if T > 1 else steps_a
+    n_steps = max(T - 1, 1)
+    clearance = np.full(len(steps_a), np.inf)
+    if len(circles):
+        for k0 in range(0, len(steps_a), 512):
+            sl = slice(k0, k0 + 512)
+            dd = _segment_point_distance(steps_a[sl], steps_b[sl], circles[:, :2]) - circles[:, 2]
+            clearance[sl] = dd.min(axis=1)
+    if polys:
+        lines = shapely.linestrings(np.stack([steps_a, steps_b + 1e-12], axis=1))
+        for poly in polys:
+            clearance = np.minimum(clearance, shapely.distance(poly, lines))
+    for k in np.flatnonzero(clearance < radius - CLEARANCE_TOL):
+        i, t = divmod(int(k), n_steps)
+        add(Violation("obstacle", t, (names[i],),
+                      f"passes {max(clearance[k], 0):.3f} m from an obstacle "
+                      f"(robot radius {radius:g})"))
+
+    # Robots: at every timestep and along every step.
+    min_sep = 2 * radius
+    iu = np.triu_indices(n, 1)
+    for t in range(max(T - 1, 1)):
+        p0 = traj[:, t]
+        p1 = traj[:, t + 1] if T > 1 else p0
+        dmin = _pair_min_distance(p0, p1)[iu]
+        for k in np.flatnonzero(dmin < min_sep - CLEARANCE_TOL):
+            i, j = iu[0][k], iu[1][k]
+            add(Violation("collision", t, (names[i], names[j]),
+                          f"{dmin[k]:.3f} m apart during step {t}->{t + 1} "
+                          f"(need {min_sep:g})"))
+
+    # The LC at every timestep, from the GTSAM FIM.
+    anchors = scenario.anchors
+    lam = np.full(T, np.inf)
+    ok = np.ones(T, dtype=bool)
+    c = scenario.constraints
+    if not anchors.all():
+        for t in range(T):
+            p = traj[:, t]
+            dd = np.linalg.norm(p[:, None] - p[None], axis=2)[iu]
+            if np.any(dd < 1e-9):
+                lam[t], ok[t] = 0.0, c.is_trivial
+            else:
+                F = fim_gtsam(p, anchors, scenario.sensing_radius, scenario.noise)
+                lam[t] = float(np.linalg.eigvalsh(F)[0])
+                ok[t] = c.satisfied(F)
+            if not ok[t]:
+                add(Violation("lc", t, (), f"lambda_min = {lam[t]:.4g}, "
+                                           f"bound {c.e_optimality}, A-bound {c.a_optimality}"))
+    rep.lambda_min, rep.lc_ok = lam, ok
+    rep.violations.sort(key=lambda v: (v.t, v.kind))
+    return rep
