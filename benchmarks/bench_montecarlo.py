@@ -66,8 +66,15 @@ def load_or_plan(plans: Path) -> dict[int, tuple]:
 
 def bare_lm_rate(scn, traj, solves: int = 400) -> float:
     """Solves per CPU second of plain LM runs on graphs built before the clock starts."""
-    setup, _ = make_setup(traj, scn.anchors, scn.sensing_radius, scn.noise, init="truth",
-                          init_sigma=0.5, paper_metrics=False)
+    setup, _ = make_setup(
+        traj,
+        scn.anchors,
+        scn.sensing_radius,
+        scn.noise,
+        init="truth",
+        init_sigma=0.5,
+        paper_metrics=False,
+    )
     solver = _Solver(setup)
     rng = np.random.default_rng(0)
     T = traj.shape[1]
@@ -105,27 +112,45 @@ def timed(fn, *args, **kwargs):
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--plans", type=Path, default=None,
-                    help="folder of plan directories to reuse (planned there if missing)")
+    ap.add_argument(
+        "--plans",
+        type=Path,
+        default=None,
+        help="folder of plan directories to reuse (planned there if missing)",
+    )
     ap.add_argument("--trials", type=int, default=100, help="trials of the full run")
-    ap.add_argument("--probe-trials", type=int, default=20,
-                    help="trials per case for the per-case rates")
+    ap.add_argument(
+        "--probe-trials", type=int, default=20, help="trials per case for the per-case rates"
+    )
     args = ap.parse_args(argv)
     plans = args.plans or Path(tempfile.mkdtemp(prefix="lcgp-bench-"))
     cases = load_or_plan(plans)
 
-    print(f"load average before: {', '.join(f'{v:.2f}' for v in os.getloadavg())}; "
-          f"{os.cpu_count()} CPUs")
-    print("rates are solves per CPU-second of one core; 'overhead' = evaluate's CPU per solve "
-          "over the bare LM loop's; 2-worker columns: wall-time speed-up and CPU cost ratio")
-    header = (f"{'case':<5}{'robots':>7}{'T':>5}{'pairs/t':>9}{'bare LM/s':>11}"
-              f"{'evaluate/s':>12}{'overhead':>10}{'2w speed-up':>13}{'2w CPU':>8}")
+    print(
+        f"load average before: {', '.join(f'{v:.2f}' for v in os.getloadavg())}; "
+        f"{os.cpu_count()} CPUs"
+    )
+    print(
+        "rates are solves per CPU-second of one core; 'overhead' = evaluate's CPU per solve "
+        "over the bare LM loop's; 2-worker columns: wall-time speed-up and CPU cost ratio"
+    )
+    header = (
+        f"{'case':<5}{'robots':>7}{'T':>5}{'pairs/t':>9}{'bare LM/s':>11}"
+        f"{'evaluate/s':>12}{'overhead':>10}{'2w speed-up':>13}{'2w CPU':>8}"
+    )
     print(header)
     print("-" * len(header))
     for case, (scn, traj) in cases.items():
         n, T, _ = traj.shape
-        setup, _ = make_setup(traj, scn.anchors, scn.sensing_radius, scn.noise, init="truth",
-                              init_sigma=0.5, paper_metrics=False)
+        setup, _ = make_setup(
+            traj,
+            scn.anchors,
+            scn.sensing_radius,
+            scn.noise,
+            init="truth",
+            init_sigma=0.5,
+            paper_metrics=False,
+        )
         pairs = setup.pairs.shape[0] / T
         bare = bare_lm_rate(scn, traj)
         evaluate(scn, traj, trials=1)  # warm-up (imports, caches)
@@ -134,8 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         r2, wall2, cpu2 = timed(evaluate, scn, traj, trials=args.probe_trials, workers=2)
         assert r1.raw.estimates.tobytes() == r2.raw.estimates.tobytes()
         rate = solves / cpu1
-        print(f"{case:<5}{n:>7}{T:>5}{pairs:>9.1f}{bare:>11.0f}{rate:>12.0f}"
-              f"{bare / rate - 1:>9.0%} {wall1 / wall2:>12.2f}{cpu2 / cpu1:>8.2f}")
+        print(
+            f"{case:<5}{n:>7}{T:>5}{pairs:>9.1f}{bare:>11.0f}{rate:>12.0f}"
+            f"{bare / rate - 1:>9.0%} {wall1 / wall2:>12.2f}{cpu2 / cpu1:>8.2f}"
+        )
 
     total_solves = sum(args.trials * traj.shape[1] for _, traj in cases.values())
     print()
@@ -146,12 +173,16 @@ def main(argv: list[str] | None = None) -> int:
         wall += dt
         cpu += dc
         s = res.summary
-        print(f"  case {case}: {dt:6.2f} s wall {dc:6.2f} s CPU  ALE {s['ale']['mean']:.4f}  "
-              f"MLE {s['mle']['mean']:.4f}  AD {s['ad']['mean']:.2f}  "
-              f"CRLB {s['crlb_mean']:.4f}  unlocalizable {s['unlocalizable_solves']}")
+        print(
+            f"  case {case}: {dt:6.2f} s wall {dc:6.2f} s CPU  ALE {s['ale']['mean']:.4f}  "
+            f"MLE {s['mle']['mean']:.4f}  AD {s['ad']['mean']:.2f}  "
+            f"CRLB {s['crlb_mean']:.4f}  unlocalizable {s['unlocalizable_solves']}"
+        )
     verdict = "OK" if wall < 15.0 else "over"
-    print(f"  total {wall:.2f} s wall for {total_solves} solves ({total_solves / wall:.0f} "
-          f"solves/s); target < 15 s: {verdict}")
+    print(
+        f"  total {wall:.2f} s wall for {total_solves} solves ({total_solves / wall:.0f} "
+        f"solves/s); target < 15 s: {verdict}"
+    )
     print(f"  total CPU {cpu:.2f} s: on two otherwise idle cores about {cpu / 2:.1f} s")
     print(f"load average after: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
     return 0

@@ -27,13 +27,18 @@ SCALE_ROWS: list[tuple[int, str, float]] = []
 
 
 def run(
-    paths: list[Path], planners: list[str], options: dict | None = None, repeat: int = 1,
+    paths: list[Path],
+    planners: list[str],
+    options: dict | None = None,
+    repeat: int = 1,
     rows: list[tuple[int, str, float]] | None = None,
 ) -> dict[str, float]:
     """One row per (scenario, planner); times are the best of ``repeat`` identical runs
     (planning is deterministic, so only the timing differs between repeats)."""
-    print(f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
-          f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}")
+    print(
+        f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
+        f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}"
+    )
     totals: dict[str, float] = {}
     for path in paths:
         scn = load_scenario(path)
@@ -49,10 +54,12 @@ def run(
             totals[name] = totals.get(name, 0.0) + t["total"]
             if rows is not None:
                 rows.append((len(scn.robots), name, t["total"]))
-            print(f"{scn.name:<30} {name:<16} {'yes' if res.success else 'NO':<3} "
-                  f"{res.orderings_tried:>5} {res.num_timesteps - 1:>5} {t['roadmap']:>9.3f} "
-                  f"{t['search']:>9.3f} {t['total']:>8.3f} {res.path_lengths().mean():>7.2f} "
-                  f"{rep.lc_violating_timesteps:>7}")
+            print(
+                f"{scn.name:<30} {name:<16} {'yes' if res.success else 'NO':<3} "
+                f"{res.orderings_tried:>5} {res.num_timesteps - 1:>5} {t['roadmap']:>9.3f} "
+                f"{t['search']:>9.3f} {t['total']:>8.3f} {res.path_lengths().mean():>7.2f} "
+                f"{rep.lc_violating_timesteps:>7}"
+            )
     return totals
 
 
@@ -64,8 +71,11 @@ def main() -> None:
     parser.add_argument("--anchor-release", default="0", help="LCGP: 0 (paper), auto or K")
     parser.add_argument("--repeat", type=int, default=1, help="best of N runs per row")
     parser.add_argument("--scale-only", action="store_true", help="only the scaling family")
-    parser.add_argument("--scale-anchor-release", default=None,
-                        help="LCGP anchor release for the scaling family (default: as above)")
+    parser.add_argument(
+        "--scale-anchor-release",
+        default=None,
+        help="LCGP anchor release for the scaling family (default: as above)",
+    )
     args = parser.parse_args()
     planners = [p.strip() for p in args.planners.split(",") if p.strip()]
     release = parse_release(args.anchor_release)
@@ -80,8 +90,12 @@ def main() -> None:
     if args.scale or args.scale_only:
         scale_release = args.scale_anchor_release or args.anchor_release
         print(f"\nscaling family: order={args.order} anchor_release={scale_release} (lcgp)")
-        run(SCALE, [p for p in planners if p in ("lcgp", "astar")],
-            {**options, "anchor_release": parse_release(scale_release)}, rows=SCALE_ROWS)
+        run(
+            SCALE,
+            [p for p in planners if p in ("lcgp", "astar")],
+            {**options, "anchor_release": parse_release(scale_release)},
+            rows=SCALE_ROWS,
+        )
         previous: dict[str, tuple[int, float]] = {}
         for n, name, seconds in sorted(SCALE_ROWS, key=lambda row: (row[1], row[0])):
             last = previous.get(name)

@@ -22,8 +22,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
-    print(f"{'scenario':<34} {'nodes':>6} {'edges':>6} {'world s':>8} {'roadmap s':>9} "
-          f"{'vs target':>9}")
+    print(
+        f"{'scenario':<34} {'nodes':>6} {'edges':>6} {'world s':>8} {'roadmap s':>9} "
+        f"{'vs target':>9}"
+    )
     for path in sorted(DATA.glob("*.yaml")):
         scn = load_scenario(path)
         best_w = best_r = float("inf")
@@ -35,8 +37,10 @@ def main() -> None:
             t2 = time.perf_counter()
             best_w, best_r = min(best_w, t1 - t0), min(best_r, t2 - t1)
         total = best_w + best_r
-        print(f"{scn.name:<34} {rm.num_nodes:>6} {rm.num_edges:>6} {best_w:>8.3f} "
-              f"{best_r:>9.3f} {total / TARGET_S:>8.2f}x")
+        print(
+            f"{scn.name:<34} {rm.num_nodes:>6} {rm.num_edges:>6} {best_w:>8.3f} "
+            f"{best_r:>9.3f} {total / TARGET_S:>8.2f}x"
+        )
     print(f"(best of {args.repeat}; 'vs target' = (world + roadmap) / {TARGET_S} s)")
 
 

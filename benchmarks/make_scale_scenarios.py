@@ -42,31 +42,46 @@ def walls(count, side=S):
 
 ENVS = {
     "rectangle": walls(70),
-    "curve_maze": walls(65) + [row((S / 3, 0), (S / 3, 17.5), 65),
-                               row((2 * S / 3, 17.5), (2 * S / 3, S), 65)],
-    "adversarial1": walls(65) + [row((S / 3, 0), (S / 3, 28), 65),
-                                 row((2 * S / 3, 7), (2 * S / 3, S), 65)],
+    "curve_maze": walls(65)
+    + [row((S / 3, 0), (S / 3, 17.5), 65), row((2 * S / 3, 17.5), (2 * S / 3, S), 65)],
+    "adversarial1": walls(65)
+    + [row((S / 3, 0), (S / 3, 28), 65), row((2 * S / 3, 7), (2 * S / 3, S), 65)],
 }
 
 CASES = {
-    1: ("rectangle", "low",
+    1: (
+        "rectangle",
+        "low",
         "(3,3) (4,2) (2,3) (6,6) (5,3) (2,6)",
-        "(26,31) (27,28) (28,27) (26,28) (30,31) (29,28)"),
-    2: ("curve_maze", "medium",
+        "(26,31) (27,28) (28,27) (26,28) (30,31) (29,28)",
+    ),
+    2: (
+        "curve_maze",
+        "medium",
         "(2,2) (2,4) (4,2) (4,4) (6,4) (6,6) (8,6) (8,8)",
-        "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)"),
-    3: ("adversarial1", "high",
+        "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)",
+    ),
+    3: (
+        "adversarial1",
+        "high",
         "(2,2) (2,4) (4,2) (4,4) (6,4) (6,6) (8,6) (8,8)",
-        "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)"),
-    4: ("adversarial1", "high",
+        "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)",
+    ),
+    4: (
+        "adversarial1",
+        "high",
         "(2,2) (2,4) (2,6) (4,2) (4,4) (4,6) (6,2) (6,4) (6,6) (8,2) (8,4) (8,6)",
         "(26,27) (26,29) (26,31) (28,27) (28,29) (28,31) (30,27) (30,29) (30,31) (32,27) "
-        "(32,29) (32,31)"),
-    5: ("adversarial1", "high",
+        "(32,29) (32,31)",
+    ),
+    5: (
+        "adversarial1",
+        "high",
         "(2,8) (8,2) (4,8) (8,10) (6,6) (2,6) (6,4) (4,10) (6,2) (4,4) "
         "(8,6) (8,8) (4,2) (2,10) (2,2) (6,10) (6,8) (8,4) (2,4) (4,6)",
         "(26,26) (32,20) (28,26) (32,28) (30,24) (26,24) (30,22) (28,28) (30,20) (28,22) "
-        "(32,24) (32,26) (28,20) (26,28) (26,20) (30,28) (30,26) (32,22) (26,22) (28,24)"),
+        "(32,24) (32,26) (28,20) (26,28) (26,20) (30,28) (30,26) (32,22) (26,22) (28,24)",
+    ),
 }
 
 
@@ -85,7 +100,7 @@ def case_file(case):
     return name, {
         "name": name,
         "description": f"Paper case {case}: {len(robots)} robots, {env} "
-                       f"({complexity} complexity); the first three robots are anchors.",
+        f"({complexity} complexity); the first three robots are anchors.",
         "dimension": 2,
         "bounds": {"x": [0.0, S], "y": [0.0, S]},
         "obstacles": ENVS[env],
@@ -118,7 +133,7 @@ def scaled_file(n):
     return name, {
         "name": name,
         "description": f"Scaling benchmark: {n} robots in an S-corridor world of side {side} m "
-                       "(case-5 density); every seventh robot is an anchor.",
+        "(case-5 density); every seventh robot is an anchor.",
         "dimension": 2,
         "bounds": {"x": [0.0, side], "y": [0.0, side]},
         "obstacles": obstacles,

@@ -25,8 +25,10 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
 
-    print(f"{'scenario':<30} {'planner':<16} {'time s':>7} {'ord':>3} {'ALE m':>7} "
-          f"{'MLE m [95% CI]':>22} {'AD m':>7} {'LC viol':>7}")
+    print(
+        f"{'scenario':<30} {'planner':<16} {'time s':>7} {'ord':>3} {'ALE m':>7} "
+        f"{'MLE m [95% CI]':>22} {'AD m':>7} {'LC viol':>7}"
+    )
     for path in CASES:
         scenario = load_scenario(path)
         for planner in PLANNERS:
@@ -38,17 +40,22 @@ def main() -> None:
             result = plan(scenario, planner, **options)
             motion = "roadmap" if planner in ("lcgp", "astar") else "continuous"
             report = check_trajectories(scenario, result.trajectories, motion)
-            line = (f"{scenario.name:<30} {planner:<16} {result.timing['total']:>7.2f} "
-                    f"{result.orderings_tried:>3}")
+            line = (
+                f"{scenario.name:<30} {planner:<16} {result.timing['total']:>7.2f} "
+                f"{result.orderings_tried:>3}"
+            )
             if not result.success:
                 print(f"{line}  failed: {result.reason[:60]}")
                 continue
-            ev = evaluate(scenario, result.trajectories, trials=args.trials, seed=0,
-                          workers=args.workers)
+            ev = evaluate(
+                scenario, result.trajectories, trials=args.trials, seed=0, workers=args.workers
+            )
             mle = ev.summary["mle"]
-            print(f"{line} {ev.summary['ale']['mean']:>7.3f} {mle['mean']:>8.3f} "
-                  f"[{mle['ci95_low']:.3f}, {mle['ci95_high']:.3f}] "
-                  f"{result.path_lengths().mean():>7.2f} {report.lc_violating_timesteps:>7}")
+            print(
+                f"{line} {ev.summary['ale']['mean']:>7.3f} {mle['mean']:>8.3f} "
+                f"[{mle['ci95_low']:.3f}, {mle['ci95_high']:.3f}] "
+                f"{result.path_lengths().mean():>7.2f} {report.lc_violating_timesteps:>7}"
+            )
 
 
 if __name__ == "__main__":

@@ -128,11 +128,23 @@ def check_trajectories(
 
     for i, r in enumerate(scenario.robots):
         if np.linalg.norm(traj[i, 0] - np.array(r.start)) > POSITION_TOL:
-            add(Violation("start", 0, (r.name,), f"starts at {traj[i, 0].round(3).tolist()}, "
-                                                   f"not at its start {list(r.start)}"))
+            add(
+                Violation(
+                    "start",
+                    0,
+                    (r.name,),
+                    f"starts at {traj[i, 0].round(3).tolist()}, not at its start {list(r.start)}",
+                )
+            )
         if np.linalg.norm(traj[i, -1] - np.array(r.goal)) > POSITION_TOL:
-            add(Violation("goal", T - 1, (r.name,), f"ends at {traj[i, -1].round(3).tolist()}, "
-                                                     f"not at its goal {list(r.goal)}"))
+            add(
+                Violation(
+                    "goal",
+                    T - 1,
+                    (r.name,),
+                    f"ends at {traj[i, -1].round(3).tolist()}, not at its goal {list(r.goal)}",
+                )
+            )
 
     # Steps: roadmap edges (or waits), or any straight segment for continuous planners.
     if motion == "roadmap" and T > 1:
@@ -149,9 +161,15 @@ def check_trajectories(
                 u, v = node[i, t], node[i, t + 1]
                 if not (off[i, t] or off[i, t + 1]) and u != v and not rm.graph.has_edge(u, v):
                     jump = float(np.linalg.norm(traj[i, t + 1] - traj[i, t]))
-                    add(Violation("teleport", t, (names[i],),
-                                  f"step {t}->{t + 1} jumps {jump:.2f} m between nodes that "
-                                  "share no roadmap edge"))
+                    add(
+                        Violation(
+                            "teleport",
+                            t,
+                            (names[i],),
+                            f"step {t}->{t + 1} jumps {jump:.2f} m between nodes that "
+                            "share no roadmap edge",
+                        )
+                    )
 
     lo = np.array([b[0] for b in scenario.bounds])
     hi = np.array([b[1] for b in scenario.bounds])
@@ -178,9 +196,14 @@ def check_trajectories(
             clearance = np.minimum(clearance, shapely.distance(poly, lines))
     for k in np.flatnonzero(clearance < radius - CLEARANCE_TOL):
         i, t = divmod(int(k), n_steps)
-        add(Violation("obstacle", t, (names[i],),
-                      f"passes {max(clearance[k], 0):.3f} m from an obstacle "
-                      f"(robot radius {radius:g})"))
+        add(
+            Violation(
+                "obstacle",
+                t,
+                (names[i],),
+                f"passes {max(clearance[k], 0):.3f} m from an obstacle (robot radius {radius:g})",
+            )
+        )
 
     # Robots: at every timestep and along every step.
     min_sep = 2 * radius
@@ -191,9 +214,14 @@ def check_trajectories(
         dmin = _pair_min_distance(p0, p1)[iu]
         for k in np.flatnonzero(dmin < min_sep - CLEARANCE_TOL):
             i, j = iu[0][k], iu[1][k]
-            add(Violation("collision", t, (names[i], names[j]),
-                          f"{dmin[k]:.3f} m apart during step {t}->{t + 1} "
-                          f"(need {min_sep:g})"))
+            add(
+                Violation(
+                    "collision",
+                    t,
+                    (names[i], names[j]),
+                    f"{dmin[k]:.3f} m apart during step {t}->{t + 1} (need {min_sep:g})",
+                )
+            )
 
     # The LC at every timestep, from the GTSAM FIM.
     anchors = scenario.anchors
@@ -211,8 +239,15 @@ def check_trajectories(
                 lam[t] = float(np.linalg.eigvalsh(F)[0])
                 ok[t] = c.satisfied(F)
             if not ok[t]:
-                add(Violation("lc", t, (), f"lambda_min = {lam[t]:.4g}, "
-                                           f"bound {c.e_optimality}, A-bound {c.a_optimality}"))
+                add(
+                    Violation(
+                        "lc",
+                        t,
+                        (),
+                        f"lambda_min = {lam[t]:.4g}, "
+                        f"bound {c.e_optimality}, A-bound {c.a_optimality}",
+                    )
+                )
     rep.lambda_min, rep.lc_ok = lam, ok
     rep.violations.sort(key=lambda v: (v.t, v.kind))
     return rep

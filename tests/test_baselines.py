@@ -99,18 +99,21 @@ def gap_world(**kw) -> Scenario:
 def blocked_world() -> Scenario:
     """A wall of discs right across the straight line from the starts to the goals; the way
     round it (over the top) exists, but the field has to move away from the goals to use it."""
-    return Scenario.from_dict({
-        "name": "wall",
-        "bounds": {"x": [0, 20], "y": [0, 12]},
-        "obstacles": [{"circle_row": {"from": [10, 0], "to": [10, 9], "count": 19,
-                                      "radius": 0.5}}],
-        "robots": [
-            {"name": "a0", "start": [2, 4], "goal": [18, 4], "anchor": True},
-            {"name": "a1", "start": [2, 6], "goal": [18, 6], "anchor": True},
-            {"name": "a2", "start": [4, 5], "goal": [16, 5], "anchor": True},
-            {"name": "n0", "start": [3, 5], "goal": [17, 5], "anchor": False},
-        ],
-    })
+    return Scenario.from_dict(
+        {
+            "name": "wall",
+            "bounds": {"x": [0, 20], "y": [0, 12]},
+            "obstacles": [
+                {"circle_row": {"from": [10, 0], "to": [10, 9], "count": 19, "radius": 0.5}}
+            ],
+            "robots": [
+                {"name": "a0", "start": [2, 4], "goal": [18, 4], "anchor": True},
+                {"name": "a1", "start": [2, 6], "goal": [18, 6], "anchor": True},
+                {"name": "a2", "start": [4, 5], "goal": [16, 5], "anchor": True},
+                {"name": "n0", "start": [3, 5], "goal": [17, 5], "anchor": False},
+            ],
+        }
+    )
 
 
 def test_checkers_catch_violations():
@@ -142,12 +145,17 @@ def test_rrt_never_crosses_obstacles_or_robots_over_many_seeds():
 
 def test_rrt_avoids_planned_robots_in_a_crowd():
     """Twelve robots through one gap: later robots must wait or detour around earlier ones."""
-    robots = [{"name": f"a{k}", "start": [1, 1 + 2 * k], "goal": [9, 9 - 2 * k], "anchor": True}
-              for k in range(3)]
-    robots += [{"name": f"l{k}", "start": [2.5, 1.5 + 1.4 * k], "goal": [8.5, 1.5 + 1.4 * k]}
-               for k in range(5)]
-    robots += [{"name": f"r{k}", "start": [7, 2 + 1.5 * k], "goal": [3.5, 2 + 1.5 * k]}
-               for k in range(4)]
+    robots = [
+        {"name": f"a{k}", "start": [1, 1 + 2 * k], "goal": [9, 9 - 2 * k], "anchor": True}
+        for k in range(3)
+    ]
+    robots += [
+        {"name": f"l{k}", "start": [2.5, 1.5 + 1.4 * k], "goal": [8.5, 1.5 + 1.4 * k]}
+        for k in range(5)
+    ]
+    robots += [
+        {"name": f"r{k}", "start": [7, 2 + 1.5 * k], "goal": [3.5, 2 + 1.5 * k]} for k in range(4)
+    ]
     scn = gap_world(robots=robots)
     result = plan_rrt(scn, seed=1)
     assert result.success, result.reason
@@ -162,10 +170,12 @@ def test_rrt_deterministic_per_seed():
     c = plan(scn, "rrt", seed=6)
     np.testing.assert_array_equal(a.trajectories, b.trajectories)
     assert a.trajectories.shape != c.trajectories.shape or not np.array_equal(
-        a.trajectories, c.trajectories)
+        a.trajectories, c.trajectories
+    )
     # without a seed the scenario's own seed is used
-    np.testing.assert_array_equal(plan(scn, "rrt").trajectories,
-                                  plan(scn, "rrt", seed=scn.seed).trajectories)
+    np.testing.assert_array_equal(
+        plan(scn, "rrt").trajectories, plan(scn, "rrt", seed=scn.seed).trajectories
+    )
 
 
 def test_rrt_budget_exhaustion_is_reported():

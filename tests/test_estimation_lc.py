@@ -350,8 +350,7 @@ def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(scre
     assert not checker.e_fallback
     # the batch's union of non-anchor neighbours far exceeds each candidate's own
     own = (np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).sum(1)
-    union = int(((np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0)
-                 .any(0)).sum())
+    union = int(((np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).any(0)).sum())
     assert (union + 2) ** 3 > lc._GATHER_OVERHEAD * np.mean((own + 2.0) ** 3)
     got = checker.check(cands)
     want, exempt = expected_and_exempt(lam, np.full_like(lam, np.nan), con)

@@ -18,22 +18,34 @@ from lcgp_gtsam.montecarlo.metrics import mean_std_ci, path_lengths
 FILES = ("errors.csv", "timesteps.csv", "trials.csv", "summary.json", "summary.csv")
 
 
-def make_scenario(*, sigma: float = 0.25, radius: float = 8.0, anchors: int = 3,
-                  extra: int = 2, model: str = "gaussian") -> Scenario:
+def make_scenario(
+    *,
+    sigma: float = 0.25,
+    radius: float = 8.0,
+    anchors: int = 3,
+    extra: int = 2,
+    model: str = "gaussian",
+) -> Scenario:
     """Anchors on a 4 m grid corner, non-anchors nearby; no obstacles (evaluation ignores them)."""
     anchor_pts = [[1, 1], [5, 1], [1, 5], [5, 5]][:anchors]
     free_pts = [[3, 2], [2, 3.5], [4, 4], [3.5, 3]][:extra]
-    robots = [{"name": f"a{k}", "start": p, "goal": [p[0] + 10, p[1] + 10], "anchor": True}
-              for k, p in enumerate(anchor_pts)]
-    robots += [{"name": f"r{k}", "start": p, "goal": [p[0] + 10, p[1] + 10]}
-               for k, p in enumerate(free_pts)]
-    return Scenario.from_dict({
-        "name": "tiny-eval",
-        "bounds": {"x": [0, 30], "y": [0, 30]},
-        "robots": robots,
-        "sensing_radius": radius,
-        "noise": {"model": model, "sigma": sigma},
-    })
+    robots = [
+        {"name": f"a{k}", "start": p, "goal": [p[0] + 10, p[1] + 10], "anchor": True}
+        for k, p in enumerate(anchor_pts)
+    ]
+    robots += [
+        {"name": f"r{k}", "start": p, "goal": [p[0] + 10, p[1] + 10]}
+        for k, p in enumerate(free_pts)
+    ]
+    return Scenario.from_dict(
+        {
+            "name": "tiny-eval",
+            "bounds": {"x": [0, 30], "y": [0, 30]},
+            "robots": robots,
+            "sensing_radius": radius,
+            "noise": {"model": model, "sigma": sigma},
+        }
+    )
 
 
 def straight_trajectories(scn: Scenario, T: int) -> np.ndarray:
@@ -76,10 +88,17 @@ def test_trial_results_do_not_depend_on_the_number_of_trials(tiny):
 
 def test_workers_1_and_2_identical(tiny, tmp_path):
     scn, traj = tiny
-    r1 = evaluate(scn, traj, trials=6, seed=1, init="perturbed", workers=1,
-                  out_dir=tmp_path / "w1")
-    r2 = evaluate(scn, traj, trials=6, seed=1, init="perturbed", workers=2, chunk_trials=2,
-                  out_dir=tmp_path / "w2")
+    r1 = evaluate(scn, traj, trials=6, seed=1, init="perturbed", workers=1, out_dir=tmp_path / "w1")
+    r2 = evaluate(
+        scn,
+        traj,
+        trials=6,
+        seed=1,
+        init="perturbed",
+        workers=2,
+        chunk_trials=2,
+        out_dir=tmp_path / "w2",
+    )
     assert r2.computed_trials == 6
     assert read_all(tmp_path / "w1") == read_all(tmp_path / "w2")
     assert r1.raw.estimates.tobytes() == r2.raw.estimates.tobytes()
@@ -89,10 +108,19 @@ def test_dask_local_cluster_identical_to_serial(tiny, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     scn, traj = tiny
     evaluate(scn, traj, trials=4, seed=2, init="previous", out_dir=tmp_path / "serial")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        evaluate(scn, traj, trials=4, seed=2, init="previous", chunk_trials=1,
-                 dask_address=cluster.scheduler_address, out_dir=tmp_path / "dask")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        evaluate(
+            scn,
+            traj,
+            trials=4,
+            seed=2,
+            init="previous",
+            chunk_trials=1,
+            dask_address=cluster.scheduler_address,
+            out_dir=tmp_path / "dask",
+        )
     assert read_all(tmp_path / "serial") == read_all(tmp_path / "dask")
 
 
@@ -106,24 +134,33 @@ def test_fast_solver_path_equals_localize(model):
     rng = np.random.default_rng(np.random.SeedSequence(5).spawn(2)[0])
     pos_t = [traj[:, t] for t in range(traj.shape[1])]
     pairs = [measured_pairs(p, scn.sensing_radius) for p in pos_t]
-    lengths = np.concatenate([np.linalg.norm(p[q[:, 0]] - p[q[:, 1]], axis=1)
-                              for p, q in zip(pos_t, pairs, strict=True)])
+    lengths = np.concatenate(
+        [np.linalg.norm(p[q[:, 0]] - p[q[:, 1]], axis=1) for p, q in zip(pos_t, pairs, strict=True)]
+    )
     z = scn.noise.sample(lengths[None, :], rng)[0]
     off = 0
     for t, (p, q) in enumerate(zip(pos_t, pairs, strict=True)):
-        ref = localize(p, scn.anchors, scn.sensing_radius, scn.noise, ranges=z[off:off + len(q)])
+        ref = localize(p, scn.anchors, scn.sensing_radius, scn.noise, ranges=z[off : off + len(q)])
         off += len(q)
-        np.testing.assert_allclose(res.raw.estimates[0, t], ref.estimates[~scn.anchors],
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            res.raw.estimates[0, t], ref.estimates[~scn.anchors], rtol=0, atol=1e-12
+        )
 
 
 def test_three_dimensional_scenario_has_z_columns(tmp_path):
-    robots = [{"name": f"a{k}", "start": p, "goal": [p[0] + 5, p[1] + 5, p[2]], "anchor": True}
-              for k, p in enumerate([[1, 1, 0], [5, 1, 1], [1, 5, 2], [5, 5, 0.5]])]
+    robots = [
+        {"name": f"a{k}", "start": p, "goal": [p[0] + 5, p[1] + 5, p[2]], "anchor": True}
+        for k, p in enumerate([[1, 1, 0], [5, 1, 1], [1, 5, 2], [5, 5, 0.5]])
+    ]
     robots += [{"name": "r0", "start": [3, 3, 1], "goal": [8, 8, 1]}]
-    scn = Scenario.from_dict({"name": "cube", "dimension": 3,
-                              "bounds": {"x": [0, 12], "y": [0, 12], "z": [0, 3]},
-                              "robots": robots})
+    scn = Scenario.from_dict(
+        {
+            "name": "cube",
+            "dimension": 3,
+            "bounds": {"x": [0, 12], "y": [0, 12], "z": [0, 3]},
+            "robots": robots,
+        }
+    )
     res = evaluate(scn, straight_trajectories(scn, 3), trials=3, out_dir=tmp_path)
     header = (tmp_path / "errors.csv").read_text().splitlines()[0]
     assert header == "trial,t,robot,error,est_x,est_y,est_z,true_x,true_y,true_z,status"
@@ -203,10 +240,12 @@ def test_fim_measures_equal_the_estimation_package():
     spectra = np.linalg.eigvalsh(fims)
     singular = is_singular_spectrum(spectra[:, 0], spectra[:, -1])
     assert singular.tolist() == [False, False, True, False, False]
-    for lc in (LocalizabilityConstraint(e_optimality=0.25),
-               LocalizabilityConstraint(e_optimality=None, a_optimality=-0.3),
-               LocalizabilityConstraint(e_optimality=5.0, a_optimality=-0.5),
-               LocalizabilityConstraint()):
+    for lc in (
+        LocalizabilityConstraint(e_optimality=0.25),
+        LocalizabilityConstraint(e_optimality=None, a_optimality=-0.3),
+        LocalizabilityConstraint(e_optimality=5.0, a_optimality=-0.5),
+        LocalizabilityConstraint(),
+    ):
         lam, bound, ok = fim_measures(fims, singular, 2, lc)
         np.testing.assert_allclose(lam, [e_optimality(f) for f in fims], rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(bound, [crlb(f, 2) for f in fims], rtol=1e-9)
@@ -248,15 +287,26 @@ def test_paper_metrics_match_a_computation_by_hand():
         rng = np.random.default_rng(seeds[k])
         pos_t = [traj[:, t] for t in range(traj.shape[1])]
         pairs = [measured_pairs(p, scn.sensing_radius) for p in pos_t]
-        lengths = np.concatenate([np.linalg.norm(p[q[:, 0]] - p[q[:, 1]], axis=1)
-                                  for p, q in zip(pos_t, pairs, strict=True)])
+        lengths = np.concatenate(
+            [
+                np.linalg.norm(p[q[:, 0]] - p[q[:, 1]], axis=1)
+                for p, q in zip(pos_t, pairs, strict=True)
+            ]
+        )
         z = scn.noise.sample(np.broadcast_to(lengths, (PAPER_ENSEMBLE, lengths.size)), rng)
         offsets = np.concatenate([[0], np.cumsum([len(q) for q in pairs])])
         e_t = []
         for t in range(traj.shape[1] - 1):
-            ests = [localize(pos_t[t], scn.anchors, scn.sensing_radius, scn.noise,
-                             ranges=z[s, offsets[t]:offsets[t + 1]]).estimates
-                    for s in range(PAPER_ENSEMBLE)]
+            ests = [
+                localize(
+                    pos_t[t],
+                    scn.anchors,
+                    scn.sensing_radius,
+                    scn.noise,
+                    ranges=z[s, offsets[t] : offsets[t + 1]],
+                ).estimates
+                for s in range(PAPER_ENSEMBLE)
+            ]
             mean_est = np.mean(ests, axis=0)
             err = np.linalg.norm(mean_est - pos_t[t], axis=1)
             np.testing.assert_allclose(err[scn.anchors], 0.0, atol=1e-12)  # anchors count 0
@@ -274,8 +324,11 @@ def test_resume_after_deleted_chunks_reproduces_identical_files(tiny, tmp_path):
     assert first.computed_trials == 6
     reference = read_all(out)
     chunks = sorted((out / "chunks").glob("trials-*.npz"))
-    assert [c.name for c in chunks] == ["trials-000000-000001.npz", "trials-000002-000003.npz",
-                                        "trials-000004-000005.npz"]
+    assert [c.name for c in chunks] == [
+        "trials-000000-000001.npz",
+        "trials-000002-000003.npz",
+        "trials-000004-000005.npz",
+    ]
     chunks[1].unlink()
     for f in FILES:
         (out / f).unlink()

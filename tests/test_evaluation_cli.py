@@ -50,9 +50,24 @@ def test_plan_directory_writes_default_evaluation_folder(plan_dir, capsys):
 def test_scenario_and_trajectories_options_give_the_same_numbers(plan_dir, tmp_path, capsys):
     assert run([str(plan_dir), "--trials", "2", "--seed", "5", "--quiet"], capsys)[0] == 0
     out = tmp_path / "alt"
-    code, _, err = run(["--scenario", str(plan_dir / "scenario.yaml"), "--trajectories",
-                        str(plan_dir / "trajectories.csv"), "--trials", "2", "--seed", "5",
-                        "--workers", "2", "--out", str(out), "--quiet"], capsys)
+    code, _, err = run(
+        [
+            "--scenario",
+            str(plan_dir / "scenario.yaml"),
+            "--trajectories",
+            str(plan_dir / "trajectories.csv"),
+            "--trials",
+            "2",
+            "--seed",
+            "5",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        capsys,
+    )
     assert code == 0, err
     for f in ("errors.csv", "timesteps.csv", "summary.json"):
         assert (out / f).read_bytes() == (plan_dir / "evaluation" / f).read_bytes()
@@ -73,8 +88,10 @@ def _edit_csv(path: Path, fn) -> None:
 
 
 def _unknown_robot(lines):
-    return [lines[0], *[ln.replace("r1,", "zz,", 1) if ln.startswith("r1,") else ln
-                        for ln in lines[1:]]]
+    return [
+        lines[0],
+        *[ln.replace("r1,", "zz,", 1) if ln.startswith("r1,") else ln for ln in lines[1:]],
+    ]
 
 
 def _gap(lines):
@@ -152,18 +169,23 @@ def test_bad_inputs_exit_2_with_one_line(plan_dir, tmp_path, capsys, case, expec
 
 def test_missing_dask_is_one_clear_line(plan_dir, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "dask.distributed", None)  # import now raises ImportError
-    code, _, err = run([str(plan_dir), "--trials", "2", "--quiet", "--dask",
-                        "tcp://127.0.0.1:8786"], capsys)
+    code, _, err = run(
+        [str(plan_dir), "--trials", "2", "--quiet", "--dask", "tcp://127.0.0.1:8786"], capsys
+    )
     assert code == 2
     assert err.strip().splitlines() == [
-        "error: --dask: dask.distributed is not installed (pip install 'lcgp-gtsam[dask]')"]
+        "error: --dask: dask.distributed is not installed (pip install 'lcgp-gtsam[dask]')"
+    ]
 
 
 def test_command_line_process_exit_code(plan_dir):
     """The real entry point, in a subprocess: exit status 2 and one line on stderr."""
     proc = subprocess.run(
         [sys.executable, "-m", "lcgp_gtsam", "evaluate", str(plan_dir), "--trials", "-3"],
-        cwd=ROOT, capture_output=True, text=True, check=False,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert proc.returncode == 2

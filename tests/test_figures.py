@@ -94,8 +94,9 @@ def test_snapshot_figure_writes_png(tmp_path):
     assert figures.default_timesteps(3) == [0, 1, 2]
     out = figures.snapshot_figure(scn, traj, tmp_path / "sub" / "snap.png", title="tiny")
     assert out == tmp_path / "sub" / "snap.png" and is_png(out)
-    out2 = figures.snapshot_figure(scn, traj, tmp_path / "snap2.png", timesteps=[0, BAD_T, 8],
-                                   lc_ok=np.ones(9, bool))
+    out2 = figures.snapshot_figure(
+        scn, traj, tmp_path / "snap2.png", timesteps=[0, BAD_T, 8], lc_ok=np.ones(9, bool)
+    )
     assert is_png(out2)
     with pytest.raises(InputError, match="timesteps"):
         figures.snapshot_figure(scn, traj, tmp_path / "x.png", timesteps=[0, 9])
@@ -108,8 +109,15 @@ def _mle_table() -> pd.DataFrame:
     for case in (1, 2, 3):
         for planner, m in (("lcgp", 0.4), ("astar", 2.0), ("rrt", 9.0), ("potential-field", 1.1)):
             v = m * (1 + 0.1 * case)
-            rows.append({"case": case, "planner": planner, "mle_mean": v,
-                         "mle_ci_low": 0.8 * v, "mle_ci_high": 1.2 * v})
+            rows.append(
+                {
+                    "case": case,
+                    "planner": planner,
+                    "mle_mean": v,
+                    "mle_ci_low": 0.8 * v,
+                    "mle_ci_high": 1.2 * v,
+                }
+            )
     df = pd.DataFrame(rows)
     failed = (df["case"] == 2) & (df["planner"] == "rrt")
     df.loc[failed, ["mle_mean", "mle_ci_low", "mle_ci_high"]] = np.nan
@@ -126,8 +134,15 @@ def test_mle_bar_chart_handles_failed_planners(tmp_path, log):
 
 
 def test_mle_bar_chart_all_failed_and_bad_input(tmp_path):
-    df = pd.DataFrame({"case": [1, 1], "planner": ["lcgp", "custom"], "mle_mean": np.nan,
-                       "mle_ci_low": np.nan, "mle_ci_high": np.nan})
+    df = pd.DataFrame(
+        {
+            "case": [1, 1],
+            "planner": ["lcgp", "custom"],
+            "mle_mean": np.nan,
+            "mle_ci_low": np.nan,
+            "mle_ci_high": np.nan,
+        }
+    )
     assert is_png(figures.mle_bar_chart(df, tmp_path / "none.png"))
     with pytest.raises(InputError, match="mle_ci_high"):
         figures.mle_bar_chart(df.drop(columns="mle_ci_high"), tmp_path / "x.png")
@@ -177,15 +192,20 @@ def test_animate_plan_gif_colours_the_violating_frame_red(tmp_path):
 def test_tradeoff_figure_marks_failed_bounds(tmp_path):
     bounds = np.array([0.05, 0.1, 0.25, 0.5, 1.0, 2.0])
     ok = bounds < 1.0
-    sweep = pd.DataFrame({
-        "bound": bounds, "success": ok,
-        "mle_mean": np.where(ok, 1 / (1 + bounds), np.nan),
-        "ad_mean": np.where(ok, 40 + 4 * bounds, np.nan),
-    })
+    sweep = pd.DataFrame(
+        {
+            "bound": bounds,
+            "success": ok,
+            "mle_mean": np.where(ok, 1 / (1 + bounds), np.nan),
+            "ad_mean": np.where(ok, 40 + 4 * bounds, np.nan),
+        }
+    )
     sweep["mle_ci_low"] = 0.9 * sweep["mle_mean"]
     sweep["mle_ci_high"] = 1.1 * sweep["mle_mean"]
-    refs = {"astar": {"mle_mean": 3.0, "ad_mean": 38.0},
-            "rrt": {"mle_mean": float("nan"), "ad_mean": 52.0}}
+    refs = {
+        "astar": {"mle_mean": 3.0, "ad_mean": 38.0},
+        "rrt": {"mle_mean": float("nan"), "ad_mean": 52.0},
+    }
     assert is_png(figures.tradeoff_figure(sweep, refs, tmp_path / "trade.png"))
     linear = sweep.assign(bound=np.linspace(0.0, 1.0, len(bounds)))
     assert is_png(figures.tradeoff_figure(linear, {}, tmp_path / "trade2.png"))

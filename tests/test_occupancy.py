@@ -72,12 +72,14 @@ def test_tables_match_brute_force(seed):
 def grid(n: int, rng: np.random.Generator):
     pos = np.array([[x, y] for y in range(n) for x in range(n)], dtype=float) * 1.0
     edges = [
-        (u, v) for u, v in itertools.combinations(range(n * n), 2)
+        (u, v)
+        for u, v in itertools.combinations(range(n * n), 2)
         if np.linalg.norm(pos[u] - pos[v]) < 1.5 and rng.random() < 0.85
     ]
     nbrs = tuple(
-        np.array(sorted({b for a, b in edges if a == v} | {a for a, b in edges if b == v}),
-                 dtype=np.intp)
+        np.array(
+            sorted({b for a, b in edges if a == v} | {a for a, b in edges if b == v}), dtype=np.intp
+        )
         for v in range(n * n)
     )
     g = nx.Graph()
@@ -91,8 +93,10 @@ def to_goal(g: nx.Graph, goal: int) -> tuple[np.ndarray, np.ndarray]:
     lengths = nx.single_source_dijkstra_path_length(g, goal)
     hop_len = nx.single_source_shortest_path_length(g, goal)
     nodes = range(g.number_of_nodes())
-    return (np.array([lengths.get(v, np.inf) for v in nodes]),
-            np.array([hop_len.get(v, 10**6) for v in nodes]))
+    return (
+        np.array([lengths.get(v, np.inf) for v in nodes]),
+        np.array([hop_len.get(v, 10**6) for v in nodes]),
+    )
 
 
 class TableValid:
@@ -120,8 +124,9 @@ def test_search_is_the_same_with_tables(seed):
     results = []
     for tables in (None, occ):
         try:
-            path, _ = search_path(pos, nbrs, 0, goal, h, hops, TableValid(table), net, MIN_SEP,
-                                  occupancy=tables)
+            path, _ = search_path(
+                pos, nbrs, 0, goal, h, hops, TableValid(table), net, MIN_SEP, occupancy=tables
+            )
             results.append(path)
         except NoPath as exc:
             results.append(exc.reason)
@@ -146,13 +151,24 @@ def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case
         net.add(i, scn.robots[i].anchor, res.trajectories[i])
     robot = order[5]
     min_sep = 2 * scn.robot_radius
-    common = dict(min_separation=min_sep, constraint=scn.constraints,
-                  sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
-    occ = NetworkOccupancy(rm.positions, rm.neighbors, min_separation=min_sep,
-                           sensing_radius=scn.sensing_radius)
-    fast = ValidSets(rm.positions, net, occupancy=occ, start=rm.start_nodes[robot],
-                     adjacency=rm.adjacency,
-                     **common)
+    common = dict(
+        min_separation=min_sep,
+        constraint=scn.constraints,
+        sensing_radius=scn.sensing_radius,
+        noise=scn.noise,
+        require_connected=True,
+    )
+    occ = NetworkOccupancy(
+        rm.positions, rm.neighbors, min_separation=min_sep, sensing_radius=scn.sensing_radius
+    )
+    fast = ValidSets(
+        rm.positions,
+        net,
+        occupancy=occ,
+        start=rm.start_nodes[robot],
+        adjacency=rm.adjacency,
+        **common,
+    )
     plain = ValidSets(rm.positions, net, **common)
     nodes = np.arange(rm.num_nodes)
     rng = np.random.default_rng(0)
@@ -183,10 +199,16 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
     scn = load_scenario(case_files[4])
     rm = build_roadmap(scn)
     min_sep = 2 * scn.robot_radius
-    common = dict(min_separation=min_sep, constraint=scn.constraints,
-                  sensing_radius=scn.sensing_radius, noise=scn.noise, require_connected=True)
-    occ = NetworkOccupancy(rm.positions, rm.neighbors, min_separation=min_sep,
-                           sensing_radius=scn.sensing_radius)
+    common = dict(
+        min_separation=min_sep,
+        constraint=scn.constraints,
+        sensing_radius=scn.sensing_radius,
+        noise=scn.noise,
+        require_connected=True,
+    )
+    occ = NetworkOccupancy(
+        rm.positions, rm.neighbors, min_separation=min_sep, sensing_radius=scn.sensing_radius
+    )
     net = PlannedNetwork(2)
     release = resolve_anchor_release(scn, rm, "auto")
     checked = 0
@@ -194,16 +216,39 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
         robot = scn.robots[i]
         goal = rm.goal_nodes[i]
         if robot.anchor:
-            valid = ValidSets(rm.positions, net, min_separation=min_sep, constraint=None,
-                              sensing_radius=scn.sensing_radius, noise=scn.noise,
-                              require_connected=False, occupancy=occ)
+            valid = ValidSets(
+                rm.positions,
+                net,
+                min_separation=min_sep,
+                constraint=None,
+                sensing_radius=scn.sensing_radius,
+                noise=scn.noise,
+                require_connected=False,
+                occupancy=occ,
+            )
         else:
-            valid = ValidSets(rm.positions, net, occupancy=occ, start=rm.start_nodes[i],
-                              adjacency=rm.adjacency, **common)
+            valid = ValidSets(
+                rm.positions,
+                net,
+                occupancy=occ,
+                start=rm.start_nodes[i],
+                adjacency=rm.adjacency,
+                **common,
+            )
         try:
-            path, _ = search_path(rm.positions, rm.neighbors, rm.start_nodes[i], goal,
-                                  rm.distances_to(goal), rm.hops_to(goal), valid, net, min_sep,
-                                  occupancy=occ, release=release if robot.anchor else 0)
+            path, _ = search_path(
+                rm.positions,
+                rm.neighbors,
+                rm.start_nodes[i],
+                goal,
+                rm.distances_to(goal),
+                rm.hops_to(goal),
+                valid,
+                net,
+                min_sep,
+                occupancy=occ,
+                release=release if robot.anchor else 0,
+            )
         except NoPath as exc:
             raise AssertionError(exc.reason) from None
         if not robot.anchor and net.end > 1:
@@ -249,12 +294,33 @@ def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
             if method == "sweep":
                 from_0 = nx.single_source_dijkstra_path_length(g, 0)
                 d_start = np.array([from_0.get(v, np.inf) for v in range(n * n)])
-                path, _ = sweep_path(pos, 0, goal, h, TableValid(table), net, occ,
-                                     objective=objective, release=release, from_start=d_start)
+                path, _ = sweep_path(
+                    pos,
+                    0,
+                    goal,
+                    h,
+                    TableValid(table),
+                    net,
+                    occ,
+                    objective=objective,
+                    release=release,
+                    from_start=d_start,
+                )
             else:
-                path, _ = search_path(pos, nbrs, 0, goal, h, hops, TableValid(table), net,
-                                      MIN_SEP, occupancy=occ, objective=objective,
-                                      release=release)
+                path, _ = search_path(
+                    pos,
+                    nbrs,
+                    0,
+                    goal,
+                    h,
+                    hops,
+                    TableValid(table),
+                    net,
+                    MIN_SEP,
+                    occupancy=occ,
+                    objective=objective,
+                    release=release,
+                )
         except NoPath:
             outcomes.append(None)
             continue
@@ -276,16 +342,18 @@ def test_sweep_static_ties_go_to_fewer_hops_at_any_scale(scale):
     pos = np.column_stack([x, np.zeros(5)])
     goal, x1, a, b, v = range(5)
     pairs = [(v, a), (a, x1), (x1, goal), (v, b), (b, goal)]
-    nbrs = tuple(np.array(sorted({q for p, q in pairs if p == i} | {p for p, q in pairs
-                                                                   if q == i}), dtype=np.intp)
-                 for i in range(5))
+    nbrs = tuple(
+        np.array(
+            sorted({q for p, q in pairs if p == i} | {p for p, q in pairs if q == i}), dtype=np.intp
+        )
+        for i in range(5)
+    )
     h = np.abs(x - x[goal])
     hops = np.array([0, 1, 2, 1, 2])
     net = PlannedNetwork(2)  # nobody planned: all of it is the static continuation
     occ = NetworkOccupancy(pos, nbrs, min_separation=0.4, sensing_radius=3.0).sync(net)
     table = np.ones((1, 5), dtype=bool)
-    sipp, _ = search_path(pos, nbrs, v, goal, h, hops, TableValid(table), net, 0.4,
-                          occupancy=occ)
+    sipp, _ = search_path(pos, nbrs, v, goal, h, hops, TableValid(table), net, 0.4, occupancy=occ)
     sweep, _ = sweep_path(pos, v, goal, h, TableValid(table), net, occ)
     assert sipp == sweep == [v, b, goal]
 
@@ -300,9 +368,12 @@ def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
     pos = np.array([[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [8 / 3, y1], [4 / 3, -y1]], float)
     goal, a1, a2, a3, v0, v1, v2 = range(7)
     pairs = [(v0, a3), (a3, a2), (a2, a1), (a1, goal), (v0, v1), (v1, v2), (v2, goal), (v1, a2)]
-    nbrs = tuple(np.array(sorted({q for p, q in pairs if p == i} | {p for p, q in pairs
-                                                                   if q == i}), dtype=np.intp)
-                 for i in range(7))
+    nbrs = tuple(
+        np.array(
+            sorted({q for p, q in pairs if p == i} | {p for p, q in pairs if q == i}), dtype=np.intp
+        )
+        for i in range(7)
+    )
     g = nx.Graph()
     g.add_weighted_edges_from((p, q, float(np.linalg.norm(pos[p] - pos[q]))) for p, q in pairs)
     lengths = nx.single_source_dijkstra_path_length(g, goal)
@@ -311,7 +382,6 @@ def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
     net = PlannedNetwork(2)
     occ = NetworkOccupancy(pos, nbrs, min_separation=1e-6, sensing_radius=3.0).sync(net)
     table = np.ones((1, 7), dtype=bool)
-    sipp, _ = search_path(pos, nbrs, v0, goal, h, hops, TableValid(table), net, 1e-6,
-                          occupancy=occ)
+    sipp, _ = search_path(pos, nbrs, v0, goal, h, hops, TableValid(table), net, 1e-6, occupancy=occ)
     sweep, _ = sweep_path(pos, v0, goal, h, TableValid(table), net, occ)
     assert sipp == sweep == [v0, a3, a2, a1, goal]

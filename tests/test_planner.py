@@ -20,8 +20,9 @@ from lcgp_gtsam.verify import check_trajectories
 
 
 def lam_min(scn: Scenario, positions: np.ndarray) -> float:
-    return float(np.linalg.eigvalsh(fim_gtsam(positions, scn.anchors, scn.sensing_radius,
-                                              scn.noise))[0])
+    return float(
+        np.linalg.eigvalsh(fim_gtsam(positions, scn.anchors, scn.sensing_radius, scn.noise))[0]
+    )
 
 
 def corridor(**kw) -> Scenario:
@@ -71,17 +72,33 @@ def test_robot_must_wait_for_the_network_to_move():
         start = scn.starts[k]
         xs = [start[0]] * hold + [start[0] + speed * j for j in range(1, steps + 1)]
         net.add(k, True, np.column_stack([xs, np.full(len(xs), start[1])]))
-    valid = ValidSets(rm.positions, net, min_separation=0.4, constraint=scn.constraints,
-                      sensing_radius=8.0, noise=scn.noise, require_connected=True)
+    valid = ValidSets(
+        rm.positions,
+        net,
+        min_separation=0.4,
+        constraint=scn.constraints,
+        sensing_radius=8.0,
+        noise=scn.noise,
+        require_connected=True,
+    )
     start, goal = rm.start_nodes[3], rm.goal_nodes[3]
     goal_pos = np.array([net.at(net.end)[:, 0].mean() + 1.0, 4.0])
     goal = int(np.argmin(np.linalg.norm(rm.positions - goal_pos, axis=1)))
-    path, _ = search_path(rm.positions, rm.neighbors, start, goal, rm.distances_to(goal),
-                          rm.hops_to(goal), valid, net, 0.4)
+    path, _ = search_path(
+        rm.positions,
+        rm.neighbors,
+        start,
+        goal,
+        rm.distances_to(goal),
+        rm.hops_to(goal),
+        valid,
+        net,
+        0.4,
+    )
     hops = int(rm.hops_to(goal)[start])
     traj = rm.positions[path]
     assert len(path) - 1 > hops  # later than its unconstrained fewest-hop path
-    assert np.any(np.all(traj[1:hold + 1] == traj[:hold], axis=1)), "it should wait"
+    assert np.any(np.all(traj[1 : hold + 1] == traj[:hold], axis=1)), "it should wait"
     for t, p in enumerate(traj):
         network = np.vstack([net.at(t), p[None]])
         assert lam_min(scn, network) >= 3.0 - 1e-9
@@ -102,19 +119,22 @@ def test_detour_when_the_shortest_path_breaks_the_lc():
         assert lam_min(scn, res.trajectories[:, t]) >= 2.0 - 1e-9
     n0 = scn.robot_index("n0")
     # anchors are planned identically (no LC on them): only the non-anchor changed
-    np.testing.assert_array_equal(res.trajectories[:3, : free.num_timesteps],
-                                  free.trajectories[:3, : res.num_timesteps])
+    np.testing.assert_array_equal(
+        res.trajectories[:3, : free.num_timesteps], free.trajectories[:3, : res.num_timesteps]
+    )
     assert res.path_lengths()[n0] > free.path_lengths()[n0] + 1e-6
 
 
 def test_impossible_case_fails_with_robot_and_reason():
     """The non-anchor's goal is out of every anchor's range: no valid path can exist."""
-    scn = corridor(robots=[
-        {"name": "a0", "start": [2, 2], "goal": [2, 2], "anchor": True},
-        {"name": "a1", "start": [2, 6], "goal": [2, 6], "anchor": True},
-        {"name": "a2", "start": [5, 4], "goal": [5, 4], "anchor": True},
-        {"name": "n0", "start": [4, 7], "goal": [28, 8]},
-    ])
+    scn = corridor(
+        robots=[
+            {"name": "a0", "start": [2, 2], "goal": [2, 2], "anchor": True},
+            {"name": "a1", "start": [2, 6], "goal": [2, 6], "anchor": True},
+            {"name": "a2", "start": [5, 4], "goal": [5, 4], "anchor": True},
+            {"name": "n0", "start": [4, 7], "goal": [28, 8]},
+        ]
+    )
     res = plan(scn, "lcgp", max_orderings=3)
     assert not res.success
     assert res.attempts and all(a.failed_robot == "n0" for a in res.attempts)
@@ -144,8 +164,18 @@ class TableValid:
         return self.table[min(t, len(self.table) - 1)][nodes]
 
 
-def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep, horizon,
-                release=0, time_first=False):
+def brute_force(
+    positions,
+    nbrs,
+    start,
+    goal,
+    table,
+    other: np.ndarray,
+    min_sep,
+    horizon,
+    release=0,
+    time_first=False,
+):
     """Exhaustive DFS over node sequences up to ``horizon``: best (distance, time), or best
     (time, distance) with ``time_first``; no move before ``release``.
 
@@ -167,8 +197,10 @@ def brute_force(positions, nbrs, start, goal, table, other: np.ndarray, min_sep,
         return True
 
     def stays(t):
-        return all(table[min(k, end)][goal] and (k >= end or clear(positions[goal],
-                   positions[goal], k)) for k in range(t, end + 1))
+        return all(
+            table[min(k, end)][goal] and (k >= end or clear(positions[goal], positions[goal], k))
+            for k in range(t, end + 1)
+        )
 
     def key(dist, t):
         return (t, dist) if time_first else (dist, t)
@@ -206,9 +238,10 @@ def test_search_matches_brute_force(method, seed):
         d = np.linalg.norm(pos[u] - pos[v])
         if d < 2.1 or (d < 2.9 and rng.random() < 0.5):
             edges.add((u, v))
-    nbrs = tuple(np.array(sorted({b for a, b in edges if a == v} | {a for a, b in edges
-                                                                     if b == v}))
-                 for v in range(9))
+    nbrs = tuple(
+        np.array(sorted({b for a, b in edges if a == v} | {a for a, b in edges if b == v}))
+        for v in range(9)
+    )
     end = 4
     table = rng.random((end + 1, 9)) < 0.75
     table[:, 0] |= rng.random() < 0.8
@@ -221,6 +254,7 @@ def test_search_matches_brute_force(method, seed):
     net.add(99, True, other)
     start, goal = 0, 8
     import networkx as nx
+
     g = nx.Graph()
     g.add_nodes_from(range(9))
     g.add_weighted_edges_from((u, v, float(np.linalg.norm(pos[u] - pos[v]))) for u, v in edges)
@@ -231,17 +265,52 @@ def test_search_matches_brute_force(method, seed):
     objective = "time" if rng.random() < 0.3 else "distance"
     occ = NetworkOccupancy(pos, nbrs, min_separation=min_sep, sensing_radius=3.0).sync(net)
     table &= ~occ.too_close  # validity includes the vertex separation (the ValidSets contract)
-    expected = brute_force(pos, nbrs, start, goal, table, other, min_sep, horizon=end + 9,
-                           release=release, time_first=objective == "time")
+    expected = brute_force(
+        pos,
+        nbrs,
+        start,
+        goal,
+        table,
+        other,
+        min_sep,
+        horizon=end + 9,
+        release=release,
+        time_first=objective == "time",
+    )
     try:
         if method == "sweep":
-            d_start = np.array([nx.dijkstra_path_length(g, start, v) if nx.has_path(g, start, v)
-                                else np.inf for v in range(9)])
-            path, _ = sweep_path(pos, start, goal, h, TableValid(table), net, occ,
-                                 release=release, objective=objective, from_start=d_start)
+            d_start = np.array(
+                [
+                    nx.dijkstra_path_length(g, start, v) if nx.has_path(g, start, v) else np.inf
+                    for v in range(9)
+                ]
+            )
+            path, _ = sweep_path(
+                pos,
+                start,
+                goal,
+                h,
+                TableValid(table),
+                net,
+                occ,
+                release=release,
+                objective=objective,
+                from_start=d_start,
+            )
         else:
-            path, _ = search_path(pos, nbrs, start, goal, h, hops, TableValid(table), net,
-                                  min_sep, release=release, objective=objective)
+            path, _ = search_path(
+                pos,
+                nbrs,
+                start,
+                goal,
+                h,
+                hops,
+                TableValid(table),
+                net,
+                min_sep,
+                release=release,
+                objective=objective,
+            )
     except NoPath:
         assert expected is None
         return

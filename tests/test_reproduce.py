@@ -15,9 +15,22 @@ from lcgp_gtsam.report.reproduce import paper_table
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    code = main(["reproduce", "--out", str(out), "--cases", "1", "--trials", "4",
-                 "--planners", "lcgp,astar,potential-field", "--sweep-bounds", "0,0.25",
-                 "--no-figures"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--cases",
+            "1",
+            "--trials",
+            "4",
+            "--planners",
+            "lcgp,astar,potential-field",
+            "--sweep-bounds",
+            "0,0.25",
+            "--no-figures",
+        ]
+    )
     assert code == 0
     return out
 
@@ -25,16 +38,31 @@ def run(tmp_path_factory):
 def test_table_structure(run):
     table = pd.read_csv(run / "table1.csv")
     assert list(table["planner"]) == ["lcgp", "astar", "potential-field"]
-    for col in ("planning_time_s", "orderings", "ale_m", "mle_m", "ad_m", "ale_ci95_low",
-                "mle_ci95_high", "lc_violating_timesteps", "unlocalizable_timesteps",
-                "crlb_mean_m", "variant_ale_m", "paper_ale_m", "paper_mle_m", "paper_ad_m"):
+    for col in (
+        "planning_time_s",
+        "orderings",
+        "ale_m",
+        "mle_m",
+        "ad_m",
+        "ale_ci95_low",
+        "mle_ci95_high",
+        "lc_violating_timesteps",
+        "unlocalizable_timesteps",
+        "crlb_mean_m",
+        "variant_ale_m",
+        "paper_ale_m",
+        "paper_mle_m",
+        "paper_ad_m",
+    ):
         assert col in table.columns, col
     md = (run / "table1.md").read_text()
     assert md.count("\n") == 2 + len(table)
     lcgp = table[table["planner"] == "lcgp"].iloc[0]
     assert lcgp["lc_violating_timesteps"] == 0
-    assert lcgp["paper_ale_m"] == paper_table().query("case == 1 and planner == 'lcgp'")[
-        "ale_m"].iloc[0]
+    assert (
+        lcgp["paper_ale_m"]
+        == paper_table().query("case == 1 and planner == 'lcgp'")["ale_m"].iloc[0]
+    )
 
 
 def test_numbers_trace_to_the_per_case_files(run):
@@ -79,9 +107,23 @@ def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
     before = pd.read_csv(copy / "table1.csv")
     # simulate an interruption: one evaluation lost its chunks and summary
     shutil.rmtree(copy / "case1" / "astar" / "evaluation")
-    code = main(["reproduce", "--out", str(copy), "--cases", "1", "--trials", "4",
-                 "--planners", "lcgp,astar,potential-field", "--sweep-bounds", "",
-                 "--no-figures", "--resume"])
+    code = main(
+        [
+            "reproduce",
+            "--out",
+            str(copy),
+            "--cases",
+            "1",
+            "--trials",
+            "4",
+            "--planners",
+            "lcgp,astar,potential-field",
+            "--sweep-bounds",
+            "",
+            "--no-figures",
+            "--resume",
+        ]
+    )
     assert code == 0
     after = pd.read_csv(copy / "table1.csv")
     pd.testing.assert_frame_equal(before, after)

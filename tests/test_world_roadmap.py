@@ -19,8 +19,10 @@ def small_world(**kw) -> Scenario:
     data = {
         "name": "tiny",
         "bounds": {"x": [0, 10], "y": [0, 10]},
-        "obstacles": [{"circle": {"center": [5, 5], "radius": 1.0}},
-                      {"polygon": {"points": [[7, 1], [9, 1], [9, 3]]}}],
+        "obstacles": [
+            {"circle": {"center": [5, 5], "radius": 1.0}},
+            {"polygon": {"points": [[7, 1], [9, 1], [9, 3]]}},
+        ],
         "robots": [
             {"name": "a0", "start": [1, 1], "goal": [9, 9], "anchor": True},
             {"name": "a1", "start": [1, 3], "goal": [9, 7], "anchor": True},
@@ -50,16 +52,24 @@ def test_segments_free():
 
 
 def test_three_d_world_uses_vertical_prisms():
-    scn = Scenario.from_dict({
-        "name": "3d", "dimension": 3,
-        "bounds": {"x": [0, 10], "y": [0, 10], "z": [0, 5]},
-        "obstacles": [{"circle": {"center": [5, 5], "radius": 1.0}}],
-        "robots": [{"name": f"a{k}", "start": [1 + k, 1, 1], "goal": [8, 8 - k, 2], "anchor": True}
-                   for k in range(4)],
-    })
+    scn = Scenario.from_dict(
+        {
+            "name": "3d",
+            "dimension": 3,
+            "bounds": {"x": [0, 10], "y": [0, 10], "z": [0, 5]},
+            "obstacles": [{"circle": {"center": [5, 5], "radius": 1.0}}],
+            "robots": [
+                {"name": f"a{k}", "start": [1 + k, 1, 1], "goal": [8, 8 - k, 2], "anchor": True}
+                for k in range(4)
+            ],
+        }
+    )
     w = World.from_scenario(scn)
     assert w.points_free(np.array([[5, 5, 4.9], [5, 8, 1], [5, 8, 6]])).tolist() == [
-        False, True, False]
+        False,
+        True,
+        False,
+    ]
     rm = build_roadmap(scn, w)
     assert rm.positions.shape[1] == 3
 
@@ -107,8 +117,11 @@ def test_no_roadmap_edge_crosses_an_obstacle(which, case_files):
     }[which]()
     rm = build_roadmap(scn)
     assert rm.num_edges > 100
-    bad = [(u, v) for u, v in rm.graph.edges()
-           if not _edge_clearance_ok(scn, rm.positions[u], rm.positions[v])]
+    bad = [
+        (u, v)
+        for u, v in rm.graph.edges()
+        if not _edge_clearance_ok(scn, rm.positions[u], rm.positions[v])
+    ]
     assert bad == []
     # and every node keeps its clearance too
     assert all(_edge_clearance_ok(scn, p, p) for p in rm.positions)

@@ -19,26 +19,46 @@ from lcgp_gtsam.errors import InputError
 
 
 def _evaluate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("plan_dir", nargs="?", metavar="DIR",
-                   help="plan directory (scenario.yaml + trajectories.csv, as `lcgp plan` writes)")
+    p.add_argument(
+        "plan_dir",
+        nargs="?",
+        metavar="DIR",
+        help="plan directory (scenario.yaml + trajectories.csv, as `lcgp plan` writes)",
+    )
     p.add_argument("--scenario", metavar="S.yaml", help="scenario file (instead of DIR)")
-    p.add_argument("--trajectories", metavar="T.csv",
-                   help="trajectories CSV robot,t,x,y[,z] (with --scenario)")
+    p.add_argument(
+        "--trajectories", metavar="T.csv", help="trajectories CSV robot,t,x,y[,z] (with --scenario)"
+    )
     p.add_argument("--trials", default="100", help="independent Monte Carlo trials (default 100)")
     p.add_argument("--seed", default="0", help="seed of numpy SeedSequence (default 0)")
-    p.add_argument("--init", default="truth",
-                   help="LM start: truth (default, as the paper), previous, perturbed")
-    p.add_argument("--init-sigma", default="0.5",
-                   help="std (m) of the perturbation of --init perturbed (default 0.5)")
+    p.add_argument(
+        "--init",
+        default="truth",
+        help="LM start: truth (default, as the paper), previous, perturbed",
+    )
+    p.add_argument(
+        "--init-sigma",
+        default="0.5",
+        help="std (m) of the perturbation of --init perturbed (default 0.5)",
+    )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
-    p.add_argument("--dask", metavar="ADDRESS",
-                   help="run on a Dask cluster, e.g. tcp://host:8786 (needs dask[distributed])")
-    p.add_argument("--paper-metrics", action="store_true",
-                   help="the paper's Table I variant: 10 solves averaged per timestep, error "
-                        "over all robots (anchors 0), goal timestep excluded")
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run on a Dask cluster, e.g. tcp://host:8786 (needs dask[distributed])",
+    )
+    p.add_argument(
+        "--paper-metrics",
+        action="store_true",
+        help="the paper's Table I variant: 10 solves averaged per timestep, error "
+        "over all robots (anchors 0), goal timestep excluded",
+    )
     p.add_argument("--out", metavar="OUT", help="output directory (default DIR/evaluation)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the trials already in OUT/chunks and run only the missing ones")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the trials already in OUT/chunks and run only the missing ones",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -69,13 +89,15 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
 
     if args.plan_dir is not None:
         if args.scenario or args.trajectories:
-            raise InputError("evaluate", "give a plan directory or --scenario/--trajectories, "
-                                         "not both")
+            raise InputError(
+                "evaluate", "give a plan directory or --scenario/--trajectories, not both"
+            )
         scenario, traj, meta = load_plan_dir(args.plan_dir)
         if meta.get("success") is False:
             reason = meta.get("reason") or "no reason given"
-            raise InputError(f"{args.plan_dir}", f"holds a failed plan ({reason}); "
-                                                 "nothing to evaluate")
+            raise InputError(
+                f"{args.plan_dir}", f"holds a failed plan ({reason}); nothing to evaluate"
+            )
         return scenario, traj, Path(args.plan_dir) / "evaluation"
     if not (args.scenario and args.trajectories):
         missing = "--trajectories" if args.scenario else "--scenario" if args.trajectories else None
@@ -95,8 +117,9 @@ def _stat(s: dict[str, Any]) -> str:
     return f"{f(s['mean'])} m  (std {f(s['std'])}, 95% CI {ci})"
 
 
-@command("evaluate", "Monte Carlo localization errors (ALE, MLE, AD, CRLB) of a plan",
-         _evaluate_args)
+@command(
+    "evaluate", "Monte Carlo localization errors (ALE, MLE, AD, CRLB) of a plan", _evaluate_args
+)
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from lcgp_gtsam.montecarlo import evaluate
 
@@ -108,20 +131,34 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_out
     try:
         result = evaluate(
-            scenario, traj, trials=trials, seed=seed, init=args.init, workers=workers,
-            dask_address=args.dask, paper_metrics=args.paper_metrics, out_dir=out,
-            resume=args.resume, progress=not args.quiet, init_sigma=init_sigma,
+            scenario,
+            traj,
+            trials=trials,
+            seed=seed,
+            init=args.init,
+            workers=workers,
+            dask_address=args.dask,
+            paper_metrics=args.paper_metrics,
+            out_dir=out,
+            resume=args.resume,
+            progress=not args.quiet,
+            init_sigma=init_sigma,
         )
     except InputError as exc:
         if exc.field in _OPTION_FIELDS:  # name the option the user typed, not the parameter
             raise InputError(f"--{exc.field.replace('_', '-')}", exc.problem) from None
         raise
     s = result.summary
-    variant = "paper variant (10-solve ensembles, all robots, goal excluded)" if \
-        s["paper_metrics"] else "Monte Carlo (non-anchors, every timestep)"
-    print(f"scenario   {s['scenario']}: {s['robots']} robots ({s['non_anchors']} non-anchors), "
-          f"{s['evaluated_timesteps']} timesteps evaluated, {s['trials']} trials, "
-          f"init {s['init']}, seed {s['seed']}")
+    variant = (
+        "paper variant (10-solve ensembles, all robots, goal excluded)"
+        if s["paper_metrics"]
+        else "Monte Carlo (non-anchors, every timestep)"
+    )
+    print(
+        f"scenario   {s['scenario']}: {s['robots']} robots ({s['non_anchors']} non-anchors), "
+        f"{s['evaluated_timesteps']} timesteps evaluated, {s['trials']} trials, "
+        f"init {s['init']}, seed {s['seed']}"
+    )
     print(f"variant    {variant}")
     print(f"ALE        {_stat(s['ale'])}")
     print(f"MLE        {_stat(s['mle'])}")
@@ -130,9 +167,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     crlb_txt = "n/a" if not math.isfinite(crlb) else f"{crlb:.4f} m"
     print(f"CRLB       mean {crlb_txt} (per-robot RMS bound); RMS error {s['rms_error']:.4f} m")
     print(f"LC         {s['lc_violating_timesteps']} timestep(s) violate the constraint")
-    print(f"unlocal.   {s['unlocalizable_timesteps']} timestep(s) with singular F; "
-          f"{s['unlocalizable_solves']} trial-timestep(s) excluded from ALE/MLE "
-          f"({s['solver_failures']} solver failure(s))")
-    print(f"wrote      {out}/ in {result.elapsed:.2f} s "
-          f"({result.computed_trials} of {s['trials']} trials computed now)")
+    print(
+        f"unlocal.   {s['unlocalizable_timesteps']} timestep(s) with singular F; "
+        f"{s['unlocalizable_solves']} trial-timestep(s) excluded from ALE/MLE "
+        f"({s['solver_failures']} solver failure(s))"
+    )
+    print(
+        f"wrote      {out}/ in {result.elapsed:.2f} s "
+        f"({result.computed_trials} of {s['trials']} trials computed now)"
+    )
     return 0

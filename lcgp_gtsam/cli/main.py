@@ -54,12 +54,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print(f"           {scn.description}")
     print(f"robots     {len(scn.robots)} ({len(anchors)} anchors: {', '.join(anchors)})")
     print(f"obstacles  {len(scn.obstacles)} entries: {n_disc} discs, {n_poly} polygons")
-    print(f"sensing    rho = {scn.sensing_radius:g} m, noise {scn.noise.model} "
-          f"sigma = {scn.noise.sigma:g}, robot radius {scn.robot_radius:g} m")
+    print(
+        f"sensing    rho = {scn.sensing_radius:g} m, noise {scn.noise.model} "
+        f"sigma = {scn.noise.sigma:g}, robot radius {scn.robot_radius:g} m"
+    )
     print(f"LC         E-optimality >= {c.e_optimality}, A-optimality >= {c.a_optimality}")
-    print(f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
-          f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
-          f"up to {scn.roadmap.neighbors} neighbours)")
+    print(
+        f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
+        f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
+        f"up to {scn.roadmap.neighbors} neighbours)"
+    )
     print("robot      anchor  start -> goal                 roadmap path")
     unreachable = 0
     for i, r in enumerate(scn.robots):
@@ -73,8 +77,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
         se = f"{_pt(r.start)} -> {_pt(r.goal)}"
         print(f"{r.name:<10} {'yes' if r.anchor else 'no':<7} {se:<29} {status}")
     if unreachable:
-        print(f"warning: {unreachable} robot(s) cannot reach their goal on the roadmap "
-              "(raise roadmap.samples or max_edge)")
+        print(
+            f"warning: {unreachable} robot(s) cannot reach their goal on the roadmap "
+            "(raise roadmap.samples or max_edge)"
+        )
     return 0
 
 
@@ -124,8 +130,7 @@ def _load_plugins() -> None:
     """Import the modules that add further subcommands (plan, check, evaluate, ...)."""
     import importlib
 
-    for mod in ("lcgp_gtsam.cli.plan",
-                "lcgp_gtsam.cli.evaluate", "lcgp_gtsam.cli.reproduce"):
+    for mod in ("lcgp_gtsam.cli.plan", "lcgp_gtsam.cli.evaluate", "lcgp_gtsam.cli.reproduce"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -38,32 +38,53 @@ def _release(text: str) -> int | str:
 
 def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="results", help="output directory (default: results)")
-    p.add_argument("--trials", type=int, default=20,
-                   help="Monte Carlo trials per plan (default 20; the full study uses 100)")
-    p.add_argument("--paper-trials", type=int,
-                   help="trials of the paper's metric variant (default trials // 4)")
+    p.add_argument(
+        "--trials",
+        type=int,
+        default=20,
+        help="Monte Carlo trials per plan (default 20; the full study uses 100)",
+    )
+    p.add_argument(
+        "--paper-trials",
+        type=int,
+        help="trials of the paper's metric variant (default trials // 4)",
+    )
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
     p.add_argument("--dask", metavar="ADDRESS", help="run trials on a Dask cluster")
     p.add_argument("--cases", default="1,2,3,4,5", help="comma-separated case numbers")
     p.add_argument("--planners", default="lcgp,astar,rrt,potential-field")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-orderings", type=int, default=10)
-    p.add_argument("--order", choices=["file", "auto"], default="auto",
-                   help="initial planning order of the prioritized planners: localizable_order "
-                        "(auto, default) or file order (the paper's rule)")
-    p.add_argument("--anchor-release", default="auto",
-                   help="LCGP anchors wait k timesteps at their start ('auto', default; 0 = "
-                        "the paper's unconstrained anchors)")
-    p.add_argument("--sweep-bounds", default="0,0.1,0.25,0.5,1,2,4,8",
-                   help="E-optimality bounds of the case-3 trade-off sweep ('' to skip)")
+    p.add_argument(
+        "--order",
+        choices=["file", "auto"],
+        default="auto",
+        help="initial planning order of the prioritized planners: localizable_order "
+        "(auto, default) or file order (the paper's rule)",
+    )
+    p.add_argument(
+        "--anchor-release",
+        default="auto",
+        help="LCGP anchors wait k timesteps at their start ('auto', default; 0 = "
+        "the paper's unconstrained anchors)",
+    )
+    p.add_argument(
+        "--sweep-bounds",
+        default="0,0.1,0.25,0.5,1,2,4,8",
+        help="E-optimality bounds of the case-3 trade-off sweep ('' to skip)",
+    )
     p.add_argument("--no-figures", action="store_true")
-    p.add_argument("--resume", action="store_true",
-                   help="reuse the plans and finished trials already in --out")
+    p.add_argument(
+        "--resume", action="store_true", help="reuse the plans and finished trials already in --out"
+    )
     p.add_argument("--scenarios", help="folder of the case files (default data/scenarios)")
 
 
-@command("reproduce", "plan, check and evaluate the paper's five cases: Table I and figures",
-         _reproduce_args)
+@command(
+    "reproduce",
+    "plan, check and evaluate the paper's five cases: Table I and figures",
+    _reproduce_args,
+)
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from lcgp_gtsam.report.reproduce import reproduce
 
@@ -88,9 +109,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         anchor_release=_release(args.anchor_release),
         resume=args.resume,
     )
-    print(f"wrote {result.out}/table1.md, table1.csv"
-          + (", sweep.csv" if result.sweep is not None else "")
-          + f" and {len(result.figures)} figures in {result.elapsed:.0f} s")
+    print(
+        f"wrote {result.out}/table1.md, table1.csv"
+        + (", sweep.csv" if result.sweep is not None else "")
+        + f" and {len(result.figures)} figures in {result.elapsed:.0f} s"
+    )
     lcgp = result.table[result.table["planner"] == "lcgp"]
     bad = lcgp[lcgp["lc_violating_timesteps"] > 0]
     if len(bad):

@@ -131,8 +131,11 @@ def fim_numpy(
     length = dist[ii, jj]
     if np.any(length < COINCIDENT_TOLERANCE):
         p = int(np.flatnonzero(length < COINCIDENT_TOLERANCE)[0])
-        raise InputError("positions", f"robots {int(na[ii[p]])} and {int(jj[p])} coincide; "
-                                      "a range between them has no defined direction")
+        raise InputError(
+            "positions",
+            f"robots {int(na[ii[p]])} and {int(jj[p])} coincide; "
+            "a range between them has no defined direction",
+        )
     a = diff[ii, jj] * (np.sqrt(noise.weight(length)) / length)[:, None]  # sqrt(w) u
     col = np.full(n, -1)
     col[na] = np.arange(k)

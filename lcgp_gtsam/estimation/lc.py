@@ -510,8 +510,9 @@ class IncrementalLCChecker:
         if todo.size == 0:
             return ok
         if not self.screen:
-            ok[todo] = self._e_exact(geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na],
-                                     n1[todo], c0[todo])
+            ok[todo] = self._e_exact(
+                geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na], n1[todo], c0[todo]
+            )
             return ok
         margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
         # Stage 3a: S >= c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2), no M^-1 product needed.

@@ -53,8 +53,9 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
     axes = list(AXES[: scenario.dimension])
     missing = [c for c in ["robot", "t", *axes] if c not in frame.columns]
     if missing:
-        raise InputError(src, f"missing column(s) {', '.join(missing)} "
-                              f"(expected robot,t,{','.join(axes)})")
+        raise InputError(
+            src, f"missing column(s) {', '.join(missing)} (expected robot,t,{','.join(axes)})"
+        )
     if frame.empty:
         raise InputError(src, "has no rows")
     frame["robot"] = frame["robot"].astype(str)
@@ -73,9 +74,12 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
         bad = ~np.isfinite(values.to_numpy(dtype=float))
         if bad.any():
             row = int(np.flatnonzero(bad)[0])
-            raise InputError(f"{src}: {c}", f"not a finite number in data row {row + 1} "
-                                            f"(robot {frame['robot'].iloc[row]}, "
-                                            f"t={frame['t'].iloc[row]})")
+            raise InputError(
+                f"{src}: {c}",
+                f"not a finite number in data row {row + 1} "
+                f"(robot {frame['robot'].iloc[row]}, "
+                f"t={frame['t'].iloc[row]})",
+            )
         frame[c] = values
     lengths = frame.groupby("robot")["t"].agg(["min", "max", "count", "nunique"])
     T = int(lengths["max"].max()) + 1
@@ -132,19 +136,36 @@ def load_plan_result(directory: str | Path):
     if not meta:
         raise InputError(str(directory), f"has no {PLAN}")
     names = scenario.robot_names
-    planned = np.array([r.get("planned", True) for r in meta.get("robots", [])] or
-                       [True] * len(names), dtype=bool)
+    planned = np.array(
+        [r.get("planned", True) for r in meta.get("robots", [])] or [True] * len(names), dtype=bool
+    )
     attempts = [
-        OrderingAttempt(order=a["order"], success=a["success"],
-                        failed_robot=a.get("failed_robot"),
-                        failed_timestep=a.get("failed_timestep"), reason=a.get("reason"),
-                        cause=a.get("cause"), search_time=a.get("search_time_s", 0.0),
-                        robots_planned=a.get("robots_planned", 0))
+        OrderingAttempt(
+            order=a["order"],
+            success=a["success"],
+            failed_robot=a.get("failed_robot"),
+            failed_timestep=a.get("failed_timestep"),
+            reason=a.get("reason"),
+            cause=a.get("cause"),
+            search_time=a.get("search_time_s", 0.0),
+            robots_planned=a.get("robots_planned", 0),
+        )
         for a in meta.get("orderings", [])
     ]
     lam = meta.get("lambda_min")
-    known = {"planner", "scenario", "success", "reason", "timing_s", "orderings_tried",
-             "orderings", "timesteps", "robots", "mean_path_length_m", "lambda_min"}
+    known = {
+        "planner",
+        "scenario",
+        "success",
+        "reason",
+        "timing_s",
+        "orderings_tried",
+        "orderings",
+        "timesteps",
+        "robots",
+        "mean_path_length_m",
+        "lambda_min",
+    }
     return PlanResult(
         planner=meta["planner"],
         scenario=scenario,
@@ -154,7 +175,8 @@ def load_plan_result(directory: str | Path):
         attempts=attempts,
         timing={k: float(v) for k, v in meta.get("timing_s", {}).items()},
         reason=meta.get("reason"),
-        lambda_min=None if lam is None else np.array(
-            [np.inf if v is None else v for v in lam], dtype=float),
+        lambda_min=None
+        if lam is None
+        else np.array([np.inf if v is None else v for v in lam], dtype=float),
         info={k: v for k, v in meta.items() if k not in known},
     )

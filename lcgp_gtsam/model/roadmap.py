@@ -51,11 +51,13 @@ class Roadmap:
     def _csr(self) -> csr_matrix:
         """The edge lengths as a symmetric sparse matrix, for scipy's C shortest paths."""
         n = self.num_nodes
-        edges = np.array([(u, v, w) for u, v, w in self.graph.edges(data="length")],
-                         dtype=float).reshape(-1, 3)
+        edges = np.array(
+            [(u, v, w) for u, v, w in self.graph.edges(data="length")], dtype=float
+        ).reshape(-1, 3)
         u, v, w = edges[:, 0].astype(np.intp), edges[:, 1].astype(np.intp), edges[:, 2]
-        return csr_matrix((np.concatenate([w, w]), (np.concatenate([u, v]),
-                                                    np.concatenate([v, u]))), shape=(n, n))
+        return csr_matrix(
+            (np.concatenate([w, w]), (np.concatenate([u, v]), np.concatenate([v, u]))), shape=(n, n)
+        )
 
     @property
     def adjacency(self) -> csr_matrix:
@@ -78,8 +80,11 @@ class Roadmap:
 def halton_samples(scenario: Scenario) -> np.ndarray:
     """The roadmap's raw Halton points in the bounds shrunk by the margin (before filtering)."""
     s = scenario.roadmap
-    sampler = qmc.Halton(d=scenario.dimension, scramble=s.scramble,
-                         seed=np.random.default_rng(scenario.seed) if s.scramble else None)
+    sampler = qmc.Halton(
+        d=scenario.dimension,
+        scramble=s.scramble,
+        seed=np.random.default_rng(scenario.seed) if s.scramble else None,
+    )
     unit = sampler.random(s.samples)
     lo = np.array([b[0] for b in scenario.bounds]) + s.margin
     hi = np.array([b[1] for b in scenario.bounds]) - s.margin

@@ -510,8 +510,13 @@ class _Parser:
         return LocalizabilityConstraint(e_optimality=e_val, a_optimality=a_val)
 
     def roadmap(self, value: Any) -> RoadmapSettings:
-        allowed = {"samples": False, "max_edge": False, "neighbors": False, "margin": False,
-                   "scramble": False}
+        allowed = {
+            "samples": False,
+            "max_edge": False,
+            "neighbors": False,
+            "margin": False,
+            "scramble": False,
+        }
         r = self.mapping(value or {}, "roadmap", allowed)
         d = RoadmapSettings()
         return RoadmapSettings(

@@ -45,8 +45,13 @@ class World:
     def footprints(self) -> tuple[Geometry, ...]:
         """Exact obstacle footprints (not inflated), discs as fine polygons; built on first use
         only, since planning needs just the inflated union."""
-        discs = shapely.buffer(shapely.points(self.circles[:, :2]), self.circles[:, 2],
-                               quad_segs=4 * QUAD_SEGS) if len(self.circles) else []
+        discs = (
+            shapely.buffer(
+                shapely.points(self.circles[:, :2]), self.circles[:, 2], quad_segs=4 * QUAD_SEGS
+            )
+            if len(self.circles)
+            else []
+        )
         return (*self.polygons, *discs)
 
     @classmethod
@@ -63,8 +68,11 @@ class World:
         discs = np.zeros((0, 3)) if circles is None else np.asarray(circles, float).reshape(-1, 3)
         if len(discs):
             centres = shapely.points(discs[:, :2])
-            shapes.extend(shapely.buffer(centres, (discs[:, 2] + clearance) * _CIRCUMSCRIBE,
-                                         quad_segs=QUAD_SEGS))
+            shapes.extend(
+                shapely.buffer(
+                    centres, (discs[:, 2] + clearance) * _CIRCUMSCRIBE, quad_segs=QUAD_SEGS
+                )
+            )
         union = shapely.union_all(shapes) if shapes else shapely.GeometryCollection()
         shapely.prepare(union)
         return cls(

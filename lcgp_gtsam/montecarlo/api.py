@@ -69,8 +69,13 @@ class EvaluationResult:
 
     def write(self, directory: str | Path) -> Path:
         """Write errors.csv, timesteps.csv, trials.csv, summary.json and summary.csv."""
-        return write_outputs(directory, errors=self.errors, timesteps=self.timesteps,
-                             trials=self.trials, summary=self.summary)
+        return write_outputs(
+            directory,
+            errors=self.errors,
+            timesteps=self.timesteps,
+            trials=self.trials,
+            summary=self.summary,
+        )
 
     @property
     def ale(self) -> float:
@@ -103,13 +108,18 @@ def _check_trajectories(scenario: Scenario, trajectories: Any, paper_metrics: bo
             f"got {traj.shape}",
         )
     if traj.shape[1] < (2 if paper_metrics else 1):
-        raise InputError("trajectories", "the paper's variant needs at least two timesteps "
-                                         "(the goal is not evaluated)" if paper_metrics
-                         else "has no timesteps")
+        raise InputError(
+            "trajectories",
+            "the paper's variant needs at least two timesteps (the goal is not evaluated)"
+            if paper_metrics
+            else "has no timesteps",
+        )
     if not np.all(np.isfinite(traj)):
         n_bad, t_bad = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
-        raise InputError("trajectories", f"robot {scenario.robots[n_bad].name} has a NaN or "
-                                         f"infinite coordinate at t={t_bad}")
+        raise InputError(
+            "trajectories",
+            f"robot {scenario.robots[n_bad].name} has a NaN or infinite coordinate at t={t_bad}",
+        )
     return traj
 
 
@@ -149,8 +159,10 @@ def evaluate(
     workers = _check_int(workers, "workers", 1)
     if init not in INITS:
         raise InputError("init", f"unknown init {init!r} (use {', '.join(INITS)})")
-    if isinstance(init_sigma, bool) or not isinstance(init_sigma, int | float) or not (
-        math.isfinite(init_sigma) and init_sigma > 0
+    if (
+        isinstance(init_sigma, bool)
+        or not isinstance(init_sigma, int | float)
+        or not (math.isfinite(init_sigma) and init_sigma > 0)
     ):
         raise InputError("init_sigma", f"must be a positive number, got {init_sigma!r}")
     if chunk_trials is not None:
@@ -163,8 +175,15 @@ def evaluate(
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
 
     began = time.perf_counter()
-    setup, fims = make_setup(traj, anchors, scenario.sensing_radius, scenario.noise,
-                             init=init, init_sigma=float(init_sigma), paper_metrics=paper_metrics)
+    setup, fims = make_setup(
+        traj,
+        anchors,
+        scenario.sensing_radius,
+        scenario.noise,
+        init=init,
+        init_sigma=float(init_sigma),
+        paper_metrics=paper_metrics,
+    )
     S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
     estimates = np.full((trials, S, m, d), np.nan)
     status = np.full((trials, S), UNLOCALIZABLE, dtype=np.int8)
@@ -182,10 +201,15 @@ def evaluate(
         return new
 
     settings = {
-        "scenario": scenario.name, "seed": seed, "init": init,
-        "init_sigma": float(init_sigma), "paper_metrics": bool(paper_metrics),
-        "noise_model": scenario.noise.model, "noise_sigma": scenario.noise.sigma,
-        "sensing_radius": scenario.sensing_radius, "results_format": RESULTS_FORMAT,
+        "scenario": scenario.name,
+        "seed": seed,
+        "init": init,
+        "init_sigma": float(init_sigma),
+        "paper_metrics": bool(paper_metrics),
+        "noise_model": scenario.noise.model,
+        "noise_sigma": scenario.noise.sigma,
+        "sensing_radius": scenario.sensing_radius,
+        "results_format": RESULTS_FORMAT,
     }
     store = None
     if out_dir is not None:
@@ -211,9 +235,16 @@ def evaluate(
             results = run_serial(setup, chunks)
         from tqdm import tqdm
 
-        with tqdm(total=trials, initial=int(done.sum()), unit="trial", desc=scenario.name,
-                  file=sys.stderr, disable=not progress, dynamic_ncols=True,
-                  mininterval=0.5) as bar:
+        with tqdm(
+            total=trials,
+            initial=int(done.sum()),
+            unit="trial",
+            desc=scenario.name,
+            file=sys.stderr,
+            disable=not progress,
+            dynamic_ncols=True,
+            mininterval=0.5,
+        ) as bar:
             for chunk in results:
                 if store is not None:
                     store.save(chunk)
@@ -233,9 +264,9 @@ def evaluate(
     return result
 
 
-def fim_measures(fims: np.ndarray, singular: np.ndarray, dimension: int,
-                 constraints: LocalizabilityConstraint
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def fim_measures(
+    fims: np.ndarray, singular: np.ndarray, dimension: int, constraints: LocalizabilityConstraint
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """lambda_min, CRLB and LC verdict of (S, D, D) FIMs (``fim.spectral_measures``).
 
     ``singular`` (the setup's evaluation of the shared rule) must agree with the measures'
@@ -250,8 +281,14 @@ def fim_measures(fims: np.ndarray, singular: np.ndarray, dimension: int,
     return lam, bound, constraints.satisfied_measures(lam, trace_inv)
 
 
-def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fims: np.ndarray,
-             raw: ChunkResult, settings: dict[str, Any]) -> EvaluationResult:
+def assemble(
+    scenario: Scenario,
+    trajectories: np.ndarray,
+    setup: TrialSetup,
+    fims: np.ndarray,
+    raw: ChunkResult,
+    settings: dict[str, Any],
+) -> EvaluationResult:
     """Metrics, tables and summary from the raw per-trial arrays (pure, deterministic)."""
     paper = bool(settings["paper_metrics"])
     n = len(scenario.robots)
@@ -271,27 +308,31 @@ def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fi
     lam, bound, lc_ok = fim_measures(fims[steps], singular, d, constraints)
     n_unloc = (~localized).sum(axis=0)
 
-    timesteps = pd.DataFrame({
-        "t": steps,
-        "lambda_min": lam,
-        "crlb": bound,
-        "lc_ok": lc_ok,
-        "mean_error": metrics.nan_mean(e, axis=0),
-        "std_error": metrics.nan_std(e, axis=0),
-        "ci95": metrics.ci_half_width(e, axis=0),
-        "rms_error": metrics.rms_per_timestep(err),
-        "n_localized": localized.sum(axis=0),
-        "n_unlocalizable": n_unloc,
-    })
+    timesteps = pd.DataFrame(
+        {
+            "t": steps,
+            "lambda_min": lam,
+            "crlb": bound,
+            "lc_ok": lc_ok,
+            "mean_error": metrics.nan_mean(e, axis=0),
+            "std_error": metrics.nan_std(e, axis=0),
+            "ci95": metrics.ci_half_width(e, axis=0),
+            "rms_error": metrics.rms_per_timestep(err),
+            "n_localized": localized.sum(axis=0),
+            "n_unlocalizable": n_unloc,
+        }
+    )
 
     names = np.array(scenario.robot_names, dtype=object)[na]
     m = na.shape[0]
-    errors = pd.DataFrame({
-        "trial": np.repeat(np.arange(N), S * m),
-        "t": np.tile(np.repeat(steps, m), N),
-        "robot": np.tile(names, N * S),
-        "error": err.reshape(-1),
-    })
+    errors = pd.DataFrame(
+        {
+            "trial": np.repeat(np.arange(N), S * m),
+            "t": np.tile(np.repeat(steps, m), N),
+            "robot": np.tile(names, N * S),
+            "error": err.reshape(-1),
+        }
+    )
     for k in range(d):
         errors[f"est_{AXES[k]}"] = raw.estimates[..., k].reshape(-1)
     for k in range(d):
@@ -301,14 +342,16 @@ def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fi
     iters = raw.iterations.astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
         mean_iters = np.where(localized, iters, 0.0).sum(axis=1) / np.maximum(n_loc, 1)
-    trials_df = pd.DataFrame({
-        "trial": np.arange(N),
-        "ale": ale,
-        "mle": mle,
-        "localized_timesteps": n_loc,
-        "unlocalizable_timesteps": S - n_loc,
-        "mean_iterations": np.where(n_loc > 0, mean_iters, np.nan),
-    })
+    trials_df = pd.DataFrame(
+        {
+            "trial": np.arange(N),
+            "ale": ale,
+            "mle": mle,
+            "localized_timesteps": n_loc,
+            "unlocalizable_timesteps": S - n_loc,
+            "mean_iterations": np.where(n_loc > 0, mean_iters, np.nan),
+        }
+    )
 
     finite_bound = bound[np.isfinite(bound)]
     ensemble = setup.ensemble
@@ -347,5 +390,6 @@ def assemble(scenario: Scenario, trajectories: np.ndarray, setup: TrialSetup, fi
         "a_optimality": c.a_optimality,
         "lcgp_gtsam_version": __version__,
     }
-    return EvaluationResult(summary=summary, errors=errors, timesteps=timesteps,
-                            trials=trials_df, raw=raw)
+    return EvaluationResult(
+        summary=summary, errors=errors, timesteps=timesteps, trials=trials_df, raw=raw
+    )

@@ -79,8 +79,13 @@ def json_ready(value: Any) -> Any:
 class ChunkStore:
     """The ``chunks/`` folder of one output directory (see the module docstring)."""
 
-    def __init__(self, out_dir: str | Path, fingerprint: str, settings: dict[str, Any],
-                 shape: tuple[int, int, int]) -> None:
+    def __init__(
+        self,
+        out_dir: str | Path,
+        fingerprint: str,
+        settings: dict[str, Any],
+        shape: tuple[int, int, int],
+    ) -> None:
         self.dir = Path(out_dir) / CHUNK_DIR
         self.fingerprint = fingerprint
         self.settings = settings
@@ -110,8 +115,9 @@ class ChunkStore:
             except (json.JSONDecodeError, OSError):
                 old = {}
             if old.get("fingerprint") != self.fingerprint:
-                differs = [k for k, v in self.settings.items()
-                           if old.get("settings", {}).get(k) != v]
+                differs = [
+                    k for k, v in self.settings.items() if old.get("settings", {}).get(k) != v
+                ]
                 what = ", ".join(differs) if differs else "scenario or trajectories"
                 raise InputError(
                     "--resume",
@@ -137,8 +143,10 @@ class ChunkStore:
         try:
             with np.load(path) as data:
                 chunk = ChunkResult(
-                    trials=data["trials"], estimates=data["estimates"],
-                    status=data["status"], iterations=data["iterations"],
+                    trials=data["trials"],
+                    estimates=data["estimates"],
+                    status=data["status"],
+                    iterations=data["iterations"],
                 )
         except (OSError, ValueError, KeyError, EOFError):
             return None
@@ -155,8 +163,13 @@ class ChunkStore:
     def save(self, chunk: ChunkResult) -> None:
         first, last = int(chunk.trials[0]), int(chunk.trials[-1])
         buf = io.BytesIO()
-        np.savez(buf, trials=chunk.trials, estimates=chunk.estimates, status=chunk.status,
-                 iterations=chunk.iterations)
+        np.savez(
+            buf,
+            trials=chunk.trials,
+            estimates=chunk.estimates,
+            status=chunk.status,
+            iterations=chunk.iterations,
+        )
         atomic_write_bytes(self.dir / f"trials-{first:06d}-{last:06d}.npz", buf.getvalue())
 
 
@@ -174,8 +187,14 @@ def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
     return row
 
 
-def write_outputs(directory: str | Path, *, errors: pd.DataFrame, timesteps: pd.DataFrame,
-                  trials: pd.DataFrame, summary: dict[str, Any]) -> Path:
+def write_outputs(
+    directory: str | Path,
+    *,
+    errors: pd.DataFrame,
+    timesteps: pd.DataFrame,
+    trials: pd.DataFrame,
+    summary: dict[str, Any],
+) -> Path:
     """Write the five result files into ``directory`` (each atomically)."""
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -183,7 +202,9 @@ def write_outputs(directory: str | Path, *, errors: pd.DataFrame, timesteps: pd.
     atomic_write_text(out / TIMESTEPS, csv_text(timesteps))
     atomic_write_text(out / TRIALS, csv_text(trials))
     atomic_write_text(out / SUMMARY_JSON, json.dumps(json_ready(summary), indent=2) + "\n")
-    flat = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in flatten_summary(json_ready(summary)).items()}
+    flat = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in flatten_summary(json_ready(summary)).items()
+    }
     atomic_write_text(out / SUMMARY_CSV, csv_text(pd.DataFrame([flat])))
     return out

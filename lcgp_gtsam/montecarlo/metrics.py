@@ -45,8 +45,13 @@ def mean_std_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str,
     if np.all(v == v[0]):  # exact, instead of a rounding-noise spread (AD is the same in all)
         c = float(v[0])
         spread = 0.0 if n >= 2 else float("nan")
-        return {"mean": c, "std": spread, "ci95_low": c if n >= 2 else float("nan"),
-                "ci95_high": c if n >= 2 else float("nan"), "n": n}
+        return {
+            "mean": c,
+            "std": spread,
+            "ci95_low": c if n >= 2 else float("nan"),
+            "ci95_high": c if n >= 2 else float("nan"),
+            "n": n,
+        }
     mean = float(np.mean(v))
     if n < 2:
         nan = float("nan")

@@ -150,13 +150,28 @@ def make_setup(
     steps = np.arange(T - 1 if paper_metrics else T, dtype=np.int64)
     ensemble = PAPER_ENSEMBLE if paper_metrics else 1
     token = _fingerprint(
-        positions, anchors.astype(np.int8), pairs, lengths, sigmas, steps,
+        positions,
+        anchors.astype(np.int8),
+        pairs,
+        lengths,
+        sigmas,
+        steps,
         extra=f"{noise.model}|{noise.sigma!r}|{init}|{init_sigma!r}|{ensemble}",
     )
     setup = TrialSetup(
-        token=token, positions=positions, anchors=np.asarray(anchors, bool), offsets=offsets,
-        pairs=pairs, lengths=lengths, sigmas=sigmas, noise=noise, singular=singular,
-        steps=steps, init=init, init_sigma=float(init_sigma), ensemble=ensemble,
+        token=token,
+        positions=positions,
+        anchors=np.asarray(anchors, bool),
+        offsets=offsets,
+        pairs=pairs,
+        lengths=lengths,
+        sigmas=sigmas,
+        noise=noise,
+        singular=singular,
+        steps=steps,
+        init=init,
+        init_sigma=float(init_sigma),
+        ensemble=ensemble,
     )
     return setup, fims
 
@@ -186,8 +201,9 @@ class _Solver:
         self.models: list[list[Any]] = []
         self.priors: list[list[Any]] = []
         self.truth_values: list[gtsam.Values | None] = []
-        shared = iso(1, float(setup.sigmas[0])) if setup.noise.gamma == 1 and len(
-            setup.sigmas) else None
+        shared = (
+            iso(1, float(setup.sigmas[0])) if setup.noise.gamma == 1 and len(setup.sigmas) else None
+        )
         steps = set(setup.steps.tolist())
         for t in range(T):
             a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
@@ -197,8 +213,9 @@ class _Solver:
                 self.models.append([shared] * len(kp))
             else:
                 self.models.append([iso(1, s) for s in setup.sigmas[a:b].tolist()])
-            self.priors.append([prior(self.keys[i], pos[t, i].copy(), anchor_noise)
-                                for i in anchor_idx])
+            self.priors.append(
+                [prior(self.keys[i], pos[t, i].copy(), anchor_noise) for i in anchor_idx]
+            )
             needs_values = t in steps and not setup.singular[t]
             self.truth_values.append(self.values(t, pos[t, self.na]) if needs_values else None)
         self.params = make_lm_params()
@@ -216,8 +233,9 @@ class _Solver:
             insert(k, np.array(p, dtype=float))
         return vals
 
-    def solve(self, t: int, ranges: Sequence[float], start: gtsam.Values
-              ) -> tuple[np.ndarray | None, int, int]:
+    def solve(
+        self, t: int, ranges: Sequence[float], start: gtsam.Values
+    ) -> tuple[np.ndarray | None, int, int]:
         """One MAP solve at timestep t: (non-anchor estimates or None, status code, iterations)."""
         graph = gtsam.NonlinearFactorGraph()
         add = graph.add
@@ -255,8 +273,9 @@ def _solver_for(setup: TrialSetup) -> _Solver:
         return solver
 
 
-def run_trial(setup: TrialSetup, seed: np.random.SeedSequence
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def run_trial(
+    setup: TrialSetup, seed: np.random.SeedSequence
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All evaluated timesteps of one trial: (S, m, d) estimates, (S,) status, (S,) iterations.
 
     With an ensemble (paper variant) the estimate of a timestep is the mean of the ensemble's
@@ -315,8 +334,9 @@ def run_trial(setup: TrialSetup, seed: np.random.SeedSequence
     return est_out, status_out, iter_out
 
 
-def run_chunk(setup: TrialSetup, trials: Sequence[int],
-              seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
+def run_chunk(
+    setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
+) -> ChunkResult:
     """Run several trials in a row (the unit of parallel work and of the chunk files)."""
     with single_threaded_blas():  # small matrices, often beside other workers
         outs = [run_trial(setup, s) for s in seeds]
@@ -364,8 +384,9 @@ def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
     return run_chunk(_WORKER_SETUP, trials, seeds)
 
 
-def _dask_chunk(setup: TrialSetup, trials: Sequence[int],
-                seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
+def _dask_chunk(
+    setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
+) -> ChunkResult:
     return run_chunk(setup, trials, seeds)
 
 
@@ -390,8 +411,12 @@ def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[C
     its progress bar, whose monitor thread should not exist yet when the workers fork).
     """
     workers = max(1, min(workers, len(chunks)))
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
-                               initializer=_init_worker, initargs=(setup, os.getpid()))
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=_mp_context(),
+        initializer=_init_worker,
+        initargs=(setup, os.getpid()),
+    )
     pending = {pool.submit(_worker_chunk, trials, seeds) for trials, seeds in chunks}
 
     def results() -> Iterator[ChunkResult]:
@@ -435,8 +460,10 @@ def run_dask(setup: TrialSetup, chunks: Chunks, client: Any) -> Iterator[ChunkRe
     from dask.distributed import as_completed
 
     setup_future = client.scatter(setup, broadcast=True, hash=False)
-    futures = [client.submit(_dask_chunk, setup_future, trials, seeds, pure=False)
-               for trials, seeds in chunks]
+    futures = [
+        client.submit(_dask_chunk, setup_future, trials, seeds, pure=False)
+        for trials, seeds in chunks
+    ]
 
     def results() -> Iterator[ChunkResult]:
         try:
@@ -448,8 +475,9 @@ def run_dask(setup: TrialSetup, chunks: Chunks, client: Any) -> Iterator[ChunkRe
     return results()
 
 
-def plan_chunks(todo: Sequence[int], seeds: Sequence[np.random.SeedSequence],
-                chunk_trials: int) -> Chunks:
+def plan_chunks(
+    todo: Sequence[int], seeds: Sequence[np.random.SeedSequence], chunk_trials: int
+) -> Chunks:
     """Split the trials still to run into consecutive groups of at most ``chunk_trials``."""
     chunks: Chunks = []
     run: list[int] = []
@@ -466,4 +494,3 @@ def plan_chunks(todo: Sequence[int], seeds: Sequence[np.random.SeedSequence],
 def auto_chunk_trials(trials: int, parallelism: int) -> int:
     """About four chunks per worker (load balance), at most 10 trials (resume granularity)."""
     return max(1, min(10, math.ceil(trials / (4 * max(1, parallelism)))))
-

@@ -3,5 +3,11 @@
 from lcgp_gtsam.planning.api import PLANNERS, plan, register_planner
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure, PlanResult
 
-__all__ = ["PLANNERS", "OrderingAttempt", "PlanResult", "PlanningFailure", "plan",
-           "register_planner"]
+__all__ = [
+    "PLANNERS",
+    "OrderingAttempt",
+    "PlanResult",
+    "PlanningFailure",
+    "plan",
+    "register_planner",
+]

@@ -72,8 +72,10 @@ def prioritized_result(
     reason = None
     if ok is None:
         a = attempts[-1]
-        reason = (f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
-                  f"(after {len(attempts)} ordering(s))")
+        reason = (
+            f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
+            f"(after {len(attempts)} ordering(s))"
+        )
     return PlanResult(
         planner=name,
         scenario=scenario,
@@ -107,16 +109,25 @@ def _roadmap_planner(name: str, enforce_lc: bool, default_search: str) -> Planne
         t1 = time.perf_counter()
         stats: dict[str, Any] = {}
         robot_planner = roadmap_robot_planner(
-            scenario, roadmap, enforce_lc=enforce_lc, max_expansions=max_expansions,
-            objective=objective, stats=stats, anchor_release=anchor_release, search=search,
+            scenario,
+            roadmap,
+            enforce_lc=enforce_lc,
+            max_expansions=max_expansions,
+            objective=objective,
+            stats=stats,
+            anchor_release=anchor_release,
+            search=search,
         )
         outcome = plan_prioritized(
             scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
         )
         t2 = time.perf_counter()
-        info = {"roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-                "search": {"method": search, **stats}, "anchor_release": anchor_release,
-                "objective": objective}
+        info = {
+            "roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
+            "search": {"method": search, **stats},
+            "anchor_release": anchor_release,
+            "objective": objective,
+        }
         return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
 
     return run
@@ -141,8 +152,9 @@ def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResul
     """
     _load_baselines()
     if planner not in PLANNERS:
-        raise InputError("planner", f"unknown planner {planner!r} (choose from "
-                                    f"{', '.join(sorted(PLANNERS))})")
+        raise InputError(
+            "planner", f"unknown planner {planner!r} (choose from {', '.join(sorted(PLANNERS))})"
+        )
     with single_threaded_blas():  # small matrices: see lcgp_gtsam._blas_threads
         return PLANNERS[planner](scenario, **options)
 

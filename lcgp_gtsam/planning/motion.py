@@ -12,9 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def closest_approach(
-    a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
-) -> np.ndarray:
+def closest_approach(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
     """Minimum distance over s in [0, 1] between a0 + s (a1 - a0) and b0 + s (b1 - b0).
 
     Float arrays broadcast against each other over their leading axes; the last axis is the

@@ -76,8 +76,9 @@ def resolve_order(scenario: Scenario, order: str | Sequence[str] | None) -> list
             return scenario.planning_order(None)
         if order == "auto":
             return scenario.planning_order(localizable_order(scenario))
-        raise InputError("order", f"unknown ordering policy {order!r} (give robot names, "
-                                  f"'file' or 'auto')")
+        raise InputError(
+            "order", f"unknown ordering policy {order!r} (give robot names, 'file' or 'auto')"
+        )
     return scenario.planning_order(order)
 
 
@@ -174,8 +175,9 @@ def localizable_order(scenario: Scenario) -> list[str]:
         mask = scenario.anchors[chosen]
         margins = []
         for pts in (scenario.starts, scenario.goals):
-            chk = IncrementalLCChecker(pts[chosen], mask, scenario.sensing_radius,
-                                       scenario.noise, c)
+            chk = IncrementalLCChecker(
+                pts[chosen], mask, scenario.sensing_radius, scenario.noise, c
+            )
             cand = pts[remaining]
             ok = chk.check(cand)
             # lambda_min only where the check failed: a passing candidate's margin is >= 0

@@ -22,8 +22,9 @@ ROBOT_COLOR = "tab:blue"
 def draw_world(ax: Axes, scenario: Scenario) -> Axes:
     """Bounds and obstacles (2-D footprint)."""
     (x0, x1), (y0, y1) = scenario.bounds[0], scenario.bounds[1]
-    ax.add_patch(PolygonPatch([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], fill=False, lw=0.8,
-                              ec="black"))
+    ax.add_patch(
+        PolygonPatch([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], fill=False, lw=0.8, ec="black")
+    )
     circles = [CirclePatch((cx, cy), r) for cx, cy, r in scenario.circle_obstacles()]
     polys = [PolygonPatch(p) for ob in scenario.obstacles for p in ob.polygons()]
     ax.add_collection(PatchCollection(circles + polys, fc="0.55", ec="none"))
@@ -50,8 +51,9 @@ def draw_scenario(ax: Axes, scenario: Scenario, roadmap: Roadmap | None = None) 
     s, g = scenario.starts, scenario.goals
     ax.scatter(s[~a, 0], s[~a, 1], s=16, c=ROBOT_COLOR, zorder=3, label="start")
     ax.scatter(s[a, 0], s[a, 1], s=18, c=ANCHOR_COLOR, marker="s", zorder=3, label="anchor start")
-    ax.scatter(g[:, 0], g[:, 1], s=22, facecolors="none", edgecolors="black", zorder=3,
-               label="goal")
+    ax.scatter(
+        g[:, 0], g[:, 1], s=22, facecolors="none", edgecolors="black", zorder=3, label="goal"
+    )
     ax.set_title(scenario.name)
     ax.legend(loc="upper left", fontsize=6, framealpha=0.8)
     return ax

@@ -107,9 +107,7 @@ def lc_status(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
     return ok
 
 
-def edge_colors(
-    scenario: Scenario, positions: np.ndarray, lc_ok: bool | None = None
-) -> list[str]:
+def edge_colors(scenario: Scenario, positions: np.ndarray, lc_ok: bool | None = None) -> list[str]:
     """Colour of each range edge of one configuration, in :func:`range_pairs` order.
 
     All edges are :data:`LC_OK_COLOR` when the network satisfies the LC and
@@ -201,10 +199,25 @@ def _draw_network(
     xy = p[:, :2]
     edges = LineCollection(xy[pairs], colors=color, lw=0.7 * scale, alpha=0.55, zorder=1)
     ax.add_collection(edges)
-    robots = ax.scatter(xy[~anchors, 0], xy[~anchors, 1], s=14 * scale**2, c=ROBOT_COLOR, zorder=3,
-                        edgecolors="white", linewidths=0.3)
-    anchor_pts = ax.scatter(xy[anchors, 0], xy[anchors, 1], s=16 * scale**2, c=FIG_ANCHOR_COLOR,
-                            marker="s", zorder=3, edgecolors="white", linewidths=0.3)
+    robots = ax.scatter(
+        xy[~anchors, 0],
+        xy[~anchors, 1],
+        s=14 * scale**2,
+        c=ROBOT_COLOR,
+        zorder=3,
+        edgecolors="white",
+        linewidths=0.3,
+    )
+    anchor_pts = ax.scatter(
+        xy[anchors, 0],
+        xy[anchors, 1],
+        s=16 * scale**2,
+        c=FIG_ANCHOR_COLOR,
+        marker="s",
+        zorder=3,
+        edgecolors="white",
+        linewidths=0.3,
+    )
     return edges, robots, anchor_pts
 
 
@@ -216,12 +229,9 @@ def _network_legend_handles(with_ok: bool, with_violated: bool) -> list:
     if with_ok:
         handles.append(Line2D([], [], color=LC_OK_COLOR, lw=1.2, label="range (LC holds)"))
     if with_violated:
-        handles.append(
-            Line2D([], [], color=LC_VIOLATED_COLOR, lw=1.2, label="range (LC violated)")
-        )
+        handles.append(Line2D([], [], color=LC_VIOLATED_COLOR, lw=1.2, label="range (LC violated)"))
     handles.append(Line2D([], [], color="0.3", lw=0.8, alpha=0.5, label="path so far"))
-    handles.append(Line2D([], [], ls="", marker="o", ms=4.5, mfc="none", mec="0.35",
-                          label="goal"))
+    handles.append(Line2D([], [], ls="", marker="o", ms=4.5, mfc="none", mec="0.35", label="goal"))
     return handles
 
 
@@ -277,16 +287,28 @@ def snapshot_figure(
     goals = scenario.goals
     for ax, t in zip(axes, ts, strict=True):
         _map_axes(ax, scenario)
-        ax.scatter(goals[:, 0], goals[:, 1], s=18, facecolors="none", edgecolors="0.35",
-                   linewidths=0.6, zorder=2)
+        ax.scatter(
+            goals[:, 0],
+            goals[:, 1],
+            s=18,
+            facecolors="none",
+            edgecolors="0.35",
+            linewidths=0.6,
+            zorder=2,
+        )
         trails = [traj[i, : t + 1, :2] for i in range(traj.shape[0])]
         ax.add_collection(LineCollection(trails, colors="0.3", lw=0.6, alpha=0.4, zorder=1))
         color = LC_OK_COLOR if ok[t] else LC_VIOLATED_COLOR
         _draw_network(ax, traj[:, t], anchors, scenario.sensing_radius, color)
         ax.set_title(f"t = {t}", fontsize=9, color="black" if ok[t] else LC_VIOLATED_COLOR)
     shown = ok[ts]
-    fig.legend(handles=_network_legend_handles(bool(shown.any()), bool((~shown).any())),
-               loc="outside lower center", ncol=6, fontsize=7, frameon=False)
+    fig.legend(
+        handles=_network_legend_handles(bool(shown.any()), bool((~shown).any())),
+        loc="outside lower center",
+        ncol=6,
+        fontsize=7,
+        frameon=False,
+    )
     if title:
         fig.suptitle(title, fontsize=10)
     return _save(fig, path)
@@ -299,8 +321,9 @@ def _lc_flags(
         return lc_status(scenario, traj)
     ok = np.asarray(lc_ok, dtype=bool).reshape(-1)
     if ok.shape[0] != traj.shape[1]:
-        raise InputError("lc_ok", f"expected {traj.shape[1]} flags (one per timestep), "
-                                  f"got {ok.shape[0]}")
+        raise InputError(
+            "lc_ok", f"expected {traj.shape[1]} flags (one per timestep), got {ok.shape[0]}"
+        )
     return ok
 
 
@@ -347,22 +370,42 @@ def mle_bar_chart(table: pd.DataFrame, path: str | Path, *, log: bool | None = N
         ok = has[j]
         lo = np.where(np.isfinite(low[j]), mean[j] - low[j], 0.0).clip(min=0.0)
         hi = np.where(np.isfinite(high[j]), high[j] - mean[j], 0.0).clip(min=0.0)
-        ax.bar(x[ok], mean[j, ok], width * 0.9, color=color, label=planner_label(planner),
-               yerr=np.vstack([lo[ok], hi[ok]]), capsize=2.5,
-               error_kw={"elinewidth": 0.9, "ecolor": "0.15"}, zorder=2)
+        ax.bar(
+            x[ok],
+            mean[j, ok],
+            width * 0.9,
+            color=color,
+            label=planner_label(planner),
+            yerr=np.vstack([lo[ok], hi[ok]]),
+            capsize=2.5,
+            error_kw={"elinewidth": 0.9, "ecolor": "0.15"},
+            zorder=2,
+        )
         for xi in x[~ok]:
             any_failed = True
-            ax.add_patch(Rectangle((xi - 0.45 * width, 0.0), 0.9 * width, 0.07,
-                                   transform=bottom_band, fill=False, hatch="////",
-                                   edgecolor=color, lw=0.8, zorder=2))
+            ax.add_patch(
+                Rectangle(
+                    (xi - 0.45 * width, 0.0),
+                    0.9 * width,
+                    0.07,
+                    transform=bottom_band,
+                    fill=False,
+                    hatch="////",
+                    edgecolor=color,
+                    lw=0.8,
+                    zorder=2,
+                )
+            )
     if use_log:
         ax.set_yscale("log")
         vals = np.concatenate([mean[has], low[has][low[has] > 0]])
         vals = vals[vals > 0]
         if vals.size:
             tops = np.concatenate([mean[has], high[has][np.isfinite(high[has])]])
-            ax.set_ylim(10 ** (math.floor(math.log10(vals.min())) - 0.3),
-                        10 ** (math.log10(np.nanmax(tops)) + 0.25))
+            ax.set_ylim(
+                10 ** (math.floor(math.log10(vals.min())) - 0.3),
+                10 ** (math.log10(np.nanmax(tops)) + 0.25),
+            )
     else:
         tops = np.where(np.isfinite(high), high, mean)[has]
         ax.set_ylim(0.0, 1.08 * float(tops.max()) if tops.size and tops.max() > 0 else 1.0)
@@ -374,8 +417,9 @@ def mle_bar_chart(table: pd.DataFrame, path: str | Path, *, log: bool | None = N
     handles, _ = ax.get_legend_handles_labels()
     if any_failed:
         handles.append(Patch(fill=False, hatch="////", edgecolor="0.3", label="failed / no data"))
-    fig.legend(handles=handles, fontsize=7, ncol=len(handles), loc="outside upper center",
-               frameon=False)
+    fig.legend(
+        handles=handles, fontsize=7, ncol=len(handles), loc="outside upper center", frameon=False
+    )
     return _save(fig, path)
 
 
@@ -414,11 +458,23 @@ def lambda_min_figure(
         any_singular |= bool(singular.any())
         v[singular] = floor
         t = np.arange(v.shape[0])
-        ax.plot(t, v, lw=1.3, color=planner_color(planner, order), label=planner_label(planner),
-                marker="." if v.shape[0] <= 60 else None, ms=3)
+        ax.plot(
+            t,
+            v,
+            lw=1.3,
+            color=planner_color(planner, order),
+            label=planner_label(planner),
+            marker="." if v.shape[0] <= 60 else None,
+            ms=3,
+        )
     if active:
-        ax.axhline(float(bound), ls="--", color="0.2", lw=1.0,
-                   label=rf"LC bound $\beta$ = {float(bound):g}")
+        ax.axhline(
+            float(bound),
+            ls="--",
+            color="0.2",
+            lw=1.0,
+            label=rf"LC bound $\beta$ = {float(bound):g}",
+        )
     if any_singular:
         ax.axhline(floor, ls=":", color="0.5", lw=0.8, label=r"singular ($\lambda_{\min} \leq 0$)")
     ax.set_yscale("log")
@@ -466,11 +522,23 @@ def animate_plan(
     ax = fig.add_subplot()
     _map_axes(ax, scenario)
     goals = scenario.goals
-    ax.scatter(goals[:, 0], goals[:, 1], s=16, facecolors="none", edgecolors="0.35",
-               linewidths=0.6, zorder=2)
-    edges, robots, anchor_pts = _draw_network(ax, traj[:, 0], anchors, scenario.sensing_radius,
-                                              LC_OK_COLOR if ok[0] else LC_VIOLATED_COLOR,
-                                              scale=1.4)
+    ax.scatter(
+        goals[:, 0],
+        goals[:, 1],
+        s=16,
+        facecolors="none",
+        edgecolors="0.35",
+        linewidths=0.6,
+        zorder=2,
+    )
+    edges, robots, anchor_pts = _draw_network(
+        ax,
+        traj[:, 0],
+        anchors,
+        scenario.sensing_radius,
+        LC_OK_COLOR if ok[0] else LC_VIOLATED_COLOR,
+        scale=1.4,
+    )
     title = ax.set_title("", fontsize=9)
     frames = list(range(steps)) + [steps - 1] * max(0, round(hold_s * fps))
 
@@ -509,8 +577,9 @@ def tradeoff_figure(
     ``mle_mean`` and ``ad_mean``, drawn as horizontal lines. Bounds where planning failed
     are marked with a red x at the bottom of both panels.
     """
-    _require_columns(sweep, "sweep", ["bound", "success", "mle_mean", "mle_ci_low",
-                                      "mle_ci_high", "ad_mean"])
+    _require_columns(
+        sweep, "sweep", ["bound", "success", "mle_mean", "mle_ci_low", "mle_ci_high", "ad_mean"]
+    )
     if sweep.empty:
         raise InputError("sweep", "has no rows")
     df = sweep.sort_values("bound")
@@ -534,15 +603,31 @@ def tradeoff_figure(
             lo = np.nan_to_num(mean - df[lo_col].to_numpy(float)).clip(min=0.0)
             hi = np.nan_to_num(df[hi_col].to_numpy(float) - mean).clip(min=0.0)
             yerr = np.vstack([lo[good], hi[good]])
-        ax.errorbar(bound[good], mean[good], yerr=yerr, fmt="o-", color=lcgp, ms=4, lw=1.3,
-                    capsize=3, elinewidth=0.9, label="LCGP", zorder=3)
+        ax.errorbar(
+            bound[good],
+            mean[good],
+            yerr=yerr,
+            fmt="o-",
+            color=lcgp,
+            ms=4,
+            lw=1.3,
+            capsize=3,
+            elinewidth=0.9,
+            label="LCGP",
+            zorder=3,
+        )
         values = [*mean[good].tolist()]
         for planner in ref_order:
             v = float(references[planner].get(f"{key}_mean", math.nan))
             if math.isfinite(v):
                 values.append(v)
-                ax.axhline(v, ls="--", lw=1.1, color=planner_color(planner, ref_order),
-                           label=f"{planner_label(planner)} (no LC)")
+                ax.axhline(
+                    v,
+                    ls="--",
+                    lw=1.1,
+                    color=planner_color(planner, ref_order),
+                    label=f"{planner_label(planner)} (no LC)",
+                )
         if key == "mle" and _use_log(np.asarray(values)):
             ax.set_yscale("log")
         failed = bound[~success]
@@ -555,11 +640,28 @@ def tradeoff_figure(
                 ax.set_ylim(lo - 0.12 * (hi - lo), hi)
             centre = float(np.exp(np.log(failed).mean()) if log_x else failed.mean())
             band = blended_transform_factory(ax.transData, ax.transAxes)
-            ax.plot(failed, np.full(failed.size, 0.04), "x", color=LC_VIOLATED_COLOR, ms=7,
-                    mew=1.8, transform=band, clip_on=False, label="planning failed", zorder=4)
-            ax.annotate("planning failed", (centre, 0.04), xycoords=band,
-                        xytext=(0, 7), textcoords="offset points", ha="center", fontsize=7,
-                        color=LC_VIOLATED_COLOR)
+            ax.plot(
+                failed,
+                np.full(failed.size, 0.04),
+                "x",
+                color=LC_VIOLATED_COLOR,
+                ms=7,
+                mew=1.8,
+                transform=band,
+                clip_on=False,
+                label="planning failed",
+                zorder=4,
+            )
+            ax.annotate(
+                "planning failed",
+                (centre, 0.04),
+                xycoords=band,
+                xytext=(0, 7),
+                textcoords="offset points",
+                ha="center",
+                fontsize=7,
+                color=LC_VIOLATED_COLOR,
+            )
         ax.set_xlabel(r"E-optimality bound $\beta$")
         ax.set_ylabel(ylabel)
         ax.grid(lw=0.4, alpha=0.5)
@@ -573,6 +675,7 @@ def tradeoff_figure(
     first = labels.index("LCGP")  # the sweep first, then the references and the failures
     handles.insert(0, handles.pop(first))
     labels.insert(0, labels.pop(first))
-    fig.legend(handles, labels, loc="outside lower center", ncol=len(handles), fontsize=7,
-               frameon=False)
+    fig.legend(
+        handles, labels, loc="outside lower center", ncol=len(handles), fontsize=7, frameon=False
+    )
     return _save(fig, path)

@@ -73,8 +73,10 @@ class ReproduceResult:
 
 def _stat(summary: dict[str, Any], key: str) -> dict[str, float]:
     s = summary.get(key) or {}
-    return {k: (float("nan") if s.get(k) is None else float(s[k]))
-            for k in ("mean", "ci95_low", "ci95_high")}
+    return {
+        k: (float("nan") if s.get(k) is None else float(s[k]))
+        for k in ("mean", "ci95_low", "ci95_high")
+    }
 
 
 def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict[str, Any]:
@@ -110,9 +112,16 @@ def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict
 
 
 def _with_paper(table: pd.DataFrame) -> pd.DataFrame:
-    paper = paper_table().rename(columns={
-        "planning_time_s": "paper_time_s", "orderings": "paper_orderings", "ale_m": "paper_ale_m",
-        "mle_m": "paper_mle_m", "ad_m": "paper_ad_m", "note": "paper_note"})
+    paper = paper_table().rename(
+        columns={
+            "planning_time_s": "paper_time_s",
+            "orderings": "paper_orderings",
+            "ale_m": "paper_ale_m",
+            "mle_m": "paper_mle_m",
+            "ad_m": "paper_ad_m",
+            "note": "paper_note",
+        }
+    )
     paper = paper.drop(columns=["robots", "env"])
     return table.merge(paper, on=["case", "planner"], how="left")
 
@@ -129,18 +138,33 @@ def _fmt(v: Any, digits: int = 3) -> str:
 
 def table_markdown(table: pd.DataFrame) -> str:
     """Table I as Markdown: ours (with 95% CIs) beside the paper's numbers."""
-    head = ("| case | robots | env | planner | ok | time (s) | orderings | ALE (m) [95% CI] | "
-            "MLE (m) [95% CI] | AD (m) | LC-viol. steps | unloc. steps | CRLB (m) | "
-            "paper-variant ALE / MLE | paper: time / ord. / ALE / MLE / AD |")
+    head = (
+        "| case | robots | env | planner | ok | time (s) | orderings | ALE (m) [95% CI] | "
+        "MLE (m) [95% CI] | AD (m) | LC-viol. steps | unloc. steps | CRLB (m) | "
+        "paper-variant ALE / MLE | paper: time / ord. / ALE / MLE / AD |"
+    )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in table.to_dict("records"):
-        ale = (f"{_fmt(r['ale_m'])} [{_fmt(r['ale_ci95_low'])}, {_fmt(r['ale_ci95_high'])}]"
-               if r["success"] else "-")
-        mle = (f"{_fmt(r['mle_m'])} [{_fmt(r['mle_ci95_low'])}, {_fmt(r['mle_ci95_high'])}]"
-               if r["success"] else "-")
-        paper = " / ".join(_fmt(r.get(k), dg) for k, dg in
-                           (("paper_time_s", 3), ("paper_orderings", 0), ("paper_ale_m", 3),
-                            ("paper_mle_m", 3), ("paper_ad_m", 2)))
+        ale = (
+            f"{_fmt(r['ale_m'])} [{_fmt(r['ale_ci95_low'])}, {_fmt(r['ale_ci95_high'])}]"
+            if r["success"]
+            else "-"
+        )
+        mle = (
+            f"{_fmt(r['mle_m'])} [{_fmt(r['mle_ci95_low'])}, {_fmt(r['mle_ci95_high'])}]"
+            if r["success"]
+            else "-"
+        )
+        paper = " / ".join(
+            _fmt(r.get(k), dg)
+            for k, dg in (
+                ("paper_time_s", 3),
+                ("paper_orderings", 0),
+                ("paper_ale_m", 3),
+                ("paper_mle_m", 3),
+                ("paper_ad_m", 2),
+            )
+        )
         if isinstance(r.get("paper_note"), str) and r["paper_note"]:
             paper += f" ({r['paper_note']})"
         ok = "yes" if r["success"] else "no"
@@ -155,9 +179,18 @@ def table_markdown(table: pd.DataFrame) -> str:
 
 
 def _plan_case(
-    scn: Scenario, planner: str, plan_dir: Path, source_text: str | None, *, trials: int,
-    paper_trials: int, seed: int, workers: int, dask_address: str | None,
-    plan_options: dict[str, Any], resume: bool = False,
+    scn: Scenario,
+    planner: str,
+    plan_dir: Path,
+    source_text: str | None,
+    *,
+    trials: int,
+    paper_trials: int,
+    seed: int,
+    workers: int,
+    dask_address: str | None,
+    plan_options: dict[str, Any],
+    resume: bool = False,
 ):
     options = dict(plan_options) if planner in GRAPH_PLANNERS + ("rrt",) else {}
     if planner != "lcgp":
@@ -172,35 +205,70 @@ def _plan_case(
     (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
-        ev = evaluate(scn, res.trajectories, trials=trials, seed=seed, workers=workers,
-                      dask_address=dask_address, out_dir=plan_dir / "evaluation",
-                      resume=resume)
+        ev = evaluate(
+            scn,
+            res.trajectories,
+            trials=trials,
+            seed=seed,
+            workers=workers,
+            dask_address=dask_address,
+            out_dir=plan_dir / "evaluation",
+            resume=resume,
+        )
         if paper_trials > 0:
-            ev_paper = evaluate(scn, res.trajectories, trials=paper_trials, seed=seed,
-                                workers=workers, dask_address=dask_address, paper_metrics=True,
-                                out_dir=plan_dir / "evaluation-paper", resume=resume)
+            ev_paper = evaluate(
+                scn,
+                res.trajectories,
+                trials=paper_trials,
+                seed=seed,
+                workers=workers,
+                dask_address=dask_address,
+                paper_metrics=True,
+                out_dir=plan_dir / "evaluation-paper",
+                resume=resume,
+            )
     return res, rep, ev, ev_paper
 
 
 def run_sweep(
-    scn: Scenario, out: Path, bounds: Sequence[float], *, trials: int, seed: int, workers: int,
-    dask_address: str | None, max_orderings: int, log: Callable[[str], None],
+    scn: Scenario,
+    out: Path,
+    bounds: Sequence[float],
+    *,
+    trials: int,
+    seed: int,
+    workers: int,
+    dask_address: str | None,
+    max_orderings: int,
+    log: Callable[[str], None],
     lcgp_options: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
     """LCGP on one scenario at several E-optimality bounds; stops after the first failure."""
     rows = []
     for beta in bounds:
-        s = scn.with_changes(constraints={"e_optimality": float(beta),
-                                          "a_optimality": scn.constraints.a_optimality})
+        s = scn.with_changes(
+            constraints={"e_optimality": float(beta), "a_optimality": scn.constraints.a_optimality}
+        )
         res = plan(s, "lcgp", max_orderings=max_orderings, **(lcgp_options or {}))
-        row: dict[str, Any] = {"bound": float(beta), "success": bool(res.success),
-                               "planning_time_s": round(res.timing["total"], 4),
-                               "orderings": res.orderings_tried, "reason": res.reason or ""}
+        row: dict[str, Any] = {
+            "bound": float(beta),
+            "success": bool(res.success),
+            "planning_time_s": round(res.timing["total"], 4),
+            "orderings": res.orderings_tried,
+            "reason": res.reason or "",
+        }
         if res.success:
             d = out / f"beta-{beta:g}"
             write_plan(d, res)
-            ev = evaluate(s, res.trajectories, trials=trials, seed=seed, workers=workers,
-                          dask_address=dask_address, out_dir=d / "evaluation")
+            ev = evaluate(
+                s,
+                res.trajectories,
+                trials=trials,
+                seed=seed,
+                workers=workers,
+                dask_address=dask_address,
+                out_dir=d / "evaluation",
+            )
             for metric in ("ale", "mle", "ad"):
                 st = _stat(ev.summary, metric)
                 row[f"{metric}_mean"] = st["mean"]
@@ -208,8 +276,10 @@ def run_sweep(
                 row[f"{metric}_ci_high"] = st["ci95_high"]
             row["min_lambda_min"] = float(np.min(res.lambda_min))
         rows.append(row)
-        log(f"  sweep beta={beta:g}: {'ok' if res.success else 'failed'} "
-            f"({res.timing['total']:.2f} s)")
+        log(
+            f"  sweep beta={beta:g}: {'ok' if res.success else 'failed'} "
+            f"({res.timing['total']:.2f} s)"
+        )
         pd.DataFrame(rows).to_csv(out.parent / "sweep.csv", index=False)
         if not res.success:
             break
@@ -275,40 +345,62 @@ def reproduce(
         for planner in planners:
             t0 = time.perf_counter()
             res, rep, ev, ev_paper = _plan_case(
-                scn, planner, out / f"case{case}" / planner, path.read_text(), trials=trials,
-                paper_trials=paper_trials, seed=seed, workers=workers,
+                scn,
+                planner,
+                out / f"case{case}" / planner,
+                path.read_text(),
+                trials=trials,
+                paper_trials=paper_trials,
+                seed=seed,
+                workers=workers,
                 dask_address=dask_address,
                 plan_options={**plan_options, "anchor_release": anchor_release},
-                resume=resume)
+                resume=resume,
+            )
             results[(case, planner)] = res
             rows.append(_row(case, scn, planner, res, rep, ev, ev_paper))
             table = _with_paper(pd.DataFrame(rows))
             table.to_csv(out / "table1.csv", index=False)
             (out / "table1.md").write_text(table_markdown(table))
             status = "ok" if res.success else f"FAILED ({res.reason})"
-            log(f"case {case} {planner:<16} {status}: plan {res.timing['total']:.2f} s, "
+            log(
+                f"case {case} {planner:<16} {status}: plan {res.timing['total']:.2f} s, "
                 f"LC-violating timesteps {rep.lc_violating_timesteps}, "
-                f"{time.perf_counter() - t0:.1f} s with evaluation")
+                f"{time.perf_counter() - t0:.1f} s with evaluation"
+            )
     table = _with_paper(pd.DataFrame(rows))
 
     sweep_df = None
     if sweep and sweep_case in scenarios and "lcgp" in planners:
         log(f"trade-off sweep on case {sweep_case}")
-        sweep_df = run_sweep(scenarios[sweep_case], out / "sweep", sweep, trials=trials,
-                             seed=seed, workers=workers, dask_address=dask_address,
-                             max_orderings=min(3, max_orderings), log=log,
-                             lcgp_options={"order": order, "anchor_release": anchor_release})
+        sweep_df = run_sweep(
+            scenarios[sweep_case],
+            out / "sweep",
+            sweep,
+            trials=trials,
+            seed=seed,
+            workers=workers,
+            dask_address=dask_address,
+            max_orderings=min(3, max_orderings),
+            log=log,
+            lcgp_options={"order": order, "anchor_release": anchor_release},
+        )
 
     written: list[Path] = []
     if figures:
         written = make_figures(out, table, scenarios, results, sweep_df, sweep_case)
-    return ReproduceResult(out=out, table=table, sweep=sweep_df, figures=written,
-                           elapsed=time.perf_counter() - t_start)
+    return ReproduceResult(
+        out=out, table=table, sweep=sweep_df, figures=written, elapsed=time.perf_counter() - t_start
+    )
 
 
 def make_figures(
-    out: Path, table: pd.DataFrame, scenarios: dict[int, Scenario],
-    results: dict[tuple[int, str], Any], sweep: pd.DataFrame | None, sweep_case: int,
+    out: Path,
+    table: pd.DataFrame,
+    scenarios: dict[int, Scenario],
+    results: dict[tuple[int, str], Any],
+    sweep: pd.DataFrame | None,
+    sweep_case: int,
 ) -> list[Path]:
     """Fig. 2-like snapshots, Fig. 3-like MLE bars, lambda_min profiles, a GIF, the trade-off."""
     from lcgp_gtsam.report import figures as fig
@@ -319,25 +411,45 @@ def make_figures(
     snap_case = 2 if (2, "lcgp") in results else next(iter(scenarios), None)
     if snap_case is not None and (snap_case, "lcgp") in results:
         res = results[(snap_case, "lcgp")]
-        written.append(fig.snapshot_figure(scenarios[snap_case], res.trajectories,
-                                           fdir / f"snapshots_case{snap_case}.png",
-                                           title=f"LCGP, case {snap_case}"))
-        written.append(fig.animate_plan(scenarios[snap_case], res.trajectories,
-                                        fdir / f"lcgp_case{snap_case}.gif"))
-    bars = table.rename(columns={"mle_m": "mle_mean", "mle_ci95_low": "mle_ci_low",
-                                 "mle_ci95_high": "mle_ci_high"})
+        written.append(
+            fig.snapshot_figure(
+                scenarios[snap_case],
+                res.trajectories,
+                fdir / f"snapshots_case{snap_case}.png",
+                title=f"LCGP, case {snap_case}",
+            )
+        )
+        written.append(
+            fig.animate_plan(
+                scenarios[snap_case], res.trajectories, fdir / f"lcgp_case{snap_case}.gif"
+            )
+        )
+    bars = table.rename(
+        columns={"mle_m": "mle_mean", "mle_ci95_low": "mle_ci_low", "mle_ci95_high": "mle_ci_high"}
+    )
     written.append(fig.mle_bar_chart(bars, fdir / "mle_by_case.png"))
     for case, scn in scenarios.items():
-        profiles = {p: r.lambda_min for (c, p), r in results.items()
-                    if c == case and r.lambda_min is not None}
-        written.append(fig.lambda_min_figure(scn.name, profiles, scn.constraints.e_optimality,
-                                             fdir / f"lambda_min_case{case}.png"))
+        profiles = {
+            p: r.lambda_min
+            for (c, p), r in results.items()
+            if c == case and r.lambda_min is not None
+        }
+        written.append(
+            fig.lambda_min_figure(
+                scn.name,
+                profiles,
+                scn.constraints.e_optimality,
+                fdir / f"lambda_min_case{case}.png",
+            )
+        )
     if sweep is not None and len(sweep):
         refs = {}
         for p in ("astar", "rrt"):
             r = table[(table["case"] == sweep_case) & (table["planner"] == p)]
             if len(r) and bool(r["success"].iloc[0]):
-                refs[p] = {"mle_mean": float(r["mle_m"].iloc[0]),
-                           "ad_mean": float(r["ad_m"].iloc[0])}
+                refs[p] = {
+                    "mle_mean": float(r["mle_m"].iloc[0]),
+                    "ad_mean": float(r["ad_m"].iloc[0]),
+                }
         written.append(fig.tradeoff_figure(sweep, refs, fdir / f"tradeoff_case{sweep_case}.png"))
     return written

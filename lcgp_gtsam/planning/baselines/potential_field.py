@@ -111,8 +111,7 @@ class _Field:
         self.p = params
         self.radius = scenario.robot_radius
         self.circles = scenario.circle_obstacles()
-        self.polygons = [shapely.Polygon(pts) for ob in scenario.obstacles
-                         for pts in ob.polygons()]
+        self.polygons = [shapely.Polygon(pts) for ob in scenario.obstacles for pts in ob.polygons()]
         self.bounds = np.array(scenario.bounds, dtype=float)
         self.goals = scenario.goals
         self.anchors = scenario.anchors
@@ -153,8 +152,9 @@ class _Field:
 
     def lc_force(self, x: np.ndarray) -> tuple[np.ndarray, float]:
         """Barrier force k_lc (lam_act / lambda_min - 1) grad lambda_min below lam_act."""
-        lam, grad = lambda_min_gradient(x, self.anchors, self.scenario.sensing_radius,
-                                        self.scenario.noise)
+        lam, grad = lambda_min_gradient(
+            x, self.anchors, self.scenario.sensing_radius, self.scenario.noise
+        )
         act = self.p["lc_activation"]
         if self.p["lc_gain"] == 0 or not np.isfinite(lam) or lam >= act:
             return np.zeros_like(x), lam
@@ -232,11 +232,18 @@ def plan_potential_field(
     beta = scenario.constraints.e_optimality
     act = lc_activation if lc_activation is not None else (4.0 * beta if beta else 1.0)
     params: dict[str, Any] = {
-        "step": step, "attraction": attraction, "obstacle_gain": obstacle_gain,
-        "obstacle_influence": obstacle_influence, "robot_gain": robot_gain,
-        "robot_influence": robot_influence, "lc_gain": lc_gain, "lc_activation": act,
-        "max_iterations": max_iterations, "stall_window": stall_window,
-        "stall_tolerance": stall_tolerance, "max_halvings": max_halvings,
+        "step": step,
+        "attraction": attraction,
+        "obstacle_gain": obstacle_gain,
+        "obstacle_influence": obstacle_influence,
+        "robot_gain": robot_gain,
+        "robot_influence": robot_influence,
+        "lc_gain": lc_gain,
+        "lc_activation": act,
+        "max_iterations": max_iterations,
+        "stall_window": stall_window,
+        "stall_tolerance": stall_tolerance,
+        "max_halvings": max_halvings,
     }
     field = _Field(scenario, params)
     t1 = time.perf_counter()
@@ -291,19 +298,28 @@ def plan_potential_field(
         # the farthest three by name, so the one-line reason stays short
         far = away[np.argsort(-remaining[away], kind="stable")][:3]
         who = f"{len(away)} robot(s), farthest " + ", ".join(
-            f"{names[i]} ({remaining[i]:.2f} m)" for i in far)
+            f"{names[i]} ({remaining[i]:.2f} m)" for i in far
+        )
         total = float(remaining.sum())
         if outcome == "stuck":
-            reason = (f"stuck in a local minimum at t={t}: the total distance to the goals "
-                      f"({total:.2f} m) has not improved by {stall_tolerance:g} m in "
-                      f"{stall_window} iterations; not at their goals: {who}")
+            reason = (
+                f"stuck in a local minimum at t={t}: the total distance to the goals "
+                f"({total:.2f} m) has not improved by {stall_tolerance:g} m in "
+                f"{stall_window} iterations; not at their goals: {who}"
+            )
         else:
-            reason = (f"iteration budget of {max_iterations} exhausted at t={t} (total "
-                      f"distance to the goals {total:.2f} m); not at their goals: {who}")
+            reason = (
+                f"iteration budget of {max_iterations} exhausted at t={t} (total "
+                f"distance to the goals {total:.2f} m); not at their goals: {who}"
+            )
     attempt = OrderingAttempt(
-        order=names, success=outcome is None, failed_robot=failed,
-        failed_timestep=t if outcome is not None else None, reason=reason,
-        search_time=t2 - t1, robots_planned=len(names),
+        order=names,
+        success=outcome is None,
+        failed_robot=failed,
+        failed_timestep=t if outcome is not None else None,
+        reason=reason,
+        search_time=t2 - t1,
+        robots_planned=len(names),
     )
     planned = np.ones(len(names), dtype=bool)
     return PlanResult(
@@ -318,7 +334,11 @@ def plan_potential_field(
         lambda_min=lambda_min_profile(scenario, traj, planned),
         info={
             "potential_field": params,
-            "search": {"iterations": t, "lc_active_iterations": lc_active,
-                       "shrunk_iterations": shrunk, "arrived": int(arrived.sum())},
+            "search": {
+                "iterations": t,
+                "lc_active_iterations": lc_active,
+                "shrunk_iterations": shrunk,
+                "arrived": int(arrived.sum()),
+            },
         },
     )

@@ -64,8 +64,13 @@ class RRTStats:
     per_robot: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"iterations": self.iterations, "nodes": self.nodes, "waits": self.waits,
-                "trees": self.trees, "per_robot": self.per_robot}
+        return {
+            "iterations": self.iterations,
+            "nodes": self.nodes,
+            "waits": self.waits,
+            "trees": self.trees,
+            "per_robot": self.per_robot,
+        }
 
 
 class _Tree:
@@ -231,13 +236,17 @@ def rrt_robot_planner(
             new = q.copy() if dist <= step else p + delta * (step / dist)
             if dist > 0.0 and not world.segment_free(p, new):
                 continue
-            if dist == 0.0 or not motions_clear(p, new[None], network.at(t), network.at(t + 1),
-                                                min_sep)[0]:
+            if (
+                dist == 0.0
+                or not motions_clear(p, new[None], network.at(t), network.at(t + 1), min_sep)[0]
+            ):
                 # The sample is the node itself (typically a goal the robot may not rest at
                 # yet), or only a planned robot is in the way: extend by zero, i.e. wait one
                 # timestep, which can help only while the planned network still moves.
-                if t < end and motions_clear(p, p[None], network.at(t), network.at(t + 1),
-                                             min_sep)[0]:
+                if (
+                    t < end
+                    and motions_clear(p, p[None], network.at(t), network.at(t + 1), min_sep)[0]
+                ):
                     w = tree.add(p, t + 1, k)
                     waits += 1
                     found = try_goal(w)
@@ -286,16 +295,25 @@ def plan_rrt(
     t1 = time.perf_counter()
     stats = RRTStats()
     robot_planner = rrt_robot_planner(
-        scenario, world, step=step, goal_bias=goal_bias, max_iterations=max_iterations,
-        seed=seed, stats=stats,
+        scenario,
+        world,
+        step=step,
+        goal_bias=goal_bias,
+        max_iterations=max_iterations,
+        seed=seed,
+        stats=stats,
     )
     outcome = plan_prioritized(
         scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
     )
     t2 = time.perf_counter()
     info = {
-        "rrt": {"step": step, "goal_bias": goal_bias, "max_iterations": max_iterations,
-                "seed": scenario.seed if seed is None else int(seed)},
+        "rrt": {
+            "step": step,
+            "goal_bias": goal_bias,
+            "max_iterations": max_iterations,
+            "seed": scenario.seed if seed is None else int(seed),
+        },
         "search": stats.to_dict(),
     }
     return prioritized_result("rrt", scenario, outcome, (t0, t1, t2), info)

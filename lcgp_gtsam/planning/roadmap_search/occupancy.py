@@ -50,8 +50,11 @@ class NetworkOccupancy:
             raise ValueError("neighbors must have one entry per node")
         self.edge_offset = np.concatenate([[0], np.cumsum(degree)]).astype(np.intp)
         self.edge_from = np.repeat(np.arange(len(self.nodes), dtype=np.intp), degree)
-        self.edge_to = (np.concatenate([np.asarray(nb, dtype=np.intp) for nb in neighbors])
-                        if degree.sum() else np.zeros(0, dtype=np.intp))
+        self.edge_to = (
+            np.concatenate([np.asarray(nb, dtype=np.intp) for nb in neighbors])
+            if degree.sum()
+            else np.zeros(0, dtype=np.intp)
+        )
         a, b = self.nodes[self.edge_from], self.nodes[self.edge_to]
         self.edge_length = np.sqrt(((b - a) ** 2).sum(axis=1))
         self._half_edge = 0.5 * float(self.edge_length.max()) if len(a) else 0.0
@@ -174,12 +177,14 @@ class NetworkOccupancy:
         if self.edge_tree is None:
             return
         seg = np.sqrt(((a1 - a0) ** 2).sum(axis=1))
-        rows, cols = self._pairs(0.5 * (a0 + a1), self.min_separation + self._half_edge
-                                 + 0.5 * seg, self.edge_tree)
+        rows, cols = self._pairs(
+            0.5 * (a0 + a1), self.min_separation + self._half_edge + 0.5 * seg, self.edge_tree
+        )
         if not len(rows):
             return
-        dist = closest_approach(self.nodes[self.edge_from[cols]], self.nodes[self.edge_to[cols]],
-                                a0[rows], a1[rows])
+        dist = closest_approach(
+            self.nodes[self.edge_from[cols]], self.nodes[self.edge_to[cols]], a0[rows], a1[rows]
+        )
         hit = dist < self.min_separation
         if steps is None:
             self.move_blocked[rest_from:, cols[hit]] = True

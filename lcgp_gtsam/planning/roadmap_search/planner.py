@@ -93,10 +93,18 @@ def roadmap_robot_planner(
 
         def run(hold: int) -> tuple[list[int], SearchStats]:
             if search == "sweep":
-                return sweep_path(roadmap.positions, roadmap.start_nodes[i], goal,
-                                  heuristics[goal][0], valid, network, occupancy,
-                                  objective=objective, release=hold,
-                                  from_start=roadmap.distances_to(roadmap.start_nodes[i]))
+                return sweep_path(
+                    roadmap.positions,
+                    roadmap.start_nodes[i],
+                    goal,
+                    heuristics[goal][0],
+                    valid,
+                    network,
+                    occupancy,
+                    objective=objective,
+                    release=hold,
+                    from_start=roadmap.distances_to(roadmap.start_nodes[i]),
+                )
             return search_path(
                 roadmap.positions,
                 roadmap.neighbors,

@@ -240,8 +240,13 @@ def search_path(
         if near is None:
             return np.ones(len(cand), dtype=bool)
         if planar and len(cand) == 1:
-            ok = np.array([_move_clear_2d(positions[v].tolist(), positions[cand[0]].tolist(),
-                                          near[2], min_separation)])
+            ok = np.array(
+                [
+                    _move_clear_2d(
+                        positions[v].tolist(), positions[cand[0]].tolist(), near[2], min_separation
+                    )
+                ]
+            )
         else:
             ok = motions_clear(positions[v], positions[cand], near[0], near[1], min_separation)
         stats.motion_rejections += int(len(ok) - ok.sum())
@@ -355,32 +360,37 @@ def search_path(
         ok = valid_batch(cand, s0 + 1, v)
         if ok.any():
             ok[ok] = moves_clear(v, cand[ok], eids[ok], s0)
-        for u, du_, e_, good in zip(cand.tolist(), step.tolist(), eids.tolist(), ok.tolist(),
-                                    strict=True):
+        for u, du_, e_, good in zip(
+            cand.tolist(), step.tolist(), eids.tolist(), ok.tolist(), strict=True
+        ):
             if good:
                 push_label(u, s0 + 1, g + du_, lid, s0, du_, e_)
             elif s0 < last:
-                heappush(heap, (*priority(g + du_, s0 + 2, u), next(counter), _RETRY,
-                                lid, u, du_, e_, s0 + 1))
+                heappush(
+                    heap,
+                    (*priority(g + du_, s0 + 2, u), next(counter), _RETRY, lid, u, du_, e_, s0 + 1),
+                )
 
     if found is not None:
         return _unwind(labels, found), stats
     if max_expansions is not None and stats.expanded >= max_expansions:
         raise NoPath(stats.max_t, f"search budget of {max_expansions} expansions exhausted", stats)
     if stats.max_t < layer:
-        reason = (f"its valid set ran out at t={stats.max_t + 1}: no valid, collision-free "
-                  f"state is reachable then ({stats.expanded} states explored; closest approach "
-                  f"{stats.best_h:.2f} m of roadmap distance to the goal)")
+        reason = (
+            f"its valid set ran out at t={stats.max_t + 1}: no valid, collision-free "
+            f"state is reachable then ({stats.expanded} states explored; closest approach "
+            f"{stats.best_h:.2f} m of roadmap distance to the goal)"
+        )
         raise NoPath(stats.max_t + 1, reason, stats)
-    reason = (f"the goal is not reachable within its valid set, even after every planned robot "
-              f"is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap distance "
-              f"to the goal ({stats.expanded} states explored)")
+    reason = (
+        f"the goal is not reachable within its valid set, even after every planned robot "
+        f"is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap distance "
+        f"to the goal ({stats.expanded} states explored)"
+    )
     raise NoPath(end, reason, stats)
 
 
-def _move_clear_2d(
-    here: list[float], to: list[float], others: list, min_separation: float
-) -> bool:
+def _move_clear_2d(here: list[float], to: list[float], others: list, min_separation: float) -> bool:
     """``motions_clear`` for one planar move, in scalar arithmetic (the same operations as
     ``motion.closest_approach``): far cheaper than numpy for the few robots near one node."""
     hx, hy = here

@@ -81,8 +81,19 @@ def sweep_path(
     while True:
         bound = bounds[k]
         try:
-            path, stats, cost = _sweep(positions, start, goal, heuristic, valid, network,
-                                       occupancy, objective, release, bound, from_start)
+            path, stats, cost = _sweep(
+                positions,
+                start,
+                goal,
+                heuristic,
+                valid,
+                network,
+                occupancy,
+                objective,
+                release,
+                bound,
+                from_start,
+            )
         except NoPath as exc:
             _add_counts(exc.stats, done)
             if bound == math.inf:
@@ -177,9 +188,11 @@ def _sweep(
         live = np.flatnonzero(np.isfinite(g))
         goal_g.append(float(g[goal]))
         if len(live) == 0:
-            reason = (f"its valid set ran out at t={t + 1}: no valid, collision-free state is "
-                      f"reachable then ({stats.expanded} states explored; closest approach "
-                      f"{stats.best_h:.2f} m of roadmap distance to the goal)")
+            reason = (
+                f"its valid set ran out at t={t + 1}: no valid, collision-free state is "
+                f"reachable then ({stats.expanded} states explored; closest approach "
+                f"{stats.best_h:.2f} m of roadmap distance to the goal)"
+            )
             raise NoPath(t + 1, reason, stats)
         _note(stats, heuristic, live, t + 1)
 
@@ -214,9 +227,11 @@ def _sweep(
         or (objective == "distance" and round(best_static[0], 9) < round(layer_g[best_layer], 9))
     )
     if best_layer is None and best_static is None:
-        reason = (f"the goal is not reachable within its valid set, even after every planned "
-                  f"robot is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap "
-                  f"distance to the goal ({stats.expanded} states explored)")
+        reason = (
+            f"the goal is not reachable within its valid set, even after every planned "
+            f"robot is at rest (t={end}); closest approach {stats.best_h:.2f} m of roadmap "
+            f"distance to the goal ({stats.expanded} states explored)"
+        )
         raise NoPath(end, reason, stats)
     if use_static:
         assert best_static is not None and static is not None
@@ -278,10 +293,13 @@ def _static_distances(
 
     def from_goal(sel: np.ndarray, weight: np.ndarray | None):
         # reversed edges: distances from the goal here are distances to it in the roadmap
-        graph = csr_matrix((np.ones(int(sel.sum())) if weight is None else weight[sel],
-                            (dst[sel], src[sel])), shape=(n, n))
-        return dijkstra(graph, directed=True, indices=goal, return_predecessors=True,
-                        unweighted=weight is None)
+        graph = csr_matrix(
+            (np.ones(int(sel.sum())) if weight is None else weight[sel], (dst[sel], src[sel])),
+            shape=(n, n),
+        )
+        return dijkstra(
+            graph, directed=True, indices=goal, return_predecessors=True, unweighted=weight is None
+        )
 
     # Lexicographic, in two exact passes: the primary cost to the goal, then the secondary
     # one over the edges that keep the primary optimal (to TIE_TOL for distances).
@@ -325,8 +343,9 @@ def _along(nodes: np.ndarray, nxt: np.ndarray, reach: np.ndarray) -> tuple[np.nd
     return length, hops
 
 
-def _unwind(preds: list[np.ndarray], edge_from: np.ndarray, node: int, layer: int,
-            start: int) -> list[int]:
+def _unwind(
+    preds: list[np.ndarray], edge_from: np.ndarray, node: int, layer: int, start: int
+) -> list[int]:
     """Nodes per timestep 0..layer ending at ``node``, from the per-layer predecessors."""
     path = [node]
     v = node
