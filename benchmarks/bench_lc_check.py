@@ -66,7 +66,7 @@ def main() -> None:
     lo, hi = pos.min(axis=0) - 4.0, pos.max(axis=0) + 4.0
     cands = rng.uniform(lo, hi, (1000, 2))
     ext_anchors = np.r_[anchors, False]
-    con = LocalizabilityConstraint(e_optimality=BETA)
+    con = LocalizabilityConstraint(e_bound=BETA)
 
     checker = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, con)
     exact_only = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, con, screen=False)
@@ -109,7 +109,7 @@ def main() -> None:
     lam_all = checker.lambda_min(cands)
     beta_hard = float(np.median(lam_all))
     hard = IncrementalLCChecker(
-        pos, anchors, RADIUS, NOISE, LocalizabilityConstraint(e_optimality=beta_hard)
+        pos, anchors, RADIUS, NOISE, LocalizabilityConstraint(e_bound=beta_hard)
     )
     hard_ok = hard.check(cands)
     hard_ref = lam_all >= beta_hard
@@ -122,7 +122,7 @@ def main() -> None:
         anchors,
         RADIUS,
         NOISE,
-        LocalizabilityConstraint(e_optimality=BETA, a_optimality=a_bound),
+        LocalizabilityConstraint(e_bound=BETA, a_bound=a_bound),
     )
 
     rows = [

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from lcgp_gtsam.model.scenario import load_scenario
+from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.verify import check_trajectories
 

@@ -1,10 +1,10 @@
 """Write the bundled scenario files: the paper's five cases and a family of larger ones.
 
-The five cases are the exact data of the paper's section V (lcgp_gtsam/data/paper_table1.csv
+The five cases are the exact data of the paper's section V (data/paper_table1.csv
 holds the table they reproduce). The scaling family keeps the case-5 density: n robots start
 in a block in the lower-left of a square world of side 35 * sqrt(n / 20) with an S-shaped pair
 of dividers and must reach a block in the upper-right; every seventh robot is an anchor.
-Run: python evaluation/make_scenarios.py
+Run: python benchmarks/make_scale_scenarios.py
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ S = 35.0
 COMMON = {
     "sensing_radius": 8.0,
     "noise": {"model": "gaussian", "sigma": 0.25},
-    "constraints": {"e_optimality": 0.25, "a_optimality": None},
+    "constraints": {"e_bound": 0.25, "a_bound": None},
     "robot_radius": 0.2,
     "roadmap": {"samples": 850, "max_edge": 2.0, "neighbors": 9, "margin": 0.1},
     "seed": 0,

@@ -1,48 +1,94 @@
 """lcgp-gtsam: localizability-constrained prioritized planning for range-only robot networks.
 
-The public API, importable from the package root (loaded lazily, so ``lcgp --help`` stays fast):
+The public API. Names are loaded on first use, so ``import lcgp_gtsam`` and loading a scenario
+need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see every name.
 
-- ``load_scenario``, ``Scenario``: scenario files and objects
-- ``World``, ``build_roadmap``: free-space queries and the shared Halton roadmap
-- ``plan``, ``PlanResult``: LCGP and the baselines (``planner="lcgp" | "astar" | "rrt" |
-  "potential-field"``)
-- ``check_trajectories``: independent verification of any trajectories
-- ``evaluate``, ``EvaluationResult``: Monte Carlo localization (ALE, MLE, AD, CRLB)
-- ``reproduce``: the paper's Table I and figures
-- ``fim_gtsam``, ``LocalizabilityConstraint``, ``localize``: the estimation core
+- Model: ``load_scenario``, ``Scenario``, ``LocalizabilityConstraint``, ``RangeNoise``,
+  ``World``, ``build_roadmap``, ``bundled_scenarios``
+- Estimation: ``fim_gtsam``, ``localize``, ``LocalizationStatus``
+- Planning: ``plan``, ``PlanResult``
+- Verification: ``check_trajectories``
+- Monte Carlo: ``evaluate``, ``EvaluationResult``
+- Reports: ``reproduce``
+- Errors: ``InputError``, ``LCGPError``
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from lcgp_gtsam.errors import InputError, LCGPError, ScenarioError
 
 __version__ = "0.1.0"
 
-_EXPORTS = {
+_LAZY = {
     "Scenario": "lcgp_gtsam.model.scenario",
-    "load_scenario": "lcgp_gtsam.model.scenario",
+    "load_scenario": "lcgp_gtsam.model.schema",
+    "bundled_scenarios": "lcgp_gtsam.model.bundled",
+    "LocalizabilityConstraint": "lcgp_gtsam.model.constraints",
+    "RangeNoise": "lcgp_gtsam.model.noise",
     "World": "lcgp_gtsam.model.world",
     "build_roadmap": "lcgp_gtsam.model.roadmap",
-    "plan": "lcgp_gtsam.planning",
-    "PlanResult": "lcgp_gtsam.planning",
-    "check_trajectories": "lcgp_gtsam.verify",
-    "evaluate": "lcgp_gtsam.montecarlo",
-    "EvaluationResult": "lcgp_gtsam.montecarlo",
-    "reproduce": "lcgp_gtsam.report.reproduce",
     "fim_gtsam": "lcgp_gtsam.estimation.fim",
-    "LocalizabilityConstraint": "lcgp_gtsam.estimation.lc",
-    "localize": "lcgp_gtsam.estimation",
-    "RangeNoise": "lcgp_gtsam.model.noise",
+    "localize": "lcgp_gtsam.estimation.localize",
+    "LocalizationStatus": "lcgp_gtsam.estimation.localize",
+    "plan": "lcgp_gtsam.planning.api",
+    "PlanResult": "lcgp_gtsam.planning.result",
+    "check_trajectories": "lcgp_gtsam.verify",
+    "evaluate": "lcgp_gtsam.montecarlo.api",
+    "EvaluationResult": "lcgp_gtsam.montecarlo.api",
+    "reproduce": "lcgp_gtsam.report.reproduce",
 }
 
-__all__ = ["__version__", *_EXPORTS]
+__all__ = [
+    "EvaluationResult",
+    "InputError",
+    "LCGPError",
+    "LocalizabilityConstraint",
+    "LocalizationStatus",
+    "PlanResult",
+    "RangeNoise",
+    "Scenario",
+    "ScenarioError",
+    "World",
+    "__version__",
+    "build_roadmap",
+    "bundled_scenarios",
+    "check_trajectories",
+    "evaluate",
+    "fim_gtsam",
+    "load_scenario",
+    "localize",
+    "plan",
+    "reproduce",
+]
+
+if TYPE_CHECKING:
+    from lcgp_gtsam.estimation.fim import fim_gtsam
+    from lcgp_gtsam.estimation.localize import LocalizationStatus, localize
+    from lcgp_gtsam.model.bundled import bundled_scenarios
+    from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+    from lcgp_gtsam.model.noise import RangeNoise
+    from lcgp_gtsam.model.roadmap import build_roadmap
+    from lcgp_gtsam.model.scenario import Scenario
+    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.world import World
+    from lcgp_gtsam.montecarlo.api import EvaluationResult, evaluate
+    from lcgp_gtsam.planning.api import plan
+    from lcgp_gtsam.planning.result import PlanResult
+    from lcgp_gtsam.report.reproduce import reproduce
+    from lcgp_gtsam.verify import check_trajectories
 
 
 def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
+    module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'lcgp_gtsam' has no attribute {name!r}")
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value
     return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

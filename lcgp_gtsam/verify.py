@@ -244,8 +244,7 @@ def check_trajectories(
                         "lc",
                         t,
                         (),
-                        f"lambda_min = {lam[t]:.4g}, "
-                        f"bound {c.e_optimality}, A-bound {c.a_optimality}",
+                        f"lambda_min = {lam[t]:.4g}, bound {c.e_bound}, A-bound {c.a_bound}",
                     )
                 )
     rep.lambda_min, rep.lc_ok = lam, ok

@@ -13,7 +13,8 @@ import pytest
 
 from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.model.noise import RangeNoise
-from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.planning.api import PLANNERS, plan
 from lcgp_gtsam.planning.baselines.potential_field import lambda_min_gradient
 from lcgp_gtsam.planning.baselines.rrt import plan_rrt

@@ -51,12 +51,12 @@ def expected_and_exempt(lam, aval, con, scale=1.0):
     ok = ~np.isnan(lam)
     exempt = np.zeros(lam.shape, bool)
     if con.e_active:
-        beta = con.e_optimality
+        beta = con.e_bound
         with np.errstate(invalid="ignore"):
             ok &= lam >= beta
             exempt |= np.abs(lam - beta) <= REL * abs(beta) + 1e-12 * scale
     if con.a_active:
-        alpha = con.a_optimality
+        alpha = con.a_bound
         with np.errstate(invalid="ignore"):
             ok &= aval >= alpha
             exempt |= np.isfinite(aval) & (np.abs(aval - alpha) <= a_tol(aval, scale) * abs(alpha))
@@ -79,22 +79,22 @@ def grid_network(d: int = 2):
 def test_constraint_semantics():
     f = np.diag([2.0, 4.0])  # lambda_min 2, a = -0.75
     assert LocalizabilityConstraint().is_trivial
-    assert LocalizabilityConstraint(e_optimality=0.0).is_trivial
-    assert not LocalizabilityConstraint(a_optimality=-1.0).is_trivial
-    assert LocalizabilityConstraint(e_optimality=2.0).satisfied(f)
-    assert not LocalizabilityConstraint(e_optimality=2.0 + 1e-9).satisfied(f)
-    assert LocalizabilityConstraint(a_optimality=-0.75).satisfied(f)
-    assert not LocalizabilityConstraint(a_optimality=-0.7).satisfied(f)
-    both = LocalizabilityConstraint(e_optimality=1.0, a_optimality=-0.7)
+    assert LocalizabilityConstraint(e_bound=0.0).is_trivial
+    assert not LocalizabilityConstraint(a_bound=-1.0).is_trivial
+    assert LocalizabilityConstraint(e_bound=2.0).satisfied(f)
+    assert not LocalizabilityConstraint(e_bound=2.0 + 1e-9).satisfied(f)
+    assert LocalizabilityConstraint(a_bound=-0.75).satisfied(f)
+    assert not LocalizabilityConstraint(a_bound=-0.7).satisfied(f)
+    both = LocalizabilityConstraint(e_bound=1.0, a_bound=-0.7)
     assert not both.satisfied(f)
     assert both.margin(f) == pytest.approx(-0.05)
     assert both.values(f) == {"lambda_min": pytest.approx(2.0), "a_opt": pytest.approx(-0.75)}
     assert LocalizabilityConstraint().margin(f) == np.inf
     singular = np.diag([1.0, 0.0])
-    assert not LocalizabilityConstraint(a_optimality=-1e9).satisfied(singular)
-    assert LocalizabilityConstraint(e_optimality=1.0, a_optimality=0.0).satisfied(np.zeros((0, 0)))
+    assert not LocalizabilityConstraint(a_bound=-1e9).satisfied(singular)
+    assert LocalizabilityConstraint(e_bound=1.0, a_bound=0.0).satisfied(np.zeros((0, 0)))
     with pytest.raises(InputError):
-        LocalizabilityConstraint(e_optimality=float("nan"))
+        LocalizabilityConstraint(e_bound=float("nan"))
 
 
 # ----------------------------------------------------------------------------- fixed cases
@@ -112,13 +112,13 @@ def test_grid_network_matches_brute_force(d, model):
     lam_old = e_optimality(f_old)
     finite = np.isfinite(aval)
     for con in [
-        LocalizabilityConstraint(e_optimality=0.25 * lam_old),
-        LocalizabilityConstraint(e_optimality=float(np.nanmedian(lam))),
-        LocalizabilityConstraint(e_optimality=lam_old * (1 - 1e-12)),  # tight: fallback
-        LocalizabilityConstraint(e_optimality=lam_old * (1 - 1e-6)),  # tight but Schur route
-        LocalizabilityConstraint(a_optimality=float(np.median(aval[finite]))),
+        LocalizabilityConstraint(e_bound=0.25 * lam_old),
+        LocalizabilityConstraint(e_bound=float(np.nanmedian(lam))),
+        LocalizabilityConstraint(e_bound=lam_old * (1 - 1e-12)),  # tight: fallback
+        LocalizabilityConstraint(e_bound=lam_old * (1 - 1e-6)),  # tight but Schur route
+        LocalizabilityConstraint(a_bound=float(np.median(aval[finite]))),
         LocalizabilityConstraint(
-            e_optimality=0.5 * lam_old, a_optimality=float(np.quantile(aval[finite], 0.3))
+            e_bound=0.5 * lam_old, a_bound=float(np.quantile(aval[finite], 0.3))
         ),
     ]:
         checker = IncrementalLCChecker(pos, anchors, 8.0, noise, con)
@@ -151,7 +151,7 @@ def test_tight_network_uses_fallback_and_stays_exact():
         (lam_old * 0.5, False),
     ]:
         checker = IncrementalLCChecker(
-            pos, anchors, 8.0, noise, LocalizabilityConstraint(e_optimality=beta)
+            pos, anchors, 8.0, noise, LocalizabilityConstraint(e_bound=beta)
         )
         assert checker.e_fallback is fallback
 
@@ -165,7 +165,7 @@ def test_violating_planned_network_can_still_accept():
     noise = RangeNoise("gaussian", 0.5)
     lam_old = e_optimality(fim_numpy(pos, anchors, 5.0, noise))
     assert lam_old == pytest.approx(4 * 2 * 0.25 / 4.25)
-    con = LocalizabilityConstraint(e_optimality=lam_old * 1.5)
+    con = LocalizabilityConstraint(e_bound=lam_old * 1.5)
     cands = np.random.default_rng(2).uniform(-3, 7, (400, 2))
     lam, aval = brute(pos, anchors, 5.0, noise, cands)
     want, exempt = expected_and_exempt(lam, aval, con)
@@ -184,8 +184,8 @@ def test_anchors_only_planned_set(d):
     cands = rng.uniform(-2, 8, (200, d))
     lam, aval = brute(pos, anchors, 6.0, noise, cands)
     for con in [
-        LocalizabilityConstraint(e_optimality=float(np.median(lam[lam > 1e-6]))),
-        LocalizabilityConstraint(a_optimality=float(np.median(aval[np.isfinite(aval)]))),
+        LocalizabilityConstraint(e_bound=float(np.median(lam[lam > 1e-6]))),
+        LocalizabilityConstraint(a_bound=float(np.median(aval[np.isfinite(aval)]))),
     ]:
         checker = IncrementalLCChecker(pos, anchors, 6.0, noise, con)
         want, exempt = expected_and_exempt(lam, aval, con)
@@ -198,7 +198,7 @@ def test_empty_planned_set_and_trivial_constraint():
     noise = RangeNoise()
     cands = np.array([[0.0, 0.0], [1.0, 1.0]])
     empty = IncrementalLCChecker(
-        np.zeros((0, 2)), np.zeros(0, bool), 5.0, noise, LocalizabilityConstraint(e_optimality=0.1)
+        np.zeros((0, 2)), np.zeros(0, bool), 5.0, noise, LocalizabilityConstraint(e_bound=0.1)
     )
     assert not empty.check(cands).any()  # no neighbours at all
     pos = np.array([[0.0, 0.0], [3.0, 0.0]])
@@ -211,7 +211,7 @@ def test_empty_planned_set_and_trivial_constraint():
 def test_lemma1_prefilter_rejects_fewer_than_d_neighbours():
     pos = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
     checker = IncrementalLCChecker(
-        pos, np.ones(3, bool), 2.0, RangeNoise(), LocalizabilityConstraint(e_optimality=1e-6)
+        pos, np.ones(3, bool), 2.0, RangeNoise(), LocalizabilityConstraint(e_bound=1e-6)
     )
     cands = np.array([[-1.0, 0.0], [1.5, 1.5], [1.5, 0.0]])  # 1, 0... and 2 neighbours
     np.testing.assert_array_equal(checker.neighbour_counts(cands), [1, 0, 2])
@@ -235,7 +235,7 @@ def test_screening_off_gives_same_answers():
     cands = np.random.default_rng(9).uniform(-5, 15, (500, 2))
     lam, _ = brute(pos, anchors, 8.0, noise, cands)
     for beta in (0.25, float(np.median(lam))):
-        con = LocalizabilityConstraint(e_optimality=beta)
+        con = LocalizabilityConstraint(e_bound=beta)
         a = IncrementalLCChecker(pos, anchors, 8.0, noise, con).check(cands)
         b = IncrementalLCChecker(pos, anchors, 8.0, noise, con, screen=False).check(cands)
         np.testing.assert_array_equal(a, b)
@@ -299,7 +299,7 @@ def test_checker_equals_brute_force(scn):
         beta = float(np.quantile(lam[nonsingular], quantile)) * factor
     if mode in ("A", "both") and finite_a.size:
         alpha = float(np.quantile(finite_a, quantile)) * factor
-    con = LocalizabilityConstraint(e_optimality=beta, a_optimality=alpha)
+    con = LocalizabilityConstraint(e_bound=beta, a_bound=alpha)
     checker = IncrementalLCChecker(pos, anchors, radius, noise, con)
     got = checker.check(cands)
     scale = max(1.0, np.abs(f_old).max(initial=0.0), float(np.nanmax(np.abs(lam), initial=0.0)))
@@ -345,7 +345,7 @@ def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(scre
     lam, _ = brute(pos, anchors, 4.0, noise, cands)
     # below lambda_min(F_old), so that the Schur route (not the full-FIM fallback) decides
     lam_old = e_optimality(fim_numpy(pos, anchors, 4.0, noise))
-    con = LocalizabilityConstraint(e_optimality=0.99 * lam_old)
+    con = LocalizabilityConstraint(e_bound=0.99 * lam_old)
     checker = IncrementalLCChecker(pos, anchors, 4.0, noise, con, screen=screen)
     assert not checker.e_fallback
     # the batch's union of non-anchor neighbours far exceeds each candidate's own

@@ -226,10 +226,10 @@ def test_unlocalizable_timestep_is_counted_and_excluded():
 
 
 def test_fim_measures_equal_the_estimation_package():
-    """lambda_min, CRLB and the LC verdict agree with fim.e_optimality / fim.crlb / satisfied."""
+    """lambda_min, CRLB and the LC verdict agree with fim.e_bound / fim.crlb / satisfied."""
     from lcgp_gtsam.estimation import crlb, e_optimality, fim_batch
     from lcgp_gtsam.estimation.fim import is_singular_spectrum
-    from lcgp_gtsam.estimation.lc import LocalizabilityConstraint
+    from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.montecarlo.api import fim_measures
 
     scn = make_scenario()
@@ -241,9 +241,9 @@ def test_fim_measures_equal_the_estimation_package():
     singular = is_singular_spectrum(spectra[:, 0], spectra[:, -1])
     assert singular.tolist() == [False, False, True, False, False]
     for lc in (
-        LocalizabilityConstraint(e_optimality=0.25),
-        LocalizabilityConstraint(e_optimality=None, a_optimality=-0.3),
-        LocalizabilityConstraint(e_optimality=5.0, a_optimality=-0.5),
+        LocalizabilityConstraint(e_bound=0.25),
+        LocalizabilityConstraint(e_bound=None, a_bound=-0.3),
+        LocalizabilityConstraint(e_bound=5.0, a_bound=-0.5),
         LocalizabilityConstraint(),
     ):
         lam, bound, ok = fim_measures(fims, singular, 2, lc)

@@ -214,13 +214,13 @@ def test_tradeoff_figure_marks_failed_bounds(tmp_path):
 
 
 def test_real_astar_plan_violations_match_lambda_min(case_files, tmp_path):
-    from lcgp_gtsam.model.scenario import load_scenario
+    from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.planning import plan
 
     scn = load_scenario(case_files[2])
     res = plan(scn, "astar")
     ok = figures.lc_status(scn, res.trajectories)
-    assert np.array_equal(ok, res.lambda_min >= scn.constraints.e_optimality)
+    assert np.array_equal(ok, res.lambda_min >= scn.constraints.e_bound)
     assert (~ok).any()  # A* ignores the LC and loses it on case 2
     bad = int(np.flatnonzero(~ok)[0])
     assert set(figures.edge_colors(scn, res.trajectories[:, bad])) == {figures.LC_VIOLATED_COLOR}

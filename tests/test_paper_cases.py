@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lcgp_gtsam.model.scenario import load_scenario
+from lcgp_gtsam.model.schema import load_scenario
 
 STARTS_2_3 = "(2,2) (2,4) (4,2) (4,4) (6,4) (6,6) (8,6) (8,8)"
 GOALS_2_3 = "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)"
@@ -71,7 +71,7 @@ def test_case_file_matches_paper(case, case_files):
     assert scn.bounds == ((0.0, 35.0), (0.0, 35.0))
     assert scn.sensing_radius == 8.0
     assert scn.noise.model == "gaussian" and scn.noise.sigma == 0.25
-    assert scn.constraints.e_optimality == 0.25 and scn.constraints.a_optimality is None
+    assert scn.constraints.e_bound == 0.25 and scn.constraints.a_bound is None
     assert (scn.roadmap.samples, scn.roadmap.max_edge, scn.roadmap.neighbors) == (850, 2.0, 9)
     circles = scn.circle_obstacles()
     expected = np.vstack(ENV[case])

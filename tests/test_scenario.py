@@ -10,7 +10,8 @@ import pytest
 
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import ScenarioError
-from lcgp_gtsam.model.scenario import Scenario, ScenarioWarning, load_scenario, parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, ScenarioWarning
+from lcgp_gtsam.model.schema import load_scenario, parse_scenario
 
 HERE = Path(__file__).resolve().parent
 BAD = sorted((HERE / "bad_scenarios").glob("*.yaml"))
@@ -32,7 +33,7 @@ def test_issue_example_loads_as_written():
     assert len(circles) == 66
     np.testing.assert_allclose(circles[1:, 1], np.linspace(0, 35, 65))
     assert circles[-1, 1] == 35.0
-    assert scn.constraints.e_optimality == 0.25 and scn.constraints.a_optimality is None
+    assert scn.constraints.e_bound == 0.25 and scn.constraints.a_bound is None
     assert scn.noise.model == "gaussian" and scn.noise.sigma == 0.25
     assert scn.roadmap.samples == 850 and scn.roadmap.neighbors == 9
 
@@ -91,3 +92,40 @@ def test_missing_and_truly_empty_files(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["validate", str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def _case1_data() -> dict:
+    return load_scenario("case1").to_dict()
+
+
+def test_constraint_keys_new_and_old_names_load_the_same():
+    data = _case1_data()
+    data["constraints"] = {"e_bound": 0.4, "a_bound": -2.0}
+    new = Scenario.from_dict(data)
+    data["constraints"] = {"e_optimality": 0.4, "a_optimality": -2.0}
+    old = Scenario.from_dict(data)
+    assert new == old
+    assert new.constraints.e_bound == 0.4 and new.constraints.a_bound == -2.0
+    assert Scenario.from_dict(new.to_dict()) == new  # round trip writes the new names
+
+
+def test_constraint_key_given_twice_is_an_error_naming_it():
+    data = _case1_data()
+    data["constraints"] = {"e_bound": 0.4, "e_optimality": 0.3}
+    with pytest.raises(ScenarioError, match=r"constraints\.e_optimality: give e_bound or"):
+        Scenario.from_dict(data)
+
+
+def test_mistyped_key_gets_a_suggestion():
+    data = _case1_data()
+    data["sensing_radus"] = 5.0
+    with pytest.raises(
+        ScenarioError,
+        match=r"sensing_radus: unknown key \(did you mean "
+        r"'sensing_radius'\?",
+    ):
+        Scenario.from_dict(data)
+    data = _case1_data()
+    data["constraints"] = {"e_bund": 0.3}
+    with pytest.raises(ScenarioError, match=r"constraints\.e_bund: .*did you mean 'e_bound'"):
+        Scenario.from_dict(data)

@@ -87,7 +87,7 @@ robots:
   anchor: false
 sensing_radius: 8.0
 noise: {model: gaussian, sigma: 0.25}
-constraints: {e_optimality: 0.25, a_optimality: null}
+constraints: {e_bound: 0.25, a_bound: null}
 robot_radius: 0.2
 roadmap: {samples: 850, max_edge: 2.0, neighbors: 9, margin: 0.1}
 seed: 0

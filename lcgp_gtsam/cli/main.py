@@ -40,7 +40,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     import networkx as nx
 
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.scenario import load_scenario
+    from lcgp_gtsam.model.schema import load_scenario
 
     scn = load_scenario(args.scenario)
     rm = build_roadmap(scn)
@@ -58,7 +58,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         f"sensing    rho = {scn.sensing_radius:g} m, noise {scn.noise.model} "
         f"sigma = {scn.noise.sigma:g}, robot radius {scn.robot_radius:g} m"
     )
-    print(f"LC         E-optimality >= {c.e_optimality}, A-optimality >= {c.a_optimality}")
+    print(f"LC         E-optimality >= {c.e_bound}, A-optimality >= {c.a_bound}")
     print(
         f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
         f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
@@ -105,7 +105,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     import matplotlib.pyplot as plt
 
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.scenario import load_scenario
+    from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.report.drawing import draw_scenario
 
     scn = load_scenario(args.scenario)

@@ -49,7 +49,7 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_plan(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import write_plan
-    from lcgp_gtsam.model.scenario import load_scenario
+    from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.planning import plan
 
     scn = load_scenario(args.scenario)
@@ -96,7 +96,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if lam is not None and len(lam):
             print(
                 f"min lambda_min {float(lam.min()):.4f} (bound "
-                f"{scn.constraints.e_optimality}); wrote {out}/"
+                f"{scn.constraints.e_bound}); wrote {out}/"
             )
         return 0
     print(f"wrote the partial plan to {out}/")

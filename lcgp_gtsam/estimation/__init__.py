@@ -15,8 +15,9 @@ from lcgp_gtsam.estimation.graph import (
     robot_key,
     robot_of_key,
 )
-from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
+from lcgp_gtsam.estimation.lc import IncrementalLCChecker
 from lcgp_gtsam.estimation.localize import LocalizationResult, LocalizationStatus, localize
+from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 
 __all__ = [

@@ -32,7 +32,7 @@ Per candidate the pipeline is (all stages vectorized over candidates, every stag
    trailing block yields A_n (I + G)^-1 A_n^T.
 
 A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
-identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_optimality`.
+identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_bound`.
 
 Fallbacks (documented behaviour): when F_old's lambda_min is not safely above beta (including a
 planned network that itself violates the E bound) the E test is done on the full F_new with a
@@ -44,7 +44,6 @@ lambda_min, so a violating F_old does not imply a violating F_new.
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,8 +51,6 @@ from scipy.linalg import lapack
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import (
-    a_optimality,
-    e_optimality,
     fim_numpy,
     is_singular_spectrum,
 )
@@ -63,6 +60,7 @@ from lcgp_gtsam.estimation.graph import (
     check_positions,
     check_radius,
 )
+from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 
 #: The interpolation parameters t of the lower-bound family of stage 3 (t = 1 is I - G).
@@ -77,68 +75,6 @@ _EXACT_CHUNK = 32
 _GATHER_OVERHEAD = 2.0
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
-
-
-@dataclass(frozen=True)
-class LocalizabilityConstraint:
-    """User bounds on the FIM: lambda_min(F) >= e_optimality and -trace(F^-1) >= a_optimality.
-
-    A bound that is None is disabled; an E bound <= 0 is disabled too, since lambda_min of a PSD
-    matrix is never negative. The constraint is trivial when no bound is active.
-    """
-
-    e_optimality: float | None = None
-    a_optimality: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("e_optimality", "a_optimality"):
-            value = getattr(self, name)
-            ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
-            if value is not None and not (ok and math.isfinite(value)):
-                raise InputError(name, f"must be a finite number or None, got {value!r}")
-
-    @property
-    def e_active(self) -> bool:
-        """Whether the E bound can fail (beta > 0)."""
-        return self.e_optimality is not None and self.e_optimality > 0
-
-    @property
-    def a_active(self) -> bool:
-        """Whether the A bound is set."""
-        return self.a_optimality is not None
-
-    @property
-    def is_trivial(self) -> bool:
-        """True when no bound is active: every configuration satisfies the constraint."""
-        return not (self.e_active or self.a_active)
-
-    def values(self, fim: np.ndarray) -> dict[str, float]:
-        """The two measures of F: ``lambda_min`` (E) and ``a_opt`` (-trace(F^-1))."""
-        return {"lambda_min": e_optimality(fim), "a_opt": a_optimality(fim)}
-
-    def margin(self, fim: np.ndarray) -> float:
-        """Smallest slack over the active bounds (>= 0 iff satisfied); +inf when trivial."""
-        slack = math.inf
-        if self.e_active:
-            slack = min(slack, e_optimality(fim) - float(self.e_optimality))  # type: ignore[arg-type]
-        if self.a_active:
-            slack = min(slack, a_optimality(fim) - float(self.a_optimality))  # type: ignore[arg-type]
-        return slack
-
-    def satisfied_measures(self, lambda_min: np.ndarray, trace_inv: np.ndarray) -> np.ndarray:
-        """Vectorized verdict from precomputed measures (see ``fim.spectral_measures``)."""
-        ok = np.ones(np.shape(lambda_min), dtype=bool)
-        if self.e_active:
-            ok &= np.asarray(lambda_min) >= float(self.e_optimality)  # type: ignore[arg-type]
-        if self.a_active:
-            ok &= -np.asarray(trace_inv) >= float(self.a_optimality)  # type: ignore[arg-type]
-        return ok
-
-    def satisfied(self, fim: np.ndarray) -> bool:
-        """Whether F meets every active bound (an empty F has lambda_min = inf, a_opt = 0)."""
-        if self.e_active and not e_optimality(fim) >= self.e_optimality:
-            return False
-        return not (self.a_active and not a_optimality(fim) >= self.a_optimality)
 
 
 #: OpenBLAS runs a GEMM multithreaded above m * n * k = 4 * 65536; on a small shared machine
@@ -287,7 +223,7 @@ class IncrementalLCChecker:
         # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite:
         # lambda_min(F_old) - beta > fallback_rtol * max(lambda_max, beta), tested (with the
         # bound for lambda_max, so never more permissive) by a Cholesky of the shifted matrix.
-        self._beta = float(constraint.e_optimality) if constraint.e_active else 0.0  # type: ignore[arg-type]
+        self._beta = float(constraint.e_bound) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv_pq: np.ndarray | None = None
         self._minv_cm: np.ndarray | None = None
         self._mu = math.inf
@@ -731,7 +667,7 @@ class IncrementalLCChecker:
         if self.constraint.a_active:
             idx = np.flatnonzero(ok)
             if idx.size:
-                ok[idx] = self._a_values(geo.take(idx)) >= self.constraint.a_optimality
+                ok[idx] = self._a_values(geo.take(idx)) >= self.constraint.a_bound
         return ok
 
     def lambda_min(self, candidates: np.ndarray) -> np.ndarray:

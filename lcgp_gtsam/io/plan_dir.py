@@ -19,7 +19,8 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
+from lcgp_gtsam.model.scenario import AXES, Scenario
+from lcgp_gtsam.model.schema import load_scenario
 
 TRAJECTORIES = "trajectories.csv"
 PLAN = "plan.json"

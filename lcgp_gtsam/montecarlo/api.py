@@ -21,7 +21,7 @@ import pandas as pd
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import spectral_measures
-from lcgp_gtsam.estimation.lc import LocalizabilityConstraint
+from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
 from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
@@ -386,8 +386,8 @@ def assemble(
         "noise_model": scenario.noise.model,
         "noise_sigma": scenario.noise.sigma,
         "sensing_radius": scenario.sensing_radius,
-        "e_optimality": c.e_optimality,
-        "a_optimality": c.a_optimality,
+        "e_optimality": c.e_bound,
+        "a_optimality": c.a_bound,
         "lcgp_gtsam_version": __version__,
     }
     return EvaluationResult(

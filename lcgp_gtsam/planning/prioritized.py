@@ -185,7 +185,7 @@ def localizable_order(scenario: Scenario) -> list[str]:
             lam = np.where(ok, np.inf, -1.0)
             if c.e_active and not ok.all():
                 lam[~ok] = chk.lambda_min(cand[~ok])
-            beta = float(c.e_optimality) if c.e_active else 0.0
+            beta = float(c.e_bound) if c.e_active else 0.0
             margins.append(np.where(ok, np.maximum(lam - beta, 0.0), np.minimum(lam - beta, 0)))
         margin = np.minimum(margins[0], margins[1])
         feasible = np.flatnonzero(margin >= 0)

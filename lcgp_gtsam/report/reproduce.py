@@ -29,7 +29,8 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.plan_dir import PLAN, load_plan_result, write_plan
-from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.result import TIMING_DECIMALS
@@ -247,7 +248,7 @@ def run_sweep(
     rows = []
     for beta in bounds:
         s = scn.with_changes(
-            constraints={"e_optimality": float(beta), "a_optimality": scn.constraints.a_optimality}
+            constraints={"e_optimality": float(beta), "a_optimality": scn.constraints.a_bound}
         )
         res = plan(s, "lcgp", max_orderings=max_orderings, **(lcgp_options or {}))
         row: dict[str, Any] = {
@@ -438,7 +439,7 @@ def make_figures(
             fig.lambda_min_figure(
                 scn.name,
                 profiles,
-                scn.constraints.e_optimality,
+                scn.constraints.e_bound,
                 fdir / f"lambda_min_case{case}.png",
             )
         )

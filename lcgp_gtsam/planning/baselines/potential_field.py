@@ -115,7 +115,7 @@ class _Field:
         self.bounds = np.array(scenario.bounds, dtype=float)
         self.goals = scenario.goals
         self.anchors = scenario.anchors
-        self.beta = scenario.constraints.e_optimality
+        self.beta = scenario.constraints.e_bound
 
     def obstacle_force(self, x: np.ndarray) -> np.ndarray:
         """Repulsion from discs (exact), polygons (nearest points) and the bounding box."""
@@ -229,7 +229,7 @@ def plan_potential_field(
     del seed, order, max_orderings  # simultaneous and deterministic: nothing to seed or order
     t0 = time.perf_counter()
     world = World.from_scenario(scenario)
-    beta = scenario.constraints.e_optimality
+    beta = scenario.constraints.e_bound
     act = lc_activation if lc_activation is not None else (4.0 * beta if beta else 1.0)
     params: dict[str, Any] = {
         "step": step,

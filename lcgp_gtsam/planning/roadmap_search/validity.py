@@ -16,7 +16,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.sparse import csr_matrix
 
-from lcgp_gtsam.estimation.lc import IncrementalLCChecker, LocalizabilityConstraint
+from lcgp_gtsam.estimation.lc import IncrementalLCChecker
+from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
