@@ -54,26 +54,35 @@ class LocalizabilityConstraint:
         """The two measures of F: ``lambda_min`` (E) and ``a_opt`` (-trace(F^-1))."""
         return {"lambda_min": e_optimality(fim), "a_opt": a_optimality(fim)}
 
+    @property
+    def active_e_bound(self) -> float | None:
+        """beta when the E bound is active, else None."""
+        e = self.e_bound
+        return float(e) if e is not None and e > 0 else None
+
     def margin(self, fim: np.ndarray) -> float:
         """Smallest slack over the active bounds (>= 0 iff satisfied); +inf when trivial."""
         slack = math.inf
-        if self.e_active:
-            slack = min(slack, e_optimality(fim) - float(self.e_bound))  # type: ignore[arg-type]
-        if self.a_active:
-            slack = min(slack, a_optimality(fim) - float(self.a_bound))  # type: ignore[arg-type]
+        beta, alpha = self.active_e_bound, self.a_bound
+        if beta is not None:
+            slack = min(slack, e_optimality(fim) - beta)
+        if alpha is not None:
+            slack = min(slack, a_optimality(fim) - float(alpha))
         return slack
 
     def satisfied_measures(self, lambda_min: np.ndarray, trace_inv: np.ndarray) -> np.ndarray:
-        """Vectorized verdict from precomputed measures (see ``fim.spectral_measures``)."""
+        """Vectorized verdict from precomputed measures (see ``measures.spectral_measures``)."""
         ok = np.ones(np.shape(lambda_min), dtype=bool)
-        if self.e_active:
-            ok &= np.asarray(lambda_min) >= float(self.e_bound)  # type: ignore[arg-type]
-        if self.a_active:
-            ok &= -np.asarray(trace_inv) >= float(self.a_bound)  # type: ignore[arg-type]
+        beta, alpha = self.active_e_bound, self.a_bound
+        if beta is not None:
+            ok &= np.asarray(lambda_min) >= beta
+        if alpha is not None:
+            ok &= -np.asarray(trace_inv) >= float(alpha)
         return ok
 
     def satisfied(self, fim: np.ndarray) -> bool:
         """Whether F meets every active bound (an empty F has lambda_min = inf, a_opt = 0)."""
-        if self.e_active and not e_optimality(fim) >= self.e_bound:
+        beta, alpha = self.active_e_bound, self.a_bound
+        if beta is not None and not e_optimality(fim) >= beta:
             return False
-        return not (self.a_active and not a_optimality(fim) >= self.a_bound)
+        return not (alpha is not None and not a_optimality(fim) >= alpha)

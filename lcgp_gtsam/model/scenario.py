@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import shapely
 import yaml
 
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
@@ -179,15 +178,6 @@ class Scenario:
         """All disc obstacles as an (m, 3) array of (cx, cy, r)."""
         rows = [c for ob in self.obstacles for c in ob.circles()]
         return np.array(rows, dtype=float).reshape(-1, 3)
-
-    def obstacle_geometries(self) -> list[shapely.Geometry]:
-        """Exact obstacle footprints as shapely geometry (discs as buffered points)."""
-        geoms: list[shapely.Geometry] = []
-        for cx, cy, r in self.circle_obstacles():
-            geoms.append(shapely.Point(cx, cy).buffer(r, quad_segs=32))
-        for ob in self.obstacles:
-            geoms.extend(shapely.Polygon(p) for p in ob.polygons())
-        return geoms
 
     def with_changes(self, **changes: Any) -> Scenario:
         """A copy with some fields replaced, validated again (e.g. another E-optimality bound)."""

@@ -273,14 +273,14 @@ class _Parser:
         for k, item in enumerate(items):
             fld = f"robots[{k}]"
             keys = {"name": False, "start": True, "goal": True, "anchor": False}
-            r = self.mapping(item, fld, keys)
-            name = self.string(r["name"], f"{fld}.name") if "name" in r else f"r{k}"
+            spec = self.mapping(item, fld, keys)
+            name = self.string(spec["name"], f"{fld}.name") if "name" in spec else f"r{k}"
             robots.append(
                 Robot(
                     name=name,
-                    start=self.point(r["start"], f"{fld}.start", dim),
-                    goal=self.point(r["goal"], f"{fld}.goal", dim),
-                    anchor=self.boolean(r.get("anchor", False), f"{fld}.anchor"),
+                    start=self.point(spec["start"], f"{fld}.start", dim),
+                    goal=self.point(spec["goal"], f"{fld}.goal", dim),
+                    anchor=self.boolean(spec.get("anchor", False), f"{fld}.anchor"),
                 )
             )
         seen: dict[str, int] = {}

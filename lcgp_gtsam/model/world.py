@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 import shapely
@@ -40,19 +39,6 @@ class World:
     circles: np.ndarray  # (k, 3) disc obstacles (cx, cy, r), not inflated
     clearance: float  # the robot radius
     inflated: Geometry  # union of the inflated footprints, prepared
-
-    @cached_property
-    def footprints(self) -> tuple[Geometry, ...]:
-        """Exact obstacle footprints (not inflated), discs as fine polygons; built on first use
-        only, since planning needs just the inflated union."""
-        discs = (
-            shapely.buffer(
-                shapely.points(self.circles[:, :2]), self.circles[:, 2], quad_segs=4 * QUAD_SEGS
-            )
-            if len(self.circles)
-            else []
-        )
-        return (*self.polygons, *discs)
 
     @classmethod
     def build(
