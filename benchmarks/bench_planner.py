@@ -1,55 +1,57 @@
 """Benchmark: planning time of every planner on the paper's five cases and the scaling family.
 
-Targets (issue 4): LCGP plans all five cases, the time of the five together (roadmap and all
-orderings included) at most 3 s on a 2-core machine, and 100 robots in under 60 s.
-Run: python evaluation/bench_planner.py [--planners lcgp,astar,rrt,potential-field] [--scale]
-  [--scale-only] [--order file|auto] [--anchor-release 0|auto|K] [--scale-anchor-release K]
-Defaults are the paper's rules (file order, unconstrained anchors); ``--order auto
---anchor-release auto`` are LCGP's documented heuristics (planning.prioritized.resolve_order,
-planning.graph), printed in the header so results are reported with the settings used.
+Targets: LCGP plans all five cases, the time of the five together (roadmap and all orderings
+included) at most 3 s on a 2-core machine, and 100 robots in under 60 s.
+Run: python benchmarks/bench_planner.py [--planners lcgp,astar,...] [--scale] [--scale-only]
+  [--paper-rules] [--order file|auto] [--anchor-release 0|auto|K] [--scale-anchor-release K]
+  [--time-limit S]
+The planners (default: every registered one) and their defaults come from the planner
+registry: order "auto" and anchor_release "auto" unless given; ``--paper-rules`` plans with the
+paper's rules (file order, unconstrained anchors). The settings are printed in the header so
+results are reported with the settings used. The scenarios are the bundled ones, so this runs
+from any folder.
 """
 
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+from typing import Any
 
+from lcgp_gtsam.model.bundled import PAPER_CASES
 from lcgp_gtsam.model.schema import load_scenario
-from lcgp_gtsam.planning import plan
+from lcgp_gtsam.planning import get_planner, plan, planners
 from lcgp_gtsam.verify import check_trajectories
 
-DATA = Path(__file__).resolve().parent.parent / "data" / "scenarios"
-CASES = sorted(DATA.glob("case*.yaml"))
-SCALE = [DATA / f"scale-{n}robots.yaml" for n in (20, 50, 100)]
+CASES = [f"case{k}" for k in PAPER_CASES]
+SCALE = [f"scale-{n}robots" for n in (20, 50, 100)]
 
 
 SCALE_ROWS: list[tuple[int, str, float]] = []
 
 
 def run(
-    paths: list[Path],
-    planners: list[str],
-    options: dict | None = None,
+    names: list[str],
+    planner_names: list[str],
+    options: dict[str, Any] | None = None,
     repeat: int = 1,
     rows: list[tuple[int, str, float]] | None = None,
 ) -> dict[str, float]:
     """One row per (scenario, planner); times are the best of ``repeat`` identical runs
-    (planning is deterministic, so only the timing differs between repeats)."""
+    (planning is deterministic, so only the timing differs between repeats). Each planner
+    gets the ``options`` it takes (``rules`` goes to every one)."""
     print(
         f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
         f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}"
     )
     totals: dict[str, float] = {}
-    for path in paths:
-        scn = load_scenario(path)
-        for name in planners:
-            opts = dict(options or {})
-            if name != "lcgp":
-                opts.pop("anchor_release", None)
+    for scenario_name in names:
+        scn = load_scenario(scenario_name)
+        for name in planner_names:
+            spec = get_planner(name, field="--planners")
+            opts = {k: v for k, v in (options or {}).items() if k == "rules" or spec.has_option(k)}
             runs = [plan(scn, name, **opts) for _ in range(max(1, repeat))]
             res = min(runs, key=lambda r: r.timing["total"])
-            motion = "roadmap" if name in ("lcgp", "astar") else "continuous"
-            rep = check_trajectories(scn, res.trajectories, motion)
+            rep = check_trajectories(scn, res.trajectories, spec.motion)
             t = res.timing
             totals[name] = totals.get(name, 0.0) + t["total"]
             if rows is not None:
@@ -65,10 +67,16 @@ def run(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--planners", default="lcgp,astar,rrt,potential-field")
+    parser.add_argument("--planners", help="comma-separated (default: every registered planner)")
     parser.add_argument("--scale", action="store_true", help="also the 20/50/100-robot family")
-    parser.add_argument("--order", default="file", help="file (paper) or auto")
-    parser.add_argument("--anchor-release", default="0", help="LCGP: 0 (paper), auto or K")
+    parser.add_argument(
+        "--paper-rules", action="store_true", help="file order, unconstrained anchors"
+    )
+    parser.add_argument("--order", help="file or auto (default: the planners' own, auto)")
+    parser.add_argument(
+        "--anchor-release", help="LCGP: 0 (paper), auto or K (default: the planner's, auto)"
+    )
+    parser.add_argument("--time-limit", type=float, help="planning budget per plan() call (s)")
     parser.add_argument("--repeat", type=int, default=1, help="best of N runs per row")
     parser.add_argument("--scale-only", action="store_true", help="only the scaling family")
     parser.add_argument(
@@ -77,23 +85,36 @@ def main() -> None:
         help="LCGP anchor release for the scaling family (default: as above)",
     )
     args = parser.parse_args()
-    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
-    release = parse_release(args.anchor_release)
-    options = {"order": args.order, "anchor_release": release}
-    print(f"settings: order={args.order} anchor_release={args.anchor_release} (lcgp)")
+    names = (
+        [p.strip() for p in args.planners.split(",") if p.strip()]
+        if args.planners
+        else list(planners())
+    )
+    options: dict[str, Any] = {"rules": "paper" if args.paper_rules else "default"}
+    if args.order is not None:
+        options["order"] = args.order
+    if args.anchor_release is not None:
+        options["anchor_release"] = parse_release(args.anchor_release)
+    if args.time_limit is not None:
+        options["time_limit"] = args.time_limit
+    lcgp = get_planner("lcgp")
+    shown = {k: v for k, v in options.items() if k != "rules"}
+    print(f"settings: rules={options['rules']} {shown or ''} (defaults: {lcgp.defaults()})")
     if not args.scale_only:
-        totals = run(CASES, planners, options, args.repeat)
+        totals = run(CASES, names, options, args.repeat)
         print()
         for name, total in totals.items():
             extra = f"  (target 3 s: {total / 3.0:.2f}x)" if name == "lcgp" else ""
             print(f"five cases, {name:<16} {total:8.3f} s{extra}")
     if args.scale or args.scale_only:
-        scale_release = args.scale_anchor_release or args.anchor_release
-        print(f"\nscaling family: order={args.order} anchor_release={scale_release} (lcgp)")
+        scale_options = dict(options)
+        if args.scale_anchor_release is not None:
+            scale_options["anchor_release"] = parse_release(args.scale_anchor_release)
+        print(f"\nscaling family: {scale_options}")
         run(
             SCALE,
-            [p for p in planners if p in ("lcgp", "astar")],
-            {**options, "anchor_release": parse_release(scale_release)},
+            [p for p in names if get_planner(p).motion == "roadmap"],
+            scale_options,
             rows=SCALE_ROWS,
         )
         previous: dict[str, tuple[int, float]] = {}
@@ -106,7 +127,9 @@ def main() -> None:
 
 
 def parse_release(value: str) -> int | str:
-    return value if value == "auto" else int(value)
+    """An anchor release from the command line, parsed by LCGP's own option."""
+    release: int | str = get_planner("lcgp").option("anchor_release").parse(value)
+    return release
 
 
 if __name__ == "__main__":

@@ -11,13 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import load_scenario
-from lcgp_gtsam.planning.api import PLANNERS, plan
+from lcgp_gtsam.planning import plan, planners
 from lcgp_gtsam.planning.baselines.potential_field import lambda_min_gradient
-from lcgp_gtsam.planning.baselines.rrt import plan_rrt
 
 SAMPLES = 41  # points per timestep in the independent checks (ends included)
 
@@ -130,7 +130,10 @@ def test_checkers_catch_violations():
 
 
 def test_planners_registered():
-    assert {"rrt", "potential-field"} <= set(PLANNERS)
+    known = planners()
+    assert (known["rrt"].motion, known["rrt"].prioritized) == ("continuous", True)
+    field = known["potential-field"]
+    assert (field.motion, field.prioritized) == ("continuous", False)
 
 
 def test_rrt_never_crosses_obstacles_or_robots_over_many_seeds():
@@ -158,7 +161,7 @@ def test_rrt_avoids_planned_robots_in_a_crowd():
         {"name": f"r{k}", "start": [7, 2 + 1.5 * k], "goal": [3.5, 2 + 1.5 * k]} for k in range(4)
     ]
     scn = gap_world(robots=robots)
-    result = plan_rrt(scn, seed=1)
+    result = plan(scn, "rrt", seed=1)
     assert result.success, result.reason
     assert_plan_valid(result)
     assert result.info["search"]["waits"] > 0 or result.num_timesteps > 20
@@ -252,10 +255,15 @@ def test_potential_field_succeeds_on_paper_case_1(case_files):
     assert set(result.timing) == {"roadmap", "search", "total"}
 
 
-def test_potential_field_deterministic(case_files):
+def test_potential_field_deterministic_and_takes_no_order_or_seed(case_files):
     scn = load_scenario(case_files[1])
-    a, b = plan(scn, "potential-field"), plan(scn, "potential-field", seed=99)
+    a, b = plan(scn, "potential-field"), plan(scn, "potential-field")
     np.testing.assert_array_equal(a.trajectories, b.trajectories)
+    # simultaneous and deterministic: an order or a seed would have no effect, so neither is
+    # an option of it
+    for option in ({"seed": 99}, {"order": "file"}, {"max_orderings": 2}):
+        with pytest.raises(InputError, match="not an option of planner potential-field"):
+            plan(scn, "potential-field", **option)
 
 
 def test_potential_field_reports_local_minimum_behind_a_wall():

@@ -1,4 +1,4 @@
-"""The occupancy tables against brute force, and the search with and without them."""
+"""The occupancy tables against brute force, and the two searches that use them."""
 
 from __future__ import annotations
 
@@ -105,32 +105,6 @@ class TableValid:
 
     def valid(self, nodes, t, prefetch=None):
         return self.table[min(t, len(self.table) - 1)][nodes]
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 10_000))
-def test_search_is_the_same_with_tables(seed):
-    """The tables only replace per-query geometry: the search returns the same path."""
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(3, 7))
-    pos, nbrs, g = grid(n, rng)
-    net = random_network(rng, pos, int(rng.integers(1, 5)))
-    goal = n * n - 1
-    h, hops = to_goal(g, goal)
-    occ = NetworkOccupancy(pos, nbrs, min_separation=MIN_SEP, sensing_radius=RADIUS)
-    occ.sync(net)
-    # validity includes the vertex separation (the ValidSets contract), plus random cuts
-    table = (rng.random((net.end + 1, n * n)) < 0.85) & ~occ.too_close
-    results = []
-    for tables in (None, occ):
-        try:
-            path, _ = search_path(
-                pos, nbrs, 0, goal, h, hops, TableValid(table), net, MIN_SEP, occupancy=tables
-            )
-            results.append(path)
-        except NoPath as exc:
-            results.append(exc.reason)
-    assert results[0] == results[1]
 
 
 def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case_files):
@@ -245,8 +219,7 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
                 rm.hops_to(goal),
                 valid,
                 net,
-                min_sep,
-                occupancy=occ,
+                occ,
                 release=release if robot.anchor else 0,
             )
         except NoPath as exc:
@@ -316,8 +289,7 @@ def test_sweep_and_label_setting_search_agree_on_cost(seed, objective, release):
                     hops,
                     TableValid(table),
                     net,
-                    MIN_SEP,
-                    occupancy=occ,
+                    occ,
                     objective=objective,
                     release=release,
                 )
@@ -353,14 +325,14 @@ def test_sweep_static_ties_go_to_fewer_hops_at_any_scale(scale):
     net = PlannedNetwork(2)  # nobody planned: all of it is the static continuation
     occ = NetworkOccupancy(pos, nbrs, min_separation=0.4, sensing_radius=3.0).sync(net)
     table = np.ones((1, 5), dtype=bool)
-    sipp, _ = search_path(pos, nbrs, v, goal, h, hops, TableValid(table), net, 0.4, occupancy=occ)
+    sipp, _ = search_path(pos, nbrs, v, goal, h, hops, TableValid(table), net, occ)
     sweep, _ = sweep_path(pos, v, goal, h, TableValid(table), net, occ)
     assert sipp == sweep == [v, b, goal]
 
 
 def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
     """A 3-hop zigzag whose edges are each within 1e-9 m of tight, 1.9e-9 m longer in all than
-    the straight 4-hop route of exactly 4 m (found in review): the shortest route wins, as in
+    the straight 4-hop route of exactly 4 m: the shortest route wins, as in
     SIPP, since the zigzag is not a tie as a whole."""
     from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 
@@ -382,6 +354,6 @@ def test_sweep_static_tie_tolerance_does_not_add_up_along_a_path():
     net = PlannedNetwork(2)
     occ = NetworkOccupancy(pos, nbrs, min_separation=1e-6, sensing_radius=3.0).sync(net)
     table = np.ones((1, 7), dtype=bool)
-    sipp, _ = search_path(pos, nbrs, v0, goal, h, hops, TableValid(table), net, 1e-6, occupancy=occ)
+    sipp, _ = search_path(pos, nbrs, v0, goal, h, hops, TableValid(table), net, occ)
     sweep, _ = sweep_path(pos, v0, goal, h, TableValid(table), net, occ)
     assert sipp == sweep == [v0, a3, a2, a1, goal]

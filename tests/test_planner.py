@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_gtsam
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import load_scenario
@@ -45,6 +46,14 @@ def corridor(**kw) -> Scenario:
     return Scenario.from_dict(data)
 
 
+def occupancy_for(positions, neighbors, network, min_separation, sensing_radius=3.0):
+    """The occupancy tables of ``network`` on a roadmap, as the planners build them."""
+    occ = NetworkOccupancy(
+        positions, neighbors, min_separation=min_separation, sensing_radius=sensing_radius
+    )
+    return occ.sync(network)
+
+
 def test_lcgp_keeps_lc_at_every_timestep_and_astar_does_not_need_to():
     scn = corridor()
     res = plan(scn, "lcgp")
@@ -73,6 +82,7 @@ def test_robot_must_wait_for_the_network_to_move():
         start = scn.starts[k]
         xs = [start[0]] * hold + [start[0] + speed * j for j in range(1, steps + 1)]
         net.add(k, True, np.column_stack([xs, np.full(len(xs), start[1])]))
+    occ = occupancy_for(rm.positions, rm.neighbors, net, 0.4, sensing_radius=8.0)
     valid = ValidSets(
         rm.positions,
         net,
@@ -81,6 +91,7 @@ def test_robot_must_wait_for_the_network_to_move():
         sensing_radius=8.0,
         noise=scn.noise,
         require_connected=True,
+        occupancy=occ,
     )
     start, goal = rm.start_nodes[3], rm.goal_nodes[3]
     goal_pos = np.array([net.at(net.end)[:, 0].mean() + 1.0, 4.0])
@@ -94,7 +105,7 @@ def test_robot_must_wait_for_the_network_to_move():
         rm.hops_to(goal),
         valid,
         net,
-        0.4,
+        occ,
     )
     hops = int(rm.hops_to(goal)[start])
     traj = rm.positions[path]
@@ -109,10 +120,11 @@ def test_robot_must_wait_for_the_network_to_move():
 
 def test_detour_when_the_shortest_path_breaks_the_lc():
     """In the corridor the non-anchor's unconstrained plan leaves the anchors' triangle and
-    breaks the LC; LCGP finds a different, longer path that keeps it at every timestep."""
+    breaks the LC; LCGP finds a different, longer path that keeps it at every timestep (with the
+    paper's free anchors, so that the anchors' plans are the same as A*'s)."""
     scn = corridor()
     free = plan(scn, "astar")
-    res = plan(scn, "lcgp")
+    res = plan(scn, "lcgp", anchor_release=0)
     assert res.success, res.reason
     lam_free = [lam_min(scn, free.trajectories[:, t]) for t in range(free.num_timesteps)]
     assert min(lam_free) < 2.0
@@ -144,8 +156,10 @@ def test_impossible_case_fails_with_robot_and_reason():
 
 
 def test_anchors_never_change_with_reordering(case_files):
+    """Under the paper's rules (file order, free anchors) case 4 needs reordering."""
     scn = load_scenario(case_files[4])
-    res = plan(scn, "lcgp", max_orderings=4)
+    res = plan(scn, "lcgp", rules="paper", max_orderings=4)
+    assert len(res.attempts) > 1
     for a in res.attempts:
         assert a.order[:3] == ["r0", "r1", "r2"]
         assert sorted(a.order) == sorted(scn.robot_names)
@@ -308,7 +322,7 @@ def test_search_matches_brute_force(method, seed):
                 hops,
                 TableValid(table),
                 net,
-                min_sep,
+                occ,
                 release=release,
                 objective=objective,
             )
@@ -388,8 +402,8 @@ def test_anchor_release_holds_anchors_and_plan_stays_valid():
     assert check_trajectories(scn, res.trajectories, "roadmap").ok
     for k in range(3):  # anchors wait at their start for 3 timesteps
         np.testing.assert_array_equal(res.trajectories[k, :4], np.repeat(scn.starts[k][None], 4, 0))
-    # the default is the paper's unconstrained anchors, identical to prioritized A*
-    free, base = plan(scn, "astar"), plan(scn, "lcgp")
+    # the paper's unconstrained anchors are planned exactly as prioritized A* plans them
+    free, base = plan(scn, "astar"), plan(scn, "lcgp", anchor_release=0)
     n = min(free.num_timesteps, base.num_timesteps)
     np.testing.assert_array_equal(base.trajectories[:3, :n], free.trajectories[:3, :n])
 
@@ -406,7 +420,8 @@ def test_release_search_is_complete_and_waits():
         def valid(self, nodes, t, prefetch=None):
             return table[0][nodes]
 
-    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, 0.1, release=4)
+    occ = occupancy_for(pos, nbrs, net, 0.1)
+    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, occ, release=4)
     assert path == [0, 0, 0, 0, 0, 1, 2]
 
 
@@ -418,7 +433,7 @@ def test_auto_order_starts_localizable(case_files):
     first = res.attempts[0]
     assert first.order[:3] == ["r0", "r1", "r2"]
     assert not (first.failed_robot == "r3" and first.failed_timestep == 0)
-    with pytest.raises(Exception, match="ordering policy"):
+    with pytest.raises(InputError, match="order"):
         plan(scn, "lcgp", order="bogus")
 
 
@@ -426,7 +441,7 @@ def test_auto_order_starts_localizable(case_files):
 def test_search_enters_the_next_run_when_a_pass_blocks_the_wait(objective):
     """Line s - v - g: a planned robot cuts past v during step 1 (waiting at v from t=1 to 2 is
     blocked though v is valid at both), g opens at t=3. The only plan waits at s and enters v at
-    t=2, the start of v's second run, from the last timestep s is valid (found by review)."""
+    t=2, the start of v's second run, from the last timestep s is valid."""
     pos = np.array([[-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
     nbrs = (np.array([1]), np.array([0, 2]), np.array([1]))
     h, hops = np.array([2.0, 1.0, 0.0]), np.array([2, 1, 0])
@@ -438,23 +453,42 @@ def test_search_enters_the_next_run_when_a_pass_blocks_the_wait(objective):
         def valid(self, nodes, t, prefetch=None):
             return table[min(t, 4)][nodes]
 
-    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, 0.8, objective=objective)
+    occ = occupancy_for(pos, nbrs, net, 0.8)
+    # the pass blocks the wait at v during step 1 without a vertex conflict at either end
+    assert occ.wait_blocked[1, 1] and not occ.too_close[1, 1] and not occ.too_close[2, 1]
+    path, _ = search_path(pos, nbrs, 0, 2, h, hops, Valid(), net, occ, objective=objective)
     assert path == [0, 0, 1, 2]
 
 
-def test_planning_runs_on_one_blas_thread(monkeypatch):
-    """Planners run with BLAS limited to one thread (lcgp_gtsam._blas_threads: with the other cores
-    busy, multithreaded OpenBLAS made planning 30x slower on the development machine)."""
+def test_planning_runs_on_one_blas_thread():
+    """Planners run with BLAS limited to one thread (lcgp_gtsam._blas_threads: with the other
+    cores busy, multithreaded OpenBLAS made planning many times slower)."""
     from threadpoolctl import threadpool_info
 
-    from lcgp_gtsam.planning import api
+    from lcgp_gtsam.planning import PlannerSpec, register_planner, unregister_planner
 
     seen = []
+    expected = plan(corridor(), "astar")
 
-    def spy(scenario, **options):
+    def spy(scenario):
         seen.extend(p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas")
-        return "planned"
+        return expected
 
-    monkeypatch.setitem(api.PLANNERS, "spy", spy)
-    assert api.plan(corridor(), "spy") == "planned"
+    register_planner(PlannerSpec("spy", spy, "roadmap", prioritized=False))
+    try:
+        assert plan(corridor(), "spy") is expected
+    finally:
+        unregister_planner("spy")
     assert seen and all(n == 1 for n in seen)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [1, 2, 3, 4, 5])
+def test_defaults_plan_every_paper_case_with_one_ordering(case, case_files):
+    """With no options (order and anchor release "auto"), LCGP plans each of the paper's cases
+    in its first ordering, and the independent checker finds no violation."""
+    scn = load_scenario(case_files[case])
+    res = plan(scn, "lcgp")
+    assert res.success, res.reason
+    assert res.orderings_tried == 1
+    assert check_trajectories(scn, res.trajectories, "roadmap").ok

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pandas as pd
 import pytest
@@ -14,23 +15,30 @@ from lcgp_gtsam.report.reproduce import paper_table
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
+    """One run from a folder without the repository's data/ (the cases are the bundled ones)."""
     out = tmp_path_factory.mktemp("reproduce")
-    code = main(
-        [
-            "reproduce",
-            "--out",
-            str(out),
-            "--cases",
-            "1",
-            "--trials",
-            "4",
-            "--planners",
-            "lcgp,astar,potential-field",
-            "--sweep-bounds",
-            "0,0.25",
-            "--no-figures",
-        ]
-    )
+    elsewhere = tmp_path_factory.mktemp("elsewhere")
+    here = os.getcwd()
+    os.chdir(elsewhere)
+    try:
+        code = main(
+            [
+                "reproduce",
+                "--out",
+                str(out),
+                "--cases",
+                "1",
+                "--trials",
+                "4",
+                "--planners",
+                "lcgp,astar,potential-field",
+                "--tradeoff-bounds",
+                "0,0.25",
+                "--no-figures",
+            ]
+        )
+    finally:
+        os.chdir(here)
     assert code == 0
     return out
 
@@ -85,21 +93,39 @@ def test_numbers_trace_to_the_per_case_files(run):
         assert "violating timesteps" in (d / "check.txt").read_text()
 
 
-def test_sweep_file(run):
-    sweep = pd.read_csv(run / "sweep.csv")
-    assert list(sweep["bound"]) == [0.0, 0.25]
-    assert sweep["success"].all()
+def test_tradeoff_file(run):
+    tradeoff = pd.read_csv(run / "tradeoff.csv")
+    assert list(tradeoff["bound"]) == [0.0, 0.25]
+    assert tradeoff["success"].all()
     # bound 0 is the unconstrained roadmap plan; a positive bound is met at every timestep
-    assert (sweep["min_lambda_min"].iloc[1]) >= 0.25 - 1e-9
+    assert (tradeoff["min_lambda_min"].iloc[1]) >= 0.25 - 1e-9
+    meta = json.loads((run / "tradeoff" / "beta-0.25" / "plan.json").read_text())
+    assert meta["planner"] == "lcgp" and meta["options"]["order"] == "auto"
+    assert not (run / "sweep.csv").exists()
+
+
+def test_rows_record_the_default_rules(run):
+    """Without --order/--anchor-release/--paper-rules every planner ran with its defaults:
+    auto order (and auto anchor release for LCGP), as plan() with no options."""
+    for planner in ("lcgp", "astar"):
+        meta = json.loads((run / "case1" / planner / "plan.json").read_text())
+        assert meta["rules"] == "default" and meta["options"]["order"] == "auto"
+    lcgp = json.loads((run / "case1" / "lcgp" / "plan.json").read_text())
+    assert lcgp["options"]["anchor_release"] == "auto"
+    field = json.loads((run / "case1" / "potential-field" / "plan.json").read_text())
+    assert "order" not in field["options"]
 
 
 def test_bad_arguments_exit_2(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path), "--cases", "9"]) == 2
     assert "--cases" in capsys.readouterr().err
     assert main(["reproduce", "--out", str(tmp_path), "--planners", "dijkstra"]) == 2
+    assert "--planners: unknown planner 'dijkstra'" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path), "--anchor-release", "soon"]) == 2
+    assert "--anchor-release" in capsys.readouterr().err
 
 
-def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
+def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path, capsys):
     import shutil
 
     copy = tmp_path / "copy"
@@ -118,13 +144,14 @@ def test_resume_reuses_plans_and_gives_the_same_table(run, tmp_path):
             "4",
             "--planners",
             "lcgp,astar,potential-field",
-            "--sweep-bounds",
+            "--sweep-bounds",  # the old name of --tradeoff-bounds still works, with a warning
             "",
             "--no-figures",
             "--resume",
         ]
     )
     assert code == 0
+    assert "--sweep-bounds is deprecated" in capsys.readouterr().err
     after = pd.read_csv(copy / "table1.csv")
     pd.testing.assert_frame_equal(before, after)
 
@@ -146,3 +173,17 @@ def test_table_time_is_the_same_from_a_fresh_and_a_reloaded_plan(tmp_path, case_
     rep = check_trajectories(scn, res.trajectories, "roadmap")
     rows = [_row(1, scn, "astar", r, rep, None, None) for r in (res, again)]
     assert rows[0]["planning_time_s"] == rows[1]["planning_time_s"] == 0.1235
+
+
+def test_paper_rules_and_explicit_overrides_reach_every_planner(tmp_path):
+    """--paper-rules plans with file order and free anchors; --anchor-release still wins."""
+    out = tmp_path / "paper"
+    argv = ["reproduce", "--out", str(out), "--cases", "1", "--trials", "0", "--no-figures"]
+    argv += ["--planners", "lcgp,astar", "--tradeoff-bounds", "", "--paper-rules"]
+    assert main([*argv, "--anchor-release", "2"]) == 0
+    lcgp = json.loads((out / "case1" / "lcgp" / "plan.json").read_text())
+    astar = json.loads((out / "case1" / "astar" / "plan.json").read_text())
+    assert lcgp["rules"] == astar["rules"] == "paper"
+    assert lcgp["options"]["order"] == astar["options"]["order"] == "file"
+    assert lcgp["options"]["anchor_release"] == 2
+    assert lcgp["orderings"][0]["order"] == [r["name"] for r in lcgp["robots"]]

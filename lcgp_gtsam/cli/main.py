@@ -1,21 +1,54 @@
 """The ``lcgp`` command line: a thin layer over the public Python API.
 
-Every user mistake surfaces as an ``InputError`` and is printed as one line with exit code 2;
-a planning failure exits 1; success exits 0. Subcommands register themselves in ``COMMANDS``.
+Each subcommand lives in its own module (listed in :data:`COMMAND_MODULES`) and registers
+itself in :data:`COMMANDS` with the :func:`command` decorator. This module holds the parser,
+the options every command shares and :func:`main`.
+
+Every user mistake surfaces as an ``InputError`` and is printed as one line ``error: ...`` with
+exit code 2 (argparse's own complaints too); a planning failure exits 1; success exits 0.
+Results go to stdout; messages (``lcgp: ...``), warnings and progress bars to stderr.
+``-v``/``-vv`` show the library's INFO/DEBUG log records, ``-q`` keeps warnings and errors
+only and turns progress bars off (``args.quiet`` / ``args.progress`` for the commands).
+Library modules only log through ``logging.getLogger(__name__)``; the handler is installed
+here for the duration of one :func:`main` call.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib
+import logging
+import os
 import sys
 import warnings
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Callable, Iterator, Sequence
+from typing import NoReturn
 
 from lcgp_gtsam.errors import InputError, LCGPError
 
 Handler = Callable[[argparse.Namespace], int]
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Handler, str]] = {}
+
+#: The modules that define the subcommands, in the order ``lcgp --help`` lists them.
+COMMAND_MODULES = (
+    "lcgp_gtsam.cli.scenarios",
+    "lcgp_gtsam.cli.validate",
+    "lcgp_gtsam.cli.show",
+    "lcgp_gtsam.cli.plan",
+    "lcgp_gtsam.cli.check",
+    "lcgp_gtsam.cli.check",
+    "lcgp_gtsam.cli.evaluate",
+    "lcgp_gtsam.cli.plot",
+    "lcgp_gtsam.cli.animate",
+    "lcgp_gtsam.cli.reproduce",
+)
+
+#: Help text of every positional argument or option that names a scenario.
+SCENARIO_HELP = "scenario YAML file or bundled name (see `lcgp scenarios`)"
+
+#: The logger whose records the command line prints (the whole package).
+LIBRARY_LOGGER = "lcgp_gtsam"
 
 
 def command(name: str, help_: str, add_arguments: Callable[[argparse.ArgumentParser], None]):
@@ -28,161 +61,166 @@ def command(name: str, help_: str, add_arguments: Callable[[argparse.ArgumentPar
     return wrap
 
 
-# -- validate ---------------------------------------------------------------------------------
+# -- parser -----------------------------------------------------------------------------------
 
 
-def _validate_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one ``error: ...`` line with exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"error: {message} (see `{self.prog} --help`)\n")
 
 
-@command("validate", "load and check a scenario, print a summary", _validate_args)
-def cmd_validate(args: argparse.Namespace) -> int:
-    import networkx as nx
+def _common_options(dest_suffix: str) -> _Parser:
+    """-v/--verbose and -q/--quiet, for the top-level parser and (as a parent) every command.
 
-    from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
-
-    scn = load_scenario(args.scenario)
-    rm = build_roadmap(scn)
-    anchors = [r.name for r in scn.robots if r.anchor]
-    n_disc = len(scn.circle_obstacles())
-    n_poly = sum(len(ob.polygons()) for ob in scn.obstacles)
-    c = scn.constraints
-    bounds = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in scn.bounds)
-    print(f"scenario   {scn.name}  ({scn.dimension}-D, bounds {bounds})")
-    if scn.description:
-        print(f"           {scn.description}")
-    print(f"robots     {len(scn.robots)} ({len(anchors)} anchors: {', '.join(anchors)})")
-    print(f"obstacles  {len(scn.obstacles)} entries: {n_disc} discs, {n_poly} polygons")
-    print(
-        f"sensing    rho = {scn.sensing_radius:g} m, noise {scn.noise.model} "
-        f"sigma = {scn.noise.sigma:g}, robot radius {scn.robot_radius:g} m"
+    The two copies store into different attributes, because argparse lets a subcommand's
+    defaults overwrite what the top-level parser parsed; :func:`_verbosity` combines them.
+    """
+    p = _Parser(add_help=False)
+    group = p.add_argument_group("messages")
+    group.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        dest=f"verbose{dest_suffix}",
+        help="more messages on stderr: -v progress information, -vv debugging details",
     )
-    print(f"LC         E-optimality >= {c.e_bound}, A-optimality >= {c.a_bound}")
-    print(
-        f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
-        f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
-        f"up to {scn.roadmap.neighbors} neighbours)"
+    group.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        dest=f"quiet{dest_suffix}",
+        help="warnings and errors only, no progress bars",
     )
-    print("robot      anchor  start -> goal                 roadmap path")
-    unreachable = 0
-    for i, r in enumerate(scn.robots):
-        s, g = rm.start_nodes[i], rm.goal_nodes[i]
-        try:
-            length = nx.dijkstra_path_length(rm.graph, s, g, weight="length")
-            status = f"{length:7.2f} m"
-        except nx.NetworkXNoPath:
-            status = "  NO PATH"
-            unreachable += 1
-        se = f"{_pt(r.start)} -> {_pt(r.goal)}"
-        print(f"{r.name:<10} {'yes' if r.anchor else 'no':<7} {se:<29} {status}")
-    if unreachable:
-        print(
-            f"warning: {unreachable} robot(s) cannot reach their goal on the roadmap "
-            "(raise roadmap.samples or max_edge)"
-        )
-    return 0
-
-
-def _pt(p: Sequence[float]) -> str:
-    return "(" + ", ".join(f"{v:g}" for v in p) + ")"
-
-
-# -- show -------------------------------------------------------------------------------------
-
-
-def _show_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
-    p.add_argument("-o", "--output", required=True, help="image file to write (.png, .pdf, .svg)")
-    p.add_argument("--roadmap", action="store_true", help="draw the roadmap too")
-
-
-@command("show", "draw a scenario (bounds, obstacles, starts, goals, anchors)", _show_args)
-def cmd_show(args: argparse.Namespace) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
-    from lcgp_gtsam.report.drawing import draw_scenario
-
-    scn = load_scenario(args.scenario)
-    out = Path(args.output)
-    if out.suffix.lower() not in {".png", ".pdf", ".svg", ".jpg"}:
-        raise InputError(
-            "--output", f"unsupported image type {out.suffix!r} (use .png, .pdf, .svg)"
-        )
-    fig, ax = plt.subplots(figsize=(6, 6))
-    draw_scenario(ax, scn, build_roadmap(scn) if args.roadmap else None)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    print(f"wrote {out}")
-    return 0
-
-
-# -- entry point ------------------------------------------------------------------------------
+    return p
 
 
 def _load_plugins() -> None:
-    """Import the modules that add further subcommands (plan, check, evaluate, ...)."""
-    import importlib
-
-    for mod in ("lcgp_gtsam.cli.plan", "lcgp_gtsam.cli.evaluate", "lcgp_gtsam.cli.reproduce"):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
+    """Import the command modules; each registers its subcommand in ``COMMANDS``."""
+    for module in COMMAND_MODULES:
+        importlib.import_module(module)
 
 
 def build_parser() -> argparse.ArgumentParser:
     _load_plugins()
-    parser = argparse.ArgumentParser(
-        prog="lcgp",
-        description="Localizability-constrained planning for range-only robot networks.",
-    )
     from lcgp_gtsam import __version__
 
+    parser = _Parser(
+        prog="lcgp",
+        description="Localizability-constrained planning for range-only robot networks.",
+        parents=[_common_options("_top")],
+    )
     parser.add_argument("--version", action="version", version=f"lcgp-gtsam {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, (add_arguments, handler, help_) in COMMANDS.items():
-        p = sub.add_parser(name, help=help_, description=help_)
+        # "resolve": a command may define one of the common options itself (with the same
+        # meaning, e.g. evaluate's --quiet); its own definition then wins. Resolving edits the
+        # parent's actions, so every command gets its own copy of them.
+        p = sub.add_parser(
+            name,
+            help=help_,
+            description=help_,
+            parents=[_common_options("")],
+            conflict_handler="resolve",
+        )
         add_arguments(p)
         p.set_defaults(handler=handler)
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+# -- messages ---------------------------------------------------------------------------------
+
+
+def _verbosity(args: argparse.Namespace) -> int:
+    """Combine the top-level and the command's -v/-q into args.verbose, .quiet, .progress.
+
+    Returns the logging level: WARNING by default and with -q, INFO with -v, DEBUG with -vv.
+    """
+    verbose = int(getattr(args, "verbose", 0) or 0) + int(args.verbose_top)
+    quiet = bool(getattr(args, "quiet", False)) or bool(args.quiet_top)
+    del args.verbose_top, args.quiet_top
+    if quiet and verbose:
+        raise InputError("--quiet", "cannot be combined with --verbose")
+    args.verbose, args.quiet, args.progress = verbose, quiet, not quiet
+    return {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
+
+
+class _MessageFormatter(logging.Formatter):
+    """``lcgp: message``; ``lcgp: warning: message``; debug records also name their logger."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            text = f"{record.levelname.lower()}: {text}"
+        elif record.levelno < logging.INFO:
+            text = f"debug: {text} [{record.name}]"
+        if record.exc_info and record.levelno < logging.INFO:
+            text += "\n" + self.formatException(record.exc_info)
+        return f"lcgp: {text}"
+
+
+class _StderrHandler(logging.Handler):
+    """Writes to whatever ``sys.stderr`` is at the time (test harnesses replace it)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            sys.stderr.write(self.format(record) + "\n")
+            sys.stderr.flush()
+        except Exception:
+            self.handleError(record)
+
+
+@contextlib.contextmanager
+def _messages(level: int) -> Iterator[None]:
+    """Print the package's log records and Python warnings on stderr while the command runs."""
+    logger = logging.getLogger(LIBRARY_LOGGER)
+    handler = _StderrHandler(level)
+    handler.setFormatter(_MessageFormatter())
+    old_level, old_showwarning = logger.level, warnings.showwarning
 
     def show_warning(message, category, filename, lineno, file=None, line=None):
-        print(f"warning: {message}", file=sys.stderr)
+        print(f"lcgp: warning: {message}", file=sys.stderr)
 
+    logger.addHandler(handler)
+    logger.setLevel(level)
     warnings.showwarning = show_warning
     try:
-        return int(args.handler(args))
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(old_level)
+        warnings.showwarning = old_showwarning
+
+
+# -- entry point ------------------------------------------------------------------------------
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (``--help`` and usage errors included)."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error already printed
+        return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
+    try:
+        level = _verbosity(args)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except LCGPError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-
-
-if __name__ == "__main__":
-    # Run through the package module so plugins register into the same COMMANDS table.
-    from lcgp_gtsam.cli.main import main as _main
-
-    sys.exit(_main())
+    with _messages(level):
+        try:
+            return int(args.handler(args))
+        except InputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except LCGPError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+        except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0

@@ -1,47 +1,155 @@
-"""``lcgp plan`` and ``lcgp check``: plan a scenario into a plan directory, verify one."""
+"""``lcgp plan``: plan a scenario with any registered planner into a plan directory.
+
+The planner and its options come from the registry (``lcgp_gtsam.planning.registry``): the
+common options have flags of their own (``OPTION_FLAGS``), and every option of the chosen
+planner, a third-party planner's too, is reachable as ``-O NAME=VALUE``, parsed with its
+``OptionSpec``. A flag the chosen planner does not take is an error naming the flag.
+``lcgp plan --help`` ends with the list of planners and their options, read from the registry
+only when the help is printed.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import textwrap
 from pathlib import Path
+from typing import Any
 
-from lcgp_gtsam.cli.main import command
+from lcgp_gtsam.cli.main import SCENARIO_HELP, command
 from lcgp_gtsam.errors import InputError
 
-GRAPH_PLANNERS = ("lcgp", "astar")
+#: Planner options with a flag of their own (option name -> flag).
+OPTION_FLAGS = {
+    "order": "--order",
+    "anchor_release": "--anchor-release",
+    "search": "--search",
+    "objective": "--objective",
+    "max_orderings": "--max-orderings",
+    "seed": "--seed",
+    "time_limit": "--time-limit",
+}
+
+_PLANNER_LIST = "<the registered planners>"
+
+
+def planner_listing(width: int = 96) -> str:
+    """The registered planners with their options, for ``--help``, ``width`` columns wide."""
+    from lcgp_gtsam.planning.registry import planners
+
+    head = textwrap.fill(
+        "planners (--planner NAME) and their options (a flag above, or -O NAME=VALUE; "
+        "a list of robot names is comma-separated):",
+        width,
+    )
+    specs = planners().values()
+    return "\n\n".join([head, *(spec.help_text(indent="  ", width=width) for spec in specs)])
+
+
+class _PlanHelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the planner listing's layout and builds it only when the help is printed."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text == _PLANNER_LIST:
+            text = planner_listing(max(width, 40))
+        return super()._fill_text(text, width, indent)
 
 
 def _plan_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="scenario YAML file")
+    p.formatter_class = _PlanHelpFormatter
+    p.epilog = _PLANNER_LIST
+    p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument(
-        "--planner", default="lcgp", help="lcgp (default), astar, rrt or potential-field"
+        "--planner", default="lcgp", help="a registered planner (default lcgp; listed below)"
     )
     p.add_argument("--out", required=True, help="plan directory to write")
     p.add_argument(
-        "--max-orderings",
-        type=int,
-        default=10,
-        help="prioritized planners: planning orders to try (default 10)",
-    )
-    p.add_argument(
         "--order",
-        help="comma-separated robot names, or 'file' (default) or 'auto' "
-        "(localizable_order); anchors always go first",
+        help="initial planning order: comma-separated robot names, 'file' (the scenario's, "
+        "the paper's rule) or 'auto' (default; localizable_order); anchors always go first",
     )
     p.add_argument(
         "--anchor-release",
-        default="0",
-        help="lcgp: hold anchors at their start for k timesteps, or 'auto' "
-        "(default 0: the paper's unconstrained anchors)",
+        metavar="K",
+        help="lcgp: hold the anchors at their start for K timesteps, or 'auto' (default; "
+        "0 is the paper's unconstrained anchors)",
     )
     p.add_argument(
         "--search",
-        choices=("sweep", "sipp"),
-        help="lcgp/astar: the (node, t) search, a vectorized time sweep or SIPP "
-        "(defaults: sweep for lcgp, sipp for astar; the same optimal costs)",
+        help="roadmap planners: the (node, t) search, 'sweep' (a vectorized time sweep) or "
+        "'sipp' (A* on safe intervals); the same optimal costs",
     )
-    p.add_argument("--seed", type=int, help="seed (default: the scenario's)")
+    p.add_argument(
+        "--objective",
+        help="roadmap planners: 'distance' (default; distance travelled, then arrival time) "
+        "or 'time' (arrival time first)",
+    )
+    p.add_argument(
+        "--max-orderings", metavar="N", help="prioritized planners: planning orders to try"
+    )
+    p.add_argument("--seed", help="seed (default: the scenario's)")
+    p.add_argument(
+        "--time-limit",
+        metavar="SECONDS",
+        help="planning budget of the whole call, every ordering included (default: none); "
+        "when it runs out the plan fails and says so",
+    )
+    p.add_argument(
+        "--paper-rules",
+        action="store_true",
+        help="the paper's rules: file order and free anchors (anchor release 0); explicit "
+        "options still override them",
+    )
+    p.add_argument(
+        "-O",
+        "--option",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any option of the planner (repeatable), e.g. -O goal_bias=0.2",
+    )
+
+
+def planner_options(args: argparse.Namespace, spec: Any, scenario: Any) -> dict[str, Any]:
+    """The planner options of parsed ``lcgp plan`` arguments, checked against ``spec``.
+
+    Errors name the flag (``--search``) or the ``-O`` option (``-O goal_bias``).
+    """
+    from lcgp_gtsam.planning.prioritized import check_order
+
+    options: dict[str, Any] = {}
+    given_as: dict[str, str] = {}
+    for name, flag in OPTION_FLAGS.items():
+        text = getattr(args, name, None)
+        if text is not None:
+            options[name] = spec.option(name, flag).parse(text, flag)
+            given_as[name] = flag
+    for item in args.option:
+        key, sep, text = item.partition("=")
+        name = key.strip().replace("-", "_")
+        if not sep or not name:
+            raise InputError("-O", f"expected NAME=VALUE, got {item!r}")
+        field = f"-O {name}"
+        if name in given_as:
+            raise InputError(field, f"given twice (also as {given_as[name]})")
+        options[name] = spec.option(name, field).parse(text, field)
+        given_as[name] = field
+    order = options.get("order")
+    if isinstance(order, list):
+        check_order(scenario, order, given_as["order"])
+    if args.paper_rules:
+        options["rules"] = "paper"
+    return options
+
+
+def scenario_text(source: str) -> str | None:
+    """The text of the scenario named on the command line (a file or a bundled name)."""
+    from lcgp_gtsam.model.bundled import find_bundled
+
+    path = Path(source)
+    if path.is_file():
+        return path.read_text(encoding="utf-8")
+    bundled = find_bundled(source)
+    return bundled.read_text(encoding="utf-8") if bundled is not None else None
 
 
 @command(
@@ -50,46 +158,13 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
 def cmd_plan(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import write_plan
     from lcgp_gtsam.model.schema import load_scenario
-    from lcgp_gtsam.planning import plan
+    from lcgp_gtsam.planning import get_planner, plan
 
+    spec = get_planner(args.planner, field="--planner")
     scn = load_scenario(args.scenario)
-    if args.max_orderings < 1:
-        raise InputError("--max-orderings", f"must be at least 1, got {args.max_orderings}")
-    options: dict = {"max_orderings": args.max_orderings}
-    if args.seed is not None:
-        options["seed"] = args.seed
-    if args.anchor_release != "0":
-        if args.planner != "lcgp":
-            raise InputError("--anchor-release", "applies to --planner lcgp only")
-        release = args.anchor_release
-        if release != "auto":
-            try:
-                release = int(release)
-            except ValueError:
-                raise InputError(
-                    "--anchor-release", f"expected an integer or 'auto', got {release!r}"
-                ) from None
-            if release < 0:
-                raise InputError("--anchor-release", f"must be at least 0, got {release}")
-        options["anchor_release"] = release
-    if args.search is not None:
-        if args.planner not in ("lcgp", "astar"):
-            raise InputError("--search", "applies to --planner lcgp or astar only")
-        options["search"] = args.search
-    if args.order in ("file", "auto"):
-        options["order"] = args.order
-    elif args.order:
-        names = [n.strip() for n in args.order.split(",") if n.strip()]
-        unknown = [n for n in names if n not in scn.robot_names]
-        if unknown or sorted(names) != sorted(scn.robot_names):
-            raise InputError(
-                "--order",
-                f"must list every robot of {scn.name} exactly once"
-                + (f" (unknown: {', '.join(unknown)})" if unknown else ""),
-            )
-        options["order"] = names
-    result = plan(scn, args.planner, **options)
-    out = write_plan(args.out, result, Path(args.scenario).read_text())
+    options = planner_options(args, spec, scn)
+    result = plan(scn, spec.name, **options)
+    out = write_plan(args.out, result, scenario_text(args.scenario))
     print(result.summary())
     if result.success:
         lam = result.lambda_min
@@ -98,49 +173,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 f"min lambda_min {float(lam.min()):.4f} (bound "
                 f"{scn.constraints.e_bound}); wrote {out}/"
             )
+        else:
+            print(f"wrote {out}/")
         return 0
     print(f"wrote the partial plan to {out}/")
     return 1
-
-
-def _check_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("plan_dir", help="plan directory (scenario.yaml + trajectories.csv)")
-    p.add_argument(
-        "--motion",
-        choices=["auto", "roadmap", "continuous"],
-        default="auto",
-        help="roadmap: every step must be a roadmap edge or a wait; continuous: "
-        "any collision-free straight segment; auto: from plan.json's planner",
-    )
-    p.add_argument("--json", action="store_true", help="print the report as JSON")
-
-
-@command("check", "independently verify a plan directory (geometry, collisions, LC)", _check_args)
-def cmd_check(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.plan_dir import load_plan_dir
-    from lcgp_gtsam.verify import check_trajectories
-
-    scn, traj, meta = load_plan_dir(args.plan_dir)
-    motion = args.motion
-    if motion == "auto":
-        motion = "roadmap" if meta.get("planner", "lcgp") in GRAPH_PLANNERS else "continuous"
-    rep = check_trajectories(scn, traj, motion)
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "scenario": rep.scenario,
-                    "motion": rep.motion,
-                    "timesteps": rep.timesteps,
-                    "geometry_ok": rep.geometry_ok,
-                    "lc_violating_timesteps": rep.lc_violating_timesteps,
-                    "violating_timesteps": rep.violating_timesteps,
-                    "counts": rep.counts,
-                    "violations": [str(v) for v in rep.violations],
-                },
-                indent=2,
-            )
-        )
-    else:
-        print(rep.text())
-    return 0 if rep.ok else 1

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import warnings
+from typing import Any
 
 from lcgp_gtsam.cli.main import command
 from lcgp_gtsam.errors import InputError
+
+#: Bounds of the trade-off study when neither --tradeoff-bounds nor its old name is given.
+DEFAULT_TRADEOFF_BOUNDS = "0,0.1,0.25,0.5,1,2,4,8"
 
 
 def _int_list(text: str, flag: str) -> list[int]:
@@ -23,17 +28,25 @@ def _float_list(text: str, flag: str) -> list[float]:
 
 
 def _release(text: str) -> int | str:
-    if text == "auto":
-        return text
-    try:
-        value = int(text)
-    except ValueError:
-        raise InputError(
-            "--anchor-release", f"expected an integer or 'auto', got {text!r}"
-        ) from None
-    if value < 0:
-        raise InputError("--anchor-release", f"must be at least 0, got {value}")
+    """An --anchor-release value, parsed with LCGP's own option."""
+    from lcgp_gtsam.planning import get_planner
+
+    value: int | str = get_planner("lcgp").option("anchor_release").parse(text, "--anchor-release")
     return value
+
+
+class _DeprecatedAlias(argparse.Action):
+    """Stores like the option it stands for and remembers that the old name was used."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        namespace.deprecated_flags = [*getattr(namespace, "deprecated_flags", []), option_string]
 
 
 def _reproduce_args(p: argparse.ArgumentParser) -> None:
@@ -52,32 +65,49 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
     p.add_argument("--dask", metavar="ADDRESS", help="run trials on a Dask cluster")
     p.add_argument("--cases", default="1,2,3,4,5", help="comma-separated case numbers")
-    p.add_argument("--planners", default="lcgp,astar,rrt,potential-field")
+    p.add_argument(
+        "--planners",
+        help="comma-separated planner names (default: every registered planner; "
+        "see `lcgp plan --help`)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-orderings", type=int, default=10)
     p.add_argument(
         "--order",
         choices=["file", "auto"],
-        default="auto",
         help="initial planning order of the prioritized planners: localizable_order "
         "(auto, default) or file order (the paper's rule)",
     )
     p.add_argument(
         "--anchor-release",
-        default="auto",
         help="LCGP anchors wait k timesteps at their start ('auto', default; 0 = "
         "the paper's unconstrained anchors)",
     )
     p.add_argument(
+        "--paper-rules",
+        action="store_true",
+        help="the paper's rules: file order and free anchors (anchor release 0); "
+        "--order and --anchor-release still override them",
+    )
+    p.add_argument(
+        "--tradeoff-bounds",
+        default=DEFAULT_TRADEOFF_BOUNDS,
+        help="E-optimality bounds of the case-3 trade-off study ('' to skip)",
+    )
+    p.add_argument(
         "--sweep-bounds",
-        default="0,0.1,0.25,0.5,1,2,4,8",
-        help="E-optimality bounds of the case-3 trade-off sweep ('' to skip)",
+        dest="tradeoff_bounds",
+        default=argparse.SUPPRESS,
+        action=_DeprecatedAlias,
+        help=argparse.SUPPRESS,
     )
     p.add_argument("--no-figures", action="store_true")
     p.add_argument(
         "--resume", action="store_true", help="reuse the plans and finished trials already in --out"
     )
-    p.add_argument("--scenarios", help="folder of the case files (default data/scenarios)")
+    p.add_argument(
+        "--scenarios", help="folder of the case files (default: the bundled paper cases)"
+    )
 
 
 @command(
@@ -88,10 +118,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from lcgp_gtsam.report.reproduce import reproduce
 
+    for flag in getattr(args, "deprecated_flags", []):
+        warnings.warn(f"{flag} is deprecated; use --tradeoff-bounds", FutureWarning, stacklevel=1)
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
-    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
-    bounds = _float_list(args.sweep_bounds, "--sweep-bounds") if args.sweep_bounds else []
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()] if args.planners else None
+    bounds = _float_list(args.tradeoff_bounds, "--tradeoff-bounds") if args.tradeoff_bounds else []
     result = reproduce(
         args.out,
         cases=_int_list(args.cases, "--cases"),
@@ -102,16 +134,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         workers=args.workers,
         dask_address=args.dask,
         scenario_dir=args.scenarios,
-        sweep=bounds,
+        tradeoff=bounds,
         figures=not args.no_figures,
         max_orderings=args.max_orderings,
         order=args.order,
-        anchor_release=_release(args.anchor_release),
+        anchor_release=None if args.anchor_release is None else _release(args.anchor_release),
+        rules="paper" if args.paper_rules else "default",
         resume=args.resume,
     )
     print(
         f"wrote {result.out}/table1.md, table1.csv"
-        + (", sweep.csv" if result.sweep is not None else "")
+        + (", tradeoff.csv" if result.tradeoff is not None else "")
         + f" and {len(result.figures)} figures in {result.elapsed:.0f} s"
     )
     lcgp = result.table[result.table["planner"] == "lcgp"]

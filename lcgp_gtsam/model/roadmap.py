@@ -44,9 +44,6 @@ class Roadmap:
     def num_edges(self) -> int:
         return self.graph.number_of_edges()
 
-    def has_edge(self, u: int, v: int) -> bool:
-        return u == v or self.graph.has_edge(u, v)
-
     @cached_property
     def _csr(self) -> csr_matrix:
         """The edge lengths as a symmetric sparse matrix, for scipy's C shortest paths."""

@@ -1,13 +1,38 @@
-"""Planners: LCGP, prioritized A*, RRT and the potential field, behind ``plan()``."""
+"""Planners: LCGP, prioritized A*, RRT and the potential field, behind ``plan()``.
 
-from lcgp_gtsam.planning.api import PLANNERS, plan, register_planner
+The registry (``planners()``, ``get_planner()``, ``register_planner()``) describes every
+planner and its options; third-party planners plug in through the entry-point group
+``lcgp_gtsam.planners``.
+"""
+
+from lcgp_gtsam.planning.api import plan
+from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.registry import (
+    ENTRY_POINT_GROUP,
+    RULES,
+    OptionSpec,
+    PlannerSpec,
+    define_planner,
+    get_planner,
+    planners,
+    register_planner,
+    unregister_planner,
+)
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure, PlanResult
 
 __all__ = [
-    "PLANNERS",
+    "ENTRY_POINT_GROUP",
+    "RULES",
+    "Deadline",
+    "OptionSpec",
     "OrderingAttempt",
     "PlanResult",
+    "PlannerSpec",
     "PlanningFailure",
+    "define_planner",
+    "get_planner",
     "plan",
+    "planners",
     "register_planner",
+    "unregister_planner",
 ]

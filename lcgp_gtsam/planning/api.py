@@ -1,173 +1,101 @@
 """``plan(scenario, planner=...)``: one entry point for LCGP and every baseline.
 
-Planners register themselves in ``PLANNERS`` under their command-line name. Each receives the
-scenario and options and returns a ``PlanResult`` with the same fields and timing split, so
-results are comparable like for like. The LC profile of the plan (lambda_min per timestep) is
-computed afterwards, outside the timed planning.
+The planners and their options live in the registry (``planning.registry``): ``plan`` looks the
+planner up, checks every option against its ``OptionSpec`` (an unknown name, a wrong type or a
+value outside the choices is an ``InputError`` naming the option), fills in the defaults,
+applies a preset (``rules="paper"``) and runs it. Every planner returns a ``PlanResult`` with
+the same fields and timing split, so results are comparable like for like; the options it ran
+with are recorded in ``PlanResult.info`` (and so in ``plan.json``). The LC profile of the plan
+(lambda_min per timestep) is computed afterwards, outside the timed planning.
+
+``plan.__doc__`` (``help(plan)``) lists every registered planner with its options, read from
+the registry when it is asked for, so third-party planners appear too.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Sequence
-from typing import Any
-
-import numpy as np
+from collections.abc import Callable
+from typing import Any, Generic, ParamSpec, TypeVar
 
 from lcgp_gtsam._blas_threads import single_threaded_blas
-from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
-from lcgp_gtsam.model.roadmap import build_roadmap
+from lcgp_gtsam.errors import LCGPError
 from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.prioritized import assemble, plan_prioritized
-from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
-from lcgp_gtsam.planning.roadmap_search.planner import roadmap_robot_planner
+from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
+from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
+from lcgp_gtsam.planning.result import PlanResult
 
-PlannerFn = Callable[..., PlanResult]
-PLANNERS: dict[str, PlannerFn] = {}
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 
-def register_planner(name: str) -> Callable[[PlannerFn], PlannerFn]:
-    def wrap(fn: PlannerFn) -> PlannerFn:
-        PLANNERS[name] = fn
-        return fn
-
-    return wrap
-
-
-def lambda_min_profile(
-    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
-) -> np.ndarray:
-    """lambda_min(F) at every timestep of (n, T, d) trajectories (inf with no non-anchors).
-
-    With ``planned``, only those robots form the network (the partial plan of a failure).
-    """
-    anchors = scenario.anchors
-    if planned is not None:
-        trajectories, anchors = trajectories[planned], anchors[planned]
-    if anchors.all():
-        return np.full(trajectories.shape[1], np.inf)
-    batch = np.transpose(trajectories, (1, 0, 2))
-    fims = fim_batch(batch, anchors, scenario.sensing_radius, scenario.noise)
-    return spectral_measures(fims)[0]
-
-
-def prioritized_result(
-    name: str,
-    scenario: Scenario,
-    outcome: tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork],
-    times: tuple[float, float, float],
-    info: dict[str, Any],
-) -> PlanResult:
-    """The ``PlanResult`` of a ``plan_prioritized`` run (shared by every prioritized planner).
-
-    ``times`` = (start, setup done, search done) from ``time.perf_counter``: the setup (world,
-    roadmap) and the search of all orderings are reported separately.
-    """
-    ok, attempts, last = outcome
-    t0, t1, t2 = times
-    traj, planned = assemble(scenario, ok if ok is not None else last)
-    reason = None
-    if ok is None:
-        a = attempts[-1]
-        reason = (
-            f"robot {a.failed_robot} failed at t={a.failed_timestep}: {a.reason} "
-            f"(after {len(attempts)} ordering(s))"
-        )
-    return PlanResult(
-        planner=name,
-        scenario=scenario,
-        success=ok is not None,
-        trajectories=traj,
-        planned=planned,
-        attempts=attempts,
-        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
-        reason=reason,
-        lambda_min=lambda_min_profile(scenario, traj, planned),
-        info={**info, "initial_order": attempts[0].order if attempts else None},
-    )
-
-
-def _roadmap_planner(name: str, enforce_lc: bool, default_search: str) -> PlannerFn:
-    def run(
-        scenario: Scenario,
-        *,
-        order: str | Sequence[str] | None = None,
-        max_orderings: int = 10,
-        seed: int | None = None,
-        max_expansions: int | None = None,
-        objective: str = "distance",
-        anchor_release: int | str = 0,
-        search: str | None = None,
-    ) -> PlanResult:
-        search = default_search if search is None else search
-        t0 = time.perf_counter()
-        world = World.from_scenario(scenario)
-        roadmap = build_roadmap(scenario, world)
-        t1 = time.perf_counter()
-        stats: dict[str, Any] = {}
-        robot_planner = roadmap_robot_planner(
-            scenario,
-            roadmap,
-            enforce_lc=enforce_lc,
-            max_expansions=max_expansions,
-            objective=objective,
-            stats=stats,
-            anchor_release=anchor_release,
-            search=search,
-        )
-        outcome = plan_prioritized(
-            scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
-        )
-        t2 = time.perf_counter()
-        info = {
-            "roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-            "search": {"method": search, **stats},
-            "anchor_release": anchor_release,
-            "objective": objective,
-        }
-        return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
-
-    return run
-
-
-# LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
-# walks at once; A* without the LC explores far less than that, which label-setting A* on safe
-# intervals exploits (at 100 robots: 17 s as a sweep, 11 s as SIPP).
-register_planner("lcgp")(_roadmap_planner("lcgp", enforce_lc=True, default_search="sweep"))
-register_planner("astar")(_roadmap_planner("astar", enforce_lc=False, default_search="sipp"))
-
-
-def plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
-    """Plan trajectories for every robot of ``scenario`` with the named planner.
-
-    Options common to all planners: ``seed`` (defaults to the scenario's), ``order`` (robot
-    names, or a policy, see ``prioritized.resolve_order``; anchors always go first),
-    ``max_orderings`` (prioritized planners). LCGP also takes ``anchor_release`` (int or
-    ``"auto"``, default 0: the paper's unconstrained anchors; see ``planning.graph``). LCGP
-    and A* take ``search`` (``"sweep"``, LCGP's default, or ``"sipp"``, A*'s default; the same
-    optimal costs, see ``planning.graph.roadmap_robot_planner``) and ``objective``.
-    """
-    _load_baselines()
-    if planner not in PLANNERS:
-        raise InputError(
-            "planner", f"unknown planner {planner!r} (choose from {', '.join(sorted(PLANNERS))})"
-        )
+def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
+    spec = get_planner(planner)
+    rules = options.pop("rules", "default")
+    preset = {k: v for k, v in _rules_preset(rules).items() if spec.has_option(k)}
+    values = spec.resolve({**preset, **options})
+    if values.get("seed", 0) is None and spec.has_option("seed"):
+        values["seed"] = scenario.seed  # what None means, recorded as the value used
     with single_threaded_blas():  # small matrices: see lcgp_gtsam._blas_threads
-        return PLANNERS[planner](scenario, **options)
+        result = spec.function(scenario, **values)
+    if not isinstance(result, PlanResult):
+        raise LCGPError(f"planner {spec.name} returned {type(result).__name__}, not a PlanResult")
+    result.info = {**result.info, "rules": rules, "options": values}
+    return result
 
 
-def _load_baselines() -> None:
-    import importlib
+_INTRO = """Plan trajectories for every robot of ``scenario`` with the named planner.
 
-    for mod in (
-        "lcgp_gtsam.planning.baselines.rrt",
-        "lcgp_gtsam.planning.baselines.potential_field",
-    ):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
+``options`` are the planner's own, listed below with their types and defaults; an option the
+planner does not take, a value of the wrong type or outside its choices raises ``InputError``
+naming the option. ``rules`` selects a preset applied before the given options (which
+override it), to the planners that take them: {rules}. ``time_limit`` (seconds, every
+ordering included) is the one planning budget of every built-in planner: when it runs out the
+plan fails and its reason says so. The options used are recorded in ``PlanResult.info``
+(``"rules"``, ``"options"``).
+
+Planners (``lcgp_gtsam.planning.planners()``; third-party planners register under the
+entry-point group ``{group}``):
+
+"""
+
+
+def plan_docstring() -> str:
+    """``plan``'s docstring: the introduction and every registered planner with its options."""
+    rules = "; ".join(
+        f"{name!r} ({', '.join(f'{k}={v!r}' for k, v in preset.items()) or 'the defaults'})"
+        for name, preset in RULES.items()
+    )
+    body = "\n\n".join(spec.help_text(indent="    ") for spec in planners().values())
+    return _INTRO.format(rules=rules, group=ENTRY_POINT_GROUP) + body + "\n"
+
+
+class _Documented(Generic[_P, _R]):
+    """A function whose docstring is computed when asked for (the registry may grow).
+
+    ``__get__`` makes ``help()`` and ``inspect`` treat it as a routine, with the wrapped
+    function's signature.
+    """
+
+    def __init__(self, fn: Callable[_P, _R], doc: Callable[[], str]) -> None:
+        self.__wrapped__ = fn
+        self.__name__ = "plan"
+        self.__qualname__ = "plan"
+        self.__module__ = fn.__module__
+        self._doc = doc
+
+    @property
+    def __doc__(self) -> str:  # type: ignore[override]
+        return self._doc()
+
+    def __call__(self, *args: _P.args, **kwargs: _P.kwargs) -> _R:
+        return self.__wrapped__(*args, **kwargs)
+
+    def __get__(self, obj: object, owner: type | None = None) -> _Documented[_P, _R]:
+        return self
+
+    def __repr__(self) -> str:
+        return f"<function {self.__module__}.plan>"
+
+
+_plan.__name__ = _plan.__qualname__ = "plan"
+plan = _Documented(_plan, plan_docstring)

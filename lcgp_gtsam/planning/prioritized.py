@@ -4,25 +4,66 @@ Robots are planned one after another in planning order, anchors first; each cond
 trajectories of the robots before it (a ``PlannedNetwork``). When a robot finds no valid path,
 a new order is tried (see ``next_order``), never repeating an order,
 up to ``max_orderings``; orders that repeat a prefix known to fail are skipped. Every
-attempt is reported. Which robots are anchors never changes.
+attempt is reported. Which robots are anchors never changes. A time limit (``Deadline``) ends
+the loop at once: no further order is tried.
 
-The per-robot planner is a callable, so LCGP, prioritized A* and RRT share this loop.
+The per-robot planner is a callable, so LCGP, prioritized A* and RRT share this loop, and
+their options (``PRIORITIZED_OPTIONS``) and result (``prioritized_result``).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.planning.budget import TIME_LIMIT, TIME_LIMIT_CAUSE, Deadline
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.result import OrderingAttempt, PlanningFailure
+from lcgp_gtsam.planning.registry import OptionSpec
+from lcgp_gtsam.planning.result import (
+    OrderingAttempt,
+    PlanningFailure,
+    PlanResult,
+    lambda_min_profile,
+)
 
 #: plan_robot(robot index, planned network) -> positions (T_i + 1, d); raises PlanningFailure
 RobotPlanner = Callable[[int, PlannedNetwork], np.ndarray]
+
+#: Order policies besides an explicit list of robot names (see ``resolve_order``).
+ORDER_POLICIES = ("file", "auto")
+
+#: The options every prioritized planner takes.
+PRIORITIZED_OPTIONS: tuple[OptionSpec, ...] = (
+    OptionSpec(
+        "order",
+        list,
+        "auto",
+        help="initial planning order: every robot's name once, 'file' (the scenario's order, "
+        "the paper's rule) or 'auto' (localizable_order); anchors always go first",
+        keywords=ORDER_POLICIES,
+    ),
+    OptionSpec(
+        "max_orderings",
+        int,
+        10,
+        help="planning orders to try before giving up (reordering on failure)",
+        minimum=1,
+    ),
+    OptionSpec(
+        "seed",
+        int,
+        None,
+        help="seed of the random reorderings (and of the planner's own sampling, if any); "
+        "None: the scenario's seed",
+        nullable=True,
+    ),
+    TIME_LIMIT,
+)
 
 
 def next_order(
@@ -69,7 +110,8 @@ def resolve_order(scenario: Scenario, order: str | Sequence[str] | None) -> list
 
     ``None`` or ``"file"``: the scenario's own order, else file order (the paper's rule).
     ``"auto"``: ``localizable_order`` (greedy: each non-anchor's start and goal satisfy the LC
-    together with the robots before it, where possible). Anchors never change.
+    together with the robots before it, where possible). Robot names must name every robot
+    exactly once. Anchors never change.
     """
     if isinstance(order, str):
         if order == "file":
@@ -79,7 +121,26 @@ def resolve_order(scenario: Scenario, order: str | Sequence[str] | None) -> list
         raise InputError(
             "order", f"unknown ordering policy {order!r} (give robot names, 'file' or 'auto')"
         )
-    return scenario.planning_order(order)
+    if order is None:
+        return scenario.planning_order(None)
+    names = list(order)
+    check_order(scenario, names)
+    return scenario.planning_order(names)
+
+
+def check_order(scenario: Scenario, names: Sequence[str], field: str = "order") -> None:
+    """``InputError`` (naming ``field``) unless ``names`` lists every robot exactly once."""
+    known = set(scenario.robot_names)
+    unknown = [n for n in names if n not in known]
+    if unknown or sorted(names) != sorted(scenario.robot_names):
+        missing = sorted(known - set(names))
+        if unknown:
+            detail = f"unknown: {', '.join(map(str, unknown))}"
+        elif missing:
+            detail = f"missing: {', '.join(missing)}"
+        else:
+            detail = "a robot is listed twice"
+        raise InputError(field, f"must list every robot of {scenario.name} exactly once ({detail})")
 
 
 def plan_prioritized(
@@ -89,12 +150,15 @@ def plan_prioritized(
     order: str | Sequence[str] | None = None,
     max_orderings: int = 10,
     seed: int | None = None,
+    deadline: Deadline | None = None,
 ) -> tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork]:
     """Run prioritized planning with reordering.
 
     Returns (the successful network or None, every attempt, the last attempt's network, which
-    holds the robots planned before the failure).
+    holds the robots planned before the failure). ``deadline`` is asked before every robot
+    (``plan_robot`` asks it during its search too); once it has passed, planning stops.
     """
+    deadline = deadline if deadline is not None else Deadline(None)
     rng = np.random.default_rng(scenario.seed if seed is None else seed)
     current: list[int] | None = resolve_order(scenario, order)
     tried: set[tuple[int, ...]] = set()
@@ -117,6 +181,8 @@ def plan_prioritized(
             traj = cache.get(prefix)
             if traj is None:
                 try:
+                    if deadline.expired():
+                        raise PlanningFailure(names[i], None, deadline.reason, TIME_LIMIT_CAUSE)
                     traj = plan_robot(i, network)
                 except PlanningFailure as exc:
                     attempt.failed_robot = exc.robot
@@ -133,6 +199,8 @@ def plan_prioritized(
         if failed is None:
             attempt.success = True
             return network, attempts, network
+        if cause == TIME_LIMIT_CAUSE:
+            break
         doomed.add(tuple(current[: current.index(failed) + 1]))
         current = next_order(scenario, current, failed, cause, doomed, tried, rng)
     return None, attempts, network
@@ -151,6 +219,48 @@ def assemble(scenario: Scenario, network: PlannedNetwork) -> tuple[np.ndarray, n
             traj[i] = stacked[k]
             planned[i] = True
     return traj, planned
+
+
+def prioritized_result(
+    name: str,
+    scenario: Scenario,
+    outcome: tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork],
+    times: tuple[float, float, float],
+    info: dict[str, Any],
+) -> PlanResult:
+    """The ``PlanResult`` of a ``plan_prioritized`` run (shared by every prioritized planner).
+
+    ``times`` = (start, setup done, search done) from ``time.perf_counter``: the setup (world,
+    roadmap) and the search of all orderings are reported separately.
+    """
+    ok, attempts, last = outcome
+    t0, t1, t2 = times
+    traj, planned = assemble(scenario, ok if ok is not None else last)
+    reason = None
+    if ok is None:
+        a = attempts[-1]
+        at = f" at t={a.failed_timestep}" if a.failed_timestep is not None else ""
+        if a.cause == TIME_LIMIT_CAUSE:
+            reason = (
+                f"{a.reason} while planning robot {a.failed_robot}{at} in ordering "
+                f"{len(attempts)} ({a.robots_planned} robot(s) planned before it)"
+            )
+        else:
+            reason = (
+                f"robot {a.failed_robot} failed{at}: {a.reason} (after {len(attempts)} ordering(s))"
+            )
+    return PlanResult(
+        planner=name,
+        scenario=scenario,
+        success=ok is not None,
+        trajectories=traj,
+        planned=planned,
+        attempts=attempts,
+        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
+        reason=reason,
+        lambda_min=lambda_min_profile(scenario, traj, planned),
+        info={**info, "initial_order": attempts[0].order if attempts else None},
+    )
 
 
 def localizable_order(scenario: Scenario) -> list[str]:
@@ -185,7 +295,7 @@ def localizable_order(scenario: Scenario) -> list[str]:
             lam = np.where(ok, np.inf, -1.0)
             if c.e_active and not ok.all():
                 lam[~ok] = chk.lambda_min(cand[~ok])
-            beta = float(c.e_bound) if c.e_active else 0.0
+            beta = float(c.e_bound) if c.e_active and c.e_bound is not None else 0.0
             margins.append(np.where(ok, np.maximum(lam - beta, 0.0), np.minimum(lam - beta, 0)))
         margin = np.minimum(margins[0], margins[1])
         feasible = np.flatnonzero(margin >= 0)

@@ -17,6 +17,26 @@ from lcgp_gtsam.model.scenario import Scenario
 TIMING_DECIMALS = 6
 
 
+def lambda_min_profile(
+    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
+) -> np.ndarray:
+    """lambda_min(F) at every timestep of (n, T, d) trajectories (inf with no non-anchors).
+
+    With ``planned``, only those robots form the network (the partial plan of a failure).
+    Computed after planning, outside its timing, for every planner alike.
+    """
+    from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
+
+    anchors = scenario.anchors
+    if planned is not None:
+        trajectories, anchors = trajectories[planned], anchors[planned]
+    if anchors.all():
+        return np.full(trajectories.shape[1], np.inf)
+    batch = np.transpose(trajectories, (1, 0, 2))
+    fims = fim_batch(batch, anchors, scenario.sensing_radius, scenario.noise)
+    return spectral_measures(fims)[0]
+
+
 class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
 
@@ -26,7 +46,8 @@ class PlanningFailure(Exception):
         self.robot = robot
         self.timestep = timestep
         self.reason = reason
-        #: what limited the robot most: "localizability" or "collision" (or "unknown")
+        #: what limited the robot most: "localizability" or "collision" (or "unknown"), or
+        #: "time_limit" when the planning budget ran out
         self.cause = cause
         at = f" at t={timestep}" if timestep is not None else ""
         super().__init__(f"robot {robot} failed{at}: {reason}")

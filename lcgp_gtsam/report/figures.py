@@ -1,27 +1,40 @@
-"""Result figures: plan snapshots (paper Fig. 2), error bars (Fig. 3), LC profiles, animations.
+"""Result figures: plan snapshots (paper Fig. 2), error bars (Fig. 3), LC profiles, errors over
+time, animations.
 
-Every function writes one file and returns its ``Path``. Figures are built with the
-object-oriented API (``matplotlib.figure.Figure`` on an explicit Agg canvas), never through
-``pyplot``, so they neither depend on nor change the process-wide backend and need no closing.
+Every figure function returns a ``matplotlib.figure.Figure`` (:func:`animate` returns a
+``FuncAnimation``) and writes a file only when given ``path=`` (format from the suffix: .png,
+.pdf, .svg; the file is written under a temporary name and renamed, so it is never half
+written). Figures are built with the object-oriented API on their own Agg canvas, never through
+``pyplot``: they neither depend on nor change the process-wide backend, are not kept alive by a
+global registry, and display in a notebook like any returned figure::
+
+    from lcgp_gtsam.report import figures
+    fig = figures.snapshots(scenario, result.trajectories)       # shown inline
+    figures.lambda_min_plot({"lcgp": result.lambda_min}, 0.25, path="lam.png")
+
 They are kept small (dpi ~110, PNGs of a few tens of KB) because they are committed for the
 README.
 
 Conventions shared by all figures: non-anchors are blue dots, anchors black squares (black, not
 the red of :mod:`lcgp_gtsam.report.drawing`, because red is used here for range edges of a
 network that violates the localizability constraint), obstacles grey; every planner has one colour
-(:data:`PLANNER_COLORS`) and one label (:data:`PLANNER_LABELS`) in every figure.
+(:data:`PLANNER_COLORS`) and one label (:data:`PLANNER_LABELS`) in every figure. The main
+artists carry a ``gid`` (``"range-edges"``, ``"trails"``, ``"lc-bound"``, ...) so that scripts
+and tests can find them.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+from matplotlib.animation import FuncAnimation
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -31,7 +44,13 @@ from matplotlib.transforms import blended_transform_factory
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.report.canvas import atomic_path, new_figure, save_figure
 from lcgp_gtsam.report.drawing import ROBOT_COLOR, draw_world
+
+if TYPE_CHECKING:
+    from lcgp_gtsam.montecarlo.api import EvaluationResult
+
+logger = logging.getLogger(__name__)
 
 #: One colour per planner, the same in every figure.
 PLANNER_COLORS: dict[str, str] = {
@@ -57,7 +76,6 @@ LC_VIOLATED_COLOR = "tab:red"
 FIG_ANCHOR_COLOR = "black"
 
 DPI = 110
-_PNG_METADATA: dict[str, str | None] = {"Software": None}  # no version stamp: stable diffs
 
 
 # ---------------------------------------------------------------------------------------------
@@ -77,47 +95,61 @@ def range_pairs(positions: np.ndarray, sensing_radius: float) -> np.ndarray:
     return np.stack([i, j], axis=1)
 
 
-def lc_status(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
-    """Whether the network satisfies the scenario's LC at each timestep: (T,) bool.
-
-    The FIM of every configuration comes from :func:`fim_batch` and is tested with
-    ``scenario.constraints.satisfied``. A trivial constraint, or a network of anchors only, is
-    always satisfied. A configuration with coincident robots (FIM undefined) counts as violated.
-    """
-    traj = _check_trajectories(scenario, trajectories)
-    steps = traj.shape[1]
-    if scenario.constraints.is_trivial:
-        return np.ones(steps, dtype=bool)
+def _network_fims(scenario: Scenario, traj: np.ndarray) -> list[np.ndarray | None]:
+    """The FIM of the network at every timestep; None where robots coincide (FIM undefined)."""
     batch = np.transpose(traj, (1, 0, 2))
     anchors, radius, noise = scenario.anchors, scenario.sensing_radius, scenario.noise
     try:
-        fims = list(fim_batch(batch, anchors, radius, noise))
+        return list(fim_batch(batch, anchors, radius, noise))
     except InputError:  # coincident robots somewhere: redo one timestep at a time
-        fims = []
+        fims: list[np.ndarray | None] = []
         for conf in batch:
             try:
                 fims.append(fim_batch(conf[None], anchors, radius, noise)[0])
             except InputError:
                 fims.append(None)
-    ok = np.zeros(len(fims), dtype=bool)
-    good = [k for k, f in enumerate(fims) if f is not None]
-    if good:
-        lam, trace_inv = spectral_measures(np.stack([fims[k] for k in good]))
-        ok[good] = scenario.constraints.satisfied_measures(lam, trace_inv)
+        return fims
+
+
+def _measures(scenario: Scenario, traj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lambda_min, trace(F^-1), defined) per timestep; NaN where the FIM is undefined."""
+    fims = _network_fims(scenario, traj)
+    lam = np.full(len(fims), np.nan)
+    trace_inv = np.full(len(fims), np.nan)
+    present = [(k, f) for k, f in enumerate(fims) if f is not None]
+    good = [k for k, _ in present]
+    if present:
+        lam[good], trace_inv[good] = spectral_measures(np.stack([f for _, f in present]))
+    defined = np.zeros(len(fims), dtype=bool)
+    defined[good] = True
+    return lam, trace_inv, defined
+
+
+def lc_status(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
+    """Whether the network satisfies the scenario's LC at each timestep: (T,) bool.
+
+    The FIM of every configuration comes from :func:`fim_batch` and is tested with
+    ``scenario.constraints.satisfied_measures``. A trivial constraint, or a network of anchors
+    only, is always satisfied. A configuration with coincident robots (FIM undefined) counts as
+    violated.
+    """
+    traj = _check_trajectories(scenario, trajectories)
+    if scenario.constraints.is_trivial:
+        return np.ones(traj.shape[1], dtype=bool)
+    lam, trace_inv, defined = _measures(scenario, traj)
+    ok = np.zeros(traj.shape[1], dtype=bool)
+    ok[defined] = scenario.constraints.satisfied_measures(lam[defined], trace_inv[defined])
     return ok
 
 
-def edge_colors(scenario: Scenario, positions: np.ndarray, lc_ok: bool | None = None) -> list[str]:
-    """Colour of each range edge of one configuration, in :func:`range_pairs` order.
+def lambda_min_series(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
+    """lambda_min(F) of the whole network at each timestep: (T,) floats.
 
-    All edges are :data:`LC_OK_COLOR` when the network satisfies the LC and
-    :data:`LC_VIOLATED_COLOR` otherwise; ``lc_ok`` overrides the FIM check.
+    +inf for a network of anchors only, NaN where robots coincide (FIM undefined); the input of
+    :func:`lambda_min_plot` for one plan.
     """
-    pos = np.asarray(positions, dtype=float)
-    if lc_ok is None:
-        lc_ok = bool(lc_status(scenario, pos[:, None, :])[0])
-    n_edges = range_pairs(pos, scenario.sensing_radius).shape[0]
-    return [LC_OK_COLOR if lc_ok else LC_VIOLATED_COLOR] * n_edges
+    traj = _check_trajectories(scenario, trajectories)
+    return _measures(scenario, traj)[0]
 
 
 def planner_color(planner: str, order: Sequence[str] = ()) -> str:
@@ -137,18 +169,12 @@ def planner_label(planner: str) -> str:
 # Internals.
 
 
-def _new_figure(figsize: tuple[float, float], **kw) -> Figure:
-    fig = Figure(figsize=figsize, **kw)
-    FigureCanvasAgg(fig)
+def _finish(fig: Figure, path: str | Path | None) -> Figure:
+    """Save ``fig`` when a path is given; return it either way."""
+    if path is not None:
+        out = save_figure(fig, path, dpi=DPI)
+        logger.debug("saved %s", out)
     return fig
-
-
-def _save(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    kw = {"metadata": _PNG_METADATA} if out.suffix.lower() == ".png" else {}
-    fig.savefig(out, dpi=dpi, **kw)
-    return out
 
 
 def _check_trajectories(scenario: Scenario, trajectories: np.ndarray) -> np.ndarray:
@@ -197,7 +223,9 @@ def _draw_network(
     p = np.asarray(positions, dtype=float)
     pairs = range_pairs(p, sensing_radius)
     xy = p[:, :2]
-    edges = LineCollection(xy[pairs], colors=color, lw=0.7 * scale, alpha=0.55, zorder=1)
+    edges = LineCollection(
+        xy[pairs], colors=color, lw=0.7 * scale, alpha=0.55, zorder=1, gid="range-edges"
+    )
     ax.add_collection(edges)
     robots = ax.scatter(
         xy[~anchors, 0],
@@ -207,6 +235,7 @@ def _draw_network(
         zorder=3,
         edgecolors="white",
         linewidths=0.3,
+        gid="robots",
     )
     anchor_pts = ax.scatter(
         xy[anchors, 0],
@@ -217,6 +246,7 @@ def _draw_network(
         zorder=3,
         edgecolors="white",
         linewidths=0.3,
+        gid="anchors",
     )
     return edges, robots, anchor_pts
 
@@ -255,22 +285,23 @@ def default_timesteps(num_timesteps: int, panels: int = 5) -> list[int]:
     return sorted({int(v) for v in np.rint(np.linspace(0, num_timesteps - 1, k))})
 
 
-def snapshot_figure(
+def snapshots(
     scenario: Scenario,
     trajectories: np.ndarray,
-    path: str | Path,
     timesteps: Sequence[int] | None = None,
-    title: str | None = None,
     *,
+    title: str | None = None,
     lc_ok: Sequence[bool] | np.ndarray | None = None,
-) -> Path:
+    path: str | Path | None = None,
+) -> Figure:
     """A row of map panels of the plan at a few timesteps, like the paper's Fig. 2.
 
     Each panel shows the obstacles, the robots (anchors as black squares), the range edges
-    (pairs closer than the sensing radius; green while the network satisfies the LC, red when
-    it violates it, from ``lc_ok`` or computed from the FIM), each robot's path up to that
-    timestep (faint) and the goals (rings). ``timesteps`` defaults to 5 evenly spaced ones
-    from 0 to T - 1.
+    (``gid="range-edges"``: pairs closer than the sensing radius; green while the network
+    satisfies the LC, red when it violates it, from ``lc_ok`` or computed from the FIM), each
+    robot's path up to that timestep (``gid="trails"``, one faint line per robot) and the goals
+    (rings). ``timesteps`` defaults to 5 evenly spaced ones from 0 to T - 1. 3-D plans are
+    drawn in the top view (x-y).
     """
     traj = _check_trajectories(scenario, trajectories)
     steps = traj.shape[1]
@@ -282,7 +313,7 @@ def snapshot_figure(
         raise InputError("timesteps", f"{bad[0]} is outside [0, {steps - 1}]")
     ok = _lc_flags(scenario, traj, lc_ok)
     anchors = scenario.anchors
-    fig = _new_figure((2.55 * len(ts), 3.05), layout="constrained")
+    fig = new_figure((2.55 * len(ts), 3.05), dpi=DPI, layout="constrained")
     axes = fig.subplots(1, len(ts), squeeze=False)[0]
     goals = scenario.goals
     for ax, t in zip(axes, ts, strict=True):
@@ -297,7 +328,9 @@ def snapshot_figure(
             zorder=2,
         )
         trails = [traj[i, : t + 1, :2] for i in range(traj.shape[0])]
-        ax.add_collection(LineCollection(trails, colors="0.3", lw=0.6, alpha=0.4, zorder=1))
+        ax.add_collection(
+            LineCollection(trails, colors="0.3", lw=0.6, alpha=0.4, zorder=1, gid="trails")
+        )
         color = LC_OK_COLOR if ok[t] else LC_VIOLATED_COLOR
         _draw_network(ax, traj[:, t], anchors, scenario.sensing_radius, color)
         ax.set_title(f"t = {t}", fontsize=9, color="black" if ok[t] else LC_VIOLATED_COLOR)
@@ -311,7 +344,7 @@ def snapshot_figure(
     )
     if title:
         fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
 def _lc_flags(
@@ -331,7 +364,9 @@ def _lc_flags(
 # 2. Max localization error per case and planner (paper Fig. 3, with confidence intervals).
 
 
-def mle_bar_chart(table: pd.DataFrame, path: str | Path, *, log: bool | None = None) -> Path:
+def mle_bars(
+    table: pd.DataFrame, *, log: bool | None = None, path: str | Path | None = None
+) -> Figure:
     """Grouped bars of the max localization error: one group per case, one bar per planner.
 
     ``table`` has one row per (case, planner) with ``mle_mean``, ``mle_ci_low`` and
@@ -358,7 +393,7 @@ def mle_bar_chart(table: pd.DataFrame, path: str | Path, *, log: bool | None = N
     has = np.isfinite(mean)
     use_log = _use_log(np.concatenate([mean[has], high[has]])) if log is None else log
 
-    fig = _new_figure((max(4.5, 1.25 * len(cases) + 2.0), 3.3), layout="constrained")
+    fig = new_figure((max(4.5, 1.25 * len(cases) + 2.0), 3.3), dpi=DPI, layout="constrained")
     ax = fig.add_subplot()
     width = 0.8 / len(planners)
     base = np.arange(len(cases), dtype=float)
@@ -420,35 +455,41 @@ def mle_bar_chart(table: pd.DataFrame, path: str | Path, *, log: bool | None = N
     fig.legend(
         handles=handles, fontsize=7, ncol=len(handles), loc="outside upper center", frameon=False
     )
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------
 # 3. lambda_min(F) per timestep.
 
 
-def lambda_min_figure(
-    case_name: str,
-    profiles: Mapping[str, Sequence[float] | np.ndarray],
-    bound: float | None,
-    path: str | Path,
-) -> Path:
+def lambda_min_plot(
+    profiles: Mapping[str, Sequence[float] | np.ndarray] | Sequence[float] | np.ndarray,
+    bound: float | None = None,
+    *,
+    title: str | None = None,
+    path: str | Path | None = None,
+) -> Figure:
     """lambda_min(F) of the network over time, one line per planner, log y axis.
 
-    ``bound`` (the E-optimality bound) is drawn dashed; None or <= 0 draws no bound. Infinite
-    values (no non-anchor in the network) are skipped; values <= 0 (a singular FIM: the
-    network is not localizable) are drawn on a dotted floor line labelled "singular".
+    ``profiles`` maps planner names to their lambda_min per timestep (``PlanResult.lambda_min``
+    or :func:`lambda_min_series`); a single sequence is drawn as one line labelled "plan".
+    ``bound`` (the E-optimality bound) is drawn dashed (``gid="lc-bound"``); None or <= 0 draws
+    no bound. Infinite values (no non-anchor in the network) and NaN are skipped; values <= 0
+    (a singular FIM: the network is not localizable) are drawn on a dotted floor line labelled
+    "singular".
     """
+    if not isinstance(profiles, Mapping):
+        profiles = {"plan": profiles}
     if not profiles:
         raise InputError("profiles", "is empty")
     curves = {p: np.asarray(v, dtype=float).reshape(-1) for p, v in profiles.items()}
     finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in curves.values()])
-    active = bound is not None and bound > 0
-    ref = [float(bound)] if active else []
+    beta = float(bound) if bound is not None and bound > 0 else None
+    ref = [] if beta is None else [beta]
     lowest = min([*finite.tolist(), *ref], default=1.0)
     floor = 10.0 ** (math.floor(math.log10(lowest)) - 1)
     order = _ordered_planners(list(curves))
-    fig = _new_figure((5.6, 3.2), layout="constrained")
+    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
     ax = fig.add_subplot()
     any_singular = False
     for planner in order:
@@ -466,58 +507,197 @@ def lambda_min_figure(
             label=planner_label(planner),
             marker="." if v.shape[0] <= 60 else None,
             ms=3,
+            gid=f"lambda-min-{planner}",
         )
-    if active:
+    if beta is not None:
         ax.axhline(
-            float(bound),
+            beta,
             ls="--",
             color="0.2",
             lw=1.0,
-            label=rf"LC bound $\beta$ = {float(bound):g}",
+            label=rf"LC bound $\beta$ = {beta:g}",
+            gid="lc-bound",
         )
     if any_singular:
-        ax.axhline(floor, ls=":", color="0.5", lw=0.8, label=r"singular ($\lambda_{\min} \leq 0$)")
+        ax.axhline(
+            floor,
+            ls=":",
+            color="0.5",
+            lw=0.8,
+            label=r"singular ($\lambda_{\min} \leq 0$)",
+            gid="singular-floor",
+        )
     ax.set_yscale("log")
     ax.set_xlabel("timestep t")
     ax.set_ylabel(r"$\lambda_{\min}(F)$  (E-optimality)")
-    ax.set_title(f"{case_name}: smallest FIM eigenvalue over the plan", fontsize=9)
+    heading = "smallest FIM eigenvalue over the plan"
+    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
     ax.grid(lw=0.4, alpha=0.5, which="major")
     ax.legend(fontsize=7, framealpha=0.9)
-    return _save(fig, path)
+    return _finish(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------
-# 4. Animated GIF of a plan.
+# 4. Localization errors over time (from a Monte Carlo evaluation).
 
 
-def animate_plan(
+def _table(data: pd.DataFrame | EvaluationResult, attr: str, name: str) -> pd.DataFrame:
+    """A frame given directly, or the ``attr`` table of an ``EvaluationResult``."""
+    frame = data if isinstance(data, pd.DataFrame) else getattr(data, attr, None)
+    if not isinstance(frame, pd.DataFrame):
+        raise InputError(name, f"expected a DataFrame or an EvaluationResult, got {type(data)}")
+    return frame
+
+
+def _shade_violations(ax: Axes, t: np.ndarray, lc_ok: np.ndarray) -> bool:
+    """Light red bands over the runs of timesteps that violate the LC; whether there were any."""
+    bad = ~lc_ok
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], bad, [False]]).astype(int)))
+    for first, stop in zip(edges[::2], edges[1::2], strict=True):
+        ax.axvspan(
+            t[first] - 0.5,
+            t[stop - 1] + 0.5,
+            color=LC_VIOLATED_COLOR,
+            alpha=0.12,
+            lw=0,
+            zorder=0,
+            gid="lc-violated",
+        )
+    return bool(bad.any())
+
+
+def error_plot(
+    timesteps: pd.DataFrame | EvaluationResult,
+    *,
+    title: str | None = None,
+    path: str | Path | None = None,
+) -> Figure:
+    """Mean localization error per timestep with its 95% confidence band, against the CRLB.
+
+    ``timesteps`` is an evaluation's ``timesteps.csv`` (or the ``EvaluationResult``): columns
+    ``t``, ``mean_error``, ``ci95`` (half width of the interval) and ``crlb``; with ``lc_ok``
+    the timesteps that violate the LC are shaded red. Artists: the mean line
+    (``gid="mean-error"``), the band (``gid="ci95"``), the bound (``gid="crlb"``). Timesteps
+    with no localized trial (NaN mean) are gaps.
+    """
+    df = _table(timesteps, "timesteps", "timesteps")
+    _require_columns(df, "timesteps", ["t", "mean_error", "ci95", "crlb"])
+    if df.empty:
+        raise InputError("timesteps", "has no rows")
+    df = df.sort_values("t")
+    t = df["t"].to_numpy(float)
+    mean = df["mean_error"].to_numpy(float)
+    half = df["ci95"].to_numpy(float)
+    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    violated = False
+    if "lc_ok" in df:
+        violated = _shade_violations(ax, t, df["lc_ok"].astype(bool).to_numpy())
+    band = np.isfinite(half) & np.isfinite(mean)
+    ax.fill_between(
+        t,
+        np.where(band, mean - half, np.nan),
+        np.where(band, mean + half, np.nan),
+        color=PLANNER_COLORS["lcgp"],
+        alpha=0.22,
+        lw=0,
+        label="95% CI of the mean",
+        gid="ci95",
+    )
+    ax.plot(t, mean, color=PLANNER_COLORS["lcgp"], lw=1.3, label="mean error", gid="mean-error")
+    crlb = df["crlb"].to_numpy(float, copy=True)
+    crlb[~np.isfinite(crlb)] = np.nan
+    ax.plot(t, crlb, ls="--", color="0.2", lw=1.0, label="CRLB (RMS bound)", gid="crlb")
+    ax.set_xlabel("timestep t")
+    ax.set_ylabel("localization error (m)")
+    ax.set_ylim(bottom=0.0)
+    heading = "localization error over the plan"
+    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
+    ax.grid(lw=0.4, alpha=0.5)
+    handles, _labels = ax.get_legend_handles_labels()
+    if violated:
+        handles.append(Patch(color=LC_VIOLATED_COLOR, alpha=0.12, label="LC violated"))
+    ax.legend(handles=handles, fontsize=7, framealpha=0.9)
+    return _finish(fig, path)
+
+
+def robot_error_plot(
+    errors: pd.DataFrame | EvaluationResult,
+    *,
+    title: str | None = None,
+    path: str | Path | None = None,
+) -> Figure:
+    """Each robot's localization error per timestep, averaged over the trials: one line each.
+
+    ``errors`` is an evaluation's ``errors.csv`` (or the ``EvaluationResult``): columns
+    ``t``, ``robot`` and ``error`` (NaN where the robot was not localized). The lines carry
+    ``gid="robot-<name>"``.
+    """
+    df = _table(errors, "errors", "errors")
+    _require_columns(df, "errors", ["t", "robot", "error"])
+    if df.empty:
+        raise InputError("errors", "has no rows")
+    means = df.groupby(["robot", "t"], sort=False)["error"].mean()
+    robots = list(dict.fromkeys(df["robot"].astype(str)))
+    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    colors = [f"C{k % 10}" for k in range(len(robots))]
+    for name, color in zip(robots, colors, strict=True):
+        series = means.loc[name].sort_index()
+        ax.plot(
+            series.index.to_numpy(float),
+            series.to_numpy(float),
+            lw=1.0,
+            color=color,
+            label=name,
+            gid=f"robot-{name}",
+        )
+    ax.set_xlabel("timestep t")
+    ax.set_ylabel("mean localization error (m)")
+    ax.set_ylim(bottom=0.0)
+    heading = "error of each robot (mean over trials)"
+    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
+    ax.grid(lw=0.4, alpha=0.5)
+    if len(robots) <= 12:
+        ax.legend(fontsize=6, framealpha=0.9, ncol=2 if len(robots) > 6 else 1)
+    return _finish(fig, path)
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. Animation of a plan.
+
+
+def animate(
     scenario: Scenario,
     trajectories: np.ndarray,
-    path: str | Path,
+    *,
     fps: int = 8,
     lc_ok: Sequence[bool] | np.ndarray | None = None,
-    *,
     hold_s: float = 1.0,
     dpi: int = 70,
-) -> Path:
-    """An animated GIF of the plan: one frame per timestep, then the last one held ``hold_s``.
+    path: str | Path | None = None,
+) -> FuncAnimation:
+    """The plan as an animation: one frame per timestep, then the last one held ``hold_s``.
 
     Range edges are green at timesteps where the network satisfies the LC (``lc_ok[t]``, or
     computed from the FIM when not given) and red where it violates it; the frame title says
-    which. About 25 KB per frame at the default size (4 x 4 in, 70 dpi).
+    which. With ``path`` (a .gif) the animation is written there (about 25 KB per frame at the
+    default size, 4 x 4 in at 70 dpi); either way it is returned, e.g. for
+    ``IPython.display.HTML(anim.to_jshtml())`` in a notebook, or ``anim.save("plan.mp4")``.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import PillowWriter
 
-    out = Path(path)
-    if out.suffix.lower() != ".gif":
-        raise InputError("path", f"animations are written as .gif, got {out.suffix!r}")
+    if path is not None and Path(path).suffix.lower() != ".gif":
+        raise InputError("path", f"animations are written as .gif, got {Path(path).suffix!r}")
     if fps <= 0:
         raise InputError("fps", f"must be positive, got {fps}")
+    if hold_s < 0:
+        raise InputError("hold_s", f"must be at least 0, got {hold_s}")
     traj = _check_trajectories(scenario, trajectories)
     steps = traj.shape[1]
     ok = _lc_flags(scenario, traj, lc_ok)
     anchors = scenario.anchors
-    fig = _new_figure((4.0, 4.0))
+    fig = new_figure((4.0, 4.0), dpi=dpi)
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.92)
     ax = fig.add_subplot()
     _map_axes(ax, scenario)
@@ -542,7 +722,7 @@ def animate_plan(
     title = ax.set_title("", fontsize=9)
     frames = list(range(steps)) + [steps - 1] * max(0, round(hold_s * fps))
 
-    def update(t: int) -> tuple:
+    def update(t: int) -> tuple[Any, ...]:
         pos = traj[:, t]
         pairs = range_pairs(pos, scenario.sensing_radius)
         edges.set_segments(pos[:, :2][pairs])
@@ -554,21 +734,26 @@ def animate_plan(
         title.set_color("black" if ok[t] else LC_VIOLATED_COLOR)
         return edges, robots, anchor_pts, title
 
-    anim = FuncAnimation(fig, update, frames=frames, blit=False, repeat=False)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(out, writer=PillowWriter(fps=fps), dpi=dpi)
-    return out
+    anim = FuncAnimation(
+        fig, update, frames=frames, interval=1000.0 / fps, blit=False, repeat=False
+    )
+    if path is not None:
+        with atomic_path(path) as tmp:
+            anim.save(tmp, writer=PillowWriter(fps=fps), dpi=dpi)
+        logger.debug("saved %s (%d frames)", path, len(frames))
+    return anim
 
 
 # ---------------------------------------------------------------------------------------------
-# 5. Trade-off of the E-optimality bound.
+# 6. Trade-off of the E-optimality bound.
 
 
-def tradeoff_figure(
+def tradeoff(
     sweep: pd.DataFrame,
-    references: Mapping[str, Mapping[str, float]],
-    path: str | Path,
-) -> Path:
+    references: Mapping[str, Mapping[str, float]] | None = None,
+    *,
+    path: str | Path | None = None,
+) -> Figure:
     """Max localization error and travelled distance of LCGP against the E-optimality bound.
 
     ``sweep`` has one row per bound: ``bound``, ``success``, ``mle_mean``, ``mle_ci_low``,
@@ -582,12 +767,13 @@ def tradeoff_figure(
     )
     if sweep.empty:
         raise InputError("sweep", "has no rows")
+    references = references or {}
     df = sweep.sort_values("bound")
     bound = df["bound"].to_numpy(float)
     success = df["success"].to_numpy(bool)
     ref_order = _ordered_planners(list(references))
     log_x = bool(np.all(bound > 0)) and _use_log(bound, ratio=20.0)
-    fig = _new_figure((8.2, 3.3), layout="constrained")
+    fig = new_figure((8.2, 3.3), dpi=DPI, layout="constrained")
     ax_mle, ax_ad = fig.subplots(1, 2)
     lcgp = PLANNER_COLORS["lcgp"]
     panels = (
@@ -678,4 +864,4 @@ def tradeoff_figure(
     fig.legend(
         handles, labels, loc="outside lower center", ncol=len(handles), fontsize=7, frameon=False
     )
-    return _save(fig, path)
+    return _finish(fig, path)

@@ -3,12 +3,15 @@
 Built only on the public API (``plan``, ``check_trajectories``, ``evaluate``), so it doubles as
 an example. Every (case, planner) gets its own plan directory with its evaluation, so any
 number in the table can be traced to files; the table is rewritten after every row, so an
-interrupted run keeps the rows it finished.
+interrupted run keeps the rows it finished. The paper's cases are the bundled ones
+(``model.bundled``), so it runs from any folder; the planners, their motion models and which
+of them report orderings come from the planner registry.
 
 Layout of ``out``:
 
     table1.csv, table1.md     one row per case and planner, ours beside the paper's numbers
-    sweep.csv                 case 3 planned by LCGP at several E-optimality bounds
+    tradeoff.csv              case 3 planned by LCGP at several E-optimality bounds
+    tradeoff/beta-<b>/        the plan directory of each bound, with its evaluation/
     figures/*.png, *.gif      snapshots, MLE bars, lambda_min profiles, animation, trade-off
     case<k>/<planner>/        plan directory (scenario.yaml, trajectories.csv, plan.json,
                               check.txt) with evaluation/ and evaluation-paper/
@@ -20,7 +23,6 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -29,45 +31,48 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.plan_dir import PLAN, load_plan_result, write_plan
+from lcgp_gtsam.model.bundled import (
+    PAPER_CASE_ENVIRONMENTS,
+    PAPER_CASES,
+    data_files,
+    paper_case_file,
+)
 from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.schema import parse_scenario
 from lcgp_gtsam.montecarlo import evaluate
-from lcgp_gtsam.planning import plan
+from lcgp_gtsam.planning import get_planner, plan
+from lcgp_gtsam.planning.registry import planners as registered_planners
+from lcgp_gtsam.planning.registry import rules_preset
 from lcgp_gtsam.planning.result import TIMING_DECIMALS
 from lcgp_gtsam.verify import check_trajectories
 
-PLANNERS = ("lcgp", "astar", "rrt", "potential-field")
-GRAPH_PLANNERS = ("lcgp", "astar")
-CASE_FILES = {
-    1: "case1-rectangle-6robots.yaml",
-    2: "case2-curve-maze-8robots.yaml",
-    3: "case3-adversarial1-8robots.yaml",
-    4: "case4-adversarial1-12robots.yaml",
-    5: "case5-adversarial1-20robots.yaml",
-}
-ENV = {1: "low", 2: "medium", 3: "high", 4: "high", 5: "high"}
-DEFAULT_SWEEP = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+#: E-optimality bounds of the case-3 trade-off study.
+DEFAULT_TRADEOFF = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 
 
 def paper_table() -> pd.DataFrame:
     """The paper's Table I (bundled as package data)."""
-    with resources.files("lcgp_gtsam.data").joinpath("paper_table1.csv").open() as fh:
+    with data_files().joinpath("paper_table1.csv").open() as fh:
         return pd.read_csv(fh)
 
 
-def default_scenario_dir() -> Path:
-    """``data/scenarios`` of the working directory, else of the source checkout."""
-    here = Path("data/scenarios")
-    if here.is_dir():
-        return here
-    return Path(__file__).resolve().parent.parent / "data" / "scenarios"
+def case_text(case: int, scenario_dir: str | Path | None = None) -> tuple[str, str]:
+    """(YAML text, source name) of paper case ``case``: the bundled file, or the file of the
+    same name in ``scenario_dir``."""
+    name = f"{PAPER_CASES[case]}.yaml"
+    if scenario_dir is None:
+        return paper_case_file(case).read_text(encoding="utf-8"), name
+    path = Path(scenario_dir) / name
+    if not path.is_file():
+        raise InputError("--scenarios", f"{scenario_dir} has no {name}")
+    return path.read_text(encoding="utf-8"), str(path)
 
 
 @dataclass
 class ReproduceResult:
     out: Path
     table: pd.DataFrame
-    sweep: pd.DataFrame | None
+    tradeoff: pd.DataFrame | None
     figures: list[Path] = field(default_factory=list)
     elapsed: float = 0.0
 
@@ -84,14 +89,14 @@ def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict
     row: dict[str, Any] = {
         "case": case,
         "robots": len(scn.robots),
-        "env": ENV.get(case, ""),
+        "env": PAPER_CASE_ENVIRONMENTS.get(case, ""),
         "planner": planner,
         "success": bool(res.success),
         # from the value as plan.json stores it, so that a resumed run (which reads plan.json)
         # writes the same table: rounding 0.1234499 to 4 places directly gives 0.1234, through
         # the stored 0.12345 it gives 0.1235
         "planning_time_s": round(round(res.timing["total"], TIMING_DECIMALS), 4),
-        "orderings": res.orderings_tried if planner in GRAPH_PLANNERS + ("rrt",) else None,
+        "orderings": res.orderings_tried if _prioritized(planner) else None,
         "timesteps": res.num_timesteps,
         "ad_m": round(float(res.path_lengths().mean()), 4) if res.success else float("nan"),
         "geometry_ok": rep.geometry_ok,
@@ -110,6 +115,11 @@ def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict
     row["unlocalizable_timesteps"] = ev.summary["unlocalizable_timesteps"] if ev else None
     row["trials"] = ev.summary["trials"] if ev is not None else 0
     return row
+
+
+def _prioritized(planner: str) -> bool:
+    spec = registered_planners().get(planner)
+    return spec is not None and spec.prioritized
 
 
 def _with_paper(table: pd.DataFrame) -> pd.DataFrame:
@@ -191,18 +201,19 @@ def _plan_case(
     workers: int,
     dask_address: str | None,
     plan_options: dict[str, Any],
+    rules: str = "default",
     resume: bool = False,
 ):
-    options = dict(plan_options) if planner in GRAPH_PLANNERS + ("rrt",) else {}
-    if planner != "lcgp":
-        options.pop("anchor_release", None)
+    spec = get_planner(planner, field="--planners")
+    # each planner gets the options it takes (anchor_release is LCGP's, order is not the
+    # potential field's, ...)
+    options = {k: v for k, v in plan_options.items() if spec.has_option(k)}
     if resume and (plan_dir / PLAN).is_file():
         res = load_plan_result(plan_dir)
     else:
-        res = plan(scn, planner, **options)
+        res = plan(scn, planner, rules=rules, **options)
         write_plan(plan_dir, res, source_text)
-    motion = "roadmap" if planner in GRAPH_PLANNERS else "continuous"
-    rep = check_trajectories(scn, res.trajectories, motion)
+    rep = check_trajectories(scn, res.trajectories, spec.motion)
     (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
@@ -231,7 +242,7 @@ def _plan_case(
     return res, rep, ev, ev_paper
 
 
-def run_sweep(
+def run_tradeoff(
     scn: Scenario,
     out: Path,
     bounds: Sequence[float],
@@ -244,7 +255,9 @@ def run_sweep(
     log: Callable[[str], None],
     lcgp_options: dict[str, Any] | None = None,
 ) -> pd.DataFrame:
-    """LCGP on one scenario at several E-optimality bounds; stops after the first failure."""
+    """LCGP on one scenario at several E-optimality bounds (the localizability / distance
+    trade-off); stops after the first failure. Plans go to ``out/beta-<b>``, the table to
+    ``tradeoff.csv`` beside ``out``."""
     rows = []
     for beta in bounds:
         s = scn.with_changes(
@@ -275,13 +288,14 @@ def run_sweep(
                 row[f"{metric}_mean"] = st["mean"]
                 row[f"{metric}_ci_low"] = st["ci95_low"]
                 row[f"{metric}_ci_high"] = st["ci95_high"]
-            row["min_lambda_min"] = float(np.min(res.lambda_min))
+            if res.lambda_min is not None:
+                row["min_lambda_min"] = float(np.min(res.lambda_min))
         rows.append(row)
         log(
-            f"  sweep beta={beta:g}: {'ok' if res.success else 'failed'} "
+            f"  trade-off beta={beta:g}: {'ok' if res.success else 'failed'} "
             f"({res.timing['total']:.2f} s)"
         )
-        pd.DataFrame(rows).to_csv(out.parent / "sweep.csv", index=False)
+        pd.DataFrame(rows).to_csv(out.parent / "tradeoff.csv", index=False)
         if not res.success:
             break
     return pd.DataFrame(rows)
@@ -290,72 +304,82 @@ def run_sweep(
 def reproduce(
     out: str | Path,
     *,
-    cases: Sequence[int] = (1, 2, 3, 4, 5),
-    planners: Sequence[str] = PLANNERS,
+    cases: Sequence[int] = tuple(PAPER_CASES),
+    planners: Sequence[str] | None = None,
     trials: int = 20,
     paper_trials: int | None = None,
     seed: int = 0,
     workers: int = 1,
     dask_address: str | None = None,
     scenario_dir: str | Path | None = None,
-    sweep: Sequence[float] | None = DEFAULT_SWEEP,
-    sweep_case: int | None = None,
+    tradeoff: Sequence[float] | None = DEFAULT_TRADEOFF,
+    tradeoff_case: int | None = None,
     figures: bool = True,
     max_orderings: int = 10,
-    order: str | None = "auto",
-    anchor_release: int | str = "auto",
+    order: str | None = None,
+    anchor_release: int | str | None = None,
+    rules: str = "default",
     resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
     """Plan, check and evaluate every case with every planner; write the table and figures.
 
+    ``planners``: names of registered planners (default: every registered planner).
     ``trials``: Monte Carlo trials per plan (ours); ``paper_trials``: trials of the paper's
     own variant (default trials // 4, at least 1; each is an ensemble of ten solves).
-    ``order`` ("auto": ``localizable_order``; "file" or None: file order, the paper's rule) is
-    used by every prioritized planner; ``anchor_release`` (LCGP only; "auto" or timesteps, 0 for
-    the paper's unconstrained anchors) holds the anchors at their starts. The trade-off
-    sweep runs on ``sweep_case`` (default: case 3 when it is included, else the first case).
-    ``resume``: reuse plan directories already in ``out`` and complete their evaluations
-    (finished Monte Carlo chunks are kept), so an interrupted run picks up where it stopped.
+    ``order`` ("auto" or "file") and ``anchor_release`` ("auto" or timesteps) go to the
+    planners that take them; None leaves each planner's default ("auto" for both), or the
+    preset's: ``rules="paper"`` is file order and anchor release 0 (see ``plan``).
+    ``scenario_dir``: a folder holding the case files (default: the bundled ones). The
+    trade-off study runs on ``tradeoff_case`` (default: case 3 when it is included, else the
+    first case). ``resume``: reuse plan directories already in ``out`` and complete their
+    evaluations (finished Monte Carlo chunks are kept), so an interrupted run picks up where
+    it stopped.
     """
     t_start = time.perf_counter()
-    unknown = [c for c in cases if c not in CASE_FILES]
+    unknown = [c for c in cases if c not in PAPER_CASES]
     if unknown:
-        raise InputError("--cases", f"unknown case {unknown[0]} (choose from 1-5)")
-    bad = [p for p in planners if p not in PLANNERS]
-    if bad:
-        raise InputError("--planners", f"unknown planner {bad[0]!r} ({', '.join(PLANNERS)})")
+        raise InputError(
+            "--cases",
+            f"unknown case {unknown[0]} (choose from {', '.join(map(str, PAPER_CASES))})",
+        )
+    planners = list(planners) if planners is not None else list(registered_planners())
+    for name in planners:
+        get_planner(name, field="--planners")
+    rules_preset(rules)
     if trials < 0:
         raise InputError("--trials", f"must be at least 0, got {trials}")
     paper_trials = max(1, trials // 4) if paper_trials is None else paper_trials
-    if sweep_case is None:
-        sweep_case = 3 if 3 in cases else (list(cases) or [3])[0]
-    sdir = Path(scenario_dir) if scenario_dir else default_scenario_dir()
+    if tradeoff_case is None:
+        tradeoff_case = 3 if 3 in cases else (list(cases) or [3])[0]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     results: dict[tuple[int, str], Any] = {}
     scenarios: dict[int, Scenario] = {}
+    plan_options: dict[str, Any] = {"max_orderings": max_orderings}
+    if order is not None:
+        plan_options["order"] = order
+    if anchor_release is not None:
+        plan_options["anchor_release"] = anchor_release
     for case in cases:
-        path = sdir / CASE_FILES[case]
-        scn = load_scenario(path)
+        text, source = case_text(case, scenario_dir)
+        scn = parse_scenario(text, source=source)
         scenarios[case] = scn
-        plan_options: dict[str, Any] = {"max_orderings": max_orderings}
-        if order is not None:
-            plan_options["order"] = order
         for planner in planners:
             t0 = time.perf_counter()
             res, rep, ev, ev_paper = _plan_case(
                 scn,
                 planner,
                 out / f"case{case}" / planner,
-                path.read_text(),
+                text,
                 trials=trials,
                 paper_trials=paper_trials,
                 seed=seed,
                 workers=workers,
                 dask_address=dask_address,
-                plan_options={**plan_options, "anchor_release": anchor_release},
+                plan_options=plan_options,
+                rules=rules,
                 resume=resume,
             )
             results[(case, planner)] = res
@@ -371,27 +395,32 @@ def reproduce(
             )
     table = _with_paper(pd.DataFrame(rows))
 
-    sweep_df = None
-    if sweep and sweep_case in scenarios and "lcgp" in planners:
-        log(f"trade-off sweep on case {sweep_case}")
-        sweep_df = run_sweep(
-            scenarios[sweep_case],
-            out / "sweep",
-            sweep,
+    tradeoff_df = None
+    if tradeoff and tradeoff_case in scenarios and "lcgp" in planners:
+        log(f"trade-off study on case {tradeoff_case}")
+        lcgp_options = {k: v for k, v in plan_options.items() if k != "max_orderings"}
+        tradeoff_df = run_tradeoff(
+            scenarios[tradeoff_case],
+            out / "tradeoff",
+            tradeoff,
             trials=trials,
             seed=seed,
             workers=workers,
             dask_address=dask_address,
             max_orderings=min(3, max_orderings),
             log=log,
-            lcgp_options={"order": order, "anchor_release": anchor_release},
+            lcgp_options={**lcgp_options, "rules": rules},
         )
 
     written: list[Path] = []
     if figures:
-        written = make_figures(out, table, scenarios, results, sweep_df, sweep_case)
+        written = make_figures(out, table, scenarios, results, tradeoff_df, tradeoff_case)
     return ReproduceResult(
-        out=out, table=table, sweep=sweep_df, figures=written, elapsed=time.perf_counter() - t_start
+        out=out,
+        table=table,
+        tradeoff=tradeoff_df,
+        figures=written,
+        elapsed=time.perf_counter() - t_start,
     )
 
 
@@ -408,41 +437,33 @@ def make_figures(
 
     fdir = out / "figures"
     fdir.mkdir(parents=True, exist_ok=True)
+    # Each call saves its file; the returned figures are not registered with pyplot, so
+    # dropping them frees them (there is nothing to close).
     written: list[Path] = []
     snap_case = 2 if (2, "lcgp") in results else next(iter(scenarios), None)
     if snap_case is not None and (snap_case, "lcgp") in results:
         res = results[(snap_case, "lcgp")]
-        written.append(
-            fig.snapshot_figure(
-                scenarios[snap_case],
-                res.trajectories,
-                fdir / f"snapshots_case{snap_case}.png",
-                title=f"LCGP, case {snap_case}",
-            )
+        snap = fdir / f"snapshots_case{snap_case}.png"
+        fig.snapshots(
+            scenarios[snap_case], res.trajectories, title=f"LCGP, case {snap_case}", path=snap
         )
-        written.append(
-            fig.animate_plan(
-                scenarios[snap_case], res.trajectories, fdir / f"lcgp_case{snap_case}.gif"
-            )
-        )
+        gif = fdir / f"lcgp_case{snap_case}.gif"
+        fig.animate(scenarios[snap_case], res.trajectories, path=gif)
+        written += [snap, gif]
     bars = table.rename(
         columns={"mle_m": "mle_mean", "mle_ci95_low": "mle_ci_low", "mle_ci95_high": "mle_ci_high"}
     )
-    written.append(fig.mle_bar_chart(bars, fdir / "mle_by_case.png"))
+    fig.mle_bars(bars, path=fdir / "mle_by_case.png")
+    written.append(fdir / "mle_by_case.png")
     for case, scn in scenarios.items():
         profiles = {
             p: r.lambda_min
             for (c, p), r in results.items()
             if c == case and r.lambda_min is not None
         }
-        written.append(
-            fig.lambda_min_figure(
-                scn.name,
-                profiles,
-                scn.constraints.e_bound,
-                fdir / f"lambda_min_case{case}.png",
-            )
-        )
+        lam_path = fdir / f"lambda_min_case{case}.png"
+        fig.lambda_min_plot(profiles, scn.constraints.e_bound, title=scn.name, path=lam_path)
+        written.append(lam_path)
     if sweep is not None and len(sweep):
         refs = {}
         for p in ("astar", "rrt"):
@@ -452,5 +473,7 @@ def make_figures(
                     "mle_mean": float(r["mle_m"].iloc[0]),
                     "ad_mean": float(r["ad_m"].iloc[0]),
                 }
-        written.append(fig.tradeoff_figure(sweep, refs, fdir / f"tradeoff_case{sweep_case}.png"))
+        trade = fdir / f"tradeoff_case{sweep_case}.png"
+        fig.tradeoff(sweep, refs, path=trade)
+        written.append(trade)
     return written

@@ -16,22 +16,22 @@ gradient is exact: for the unit eigenvector v of lambda_min, d lambda / d x = v^
 Each robot moves along its force by ``step`` metres at most (less when the force is weaker than
 the attraction alone, so the network settles into a minimum instead of dithering around it),
 and a robot within one step of its goal snaps to it and stays. The original baseline had no
-collision checks (paper-cases.md); this one never penetrates anything: a move that is not
+collision checks (docs/paper-cases.md); this one never penetrates anything: a move that is not
 obstacle free (``World.segments_free``) or that comes closer than ``2 * robot_radius`` to
 another robot's simultaneous move (``motion.closest_approach``) is halved a few times, then
 dropped (the robot waits), which always leaves a collision-free step because the current
 configuration is collision free.
 
 A gradient method has no completeness: the plan fails with "stuck in a local minimum" when the
-total distance to the goals has not improved for ``stall_window`` iterations, or with
-"iteration budget exhausted", and returns the partial trajectories. The paper reports exactly
+total distance to the goals has not improved for ``stall_window`` iterations, with
+"iteration budget exhausted", or when the ``time_limit`` is reached (asked once per
+iteration), and returns the partial trajectories. The paper reports exactly
 that: success in the obstacle-free case 1, local minima in cases 2-5.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -42,9 +42,10 @@ from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.api import lambda_min_profile, register_planner
+from lcgp_gtsam.planning.budget import TIME_LIMIT, TIME_LIMIT_CAUSE, Deadline
 from lcgp_gtsam.planning.motion import closest_approach
-from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
+from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
+from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult, lambda_min_profile
 
 #: Clearances are floored here before 1/c terms, so a robot touching an inflated obstacle
 #: (clearance 0, allowed) gets a large but finite push.
@@ -59,7 +60,7 @@ def lambda_min_gradient(
     """lambda_min(F) and its gradient with respect to every robot position, (n, d).
 
     F = sum over measured pairs of w(L) u u^T in the grounded rigidity-Laplacian layout
-    (localizability.md section 1). For a simple eigenvalue with unit eigenvector v (one
+    (docs/localizability.md section 1). For a simple eigenvalue with unit eigenvector v (one
     d-block v_i per non-anchor, v_i = 0 for anchors) Hellmann-Feynman gives
 
         lambda = v^T F v = sum_pairs w(L) s^2,   s = u . a,   a = v_i - v_j,   delta = x_i - x_j,
@@ -195,25 +196,22 @@ def resolve_moves(
     return x.copy()  # unreachable in practice; staying is always collision free
 
 
-@register_planner("potential-field")
 def plan_potential_field(
     scenario: Scenario,
     *,
-    seed: int | None = None,
-    order: Sequence[str] | None = None,
-    max_orderings: int = 1,
-    step: float = 1.0,
-    attraction: float = 1.0,
-    obstacle_gain: float = 0.5,
-    obstacle_influence: float = 1.5,
-    robot_gain: float = 0.1,
-    robot_influence: float = 0.6,
-    lc_gain: float = 1.0,
-    lc_activation: float | None = None,
-    max_iterations: int = 500,
-    stall_window: int = 20,
-    stall_tolerance: float = 0.1,
-    max_halvings: int = 3,
+    time_limit: float | None,
+    step: float,
+    attraction: float,
+    obstacle_gain: float,
+    obstacle_influence: float,
+    robot_gain: float,
+    robot_influence: float,
+    lc_gain: float,
+    lc_activation: float | None,
+    max_iterations: int,
+    stall_window: int,
+    stall_tolerance: float,
+    max_halvings: int,
 ) -> PlanResult:
     """Move all robots down the potential, one timestep per iteration, until all are home.
 
@@ -223,10 +221,11 @@ def plan_potential_field(
     ``lc_activation`` (the E-optimality barrier acts below lambda_min = lc_activation; default
     4 x the scenario's E-optimality bound, 1.0 without one; ``lc_gain=0`` turns it off).
     Fails after ``max_iterations`` or when the summed distance to the goals has not improved by
-    ``stall_tolerance`` m over ``stall_window`` iterations. The field is deterministic: ``seed``,
-    ``order`` and ``max_orderings`` are accepted for a uniform interface and have no effect.
+    ``stall_tolerance`` m over ``stall_window`` iterations, or at the ``time_limit``. The field
+    is simultaneous and deterministic: it has no planning order and nothing to seed. The
+    defaults are in ``PLANNER_SPECS`` (``plan()`` passes every option).
     """
-    del seed, order, max_orderings  # simultaneous and deterministic: nothing to seed or order
+    deadline = Deadline(time_limit)
     t0 = time.perf_counter()
     world = World.from_scenario(scenario)
     beta = scenario.constraints.e_bound
@@ -262,6 +261,9 @@ def plan_potential_field(
     while not arrived.all():
         if t >= max_iterations:
             outcome = "budget"
+            break
+        if deadline.expired():
+            outcome = "time"
             break
         force, lam = field.total(x)
         lc_active += int(lam < act)
@@ -307,6 +309,11 @@ def plan_potential_field(
                 f"({total:.2f} m) has not improved by {stall_tolerance:g} m in "
                 f"{stall_window} iterations; not at their goals: {who}"
             )
+        elif outcome == "time":
+            reason = (
+                f"{deadline.reason} at t={t} (total distance to the goals {total:.2f} m); "
+                f"not at their goals: {who}"
+            )
         else:
             reason = (
                 f"iteration budget of {max_iterations} exhausted at t={t} (total "
@@ -318,6 +325,7 @@ def plan_potential_field(
         failed_robot=failed,
         failed_timestep=t if outcome is not None else None,
         reason=reason,
+        cause=TIME_LIMIT_CAUSE if outcome == "time" else None,
         search_time=t2 - t1,
         robots_planned=len(names),
     )
@@ -342,3 +350,70 @@ def plan_potential_field(
             },
         },
     )
+
+
+PLANNER_SPECS = (
+    PlannerSpec(
+        name="potential-field",
+        function=plan_potential_field,
+        motion="continuous",
+        prioritized=False,
+        options=(
+            TIME_LIMIT,
+            OptionSpec("step", float, 1.0, help="longest move per timestep (m)", above=0.0),
+            OptionSpec("attraction", float, 1.0, help="constant pull toward the goal", above=0.0),
+            OptionSpec("obstacle_gain", float, 0.5, help="obstacle repulsion gain", minimum=0.0),
+            OptionSpec(
+                "obstacle_influence",
+                float,
+                1.5,
+                help="clearance (m) below which obstacles repel",
+                above=0.0,
+            ),
+            OptionSpec("robot_gain", float, 0.1, help="robot-robot repulsion gain", minimum=0.0),
+            OptionSpec(
+                "robot_influence",
+                float,
+                0.6,
+                help="footprint clearance (m) below which robots repel each other",
+                above=0.0,
+            ),
+            OptionSpec(
+                "lc_gain", float, 1.0, help="E-optimality barrier gain (0: off)", minimum=0.0
+            ),
+            OptionSpec(
+                "lc_activation",
+                float,
+                None,
+                help="lambda_min below which the barrier acts (None: 4 x the scenario's "
+                "E-bound, 1.0 without one)",
+                nullable=True,
+                above=0.0,
+            ),
+            OptionSpec("max_iterations", int, 500, help="iteration budget", minimum=0),
+            OptionSpec(
+                "stall_window",
+                int,
+                20,
+                help="iterations without progress that count as a local minimum",
+                minimum=1,
+            ),
+            OptionSpec(
+                "stall_tolerance",
+                float,
+                0.1,
+                help="progress (m of summed distance to the goals) that resets the stall count",
+                minimum=0.0,
+            ),
+            OptionSpec(
+                "max_halvings",
+                int,
+                3,
+                help="halvings of a conflicting move before the robot waits instead",
+                minimum=0,
+            ),
+        ),
+        description="all robots at once down a potential with an E-optimality barrier "
+        "(Le Ny & Chauviere style); no completeness",
+    ),
+)

@@ -1,7 +1,7 @@
 """Prioritized, time-aware RRT baseline (the paper's "RRT", Kuffner & LaValle 2000), without LC.
 
 The paper's own RRT baseline planned every robot independently and checked obstacles at points
-only (paper-cases.md, last section). This one is an honest baseline for the same comparison:
+only (docs/paper-cases.md, last section). This one is an honest baseline for the same comparison:
 
 - It is *prioritized* exactly like LCGP and prioritized A* (``plan_prioritized``: anchors first,
   reordering on failure), so the three differ only in how one robot is planned.
@@ -28,6 +28,9 @@ unknown arrival time, which a time-aware, prioritized search cannot fix in advan
 Determinism: each call plans with a fresh ``numpy`` generator seeded by
 ``SeedSequence([seed, robot index])``, so a robot's tree depends only on the seed and on the
 robots planned before it.
+
+Budget: ``max_iterations`` per tree, and the shared ``time_limit`` of the whole call (asked
+every ``DEADLINE_EVERY`` iterations).
 """
 
 from __future__ import annotations
@@ -39,18 +42,27 @@ from typing import Any
 
 import numpy as np
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.api import prioritized_result, register_planner
+from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.prioritized import RobotPlanner, plan_prioritized
+from lcgp_gtsam.planning.prioritized import (
+    PRIORITIZED_OPTIONS,
+    RobotPlanner,
+    plan_prioritized,
+    prioritized_result,
+)
+from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
 from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
 
 #: Defaults of the planner's parameters (also reported in ``PlanResult.info``).
 DEFAULT_STEP = 1.0
 DEFAULT_GOAL_BIAS = 0.1
 DEFAULT_MAX_ITERATIONS = 20_000
+#: Iterations between two looks at the clock.
+DEADLINE_EVERY = 32
 
 
 @dataclass
@@ -170,18 +182,20 @@ def rrt_robot_planner(
     max_iterations: int = DEFAULT_MAX_ITERATIONS,
     seed: int | None = None,
     stats: RRTStats | None = None,
+    deadline: Deadline | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized``: one time-aware RRT per call.
 
     Raises ``PlanningFailure`` (robot name, deepest timestep reached, reason) when the
-    iteration budget runs out before the goal is connected.
+    iteration budget or the ``deadline`` runs out before the goal is connected.
     """
     if not step > 0:
-        raise ValueError(f"step must be positive, got {step!r}")
+        raise InputError("step", f"must be positive, got {step!r}")
     if not 0.0 <= goal_bias <= 1.0:
-        raise ValueError(f"goal_bias must be in [0, 1], got {goal_bias!r}")
+        raise InputError("goal_bias", f"must be in [0, 1], got {goal_bias!r}")
     if max_iterations < 1:
-        raise ValueError(f"max_iterations must be at least 1, got {max_iterations!r}")
+        raise InputError("max_iterations", f"must be at least 1, got {max_iterations!r}")
+    deadline = deadline if deadline is not None else Deadline(None)
     base_seed = scenario.seed if seed is None else int(seed)
     min_sep = 2.0 * scenario.robot_radius
     lo, hi = world.bounds[:, 0], world.bounds[:, 1]
@@ -228,6 +242,10 @@ def rrt_robot_planner(
             record(0)
             return start[None].copy()
         for it in range(1, max_iterations + 1):
+            if it % DEADLINE_EVERY == 0 and deadline.expired():
+                record(it)
+                deepest = int(tree.t[: tree.size].max())
+                raise PlanningFailure(robot.name, deepest, deadline.reason, TIME_LIMIT_CAUSE)
             q = goal if rng.random() < goal_bias else rng.uniform(lo, hi)
             k = tree.nearest(q)
             p, t = tree.pos[k], int(tree.t[k])
@@ -272,24 +290,26 @@ def rrt_robot_planner(
     return plan_robot
 
 
-@register_planner("rrt")
 def plan_rrt(
     scenario: Scenario,
     *,
-    seed: int | None = None,
-    order: str | Sequence[str] | None = None,
-    max_orderings: int = 10,
-    step: float = DEFAULT_STEP,
-    goal_bias: float = DEFAULT_GOAL_BIAS,
-    max_iterations: int = DEFAULT_MAX_ITERATIONS,
+    seed: int | None,
+    order: str | Sequence[str] | None,
+    max_orderings: int,
+    time_limit: float | None,
+    step: float,
+    goal_bias: float,
+    max_iterations: int,
 ) -> PlanResult:
     """Prioritized time-aware RRT for every robot of ``scenario`` (no localizability term).
 
     ``step`` is the longest motion per timestep (m), ``goal_bias`` the probability of sampling
     the goal, ``max_iterations`` the sampling budget of one robot's tree. ``seed`` defaults to
     the scenario's; it seeds the trees and the reordering. Timing: ``roadmap`` is the world's
-    construction (RRT has no roadmap), ``search`` the tree growth of all orderings.
+    construction (RRT has no roadmap), ``search`` the tree growth of all orderings. The
+    defaults are in ``PLANNER_SPECS`` (``plan()`` passes every option).
     """
+    deadline = Deadline(time_limit)
     t0 = time.perf_counter()
     world = World.from_scenario(scenario)
     t1 = time.perf_counter()
@@ -302,9 +322,15 @@ def plan_rrt(
         max_iterations=max_iterations,
         seed=seed,
         stats=stats,
+        deadline=deadline,
     )
     outcome = plan_prioritized(
-        scenario, robot_planner, order=order, max_orderings=max_orderings, seed=seed
+        scenario,
+        robot_planner,
+        order=order,
+        max_orderings=max_orderings,
+        seed=seed,
+        deadline=deadline,
     )
     t2 = time.perf_counter()
     info = {
@@ -317,3 +343,36 @@ def plan_rrt(
         "search": stats.to_dict(),
     }
     return prioritized_result("rrt", scenario, outcome, (t0, t1, t2), info)
+
+
+PLANNER_SPECS = (
+    PlannerSpec(
+        name="rrt",
+        function=plan_rrt,
+        motion="continuous",
+        prioritized=True,
+        options=(
+            *PRIORITIZED_OPTIONS,
+            OptionSpec(
+                "step", float, DEFAULT_STEP, help="longest motion per timestep (m)", above=0.0
+            ),
+            OptionSpec(
+                "goal_bias",
+                float,
+                DEFAULT_GOAL_BIAS,
+                help="probability of sampling the goal",
+                minimum=0.0,
+                maximum=1.0,
+            ),
+            OptionSpec(
+                "max_iterations",
+                int,
+                DEFAULT_MAX_ITERATIONS,
+                help="sampling budget of one robot's tree",
+                minimum=1,
+            ),
+        ),
+        description="prioritized time-aware RRT in continuous space, without the "
+        "localizability constraint",
+    ),
+)

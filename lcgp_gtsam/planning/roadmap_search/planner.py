@@ -7,34 +7,48 @@ localizability term at all, so its planning time contains no LC work. Both share
 is solved exactly by either of two searches with the same optimal costs (``search``): the time
 sweep (LCGP's default) or A* on safe intervals (A*'s default).
 
-Anchor release (LCGP option, off by default): the paper's footnote allows heuristic constraints
-on anchors. Planned first and unconstrained, the anchors race ahead at full speed and every
-non-anchor must trail behind them, so the network strings out into a long, nearly collinear
-chain behind its only grounding; the robots at its back lose localizability when the chain
-turns (paper cases 4 and 5). ``anchor_release=k`` holds each anchor at its start for k
-timesteps (waits, with the usual validity and collision checks), so that robots leaving at
-once can travel ahead of the anchors and the network forms around them. ``"auto"`` picks
-k = ceil(sensing_radius / (2 * mean roadmap edge length)): the time a robot needs to cover half
-a sensing radius. If an anchor has no path under its release time (never seen), it is planned
-without it. Which robots are anchors and their trajectories never depend on the planning order.
+Anchor release (LCGP option, ``"auto"`` by default, 0 under the paper's rules): the paper's
+footnote allows heuristic constraints on anchors. Planned first and unconstrained, the anchors
+race ahead at full speed and every non-anchor must trail behind them, so the network strings out
+into a long, nearly collinear chain behind its only grounding; the robots at its back lose
+localizability when the chain turns (paper cases 4 and 5). ``anchor_release=k`` holds each
+anchor at its start for k timesteps (waits, with the usual validity and collision checks), so
+that robots leaving at once can travel ahead of the anchors and the network forms around them.
+``"auto"`` picks k = ceil(sensing_radius / (2 * mean roadmap edge length)): the time a robot
+needs to cover half a sensing radius. If an anchor has no path under its release time (never
+seen), it is planned without it. Which robots are anchors and their trajectories never depend on
+the planning order.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.roadmap import Roadmap
+from lcgp_gtsam.model.roadmap import Roadmap, build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.world import World
+from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline, TimeLimitReached
 from lcgp_gtsam.planning.network import PlannedNetwork
-from lcgp_gtsam.planning.prioritized import RobotPlanner
-from lcgp_gtsam.planning.result import PlanningFailure
+from lcgp_gtsam.planning.prioritized import (
+    PRIORITIZED_OPTIONS,
+    RobotPlanner,
+    plan_prioritized,
+    prioritized_result,
+)
+from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
+from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
-from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, SearchStats, search_path
+from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
+
+SEARCHES = ("sweep", "sipp")
 
 
 def roadmap_robot_planner(
@@ -42,21 +56,23 @@ def roadmap_robot_planner(
     roadmap: Roadmap,
     *,
     enforce_lc: bool,
-    max_expansions: int | None = None,
     objective: str = "distance",
     stats: dict | None = None,
     anchor_release: int | str = 0,
     search: str = "sweep",
+    deadline: Deadline | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
 
     ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
-    edges per timestep) or ``"sipp"`` (``search.search_path``, label-setting on safe
-    intervals, which alone honours ``max_expansions``). Both return optimal paths for the same
-    objective; ties between equally good paths may be broken differently.
+    edges per timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe
+    intervals). Both return optimal paths for the same objective and both honour
+    ``deadline``; ties between equally good paths may be broken differently.
     """
-    if search not in ("sweep", "sipp"):
+    if search not in SEARCHES:
         raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
+    if objective not in OBJECTIVES:
+        raise InputError("objective", f"must be 'distance' or 'time', got {objective!r}")
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
@@ -104,6 +120,7 @@ def roadmap_robot_planner(
                     objective=objective,
                     release=hold,
                     from_start=roadmap.distances_to(roadmap.start_nodes[i]),
+                    deadline=deadline,
                 )
             return search_path(
                 roadmap.positions,
@@ -113,11 +130,10 @@ def roadmap_robot_planner(
                 *heuristics[goal],
                 valid,
                 network,
-                min_sep,
-                max_expansions=max_expansions,
+                occupancy,
                 objective=objective,
                 release=hold,
-                occupancy=valid.occupancy,
+                deadline=deadline,
             )
 
         try:
@@ -128,6 +144,10 @@ def roadmap_robot_planner(
                     nodes, st = run(0)
             else:
                 nodes, st = run(0)
+        except TimeLimitReached as exc:
+            if stats is not None:
+                stats["lc_checks"] += valid.lc_checks
+            raise PlanningFailure(robot.name, exc.timestep, exc.reason, TIME_LIMIT_CAUSE) from None
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
@@ -154,3 +174,111 @@ def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | st
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
     return int(value)
+
+
+def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
+    """The ``plan()`` function of a roadmap planner: LCGP (``enforce_lc``) or prioritized A*.
+
+    Its options are those of its ``PlannerSpec`` (defaults there); ``plan()`` passes them all.
+    """
+
+    def run(
+        scenario: Scenario,
+        *,
+        order: str | Sequence[str] | None,
+        max_orderings: int,
+        seed: int | None,
+        time_limit: float | None,
+        objective: str,
+        search: str,
+        anchor_release: int | str = 0,
+    ) -> PlanResult:
+        deadline = Deadline(time_limit)
+        t0 = time.perf_counter()
+        world = World.from_scenario(scenario)
+        roadmap = build_roadmap(scenario, world)
+        t1 = time.perf_counter()
+        stats: dict[str, Any] = {}
+        robot_planner = roadmap_robot_planner(
+            scenario,
+            roadmap,
+            enforce_lc=enforce_lc,
+            objective=objective,
+            stats=stats,
+            anchor_release=anchor_release,
+            search=search,
+            deadline=deadline,
+        )
+        outcome = plan_prioritized(
+            scenario,
+            robot_planner,
+            order=order,
+            max_orderings=max_orderings,
+            seed=seed,
+            deadline=deadline,
+        )
+        t2 = time.perf_counter()
+        info: dict[str, Any] = {
+            "roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
+            "search": {"method": search, **stats},
+        }
+        if enforce_lc:
+            info["anchor_release_timesteps"] = resolve_anchor_release(
+                scenario, roadmap, anchor_release
+            )
+        return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
+
+    run.__name__ = run.__qualname__ = f"plan_{name}"
+    return run
+
+
+def _search_option(default: str) -> OptionSpec:
+    return OptionSpec(
+        "search",
+        str,
+        default,
+        SEARCHES,
+        help="the exact (node, t) search: a vectorized time sweep or A* on safe intervals "
+        "(SIPP); the same optimal costs",
+    )
+
+
+_OBJECTIVE = OptionSpec(
+    "objective",
+    str,
+    "distance",
+    OBJECTIVES,
+    help="lexicographic cost: distance travelled then arrival time, or the reverse",
+)
+_ANCHOR_RELEASE = OptionSpec(
+    "anchor_release",
+    int,
+    "auto",
+    help="hold the anchors at their starts for k timesteps so the network forms around "
+    "them; 'auto': half a sensing radius of travel; 0: the paper's free anchors",
+    keywords=("auto",),
+    minimum=0,
+)
+
+# LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
+# walks at once; A* without the LC explores far less than that, which label-setting A* on safe
+# intervals exploits: hence their different default searches.
+PLANNER_SPECS = (
+    PlannerSpec(
+        name="lcgp",
+        function=roadmap_planner("lcgp", enforce_lc=True),
+        motion="roadmap",
+        prioritized=True,
+        options=(*PRIORITIZED_OPTIONS, _ANCHOR_RELEASE, _search_option("sweep"), _OBJECTIVE),
+        description="localizability-constrained prioritized planning on the roadmap "
+        "(the paper's LCGP): the LC holds at every timestep",
+    ),
+    PlannerSpec(
+        name="astar",
+        function=roadmap_planner("astar", enforce_lc=False),
+        motion="roadmap",
+        prioritized=True,
+        options=(*PRIORITIZED_OPTIONS, _search_option("sipp"), _OBJECTIVE),
+        description="prioritized A* on the same roadmap, without the localizability constraint",
+    ),
+)

@@ -2,7 +2,8 @@
 
 Moves along a roadmap edge and waits in place each take one timestep. A state is admissible
 when its node is valid at its timestep (``ValidSets``) and the motion into it keeps the
-footprint separation from every planned robot during the step (``motion.motions_clear``).
+footprint separation from every planned robot during the step (the occupancy tables,
+``NetworkOccupancy``, exact against ``motion.motions_clear``).
 
 Cost is lexicographic: distance travelled first (the paper's objective), arrival time second,
 so waits are free in distance but never taken without need. The heuristic is the pair (exact
@@ -33,21 +34,24 @@ A robot may stop at its goal only if staying there is valid for every timestep u
 ``release`` (default 0) holds the robot at its start until that timestep (waits only). The
 search stays complete for the paths that respect the release time. LCGP uses it only as a
 heuristic constraint on anchors (paper footnote on anchor behaviour), see
-``graph.roadmap_robot_planner``.
+``planner.roadmap_robot_planner``.
+
+``deadline`` (a ``budget.Deadline``) is asked every ``DEADLINE_EVERY`` expansions; when it has
+passed the search raises ``budget.TimeLimitReached``.
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
-import math
 import sys
 from dataclasses import dataclass
 from functools import partial
 
 import numpy as np
 
-from lcgp_gtsam.planning.motion import closest_approach, motions_clear
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
@@ -55,8 +59,10 @@ from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 #: Radius (in roadmap edges) of the validity prefetch around an expanded node; 3 measured best
 #: on the paper cases (2: more small LC batches, 4+: more unused candidates).
 PREFETCH_HOPS = 3
-#: Timesteps of wait-collision checks computed at once for one node (vectorized over time).
-WAIT_CHUNK = 16
+#: Label expansions between two looks at the clock (for ``deadline``).
+DEADLINE_EVERY = 64
+#: The objectives of both roadmap searches (see the module docstrings).
+OBJECTIVES = ("distance", "time")
 #: Run end of a run that reaches the network's end: the node stays valid forever.
 FOREVER = sys.maxsize
 
@@ -97,21 +103,23 @@ def search_path(
     hops: np.ndarray,
     valid: ValidSets,
     network: PlannedNetwork,
-    min_separation: float,
-    max_expansions: int | None = None,
+    occupancy: NetworkOccupancy,
     objective: str = "distance",
     release: int = 0,
-    occupancy: NetworkOccupancy | None = None,
+    deadline: Deadline | None = None,
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
 
     ``valid`` must include the vertex separation from the planned robots (the ``ValidSets``
-    contract): waits are then checked only for passes during a step. ``occupancy`` (synced with
-    ``network``, built for these ``positions`` and ``neighbors``) answers the wait and move
-    questions from tables; without it they are computed per query, with the same answers.
+    contract): waits are then checked only for passes during a step. ``occupancy`` (built for
+    these ``positions`` and ``neighbors`` with the robot's footprint separation, synced with
+    ``network`` here) answers the wait and move questions from its tables.
     """
-    if objective not in ("distance", "time"):
-        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
+    if objective not in OBJECTIVES:
+        raise InputError("objective", f"must be 'distance' or 'time', got {objective!r}")
+    occupancy = occupancy.sync(network)
+    deadline = deadline if deadline is not None else Deadline(None)
+    deadline.check(0)
     time_first = objective == "time"
     end = network.end
     release = max(int(release), 0)
@@ -123,9 +131,6 @@ def search_path(
         raise NoPath(0, "its start is not in its valid set at t=0", stats)
 
     has_planned = len(network) > 0
-    if has_planned:
-        stacked = network.stacked()  # (m, end + 1, d)
-        moved = np.sqrt(((stacked[:, 1:] - stacked[:, :-1]) ** 2).sum(axis=2))  # (m, end)
 
     balls: dict[int, np.ndarray] = {}
 
@@ -157,32 +162,11 @@ def search_path(
             vcache[(u, k)] = r
         return ok
 
-    wait_memo: dict[int, np.ndarray] = {}
-
     def wait_clear(v: int, s: int) -> bool:
         """Waiting at v from s to s + 1 keeps the separation from every planned robot."""
         if s >= end:
             return True  # static world: the separation is part of validity
-        if occupancy is not None:
-            return not occupancy.wait_blocked[s, v]
-        arr = wait_memo.get(v)
-        if arr is None:
-            arr = wait_memo[v] = np.full(end, -1, dtype=np.int8)
-        x = arr[s]
-        if x < 0:
-            b = min(end, s + WAIT_CHUNK)
-            o0, o1 = stacked[:, s:b], stacked[:, s + 1 : b + 1]  # (m, K, d)
-            p = positions[v]
-            near = ((o0 - p) ** 2).sum(axis=2) < (min_separation + moved[:, s:b]) ** 2
-            clear = np.ones(b - s, dtype=bool)
-            if near.any():
-                jm, jk = np.nonzero(near)
-                dist = closest_approach(p, p, o0[jm, jk], o1[jm, jk])
-                hit = jk[dist < min_separation]
-                clear[hit] = False
-            arr[s:b] = clear
-            x = arr[s]
-        return bool(x)
+        return not occupancy.wait_blocked[s, v]
 
     run_memo: dict[tuple[int, int], int] = {}
 
@@ -201,54 +185,12 @@ def search_path(
             run_memo[(v, k)] = e
         return e
 
-    near_memo: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, list] | None] = {}
-
-    def near_motions(v: int, k: int) -> tuple[np.ndarray, np.ndarray, list] | None:
-        """The planned robots' motions during step k that a move out of v could come within
-        the separation of (triangle inequality on both displacements), or None. Only without
-        ``occupancy``, whose move table answers the same question for every edge at once."""
-        key = (v, k)
-        if key in near_memo:
-            return near_memo[key]
-        _, step, _ = successors(v)
-        longest_step = float(step.max()) if len(step) else 0.0
-        out = None
-        o0 = stacked[:, k]
-        o1 = stacked[:, k + 1] if k < end else o0
-        reach = (min_separation + longest_step) + (moved[:, k] if k < end else 0.0)
-        dx = o0 - positions[v]
-        near = (dx * dx).sum(axis=1) < reach * reach
-        if near.any():
-            a0, a1 = o0[near], o1[near]
-            out = (a0, a1, list(zip(a0.tolist(), a1.tolist(), strict=True)))
-        near_memo[key] = out
-        return out
-
-    planar = positions.shape[1] == 2
-
-    def moves_clear(v: int, cand: np.ndarray, eids: np.ndarray, s: int) -> np.ndarray:
-        """Moves v -> cand[i] (directed edges eids[i]) during timestep s keep the separation
-        from the planned robots."""
+    def moves_clear(eids: np.ndarray, s: int) -> np.ndarray:
+        """Moves along the directed edges ``eids`` during timestep s keep the separation from
+        the planned robots."""
         if not has_planned:
-            return np.ones(len(cand), dtype=bool)
-        k = s if s < end else end
-        if occupancy is not None:
-            ok = ~occupancy.move_blocked[k, eids]
-            stats.motion_rejections += int(len(ok) - ok.sum())
-            return ok
-        near = near_motions(v, k)
-        if near is None:
-            return np.ones(len(cand), dtype=bool)
-        if planar and len(cand) == 1:
-            ok = np.array(
-                [
-                    _move_clear_2d(
-                        positions[v].tolist(), positions[cand[0]].tolist(), near[2], min_separation
-                    )
-                ]
-            )
-        else:
-            ok = motions_clear(positions[v], positions[cand], near[0], near[1], min_separation)
+            return np.ones(len(eids), dtype=bool)
+        ok = ~occupancy.move_blocked[s if s < end else end, eids]
         stats.motion_rejections += int(len(ok) - ok.sum())
         return ok
 
@@ -256,14 +198,14 @@ def search_path(
 
     def successors(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Neighbours of v with finite heuristic, their step lengths and directed edge ids
-        (the occupancy's; local indices without it), computed once."""
+        (the occupancy's), computed once."""
         out = succ.get(v)
         if out is None:
             cand = np.asarray(neighbors[v], dtype=np.intp)
             keep = np.flatnonzero(np.isfinite(heuristic[cand]))
             cand = cand[keep]
             step = np.sqrt(((positions[cand] - positions[v]) ** 2).sum(axis=1))
-            eids = keep + (occupancy.edge_offset[v] if occupancy is not None else 0)
+            eids = keep + occupancy.edge_offset[v]
             out = succ[v] = (cand, step, eids)
         return out
 
@@ -301,15 +243,19 @@ def search_path(
         """From the parent label, the earliest departure >= s that reaches u validly."""
         v, _, g, _, _, _, _ = labels[parent]
         last = window[parent]
-        target, edge = np.array([u]), np.array([eid])
+        edge = np.array([eid])
         while s <= last:
-            if is_valid(u, s + 1, v) and moves_clear(v, target, edge, s)[0]:
+            if is_valid(u, s + 1, v) and moves_clear(edge, s)[0]:
                 push_label(u, s + 1, g + du, parent, s, du, eid)
                 return
             s += 1
 
     found: int | None = None
+    pops = 0
     while heap:
+        pops += 1
+        if pops % DEADLINE_EVERY == 0:
+            deadline.check(stats.max_t)
         entry = heappop(heap)
         kind = entry[4]
         if kind == _RETRY:
@@ -347,8 +293,6 @@ def search_path(
         if v == goal and e == FOREVER:
             found = lid
             break
-        if max_expansions is not None and stats.expanded >= max_expansions:
-            break
         s0 = max(t, release)
         last = e if e != FOREVER else max(s0, layer)
         if s0 > last:
@@ -359,7 +303,7 @@ def search_path(
             continue
         ok = valid_batch(cand, s0 + 1, v)
         if ok.any():
-            ok[ok] = moves_clear(v, cand[ok], eids[ok], s0)
+            ok[ok] = moves_clear(eids[ok], s0)
         for u, du_, e_, good in zip(
             cand.tolist(), step.tolist(), eids.tolist(), ok.tolist(), strict=True
         ):
@@ -373,8 +317,6 @@ def search_path(
 
     if found is not None:
         return _unwind(labels, found), stats
-    if max_expansions is not None and stats.expanded >= max_expansions:
-        raise NoPath(stats.max_t, f"search budget of {max_expansions} expansions exhausted", stats)
     if stats.max_t < layer:
         reason = (
             f"its valid set ran out at t={stats.max_t + 1}: no valid, collision-free "
@@ -388,24 +330,6 @@ def search_path(
         f"to the goal ({stats.expanded} states explored)"
     )
     raise NoPath(end, reason, stats)
-
-
-def _move_clear_2d(here: list[float], to: list[float], others: list, min_separation: float) -> bool:
-    """``motions_clear`` for one planar move, in scalar arithmetic (the same operations as
-    ``motion.closest_approach``): far cheaper than numpy for the few robots near one node."""
-    hx, hy = here
-    ux, uy = to[0] - hx, to[1] - hy
-    for (ax, ay), (bx, by) in others:
-        px, py = hx - ax, hy - ay
-        vx, vy = ux - (bx - ax), uy - (by - ay)
-        vv = vx * vx + vy * vy
-        s = 0.0
-        if vv > 0:
-            s = min(max(-(px * vx + py * vy) / vv, 0.0), 1.0)
-        cx, cy = px + s * vx, py + s * vy
-        if math.sqrt(cx * cx + cy * cy) < min_separation:
-            return False
-    return True
 
 
 def _unwind(labels: list[tuple[int, int, float, int, int, float, int]], lid: int) -> list[int]:

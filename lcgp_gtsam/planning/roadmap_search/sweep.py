@@ -1,6 +1,6 @@
 """Optimal (node, timestep) planning for one robot as a forward sweep over time, vectorized.
 
-The same problem, objective and answers as the label-setting search (``search.search_path``):
+The same problem, objective and answers as the label-setting search (``sipp.search_path``):
 moves along a roadmap edge and waits take one timestep, states must be valid (``ValidSets``)
 and every motion must keep the footprint separation from the planned robots during the step;
 cost is lexicographic, distance first and arrival time second (or the reverse with
@@ -24,6 +24,9 @@ to ``end`` is exhausted and the static continuation is a shortest path. Ties (eq
 to 1e-9 m) go to the earlier arrival, also in the static layer (a second Dijkstra, by hops,
 over the edges on shortest paths; for the time objective by length over the fewest-hop
 edges). It needs the occupancy tables (``NetworkOccupancy``) for the per-edge move checks.
+
+``deadline`` (a ``budget.Deadline``) is asked once per timestep of every pass; when it has
+passed the sweep raises ``budget.TimeLimitReached``.
 """
 
 from __future__ import annotations
@@ -34,12 +37,14 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
-from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, SearchStats
+from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats
 
-#: Cost bounds of the successive sweeps, as multiples of the start's heuristic (then unbounded).
-BOUND_GROWTH = (1.1, 1.3)
+#: Cost limits of the successive sweeps, as multiples of the start's heuristic (then none).
+COST_LIMIT_GROWTH = (1.1, 1.3)
 #: Distances closer than this are ties (the label-setting search rounds to 1e-9 m likewise).
 TIE_TOL = 1e-9
 _WAIT, _NONE = -1, -2
@@ -56,30 +61,32 @@ def sweep_path(
     objective: str = "distance",
     release: int = 0,
     from_start: np.ndarray | None = None,
+    deadline: Deadline | None = None,
 ) -> tuple[list[int], SearchStats]:
     """Nodes per timestep from ``start`` (t = 0) to ``goal``; raises ``NoPath`` if none.
 
     ``heuristic`` is the exact roadmap distance to the goal (consistent). For the distance
-    objective the sweep is cost-bounded: states with g + h above a bound C are not expanded, so
-    validity (the LC) is never asked about nodes far off every good path. Since f = g + h never
-    decreases along a path, every state with f <= C is still reached with its exact g, so a path
-    of cost <= C found this way is optimal; otherwise C grows (BOUND_GROWTH, then unbounded, so
-    completeness and the failure report are those of the full sweep). ``valid`` must include the
-    vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
+    objective each pass has a cost limit: states with g + h above a limit C are not expanded,
+    so validity (the LC) is never asked about nodes far off every good path. Since f = g + h
+    never decreases along a path, every state with f <= C is still reached with its exact g, so
+    a path of cost <= C found this way is optimal; otherwise C grows (COST_LIMIT_GROWTH, then
+    none, so completeness and the failure report are those of the full sweep). ``valid`` must
+    include the vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
     ``positions`` and the roadmap's neighbours and is synced with ``network`` here.
-    ``from_start`` (optional, the roadmap distance from the start) bounds the static layer's
+    ``from_start`` (optional, the roadmap distance from the start) limits the static layer's
     validity questions too: a node u on a path of cost <= C has d(start, u) + h(u) <= C.
     """
-    if objective not in ("distance", "time"):
-        raise ValueError(f"objective must be 'distance' or 'time', got {objective!r}")
-    bounds = [math.inf]
+    if objective not in OBJECTIVES:
+        raise InputError("objective", f"must be 'distance' or 'time', got {objective!r}")
+    deadline = deadline if deadline is not None else Deadline(None)
+    limits = [math.inf]
     h0 = float(heuristic[start])
     if objective == "distance" and np.isfinite(h0) and h0 > 0:
-        bounds = [h0 * f for f in BOUND_GROWTH] + [math.inf]
+        limits = [h0 * f for f in COST_LIMIT_GROWTH] + [math.inf]
     k = 0
     done = SearchStats()  # the states and rejections of the passes so far, for the totals
     while True:
-        bound = bounds[k]
+        cost_limit = limits[k]
         try:
             path, stats, cost = _sweep(
                 positions,
@@ -91,19 +98,20 @@ def sweep_path(
                 occupancy,
                 objective,
                 release,
-                bound,
+                cost_limit,
                 from_start,
+                deadline,
             )
         except NoPath as exc:
             _add_counts(exc.stats, done)
-            if bound == math.inf:
+            if cost_limit == math.inf:
                 raise
         else:
             _add_counts(stats, done)
-            if round(cost, 9) <= round(bound, 9):
+            if round(cost, 9) <= round(cost_limit, 9):
                 return path, stats
-            # a path exists; every state on a better one has f < cost: bound by it
-            bounds[k + 1 : k + 1] = [cost]
+            # a path exists; every state on a better one has f < cost: the next limit
+            limits[k + 1 : k + 1] = [cost]
         k += 1
 
 
@@ -124,10 +132,11 @@ def _sweep(
     occupancy: NetworkOccupancy,
     objective: str,
     release: int,
-    bound: float,
-    from_start: np.ndarray | None = None,
+    cost_limit: float,
+    from_start: np.ndarray | None,
+    deadline: Deadline,
 ) -> tuple[list[int], SearchStats, float]:
-    """One sweep expanding only states with g + h <= bound: (path, stats, its cost)."""
+    """One sweep expanding only states with g + h <= cost_limit: (path, stats, its cost)."""
     occ = occupancy.sync(network)
     end = network.end
     release = max(int(release), 0)
@@ -150,14 +159,15 @@ def _sweep(
     goal_valid = [bool(valid.valid(np.array([goal]), 0)[0])]
     _note(stats, heuristic, live, 0)
     for t in range(end):
+        deadline.check(t)
         # clear waits and moves out of the live states during step t
         waits = live[~occ.wait_blocked[t, live]]
         if t >= release:
             moves = _edges_out(offset, live)
             moves = moves[edge_useful[moves]]
-            if bound < math.inf:
+            if cost_limit < math.inf:
                 f = g[ef[moves]] + el[moves] + heuristic[et[moves]]
-                moves = moves[np.round(f, 9) <= round(bound, 9)]
+                moves = moves[np.round(f, 9) <= round(cost_limit, 9)]
             blocked = occ.move_blocked[t, moves]
             stats.motion_rejections += int(blocked.sum())
             moves = moves[~blocked]
@@ -206,21 +216,23 @@ def _sweep(
     best_layer = _best_layer(layer_g, objective)
 
     # static continuation from layer end: Dijkstra to the goal over the static valid graph
+    deadline.check(end)
     candidates = useful
-    if bound < math.inf and from_start is not None:
-        candidates = useful & (from_start + heuristic <= bound + TIE_TOL)
+    if cost_limit < math.inf and from_start is not None:
+        candidates = useful & (from_start + heuristic <= cost_limit + TIE_TOL)
     static = _static_distances(occ, valid, goal, end, candidates, objective)
     hold = max(release, end)
-    finite = live[np.isfinite(static[0][live])] if static is not None else live[:0]
     best_static = None
-    if len(finite):
-        total = g[finite] + static[0][finite]
+    finite = live[np.isfinite(static[0][live])] if static is not None else live[:0]
+    if static is not None and len(finite):
+        dist, _, hops = static
+        total = g[finite] + dist[finite]
         if objective == "time":
-            key = np.lexsort((total, static[2][finite]))
+            key = np.lexsort((total, hops[finite]))
         else:
-            key = np.lexsort((static[2][finite], np.round(total, 9)))
+            key = np.lexsort((hops[finite], np.round(total, 9)))
         v = int(finite[key[0]])
-        best_static = (float(total[key[0]]), hold + int(static[2][v]), v)
+        best_static = (float(total[key[0]]), hold + int(hops[v]), v)
 
     use_static = best_static is not None and (
         best_layer is None

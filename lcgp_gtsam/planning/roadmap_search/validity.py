@@ -65,9 +65,6 @@ class ValidSets:
         self.separation_rejections = 0
         self.outside_front = 0  # nodes asked about before the end outside the reachable batches
 
-    def key(self, t: int) -> int:
-        return min(t, self.network.end)
-
     def valid(
         self,
         nodes: np.ndarray,
@@ -120,6 +117,7 @@ class ValidSets:
         LC batch per timestep answers the whole search, on far fewer nodes than everything
         within j hops (collisions between moving robots are ignored here, so R is a superset).
         """
+        assert self.adjacency is not None and self.start is not None
         while self._front_k < k:
             j = self._front_k + 1
             if self._front is None:

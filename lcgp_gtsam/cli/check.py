@@ -1,0 +1,67 @@
+"""``lcgp check``: independently verify a plan directory (geometry, collisions, the LC).
+
+The motion model to check against (``--motion auto``) is the one the plan's planner declares
+in the registry (``PlannerSpec.motion``), so a third-party planner's plans are checked right.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Literal
+
+from lcgp_gtsam.cli.main import command
+
+
+def _check_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("plan_dir", help="plan directory (scenario.yaml + trajectories.csv)")
+    p.add_argument(
+        "--motion",
+        choices=["auto", "roadmap", "continuous"],
+        default="auto",
+        help="roadmap: every step must be a roadmap edge or a wait; continuous: any "
+        "collision-free straight segment; auto (default): the motion model of plan.json's "
+        "planner (roadmap without a plan.json, continuous for a planner not installed)",
+    )
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+
+
+def plan_motion(planner: str | None) -> Literal["roadmap", "continuous"]:
+    """The motion model of the planner that wrote a plan (``None``: no plan.json)."""
+    from lcgp_gtsam.planning.registry import planners
+
+    spec = planners().get(planner or "lcgp")
+    return spec.motion if spec is not None else "continuous"
+
+
+@command("check", "independently verify a plan directory (geometry, collisions, LC)", _check_args)
+def cmd_check(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.io.plan_dir import load_plan_dir
+    from lcgp_gtsam.verify import check_trajectories
+
+    scn, traj, meta = load_plan_dir(args.plan_dir)
+    motion: Literal["roadmap", "continuous"]
+    if args.motion == "auto":
+        motion = plan_motion(meta.get("planner"))
+    else:
+        motion = "roadmap" if args.motion == "roadmap" else "continuous"
+    rep = check_trajectories(scn, traj, motion)
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "scenario": rep.scenario,
+                    "motion": rep.motion,
+                    "timesteps": rep.timesteps,
+                    "geometry_ok": rep.geometry_ok,
+                    "lc_violating_timesteps": rep.lc_violating_timesteps,
+                    "violating_timesteps": rep.violating_timesteps,
+                    "counts": rep.counts,
+                    "violations": [str(v) for v in rep.violations],
+                },
+                indent=2,
+            )
+        )
+    else:
+        print(rep.text())
+    return 0 if rep.ok else 1

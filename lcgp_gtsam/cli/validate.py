@@ -1,0 +1,70 @@
+"""``lcgp validate``: load and check a scenario, print a summary and the roadmap reachability."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+
+from lcgp_gtsam.cli.main import SCENARIO_HELP, command
+
+logger = logging.getLogger(__name__)
+
+
+def _validate_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help=SCENARIO_HELP)
+
+
+@command("validate", "load and check a scenario, print a summary", _validate_args)
+def cmd_validate(args: argparse.Namespace) -> int:
+    import networkx as nx
+
+    from lcgp_gtsam.model.roadmap import build_roadmap
+    from lcgp_gtsam.model.schema import load_scenario
+
+    scn = load_scenario(args.scenario)
+    logger.info("building the roadmap of %s", scn.name)
+    rm = build_roadmap(scn)
+    anchors = [r.name for r in scn.robots if r.anchor]
+    n_disc = len(scn.circle_obstacles())
+    n_poly = sum(len(ob.polygons()) for ob in scn.obstacles)
+    c = scn.constraints
+    bounds = " x ".join(f"[{lo:g}, {hi:g}]" for lo, hi in scn.bounds)
+    print(f"scenario   {scn.name}  ({scn.dimension}-D, bounds {bounds})")
+    if scn.description:
+        print(f"           {scn.description}")
+    print(f"robots     {len(scn.robots)} ({len(anchors)} anchors: {', '.join(anchors)})")
+    print(f"obstacles  {len(scn.obstacles)} entries: {n_disc} discs, {n_poly} polygons")
+    print(
+        f"sensing    rho = {scn.sensing_radius:g} m, noise {scn.noise.model} "
+        f"sigma = {scn.noise.sigma:g}, robot radius {scn.robot_radius:g} m"
+    )
+    print(f"LC         E-optimality >= {c.e_bound}, A-optimality >= {c.a_bound}")
+    print(
+        f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
+        f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
+        f"up to {scn.roadmap.neighbors} neighbours)"
+    )
+    print("robot      anchor  start -> goal                 roadmap path")
+    unreachable = 0
+    for i, r in enumerate(scn.robots):
+        s, g = rm.start_nodes[i], rm.goal_nodes[i]
+        try:
+            length = nx.dijkstra_path_length(rm.graph, s, g, weight="length")
+            status = f"{length:7.2f} m"
+        except nx.NetworkXNoPath:
+            status = "  NO PATH"
+            unreachable += 1
+        se = f"{_pt(r.start)} -> {_pt(r.goal)}"
+        print(f"{r.name:<10} {'yes' if r.anchor else 'no':<7} {se:<29} {status}")
+    if unreachable:
+        logger.warning(
+            "%d robot(s) cannot reach their goal on the roadmap (raise roadmap.samples or "
+            "max_edge)",
+            unreachable,
+        )
+    return 0
+
+
+def _pt(p: Sequence[float]) -> str:
+    return "(" + ", ".join(f"{v:g}" for v in p) + ")"
