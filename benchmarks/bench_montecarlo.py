@@ -1,30 +1,34 @@
-"""Benchmark of the Monte Carlo evaluation (issue 6): throughput, overhead, parallel speed-up.
+"""Benchmark of the Monte Carlo evaluation: solver overhead, throughput, parallel speed-up.
 
-    PYTHONPATH=. python evaluation/bench_montecarlo.py [--plans DIR] [--trials 100]
+    python benchmarks/bench_montecarlo.py [--plans DIR] [--trials 100] [--probe-trials 20]
 
 Plans the five paper cases with LCGP (or reuses the plan directories under ``--plans``), then
-prints one table:
+prints, after the machine (CPUs, load average):
 
-- per case, serial: solves per second per core of ``evaluate`` (CPU time, so that other load on
-  the machine distorts it less; wall time next to it), and of a bare GTSAM LM loop over graphs
-  built in advance (the floor: what is left is the evaluation's own overhead);
-- speed-up of ``workers=2`` over ``workers=1`` (wall time, same trials);
-- the full run: ``--trials`` trials over every timestep of all five plans with workers=2
-  (target: 100 trials, about 27,000 solves, under 15 s).
+1. the solver table, per case: CPU microseconds per MAP solve of three loops over the same
+   solves (same timestep, noisy ranges and start, interleaved repetitions, best of them):
+   the bare GTSAM LM loop on graphs built in advance (the floor), the solver loop the
+   evaluation used before :class:`~lcgp_gtsam.estimation.Localizer` (a copy kept here as the
+   baseline) and ``Localizer.solve``; then each one's overhead over the bare loop, and the
+   Python work per solve of the two solver loops (LM replaced by a no-op);
+2. per case, serial: solves per CPU-second of ``evaluate`` itself and the speed-up of
+   ``workers=2`` over ``workers=1`` (wall time, same trials);
+3. the full run: ``--trials`` trials over every timestep of all five plans with workers=2.
 
-It is a benchmark, not a test: numbers depend on the machine and on what else runs on it (the
-load average is printed with the table).
+It is a benchmark, not a test: numbers depend on the machine and on what else runs on it.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import resource
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -33,9 +37,11 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from lcgp_gtsam.estimation import LMSettings, robot_key  # noqa: E402
+from lcgp_gtsam.estimation.localizer import ANCHOR_SIGMA  # noqa: E402
 from lcgp_gtsam.io.plan_dir import load_plan_dir, write_plan  # noqa: E402
 from lcgp_gtsam.montecarlo import evaluate  # noqa: E402
-from lcgp_gtsam.montecarlo.trials import _Solver, make_setup  # noqa: E402
+from lcgp_gtsam.montecarlo.trials import TrialSetup, make_setup, solver_for  # noqa: E402
 
 CASES = {
     1: "case1-rectangle-6robots",
@@ -64,9 +70,8 @@ def load_or_plan(plans: Path) -> dict[int, tuple]:
     return out
 
 
-def bare_lm_rate(scn, traj, solves: int = 400) -> float:
-    """Solves per CPU second of plain LM runs on graphs built before the clock starts."""
-    setup, _ = make_setup(
+def setup_of(scn: Any, traj: np.ndarray) -> TrialSetup:
+    return make_setup(
         traj,
         scn.anchors,
         scn.sensing_radius,
@@ -75,25 +80,133 @@ def bare_lm_rate(scn, traj, solves: int = 400) -> float:
         init_sigma=0.5,
         paper_metrics=False,
     )
-    solver = _Solver(setup)
+
+
+class OldSolver:
+    """The evaluation's solver loop before the Localizer (baseline only): per timestep the
+    keys, noise models and anchor priors, and a solve that builds the range factors, runs LM
+    and maps the outcome to a status code."""
+
+    def __init__(self, setup: TrialSetup) -> None:
+        pos = setup.positions
+        T, n, d = pos.shape
+        self.d = d
+        self.keys = [robot_key(i) for i in range(n)]
+        self.na_keys = [self.keys[i] for i in setup.nonanchors.tolist()]
+        self.factor = gtsam.RangeFactor2 if d == 2 else gtsam.RangeFactor3
+        self.at = "atPoint2" if d == 2 else "atPoint3"
+        iso = gtsam.noiseModel.Isotropic.Sigma
+        anchor_noise = iso(d, ANCHOR_SIGMA)
+        prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
+        anchor_idx = np.flatnonzero(setup.anchors).tolist()
+        shared = iso(1, float(setup.sigmas[0])) if setup.noise.gamma == 1 else None
+        self.keypairs, self.models, self.priors = [], [], []
+        for t in range(T):
+            a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
+            kp = [(self.keys[i], self.keys[j]) for i, j in setup.pairs[a:b].tolist()]
+            self.keypairs.append(kp)
+            self.models.append(
+                [shared] * len(kp) if shared else [iso(1, s) for s in setup.sigmas[a:b].tolist()]
+            )
+            self.priors.append(
+                [prior(self.keys[i], pos[t, i].copy(), anchor_noise) for i in anchor_idx]
+            )
+        self.params = LMSettings().params()
+        self.limit = self.params.getMaxIterations()
+
+    def graph(self, t: int, ranges: list[float]) -> gtsam.NonlinearFactorGraph:
+        graph = gtsam.NonlinearFactorGraph()
+        add = graph.add
+        for (ki, kj), z, model in zip(self.keypairs[t], ranges, self.models[t], strict=True):
+            add(self.factor(ki, kj, z, model))
+        for p in self.priors[t]:
+            add(p)
+        return graph
+
+    def solve(self, t: int, ranges: list[float], start: gtsam.Values) -> tuple[Any, int, int]:
+        graph = self.graph(t, ranges)
+        try:
+            optimizer = gtsam.LevenbergMarquardtOptimizer(graph, start, self.params)
+            result = optimizer.optimize()
+        except RuntimeError as exc:
+            return None, (2 if "ndetermin" in str(exc) else 3), 0
+        at = getattr(result, self.at)
+        est = np.array([at(k) for k in self.na_keys], dtype=float).reshape(-1, self.d)
+        iterations = int(optimizer.iterations())
+        if not (np.all(np.isfinite(est)) and math.isfinite(optimizer.error())):
+            return None, 3, iterations
+        return est, (1 if iterations >= self.limit else 0), iterations
+
+
+def solver_table_row(scn: Any, traj: np.ndarray, solves: int, repeats: int) -> tuple[float, ...]:
+    """CPU us per solve, best of repeats, same solves: bare LM, old loop, Localizer.solve, and
+    the old and new loops with a no-op LM."""
+    setup = setup_of(scn, traj)
+    new = solver_for(setup)
+    old = OldSolver(setup)
+    rows = new.nonanchor_rows
     rng = np.random.default_rng(0)
-    T = traj.shape[1]
-    ts = [t for t in range(T) if not setup.singular[t]]
+    ts = [t for t in range(traj.shape[1]) if not setup.singular[t]]
     jobs = []
     for k in range(solves):
         t = ts[k % len(ts)]
         a, b = setup.offsets[t], setup.offsets[t + 1]
         z = scn.noise.sample(setup.lengths[a:b], rng)
-        graph = gtsam.NonlinearFactorGraph()
-        for (ki, kj), zz, m in zip(solver.keypairs[t], z.tolist(), solver.models[t], strict=True):
-            graph.add(solver.factor(ki, kj, zz, m))
-        for p in solver.priors[t]:
-            graph.add(p)
-        jobs.append((graph, solver.truth_values[t]))
-    c = time.process_time()
-    for graph, values in jobs:
-        gtsam.LevenbergMarquardtOptimizer(graph, values, solver.params).optimize()
-    return solves / (time.process_time() - c)
+        jobs.append((t, z, z.tolist(), new.truth_values[t]))
+    graphs = [old.graph(t, zl) for t, _, zl, _ in jobs]
+    params = old.params
+
+    def bare() -> None:
+        for graph, (_, _, _, start) in zip(graphs, jobs, strict=True):
+            gtsam.LevenbergMarquardtOptimizer(graph, start, params).optimize()
+
+    def old_loop() -> None:
+        for t, _, zl, start in jobs:
+            old.solve(t, zl, start)
+
+    def new_loop() -> None:
+        for t, z, _, start in jobs:
+            new.localizers[t].solve(z, start).estimates[rows]
+
+    # same answers (the point of keeping the numbers)
+    for t, z, zl, start in jobs[:50]:
+        e_old = old.solve(t, zl, start)[0]
+        e_new = new.localizers[t].solve(z, start).estimates[rows]
+        assert e_old.tobytes() == e_new.tobytes()
+    best = [math.inf] * 5
+    for _ in range(repeats):  # interleaved, so slow phases of the machine hit all of them
+        for i, fn in enumerate((bare, old_loop, new_loop)):
+            c = time.process_time()
+            fn()
+            best[i] = min(best[i], time.process_time() - c)
+    # The Python side alone: LM replaced by a no-op that returns the start values.
+    real = gtsam.LevenbergMarquardtOptimizer
+    gtsam.LevenbergMarquardtOptimizer = _NoOpOptimizer  # type: ignore[misc]
+    try:
+        for _ in range(repeats):
+            for i, fn in ((3, old_loop), (4, new_loop)):
+                c = time.process_time()
+                fn()
+                best[i] = min(best[i], time.process_time() - c)
+    finally:
+        gtsam.LevenbergMarquardtOptimizer = real  # type: ignore[misc]
+    return tuple(1e6 * b / solves for b in best)
+
+
+class _NoOpOptimizer:
+    """Stands in for LM to time everything around it: returns the start, 0 iterations."""
+
+    def __init__(self, graph: Any, start: gtsam.Values, params: Any) -> None:
+        self.start = start
+
+    def optimize(self) -> gtsam.Values:
+        return self.start
+
+    def error(self) -> float:
+        return 0.0
+
+    def iterations(self) -> int:
+        return 0
 
 
 def cpu_seconds() -> float:
@@ -110,6 +223,10 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - w, cpu_seconds() - c
 
 
+def load() -> str:
+    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -120,53 +237,59 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--trials", type=int, default=100, help="trials of the full run")
     ap.add_argument(
-        "--probe-trials", type=int, default=20, help="trials per case for the per-case rates"
+        "--probe-trials", type=int, default=20, help="trials per case for the evaluate rates"
     )
+    ap.add_argument("--solves", type=int, default=600, help="solves per solver-table loop")
+    ap.add_argument("--repeats", type=int, default=5, help="repetitions of each solver loop")
+    ap.add_argument("--skip-full", action="store_true", help="skip the full run")
     args = ap.parse_args(argv)
     plans = args.plans or Path(tempfile.mkdtemp(prefix="lcgp-bench-"))
     cases = load_or_plan(plans)
 
+    print(f"machine: {os.cpu_count()} CPUs (nproc); load average before: {load()}")
+    print()
+    print("1. solver: CPU us per solve (best of interleaved repeats; same solves in each loop)")
     print(
-        f"load average before: {', '.join(f'{v:.2f}' for v in os.getloadavg())}; "
-        f"{os.cpu_count()} CPUs"
-    )
-    print(
-        "rates are solves per CPU-second of one core; 'overhead' = evaluate's CPU per solve "
-        "over the bare LM loop's; 2-worker columns: wall-time speed-up and CPU cost ratio"
+        "   'ovh' = overhead over the bare LM loop; 'py' = the same loops with LM replaced by a "
+        "no-op (Python work per solve)"
     )
     header = (
-        f"{'case':<5}{'robots':>7}{'T':>5}{'pairs/t':>9}{'bare LM/s':>11}"
-        f"{'evaluate/s':>12}{'overhead':>10}{'2w speed-up':>13}{'2w CPU':>8}"
+        f"{'case':<5}{'robots':>7}{'pairs/t':>9}{'bare LM':>9}{'old loop':>10}{'Localizer':>11}"
+        f"{'old ovh':>9}{'new ovh':>9}{'new/old':>9}{'py old':>8}{'py new':>8}"
     )
     print(header)
     print("-" * len(header))
     for case, (scn, traj) in cases.items():
-        n, T, _ = traj.shape
-        setup, _ = make_setup(
-            traj,
-            scn.anchors,
-            scn.sensing_radius,
-            scn.noise,
-            init="truth",
-            init_sigma=0.5,
-            paper_metrics=False,
+        setup = setup_of(scn, traj)
+        pairs = setup.pairs.shape[0] / traj.shape[1]
+        bare, old, new, py_old, py_new = solver_table_row(scn, traj, args.solves, args.repeats)
+        print(
+            f"{case:<5}{traj.shape[0]:>7}{pairs:>9.1f}{bare:>9.0f}{old:>10.0f}{new:>11.0f}"
+            f"{old / bare - 1:>9.1%}{new / bare - 1:>9.1%}{new / old:>9.3f}"
+            f"{py_old:>8.1f}{py_new:>8.1f}"
         )
-        pairs = setup.pairs.shape[0] / T
-        bare = bare_lm_rate(scn, traj)
+    print(f"load average: {load()}")
+
+    print()
+    print("2. evaluate, serial: solves per CPU-second; workers=2: wall speed-up, CPU cost ratio")
+    header = f"{'case':<5}{'T':>5}{'evaluate/s':>12}{'2w speed-up':>13}{'2w CPU':>8}"
+    print(header)
+    print("-" * len(header))
+    for case, (scn, traj) in cases.items():
+        T = traj.shape[1]
         evaluate(scn, traj, trials=1)  # warm-up (imports, caches)
-        solves = args.probe_trials * T
         r1, wall1, cpu1 = timed(evaluate, scn, traj, trials=args.probe_trials, workers=1)
         r2, wall2, cpu2 = timed(evaluate, scn, traj, trials=args.probe_trials, workers=2)
         assert r1.raw.estimates.tobytes() == r2.raw.estimates.tobytes()
-        rate = solves / cpu1
-        print(
-            f"{case:<5}{n:>7}{T:>5}{pairs:>9.1f}{bare:>11.0f}{rate:>12.0f}"
-            f"{bare / rate - 1:>9.0%} {wall1 / wall2:>12.2f}{cpu2 / cpu1:>8.2f}"
-        )
+        rate = args.probe_trials * T / cpu1
+        print(f"{case:<5}{T:>5}{rate:>12.0f}{wall1 / wall2:>13.2f}{cpu2 / cpu1:>8.2f}")
+    print(f"load average: {load()}")
 
+    if args.skip_full:
+        return 0
     total_solves = sum(args.trials * traj.shape[1] for _, traj in cases.values())
     print()
-    print(f"full run: {args.trials} trials x every timestep of all five LCGP plans, workers=2")
+    print(f"3. full run: {args.trials} trials x every timestep of all five LCGP plans, workers=2")
     wall = cpu = 0.0
     for case, (scn, traj) in cases.items():
         res, dt, dc = timed(evaluate, scn, traj, trials=args.trials, workers=2)
@@ -178,13 +301,11 @@ def main(argv: list[str] | None = None) -> int:
             f"MLE {s['mle']['mean']:.4f}  AD {s['ad']['mean']:.2f}  "
             f"CRLB {s['crlb_mean']:.4f}  unlocalizable {s['unlocalizable_solves']}"
         )
-    verdict = "OK" if wall < 15.0 else "over"
     print(
-        f"  total {wall:.2f} s wall for {total_solves} solves ({total_solves / wall:.0f} "
-        f"solves/s); target < 15 s: {verdict}"
+        f"  total {wall:.2f} s wall, {cpu:.2f} s CPU for {total_solves} solves "
+        f"({total_solves / wall:.0f} solves/s wall)"
     )
-    print(f"  total CPU {cpu:.2f} s: on two otherwise idle cores about {cpu / 2:.1f} s")
-    print(f"load average after: {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"load average after: {load()}")
     return 0
 
 

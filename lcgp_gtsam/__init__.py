@@ -5,7 +5,7 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
 
 - Model: ``load_scenario``, ``Scenario``, ``LocalizabilityConstraint``, ``RangeNoise``,
   ``World``, ``build_roadmap``, ``bundled_scenarios``
-- Estimation: ``fim_gtsam``, ``localize``, ``LocalizationStatus``
+- Estimation: ``fim_gtsam``, ``localize``, ``Localizer``, ``LocalizationStatus``
 - Planning: ``plan``, ``PlanResult``
 - Verification: ``check_trajectories``
 - Monte Carlo: ``evaluate``, ``EvaluationResult``
@@ -32,7 +32,8 @@ _LAZY = {
     "build_roadmap": "lcgp_gtsam.model.roadmap",
     "fim_gtsam": "lcgp_gtsam.estimation.fim",
     "localize": "lcgp_gtsam.estimation.localize",
-    "LocalizationStatus": "lcgp_gtsam.estimation.localize",
+    "Localizer": "lcgp_gtsam.estimation.localizer",
+    "LocalizationStatus": "lcgp_gtsam.estimation.localizer",
     "plan": "lcgp_gtsam.planning.api",
     "PlanResult": "lcgp_gtsam.planning.result",
     "check_trajectories": "lcgp_gtsam.verify",
@@ -47,6 +48,7 @@ __all__ = [
     "LCGPError",
     "LocalizabilityConstraint",
     "LocalizationStatus",
+    "Localizer",
     "PlanResult",
     "RangeNoise",
     "Scenario",
@@ -66,7 +68,8 @@ __all__ = [
 
 if TYPE_CHECKING:
     from lcgp_gtsam.estimation.fim import fim_gtsam
-    from lcgp_gtsam.estimation.localize import LocalizationStatus, localize
+    from lcgp_gtsam.estimation.localize import localize
+    from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeNoise

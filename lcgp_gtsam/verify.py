@@ -3,8 +3,8 @@
 Nothing here calls the planners' code: obstacle clearance is computed from the exact disc and
 polygon geometry (not the inflated world the planners search), inter-robot clearance from
 the closed-form closest approach of two constant-velocity motions written out again here, and
-the LC from the GTSAM FIM (the definition), not the fast incremental check. So a planner bug
-cannot hide behind a shared helper.
+the LC from the GTSAM FIM (the definition: ``fim_profile(method="gtsam")``), not the fast
+incremental check. So a planner bug cannot hide behind a shared helper.
 
 Checks: starts and goals; every step is a roadmap edge or a wait (``motion="roadmap"``) or a
 straight segment (``motion="continuous"``); no step leaves the bounds or passes closer than the
@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from lcgp_gtsam.estimation.fim import fim_gtsam
+from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.model.roadmap import build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
 
@@ -223,30 +223,31 @@ def check_trajectories(
                 )
             )
 
-    # The LC at every timestep, from the GTSAM FIM.
+    # The LC at every timestep, from the GTSAM FIM (a timestep with coincident robots has no
+    # defined FIM: singular, so it violates every active bound).
     anchors = scenario.anchors
     lam = np.full(T, np.inf)
     ok = np.ones(T, dtype=bool)
     c = scenario.constraints
     if not anchors.all():
-        for t in range(T):
-            p = traj[:, t]
-            dd = np.linalg.norm(p[:, None] - p[None], axis=2)[iu]
-            if np.any(dd < 1e-9):
-                lam[t], ok[t] = 0.0, c.is_trivial
-            else:
-                F = fim_gtsam(p, anchors, scenario.sensing_radius, scenario.noise)
-                lam[t] = float(np.linalg.eigvalsh(F)[0])
-                ok[t] = c.satisfied(F)
-            if not ok[t]:
-                add(
-                    Violation(
-                        "lc",
-                        t,
-                        (),
-                        f"lambda_min = {lam[t]:.4g}, bound {c.e_bound}, A-bound {c.a_bound}",
-                    )
+        lam, trace_inv = fim_profile(
+            traj,
+            anchors,
+            scenario.sensing_radius,
+            scenario.noise,
+            method="gtsam",
+            coincident="singular",
+        )
+        ok = c.satisfied_measures(lam, trace_inv)
+        for t in np.flatnonzero(~ok).tolist():
+            add(
+                Violation(
+                    "lc",
+                    t,
+                    (),
+                    f"lambda_min = {lam[t]:.4g}, bound {c.e_bound}, A-bound {c.a_bound}",
                 )
+            )
     rep.lambda_min, rep.lc_ok = lam, ok
     rep.violations.sort(key=lambda v: (v.t, v.kind))
     return rep

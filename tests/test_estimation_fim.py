@@ -19,6 +19,7 @@ from lcgp_gtsam.estimation import (
     fim_batch,
     fim_gtsam,
     fim_numpy,
+    fim_profile,
     measured_pairs,
     robot_key,
     robot_of_key,
@@ -164,6 +165,53 @@ def test_fim_batch_shape_and_empty():
 
 
 # ----------------------------------------------------------------------------- graph
+def _profile_trajectories() -> tuple[np.ndarray, np.ndarray]:
+    """(n, T, d) = (6, 5, 2): 3 anchors, 3 non-anchors; robot 5 out of range at t = 2
+    (a singular FIM), robot 4 pushed to the edge at t = 3 (weakly determined)."""
+    start = np.array([[0, 0], [6, 0], [0, 6], [2, 2], [4, 3], [2.5, 4.5]], dtype=float)
+    traj = start[:, None, :] + np.linspace(0.0, 3.0, 5)[None, :, None]
+    traj[5, 2] = [40.0, 40.0]
+    traj[4, 3] = [9.5, 9.0]
+    return traj, np.array([True, True, True, False, False, False])
+
+
+@pytest.mark.parametrize("method", ["numpy", "gtsam"])
+@pytest.mark.parametrize("model", ["gaussian", "lognormal"])
+def test_fim_profile_equals_the_measures_of_each_gtsam_fim(method, model):
+    traj, anchors = _profile_trajectories()
+    noise = RangeNoise(model, 0.2)
+    lam, trace_inv = fim_profile(traj, anchors, 8.0, noise, method=method)
+    fims = [fim_gtsam(traj[:, t], anchors, 8.0, noise) for t in range(traj.shape[1])]
+    expected_lam = [np.linalg.eigvalsh(f)[0] for f in fims]
+    np.testing.assert_allclose(lam, expected_lam, rtol=1e-9, atol=1e-12)
+    assert np.isinf(trace_inv[2])  # robot 5 alone: singular
+    finite = [t for t in range(5) if t != 2]
+    np.testing.assert_allclose(
+        trace_inv[finite], [np.trace(np.linalg.inv(fims[t])) for t in finite], rtol=1e-9
+    )
+    assert lam[3] < lam[0]
+
+
+def test_fim_profile_edge_cases():
+    traj, anchors = _profile_trajectories()
+    noise = RangeNoise("gaussian", 0.2)
+    lam, trace_inv = fim_profile(traj, np.ones(6, dtype=bool), 8.0, noise)
+    assert np.isinf(lam).all() and (trace_inv == 0).all()  # nothing to localize
+    traj[4, 1] = traj[3, 1]  # robots 3 and 4 coincide at t = 1
+    with pytest.raises(InputError, match="coincide"):
+        fim_profile(traj, anchors, 8.0, noise)
+    for method in ("numpy", "gtsam"):
+        lam, trace_inv = fim_profile(
+            traj, anchors, 8.0, noise, method=method, coincident="singular"
+        )
+        assert lam[1] == 0.0 and np.isinf(trace_inv[1])
+        assert np.isfinite(trace_inv[[0, 3, 4]]).all()
+    with pytest.raises(InputError, match="method"):
+        fim_profile(traj, anchors, 8.0, noise, method="eigen")  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="trajectories"):
+        fim_profile(traj[:, 0], anchors, 8.0, noise)
+
+
 def test_measured_pairs_strict_and_ordered():
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0], [0.5, 0.1]])
     pairs = measured_pairs(pos, 2.0)  # (1, 2) is exactly 2.0 apart: not measured

@@ -7,6 +7,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import (
     IncrementalLCChecker,
@@ -21,7 +22,16 @@ REL = 1e-9  # decisions may differ only this close (relative) to the bound
 
 
 def brute(planned, anchors, radius, noise, cands):
-    """lambda_min and -trace(F^-1) of every candidate's full FIM (NaN where coincident)."""
+    """lambda_min and -trace(F^-1) of every candidate's full FIM (NaN where coincident).
+
+    One BLAS thread: hundreds of eigendecompositions of a few hundred rows each are slow with
+    multithreaded OpenBLAS when the other cores are busy.
+    """
+    with single_threaded_blas():
+        return _brute(planned, anchors, radius, noise, cands)
+
+
+def _brute(planned, anchors, radius, noise, cands):
     lam, aval = [], []
     for x in cands:
         pos = np.vstack([planned, x[None]])

@@ -1,15 +1,18 @@
-"""MAP localization: Monte Carlo against the Cramer-Rao bound, edge cases and failures."""
+"""MAP localization: the Localizer against GTSAM, statuses, the CRB, edge cases and failures."""
 
 from __future__ import annotations
 
 import importlib
 
+import gtsam
 import numpy as np
 import pytest
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import (
+    LMSettings,
     LocalizationStatus,
+    Localizer,
     RangeNoise,
     crlb,
     fim_numpy,
@@ -25,8 +28,201 @@ POS = np.array(
 ANCHORS = np.array([True, True, True, False, False, False, False, False])
 RADIUS = 15.0
 NOISE = RangeNoise("gaussian", 0.25)
-# The package re-exports the function ``localize``, which shadows the submodule attribute.
-localize_module = importlib.import_module("lcgp_gtsam.estimation.localize")
+localizer_module = importlib.import_module("lcgp_gtsam.estimation.localizer")
+
+# A hand-made network for the GTSAM comparisons: anchors 0-2, non-anchors 3-5, the measured
+# pairs listed by hand (not every pair), one sigma per pair.
+HAND_POS = np.array([[0, 0], [6, 0], [0, 6], [2, 2], [4, 3], [2.5, 5]], dtype=float)
+HAND_ANCHORS = np.array([True, True, True, False, False, False])
+HAND_PAIRS = np.array([[0, 3], [1, 3], [1, 4], [2, 4], [2, 5], [3, 4], [3, 5], [4, 5], [0, 1]])
+HAND_SIGMAS = np.array([0.1, 0.2, 0.15, 0.1, 0.3, 0.25, 0.1, 0.2, 0.05])
+
+
+def _hand_ranges(seed: int) -> np.ndarray:
+    p = HAND_POS
+    true = np.hypot(*(p[HAND_PAIRS[:, 0]] - p[HAND_PAIRS[:, 1]]).T)
+    return true + np.random.default_rng(seed).normal(0.0, HAND_SIGMAS)
+
+
+def _gtsam_reference(ranges, start, sigmas, params):
+    """The same MAP problem written out with GTSAM directly: (estimates, iterations, error)."""
+    graph = gtsam.NonlinearFactorGraph()
+    for (i, j), z, s in zip(HAND_PAIRS.tolist(), ranges.tolist(), sigmas.tolist(), strict=True):
+        model = gtsam.noiseModel.Isotropic.Sigma(1, s)
+        graph.add(gtsam.RangeFactor2(gtsam.symbol("x", i), gtsam.symbol("x", j), z, model))
+    prior_noise = gtsam.noiseModel.Isotropic.Sigma(2, 1e-6)
+    for i in (0, 1, 2):
+        graph.add(gtsam.PriorFactorPoint2(gtsam.symbol("x", i), HAND_POS[i], prior_noise))
+    values = gtsam.Values()
+    for i in range(6):
+        values.insert(gtsam.symbol("x", i), HAND_POS[i] if HAND_ANCHORS[i] else start[i])
+    optimizer = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+    result = optimizer.optimize()
+    est = np.array([result.atPoint2(gtsam.symbol("x", i)) for i in range(6)])
+    return est, optimizer.iterations(), optimizer.error()
+
+
+@pytest.mark.parametrize("shared_sigma", [False, True])
+def test_localizer_equals_a_graph_built_with_gtsam_directly(shared_sigma):
+    sigmas = np.full(len(HAND_PAIRS), 0.2) if shared_sigma else HAND_SIGMAS
+    ranges = _hand_ranges(11)
+    start = HAND_POS + np.random.default_rng(12).normal(0.0, 0.4, HAND_POS.shape)
+    start[HAND_ANCHORS] = HAND_POS[HAND_ANCHORS]
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(100)
+    params.setRelativeErrorTol(1e-5)
+    params.setAbsoluteErrorTol(1e-5)
+    ref, ref_iters, ref_error = _gtsam_reference(ranges, start, sigmas, params)
+
+    loc = Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, 0.2 if shared_sigma else sigmas)
+    res = loc.solve(ranges, start)
+    assert res.status == LocalizationStatus.CONVERGED and res.localized
+    assert 0 < res.iterations == ref_iters
+    np.testing.assert_allclose(res.estimates, ref, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(res.estimates[:3], HAND_POS[:3])  # known, exactly
+    assert res.final_error == pytest.approx(ref_error, rel=1e-9)
+    assert res.final_error > 0
+    # the same start given as the non-anchor rows only, and as ready Values (reused)
+    again = loc.solve(ranges, start[~HAND_ANCHORS])
+    np.testing.assert_array_equal(again.estimates, res.estimates)
+    values = loc.start_values(start)
+    for _ in range(2):
+        np.testing.assert_array_equal(loc.solve(ranges, values).estimates, res.estimates)
+    with pytest.raises(InputError, match="truth"):
+        _ = res.errors  # a Localizer does not know the non-anchors' true positions
+
+
+def test_localizer_3d_equals_localize():
+    pos = np.array(
+        [[0, 0, 0], [6, 0, 0], [0, 6, 0], [0, 0, 6], [2, 2, 2], [4, 1, 3], [1, 4, 2]], dtype=float
+    )
+    anchors = np.array([True] * 4 + [False] * 3)
+    noise = RangeNoise("lognormal", 0.05)
+    pairs = measured_pairs(pos, 12.0)
+    lengths = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1)
+    ranges = noise.sample(lengths, np.random.default_rng(2))
+    loc = Localizer.for_network(pos, anchors, 12.0, noise)
+    assert loc.dimension == 3 and loc.num_pairs == len(pairs)
+    res = loc.solve(ranges, pos)
+    ref = localize(pos, anchors, 12.0, noise, ranges=ranges)
+    np.testing.assert_array_equal(res.estimates, ref.estimates)
+    assert res.iterations == ref.iterations and res.status == ref.status == "converged"
+
+
+def _real_indeterminant_error() -> RuntimeError:
+    """GTSAM's own exception for an underdetermined system: Gauss-Newton (no damping) on a
+    network whose robot 4 has a single range."""
+    graph = gtsam.NonlinearFactorGraph()
+    model = gtsam.noiseModel.Isotropic.Sigma(1, 0.1)
+    for i, j, z in ((0, 3, 2.9), (1, 3, 2.7), (2, 3, 2.8), (3, 4, 4.3)):
+        graph.add(gtsam.RangeFactor2(gtsam.symbol("x", i), gtsam.symbol("x", j), z, model))
+    prior_noise = gtsam.noiseModel.Isotropic.Sigma(2, 1e-6)
+    values = gtsam.Values()
+    for i, p in enumerate([[0, 0], [4, 0], [0, 4], [2.3, 2.3], [5.3, 5.3]]):
+        values.insert(gtsam.symbol("x", i), np.array(p, dtype=float))
+        if i < 3:
+            graph.add(
+                gtsam.PriorFactorPoint2(gtsam.symbol("x", i), np.array(p, float), prior_noise)
+            )
+    try:
+        gtsam.GaussNewtonOptimizer(graph, values).optimize()
+    except RuntimeError as exc:
+        return exc
+    pytest.fail("GTSAM solved an underdetermined system")
+
+
+class _StubOptimizer:
+    """Stands in for gtsam.LevenbergMarquardtOptimizer: raises ``exc`` or returns ``values``."""
+
+    exc: BaseException | None = None
+    values: gtsam.Values | None = None
+
+    def __init__(self, graph, start, params):
+        pass
+
+    def optimize(self):
+        if self.exc is not None:
+            raise self.exc
+        return self.values
+
+    def error(self):
+        return float("nan")
+
+    def iterations(self):
+        return 3
+
+
+def test_status_of_gtsam_exceptions_and_non_finite_results(monkeypatch):
+    loc = Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, HAND_SIGMAS)
+    ranges = _hand_ranges(0)
+    real = _real_indeterminant_error()
+    monkeypatch.setattr(localizer_module.gtsam, "LevenbergMarquardtOptimizer", _StubOptimizer)
+
+    _StubOptimizer.exc = real
+    res = loc.solve(ranges, HAND_POS)
+    assert res.status == LocalizationStatus.UNLOCALIZABLE and not res.localized
+    assert np.isnan(res.estimates[3:]).all() and np.isnan(res.final_error)
+    np.testing.assert_array_equal(res.estimates[:3], HAND_POS[:3])
+
+    _StubOptimizer.exc = RuntimeError("some other GTSAM error")
+    assert loc.solve(ranges, HAND_POS).status == LocalizationStatus.FAILED
+
+    _StubOptimizer.exc = None
+    nan_values = gtsam.Values()
+    for i in range(6):
+        nan_values.insert(gtsam.symbol("x", i), np.full(2, np.nan))
+    _StubOptimizer.values = nan_values
+    res = loc.solve(ranges, HAND_POS)
+    assert res.status == LocalizationStatus.FAILED and res.iterations == 3
+    assert np.isnan(res.estimates[3:]).all()
+
+
+def test_iteration_cap_is_max_iterations_status():
+    ranges = _hand_ranges(3)
+    start = HAND_POS + 1.0 * (~HAND_ANCHORS)[:, None]
+    capped = Localizer(
+        HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, HAND_SIGMAS, lm=LMSettings(1, 0.0, 0.0)
+    )
+    res = capped.solve(ranges, start)
+    assert res.status == LocalizationStatus.MAX_ITERATIONS and res.localized
+    assert res.iterations == 1 and np.isfinite(res.estimates).all()
+    free = Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, HAND_SIGMAS).solve(ranges, start)
+    assert free.status == LocalizationStatus.CONVERGED and free.iterations > 1
+
+
+def test_status_codes_round_trip_and_texts():
+    texts = ["converged", "max_iterations", "unlocalizable", "failed"]
+    assert [s.value for s in LocalizationStatus] == texts
+    for code, status in enumerate(LocalizationStatus):
+        assert status.code == code and LocalizationStatus.from_code(code) is status
+    assert LocalizationStatus.decode(np.array([[3, 0], [1, 2]], dtype=np.int8)).tolist() == [
+        ["failed", "converged"],
+        ["max_iterations", "unlocalizable"],
+    ]
+    assert sorted(LocalizationStatus.localized_codes().tolist()) == [0, 1]
+    with pytest.raises(InputError, match="status"):
+        LocalizationStatus.from_code(7)
+
+
+def test_localizer_input_errors():
+    args = (HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, HAND_SIGMAS)
+    with pytest.raises(InputError, match="anchor_positions"):
+        Localizer(HAND_ANCHORS, HAND_POS, HAND_PAIRS, HAND_SIGMAS)
+    with pytest.raises(InputError, match="pairs"):
+        Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS + 1, HAND_SIGMAS)
+    with pytest.raises(InputError, match="sigmas"):
+        Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, HAND_SIGMAS[:-1])
+    with pytest.raises(InputError, match="sigmas"):
+        Localizer(HAND_ANCHORS, HAND_POS[:3], HAND_PAIRS, -HAND_SIGMAS)
+    with pytest.raises(InputError, match="max_iterations"):
+        LMSettings(max_iterations=0)
+    loc = Localizer(*args)
+    with pytest.raises(InputError, match="ranges"):
+        loc.solve(np.ones(3), HAND_POS)
+    with pytest.raises(InputError, match="ranges"):
+        loc.solve(np.full(len(HAND_PAIRS), np.nan), HAND_POS)
+    with pytest.raises(InputError, match="init"):
+        loc.solve(_hand_ranges(0), np.zeros((2, 2)))
 
 
 def test_monte_carlo_rms_error_matches_crlb():
@@ -113,19 +309,6 @@ def test_one_neighbour_robot_is_unlocalizable():
     res = localize(pos, anchors, 3.0, NOISE, rng=np.random.default_rng(0))
     assert res.status == LocalizationStatus.UNLOCALIZABLE
     assert np.isnan(res.estimates[3:]).all()
-
-
-def test_indeterminant_system_maps_to_unlocalizable(monkeypatch):
-    class Raising:
-        def __init__(self, *args):
-            pass
-
-        def optimize(self):
-            raise RuntimeError("Indeterminant linear system detected while working near x3")
-
-    monkeypatch.setattr(localize_module.gtsam, "LevenbergMarquardtOptimizer", Raising)
-    res = localize(POS, ANCHORS, RADIUS, NOISE, rng=np.random.default_rng(0))
-    assert res.status == LocalizationStatus.UNLOCALIZABLE
 
 
 def test_max_iterations_status():

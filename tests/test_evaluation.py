@@ -105,23 +105,26 @@ def test_workers_1_and_2_identical(tiny, tmp_path):
 
 
 def test_dask_local_cluster_identical_to_serial(tiny, tmp_path):
+    """By address (the old keyword too) and with a Client object, which is left open."""
     distributed = pytest.importorskip("dask.distributed")
     scn, traj = tiny
-    evaluate(scn, traj, trials=4, seed=2, init="previous", out_dir=tmp_path / "serial")
+    kw = {"trials": 4, "seed": 2, "init": "previous", "chunk_trials": 1}
+    evaluate(scn, traj, out_dir=tmp_path / "serial", **kw)
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        evaluate(
-            scn,
-            traj,
-            trials=4,
-            seed=2,
-            init="previous",
-            chunk_trials=1,
-            dask_address=cluster.scheduler_address,
-            out_dir=tmp_path / "dask",
-        )
-    assert read_all(tmp_path / "serial") == read_all(tmp_path / "dask")
+        evaluate(scn, traj, dask=cluster.scheduler_address, out_dir=tmp_path / "addr", **kw)
+        evaluate(scn, traj, dask_address=cluster.scheduler_address, out_dir=tmp_path / "old", **kw)
+        with distributed.Client(cluster) as client:
+            evaluate(scn, traj, dask=client, out_dir=tmp_path / "client", **kw)
+            assert client.status == "running"  # the caller's client is not closed
+        with pytest.raises(InputError, match="not both"):
+            evaluate(scn, traj, dask="tcp://a:1", dask_address="tcp://a:1")
+    reference = read_all(tmp_path / "serial")
+    for run in ("addr", "old", "client"):
+        assert read_all(tmp_path / run) == reference, run
+    with pytest.raises(InputError, match="dask"):
+        evaluate(scn, traj, dask=42)
 
 
 # ----------------------------------------------------------------------------- the solver path
@@ -225,31 +228,30 @@ def test_unlocalizable_timestep_is_counted_and_excluded():
     assert s["ale"]["mean"] < 1.0  # not averaged in as a huge number
 
 
-def test_fim_measures_equal_the_estimation_package():
-    """lambda_min, CRLB and the LC verdict agree with fim.e_bound / fim.crlb / satisfied."""
-    from lcgp_gtsam.estimation import crlb, e_optimality, fim_batch
-    from lcgp_gtsam.estimation.fim import is_singular_spectrum
+def test_timestep_fim_columns_equal_the_gtsam_measures():
+    """lambda_min, CRLB and the LC verdict of timesteps.csv agree with the GTSAM FIM's."""
+    from lcgp_gtsam.estimation import crlb, e_optimality, fim_gtsam
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-    from lcgp_gtsam.montecarlo.api import fim_measures
 
-    scn = make_scenario()
-    traj = straight_trajectories(scn, 5)
+    base = make_scenario()
+    traj = straight_trajectories(base, 5)
     traj[4, 2] = [25.0, 25.0]  # one singular timestep
     traj[3, 3] = [3.0, 9.0]  # one weakly determined timestep
-    fims = fim_batch(np.transpose(traj, (1, 0, 2)), scn.anchors, scn.sensing_radius, scn.noise)
-    spectra = np.linalg.eigvalsh(fims)
-    singular = is_singular_spectrum(spectra[:, 0], spectra[:, -1])
-    assert singular.tolist() == [False, False, True, False, False]
+    fims = [fim_gtsam(traj[:, t], base.anchors, base.sensing_radius, base.noise) for t in range(5)]
     for lc in (
         LocalizabilityConstraint(e_bound=0.25),
         LocalizabilityConstraint(e_bound=None, a_bound=-0.3),
         LocalizabilityConstraint(e_bound=5.0, a_bound=-0.5),
         LocalizabilityConstraint(),
     ):
-        lam, bound, ok = fim_measures(fims, singular, 2, lc)
-        np.testing.assert_allclose(lam, [e_optimality(f) for f in fims], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(bound, [crlb(f, 2) for f in fims], rtol=1e-9)
-        assert ok.tolist() == [lc.satisfied(f) for f in fims]
+        bounds = {"e_bound": lc.e_bound, "a_bound": lc.a_bound}
+        ts = evaluate(base.with_changes(constraints=bounds), traj, trials=1).timesteps
+        np.testing.assert_allclose(
+            ts["lambda_min"], [e_optimality(f) for f in fims], rtol=1e-9, atol=1e-12
+        )
+        np.testing.assert_allclose(ts["crlb"], [crlb(f, 2) for f in fims], rtol=1e-9)
+        assert np.isinf(ts["crlb"][2])
+        assert ts["lc_ok"].tolist() == [lc.satisfied(f) for f in fims]
 
 
 def test_mean_std_ci_matches_scipy_and_edge_cases():
@@ -401,6 +403,14 @@ def test_bad_trajectories_raise_input_error(tiny):
         evaluate(scn, bad)
     with pytest.raises(InputError, match="two timesteps"):
         evaluate(scn, traj[:, :1], paper_metrics=True)
+
+
+def test_progress_bar_goes_to_stderr(tiny, capsys):
+    scn, traj = tiny
+    evaluate(scn, traj, trials=2, progress=True)
+    out = capsys.readouterr()
+    assert out.out == ""
+    assert "2/2" in out.err and scn.name in out.err
 
 
 def test_solves_report_converged_status(tiny):

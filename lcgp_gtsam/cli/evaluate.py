@@ -1,16 +1,18 @@
-"""``lcgp evaluate``: Monte Carlo localization statistics of a plan (issue 6).
+"""``lcgp evaluate``: Monte Carlo localization statistics of a plan.
 
     lcgp evaluate PLAN_DIR [options]                      # writes PLAN_DIR/evaluation/
     lcgp evaluate --scenario S.yaml --trajectories T.csv  # writes T.csv's folder/evaluation/
 
 Numbers are parsed here rather than by argparse ``type=``/``choices=`` so that a bad value is
-reported like every other input mistake: one ``error: ...`` line and exit code 2.
+reported like every other input mistake: one ``error: ...`` line and exit code 2. Ctrl-C stops
+the run with exit code 130; the trials finished until then stay in OUT/chunks for ``--resume``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +27,11 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="plan directory (scenario.yaml + trajectories.csv, as `lcgp plan` writes)",
     )
-    p.add_argument("--scenario", metavar="S.yaml", help="scenario file (instead of DIR)")
+    p.add_argument(
+        "--scenario",
+        metavar="S.yaml",
+        help="scenario YAML file or bundled name (see `lcgp scenarios`), instead of DIR",
+    )
     p.add_argument(
         "--trajectories", metavar="T.csv", help="trajectories CSV robot,t,x,y[,z] (with --scenario)"
     )
@@ -62,7 +68,7 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-_OPTION_FIELDS = ("trials", "seed", "init", "init_sigma", "workers", "resume")
+_OPTION_FIELDS = ("trials", "seed", "init", "init_sigma", "workers", "resume", "dask")
 
 
 def _int(value: str, name: str) -> int:
@@ -137,7 +143,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             seed=seed,
             init=args.init,
             workers=workers,
-            dask_address=args.dask,
+            dask=args.dask,
             paper_metrics=args.paper_metrics,
             out_dir=out,
             resume=args.resume,
@@ -148,6 +154,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if exc.field in _OPTION_FIELDS:  # name the option the user typed, not the parameter
             raise InputError(f"--{exc.field.replace('_', '-')}", exc.problem) from None
         raise
+    except KeyboardInterrupt:
+        chunks = out / "chunks"
+        kept = len(list(chunks.glob("trials-*.npz"))) if chunks.is_dir() else 0
+        print(
+            f"interrupted: {kept} chunk file(s) of finished trials kept in {chunks}/; "
+            "run the same command with --resume to continue",
+            file=sys.stderr,
+        )
+        return 130
     s = result.summary
     variant = (
         "paper variant (10-solve ensembles, all robots, goal excluded)"

@@ -7,6 +7,7 @@ from lcgp_gtsam.estimation.fim import (
     fim_batch,
     fim_gtsam,
     fim_numpy,
+    fim_profile,
 )
 from lcgp_gtsam.estimation.graph import (
     RangeGraph,
@@ -16,15 +17,23 @@ from lcgp_gtsam.estimation.graph import (
     robot_of_key,
 )
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker
-from lcgp_gtsam.estimation.localize import LocalizationResult, LocalizationStatus, localize
+from lcgp_gtsam.estimation.localize import localize
+from lcgp_gtsam.estimation.localizer import (
+    LMSettings,
+    LocalizationResult,
+    LocalizationStatus,
+    Localizer,
+)
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 
 __all__ = [
     "IncrementalLCChecker",
+    "LMSettings",
     "LocalizabilityConstraint",
     "LocalizationResult",
     "LocalizationStatus",
+    "Localizer",
     "RangeGraph",
     "RangeNoise",
     "a_optimality",
@@ -34,6 +43,7 @@ __all__ = [
     "fim_batch",
     "fim_gtsam",
     "fim_numpy",
+    "fim_profile",
     "localize",
     "measured_pairs",
     "robot_key",

@@ -1,13 +1,17 @@
 """Fisher information matrix of a range-only network and its optimality measures.
 
-``fim_gtsam`` is the project's *definition* of the FIM (localizability.md, section 1, "The same
-matrix from GTSAM"): the non-anchor block of the Hessian of the range-factor graph linearized at
-the true positions. ``fim_numpy``/``fim_batch`` assemble the same matrix (the grounded, weighted
-rigidity Laplacian) directly with numpy, because the planner needs thousands of FIMs per second;
-the tests hold the two to 1e-9 relative agreement.
+``fim_gtsam`` is the project's *definition* of the FIM (docs/localizability.md, section 2, the
+GTSAM form): the non-anchor block of the Hessian of the range-factor graph linearized at the
+true positions. ``fim_numpy``/``fim_batch`` assemble the same matrix (the grounded, weighted
+rigidity Laplacian of section 1) directly with numpy, because the planner needs thousands of
+FIMs per second; the tests hold the two to 1e-9 relative agreement. ``fim_profile`` gives the
+two measures that the planner, the evaluation and the verifier report per timestep, lambda_min
+and trace(F^-1).
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 
@@ -38,6 +42,7 @@ __all__ = [
     "fim_batch",
     "fim_gtsam",
     "fim_numpy",
+    "fim_profile",
     "is_singular_spectrum",
     "spectral_measures",
 ]
@@ -168,3 +173,58 @@ def fim_numpy(
             # diagonal blocks: every neighbour, anchors included
             fim[own + p, own + q] = np.bincount(ii, weights=w, minlength=k)
     return fim
+
+
+def _coincident_timesteps(positions: np.ndarray) -> np.ndarray:
+    """(T,) whether any two robots of the (T, n, d) configurations are closer than 1e-9."""
+    T, n, _ = positions.shape
+    if n < 2:
+        return np.zeros(T, dtype=bool)
+    i, j = np.triu_indices(n, k=1)
+    close = norm_last(positions[:, i] - positions[:, j]) < COINCIDENT_TOLERANCE
+    return np.asarray(close.any(axis=1), dtype=bool)
+
+
+def fim_profile(
+    trajectories: np.ndarray,
+    anchors: np.ndarray,
+    sensing_radius: float,
+    noise: RangeNoise,
+    *,
+    method: Literal["numpy", "gtsam"] = "numpy",
+    coincident: Literal["raise", "singular"] = "raise",
+) -> tuple[np.ndarray, np.ndarray]:
+    """lambda_min(F_t) and trace(F_t^-1) at every timestep of (n, T, d) trajectories.
+
+    Returns two (T,) arrays, as :func:`spectral_measures` defines them: trace(F^-1) is +inf
+    where F_t is singular by the shared rule, and without non-anchors lambda_min is +inf and
+    the trace 0. ``method="numpy"`` assembles all FIMs at once with :func:`fim_batch`;
+    ``method="gtsam"`` takes each from :func:`fim_gtsam`, the definition (what an independent
+    check wants). A timestep where two robots coincide has no defined FIM: ``coincident=
+    "raise"`` raises ``InputError``, ``"singular"`` reports it as singular (lambda_min 0,
+    trace +inf).
+    """
+    traj = np.asarray(trajectories, dtype=float)
+    if traj.ndim != 3:
+        raise InputError("trajectories", f"expected an (n, T, d) array, got shape {traj.shape}")
+    if method not in ("numpy", "gtsam"):
+        raise InputError("method", f"expected 'numpy' or 'gtsam', got {method!r}")
+    if coincident not in ("raise", "singular"):
+        raise InputError("coincident", f"expected 'raise' or 'singular', got {coincident!r}")
+    positions = np.ascontiguousarray(np.transpose(traj, (1, 0, 2)))  # (T, n, d)
+    T, n, _ = positions.shape
+    anc = check_anchors(anchors, n)
+    lam = np.zeros(T)
+    trace_inv = np.full(T, np.inf)
+    good = np.ones(T, dtype=bool)
+    if coincident == "singular":
+        good = ~_coincident_timesteps(positions)
+    idx = np.flatnonzero(good)
+    if idx.size == 0:
+        return lam, trace_inv
+    if method == "numpy":
+        fims = fim_batch(positions[idx], anc, sensing_radius, noise)
+    else:
+        fims = np.stack([fim_gtsam(positions[t], anc, sensing_radius, noise) for t in idx])
+    lam[idx], trace_inv[idx] = spectral_measures(fims)
+    return lam, trace_inv

@@ -1,10 +1,10 @@
-"""The range-only factor graph of a robot network (localizability.md, sections 1 and 4).
+"""The range-only factor graph of a robot network (docs/localizability.md, sections 2 and 4).
 
-One graph serves two purposes: linearized at the true positions with true ranges its Hessian
-is the Fisher information matrix (the project's definition of the FIM, see ``fim.fim_gtsam``),
-and with noisy ranges it is the MAP localization problem (``localize.localize``). Keeping the
-construction in one place guarantees that both see the same measured pairs, the same noise
-sigmas and the same robot <-> key mapping.
+Linearized at the true positions with true ranges, the graph's Hessian is the Fisher
+information matrix (the project's definition of the FIM, see ``fim.fim_gtsam``); with noisy
+ranges the same factors make the MAP localization problem (``localizer.Localizer``). Both use
+the helpers here, so they see the same measured pairs, the same noise sigmas and the same
+robot <-> key mapping.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def norm_last(diff: np.ndarray) -> np.ndarray:
     Every distance in the package goes through this one formula, so that the strict
     ``< sensing_radius`` test gives bit-identical neighbour sets in the GTSAM, numpy and
     incremental paths even for a pair right at the radius. (An explicit component sum is also
-    about ten times faster than ``np.sum(..., axis=-1)`` over an axis of length 2.)
+    much faster than ``np.sum(..., axis=-1)`` over an axis of length 2: benchmarks/README.md.)
     """
     sq = diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]
     if diff.shape[-1] == 3:
@@ -246,8 +246,8 @@ def build_range_graph(
     prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
     isotropic = gtsam.noiseModel.Isotropic.Sigma
     add = graph.add
-    if noise.gamma == 1:
-        shared = isotropic(1, float(sigmas[0])) if sigmas.size else None
+    if noise.gamma == 1 and sigmas.size:
+        shared = isotropic(1, float(sigmas[0]))
         for (i, j), z in zip(pairs_arr.tolist(), meas.tolist(), strict=True):
             add(factor(int(keys[i]), int(keys[j]), z, shared))
     else:

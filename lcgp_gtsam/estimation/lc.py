@@ -3,7 +3,7 @@
 The planner asks, thousands of times per timestep, "if the next robot stood at x, would the
 network still satisfy the LC?". :class:`IncrementalLCChecker` answers that for a whole batch of
 candidate positions at once, exactly, without eigen-decomposing each candidate's FIM
-(localizability.md, section 3):
+(docs/localizability.md, section 3):
 
 E-optimality (lambda_min(F_new) >= beta), with M = F_old - beta I positive definite::
 
@@ -19,8 +19,8 @@ Per candidate the pipeline is (all stages vectorized over candidates, every stag
    disjoint, so U^T U = D = diag(|a_j|^2) and G <= mu D for any mu >= lambda_max(M^-1) (here
    its Gershgorin bound, kept from the setup). Inversion is operator monotone, so
    (I + G)^-1 >= (I + mu D)^-1 and S >= A_a A_a^T - beta I + sum_j a_j a_j^T / (1 + mu |a_j|^2):
-   O(k) per candidate. In a large, well-conditioned network this alone accepts most
-   candidates (76% of those reaching it in the 100-robot scenario).
+   O(k) per candidate. In a large, well-conditioned network this alone accepts most of the
+   candidates that reach it (benchmarks/README.md).
 3b. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve. For
    every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent line of the convex
    1 / (1 + g) at g = 1/t - 1 lies below it, and G is symmetric PSD), hence
@@ -70,15 +70,16 @@ _BOUND_MARGIN_RTOL = 1e-9
 #: Candidates per chunk of the exact Schur stage (bounds the gathered (d, d, c, k, k) blocks).
 _EXACT_CHUNK = 32
 #: A batch, or a chunk, shares one system over the union of its candidates' neighbours unless
-#: that costs this many times more than per-candidate systems (measured: gathering M^-1 per
-#: candidate costs about twice a shared system of the same size).
+#: that costs this many times more than per-candidate systems: the factor is the measured cost
+#: of gathering M^-1's blocks per candidate relative to a shared system of the same size.
 _GATHER_OVERHEAD = 2.0
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
 
 
-#: OpenBLAS runs a GEMM multithreaded above m * n * k = 4 * 65536; on a small shared machine
-#: the thread wake-up then costs milliseconds, far more than the product itself.
+#: OpenBLAS runs a GEMM multithreaded above m * n * k = 4 * 65536; when the other cores are
+#: busy its threads wait on each other, which costs more than the product itself. Products
+#: split into blocks below that size stay single-threaded (benchmarks/README.md compares).
 _SINGLE_THREAD_GEMM_FLOPS = 4 * 65536
 
 
@@ -215,7 +216,6 @@ class IncrementalLCChecker:
         self.fim_old = (
             fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
         )
-        self._spectrum: tuple[float, float] | None = None if m else (math.inf, 0.0)
         # Upper bound on lambda_max(F_old) (Gershgorin: largest absolute row sum), so that the
         # margin tests below need one Cholesky each instead of an eigendecomposition.
         self._lambda_max_bound = float(np.abs(self.fim_old).sum(axis=1).max()) if m else 0.0
@@ -284,22 +284,6 @@ class IncrementalLCChecker:
         (n, n) slices, with no gather.
         """
         return np.ascontiguousarray(mat.reshape(n, d, n, d).transpose(1, 3, 0, 2))
-
-    @property
-    def lambda_min_old(self) -> float:
-        """Smallest eigenvalue of F_old (inf without planned non-anchors); computed on demand."""
-        return self._old_spectrum()[0]
-
-    @property
-    def lambda_max_old(self) -> float:
-        """Largest eigenvalue of F_old (0 without planned non-anchors); computed on demand."""
-        return self._old_spectrum()[1]
-
-    def _old_spectrum(self) -> tuple[float, float]:
-        if self._spectrum is None:
-            lam = np.linalg.eigvalsh(self.fim_old)
-            self._spectrum = (float(lam[0]), float(lam[-1]))
-        return self._spectrum
 
     @staticmethod
     def _spd_inverse(mat: np.ndarray, margin: float = 0.0) -> np.ndarray | None:
@@ -370,9 +354,9 @@ class IncrementalLCChecker:
         (c, k, k) arrays, no gather and no transposes.
         """
         d = an.shape[0]
-        out = []
+        out: list[np.ndarray] = []
         for b in blocks:
-            gram = None
+            gram: np.ndarray | None = None
             shared = b.ndim == 4  # (d, d, k, k) for all candidates, else (d, d, c, k, k)
             for p in range(d):
                 row = (b[p, 0][None] if shared else b[p, 0]) * an[0][:, None, :]
@@ -380,6 +364,7 @@ class IncrementalLCChecker:
                     row += (b[p, q][None] if shared else b[p, q]) * an[q][:, None, :]
                 row *= an[p][:, :, None]
                 gram = row if gram is None else gram + row
+            assert gram is not None  # d >= 2
             out.append(gram)
         return out
 

@@ -1,15 +1,15 @@
-"""Monte Carlo evaluation of a plan's localization accuracy (issue 6).
+"""Monte Carlo evaluation of a plan's localization accuracy.
 
 ``evaluate(scenario, trajectories, ...)`` runs independent noisy-range MAP localization trials
 over every timestep and returns an :class:`EvaluationResult` (tables, summary, ``.write``).
-Metric definitions are in :mod:`lcgp_gtsam.montecarlo.metrics`.
+Metric definitions are in :mod:`lcgp_gtsam.montecarlo.metrics`, the trial maths in
+:mod:`lcgp_gtsam.montecarlo.trials`, where the trials run in :mod:`lcgp_gtsam.montecarlo.executors`.
 """
 
 from lcgp_gtsam.montecarlo.api import EvaluationResult, assemble, evaluate
 from lcgp_gtsam.montecarlo.trials import (
     INITS,
     PAPER_ENSEMBLE,
-    STATUS_NAMES,
     ChunkResult,
     TrialSetup,
     make_setup,
@@ -19,7 +19,6 @@ from lcgp_gtsam.montecarlo.trials import (
 __all__ = [
     "INITS",
     "PAPER_ENSEMBLE",
-    "STATUS_NAMES",
     "ChunkResult",
     "EvaluationResult",
     "TrialSetup",

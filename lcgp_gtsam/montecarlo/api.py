@@ -1,9 +1,10 @@
 """``evaluate``: Monte Carlo localization statistics of a plan, serial, multi-process or Dask.
 
-The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), the definitions from
-:mod:`lcgp_gtsam.montecarlo.metrics`, the files from :mod:`lcgp_gtsam.montecarlo.export`.
-Whatever runs the trials, the result is assembled from per-trial arrays in trial order, so
-1 worker, N workers, a Dask cluster and an interrupted-then-resumed run give identical output.
+The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), where they run from
+:mod:`lcgp_gtsam.montecarlo.executors`, the definitions from :mod:`lcgp_gtsam.montecarlo.metrics`,
+the files from :mod:`lcgp_gtsam.montecarlo.export`. Whatever runs the trials, the result is
+assembled from per-trial arrays in trial order, so 1 worker, N workers, a Dask cluster and an
+interrupted-then-resumed run give identical output.
 """
 
 from __future__ import annotations
@@ -20,27 +21,21 @@ import pandas as pd
 
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.fim import spectral_measures
+from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
-from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
-from lcgp_gtsam.montecarlo.trials import (
-    INITS,
-    MAX_ITERATIONS,
-    STATUS_NAMES,
-    UNLOCALIZABLE,
-    ChunkResult,
-    TrialSetup,
+from lcgp_gtsam.montecarlo.executors import (
     auto_chunk_trials,
-    connect_dask,
+    dask_client,
     dask_threads,
-    make_setup,
     plan_chunks,
     run_dask,
     run_processes,
     run_serial,
 )
+from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
+from lcgp_gtsam.montecarlo.trials import INITS, ChunkResult, TrialSetup, make_setup
 
 #: Bumped whenever a change would alter the numbers, so stale chunk files are never resumed.
 RESULTS_FORMAT = 1
@@ -131,13 +126,14 @@ def evaluate(
     seed: int = 0,
     init: str = "truth",
     workers: int = 1,
-    dask_address: str | None = None,
+    dask: Any = None,
     paper_metrics: bool = False,
     out_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = False,
     init_sigma: float = 0.5,
     chunk_trials: int | None = None,
+    dask_address: str | None = None,
 ) -> EvaluationResult:
     """Monte Carlo MAP localization of ``trajectories`` (n, T, d) in ``scenario``.
 
@@ -146,11 +142,13 @@ def evaluate(
     estimate, as a robot would; truth at t = 0) or "perturbed" (truth + N(0, init_sigma^2) per
     coordinate, from the trial's generator). ``paper_metrics``: the paper's Table I variant
     (ten solves averaged per timestep, error divided by all robots, goal timestep excluded).
-    ``workers`` > 1 runs local processes; ``dask_address`` (e.g. "tcp://host:8786") runs on a
-    Dask cluster instead (``workers`` is then ignored). ``out_dir``: write chunk files while
-    running and the result files at the end; ``resume`` reuses the chunk files there.
-    ``chunk_trials``: trials per task and chunk file (default: about four chunks per worker,
-    at most 10). Bad arguments raise ``InputError``.
+    ``workers`` > 1 runs local processes; ``dask`` runs on a Dask cluster instead (``workers``
+    is then ignored): a scheduler address such as "tcp://host:8786" (connected and closed
+    here) or a ``dask.distributed.Client`` (used and left open); ``dask_address`` is the older
+    name of the same argument. ``out_dir``: write chunk files while running and the result files
+    at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
+    chunk file (default: about four chunks per worker, at most 10). ``progress``: a progress bar
+    (a widget in a notebook, text on stderr elsewhere). Bad arguments raise ``InputError``.
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
@@ -169,13 +167,17 @@ def evaluate(
         chunk_trials = _check_int(chunk_trials, "chunk_trials", 1)
     if resume and out_dir is None:
         raise InputError("resume", "needs an output directory (out_dir / --out)")
+    if dask_address is not None:
+        if dask is not None:
+            raise InputError("dask_address", "give dask= or its older name dask_address=, not both")
+        dask = dask_address
     traj = _check_trajectories(scenario, trajectories, paper_metrics)
     anchors = scenario.anchors
     if anchors.all():
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
 
     began = time.perf_counter()
-    setup, fims = make_setup(
+    setup = make_setup(
         traj,
         anchors,
         scenario.sensing_radius,
@@ -186,7 +188,7 @@ def evaluate(
     )
     S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
     estimates = np.full((trials, S, m, d), np.nan)
-    status = np.full((trials, S), UNLOCALIZABLE, dtype=np.int8)
+    status = np.full((trials, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
     iterations = np.zeros((trials, S), dtype=np.int32)
     done = np.zeros(trials, dtype=bool)
 
@@ -219,7 +221,7 @@ def evaluate(
 
     seeds = np.random.SeedSequence(seed).spawn(trials)
     todo = np.flatnonzero(~done).tolist()
-    client = connect_dask(dask_address) if dask_address else None
+    client, owned = dask_client(dask) if dask is not None else (None, False)
     computed = 0
     try:
         parallelism = dask_threads(client) if client is not None else workers
@@ -233,7 +235,7 @@ def evaluate(
             results = run_processes(setup, chunks, workers)
         else:
             results = run_serial(setup, chunks)
-        from tqdm import tqdm
+        from tqdm.auto import tqdm
 
         with tqdm(
             total=trials,
@@ -245,18 +247,23 @@ def evaluate(
             dynamic_ncols=True,
             mininterval=0.5,
         ) as bar:
-            for chunk in results:
-                if store is not None:
-                    store.save(chunk)
-                new = fill(chunk)
-                computed += new
-                bar.update(new)
+            try:
+                for chunk in results:
+                    if store is not None:
+                        store.save(chunk)
+                    new = fill(chunk)
+                    computed += new
+                    bar.update(new)
+            finally:
+                close = getattr(results, "close", None)
+                if close is not None:
+                    close()  # stop the executor now (pool shut down, Dask tasks cancelled)
     finally:
-        if client is not None:
+        if owned and client is not None:
             client.close()
 
     raw = ChunkResult(np.arange(trials), estimates, status, iterations)
-    result = assemble(scenario, traj, setup, fims, raw, settings)
+    result = assemble(scenario, traj, setup, raw, settings)
     result.elapsed = time.perf_counter() - began
     result.computed_trials = computed
     if out_dir is not None:
@@ -265,27 +272,26 @@ def evaluate(
 
 
 def fim_measures(
-    fims: np.ndarray, singular: np.ndarray, dimension: int, constraints: LocalizabilityConstraint
+    lambda_min: np.ndarray,
+    trace_inv: np.ndarray,
+    non_anchors: int,
+    constraints: LocalizabilityConstraint,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """lambda_min, CRLB and LC verdict of (S, D, D) FIMs (``fim.spectral_measures``).
+    """lambda_min, CRLB and LC verdict per timestep from the measures of ``fim_profile``.
 
-    ``singular`` (the setup's evaluation of the shared rule) must agree with the measures'
-    own; it is kept in the signature for the callers that already hold it.
+    CRLB = sqrt(trace(F^-1) / m), +inf where F is singular (trace +inf), 0 without non-anchors.
     """
-    S = fims.shape[0]
-    if fims.shape[1] == 0:
-        return np.full(S, np.inf), np.zeros(S), np.ones(S, dtype=bool)
-    lam, trace_inv = spectral_measures(fims)
-    trace_inv = np.where(singular, np.inf, trace_inv)
-    bound = np.sqrt(trace_inv / (fims.shape[1] // dimension))
-    return lam, bound, constraints.satisfied_measures(lam, trace_inv)
+    lam = np.asarray(lambda_min, dtype=float)
+    trace = np.asarray(trace_inv, dtype=float)
+    if non_anchors == 0:
+        return lam, np.zeros(lam.shape), np.ones(lam.shape, dtype=bool)
+    return lam, np.sqrt(trace / non_anchors), constraints.satisfied_measures(lam, trace)
 
 
 def assemble(
     scenario: Scenario,
     trajectories: np.ndarray,
     setup: TrialSetup,
-    fims: np.ndarray,
     raw: ChunkResult,
     settings: dict[str, Any],
 ) -> EvaluationResult:
@@ -298,14 +304,16 @@ def assemble(
     N, S = raw.status.shape
     truth = setup.positions[steps][:, na]  # (S, m, d)
     err = metrics.robot_errors(raw.estimates, truth[None])  # (N, S, m), NaN if not localized
-    localized = raw.status <= MAX_ITERATIONS
+    localized = np.isin(raw.status, LocalizationStatus.localized_codes())
     e = metrics.timestep_errors(err, n_robots=n if paper else None)
     ale, mle, n_loc = metrics.trial_metrics(e)
     ad = metrics.average_distance(trajectories)
 
     constraints = scenario.constraints
     singular = setup.singular[steps]
-    lam, bound, lc_ok = fim_measures(fims[steps], singular, d, constraints)
+    lam, bound, lc_ok = fim_measures(
+        setup.lambda_min[steps], setup.trace_inv[steps], na.shape[0], constraints
+    )
     n_unloc = (~localized).sum(axis=0)
 
     timesteps = pd.DataFrame(
@@ -337,7 +345,7 @@ def assemble(
         errors[f"est_{AXES[k]}"] = raw.estimates[..., k].reshape(-1)
     for k in range(d):
         errors[f"true_{AXES[k]}"] = np.broadcast_to(truth[None, ..., k], (N, S, m)).reshape(-1)
-    errors["status"] = np.array(STATUS_NAMES, dtype=object)[np.repeat(raw.status.reshape(-1), m)]
+    errors["status"] = LocalizationStatus.decode(np.repeat(raw.status.reshape(-1), m))
 
     iters = raw.iterations.astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -375,7 +383,7 @@ def assemble(
         "unlocalizable_timesteps": int(singular.sum()),
         "unlocalizable_solves": int((~localized).sum()),
         "solver_failures": int((~localized & ~singular[None, :]).sum()),
-        "max_iterations_solves": int((raw.status == MAX_ITERATIONS).sum()),
+        "max_iterations_solves": int((raw.status == LocalizationStatus.MAX_ITERATIONS.code).sum()),
         "trials_without_estimate": int((n_loc == 0).sum()),
         "mean_iterations": float(iters[localized].sum() / max(1, localized.sum()) / ensemble),
         "seed": settings["seed"],

@@ -1,0 +1,225 @@
+"""Where Monte Carlo trials run: in this process, in local worker processes, or on Dask.
+
+Trials are grouped into *chunks* of consecutive trial indices (:func:`plan_chunks`), the unit of
+parallel work and of the resumable chunk files. Each executor yields the
+:class:`~lcgp_gtsam.montecarlo.trials.ChunkResult` of every chunk as it finishes; the caller
+stores them by trial index, so the order of completion never affects the output, and because a
+trial's numbers depend only on its seed, neither does the executor.
+
+Interruption (Ctrl-C): worker processes ignore SIGINT, so only the parent reacts; it cancels
+the chunks that have not started, terminates the workers still running one and shuts the pool
+down. The chunks finished before the interruption are already on disk for ``--resume``. On Dask
+the pending tasks are cancelled.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import multiprocessing
+import os
+import signal
+import sys
+from collections.abc import Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+import numpy as np
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, run_chunk, solver_for
+
+Chunks = list[tuple[list[int], list[np.random.SeedSequence]]]
+
+#: Seconds to wait for a Dask scheduler (environment variable LCGP_DASK_TIMEOUT overrides).
+DASK_TIMEOUT = 10.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Chunk planning
+
+
+def plan_chunks(
+    todo: Sequence[int], seeds: Sequence[np.random.SeedSequence], chunk_trials: int
+) -> Chunks:
+    """Split the trials still to run into consecutive groups of at most ``chunk_trials``."""
+    chunks: Chunks = []
+    run: list[int] = []
+    for k in todo:
+        if run and (len(run) >= chunk_trials or k != run[-1] + 1):
+            chunks.append((run, [seeds[i] for i in run]))
+            run = []
+        run.append(k)
+    if run:
+        chunks.append((run, [seeds[i] for i in run]))
+    return chunks
+
+
+def auto_chunk_trials(trials: int, parallelism: int) -> int:
+    """About four chunks per worker (load balance), at most 10 trials (resume granularity)."""
+    return max(1, min(10, math.ceil(trials / (4 * max(1, parallelism)))))
+
+
+# ---------------------------------------------------------------------------------------------
+# In this process
+
+
+def run_serial(setup: TrialSetup, chunks: Chunks) -> Iterator[ChunkResult]:
+    """One chunk after the other in the calling process."""
+    for trials, seeds in chunks:
+        yield run_chunk(setup, trials, seeds)
+
+
+# ---------------------------------------------------------------------------------------------
+# Local worker processes
+
+_WORKER_SETUP: TrialSetup | None = None
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: have the kernel stop this worker when the parent dies (e.g. ``kill -9``).
+
+    Without it a killed evaluation leaves its pool workers blocked on their task queue forever.
+    Best effort: silently skipped where ``prctl`` is unavailable.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os._exit(1)
+
+
+def _init_worker(setup: TrialSetup, parent: int) -> None:
+    global _WORKER_SETUP
+    # Ctrl-C reaches the whole process group; the parent alone decides what to do with it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent(parent)
+    _WORKER_SETUP = setup
+    solver_for(setup)  # build the GTSAM structures while the parent is still submitting
+
+
+def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
+    assert _WORKER_SETUP is not None
+    return run_chunk(_WORKER_SETUP, trials, seeds)
+
+
+def _mp_context() -> multiprocessing.context.BaseContext:
+    """fork where available (workers inherit the imported modules: fast start), else spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[ChunkResult]:
+    """Local worker processes, one chunk of trials per task, the setup sent once per worker.
+
+    The pool is started and every task submitted before this returns (before the caller opens
+    its progress bar, whose monitor thread should not exist yet when the workers fork).
+    """
+    workers = max(1, min(workers, len(chunks)))
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=_mp_context(),
+        initializer=_init_worker,
+        initargs=(setup, os.getpid()),
+    )
+    pending = {pool.submit(_worker_chunk, trials, seeds) for trials, seeds in chunks}
+
+    def results() -> Iterator[ChunkResult]:
+        nonlocal pending
+        finished = False
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+            finished = True
+        finally:
+            if not finished:  # interrupted or failed: stop the running chunks too
+                _stop_workers(pool)
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    return results()
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the workers (the chunks not started are cancelled by the shutdown)."""
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list(getattr(pool, "_processes", {}).values()):  # older Pythons
+        if proc.is_alive():
+            proc.terminate()
+
+
+# ---------------------------------------------------------------------------------------------
+# Dask
+
+
+def connect_dask(address: str) -> Any:
+    """A ``dask.distributed.Client`` for ``address``; ``InputError`` when that is impossible."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError(
+            "dask", "dask.distributed is not installed (pip install 'lcgp-gtsam[dask]')"
+        ) from None
+    timeout = float(os.environ.get("LCGP_DASK_TIMEOUT", DASK_TIMEOUT))
+    try:
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError, ValueError) as exc:
+        problem = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
+        raise InputError("dask", f"cannot connect to {address}: {problem}") from None
+
+
+def dask_client(dask: Any) -> tuple[Any, bool]:
+    """(client, owned) for ``dask``: a scheduler address (a new client, owned: closed after
+    the run) or a ``dask.distributed.Client`` (used as it is and left open)."""
+    if isinstance(dask, str):
+        if not dask.strip():
+            raise InputError("dask", "is an empty address")
+        return connect_dask(dask), True
+    if callable(getattr(dask, "submit", None)) and callable(getattr(dask, "scatter", None)):
+        return dask, False
+    raise InputError(
+        "dask",
+        f"expected a scheduler address or a dask.distributed.Client, got {type(dask).__name__}",
+    )
+
+
+def dask_threads(client: Any) -> int:
+    """Total worker threads of a Dask cluster (the parallelism chunking should aim at)."""
+    try:
+        return max(1, int(sum(client.nthreads().values())))
+    except Exception:  # a cluster still starting up: any positive guess works
+        return 1
+
+
+def _dask_chunk(
+    setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
+) -> ChunkResult:
+    return run_chunk(setup, trials, seeds)
+
+
+def run_dask(setup: TrialSetup, chunks: Chunks, client: Any) -> Iterator[ChunkResult]:
+    """A Dask cluster: the setup scattered once to every worker, one task per chunk."""
+    from dask.distributed import as_completed
+
+    setup_future = client.scatter(setup, broadcast=True, hash=False)
+    futures = [
+        client.submit(_dask_chunk, setup_future, trials, seeds, pure=False)
+        for trials, seeds in chunks
+    ]
+
+    def results() -> Iterator[ChunkResult]:
+        try:
+            for fut in as_completed(futures):
+                yield fut.result()
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+    return results()
