@@ -3,7 +3,7 @@
 Setting (docs/localizability.md, section 3): a 20-robot planned network (5 x 4 grid, 2.5 m
 spacing, 3 anchors), sensing radius 8, Gaussian ranges sigma 0.25, E bound beta 0.25, and 1,000
 candidate positions for the next robot spread over (and beyond) the area, so the number of
-neighbours varies. Every method must give the same booleans; the script checks that.
+neighbors varies. Every method must give the same booleans; the script checks that.
 
 Then the stage-3b product of the check (``_rowwise_gemm``, one GEMM in row blocks small enough
 for single-threaded OpenBLAS) against a plain ``x @ y``, on a 100-robot network where most
@@ -130,7 +130,7 @@ def main() -> None:
 
     checker = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, con)
     exact_only = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, con, screen=False)
-    counts = checker.neighbour_counts(cands)
+    counts = checker.neighbor_counts(cands)
     lam_old = e_optimality(fim_numpy(pos, anchors, RADIUS, NOISE))
 
     def per_candidate_numpy() -> np.ndarray:
@@ -208,7 +208,7 @@ def main() -> None:
         f"lambda_min(F_old) = {lam_old:.3f}"
     )
     print(
-        f"candidates: {len(cands)}, neighbours min/median/max = "
+        f"candidates: {len(cands)}, neighbors min/median/max = "
         f"{counts.min()}/{int(np.median(counts))}/{counts.max()}, "
         f"accepted {reference.mean():.1%}; all methods agree"
     )

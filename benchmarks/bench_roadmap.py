@@ -1,6 +1,6 @@
 """Benchmark: time to build the world and the Halton roadmap for every bundled scenario.
 
-Target (issue 2): the case-5 roadmap in under 0.2 s on a 2-core machine.
+Target: the case-5 roadmap in under 0.2 s on a 2-core machine.
 Run: python evaluation/bench_roadmap.py [--repeat 5]
 """
 

@@ -3,8 +3,8 @@
 Planning and Monte Carlo evaluation factor thousands of matrices of a few hundred rows at most.
 Multithreaded OpenBLAS gains nothing at that size and, when the other cores are busy (a second
 process, the workers of an evaluation, anything else on the machine), its threads wait on each
-other: measured on a 2-core machine with one core loaded, planning paper case 5 took 30 s with
-the default threads and 1.0 s with one. ``threadpoolctl`` sets the limit for the duration of a
+other and a plan can take many times longer than with one thread (benchmarks/README.md).
+``threadpoolctl`` sets the limit for the duration of a
 call, for whichever BLAS numpy and scipy loaded, and restores it afterwards.
 """
 

@@ -333,11 +333,11 @@ def test_spectrum_invariant_under_rigid_motion(net, seed):
 
 @HYP
 @given(networks(), st.data())
-def test_lemma1_few_neighbours_is_singular(net, data):
+def test_lemma1_few_neighbors_is_singular(net, data):
     pos, anchors, radius, noise = net
     d = pos.shape[1]
     n = pos.shape[0]
-    # Move robot 0 (made a non-anchor) so that it has fewer than d neighbours.
+    # Move robot 0 (made a non-anchor) so that it has fewer than d neighbors.
     anchors = anchors.copy()
     anchors[0] = False
     keep = data.draw(st.integers(0, d - 1))

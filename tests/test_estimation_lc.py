@@ -146,7 +146,7 @@ def test_grid_network_matches_brute_force(d, model):
     np.testing.assert_array_equal(np.isfinite(got_a), np.isfinite(aval[5:]))
     np.testing.assert_allclose(got_a[finite[5:]], aval[5:][finite[5:]], rtol=1e-9)
     np.testing.assert_array_equal(
-        checker.neighbour_counts(cands),
+        checker.neighbor_counts(cands),
         (np.linalg.norm(cands[:, None] - pos[None], axis=2) < 8.0).sum(1),
     )
 
@@ -210,7 +210,7 @@ def test_empty_planned_set_and_trivial_constraint():
     empty = IncrementalLCChecker(
         np.zeros((0, 2)), np.zeros(0, bool), 5.0, noise, LocalizabilityConstraint(e_bound=0.1)
     )
-    assert not empty.check(cands).any()  # no neighbours at all
+    assert not empty.check(cands).any()  # no neighbors at all
     pos = np.array([[0.0, 0.0], [3.0, 0.0]])
     trivial = IncrementalLCChecker(
         pos, np.array([True, True]), 5.0, noise, LocalizabilityConstraint()
@@ -218,13 +218,13 @@ def test_empty_planned_set_and_trivial_constraint():
     np.testing.assert_array_equal(trivial.check([[0.0, 0.0], [9.0, 9.0]]), [False, True])
 
 
-def test_lemma1_prefilter_rejects_fewer_than_d_neighbours():
+def test_lemma1_prefilter_rejects_fewer_than_d_neighbors():
     pos = np.array([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0]])
     checker = IncrementalLCChecker(
         pos, np.ones(3, bool), 2.0, RangeNoise(), LocalizabilityConstraint(e_bound=1e-6)
     )
-    cands = np.array([[-1.0, 0.0], [1.5, 1.5], [1.5, 0.0]])  # 1, 0... and 2 neighbours
-    np.testing.assert_array_equal(checker.neighbour_counts(cands), [1, 0, 2])
+    cands = np.array([[-1.0, 0.0], [1.5, 1.5], [1.5, 0.0]])  # 1, 0... and 2 neighbors
+    np.testing.assert_array_equal(checker.neighbor_counts(cands), [1, 0, 2])
     # [1.5, 0] sees two anchors on a line through it: singular too, caught by the exact test.
     assert not checker.check(cands).any()
 
@@ -282,7 +282,7 @@ def scenarios(draw):
         cands[:4] = pos[rng.integers(0, n, 4)] + rng.normal(0, 0.3, (4, d))
         cands[4] = pos[0]  # coincident
         dist = np.linalg.norm(cands[:, None] - pos[None], axis=2)
-        # keep away from the radius, where the neighbour set is a matter of rounding
+        # keep away from the radius, where the neighbor set is a matter of rounding
         cands = cands[np.all(np.abs(dist - radius) > 1e-6, axis=1)]
     mode = draw(st.sampled_from(["E-old", "E-quantile", "A", "both"]))
     factor = draw(st.sampled_from([0.3, 0.9, 1 - 1e-5, 1 - 1e-8, 1 - 1e-12, 1 + 1e-9, 1.3]))
@@ -358,7 +358,7 @@ def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(scre
     con = LocalizabilityConstraint(e_bound=0.99 * lam_old)
     checker = IncrementalLCChecker(pos, anchors, 4.0, noise, con, screen=screen)
     assert not checker.e_fallback
-    # the batch's union of non-anchor neighbours far exceeds each candidate's own
+    # the batch's union of non-anchor neighbors far exceeds each candidate's own
     own = (np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).sum(1)
     union = int(((np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).any(0)).sum())
     assert (union + 2) ** 3 > lc._GATHER_OVERHEAD * np.mean((own + 2.0) ** 3)

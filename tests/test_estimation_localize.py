@@ -300,7 +300,7 @@ def test_out_of_range_robot_is_unlocalizable():
     assert not res.localized and np.isnan(res.rms_error)
 
 
-def test_one_neighbour_robot_is_unlocalizable():
+def test_one_neighbor_robot_is_unlocalizable():
     # Robot 8 only sees robot 7 (distance 2 with radius 3; the others are farther away).
     pos = np.array([[0, 0], [3, 0], [0, 3], [1.5, 1.5], [2.0, 4.0], [4.0, 6.0]], dtype=float)
     anchors = np.array([True, True, True, False, False, False])

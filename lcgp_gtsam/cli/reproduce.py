@@ -116,15 +116,34 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     _reproduce_args,
 )
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.report.reproduce import reproduce
-
     for flag in getattr(args, "deprecated_flags", []):
         warnings.warn(f"{flag} is deprecated; use --tradeoff-bounds", FutureWarning, stacklevel=1)
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
     planners = [p.strip() for p in args.planners.split(",") if p.strip()] if args.planners else None
     bounds = _float_list(args.tradeoff_bounds, "--tradeoff-bounds") if args.tradeoff_bounds else []
-    result = reproduce(
+    try:
+        result = _run(args, planners, bounds)
+    except InputError as exc:
+        if exc.field == "dask":  # name the option the user typed
+            raise InputError("--dask", exc.problem) from None
+        raise
+    print(
+        f"wrote {result.out}/table1.md, table1.csv"
+        + (", tradeoff.csv" if result.tradeoff is not None else "")
+        + f" and {len(result.figures)} figures in {result.elapsed:.0f} s"
+    )
+    lcgp = result.table[result.table["planner"] == "lcgp"]
+    bad = lcgp[lcgp["lc_violating_timesteps"] > 0]
+    if len(bad):
+        print(f"warning: LCGP violates the LC in case(s) {', '.join(map(str, bad['case']))}")
+    return 0
+
+
+def _run(args: argparse.Namespace, planners: list[str] | None, bounds: list[float]) -> Any:
+    from lcgp_gtsam.report.reproduce import reproduce
+
+    return reproduce(
         args.out,
         cases=_int_list(args.cases, "--cases"),
         planners=planners,
@@ -142,13 +161,3 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         rules="paper" if args.paper_rules else "default",
         resume=args.resume,
     )
-    print(
-        f"wrote {result.out}/table1.md, table1.csv"
-        + (", tradeoff.csv" if result.tradeoff is not None else "")
-        + f" and {len(result.figures)} figures in {result.elapsed:.0f} s"
-    )
-    lcgp = result.table[result.table["planner"] == "lcgp"]
-    bad = lcgp[lcgp["lc_violating_timesteps"] > 0]
-    if len(bad):
-        print(f"warning: LCGP violates the LC in case(s) {', '.join(map(str, bad['case']))}")
-    return 0

@@ -43,7 +43,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     print(
         f"roadmap    {rm.num_nodes} nodes, {rm.num_edges} edges "
         f"({scn.roadmap.samples} Halton samples, edges < {scn.roadmap.max_edge:g} m, "
-        f"up to {scn.roadmap.neighbors} neighbours)"
+        f"up to {scn.roadmap.neighbors} neighbors)"
     )
     print("robot      anchor  start -> goal                 roadmap path")
     unreachable = 0

@@ -103,7 +103,7 @@ def fim_batch(
     k = na.shape[0]
     if k == 0 or b == 0:
         return np.zeros((b, k * d, k * d))
-    # Rows: the non-anchors; columns: all robots (their neighbours).
+    # Rows: the non-anchors; columns: all robots (their neighbors).
     diff = pb[:, na, None, :] - pb[:, None, :, :]  # (B, k, n, d)
     dist = norm_last(diff)  # (B, k, n)
     self_mask = na[:, None] == np.arange(n)[None, :]  # (k, n)
@@ -120,7 +120,7 @@ def fim_batch(
     scale = np.where(measured, np.sqrt(noise.weight(safe)) / safe, 0.0)  # sqrt(w) / L
     a = diff * scale[..., None]  # (B, k, n, d): sqrt(w) u, zero for unmeasured pairs
     outer = a[..., :, None] * a[..., None, :]  # (B, k, n, d, d) = w u u^T
-    diag = outer.sum(axis=2)  # (B, k, d, d): sum over all neighbours, anchors included
+    diag = outer.sum(axis=2)  # (B, k, d, d): sum over all neighbors, anchors included
     blocks = -outer[:, :, na]  # (B, k, k, d, d): off-diagonal blocks between non-anchors
     idx = np.arange(k)
     blocks[:, idx, idx] = diag  # the (i, i) entry of `outer[:, :, na]` is zero (self pair)
@@ -134,7 +134,7 @@ def fim_numpy(
 
     Only the measured pairs are assembled (one w u u^T per pair, scattered into the blocks),
     not the dense (k, n, d, d) outer products of :func:`fim_batch`: in a large network, where
-    each robot measures a few neighbours, several times less memory traffic. The neighbour test
+    each robot measures a few neighbors, several times less memory traffic. The neighbor test
     uses the same distances, so both give the same measured pairs bit for bit.
     """
     pos = check_positions(positions)
@@ -170,7 +170,7 @@ def fim_numpy(
         for q in range(d):
             w = a[:, p] * a[:, q]  # (w u u^T)_pq per pair
             fim[ri + p, rj + q] = -w[both]
-            # diagonal blocks: every neighbour, anchors included
+            # diagonal blocks: every neighbor, anchors included
             fim[own + p, own + q] = np.bincount(ii, weights=w, minlength=k)
     return fim
 

@@ -79,7 +79,7 @@ def norm_last(diff: np.ndarray) -> np.ndarray:
     """Euclidean norm over the last axis (size 2 or 3), summed component by component.
 
     Every distance in the package goes through this one formula, so that the strict
-    ``< sensing_radius`` test gives bit-identical neighbour sets in the GTSAM, numpy and
+    ``< sensing_radius`` test gives bit-identical neighbor sets in the GTSAM, numpy and
     incremental paths even for a pair right at the radius. (An explicit component sum is also
     much faster than ``np.sum(..., axis=-1)`` over an axis of length 2: benchmarks/README.md.)
     """
@@ -210,7 +210,7 @@ def build_range_graph(
     Each anchor gets a ``PriorFactorPoint2/3`` with sigma ``anchor_sigma``; pass ``None`` to omit
     them (the FIM is then the plain Hessian of the range factors).
 
-    ``pairs`` may be given to skip the neighbour search (it must be what
+    ``pairs`` may be given to skip the neighbor search (it must be what
     :func:`measured_pairs` returns). Raises ``InputError`` on wrong shapes, a dimension other
     than 2 or 3, or coincident robots among the measured pairs.
     """

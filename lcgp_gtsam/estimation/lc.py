@@ -8,11 +8,11 @@ candidate positions at once, exactly, without eigen-decomposing each candidate's
 E-optimality (lambda_min(F_new) >= beta), with M = F_old - beta I positive definite::
 
     lambda_min(F_new) >= beta  <=>  S = A_a A_a^T + A_n (I_k + G)^-1 A_n^T - beta I  is PSD,
-    G = U^T M^-1 U  (k x k, k = number of non-anchor neighbours).
+    G = U^T M^-1 U  (k x k, k = number of non-anchor neighbors).
 
 Per candidate the pipeline is (all stages vectorized over candidates, every stage exact):
 
-1. Lemma 1: fewer than d neighbours -> F_new singular -> reject.
+1. Lemma 1: fewer than d neighbors -> F_new singular -> reject.
 2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
    block), so A A^T - beta I not PSD -> reject.
 3a. A lower bound needing no product with M^-1: U's columns (a_j in robot j's block) are
@@ -28,7 +28,7 @@ Per candidate the pipeline is (all stages vectorized over candidates, every stag
    A_n G A_n^T = V^T M^-1 V (V = U A_n^T, m x d) costs one GEMM for the whole batch. A bound
    that is PSD with a safety margin accepts the candidate.
 4. The rest get the exact Schur test: one batched Cholesky of [[I + G, A_n^T], [A_n, C]]
-   (padded, exactly, to the non-anchors that neighbour any candidate of the batch) whose
+   (padded, exactly, to the non-anchors that neighbor any candidate of the batch) whose
    trailing block yields A_n (I + G)^-1 A_n^T.
 
 A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
@@ -69,9 +69,9 @@ _BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
 _BOUND_MARGIN_RTOL = 1e-9
 #: Candidates per chunk of the exact Schur stage (bounds the gathered (d, d, c, k, k) blocks).
 _EXACT_CHUNK = 32
-#: A batch, or a chunk, shares one system over the union of its candidates' neighbours unless
-#: that costs this many times more than per-candidate systems: the factor is the measured cost
-#: of gathering M^-1's blocks per candidate relative to a shared system of the same size.
+#: A batch, or a chunk, shares one system over the union of its candidates' neighbors unless
+#: that costs this many times more than per-candidate systems: the factor is the cost of
+#: gathering M^-1's blocks per candidate relative to a shared system of the same size.
 _GATHER_OVERHEAD = 2.0
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
@@ -139,17 +139,17 @@ class _Geometry:
     """Candidate-to-planned geometry, planned robots sorted non-anchors first.
 
     ``comp[p]`` is the (c, n_planned) array of component p of a_j = sqrt(w_j) (x - x_j) / L_j
-    (zero for non-neighbours). Component-major storage keeps every per-component operation on
+    (zero for non-neighbors). Component-major storage keeps every per-component operation on
     contiguous memory, which is several times faster than reducing over a trailing axis of 2.
     """
 
     comp: np.ndarray  # (d, c, n_planned)
-    neighbours: np.ndarray  # (c, n_planned) bool
+    neighbors: np.ndarray  # (c, n_planned) bool
     coincident: np.ndarray  # (c,) bool: within COINCIDENT_TOLERANCE of a planned robot
 
     def take(self, idx: np.ndarray) -> _Geometry:
         """The geometry of a subset of the candidates."""
-        return _Geometry(self.comp[:, idx], self.neighbours[idx], self.coincident[idx])
+        return _Geometry(self.comp[:, idx], self.neighbors[idx], self.coincident[idx])
 
     @property
     def a(self) -> np.ndarray:
@@ -323,21 +323,21 @@ class IncrementalLCChecker:
         return cand
 
     def _geometry(self, cand: np.ndarray) -> _Geometry:
-        """Same arithmetic as ``fim_batch`` so the neighbour sets agree bit for bit."""
+        """Same arithmetic as ``fim_batch`` so the neighbor sets agree bit for bit."""
         diff = cand.T[:, :, None] - self._sorted_t[:, None, :]  # (d, c, n): x - x_j
         sq = diff[0] * diff[0] + diff[1] * diff[1]
         if self.dimension == 3:
             sq = sq + diff[2] * diff[2]
         dist = np.sqrt(sq)
-        neighbours = dist < self.sensing_radius
+        neighbors = dist < self.sensing_radius
         coincident = np.any(dist < COINCIDENT_TOLERANCE, axis=1)
-        safe = np.where(neighbours & (dist >= COINCIDENT_TOLERANCE), dist, 1.0)
-        scale = np.where(neighbours, np.sqrt(self.noise.weight(safe)) / safe, 0.0)
-        return _Geometry(comp=diff * scale[None], neighbours=neighbours, coincident=coincident)
+        safe = np.where(neighbors & (dist >= COINCIDENT_TOLERANCE), dist, 1.0)
+        scale = np.where(neighbors, np.sqrt(self.noise.weight(safe)) / safe, 0.0)
+        return _Geometry(comp=diff * scale[None], neighbors=neighbors, coincident=coincident)
 
     @staticmethod
     def _union_columns(mask_n: np.ndarray) -> np.ndarray:
-        """Non-anchors that neighbour at least one candidate of the batch.
+        """Non-anchors that neighbor at least one candidate of the batch.
 
         The k x k systems are padded to this union: a padded slot has a_j = 0, so it adds an
         identity row and column to I + G and changes nothing else (padding is exact). For a
@@ -413,7 +413,7 @@ class IncrementalLCChecker:
         eye = np.eye(d)
         an = geo.comp[:, :, :n_na]
         aa = geo.comp[:, :, n_na:]
-        # prod[p][q] = a_p a_q per neighbour; n1 = A_n A_n^T, c0 = A_a A_a^T - beta I.
+        # prod[p][q] = a_p a_q per neighbor; n1 = A_n A_n^T, c0 = A_a A_a^T - beta I.
         prod: dict[tuple[int, int], np.ndarray] = {}
         n1 = np.empty((c, d, d))
         c0 = np.empty((c, d, d))
@@ -432,7 +432,7 @@ class IncrementalLCChecker:
             return ok
         if not self.screen:
             ok[todo] = self._e_exact(
-                geo.comp[:, todo, :n_na], geo.neighbours[todo, :n_na], n1[todo], c0[todo]
+                geo.comp[:, todo, :n_na], geo.neighbors[todo, :n_na], n1[todo], c0[todo]
             )
             return ok
         margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
@@ -470,7 +470,7 @@ class IncrementalLCChecker:
         if rest.size:
             sel = todo[rest]
             ok[sel] = self._e_exact(
-                geo.comp[:, sel, :n_na], geo.neighbours[sel, :n_na], n1[rest], c0[rest]
+                geo.comp[:, sel, :n_na], geo.neighbors[sel, :n_na], n1[rest], c0[rest]
             )
         return ok
 
@@ -484,10 +484,10 @@ class IncrementalLCChecker:
         C = A_n A_n^T + I the matrix is positive definite (as (I + G)^-1 <= I), so the
         factorization cannot fail, and S = c0 + C - (that block).
 
-        Candidates are chunked in order of their neighbour count. A chunk's systems are built
-        on the union of its candidates' non-anchor neighbours with M^-1's blocks shared (small
-        networks), or, when that union is much larger than the candidates' own neighbour sets
-        (large networks, batches spread over a large area), on each candidate's own neighbours
+        Candidates are chunked in order of their neighbor count. A chunk's systems are built
+        on the union of its candidates' non-anchor neighbors with M^-1's blocks shared (small
+        networks), or, when that union is much larger than the candidates' own neighbor sets
+        (large networks, batches spread over a large area), on each candidate's own neighbors
         with M^-1's blocks gathered per candidate, so the systems stay as small as the sensing
         graph's degree. Either way a padded slot has a_j = 0: it adds an identity row and
         column to I + G and changes nothing else (padding is exact).
@@ -507,8 +507,8 @@ class IncrementalLCChecker:
                 out[sel] = self._e_exact_shared(an[:, sel], n1[sel], c0[sel], cols)
                 continue
             k = int(counts[sel[-1]])
-            # each candidate's neighbour columns first (stable: in index order), then padding
-            # by non-neighbour columns, whose a_j are zero
+            # each candidate's neighbor columns first (stable: in index order), then padding
+            # by non-neighbor columns, whose a_j are zero
             idx = np.argsort(~own, axis=1, kind="stable")[:, :k]  # (cs, k)
             a_own = np.take_along_axis(an[:, sel], idx[None], axis=2)  # (d, cs, k)
             blocks = self._minv_pq[:, :, idx[:, :, None], idx[:, None, :]]  # type: ignore[index]
@@ -525,7 +525,7 @@ class IncrementalLCChecker:
     def _e_exact_shared(
         self, an: np.ndarray, n1: np.ndarray, c0: np.ndarray, cols: np.ndarray
     ) -> np.ndarray:
-        """The exact test with one system over the neighbour union ``cols`` for all candidates
+        """The exact test with one system over the neighbor union ``cols`` for all candidates
         (M^-1's blocks shared), in cache-sized chunks."""
         if len(cols) == 0:
             return _psd_small(c0)
@@ -583,7 +583,7 @@ class IncrementalLCChecker:
                 s_anchor[:, p, q] = s_anchor[:, q, p] = (aa[p] * aa[q]).sum(axis=1)
         if self._m == 0:
             return self._a_block(s_anchor, None, None, None)
-        cols = self._union_columns(geo.neighbours[:, :n_na])
+        cols = self._union_columns(geo.neighbors[:, :n_na])
         k = cols.shape[0]
         if k == 0:
             return self._a_block(s_anchor, None, None, None)
@@ -604,7 +604,7 @@ class IncrementalLCChecker:
         finv: np.ndarray | None,
         finv2: np.ndarray | None,
     ) -> np.ndarray:
-        """:meth:`_a_values` on one chunk; ``an`` None when no non-anchor neighbours exist."""
+        """:meth:`_a_values` on one chunk; ``an`` None when no non-anchor neighbors exist."""
         c, d, _ = s_anchor.shape
         tr = np.full(c, self._tr_finv)
         schur = s_anchor.copy()
@@ -633,9 +633,9 @@ class IncrementalLCChecker:
         return np.where(singular | ~np.isfinite(tr), -np.inf, -tr)
 
     # ------------------------------------------------------------------ public API
-    def neighbour_counts(self, candidates: np.ndarray) -> np.ndarray:
+    def neighbor_counts(self, candidates: np.ndarray) -> np.ndarray:
         """Number of planned robots (anchors included) in sensing range of each candidate."""
-        return self._geometry(self._candidates(candidates)).neighbours.sum(axis=1)
+        return self._geometry(self._candidates(candidates)).neighbors.sum(axis=1)
 
     def check(self, candidates: np.ndarray) -> np.ndarray:
         """For each candidate x (c, d): does the planned network plus x satisfy the LC?"""
@@ -643,8 +643,8 @@ class IncrementalLCChecker:
         ok = ~geo.coincident
         if self.constraint.is_trivial:
             return ok
-        # Lemma 1: fewer than d neighbours -> F_new singular -> both bounds fail.
-        ok &= geo.neighbours.sum(axis=1) >= self.dimension
+        # Lemma 1: fewer than d neighbors -> F_new singular -> both bounds fail.
+        ok &= geo.neighbors.sum(axis=1) >= self.dimension
         if self.constraint.e_active:
             idx = np.flatnonzero(ok)
             if idx.size:

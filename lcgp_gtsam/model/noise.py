@@ -12,6 +12,8 @@ from typing import Literal
 
 import numpy as np
 
+from lcgp_gtsam.errors import InputError
+
 NoiseModelName = Literal["gaussian", "lognormal"]
 NOISE_MODELS: tuple[str, ...] = ("gaussian", "lognormal")
 
@@ -29,9 +31,10 @@ class RangeNoise:
 
     def __post_init__(self) -> None:
         if self.model not in NOISE_MODELS:
-            raise ValueError(f"unknown noise model {self.model!r} (expected one of {NOISE_MODELS})")
+            choices = " or ".join(NOISE_MODELS)
+            raise InputError("noise.model", f"unknown model {self.model!r} (use {choices})")
         if not (np.isfinite(self.sigma) and self.sigma > 0):
-            raise ValueError(f"sigma must be a positive number, got {self.sigma!r}")
+            raise InputError("noise.sigma", f"must be a positive number, got {self.sigma!r}")
 
     @property
     def gamma(self) -> int:

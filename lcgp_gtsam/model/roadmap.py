@@ -27,7 +27,7 @@ class Roadmap:
     """Nodes 0..N-1 with positions, undirected edges with a ``length`` attribute.
 
     ``start_nodes[i]`` / ``goal_nodes[i]`` are the nodes of robot i (file order).
-    ``neighbors[v]`` is an int array of v's neighbours (a fast view for the search loops).
+    ``neighbors[v]`` is an int array of v's neighbors (a fast view for the search loops).
     """
 
     graph: nx.Graph

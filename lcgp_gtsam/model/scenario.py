@@ -104,7 +104,7 @@ class Robot:
 
 @dataclass(frozen=True)
 class RoadmapSettings:
-    """Halton roadmap parameters (paper section V: 850 samples, edges under 2 m, 9 neighbours).
+    """Halton roadmap parameters (paper section V: 850 samples, edges under 2 m, 9 neighbors).
 
     ``margin`` shrinks the sampling box inside the bounds (the paper samples [0.1, 34.9]^2).
     ``scramble`` uses a seeded, scrambled Halton sequence instead of the plain one.

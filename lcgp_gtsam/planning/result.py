@@ -25,16 +25,12 @@ def lambda_min_profile(
     With ``planned``, only those robots form the network (the partial plan of a failure).
     Computed after planning, outside its timing, for every planner alike.
     """
-    from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
+    from lcgp_gtsam.estimation.fim import fim_profile
 
     anchors = scenario.anchors
     if planned is not None:
         trajectories, anchors = trajectories[planned], anchors[planned]
-    if anchors.all():
-        return np.full(trajectories.shape[1], np.inf)
-    batch = np.transpose(trajectories, (1, 0, 2))
-    fims = fim_batch(batch, anchors, scenario.sensing_radius, scenario.noise)
-    return spectral_measures(fims)[0]
+    return fim_profile(trajectories, anchors, scenario.sensing_radius, scenario.noise)[0]
 
 
 class PlanningFailure(Exception):

@@ -3,7 +3,7 @@
 For the robot being planned, every (node, t) question that does not involve the Fisher
 information is geometric: is a planned robot within the footprint separation (a vertex
 conflict), how many planned robots are within sensing range (the connected set, and Lemma 1's
-d-neighbour minimum), can a planned robot pass through the node's footprint while the robot
+d-neighbor minimum), can a planned robot pass through the node's footprint while the robot
 waits there, and does a move along a roadmap edge during a step come within the separation of
 a planned robot's own motion during that step. Asking these per query costs a small numpy call
 each, hundreds of thousands of times per robot at scale; here they are tables over

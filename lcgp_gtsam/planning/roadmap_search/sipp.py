@@ -15,12 +15,12 @@ Safe intervals (Phillips and Likhachev, SIPP, ICRA 2011): the search does not ex
 waiting state (v, t), (v, t + 1), ... one by one. A node's timeline splits into *runs*: maximal
 stretches of timesteps where it is valid and waiting in it is collision free. A search label is
 (node, arrival time, distance); from a label the robot may leave at any timestep of its run, and
-for every neighbour only the earliest arrival in each of the neighbour's runs is generated (a
+for every neighbor only the earliest arrival in each of the neighbor's runs is generated (a
 later arrival in the same run, at the same distance, can be reached by waiting). A label is
 dominated, and not expanded, when a label already expanded in the same run arrived no later at
 no greater distance. This is exact: the search returns the same optimal cost as the plain
 (node, t) search, with far fewer expansions when robots must wait or detour. Later arrivals
-(into later runs of a neighbour, or after a failed first attempt) are generated lazily by
+(into later runs of a neighbor, or after a failed first attempt) are generated lazily by
 continuation entries whose priority bounds the labels they produce, so A*'s order is kept.
 
 Horizon, derived rather than guessed: after the planned network's last motion (``end``) the
@@ -56,8 +56,8 @@ from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 
-#: Radius (in roadmap edges) of the validity prefetch around an expanded node; 3 measured best
-#: on the paper cases (2: more small LC batches, 4+: more unused candidates).
+#: Radius (in roadmap edges) of the validity prefetch around an expanded node: smaller radii
+#: mean more, smaller LC batches; larger ones evaluate candidates the search never reaches.
 PREFETCH_HOPS = 3
 #: Label expansions between two looks at the clock (for ``deadline``).
 DEADLINE_EVERY = 64
@@ -197,7 +197,7 @@ def search_path(
     succ: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def successors(v: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Neighbours of v with finite heuristic, their step lengths and directed edge ids
+        """Neighbors of v with finite heuristic, their step lengths and directed edge ids
         (the occupancy's), computed once."""
         out = succ.get(v)
         if out is None:

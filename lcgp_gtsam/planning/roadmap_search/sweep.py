@@ -72,7 +72,7 @@ def sweep_path(
     a path of cost <= C found this way is optimal; otherwise C grows (COST_LIMIT_GROWTH, then
     none, so completeness and the failure report are those of the full sweep). ``valid`` must
     include the vertex separation (the ``ValidSets`` contract); ``occupancy`` must be built for
-    ``positions`` and the roadmap's neighbours and is synced with ``network`` here.
+    ``positions`` and the roadmap's neighbors and is synced with ``network`` here.
     ``from_start`` (optional, the roadmap distance from the start) limits the static layer's
     validity questions too: a node u on a path of cost <= C has d(start, u) + h(u) <= C.
     """

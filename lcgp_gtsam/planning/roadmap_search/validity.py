@@ -110,10 +110,10 @@ class ValidSets:
     def _advance(self, k: int) -> None:
         """Evaluate, one batch per timestep, every node the robot could occupy up to k.
 
-        R_0 = {start} if valid, R_j = valid nodes of D_j = R_(j-1) plus its roadmap neighbours
+        R_0 = {start} if valid, R_j = valid nodes of D_j = R_(j-1) plus its roadmap neighbors
         (a move or a wait from a node of R_(j-1)). Every state the search asks about at j is in
         D_j: it asks about a node at j only from a state valid at j - 1 (its own node when
-        waiting, a neighbour when moving), and such a node is in R_(j-1) by induction. So one
+        waiting, a neighbor when moving), and such a node is in R_(j-1) by induction. So one
         LC batch per timestep answers the whole search, on far fewer nodes than everything
         within j hops (collisions between moving robots are ignored here, so R is a superset).
         """
