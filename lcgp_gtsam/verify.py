@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.model.roadmap import build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
@@ -41,7 +42,8 @@ class Violation:
     detail: str
 
     def __str__(self) -> str:
-        return f"t={self.t} {self.kind} [{', '.join(self.robots)}]: {self.detail}"
+        who = f"[{', '.join(self.robots)}]" if self.robots else "network"
+        return f"t={self.t} {self.kind} {who}: {self.detail}"
 
 
 @dataclass
@@ -52,6 +54,8 @@ class CheckReport:
     violations: list[Violation] = field(default_factory=list)
     lambda_min: np.ndarray = field(default_factory=lambda: np.zeros(0))
     lc_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: robots without a trajectory (a failed plan's partial result): not checked
+    unplanned: tuple[str, ...] = ()
 
     @property
     def counts(self) -> dict[str, int]:
@@ -71,16 +75,30 @@ class CheckReport:
         return len({v.t for v in self.violations})
 
     @property
+    def partial(self) -> bool:
+        """Whether some robots have no trajectory (a failed plan): only the others were checked."""
+        return bool(self.unplanned)
+
+    @property
     def ok(self) -> bool:
-        return not self.violations
+        """No violation, and every robot planned (a partial plan is not a plan)."""
+        return not self.violations and not self.unplanned
 
     def text(self, limit: int = 10) -> str:
         lines = [
             f"check {self.scenario}: {self.timesteps} timesteps, motion model {self.motion}",
+        ]
+        if self.unplanned:
+            lines = [
+                f"PARTIAL plan of {self.scenario} (planning failed): only the planned robots "
+                f"are checked; {self.timesteps} timesteps, motion model {self.motion}",
+                f"  unplanned (not checked): {', '.join(self.unplanned)}",
+            ]
+        lines += [
             f"  geometry: {'ok' if self.geometry_ok else 'VIOLATED'}"
             + "".join(f", {k} {n}" for k, n in sorted(self.counts.items()) if k != "lc"),
             f"  LC: {self.lc_violating_timesteps} of {self.timesteps} timesteps violate it"
-            + (f" (min lambda_min {np.min(self.lambda_min):.4g})" if len(self.lambda_min) else ""),
+            + _lambda_text(self.lambda_min),
             f"  violating timesteps: {self.violating_timesteps}",
         ]
         for v in self.violations[:limit]:
@@ -88,6 +106,13 @@ class CheckReport:
         if len(self.violations) > limit:
             lines.append(f"  ... and {len(self.violations) - limit} more")
         return "\n".join(lines)
+
+
+def _lambda_text(lam: np.ndarray) -> str:
+    if not len(lam):
+        return ""
+    low = float(np.min(lam))
+    return f" (min lambda_min {max(low, 0.0):.4g})" if np.isfinite(low) else " (no non-anchor)"
 
 
 def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -116,17 +141,71 @@ def _pair_min_distance(p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum(r * r, axis=2))
 
 
+def _planned_mask(planned: np.ndarray | None, n: int) -> np.ndarray:
+    """``planned`` as n booleans (all True when None); ``InputError`` on another shape."""
+    if planned is None:
+        return np.ones(n, dtype=bool)
+    mask = np.asarray(planned)
+    if mask.shape != (n,) or mask.dtype != bool:
+        raise InputError(
+            "planned", f"expected {n} booleans (one per robot), got shape {mask.shape} {mask.dtype}"
+        )
+    return mask
+
+
+def _checked_input(scenario: Scenario, trajectories: object, motion: object) -> np.ndarray:
+    """The arguments of ``check_trajectories`` validated: ``InputError`` naming the argument."""
+    if not isinstance(scenario, Scenario):
+        raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    if motion not in ("roadmap", "continuous"):
+        raise InputError("motion", f"must be 'roadmap' or 'continuous', got {motion!r:.60}")
+    try:
+        traj = np.asarray(trajectories, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        kind = type(trajectories).__name__
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
+    n, d = len(scenario.robots), scenario.dimension
+    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d or traj.shape[1] < 1:
+        raise InputError(
+            "trajectories",
+            f"expected shape ({n}, T, {d}) with T >= 1 for the robots of {scenario.name!r}, "
+            f"got {traj.shape}",
+        )
+    if not np.isfinite(traj).all():
+        i, t = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
+        name = scenario.robots[i].name
+        raise InputError("trajectories", f"robot {name} has a NaN or infinite coordinate at t={t}")
+    return traj
+
+
 def check_trajectories(
-    scenario: Scenario, trajectories: np.ndarray, motion: Motion = "roadmap"
+    scenario: Scenario,
+    trajectories: np.ndarray,
+    motion: Motion = "roadmap",
+    planned: np.ndarray | None = None,
 ) -> CheckReport:
-    """Verify (n, T, d) trajectories against ``scenario`` (see the module docstring)."""
-    traj = np.asarray(trajectories, dtype=float)
+    """Verify (n, T, d) trajectories against ``scenario`` (see the module docstring).
+
+    ``planned`` (n booleans, the ``planned`` of a failed ``PlanResult``) restricts the check to
+    those robots: the others have no trajectory (they wait at their starts), so their starts,
+    goals, motions, collisions with them and their part of the network are not checked; the
+    report lists them as ``unplanned``.
+    """
+    traj = _checked_input(scenario, trajectories, motion)
     n, T, d = traj.shape
     names = scenario.robot_names
-    rep = CheckReport(scenario=scenario.name, motion=motion, timesteps=T)
+    sel = _planned_mask(planned, n)
+    rep = CheckReport(
+        scenario=scenario.name,
+        motion=motion,
+        timesteps=T,
+        unplanned=tuple(names[i] for i in np.flatnonzero(~sel)),
+    )
     add = rep.violations.append
 
     for i, r in enumerate(scenario.robots):
+        if not sel[i]:
+            continue
         if np.linalg.norm(traj[i, 0] - np.array(r.start)) > POSITION_TOL:
             add(
                 Violation(
@@ -153,7 +232,7 @@ def check_trajectories(
         dist, node = tree.query(traj.reshape(-1, d))
         node = node.reshape(n, T)
         off = dist.reshape(n, T) > POSITION_TOL
-        for i in range(n):
+        for i in map(int, np.flatnonzero(sel)):
             for t in range(T):
                 if off[i, t]:
                     add(Violation("teleport", t, (names[i],), "position is not a roadmap node"))
@@ -174,6 +253,7 @@ def check_trajectories(
     lo = np.array([b[0] for b in scenario.bounds])
     hi = np.array([b[1] for b in scenario.bounds])
     outside = np.any((traj < lo - CLEARANCE_TOL) | (traj > hi + CLEARANCE_TOL), axis=2)
+    outside &= sel[:, None]
     for i, t in zip(*np.nonzero(outside), strict=True):
         add(Violation("bounds", int(t), (names[i],), "outside the bounds"))
 
@@ -194,6 +274,7 @@ def check_trajectories(
         lines = shapely.linestrings(np.stack([steps_a, steps_b + 1e-12], axis=1))
         for poly in polys:
             clearance = np.minimum(clearance, shapely.distance(poly, lines))
+    clearance.reshape(n, n_steps)[~sel] = np.inf
     for k in np.flatnonzero(clearance < radius - CLEARANCE_TOL):
         i, t = divmod(int(k), n_steps)
         add(
@@ -208,6 +289,8 @@ def check_trajectories(
     # Robots: at every timestep and along every step.
     min_sep = 2 * radius
     iu = np.triu_indices(n, 1)
+    both = sel[iu[0]] & sel[iu[1]]
+    iu = (iu[0][both], iu[1][both])
     for t in range(max(T - 1, 1)):
         p0 = traj[:, t]
         p1 = traj[:, t + 1] if T > 1 else p0
@@ -225,13 +308,13 @@ def check_trajectories(
 
     # The LC at every timestep, from the GTSAM FIM (a timestep with coincident robots has no
     # defined FIM: singular, so it violates every active bound).
-    anchors = scenario.anchors
+    anchors = scenario.anchors[sel]
     lam = np.full(T, np.inf)
     ok = np.ones(T, dtype=bool)
     c = scenario.constraints
     if not anchors.all():
         lam, trace_inv = fim_profile(
-            traj,
+            traj[sel],
             anchors,
             scenario.sensing_radius,
             scenario.noise,

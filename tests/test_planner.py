@@ -150,9 +150,10 @@ def test_impossible_case_fails_with_robot_and_reason():
     )
     res = plan(scn, "lcgp", max_orderings=3)
     assert not res.success
-    assert res.attempts and all(a.failed_robot == "n0" for a in res.attempts)
-    assert "n0" in res.reason and "goal is not reachable within its valid set" in res.reason
-    assert len(res.attempts) == 1  # the only non-anchor: no other order exists
+    # proven infeasible before any ordering: the goal configuration violates the LC
+    assert res.attempts == []
+    assert "n0" in res.reason and "goal configuration" in res.reason
+    assert res.info["infeasible"]
 
 
 def test_anchors_never_change_with_reordering(case_files):

@@ -1,5 +1,9 @@
 """``lcgp check``: independently verify a plan directory (geometry, collisions, the LC).
 
+A failed plan (plan.json ``success: false``) is PARTIAL: only the robots it planned are checked
+(the others wait at their starts and are listed apart), and the exit code is 1 whatever the
+check finds, since a partial plan is not a plan.
+
 The motion model to check against (``--motion auto``) is the one the plan's planner declares
 in the registry (``PlannerSpec.motion``), so a third-party planner's plans are checked right.
 """
@@ -8,9 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from lcgp_gtsam.cli.main import command
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def _check_args(p: argparse.ArgumentParser) -> None:
@@ -45,13 +52,18 @@ def cmd_check(args: argparse.Namespace) -> int:
         motion = plan_motion(meta.get("planner"))
     else:
         motion = "roadmap" if args.motion == "roadmap" else "continuous"
-    rep = check_trajectories(scn, traj, motion)
+    planned = planned_mask(meta, scn.robot_names)
+    rep = check_trajectories(scn, traj, motion, planned)
+    failed = meta.get("success") is False
     if args.json:
         print(
             json.dumps(
                 {
                     "scenario": rep.scenario,
                     "motion": rep.motion,
+                    "plan_success": not failed,
+                    "partial": rep.partial,
+                    "unplanned": list(rep.unplanned),
                     "timesteps": rep.timesteps,
                     "geometry_ok": rep.geometry_ok,
                     "lc_violating_timesteps": rep.lc_violating_timesteps,
@@ -63,5 +75,19 @@ def cmd_check(args: argparse.Namespace) -> int:
             )
         )
     else:
+        if failed and not rep.partial:  # every robot moved, yet the planner reported failure
+            print(f"FAILED plan (plan.json: success false): {meta.get('reason')}")
         print(rep.text())
-    return 0 if rep.ok else 1
+        for why in meta.get("infeasible") or []:
+            print(f"  proven infeasible: {why.get('evidence')}")
+    return 0 if rep.ok and not failed else 1
+
+
+def planned_mask(meta: dict, names: list[str]) -> np.ndarray | None:
+    """Which robots a failed plan planned (plan.json's ``robots[].planned``); None: all."""
+    import numpy as np
+
+    if meta.get("success") is not False:
+        return None
+    flags = {r.get("name"): bool(r.get("planned", True)) for r in meta.get("robots", [])}
+    return np.array([flags.get(n, True) for n in names], dtype=bool)

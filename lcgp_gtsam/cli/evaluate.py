@@ -65,10 +65,68 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the trials already in OUT/chunks and run only the missing ones",
     )
+    p.add_argument(
+        "--unlocalizable",
+        default="exclude",
+        metavar="exclude|penalty=M",
+        help="how a trial-timestep without an estimate enters ALE/MLE: exclude (default; left "
+        "out, reported as availability) or penalty=M (scored at an error of M metres)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-_OPTION_FIELDS = ("trials", "seed", "init", "init_sigma", "workers", "resume", "dask")
+_OPTION_FIELDS = (
+    "trials",
+    "seed",
+    "init",
+    "init_sigma",
+    "workers",
+    "resume",
+    "dask",
+    "unlocalizable",
+)
+
+
+def _unlocalizable(text: str) -> str | tuple[str, float]:
+    """``--unlocalizable``: "exclude" or ("penalty", metres) from "penalty=M"."""
+    key, sep, value = text.partition("=")
+    if text == "exclude":
+        return "exclude"
+    if key == "penalty" and sep:
+        metres = _float(value, "--unlocalizable")
+        if metres < 0:
+            raise InputError("--unlocalizable", f"the penalty must be >= 0 m, got {value!r}")
+        return ("penalty", metres)
+    raise InputError("--unlocalizable", f"expected exclude or penalty=METRES, got {text!r}")
+
+
+def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str | None]:
+    """The fingerprint of the plan scored, from the files read (see docs/formats.md).
+
+    A plan directory whose plan.json carries a fingerprint that its files reproduce is
+    identified by it; otherwise (no fingerprint, a hand-edited folder, --trajectories) the
+    fingerprint of the trajectories file and the scenario alone, and a warning (printed once
+    the evaluation has run, so that an input error stays one line) when plan.json named
+    another plan.
+    """
+    import json
+
+    from lcgp_gtsam.io.plan_dir import PLAN, TRAJECTORIES, folder_fingerprint, plan_fingerprint
+
+    if args.plan_dir is None:
+        return plan_fingerprint(Path(args.trajectories).read_bytes(), scenario, None, None), None
+    d = Path(args.plan_dir)
+    meta = json.loads((d / PLAN).read_text()) if (d / PLAN).is_file() else {}
+    stored = meta.get("fingerprint") if isinstance(meta, dict) else None
+    warning = None
+    if stored is not None:
+        if folder_fingerprint(d, scenario, meta) == stored:
+            return str(stored), None
+        warning = (
+            f"warning: {d}: {TRAJECTORIES} or scenario.yaml is not the plan {PLAN} describes "
+            "(its fingerprint differs); scored the files as they are"
+        )
+    return plan_fingerprint((d / TRAJECTORIES).read_bytes(), scenario, None, None), warning
 
 
 def _int(value: str, name: str) -> int:
@@ -133,8 +191,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     seed = _int(args.seed, "--seed")
     workers = _int(args.workers, "--workers")
     init_sigma = _float(args.init_sigma, "--init-sigma")
+    unlocalizable = _unlocalizable(args.unlocalizable)
     scenario, traj, default_out = _load(args)
     out = Path(args.out) if args.out else default_out
+    if not args.out and args.plan_dir is None:  # say where, before the trials run
+        print(f"note: writing to {out}/ (next to --trajectories; --out to choose)", file=sys.stderr)
+    fingerprint, mismatch = _plan_fingerprint(args, scenario)
     try:
         result = evaluate(
             scenario,
@@ -149,10 +211,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=not args.quiet,
             init_sigma=init_sigma,
+            unlocalizable=unlocalizable,
+            plan_fingerprint=fingerprint,
         )
     except InputError as exc:
         if exc.field in _OPTION_FIELDS:  # name the option the user typed, not the parameter
             raise InputError(f"--{exc.field.replace('_', '-')}", exc.problem) from None
+        if exc.field == "out_dir":
+            raise InputError("--out", exc.problem) from None
         raise
     except KeyboardInterrupt:
         chunks = out / "chunks"
@@ -163,6 +229,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
+    if mismatch:
+        print(mismatch, file=sys.stderr)
     s = result.summary
     variant = (
         "paper variant (10-solve ensembles, all robots, goal excluded)"
@@ -177,6 +245,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print(f"variant    {variant}")
     print(f"ALE        {_stat(s['ale'])}")
     print(f"MLE        {_stat(s['mle'])}")
+    av = s["availability"]
+    scored = (
+        "excluded from ALE/MLE"
+        if s["unlocalizable_penalty_m"] is None
+        else f"scored at {s['unlocalizable_penalty_m']:g} m in ALE/MLE"
+    )
+    print(
+        f"avail.     {_stat(av).replace(' m  (', '  (')} of trial-timesteps localized; "
+        f"the others {scored}"
+    )
     print(f"AD         {s['ad']['mean']:.3f} m")
     crlb = s["crlb_mean"]
     crlb_txt = "n/a" if not math.isfinite(crlb) else f"{crlb:.4f} m"
@@ -184,7 +262,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print(f"LC         {s['lc_violating_timesteps']} timestep(s) violate the constraint")
     print(
         f"unlocal.   {s['unlocalizable_timesteps']} timestep(s) with singular F; "
-        f"{s['unlocalizable_solves']} trial-timestep(s) excluded from ALE/MLE "
+        f"{s['unlocalizable_solves']} trial-timestep(s) without an estimate "
         f"({s['solver_failures']} solver failure(s))"
     )
     print(

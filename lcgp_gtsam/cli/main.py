@@ -68,7 +68,7 @@ class _Parser(argparse.ArgumentParser):
     """An ``ArgumentParser`` whose usage errors are one ``error: ...`` line with exit code 2."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"error: {message} (see `{self.prog} --help`)\n")
+        self.exit(2, f"error: {one_line(message)} (see `{self.prog} --help`)\n")
 
 
 def _common_options(dest_suffix: str) -> _Parser:
@@ -207,16 +207,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         level = _verbosity(args)
     except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     with _messages(level):
         try:
             return int(args.handler(args))
         except InputError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            print(f"error: {one_line(str(exc))}", file=sys.stderr)
             return 2
         except LCGPError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            print(f"error: {one_line(str(exc))}", file=sys.stderr)
             return 1
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr)
@@ -224,3 +224,42 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
+        except OSError as exc:  # a file that cannot be written (or read): one line, exit 2
+            print(f"error: {one_line(os_error_line(args, exc))}", file=sys.stderr)
+            return 2
+
+
+#: Longest error line printed (user values in messages are shortened before this).
+MAX_ERROR_LENGTH = 500
+_CONTROL = {c: f"\\x{c:02x}" for c in range(32)} | {10: "\\n", 13: "\\r", 9: "\\t"}
+
+
+def one_line(text: str) -> str:
+    """An error message as one printable line: control characters escaped, length capped."""
+    text = text.translate(_CONTROL)
+    return text if len(text) <= MAX_ERROR_LENGTH else text[: MAX_ERROR_LENGTH - 3] + "..."
+
+
+#: The output options of the commands, by their ``argparse`` destination.
+OUTPUT_OPTIONS = {"out": "--out", "output": "--output"}
+
+
+def os_error_line(args: argparse.Namespace, exc: OSError) -> str:
+    """``--out: PATH: reason`` for an ``OSError``, naming the option whose path it concerns."""
+    reason = exc.strerror or exc.__class__.__name__
+    filename = exc.filename if isinstance(exc.filename, str | os.PathLike) else None
+    if filename is None:
+        return f"{reason}"
+    path = os.path.abspath(filename)
+    for dest, flag in OUTPUT_OPTIONS.items():
+        value = getattr(args, dest, None)
+        if not isinstance(value, str | os.PathLike):
+            continue
+        given = os.path.abspath(value)
+        if (
+            path == given
+            or path.startswith(given.rstrip(os.sep) + os.sep)
+            or (given.startswith(path.rstrip(os.sep) + os.sep))
+        ):
+            return f"{flag}: {filename}: {reason}"
+    return f"{filename}: {reason}"

@@ -11,6 +11,7 @@ only when the help is printed.
 from __future__ import annotations
 
 import argparse
+import sys
 import textwrap
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,10 @@ OPTION_FLAGS = {
     "max_orderings": "--max-orderings",
     "seed": "--seed",
     "time_limit": "--time-limit",
+    "e_bound": "--beta",
+    "a_bound": "--alpha",
+    "distance_budget": "--distance-budget",
+    "bound_tolerance": "--bound-tolerance",
 }
 
 _PLANNER_LIST = "<the registered planners>"
@@ -94,6 +99,31 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
         "when it runs out the plan fails and says so",
     )
     p.add_argument(
+        "--beta",
+        dest="e_bound",
+        metavar="B",
+        help="lcgp: the E-optimality bound (replaces the scenario's), or 'max': the largest "
+        "one LCGP meets within --distance-budget",
+    )
+    p.add_argument(
+        "--alpha",
+        dest="a_bound",
+        metavar="A",
+        help="lcgp: the A-optimality bound (<= 0; replaces the scenario's), or 'max' (with "
+        "--beta max too: E first, then A at the E bound reached)",
+    )
+    p.add_argument(
+        "--distance-budget",
+        metavar="F",
+        help="lcgp with a 'max' bound: mean path length at most F times prioritized A*'s "
+        "(default 1.10; 'none': unlimited)",
+    )
+    p.add_argument(
+        "--bound-tolerance",
+        metavar="R",
+        help="lcgp with a 'max' bound: relative resolution of the bound search",
+    )
+    p.add_argument(
         "--paper-rules",
         action="store_true",
         help="the paper's rules: file order and free anchors (anchor release 0); explicit "
@@ -152,11 +182,22 @@ def scenario_text(source: str) -> str | None:
     return bundled.read_text(encoding="utf-8") if bundled is not None else None
 
 
+def max_guarantee_line(info: dict[str, Any]) -> str:
+    """One line on a maximal-guarantee search: the bounds reached, attempts, why it stopped."""
+    names = {"e": "beta", "a": "alpha"}
+    reached = ", ".join(f"{names[k]} {v}" for k, v in info["bound_reached"].items())
+    return (
+        f"max guarantee: {reached or 'no bound'} reached after {len(info['attempts'])} "
+        f"attempt(s) ({info['stop_reason']}; budget {info['distance_budget']} x A* "
+        f"{info['reference']['mean_path_length_m']} m)"
+    )
+
+
 @command(
     "plan", "plan trajectories and write DIR/{trajectories.csv,plan.json,scenario.yaml}", _plan_args
 )
 def cmd_plan(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.plan_dir import write_plan
+    from lcgp_gtsam.io.plan_dir import stale_results, write_plan
     from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.planning import get_planner, plan
 
@@ -164,17 +205,33 @@ def cmd_plan(args: argparse.Namespace) -> int:
     scn = load_scenario(args.scenario)
     options = planner_options(args, spec, scn)
     result = plan(scn, spec.name, **options)
-    out = write_plan(args.out, result, scenario_text(args.scenario))
+    stale = stale_results(args.out)
+    # a bound option changes the constraints: the folder's scenario.yaml carries the planned ones
+    same = result.scenario.constraints == scn.constraints
+    out = write_plan(args.out, result, scenario_text(args.scenario) if same else None)
+    if stale:
+        print(
+            f"note: removed {', '.join(stale)} from {out}/ (results of the plan it replaced)",
+            file=sys.stderr,
+        )
     print(result.summary())
+    if result.info.get("max_guarantee"):
+        print(max_guarantee_line(result.info["max_guarantee"]))
     if result.success:
         lam = result.lambda_min
         if lam is not None and len(lam):
             print(
-                f"min lambda_min {float(lam.min()):.4f} (bound "
-                f"{scn.constraints.e_bound}); wrote {out}/"
+                f"min lambda_min {max(float(lam.min()), 0.0):.4f} (bound "
+                f"{result.scenario.constraints.e_bound}); wrote {out}/"
             )
         else:
             print(f"wrote {out}/")
         return 0
+    infeasible = result.info.get("infeasible")
+    if infeasible:  # proven before any ordering was tried (planning/feasibility.py)
+        if all(r["blocks"] == "lc" for r in infeasible):
+            print("only LCGP is blocked: the baselines (--planner astar, ...) ignore the LC")
+        print(f"no ordering tried; wrote {out}/ (no robot planned)")
+        return 1
     print(f"wrote the partial plan to {out}/")
     return 1

@@ -34,6 +34,17 @@ def output_path(output: str, fmt: str | None, option: str = "--output") -> Path:
     return out.with_name(f"{out.name}.{fmt}")
 
 
+def check_writable_file(path: Path, option: str) -> None:
+    """``InputError`` naming ``option`` if ``path`` is a directory or lies below a non-directory."""
+    if path.is_dir():
+        raise InputError(option, f"{path}: is a directory, expected an image file name")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(option, f"{path}: {parent} is not a directory")
+            break
+
+
 def _show_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help=SCENARIO_HELP)
     p.add_argument(
@@ -61,6 +72,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     from lcgp_gtsam.report.drawing import scenario_figure
 
     out = output_path(args.output, args.format)
+    check_writable_file(out, "--output")
     scn = load_scenario(args.scenario)
     roadmap = None
     if args.roadmap:

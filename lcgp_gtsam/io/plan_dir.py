@@ -11,6 +11,7 @@ Readers validate what they read and raise ``InputError`` naming the file and the
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import AXES, Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.schema import load_scenario, show
 
 TRAJECTORIES = "trajectories.csv"
 PLAN = "plan.json"
@@ -48,9 +49,17 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
     if not p.is_file():
         raise InputError(src, "no such trajectories file")
     try:
-        frame = pd.read_csv(p)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(src, f"not a readable CSV ({str(exc).splitlines()[0]})") from None
+        # robot names are text as written ("nan", "007", "1.0" are names, not numbers)
+        frame = pd.read_csv(p, dtype={"robot": str}, keep_default_na=False)
+    except (
+        pd.errors.ParserError,
+        pd.errors.EmptyDataError,
+        UnicodeDecodeError,
+        ValueError,
+        OverflowError,
+    ) as exc:
+        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
+        raise InputError(src, f"not a readable CSV ({first})") from None
     axes = list(AXES[: scenario.dimension])
     missing = [c for c in ["robot", "t", *axes] if c not in frame.columns]
     if missing:
@@ -59,17 +68,31 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
         )
     if frame.empty:
         raise InputError(src, "has no rows")
-    frame["robot"] = frame["robot"].astype(str)
+    text = frame["robot"].map(lambda v: isinstance(v, str) and v != "")
+    if not text.all():
+        row = int(np.flatnonzero(~text.to_numpy())[0])
+        raise InputError(f"{src}: robot", f"empty robot name in data row {row + 1}")
     names = scenario.robot_names
     in_file = set(frame["robot"])
     unknown = sorted(in_file - set(names))
     if unknown:
-        raise InputError(src, f"robot {unknown[0]!r} is not in scenario {scenario.name!r}")
+        raise InputError(src, f"robot {show(unknown[0])} is not in scenario {scenario.name!r}")
     absent = [n for n in names if n not in in_file]
     if absent:
         raise InputError(src, f"no rows for robot {absent[0]!r} of scenario {scenario.name!r}")
-    if not np.issubdtype(frame["t"].dtype, np.integer):
-        raise InputError(f"{src}: t", "must hold whole timesteps 0, 1, 2, ...")
+    t_num = pd.to_numeric(frame["t"], errors="coerce").to_numpy(dtype=float)
+    whole = np.isfinite(t_num) & (np.round(t_num) == t_num) & (np.abs(t_num) < 2**53)
+    if not whole.all():
+        row = int(np.flatnonzero(~whole)[0])
+        raise InputError(
+            f"{src}: t",
+            f"must hold whole timesteps 0, 1, 2, ..., got {show(frame['t'].iloc[row])} "
+            f"in data row {row + 1}",
+        )
+    if (t_num < 0).any():
+        row = int(np.flatnonzero(t_num < 0)[0])
+        raise InputError(f"{src}: t", f"negative timestep {int(t_num[row])} in data row {row + 1}")
+    frame["t"] = t_num.astype(np.int64)
     for c in axes:
         values = pd.to_numeric(frame[c], errors="coerce")
         bad = ~np.isfinite(values.to_numpy(dtype=float))
@@ -78,35 +101,116 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
             raise InputError(
                 f"{src}: {c}",
                 f"not a finite number in data row {row + 1} "
-                f"(robot {frame['robot'].iloc[row]}, "
+                f"(robot {show(frame['robot'].iloc[row])}, "
                 f"t={frame['t'].iloc[row]})",
             )
         frame[c] = values
-    lengths = frame.groupby("robot")["t"].agg(["min", "max", "count", "nunique"])
-    T = int(lengths["max"].max()) + 1
-    out = np.empty((len(names), T, scenario.dimension))
-    for i, name in enumerate(names):
-        rows = frame[frame["robot"] == name].sort_values("t")
+    # every robot's timesteps are checked before the array is allocated (its size is the
+    # largest timestep, which a gap could make arbitrarily large)
+    positions: list[np.ndarray] = []
+    for name in names:
+        rows = frame[frame["robot"] == name].sort_values("t", kind="stable")
         ts = rows["t"].to_numpy()
         if len(ts) != len(np.unique(ts)):
             raise InputError(f"{src}: t", f"robot {name} has a repeated timestep")
         if ts[0] != 0 or np.any(np.diff(ts) != 1):
             gap = 0 if ts[0] != 0 else int(ts[np.flatnonzero(np.diff(ts) != 1)[0]] + 1)
             raise InputError(f"{src}: t", f"robot {name} has a gap: timestep {gap} is missing")
-        pos = rows[axes].to_numpy(dtype=float)
+        positions.append(rows[axes].to_numpy(dtype=float))
+    T = max(len(pos) for pos in positions)
+    out = np.empty((len(names), T, scenario.dimension))
+    for i, pos in enumerate(positions):
         out[i, : len(pos)] = pos
         out[i, len(pos) :] = pos[-1]  # a shorter trajectory holds its last position
     return out
 
 
+def plan_fingerprint(
+    trajectories_csv: bytes, scenario: Scenario, planner: str | None, settings: Any
+) -> str:
+    """sha256 identifying a plan: its trajectories file bytes, the scenario's canonical YAML
+    (``Scenario.to_yaml``, so comments or key order of the user's file do not matter), the
+    planner's name and its settings (plan.json ``rules`` and ``options``)."""
+    h = hashlib.sha256(b"lcgp-plan-fingerprint-1\0")
+    h.update(trajectories_csv)
+    h.update(b"\0")
+    h.update(scenario.to_yaml().encode("utf-8"))
+    h.update(b"\0")
+    h.update(json.dumps({"planner": planner, "settings": settings}, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def plan_settings(meta: dict[str, Any]) -> dict[str, Any]:
+    """The planner settings that enter :func:`plan_fingerprint`, from plan.json content."""
+    return {"rules": meta.get("rules"), "options": meta.get("options")}
+
+
+def folder_fingerprint(directory: str | Path, scenario: Scenario, meta: dict[str, Any]) -> str:
+    """:func:`plan_fingerprint` recomputed from the files of a plan directory as they are."""
+    csv = (Path(directory) / TRAJECTORIES).read_bytes()
+    return plan_fingerprint(csv, scenario, meta.get("planner"), plan_settings(meta))
+
+
+def stale_results(directory: str | Path) -> list[str]:
+    """Entries of an existing plan directory that are not the plan itself (``evaluation/``,
+    figures, ...): results of the plan there, which :func:`write_plan` removes with it."""
+    d = Path(directory)
+    if not d.is_dir():
+        return []
+    own = {SCENARIO, TRAJECTORIES, PLAN}
+    return sorted(p.name + ("/" if p.is_dir() else "") for p in d.iterdir() if p.name not in own)
+
+
+def _replaceable(d: Path) -> bool:
+    if not d.exists():
+        return True
+    if not d.is_dir():
+        return False
+    names = {p.name for p in d.iterdir()}
+    return not names or bool(names & {PLAN, TRAJECTORIES}) or names <= {SCENARIO}
+
+
 def write_plan(directory: str | Path, result: Any, scenario_text: str | None = None) -> Path:
-    """Write a ``PlanResult`` as a plan directory; returns the directory."""
+    """Write a ``PlanResult`` as a plan directory; returns the directory.
+
+    The folder is written atomically (:func:`lcgp_gtsam.io.atomic.replace_dir`): it holds the
+    complete new plan or, after a failure or an interrupt, the complete old one. Replacing a
+    plan directory removes what else it held (:func:`stale_results`: evaluations of the old
+    plan); a folder that is not empty and holds no plan is refused, so that nothing unrelated
+    is deleted. plan.json carries the plan's ``fingerprint`` (:func:`plan_fingerprint`).
+    """
+    from lcgp_gtsam.io.atomic import replace_dir
+
     out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / SCENARIO).write_text(scenario_text or result.scenario.to_yaml())
-    write_trajectories(out / TRAJECTORIES, result.scenario.robot_names, result.trajectories)
-    (out / PLAN).write_text(json.dumps(result.to_dict(), indent=2) + "\n")
-    return out
+    if not _replaceable(out):
+        raise InputError(
+            str(out),
+            "exists and holds no plan (no plan.json or trajectories.csv); give a new or "
+            "empty folder, so that nothing unrelated in it is replaced",
+        )
+    if out.is_dir():
+        from lcgp_gtsam.io.atomic import FolderLock
+
+        for sub in (out, *(p for p in out.iterdir() if p.is_dir())):
+            holder = FolderLock(sub).holder()
+            if holder is not None:
+                raise InputError(
+                    str(out),
+                    f"{sub} is being written by another process (pid {holder[0]} on "
+                    f"{holder[1]}); wait for it to finish before planning into {out}",
+                )
+    meta = result.to_dict()
+    csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(index=False)
+    meta["fingerprint"] = plan_fingerprint(
+        csv.encode("utf-8"), result.scenario, meta.get("planner"), plan_settings(meta)
+    )
+
+    def build(tmp: Path) -> None:
+        (tmp / SCENARIO).write_text(scenario_text or result.scenario.to_yaml())
+        (tmp / TRAJECTORIES).write_bytes(csv.encode("utf-8"))
+        (tmp / PLAN).write_text(json.dumps(meta, indent=2) + "\n")
+
+    return replace_dir(out, build)
 
 
 def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str, Any]]:
@@ -122,20 +226,38 @@ def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str
     traj = read_trajectories(d / TRAJECTORIES, scenario)
     meta: dict[str, Any] = {}
     if (d / PLAN).is_file():
+        where = str(d / PLAN)
         try:
-            meta = json.loads((d / PLAN).read_text())
+            meta = json.loads((d / PLAN).read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
-            raise InputError(str(d / PLAN), f"not valid JSON ({exc.msg})") from None
+            raise InputError(where, f"not valid JSON ({exc.msg})") from None
+        except UnicodeDecodeError:
+            raise InputError(where, "not UTF-8 text") from None
+        except (RecursionError, ValueError) as exc:
+            raise InputError(where, f"not readable JSON ({type(exc).__name__})") from None
+        if not isinstance(meta, dict):
+            raise InputError(where, f"expected a JSON object, got {type(meta).__name__}")
+        for key, kind, text in (("planner", str, "a string"), ("success", bool, "true or false")):
+            if key in meta and not isinstance(meta[key], kind):
+                raise InputError(f"{where}: {key}", f"must be {text}, got {show(meta[key])}")
     return scenario, traj, meta
 
 
 def load_plan_result(directory: str | Path):
     """A ``PlanResult`` read back from a plan directory written by ``write_plan``."""
-    from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
-
     scenario, traj, meta = load_plan_dir(directory)
     if not meta:
         raise InputError(str(directory), f"has no {PLAN}")
+    try:
+        return _plan_result(scenario, traj, meta)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        problem = f"missing key {exc}" if isinstance(exc, KeyError) else show(str(exc))
+        raise InputError(str(Path(directory) / PLAN), f"malformed ({problem})") from None
+
+
+def _plan_result(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]):
+    from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
+
     names = scenario.robot_names
     planned = np.array(
         [r.get("planned", True) for r in meta.get("robots", [])] or [True] * len(names), dtype=bool

@@ -16,6 +16,9 @@ from lcgp_gtsam.errors import InputError
 
 NoiseModelName = Literal["gaussian", "lognormal"]
 NOISE_MODELS: tuple[str, ...] = ("gaussian", "lognormal")
+#: Sigma range in which 1 / sigma^2 and sigma^2 are both finite, normal floats (the scenario
+#: schema narrows it to the world's size).
+SIGMA_RANGE = (1.0e-100, 1.0e100)
 
 
 @dataclass(frozen=True)
@@ -33,8 +36,13 @@ class RangeNoise:
         if self.model not in NOISE_MODELS:
             choices = " or ".join(NOISE_MODELS)
             raise InputError("noise.model", f"unknown model {self.model!r} (use {choices})")
+        if isinstance(self.sigma, bool) or not isinstance(self.sigma, int | float | np.floating):
+            raise InputError("noise.sigma", f"must be a number, got {type(self.sigma).__name__}")
         if not (np.isfinite(self.sigma) and self.sigma > 0):
             raise InputError("noise.sigma", f"must be a positive number, got {self.sigma!r}")
+        low, high = SIGMA_RANGE
+        if not low <= self.sigma <= high:
+            raise InputError("noise.sigma", f"must be in [{low:g}, {high:g}], got {self.sigma!r}")
 
     @property
     def gamma(self) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import reprlib
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 import shapely
 import yaml
+from scipy.spatial import cKDTree
 
 from lcgp_gtsam.errors import ScenarioError
 from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
@@ -37,6 +39,121 @@ from lcgp_gtsam.model.scenario import (
 
 #: Old names of the constraint keys, still read: e_optimality is e_bound, a_optimality a_bound.
 LEGACY_CONSTRAINT_KEYS = ("e_optimality", "a_optimality")
+
+# Limits (documented in the README): past them a scenario is an InputError naming the field,
+# instead of an allocation that exhausts memory or a computation that never ends.
+#: YAML nesting depth (a scenario needs about 6: obstacles / polygon / points / point).
+MAX_YAML_DEPTH = 32
+#: YAML nodes after expanding every alias (10,000 robots take about 150,000).
+MAX_YAML_NODES = 1_000_000
+#: Robots of one scenario (the planners and the checker hold every pair of some of them).
+MAX_ROBOTS = 10_000
+#: Roadmap samples (the roadmap, its edges and the time sweep grow with them).
+MAX_SAMPLES = 200_000
+#: Roadmap neighbors per node.
+MAX_NEIGHBORS = 100
+#: Obstacle discs in total, circle_row discs included (each becomes a 64-gon in the world).
+MAX_DISCS = 100_000
+#: Polygon vertices in total.
+MAX_POLYGON_POINTS = 1_000_000
+#: Largest absolute coordinate of the bounds and the obstacles, in metres.
+MAX_COORDINATE = 1.0e6
+#: Noise sigma: at least this fraction of the world's largest side (Gaussian) or this value
+#: (log-normal, where sigma is relative), so the Fisher weights stay finite and meaningful.
+MIN_SIGMA_RELATIVE = 1.0e-9
+#: Largest sigma: Gaussian, this many times the world's largest side; log-normal, this value.
+MAX_SIGMA_RELATIVE = 1.0e3
+MAX_LOGNORMAL_SIGMA = 10.0
+
+_SHOW = reprlib.Repr()
+_SHOW.maxstring = 40
+_SHOW.maxother = 40
+_SHOW.maxlist = _SHOW.maxtuple = _SHOW.maxdict = _SHOW.maxset = 4
+_SHOW.maxlevel = 2
+
+
+def show(value: Any, limit: int = 60) -> str:
+    """A short repr of a user's value for an error message (never longer than ``limit``)."""
+    text = _SHOW.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _YAMLLimit(yaml.YAMLError):
+    """A YAML document beyond a limit, or with a duplicate key: ``field`` and ``problem``."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(problem)
+        self.field = field
+        self.problem = problem
+
+
+class _SafeLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that bounds nesting and alias expansion and rejects duplicate keys.
+
+    Every composed node records its size and depth with every alias expanded, computed from its
+    children's (an alias reuses its anchor's numbers), so an "alias bomb" that would expand to
+    billions of nodes is rejected while it is composed, in time proportional to the text.
+    """
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._level = 0
+        self._size: dict[int, tuple[int, int]] = {}
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        self._level += 1
+        if self._level > MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise _YAMLLimit(
+                "", f"nested deeper than {MAX_YAML_DEPTH} levels at line {mark.line + 1}"
+            )
+        is_alias = self.check_event(yaml.AliasEvent)
+        mark = self.peek_event().start_mark
+        node = super().compose_node(parent, index)
+        self._level -= 1
+        if is_alias:
+            if id(node) not in self._size:
+                raise _YAMLLimit("", f"recursive alias at line {mark.line + 1}")
+            size, depth = self._size[id(node)]
+        else:
+            children: list[Any] = []
+            if isinstance(node, yaml.SequenceNode):
+                children = list(node.value)
+            elif isinstance(node, yaml.MappingNode):
+                children = [c for pair in node.value for c in pair]
+            sizes = [self._size.get(id(c), (1, 1)) for c in children]
+            size = 1 + sum(s for s, _ in sizes)
+            depth = 1 + max((d for _, d in sizes), default=0)
+            self._size[id(node)] = (size, depth)
+        if size > MAX_YAML_NODES:
+            raise _YAMLLimit(
+                "",
+                f"expands to more than {MAX_YAML_NODES:,} values (aliases included) "
+                f"at line {mark.line + 1}",
+            )
+        if depth > MAX_YAML_DEPTH:
+            raise _YAMLLimit(
+                "",
+                f"nested deeper than {MAX_YAML_DEPTH} levels (aliases included) "
+                f"at line {mark.line + 1}",
+            )
+        return node
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if not isinstance(key_node, yaml.ScalarNode) or key_node.tag.endswith(":merge"):
+                    continue
+                key = self.construct_object(key_node)
+                line = key_node.start_mark.line + 1
+                if key in seen:
+                    raise _YAMLLimit(
+                        str(key)[:40],
+                        f"duplicate key at line {line} (first given at line {seen[key]})",
+                    )
+                seen[key] = line
+        return super().construct_mapping(node, deep=deep)
 
 
 def scenario_from_data(data: Any, *, source: str = "scenario") -> Scenario:
@@ -74,12 +191,16 @@ def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
     if not text.strip():
         raise ScenarioError(source, "file is empty")
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_SafeLoader)  # a SafeLoader subclass
+    except _YAMLLimit as exc:
+        raise ScenarioError(exc.field or source, exc.problem) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "syntax error"
         raise ScenarioError(source, f"not valid YAML{where}: {problem}") from None
+    except (ValueError, OverflowError) as exc:  # e.g. an impossible !!timestamp
+        raise ScenarioError(source, f"not valid YAML: {show(str(exc))}") from None
     if data is None:
         raise ScenarioError(source, "file is empty")
     return Scenario.from_dict(data, source=source)
@@ -136,41 +257,62 @@ class _Parser:
             raise self.fail(f"{fld}.{missing[0]}" if fld else missing[0], "missing required key")
         return dict(value)
 
-    def number(self, value: Any, fld: str, *, positive: bool = False, min_: float | None = None):
+    def number(
+        self,
+        value: Any,
+        fld: str,
+        *,
+        positive: bool = False,
+        min_: float | None = None,
+        max_: float | None = None,
+    ) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(fld, f"expected a number, got {value!r}")
+            raise self.fail(fld, f"expected a number, got {show(value)}")
         v = float(value)
         if not math.isfinite(v):
-            raise self.fail(fld, f"must be finite, got {value!r}")
+            raise self.fail(fld, f"must be finite, got {show(value)}")
         if positive and v <= 0:
-            raise self.fail(fld, f"must be positive, got {value!r}")
+            raise self.fail(fld, f"must be positive, got {show(value)}")
         if min_ is not None and v < min_:
-            raise self.fail(fld, f"must be at least {min_:g}, got {value!r}")
+            raise self.fail(fld, f"must be at least {min_:g}, got {show(value)}")
+        if max_ is not None and v > max_:
+            raise self.fail(fld, f"must be at most {max_:g}, got {show(value)}")
         return v
 
-    def integer(self, value: Any, fld: str, *, min_: int | None = None) -> int:
+    def integer(
+        self, value: Any, fld: str, *, min_: int | None = None, max_: int | None = None
+    ) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(fld, f"expected an integer, got {value!r}")
+            raise self.fail(fld, f"expected an integer, got {show(value)}")
         if min_ is not None and value < min_:
-            raise self.fail(fld, f"must be at least {min_}, got {value}")
+            raise self.fail(fld, f"must be at least {min_}, got {show(value)}")
+        if max_ is not None and value > max_:
+            raise self.fail(
+                fld, f"must be at most {max_:,} (a documented limit), got {show(value)}"
+            )
         return int(value)
 
     def boolean(self, value: Any, fld: str) -> bool:
         if not isinstance(value, bool):
-            raise self.fail(fld, f"expected true or false, got {value!r}")
+            raise self.fail(fld, f"expected true or false, got {show(value)}")
         return value
 
-    def string(self, value: Any, fld: str) -> str:
+    def string(self, value: Any, fld: str, *, max_len: int = 200) -> str:
         if not isinstance(value, str) or not value.strip():
-            raise self.fail(fld, f"expected a non-empty string, got {value!r}")
+            raise self.fail(fld, f"expected a non-empty string, got {show(value)}")
+        if len(value) > max_len:
+            raise self.fail(fld, f"longer than {max_len} characters: {show(value)}")
         return value
 
     def point(self, value: Any, fld: str, dim: int) -> tuple[float, ...]:
         if not isinstance(value, Sequence) or isinstance(value, str):
-            raise self.fail(fld, f"expected a point [{', '.join(AXES[:dim])}], got {value!r}")
+            raise self.fail(fld, f"expected a point [{', '.join(AXES[:dim])}], got {show(value)}")
         if len(value) != dim:
             raise self.fail(fld, f"expected {dim} coordinates, got {len(value)}")
-        return tuple(self.number(v, f"{fld}[{k}]") for k, v in enumerate(value))
+        lim = MAX_COORDINATE
+        return tuple(
+            self.number(v, f"{fld}[{k}]", min_=-lim, max_=lim) for k, v in enumerate(value)
+        )
 
     def sequence(self, value: Any, fld: str) -> list[Any]:
         if not isinstance(value, Sequence) or isinstance(value, str):
@@ -192,12 +334,21 @@ class _Parser:
             self.obstacle(o, f"obstacles[{k}]")
             for k, o in enumerate(self.sequence(top.get("obstacles", []) or [], "obstacles"))
         )
+        n_discs = sum(ob.count if isinstance(ob, CircleRow) else 1 for ob in obstacles)
+        if n_discs > MAX_DISCS:
+            raise self.fail("obstacles", f"{n_discs:,} discs, more than the limit {MAX_DISCS:,}")
+        n_points = sum(len(ob.points) for ob in obstacles if isinstance(ob, Polygon))
+        if n_points > MAX_POLYGON_POINTS:
+            raise self.fail(
+                "obstacles",
+                f"{n_points:,} polygon points, more than the limit {MAX_POLYGON_POINTS:,}",
+            )
         robots = self.robots(top["robots"], dim)
         sensing = self.number(top.get("sensing_radius", 8.0), "sensing_radius", positive=True)
-        noise = self.noise(top.get("noise", {}))
+        noise = self.noise(top.get("noise", {}), bounds)
         constraints = self.constraints(top.get("constraints", {}))
         radius = self.number(top.get("robot_radius", 0.2), "robot_radius", positive=True)
-        roadmap = self.roadmap(top.get("roadmap", {}))
+        roadmap = self.roadmap(top.get("roadmap", {}), bounds)
         seed = self.integer(top.get("seed", 0), "seed", min_=0)
         order = self.order(top.get("order"), robots)
         description = top.get("description", "") or ""
@@ -245,18 +396,20 @@ class _Parser:
             s = self.mapping(spec, f, {"center": True, "radius": True})
             return Circle(
                 center=self.point(s["center"], f"{f}.center", 2),  # type: ignore[arg-type]
-                radius=self.number(s["radius"], f"{f}.radius", positive=True),
+                radius=self.number(s["radius"], f"{f}.radius", positive=True, max_=MAX_COORDINATE),
             )
         if kind == "circle_row":
             s = self.mapping(spec, f, {"from": True, "to": True, "count": True, "radius": True})
             return CircleRow(
                 start=self.point(s["from"], f"{f}.from", 2),  # type: ignore[arg-type]
                 stop=self.point(s["to"], f"{f}.to", 2),  # type: ignore[arg-type]
-                count=self.integer(s["count"], f"{f}.count", min_=1),
-                radius=self.number(s["radius"], f"{f}.radius", positive=True),
+                count=self.integer(s["count"], f"{f}.count", min_=1, max_=MAX_DISCS),
+                radius=self.number(s["radius"], f"{f}.radius", positive=True, max_=MAX_COORDINATE),
             )
         s = self.mapping(spec, f, {"points": True})
         pts = self.sequence(s["points"], f"{f}.points")
+        if len(pts) > MAX_POLYGON_POINTS:
+            raise self.fail(f"{f}.points", f"more than the limit of {MAX_POLYGON_POINTS:,} points")
         if len(pts) < 3:
             raise self.fail(f"{f}.points", f"a polygon needs at least 3 points, got {len(pts)}")
         points = tuple(self.point(p, f"{f}.points[{k}]", 2) for k, p in enumerate(pts))
@@ -269,12 +422,16 @@ class _Parser:
         items = self.sequence(value, "robots")
         if not items:
             raise self.fail("robots", "at least one robot is needed")
+        if len(items) > MAX_ROBOTS:
+            raise self.fail("robots", f"{len(items):,} robots, more than the limit {MAX_ROBOTS:,}")
         robots: list[Robot] = []
         for k, item in enumerate(items):
             fld = f"robots[{k}]"
             keys = {"name": False, "start": True, "goal": True, "anchor": False}
             spec = self.mapping(item, fld, keys)
-            name = self.string(spec["name"], f"{fld}.name") if "name" in spec else f"r{k}"
+            name = (
+                self.string(spec["name"], f"{fld}.name", max_len=100) if "name" in spec else f"r{k}"
+            )
             robots.append(
                 Robot(
                     name=name,
@@ -287,7 +444,7 @@ class _Parser:
         for k, r in enumerate(robots):
             if r.name in seen:
                 raise self.fail(
-                    f"robots[{k}].name", f"{r.name!r} is already robots[{seen[r.name]}]"
+                    f"robots[{k}].name", f"{show(r.name)} is already robots[{seen[r.name]}]"
                 )
             seen[r.name] = k
         n_anchor = sum(r.anchor for r in robots)
@@ -301,13 +458,22 @@ class _Parser:
             )
         return tuple(robots)
 
-    def noise(self, value: Any) -> RangeNoise:
+    def noise(self, value: Any, bounds: tuple[tuple[float, float], ...]) -> RangeNoise:
         n = self.mapping(value or {}, "noise", {"model": False, "sigma": False})
         model = n.get("model", "gaussian")
         if model not in NOISE_MODELS:
             choices = " or ".join(NOISE_MODELS)
-            raise self.fail("noise.model", f"unknown model {model!r} (use {choices})")
+            raise self.fail("noise.model", f"unknown model {show(model)} (use {choices})")
+        if model == "gaussian":  # in metres: relative to the size of the world
+            side = max(hi - lo for lo, hi in bounds)
+            low, high = MIN_SIGMA_RELATIVE * side, MAX_SIGMA_RELATIVE * side
+        else:  # log-normal sigma is relative already
+            low, high = MIN_SIGMA_RELATIVE, MAX_LOGNORMAL_SIGMA
         sigma = self.number(n.get("sigma", 0.25), "noise.sigma", positive=True)
+        if not low <= sigma <= high:
+            raise self.fail(
+                "noise.sigma", f"must be in [{low:.3g}, {high:.3g}] for this world, got {sigma:g}"
+            )
         return RangeNoise(model=model, sigma=sigma)
 
     def constraints(self, value: Any) -> LocalizabilityConstraint:
@@ -331,7 +497,7 @@ class _Parser:
             raise self.fail(a_fld, f"-trace(F^-1) is never positive, got {a_val:g}")
         return LocalizabilityConstraint(e_bound=e_val, a_bound=a_val)
 
-    def roadmap(self, value: Any) -> RoadmapSettings:
+    def roadmap(self, value: Any, bounds: tuple[tuple[float, float], ...]) -> RoadmapSettings:
         allowed = {
             "samples": False,
             "max_edge": False,
@@ -341,13 +507,24 @@ class _Parser:
         }
         r = self.mapping(value or {}, "roadmap", allowed)
         d = RoadmapSettings()
-        return RoadmapSettings(
-            samples=self.integer(r.get("samples", d.samples), "roadmap.samples", min_=1),
+        settings = RoadmapSettings(
+            samples=self.integer(
+                r.get("samples", d.samples), "roadmap.samples", min_=1, max_=MAX_SAMPLES
+            ),
             max_edge=self.number(r.get("max_edge", d.max_edge), "roadmap.max_edge", positive=True),
-            neighbors=self.integer(r.get("neighbors", d.neighbors), "roadmap.neighbors", min_=1),
+            neighbors=self.integer(
+                r.get("neighbors", d.neighbors), "roadmap.neighbors", min_=1, max_=MAX_NEIGHBORS
+            ),
             margin=self.number(r.get("margin", d.margin), "roadmap.margin", min_=0.0),
             scramble=self.boolean(r.get("scramble", d.scramble), "roadmap.scramble"),
         )
+        for a, (lo, hi) in zip(AXES, bounds, strict=False):
+            if 2 * settings.margin >= hi - lo:
+                raise self.fail(
+                    "roadmap.margin",
+                    f"{settings.margin:g} leaves no sampling box (bounds.{a} is {hi - lo:g} wide)",
+                )
+        return settings
 
     def order(self, value: Any, robots: tuple[Robot, ...]) -> tuple[str, ...] | None:
         if value is None:
@@ -356,7 +533,7 @@ class _Parser:
         known = {r.name for r in robots}
         for k, n in enumerate(names):
             if n not in known:
-                raise self.fail(f"order[{k}]", f"unknown robot {n!r}")
+                raise self.fail(f"order[{k}]", f"unknown robot {show(n)}")
         if len(set(names)) != len(names) or set(names) != known:
             missing = sorted(known - set(names))
             problem = f"missing {', '.join(missing)}" if missing else "a robot is listed twice"
@@ -384,19 +561,23 @@ class _Parser:
                         f"(or closer than robot_radius {scn.robot_radius:g} to one)",
                     )
             min_sep = 2 * scn.robot_radius
-            diff = pts[:, None, :] - pts[None, :, :]
-            dist = np.sqrt((diff**2).sum(-1))
-            for i in range(len(pts)):
-                for j in range(i):
-                    if dist[i, j] < 1e-9:
-                        raise self.fail(
-                            f"robots[{i}].{which}",
-                            f"{scn.robots[i].name} shares its {which} {_fmt(pts[i])} "
-                            f"with {scn.robots[j].name}",
-                        )
-                    if dist[i, j] < min_sep:
-                        raise self.fail(
-                            f"robots[{i}].{which}",
-                            f"{scn.robots[i].name} is {dist[i, j]:.3g} m from "
-                            f"{scn.robots[j].name}, closer than 2 * robot_radius = {min_sep:g}",
-                        )
+            close = cKDTree(pts).query_pairs(max(min_sep, 1e-9), output_type="ndarray")
+            if len(close):
+                gap = np.linalg.norm(pts[close[:, 0]] - pts[close[:, 1]], axis=1)
+                keep = (gap < min_sep) | (gap < 1e-9)
+                close, gap = close[keep], gap[keep]
+            if len(close):
+                # the pair a scan over i, then j < i, meets first
+                first = int(np.lexsort((close[:, 0], close[:, 1]))[0])
+                j, i = (int(v) for v in close[first])
+                if gap[first] < 1e-9:
+                    raise self.fail(
+                        f"robots[{i}].{which}",
+                        f"{scn.robots[i].name} shares its {which} {_fmt(pts[i])} "
+                        f"with {scn.robots[j].name}",
+                    )
+                raise self.fail(
+                    f"robots[{i}].{which}",
+                    f"{scn.robots[i].name} is {gap[first]:.3g} m from "
+                    f"{scn.robots[j].name}, closer than 2 * robot_radius = {min_sep:g}",
+                )

@@ -9,7 +9,11 @@ interrupted-then-resumed run give identical output.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,6 +26,7 @@ import pandas as pd
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
+from lcgp_gtsam.io.atomic import FolderLock
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
@@ -39,6 +44,9 @@ from lcgp_gtsam.montecarlo.trials import INITS, ChunkResult, TrialSetup, make_se
 
 #: Bumped whenever a change would alter the numbers, so stale chunk files are never resumed.
 RESULTS_FORMAT = 1
+#: Approximate memory per (trial, timestep, non-anchor) row of the result tables, in bytes:
+#: the raw arrays, the ``errors`` frame and its CSV text together.
+BYTES_PER_ROW = 400
 
 
 @dataclass
@@ -46,9 +54,10 @@ class EvaluationResult:
     """Outcome of :func:`evaluate`.
 
     ``errors``: one row per (trial, evaluated timestep, non-anchor). ``timesteps``: one row per
-    evaluated timestep (FIM measures and error statistics across trials). ``trials``: one row
-    per trial (ALE, MLE, counts). ``summary``: the headline numbers and the settings (what
-    ``summary.json`` holds). ``raw``: the per-trial arrays everything is computed from.
+    evaluated timestep (FIM measures, error statistics and availability across trials).
+    ``trials``: one row per trial (ALE, MLE, availability, counts). ``summary``: the headline
+    numbers and the settings (what ``summary.json`` holds). ``raw``: the per-trial arrays
+    everything is computed from.
     ``elapsed`` / ``computed_trials``: wall time and trials actually run (not written to files,
     so that output files do not depend on the machine or on resuming).
     """
@@ -79,6 +88,11 @@ class EvaluationResult:
     @property
     def mle(self) -> float:
         return float(self.summary["mle"]["mean"])
+
+    @property
+    def availability(self) -> float:
+        """Mean over trials of the fraction of evaluated timesteps localized."""
+        return float(self.summary["availability"]["mean"])
 
     @property
     def ad(self) -> float:
@@ -118,6 +132,52 @@ def _check_trajectories(scenario: Scenario, trajectories: Any, paper_metrics: bo
     return traj
 
 
+def _check_unlocalizable(value: Any) -> float | None:
+    """None for "exclude", the penalty in metres for ("penalty", metres)."""
+    if isinstance(value, str) and value == "exclude":
+        return None
+    if (
+        isinstance(value, tuple | list)
+        and len(value) == 2
+        and value[0] == "penalty"
+        and isinstance(value[1], int | float)
+        and not isinstance(value[1], bool)
+        and math.isfinite(value[1])
+        and value[1] >= 0
+    ):
+        return float(value[1])
+    raise InputError(
+        "unlocalizable",
+        f'expected "exclude" or ("penalty", metres >= 0), got {value!r}',
+    )
+
+
+def _check_memory(trials: int, steps: int, non_anchors: int) -> None:
+    """Refuse an evaluation whose result tables would not fit in the machine's memory."""
+    need = trials * steps * non_anchors * BYTES_PER_ROW
+    try:
+        total = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if total > 0 and need > total:
+        per_trial = max(1, steps * non_anchors * BYTES_PER_ROW)
+        raise InputError(
+            "trials",
+            f"{trials} trials need about {need / 2**30:.1f} GiB for the result tables "
+            f"({steps} timesteps x {non_anchors} robots per trial), more than this machine's "
+            f"{total / 2**30:.1f} GiB; use at most {total // per_trial} trials",
+        )
+
+
+def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
+    """The plan fingerprint of trajectories given as an array rather than a plan directory:
+    :func:`~lcgp_gtsam.io.plan_dir.plan_fingerprint` of their CSV, without a planner."""
+    from lcgp_gtsam.io.plan_dir import plan_fingerprint, trajectories_frame
+
+    csv = trajectories_frame(scenario.robot_names, trajectories).to_csv(index=False)
+    return plan_fingerprint(csv.encode("utf-8"), scenario, None, None)
+
+
 def evaluate(
     scenario: Scenario,
     trajectories: np.ndarray,
@@ -134,6 +194,8 @@ def evaluate(
     init_sigma: float = 0.5,
     chunk_trials: int | None = None,
     dask_address: str | None = None,
+    unlocalizable: str | tuple[str, float] = "exclude",
+    plan_fingerprint: str | None = None,
 ) -> EvaluationResult:
     """Monte Carlo MAP localization of ``trajectories`` (n, T, d) in ``scenario``.
 
@@ -148,10 +210,23 @@ def evaluate(
     name of the same argument. ``out_dir``: write chunk files while running and the result files
     at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
     chunk file (default: about four chunks per worker, at most 10). ``progress``: a progress bar
-    (a widget in a notebook, text on stderr elsewhere). Bad arguments raise ``InputError``.
+    (a widget in a notebook, text on stderr elsewhere). ``unlocalizable``: how a trial-timestep
+    without an estimate enters ALE, MLE and the per-timestep error statistics: "exclude" (left
+    out; the default) or ``("penalty", metres)`` (scored at that timestep error). Either way
+    ``availability`` reports the fraction of trial-timesteps localized. ``plan_fingerprint``
+    identifies the plan scored (plan.json's ``fingerprint``; computed from the trajectories and
+    the scenario when not given); it is recorded in the summary and the chunk files. One
+    ``out_dir`` is written by one evaluation at a time (a lock file; a second one is refused).
+    Evaluations whose tables would exceed the machine's physical memory are refused. Bad
+    arguments raise ``InputError``.
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    try:
+        trajectories = np.asarray(trajectories, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        kind = type(trajectories).__name__
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
     trials = _check_int(trials, "trials", 1)
     seed = _check_int(seed, "seed", 0)
     workers = _check_int(workers, "workers", 1)
@@ -171,10 +246,18 @@ def evaluate(
         if dask is not None:
             raise InputError("dask_address", "give dask= or its older name dask_address=, not both")
         dask = dask_address
+    penalty = _check_unlocalizable(unlocalizable)
     traj = _check_trajectories(scenario, trajectories, paper_metrics)
     anchors = scenario.anchors
     if anchors.all():
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
+    _check_memory(trials, traj.shape[1] - (1 if paper_metrics else 0), int((~anchors).sum()))
+    if plan_fingerprint is None:
+        plan_fingerprint = arrays_fingerprint(scenario, traj)
+    elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
+        raise InputError(
+            "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
+        )
 
     began = time.perf_counter()
     setup = make_setup(
@@ -213,62 +296,105 @@ def evaluate(
         "sensing_radius": scenario.sensing_radius,
         "results_format": RESULTS_FORMAT,
     }
-    store = None
-    if out_dir is not None:
-        store = ChunkStore(out_dir, f"{setup.token}|{seed}|{RESULTS_FORMAT}", settings, (S, m, d))
-        for chunk in store.start(resume):
-            fill(chunk)
+    chunk_settings = {**settings, "trials": trials}
+    settings_fp = hashlib.sha256(
+        json.dumps({**chunk_settings, "setup": setup.token}, sort_keys=True).encode()
+    ).hexdigest()
+    settings = {
+        **settings,
+        "unlocalizable_penalty_m": penalty,
+        "plan_fingerprint": plan_fingerprint,
+        "settings_fingerprint": settings_fp,
+    }
 
-    seeds = np.random.SeedSequence(seed).spawn(trials)
-    todo = np.flatnonzero(~done).tolist()
-    client, owned = dask_client(dask) if dask is not None else (None, False)
-    computed = 0
-    try:
-        parallelism = dask_threads(client) if client is not None else workers
-        size = chunk_trials or auto_chunk_trials(trials, parallelism)
-        chunks = plan_chunks(todo, seeds, size)
-        if not chunks:
-            results: Any = iter(())
-        elif client is not None:
-            results = run_dask(setup, chunks, client)
-        elif workers > 1 and len(chunks) > 1:
-            results = run_processes(setup, chunks, workers)
-        else:
-            results = run_serial(setup, chunks)
-        from tqdm.auto import tqdm
-
-        with tqdm(
-            total=trials,
-            initial=int(done.sum()),
-            unit="trial",
-            desc=scenario.name,
-            file=sys.stderr,
-            disable=not progress,
-            dynamic_ncols=True,
-            mininterval=0.5,
-        ) as bar:
-            try:
-                for chunk in results:
-                    if store is not None:
-                        store.save(chunk)
-                    new = fill(chunk)
-                    computed += new
-                    bar.update(new)
-            finally:
-                close = getattr(results, "close", None)
-                if close is not None:
-                    close()  # stop the executor now (pool shut down, Dask tasks cancelled)
-    finally:
+    with contextlib.ExitStack() as stack:
+        if out_dir is not None:
+            stack.enter_context(FolderLock(out_dir, field="out_dir"))
+        # connect first: a scheduler that cannot be reached must not cost the earlier chunks
+        client, owned = dask_client(dask) if dask is not None else (None, False)
         if owned and client is not None:
-            client.close()
-
-    raw = ChunkResult(np.arange(trials), estimates, status, iterations)
-    result = assemble(scenario, traj, setup, raw, settings)
-    result.elapsed = time.perf_counter() - began
-    result.computed_trials = computed
-    if out_dir is not None:
-        result.out_dir = result.write(out_dir)
+            stack.callback(client.close)
+        store = None
+        if out_dir is not None:
+            store = ChunkStore(out_dir, plan_fingerprint, settings_fp, chunk_settings, (S, m, d))
+            for chunk in store.start(resume):
+                fill(chunk)
+        seeds = np.random.SeedSequence(seed).spawn(trials)
+        todo = np.flatnonzero(~done).tolist()
+        computed = _run(
+            setup,
+            seeds,
+            todo,
+            client,
+            workers,
+            chunk_trials,
+            trials,
+            done,
+            store,
+            fill,
+            scenario.name,
+            progress,
+        )
+        raw = ChunkResult(np.arange(trials), estimates, status, iterations)
+        result = assemble(scenario, traj, setup, raw, settings)
+        result.elapsed = time.perf_counter() - began
+        result.computed_trials = computed
+        if out_dir is not None:
+            result.out_dir = result.write(out_dir)
     return result
+
+
+def _run(
+    setup: TrialSetup,
+    seeds: list[np.random.SeedSequence],
+    todo: list[int],
+    client: Any,
+    workers: int,
+    chunk_trials: int | None,
+    trials: int,
+    done: np.ndarray,
+    store: ChunkStore | None,
+    fill: Any,
+    name: str,
+    progress: bool,
+) -> int:
+    """Run the ``todo`` trials on the chosen executor, saving and filling each chunk."""
+    computed = 0
+    parallelism = dask_threads(client) if client is not None else workers
+    size = chunk_trials or auto_chunk_trials(trials, parallelism)
+    chunks = plan_chunks(todo, seeds, size)
+    if not chunks:
+        results: Any = iter(())
+    elif client is not None:
+        results = run_dask(setup, chunks, client)
+    elif workers > 1 and len(chunks) > 1:
+        results = run_processes(setup, chunks, workers)
+    else:
+        results = run_serial(setup, chunks)
+    from tqdm.auto import tqdm
+
+    with tqdm(
+        total=trials,
+        initial=int(done.sum()),
+        unit="trial",
+        desc=name,
+        file=sys.stderr,
+        disable=not progress,
+        dynamic_ncols=True,
+        mininterval=0.5,
+    ) as bar:
+        try:
+            for chunk in results:
+                if store is not None:
+                    store.save(chunk)
+                new = fill(chunk)
+                computed += new
+                bar.update(new)
+        finally:
+            close = getattr(results, "close", None)
+            if close is not None:
+                close()  # stop the executor now (pool shut down, Dask tasks cancelled)
+    return computed
 
 
 def fim_measures(
@@ -306,7 +432,13 @@ def assemble(
     err = metrics.robot_errors(raw.estimates, truth[None])  # (N, S, m), NaN if not localized
     localized = np.isin(raw.status, LocalizationStatus.localized_codes())
     e = metrics.timestep_errors(err, n_robots=n if paper else None)
-    ale, mle, n_loc = metrics.trial_metrics(e)
+    has_estimate = np.isfinite(e)
+    penalty = settings.get("unlocalizable_penalty_m")
+    if penalty is not None:
+        e = metrics.penalised(e, float(penalty))
+    ale, mle, _ = metrics.trial_metrics(e)
+    n_loc = has_estimate.sum(axis=1)
+    availability = metrics.availability(has_estimate, axis=1)
     ad = metrics.average_distance(trajectories)
 
     constraints = scenario.constraints
@@ -328,6 +460,7 @@ def assemble(
             "rms_error": metrics.rms_per_timestep(err),
             "n_localized": localized.sum(axis=0),
             "n_unlocalizable": n_unloc,
+            "availability": metrics.availability(has_estimate, axis=0),
         }
     )
 
@@ -357,6 +490,7 @@ def assemble(
             "mle": mle,
             "localized_timesteps": n_loc,
             "unlocalizable_timesteps": S - n_loc,
+            "availability": availability,
             "mean_iterations": np.where(n_loc > 0, mean_iters, np.nan),
         }
     )
@@ -375,6 +509,9 @@ def assemble(
         "trials": int(N),
         "ale": metrics.mean_std_ci(ale),
         "mle": metrics.mean_std_ci(mle),
+        "availability": metrics.mean_std_ci(availability),
+        "unlocalizable": "exclude" if penalty is None else "penalty",
+        "unlocalizable_penalty_m": penalty,
         "ad": metrics.mean_std_ci(np.full(N, ad)),
         "crlb_mean": float(finite_bound.mean()) if finite_bound.size else float("nan"),
         "crlb_max": float(finite_bound.max()) if finite_bound.size else float("nan"),
@@ -396,6 +533,8 @@ def assemble(
         "sensing_radius": scenario.sensing_radius,
         "e_optimality": c.e_bound,
         "a_optimality": c.a_bound,
+        "plan_fingerprint": settings.get("plan_fingerprint"),
+        "settings_fingerprint": settings.get("settings_fingerprint"),
         "lcgp_gtsam_version": __version__,
     }
     return EvaluationResult(

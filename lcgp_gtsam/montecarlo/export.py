@@ -3,22 +3,26 @@
 While trials run, every finished chunk of trials is saved at once as
 ``OUT/chunks/trials-FIRST-LAST.npz`` (raw estimates, status codes, iterations; written to a
 temporary name and renamed, so a killed run never leaves a half-written chunk). Next to them
-``OUT/chunks/manifest.json`` holds a fingerprint of everything the numbers depend on (scenario,
-trajectories, seed, init, variant). ``--resume`` loads the chunks whose fingerprint matches and
-runs only the missing trials; because trial k depends on (seed, k) alone and the final tables
-are computed from the assembled arrays, the final files are byte-identical to an uninterrupted
-run. The chunk files can be deleted once the run has finished.
+``OUT/chunks/manifest.json`` holds the fingerprints of everything the numbers depend on: the
+plan's (trajectories, scenario, planner) and the evaluation settings' (seed, trials, init,
+init_sigma, variant, noise). Every chunk file carries the same two fingerprints, so a chunk is
+recognised as belonging to another run even without the manifest. ``--resume`` refuses a
+manifest of another run (naming what differs), recomputes with a warning any chunk file that
+is unreadable or carries other fingerprints, and runs only the missing trials; because trial
+k depends on (seed, k) alone and the final tables are computed from the assembled arrays, the
+final files are byte-identical to an uninterrupted run. The chunk files can be deleted once
+the run has finished. While an evaluation writes OUT it holds the lock file ``OUT/.lcgp.lock``
+(:class:`lcgp_gtsam.io.atomic.FolderLock`): a second evaluation into the same folder is refused.
 """
 
 from __future__ import annotations
 
-import contextlib
 import io
 import json
 import math
-import os
 import re
-import tempfile
+import sys
+import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -27,10 +31,12 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.atomic import atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.montecarlo.trials import ChunkResult
 
 CHUNK_DIR = "chunks"
 MANIFEST = "manifest.json"
+MANIFEST_FORMAT = 2
 ERRORS = "errors.csv"
 TIMESTEPS = "timesteps.csv"
 TRIALS = "trials.csv"
@@ -38,24 +44,6 @@ SUMMARY_JSON = "summary.json"
 SUMMARY_CSV = "summary.csv"
 FLOAT_FORMAT = "%.9g"
 _CHUNK_RE = re.compile(r"^trials-(\d{6,})-(\d{6,})\.npz$")
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write via a temporary file in the same directory and rename: never a partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def csv_text(frame: pd.DataFrame) -> str:
@@ -76,18 +64,28 @@ def json_ready(value: Any) -> Any:
     return value
 
 
+def _warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
 class ChunkStore:
-    """The ``chunks/`` folder of one output directory (see the module docstring)."""
+    """The ``chunks/`` folder of one output directory (see the module docstring).
+
+    ``plan_fingerprint`` identifies what is scored, ``settings_fingerprint`` how; ``settings``
+    (a dict) is what the manifest records and names when a resume is refused.
+    """
 
     def __init__(
         self,
         out_dir: str | Path,
-        fingerprint: str,
+        plan_fingerprint: str,
+        settings_fingerprint: str,
         settings: dict[str, Any],
         shape: tuple[int, int, int],
     ) -> None:
         self.dir = Path(out_dir) / CHUNK_DIR
-        self.fingerprint = fingerprint
+        self.plan_fingerprint = plan_fingerprint
+        self.settings_fingerprint = settings_fingerprint
         self.settings = settings
         self.shape = shape  # (S, m, d) of one trial's estimates
 
@@ -105,19 +103,27 @@ class ChunkStore:
         """Prepare the folder; with ``resume``, return the chunks already computed.
 
         Without ``resume`` earlier chunk files are removed, so a fresh run never mixes with
-        an old one. Resuming chunks computed with other inputs or settings is an ``InputError``
-        rather than a silent mix of two experiments.
+        an old one. Resuming next to a manifest of another plan or other settings is an
+        ``InputError`` rather than a silent mix of two experiments; a chunk file that cannot
+        be read, or that carries fingerprints of another run, is recomputed with a warning.
         """
         manifest = self.dir / MANIFEST
         if resume and manifest.is_file():
             try:
                 old = json.loads(manifest.read_text())
-            except (json.JSONDecodeError, OSError):
+            except (json.JSONDecodeError, OSError, UnicodeDecodeError):
                 old = {}
-            if old.get("fingerprint") != self.fingerprint:
+            if (
+                old.get("plan_fingerprint") != self.plan_fingerprint
+                or old.get("settings_fingerprint") != self.settings_fingerprint
+            ):
                 differs = [
                     k for k, v in self.settings.items() if old.get("settings", {}).get(k) != v
                 ]
+                if old.get("format") != MANIFEST_FORMAT:
+                    differs = ["the format: written by an older version"]
+                elif old.get("plan_fingerprint") != self.plan_fingerprint:
+                    differs.insert(0, "the plan scored")
                 what = ", ".join(differs) if differs else "scenario or trajectories"
                 raise InputError(
                     "--resume",
@@ -129,27 +135,43 @@ class ChunkStore:
             if not resume:
                 path.unlink()
                 continue
-            chunk = self._load(path, first, last)
+            chunk, problem = self._load(path, first, last)
             if chunk is None:
-                path.unlink()  # unreadable (should not happen with atomic writes): recompute
+                _warn(f"{path}: {problem}; recomputing its trials")
+                path.unlink()
             else:
                 loaded.append(chunk)
         if not resume or not manifest.is_file():
-            body = {"format": 1, "fingerprint": self.fingerprint, "settings": self.settings}
+            body = {
+                "format": MANIFEST_FORMAT,
+                "plan_fingerprint": self.plan_fingerprint,
+                "settings_fingerprint": self.settings_fingerprint,
+                "settings": self.settings,
+            }
             atomic_write_text(manifest, json.dumps(json_ready(body), indent=2) + "\n")
         return loaded
 
-    def _load(self, path: Path, first: int, last: int) -> ChunkResult | None:
+    def _load(self, path: Path, first: int, last: int) -> tuple[ChunkResult | None, str]:
         try:
             with np.load(path) as data:
+                plan_fp = str(data["plan_fingerprint"]) if "plan_fingerprint" in data else None
+                settings_fp = (
+                    str(data["settings_fingerprint"]) if "settings_fingerprint" in data else None
+                )
                 chunk = ChunkResult(
                     trials=data["trials"],
                     estimates=data["estimates"],
                     status=data["status"],
                     iterations=data["iterations"],
                 )
-        except (OSError, ValueError, KeyError, EOFError):
-            return None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            return None, f"unreadable chunk file ({type(exc).__name__})"
+        if plan_fp is None or settings_fp is None:
+            return None, "carries no fingerprints (written by an older version)"
+        if plan_fp != self.plan_fingerprint:
+            return None, "computed for another plan"
+        if settings_fp != self.settings_fingerprint:
+            return None, "computed with other evaluation settings"
         k = chunk.trials.shape[0]
         ok = (
             k == last - first + 1
@@ -158,7 +180,7 @@ class ChunkStore:
             and chunk.status.shape == (k, self.shape[0])
             and chunk.iterations.shape == (k, self.shape[0])
         )
-        return chunk if ok else None
+        return (chunk, "") if ok else (None, "holds arrays of the wrong shape")
 
     def save(self, chunk: ChunkResult) -> None:
         first, last = int(chunk.trials[0]), int(chunk.trials[-1])
@@ -169,6 +191,8 @@ class ChunkStore:
             estimates=chunk.estimates,
             status=chunk.status,
             iterations=chunk.iterations,
+            plan_fingerprint=np.array(self.plan_fingerprint),
+            settings_fingerprint=np.array(self.settings_fingerprint),
         )
         atomic_write_bytes(self.dir / f"trials-{first:06d}-{last:06d}.npz", buf.getvalue())
 

@@ -8,6 +8,11 @@ Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|
 - ``ALE_k = mean_t e_{k,t}`` and ``MLE_k = max_t e_{k,t}``, both over the *localized* timesteps
   of the trial only. A timestep whose FIM is singular, or whose solve GTSAM reported as
   indeterminant or failed, has no estimate: it is counted, never averaged in as a huge number;
+- ``availability_k = (1/S) #{t : e_{k,t} defined}``, the fraction of the trial's S evaluated
+  timesteps that were localized (F_t non-singular and the solve succeeded); per timestep the
+  fraction of trials that localized it. With a penalty p (``unlocalizable=("penalty", p)``) a
+  timestep without an estimate enters ALE, MLE and the per-timestep statistics as
+  ``e_{k,t} = p`` instead of being left out;
 - ``AD = (1/n) sum_i sum_t ||x_{t+1,i} - x_{t,i}||``, the mean path length per robot (all robots,
   anchors too, as in the paper's Table I); it does not depend on the trial;
 - ``CRLB_t = sqrt(trace(F_t^-1) / m)``, the Cramer-Rao lower bound on the per-robot RMS position
@@ -126,6 +131,19 @@ def trial_metrics(e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     timestep gets NaN for both, and is left out of the across-trial statistics.
     """
     return nan_mean(e, axis=1), nan_max(e, axis=1), np.isfinite(e).sum(axis=1)
+
+
+def availability(localized: np.ndarray, axis: int) -> np.ndarray:
+    """Fraction of True entries of the (N, S) ``localized`` mask along ``axis`` (0: per
+    timestep over trials, 1: per trial over timesteps)."""
+    mask = np.asarray(localized, dtype=bool)
+    return mask.sum(axis=axis) / float(max(1, mask.shape[axis]))
+
+
+def penalised(e: np.ndarray, penalty: float) -> np.ndarray:
+    """(N, S) timestep errors with every missing (NaN) entry scored as ``penalty`` metres."""
+    v = np.asarray(e, dtype=float)
+    return np.where(np.isfinite(v), v, float(penalty))
 
 
 def path_lengths(trajectories: np.ndarray) -> np.ndarray:

@@ -2,11 +2,17 @@
 
 The registry (``planners()``, ``get_planner()``, ``register_planner()``) describes every
 planner and its options; third-party planners plug in through the entry-point group
-``lcgp_gtsam.planners``.
+``lcgp_gtsam.planners``. ``check_feasibility`` proves a scenario infeasible (for some planners)
+before any search; ``plan()`` runs it first.
 """
 
 from lcgp_gtsam.planning.api import plan
 from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.feasibility import (
+    FeasibilityReport,
+    InfeasibilityReason,
+    check_feasibility,
+)
 from lcgp_gtsam.planning.registry import (
     ENTRY_POINT_GROUP,
     RULES,
@@ -24,11 +30,14 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "RULES",
     "Deadline",
+    "FeasibilityReport",
+    "InfeasibilityReason",
     "OptionSpec",
     "OrderingAttempt",
     "PlanResult",
     "PlannerSpec",
     "PlanningFailure",
+    "check_feasibility",
     "define_planner",
     "get_planner",
     "plan",

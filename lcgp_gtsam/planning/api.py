@@ -14,21 +14,53 @@ the registry when it is asked for, so third-party planners appear too.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any, Generic, ParamSpec, TypeVar
 
+import numpy as np
+
 from lcgp_gtsam._blas_threads import single_threaded_blas
-from lcgp_gtsam.errors import LCGPError
+from lcgp_gtsam.errors import InputError, LCGPError
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.planning.feasibility import check_feasibility, infeasible_result
 from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
-from lcgp_gtsam.planning.result import PlanResult
+from lcgp_gtsam.planning.result import PlanResult, crlb_profile
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
 
 
+#: Largest ``anchor_release`` (timesteps the anchors are held): every held timestep is a layer
+#: of the time sweep, so a larger value only exhausts memory.
+MAX_ANCHOR_RELEASE = 10_000
+
+
+def _check_arguments(scenario: Any, options: dict[str, Any]) -> None:
+    """The checks the option registry cannot make: the scenario's type, seed and release."""
+    if not isinstance(scenario, Scenario):
+        raise InputError(
+            "scenario",
+            f"expected a Scenario (load_scenario or Scenario.from_dict), "
+            f"got {type(scenario).__name__}",
+        )
+    seed = options.get("seed")
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed < 0:
+        raise InputError("seed", f"must be a non-negative integer, got {seed}")
+    release = options.get("anchor_release")
+    if (
+        isinstance(release, int | np.integer)
+        and not isinstance(release, bool)
+        and release > MAX_ANCHOR_RELEASE
+    ):
+        raise InputError(
+            "anchor_release", f"must be at most {MAX_ANCHOR_RELEASE} timesteps, got {release}"
+        )
+
+
 def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
+    _check_arguments(scenario, options)
     spec = get_planner(planner)
     rules = options.pop("rules", "default")
     preset = {k: v for k, v in _rules_preset(rules).items() if spec.has_option(k)}
@@ -36,11 +68,31 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
     if values.get("seed", 0) is None and spec.has_option("seed"):
         values["seed"] = scenario.seed  # what None means, recorded as the value used
     with single_threaded_blas():  # small matrices: see lcgp_gtsam._blas_threads
-        result = spec.function(scenario, **values)
+        # proven infeasibility (planning/feasibility.py) fails at once: no ordering can help
+        t0 = time.perf_counter()
+        constrained = _as_constrained(scenario, values)
+        report = check_feasibility(constrained, planner=spec.name)
+        if report.blocking(spec.name, spec.motion):
+            elapsed = time.perf_counter() - t0
+            result = infeasible_result(constrained, spec.name, report, elapsed)
+        else:
+            result = spec.function(scenario, **values)
     if not isinstance(result, PlanResult):
         raise LCGPError(f"planner {spec.name} returned {type(result).__name__}, not a PlanResult")
     result.info = {**result.info, "rules": rules, "options": values}
+    if result.crlb is None:  # the predicted guarantee, outside the timed planning
+        result.crlb = crlb_profile(result.scenario, result.trajectories, result.planned)
     return result
+
+
+def _as_constrained(scenario: Scenario, values: dict[str, Any]) -> Scenario:
+    """The scenario with the bounds the planner is asked to meet: numeric ``e_bound`` /
+    ``a_bound`` options replace the scenario's, a ``"max"`` bound is searched for (none)."""
+    if values.get("e_bound") is None and values.get("a_bound") is None:
+        return scenario
+    from lcgp_gtsam.planning.roadmap_search.planner import with_bounds
+
+    return with_bounds(scenario, values.get("e_bound"), values.get("a_bound"))
 
 
 _INTRO = """Plan trajectories for every robot of ``scenario`` with the named planner.

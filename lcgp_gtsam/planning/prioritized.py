@@ -199,8 +199,8 @@ def plan_prioritized(
         if failed is None:
             attempt.success = True
             return network, attempts, network
-        if cause == TIME_LIMIT_CAUSE:
-            break
+        if cause in (TIME_LIMIT_CAUSE, "unreachable"):
+            break  # no other order can help
         doomed.add(tuple(current[: current.index(failed) + 1]))
         current = next_order(scenario, current, failed, cause, doomed, tried, rng)
     return None, attempts, network

@@ -33,6 +33,28 @@ def lambda_min_profile(
     return fim_profile(trajectories, anchors, scenario.sensing_radius, scenario.noise)[0]
 
 
+def crlb_profile(
+    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
+) -> np.ndarray:
+    """The predicted CRLB at every timestep: sqrt(trace(F_t^-1) / m), m the non-anchors.
+
+    The Cramer-Rao bound on the per-robot RMS position error (``model.measures.crlb``): inf
+    where F_t is singular, 0 with no non-anchors. ``planned`` as in ``lambda_min_profile``.
+    """
+    from lcgp_gtsam.estimation.fim import fim_profile
+
+    anchors = scenario.anchors
+    if planned is not None:
+        trajectories, anchors = trajectories[planned], anchors[planned]
+    m = int(np.count_nonzero(~np.asarray(anchors, dtype=bool)))
+    trace_inv = fim_profile(
+        trajectories, anchors, scenario.sensing_radius, scenario.noise, coincident="singular"
+    )[1]
+    if m == 0:
+        return np.zeros(len(trace_inv))
+    return np.sqrt(trace_inv / m)
+
+
 class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
 
@@ -42,8 +64,10 @@ class PlanningFailure(Exception):
         self.robot = robot
         self.timestep = timestep
         self.reason = reason
-        #: what limited the robot most: "localizability" or "collision" (or "unknown"), or
-        #: "time_limit" when the planning budget ran out
+        #: why: "localizability" (a path avoiding the planned robots exists, the LC cut it
+        #: off), "collision" (the planned robots block every path), "unreachable" (the goal is
+        #: not connected to the start: no order helps), "unknown", or "time_limit" when the
+        #: planning budget ran out
         self.cause = cause
         at = f" at t={timestep}" if timestep is not None else ""
         super().__init__(f"robot {robot} failed{at}: {reason}")
@@ -95,6 +119,8 @@ class PlanResult:
     reason: str | None = None
     lambda_min: np.ndarray | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    #: predicted CRLB per timestep (``crlb_profile``), filled in by ``plan()`` after planning
+    crlb: np.ndarray | None = None
 
     @property
     def num_timesteps(self) -> int:
@@ -163,5 +189,7 @@ class PlanResult:
         }
         if self.lambda_min is not None:
             out["lambda_min"] = [None if not np.isfinite(v) else float(v) for v in self.lambda_min]
+        if self.crlb is not None:
+            out["crlb"] = [None if not np.isfinite(v) else float(v) for v in self.crlb]
         out.update(self.info)
         return out

@@ -111,6 +111,11 @@ def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict
             if not prefix:
                 row[f"{metric}_ci95_low"] = st["ci95_low"]
                 row[f"{metric}_ci95_high"] = st["ci95_high"]
+    # fraction of trial-timesteps localized: ALE/MLE leave the others out
+    av = _stat(ev.summary, "availability") if ev is not None else _stat({}, "availability")
+    row["availability"] = av["mean"]
+    row["availability_ci95_low"] = av["ci95_low"]
+    row["availability_ci95_high"] = av["ci95_high"]
     row["crlb_mean_m"] = ev.summary["crlb_mean"] if ev is not None else float("nan")
     row["unlocalizable_timesteps"] = ev.summary["unlocalizable_timesteps"] if ev else None
     row["trials"] = ev.summary["trials"] if ev is not None else 0
@@ -151,7 +156,7 @@ def table_markdown(table: pd.DataFrame) -> str:
     """Table I as Markdown: ours (with 95% CIs) beside the paper's numbers."""
     head = (
         "| case | robots | env | planner | ok | time (s) | orderings | ALE (m) [95% CI] | "
-        "MLE (m) [95% CI] | AD (m) | LC-viol. steps | unloc. steps | CRLB (m) | "
+        "MLE (m) [95% CI] | avail. | AD (m) | LC-viol. steps | unloc. steps | CRLB (m) | "
         "paper-variant ALE / MLE | paper: time / ord. / ALE / MLE / AD |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
@@ -182,6 +187,7 @@ def table_markdown(table: pd.DataFrame) -> str:
         lines.append(
             f"| {r['case']} | {r['robots']} | {r['env']} | {r['planner']} | {ok} | "
             f"{_fmt(r['planning_time_s'])} | {_fmt(r['orderings'], 0)} | {ale} | {mle} | "
+            f"{_fmt(r.get('availability')) if r['success'] else '-'} | "
             f"{_fmt(r['ad_m'], 2)} | {r['lc_violating_timesteps']} | "
             f"{_fmt(r['unlocalizable_timesteps'], 0)} | {_fmt(r['crlb_mean_m'])} | "
             f"{_fmt(r['variant_ale_m'])} / {_fmt(r['variant_mle_m'])} | {paper} |"

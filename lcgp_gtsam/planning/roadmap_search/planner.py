@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -152,8 +153,9 @@ def roadmap_robot_planner(
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
                 stats["lc_checks"] += valid.lc_checks
-            blocked = valid.separation_rejections + exc.stats.motion_rejections
-            cause = "localizability" if valid.lc_rejections > blocked else "collision"
+            cause = failure_cause(
+                scenario, roadmap, i, network, occupancy, constrained, heuristics[goal][0], deadline
+            )
             raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause) from None
         if stats is not None:
             stats["expanded"] += st.expanded
@@ -161,6 +163,54 @@ def roadmap_robot_planner(
         return roadmap.positions[np.asarray(nodes)]
 
     return plan_robot
+
+
+def failure_cause(
+    scenario: Scenario,
+    roadmap: Roadmap,
+    i: int,
+    network: PlannedNetwork,
+    occupancy: NetworkOccupancy,
+    constrained: bool,
+    heuristic: np.ndarray,
+    deadline: Deadline | None,
+) -> str:
+    """Why robot i found no path: ``"unreachable"`` (its goal is not connected to its start on
+    the roadmap: no order helps), ``"localizability"`` (a path that only avoids the planned
+    robots exists, so the LC cut it off) or ``"collision"`` (the planned robots block every
+    path). Decided by a second search without the LC, for a robot planned under it.
+    """
+    start, goal = roadmap.start_nodes[i], roadmap.goal_nodes[i]
+    if not np.isfinite(heuristic[start]):
+        return "unreachable"
+    if not constrained:
+        return "collision"
+    free = ValidSets(
+        roadmap.positions,
+        network,
+        min_separation=2.0 * scenario.robot_radius,
+        constraint=None,
+        sensing_radius=scenario.sensing_radius,
+        noise=scenario.noise,
+        require_connected=False,
+        occupancy=occupancy,
+    )
+    try:
+        sweep_path(
+            roadmap.positions,
+            start,
+            goal,
+            heuristic,
+            free,
+            network,
+            occupancy,
+            deadline=deadline,
+        )
+    except NoPath:
+        return "collision"
+    except TimeLimitReached:
+        return "unknown"  # the time ran out while finding out
+    return "localizability"
 
 
 def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | str) -> int:
@@ -176,10 +226,82 @@ def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | st
     return int(value)
 
 
+@dataclass(frozen=True)
+class RoadmapContext:
+    """The world and roadmap of a scenario, built once and shared by several plans on them.
+
+    The roadmap depends on the scenario's geometry and seed, not on its constraints, so plans of
+    the same scenario at other LC bounds (``planning.max_guarantee``) reuse it.
+    """
+
+    scenario: Scenario
+    world: World
+    roadmap: Roadmap
+    #: seconds spent building the world and the roadmap
+    setup_time: float
+
+    @classmethod
+    def build(cls, scenario: Scenario) -> RoadmapContext:
+        t0 = time.perf_counter()
+        world = World.from_scenario(scenario)
+        roadmap = build_roadmap(scenario, world)
+        return cls(scenario, world, roadmap, time.perf_counter() - t0)
+
+
+def plan_on_roadmap(
+    name: str,
+    scenario: Scenario,
+    context: RoadmapContext,
+    *,
+    enforce_lc: bool,
+    deadline: Deadline,
+    order: str | Sequence[str] | None,
+    max_orderings: int,
+    seed: int | None,
+    objective: str,
+    search: str,
+    anchor_release: int | str = 0,
+) -> PlanResult:
+    """One prioritized roadmap plan of ``scenario`` on ``context``'s roadmap (built for the same
+    geometry; ``scenario`` may carry other constraints). Timing: the context's setup time, then
+    the search of all orderings."""
+    roadmap = context.roadmap
+    t1 = time.perf_counter()
+    stats: dict[str, Any] = {}
+    robot_planner = roadmap_robot_planner(
+        scenario,
+        roadmap,
+        enforce_lc=enforce_lc,
+        objective=objective,
+        stats=stats,
+        anchor_release=anchor_release,
+        search=search,
+        deadline=deadline,
+    )
+    outcome = plan_prioritized(
+        scenario,
+        robot_planner,
+        order=order,
+        max_orderings=max_orderings,
+        seed=seed,
+        deadline=deadline,
+    )
+    t2 = time.perf_counter()
+    info: dict[str, Any] = {
+        "roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
+        "search": {"method": search, **stats},
+    }
+    if enforce_lc:
+        info["anchor_release_timesteps"] = resolve_anchor_release(scenario, roadmap, anchor_release)
+    return prioritized_result(name, scenario, outcome, (t1 - context.setup_time, t1, t2), info)
+
+
 def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
     """The ``plan()`` function of a roadmap planner: LCGP (``enforce_lc``) or prioritized A*.
 
     Its options are those of its ``PlannerSpec`` (defaults there); ``plan()`` passes them all.
+    LCGP's ``e_bound`` / ``a_bound``: a number replaces the scenario's bound, ``"max"`` plans
+    for the largest bound within ``distance_budget`` (``planning.max_guarantee``).
     """
 
     def run(
@@ -192,44 +314,57 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         objective: str,
         search: str,
         anchor_release: int | str = 0,
+        e_bound: float | str | None = None,
+        a_bound: float | str | None = None,
+        distance_budget: float | None = None,
+        bound_tolerance: float = 0.05,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
-        t0 = time.perf_counter()
-        world = World.from_scenario(scenario)
-        roadmap = build_roadmap(scenario, world)
-        t1 = time.perf_counter()
-        stats: dict[str, Any] = {}
-        robot_planner = roadmap_robot_planner(
-            scenario,
-            roadmap,
-            enforce_lc=enforce_lc,
-            objective=objective,
-            stats=stats,
-            anchor_release=anchor_release,
-            search=search,
-            deadline=deadline,
-        )
-        outcome = plan_prioritized(
-            scenario,
-            robot_planner,
+        common: dict[str, Any] = dict(
             order=order,
             max_orderings=max_orderings,
             seed=seed,
-            deadline=deadline,
+            objective=objective,
+            search=search,
+            anchor_release=anchor_release,
         )
-        t2 = time.perf_counter()
-        info: dict[str, Any] = {
-            "roadmap": {"nodes": roadmap.num_nodes, "edges": roadmap.num_edges},
-            "search": {"method": search, **stats},
-        }
-        if enforce_lc:
-            info["anchor_release_timesteps"] = resolve_anchor_release(
-                scenario, roadmap, anchor_release
+        if "max" in (e_bound, a_bound):
+            from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
+
+            return plan_max_guarantee(
+                scenario,
+                e_bound=e_bound,
+                a_bound=a_bound,
+                distance_budget=distance_budget,
+                bound_tolerance=bound_tolerance,
+                deadline=deadline,
+                **common,
             )
-        return prioritized_result(name, scenario, outcome, (t0, t1, t2), info)
+        scenario = with_bounds(scenario, e_bound, a_bound)
+        context = RoadmapContext.build(scenario)
+        return plan_on_roadmap(
+            name, scenario, context, enforce_lc=enforce_lc, deadline=deadline, **common
+        )
 
     run.__name__ = run.__qualname__ = f"plan_{name}"
     return run
+
+
+def with_bounds(
+    scenario: Scenario, e_bound: float | str | None, a_bound: float | str | None
+) -> Scenario:
+    """``scenario`` with its E / A bound replaced by the numbers given (None: kept; ``"max"``:
+    removed, the bound a maximal-guarantee search looks for)."""
+    changes: dict[str, float | None] = {}
+    for key, value in (("e_bound", e_bound), ("a_bound", a_bound)):
+        if value is not None:
+            changes[key] = None if value == "max" else float(value)
+    if not changes:
+        return scenario
+    c = scenario.constraints
+    return scenario.with_changes(
+        constraints={"e_bound": c.e_bound, "a_bound": c.a_bound, **changes}
+    )
 
 
 def _search_option(default: str) -> OptionSpec:
@@ -260,6 +395,50 @@ _ANCHOR_RELEASE = OptionSpec(
     minimum=0,
 )
 
+#: LCGP's bound options: a number replaces the scenario's bound, "max" searches for the largest
+#: one within the distance budget (``planning.max_guarantee``).
+BOUND_OPTIONS: tuple[OptionSpec, ...] = (
+    OptionSpec(
+        "e_bound",
+        float,
+        None,
+        help="E-optimality bound beta (lambda_min(F) >= beta): a number replaces the "
+        "scenario's constraints.e_bound; 'max': the largest bound LCGP meets within "
+        "distance_budget; None: the scenario's",
+        keywords=("max",),
+        nullable=True,
+    ),
+    OptionSpec(
+        "a_bound",
+        float,
+        None,
+        help="A-optimality bound alpha (-trace(F^-1) >= alpha, so <= 0): a number replaces "
+        "the scenario's constraints.a_bound; 'max': the largest alpha LCGP meets within "
+        "distance_budget (with e_bound 'max' too: E first, then A at the E bound reached); "
+        "None: the scenario's",
+        keywords=("max",),
+        nullable=True,
+    ),
+    OptionSpec(
+        "distance_budget",
+        float,
+        1.10,
+        help="with a 'max' bound: the mean path length may be at most this times that of "
+        "prioritized A* on the same roadmap; None: unlimited",
+        nullable=True,
+        minimum=1.0,
+    ),
+    OptionSpec(
+        "bound_tolerance",
+        float,
+        0.05,
+        help="with a 'max' bound: stop when the bracket of the largest bound is narrower "
+        "than this fraction of its upper end",
+        above=0.0,
+        maximum=1.0,
+    ),
+)
+
 # LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
 # walks at once; A* without the LC explores far less than that, which label-setting A* on safe
 # intervals exploits: hence their different default searches.
@@ -269,7 +448,13 @@ PLANNER_SPECS = (
         function=roadmap_planner("lcgp", enforce_lc=True),
         motion="roadmap",
         prioritized=True,
-        options=(*PRIORITIZED_OPTIONS, _ANCHOR_RELEASE, _search_option("sweep"), _OBJECTIVE),
+        options=(
+            *PRIORITIZED_OPTIONS,
+            _ANCHOR_RELEASE,
+            _search_option("sweep"),
+            _OBJECTIVE,
+            *BOUND_OPTIONS,
+        ),
         description="localizability-constrained prioritized planning on the roadmap "
         "(the paper's LCGP): the LC holds at every timestep",
     ),

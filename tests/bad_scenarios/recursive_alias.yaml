@@ -1,0 +1,2 @@
+# expect: recursive alias
+name: &a [1, *a]
