@@ -61,6 +61,9 @@ COLUMNS = [
     "mle_mean",
     "mle_ci_low",
     "mle_ci_high",
+    "availability_mean",
+    "availability_ci_low",
+    "availability_ci_high",
     "unlocalizable_timesteps",
     "lc_violating_timesteps",
 ]
@@ -110,6 +113,9 @@ def run_case(name: str, trials: int, workers: int) -> list[dict[str, Any]]:
                 mle_mean=s["mle"]["mean"],
                 mle_ci_low=s["mle"]["ci95_low"],
                 mle_ci_high=s["mle"]["ci95_high"],
+                availability_mean=s["availability"]["mean"],
+                availability_ci_low=s["availability"]["ci95_low"],
+                availability_ci_high=s["availability"]["ci95_high"],
                 unlocalizable_timesteps=s["unlocalizable_timesteps"],
                 lc_violating_timesteps=report.lc_violating_timesteps,
             )

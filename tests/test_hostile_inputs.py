@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -315,16 +314,11 @@ def test_evaluate_out_naming_a_file(plan_dir, tmp_path, capsys):
     assert "--out" in line and str(tmp_path / "file") in line
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
-def test_plan_out_in_a_read_only_folder(tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o555)
-    try:
-        argv = ["plan", "case1", "--out", str(ro / "x"), "--max-orderings", "1"]
-        assert "--out" in one_error_line(capsys, argv)
-    finally:
-        ro.chmod(0o755)
+def test_plan_out_where_nothing_can_be_created(capsys):
+    # /proc refuses new folders even to root (a read-only location that root cannot override)
+    argv = ["plan", "case1", "--out", "/proc/lcgp-no-such-place/x", "--max-orderings", "1"]
+    line = one_error_line(capsys, argv)
+    assert line.startswith("error: --out: ") and "/proc/lcgp-no-such-place" in line
 
 
 @pytest.mark.parametrize("target", ["dir", "dir.png", "file/x.png"])

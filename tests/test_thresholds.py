@@ -222,3 +222,64 @@ def test_planners_pass_within_a_centimetre_of_2r(planner):
     gap = closest_approach(res.trajectories)
     assert 2 * R <= gap < 2 * R + 0.02
     assert gap == pytest.approx(2 * R + LANE_SLACK, abs=1e-6)  # A passes B on its lane
+
+
+# -- starts, goals, roadmap nodes and the world's discs, pinned tightly -------------------------
+
+
+def _three_robots() -> tuple[Scenario, np.ndarray]:
+    scn = anchors_only(
+        [
+            {"name": "a", "start": [2, 2], "goal": [8, 2]},
+            {"name": "b", "start": [2, 5], "goal": [8, 5]},
+            {"name": "c", "start": [2, 8], "goal": [8, 8]},
+        ]
+    )
+    steps = np.linspace(0.0, 1.0, 7)[:, None]
+    traj = np.stack([scn.starts[i] + steps * (scn.goals[i] - scn.starts[i]) for i in range(3)])
+    return scn, traj
+
+
+@pytest.mark.parametrize("end", [0, -1])
+def test_a_start_or_goal_off_by_a_millimetre_is_a_violation(end):
+    scn, traj = _three_robots()
+    assert kinds(scn, traj) == []
+    moved = traj.copy()
+    moved[0, end] += [1e-3, 0.0]
+    assert ("start" if end == 0 else "goal") in kinds(scn, moved)
+
+
+def test_a_position_a_millimetre_off_the_roadmap_is_a_teleport():
+    from lcgp_gtsam.model.roadmap import build_roadmap
+
+    scn, _ = _three_robots()
+    rm = build_roadmap(scn)
+    start, goal = rm.start_nodes[0], rm.goal_nodes[0]
+    import networkx as nx
+
+    path = nx.shortest_path(rm.graph, start, goal, weight="length")
+    parked = [[rm.start_nodes[k]] * len(path) for k in (1, 2)]
+    traj = np.stack([rm.positions[path], *(rm.positions[p] for p in parked)])
+    assert "teleport" not in [v.kind for v in check_trajectories(scn, traj, "roadmap").violations]
+    traj[0, len(path) // 2] += [1e-3, 0.0]
+    assert "teleport" in [v.kind for v in check_trajectories(scn, traj, "roadmap").violations]
+
+
+def test_the_world_treats_every_point_inside_an_inflated_disc_as_blocked():
+    # points just inside the exact inflated circle, at many angles (polygon vertices and the
+    # middles of its edges alike), must be blocked: an inscribed polygon would free some
+    from lcgp_gtsam.model.world import World
+
+    radius = 1.0
+    scn = anchors_only(
+        [{"name": n, "start": [2, y], "goal": [3, y]} for n, y in (("a", 2), ("b", 4), ("c", 6))],
+        obstacles=[{"circle": {"center": [10.0, 5.0], "radius": radius}}],
+    )
+    world = World.from_scenario(scn)
+    angles = np.linspace(0.0, 2 * np.pi, 3601)
+    reach = (radius + R) * (1.0 - 1e-4)
+    pts = np.c_[10.0 + reach * np.cos(angles), 5.0 + reach * np.sin(angles)]
+    assert not world.points_free(pts).any()
+    far = (radius + R) * 1.05
+    pts = np.c_[10.0 + far * np.cos(angles), 5.0 + far * np.sin(angles)]
+    assert world.points_free(pts).all()

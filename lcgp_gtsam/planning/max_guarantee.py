@@ -22,7 +22,9 @@ The first attempt is at the scenario's own bound (the user's guess), then at mid
 geometric while hi / lo is large, arithmetic after. Once the bracket is a few resolution steps
 wide, the next attempt is one step above lo: an attempt that fails near the limit tries every
 ordering and is the expensive kind, and plans often achieve more than they were asked for, so
-this usually closes the bracket with one failure instead of several. The search stops when
+this usually closes the bracket with one failure instead of several; for the same reason an
+attempt made once a plan is in hand may try only ``PROBE_ORDERINGS_SHARE`` of
+``max_orderings`` orderings (a bound that needs more counts as out of reach). The search stops when
 hi - lo <= bound_tolerance * hi and says why, after the tightest hi: ``"infeasible above"``
 (LCGP failed just above), ``"budget exceeded"`` (planned just above but over budget),
 ``"resolution reached"`` (closed on the start/goal limit) or ``"time limit"`` (the
@@ -126,6 +128,10 @@ def _midpoint(lo: float, hi: float) -> float:
     return 0.5 * (lo + hi)
 
 
+#: Share of ``max_orderings`` an attempt may use once the search holds a plan.
+PROBE_ORDERINGS_SHARE = 0.5
+
+
 class _Search:
     """The attempts of one maximal-guarantee call, sharing the roadmap and the A* reference."""
 
@@ -141,12 +147,19 @@ class _Search:
         self.deadline = deadline
         self.max_distance = max_distance
         self.attempts: list[dict[str, Any]] = []
+        #: orderings an attempt may try once a plan is in hand: a bound that needs more of them
+        #: than this is treated as out of reach (the attempts near the limit, which fail, are
+        #: what the search spends its time on)
+        self.probe_orderings = max(1, math.ceil(PROBE_ORDERINGS_SHARE * options["max_orderings"]))
         #: the last LCGP attempt's result
         self.last: PlanResult | None = None
 
     def attempt(self, base: Scenario, kind: str, s: float) -> tuple[PlanResult, bool, bool]:
         """LCGP at strength ``s``: (result, within budget, ran out of time)."""
         scenario = _constrained(base, kind, s)
+        options = dict(self.options)
+        if any(a["success"] for a in self.attempts):
+            options["max_orderings"] = min(options["max_orderings"], self.probe_orderings)
         t0 = time.perf_counter()
         result = plan_on_roadmap(
             "lcgp",
@@ -154,7 +167,7 @@ class _Search:
             self.context,
             enforce_lc=True,
             deadline=self.deadline,
-            **self.options,
+            **options,
         )
         elapsed = time.perf_counter() - t0
         self.last = result
