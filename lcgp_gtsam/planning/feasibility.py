@@ -53,7 +53,7 @@ _LC_RTOL = 1e-9
 _SCOPE_TEXT = {
     "all": "blocks every planner",
     "roadmap": "blocks the roadmap planners",
-    "lc": "blocks LCGP only (the baselines ignore the LC)",
+    "lc": "blocks LCGP only: the baselines ignore the LC",
 }
 
 
