@@ -277,8 +277,11 @@ def test_load_plan_result_rejects_malformed_plan_json(plan_dir, tmp_path):
 @pytest.mark.parametrize(
     ("argv", "expect"),
     [
-        (["plan", "case1", "--seed", "-1", "--out", "{tmp}/o"], "seed"),
-        (["plan", "case1", "--anchor-release", "1000000000", "--out", "{tmp}/o"], "anchor_release"),
+        (["plan", "case1", "--seed", "-1", "--out", "{tmp}/o"], "error: --seed: "),
+        (
+            ["plan", "case1", "--anchor-release", "1000000000", "--out", "{tmp}/o"],
+            "error: --anchor-release: ",
+        ),
         (["plan", "case1", "--max-orderings", "abc", "--out", "{tmp}/o"], "--max-orderings"),
         (["plan", "case1"], "--out"),
         (["reproduce", "--trials", "abc"], "--trials"),

@@ -204,7 +204,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     spec = get_planner(args.planner, field="--planner")
     scn = load_scenario(args.scenario)
     options = planner_options(args, spec, scn)
-    result = plan(scn, spec.name, **options)
+    try:
+        result = plan(scn, spec.name, **options)
+    except InputError as exc:
+        if exc.field in OPTION_FLAGS:  # name the flag the user typed, not the option
+            raise InputError(OPTION_FLAGS[exc.field], exc.problem) from None
+        raise
     stale = stale_results(args.out)
     # a bound option changes the constraints: the folder's scenario.yaml carries the planned ones
     same = result.scenario.constraints == scn.constraints
