@@ -156,6 +156,16 @@ def test_impossible_case_fails_with_robot_and_reason():
     assert res.info["infeasible"]
 
 
+def test_paper_rules_case5_reorders_into_a_plan(case_files):
+    """Under the paper's rules case 5 fails in file order (r3 starts unlocalizable) and must be
+    rescued by reordering: the order is steered by what cut the failing robot's valid sets most,
+    not only by whether the LC cut its path (which it nearly always does)."""
+    res = plan(load_scenario(case_files[5]), "lcgp", rules="paper")
+    assert res.success
+    assert 1 < len(res.attempts) <= 4
+    assert res.attempts[0].failed_robot == "r3" and res.attempts[0].cause == "localizability"
+
+
 def test_anchors_never_change_with_reordering(case_files):
     """Under the paper's rules (file order, free anchors) case 4 needs reordering."""
     scn = load_scenario(case_files[4])

@@ -70,12 +70,13 @@ def next_order(
     scenario: Scenario,
     order: list[int],
     failed: int,
-    cause: str,
+    hint: str,
     doomed: set[tuple[int, ...]],
     tried: set[tuple[int, ...]],
     rng: np.random.Generator,
 ) -> list[int] | None:
-    """The next planning order to try after robot ``failed`` failed in ``order``.
+    """The next planning order to try after robot ``failed`` failed in ``order``; ``hint`` is
+    what cut its valid sets most (``PlanningFailure.dominant``, else its cause).
 
     Planning is deterministic, so an order that starts with a prefix that already failed (the
     robots up to and including a failing one) would fail the same way: such orders are skipped.
@@ -94,7 +95,7 @@ def next_order(
         return g + others if is_anchor else anchors + g
 
     front, back = with_group([failed, *rest]), with_group([*rest, failed])
-    candidates = [back, front] if cause == "localizability" else [front, back]
+    candidates = [back, front] if hint == "localizability" else [front, back]
     candidates += [with_group(list(rng.permutation(group))) for _ in range(500)]
     for cand in candidates:
         cand = [int(i) for i in cand]
@@ -175,7 +176,7 @@ def plan_prioritized(
         attempt = OrderingAttempt(order=[names[i] for i in current], success=False)
         t0 = time.perf_counter()
         failed: int | None = None
-        cause = "unknown"
+        cause = hint = "unknown"
         for k, i in enumerate(current):
             prefix = tuple(current[: k + 1])
             traj = cache.get(prefix)
@@ -189,6 +190,7 @@ def plan_prioritized(
                     attempt.failed_timestep = exc.timestep
                     attempt.reason = exc.reason
                     attempt.cause = cause = exc.cause
+                    hint = exc.dominant or exc.cause
                     failed = i
                     break
                 cache[prefix] = traj
@@ -202,7 +204,7 @@ def plan_prioritized(
         if cause in (TIME_LIMIT_CAUSE, "unreachable"):
             break  # no other order can help
         doomed.add(tuple(current[: current.index(failed) + 1]))
-        current = next_order(scenario, current, failed, cause, doomed, tried, rng)
+        current = next_order(scenario, current, failed, hint, doomed, tried, rng)
     return None, attempts, network
 
 

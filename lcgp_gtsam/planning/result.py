@@ -59,7 +59,12 @@ class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
 
     def __init__(
-        self, robot: str, timestep: int | None, reason: str, cause: str = "unknown"
+        self,
+        robot: str,
+        timestep: int | None,
+        reason: str,
+        cause: str = "unknown",
+        dominant: str | None = None,
     ) -> None:
         self.robot = robot
         self.timestep = timestep
@@ -69,6 +74,10 @@ class PlanningFailure(Exception):
         #: not connected to the start: no order helps), "unknown", or "time_limit" when the
         #: planning budget ran out
         self.cause = cause
+        #: what cut the robot's valid sets most, "localizability" or "collision" (counted
+        #: rejections): the reordering's hint, which may differ from the cause (the LC can
+        #: cut a path off even where the planned robots rejected more states)
+        self.dominant = dominant
         at = f" at t={timestep}" if timestep is not None else ""
         super().__init__(f"robot {robot} failed{at}: {reason}")
 

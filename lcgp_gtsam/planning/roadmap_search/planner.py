@@ -156,7 +156,9 @@ def roadmap_robot_planner(
             cause = failure_cause(
                 scenario, roadmap, i, network, occupancy, constrained, heuristics[goal][0], deadline
             )
-            raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause) from None
+            blocked = valid.separation_rejections + exc.stats.motion_rejections
+            dominant = "localizability" if valid.lc_rejections > blocked else "collision"
+            raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause, dominant) from None
         if stats is not None:
             stats["expanded"] += st.expanded
             stats["lc_checks"] += valid.lc_checks
@@ -317,7 +319,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         e_bound: float | str | None = None,
         a_bound: float | str | None = None,
         distance_budget: float | None = None,
-        bound_tolerance: float = 0.05,
+        bound_tolerance: float = 0.1,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
         common: dict[str, Any] = dict(
@@ -431,7 +433,7 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
     OptionSpec(
         "bound_tolerance",
         float,
-        0.05,
+        0.1,
         help="with a 'max' bound: stop when the bracket of the largest bound is narrower "
         "than this fraction of its upper end",
         above=0.0,
