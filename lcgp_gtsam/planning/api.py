@@ -27,6 +27,7 @@ from lcgp_gtsam.planning.feasibility import check_feasibility, infeasible_result
 from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
 from lcgp_gtsam.planning.result import PlanResult, crlb_profile
+from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
@@ -71,7 +72,11 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
         # proven infeasibility (planning/feasibility.py) fails at once: no ordering can help
         t0 = time.perf_counter()
         constrained = _as_constrained(scenario, values)
-        report = check_feasibility(constrained, planner=spec.name)
+        shared: dict[str, Any] = {}
+        if spec.motion == "roadmap":  # the planner then reuses this world and roadmap
+            context = RoadmapContext.shared(constrained)
+            shared = {"world": context.world, "roadmap": context.roadmap}
+        report = check_feasibility(constrained, planner=spec.name, **shared)
         if report.blocking(spec.name, spec.motion):
             elapsed = time.perf_counter() - t0
             result = infeasible_result(constrained, spec.name, report, elapsed)

@@ -249,6 +249,28 @@ class RoadmapContext:
         roadmap = build_roadmap(scenario, world)
         return cls(scenario, world, roadmap, time.perf_counter() - t0)
 
+    @classmethod
+    def shared(cls, scenario: Scenario) -> RoadmapContext:
+        """The context of the last scenario with the same geometry, else a new one.
+
+        ``plan()`` checks feasibility on the roadmap and then plans on it: both ask here, so
+        the roadmap is built once. ``setup_time`` stays the time its building took.
+        """
+        global _LAST_CONTEXT
+        key = _geometry_key(scenario)
+        if _LAST_CONTEXT is None or _LAST_CONTEXT[0] != key:
+            _LAST_CONTEXT = (key, cls.build(scenario))
+        return _LAST_CONTEXT[1]
+
+
+def _geometry_key(scenario: Scenario) -> tuple[Any, ...]:
+    """What the world and the roadmap depend on (not the constraints, noise or name)."""
+    s = scenario
+    return (s.dimension, s.bounds, s.obstacles, s.robots, s.robot_radius, s.roadmap, s.seed)
+
+
+_LAST_CONTEXT: tuple[tuple[Any, ...], RoadmapContext] | None = None
+
 
 def plan_on_roadmap(
     name: str,
@@ -343,7 +365,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
                 **common,
             )
         scenario = with_bounds(scenario, e_bound, a_bound)
-        context = RoadmapContext.build(scenario)
+        context = RoadmapContext.shared(scenario)
         return plan_on_roadmap(
             name, scenario, context, enforce_lc=enforce_lc, deadline=deadline, **common
         )
