@@ -13,7 +13,11 @@ prints, after the machine (CPUs, load average):
    Python work per solve of the two solver loops (LM replaced by a no-op);
 2. per case, serial: solves per CPU-second of ``evaluate`` itself and the speed-up of
    ``workers=2`` over ``workers=1`` (wall time, same trials);
-3. the full run: ``--trials`` trials over every timestep of all five plans with workers=2.
+3. the full run: ``--trials`` trials over every timestep of all five plans with workers=2;
+4. the batched solver against GTSAM, the same evaluations in the same run (``--trials``
+   trials, ``--batched-init`` start, serial and with workers=2): wall and CPU time of each,
+   the ratio, and their agreement (largest estimate difference, statuses and iteration
+   counts equal). ``--only-batched`` runs this table alone.
 
 It is a benchmark, not a test: numbers depend on the machine and on what else runs on it.
 """
@@ -242,11 +246,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--solves", type=int, default=600, help="solves per solver-table loop")
     ap.add_argument("--repeats", type=int, default=5, help="repetitions of each solver loop")
     ap.add_argument("--skip-full", action="store_true", help="skip the full run")
+    ap.add_argument(
+        "--only-batched", action="store_true", help="only the batched-vs-GTSAM table (4.)"
+    )
+    ap.add_argument("--batched-init", default="truth", help="LM start of table 4 (default truth)")
     args = ap.parse_args(argv)
     plans = args.plans or Path(tempfile.mkdtemp(prefix="lcgp-bench-"))
     cases = load_or_plan(plans)
 
     print(f"machine: {os.cpu_count()} CPUs (nproc); load average before: {load()}")
+    if args.only_batched:
+        batched_table(cases, args.trials, args.batched_init)
+        return 0
     print()
     print("1. solver: CPU us per solve (best of interleaved repeats; same solves in each loop)")
     print(
@@ -306,7 +317,47 @@ def main(argv: list[str] | None = None) -> int:
         f"({total_solves / wall:.0f} solves/s wall)"
     )
     print(f"load average after: {load()}")
+    batched_table(cases, args.trials, args.batched_init)
     return 0
+
+
+def batched_table(cases: dict[int, tuple], trials: int, init: str) -> None:
+    """Table 4: solver="batched" against solver="gtsam" on the same evaluations."""
+    print()
+    print(
+        f"4. batched vs GTSAM: {trials} trials x every timestep, init {init}; wall s "
+        "(CPU s); ratios = GTSAM / batched, serial"
+    )
+    header = (
+        f"{'case':<5}{'solves':>7}{'gtsam 1w':>16}{'batched 1w':>16}{'wall x':>7}{'CPU x':>7}"
+        f"{'batched 2w':>16}{'max |dx| m':>12}{'same':>6}"
+    )
+    print(header)
+    print("-" * len(header))
+    tot = np.zeros(7)
+    for case, (scn, traj) in cases.items():
+        evaluate(scn, traj, trials=1, solver="batched")  # warm-up (imports)
+        g, gw, gc = timed(evaluate, scn, traj, trials=trials, init=init)
+        b, bw, bc = timed(evaluate, scn, traj, trials=trials, init=init, solver="batched")
+        b2, b2w, b2c = timed(
+            evaluate, scn, traj, trials=trials, init=init, solver="batched", workers=2
+        )
+        assert b.raw.estimates.tobytes() == b2.raw.estimates.tobytes()
+        diff = float(np.nanmax(np.abs(g.raw.estimates - b.raw.estimates), initial=0.0))
+        same = np.array_equal(g.raw.status, b.raw.status) and np.array_equal(
+            g.raw.iterations, b.raw.iterations
+        )
+        solves = int(g.raw.status.size)
+        tot += (solves, gw, bw, b2w, gc, bc, b2c)
+        print(
+            f"{case:<5}{solves:>7}{gw:>8.2f} ({gc:5.2f}){bw:>8.2f} ({bc:5.2f}){gw / bw:>7.1f}"
+            f"{gc / bc:>7.1f}{b2w:>8.2f} ({b2c:5.2f}){diff:>12.1e}{'yes' if same else 'NO':>6}"
+        )
+    print(
+        f"all  {int(tot[0]):>7}{tot[1]:>8.2f} ({tot[4]:5.2f}){tot[2]:>8.2f} ({tot[5]:5.2f})"
+        f"{tot[1] / tot[2]:>7.1f}{tot[4] / tot[5]:>7.1f}{tot[3]:>8.2f} ({tot[6]:5.2f})"
+    )
+    print(f"load average after: {load()}")
 
 
 if __name__ == "__main__":

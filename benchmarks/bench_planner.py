@@ -1,7 +1,8 @@
 """Benchmark: planning time of every planner on the paper's five cases and the scaling family.
 
 Targets: LCGP plans all five cases, the time of the five together (roadmap and all orderings
-included) at most 3 s on a 2-core machine, and 100 robots in under 60 s.
+included) at most 1.5 s on a 2-core machine, and 100 robots with one ordering in under 20 s
+(``benchmarks/bench_scaling.py`` adds 200 robots and the comparison with A* per team size).
 Run: python benchmarks/bench_planner.py [--planners lcgp,astar,...] [--scale] [--scale-only]
   [--paper-rules] [--order file|auto] [--anchor-release 0|auto|K] [--scale-anchor-release K]
   [--time-limit S]
@@ -104,7 +105,7 @@ def main() -> None:
         totals = run(CASES, names, options, args.repeat)
         print()
         for name, total in totals.items():
-            extra = f"  (target 3 s: {total / 3.0:.2f}x)" if name == "lcgp" else ""
+            extra = f"  (target 1.5 s: {total / 1.5:.2f}x)" if name == "lcgp" else ""
             print(f"five cases, {name:<16} {total:8.3f} s{extra}")
     if args.scale or args.scale_only:
         scale_options = dict(options)
@@ -121,7 +122,7 @@ def main() -> None:
         for n, name, seconds in sorted(SCALE_ROWS, key=lambda row: (row[1], row[0])):
             last = previous.get(name)
             ratio = f"  ({seconds / last[1]:.1f}x the {last[0]}-robot time)" if last else ""
-            target = f"  (target 60 s: {seconds / 60:.2f}x)" if n == 100 else ""
+            target = f"  (target 20 s: {seconds / 20:.2f}x)" if n == 100 else ""
             print(f"{n:>4} robots, {name:<8} {seconds:8.2f} s{ratio}{target}")
             previous[name] = (n, seconds)
 

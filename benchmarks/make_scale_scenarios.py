@@ -16,6 +16,8 @@ import yaml
 
 OUT = Path(__file__).resolve().parent.parent / "data" / "scenarios"
 S = 35.0
+#: Team sizes of the scaling family (scale-<n>robots.yaml).
+SCALE_ROBOTS = (20, 50, 100, 200)
 
 COMMON = {
     "sensing_radius": 8.0,
@@ -144,7 +146,7 @@ def scaled_file(n):
 
 def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
-    files = [case_file(c) for c in CASES] + [scaled_file(n) for n in (20, 50, 100)]
+    files = [case_file(c) for c in CASES] + [scaled_file(n) for n in SCALE_ROBOTS]
     for name, data in files:
         path = OUT / f"{name}.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))

@@ -5,7 +5,8 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
 
 - Model: ``load_scenario``, ``Scenario``, ``LocalizabilityConstraint``, ``RangeNoise``,
   ``World``, ``build_roadmap``, ``bundled_scenarios``
-- Estimation: ``fim_gtsam``, ``localize``, ``Localizer``, ``LocalizationStatus``
+- Estimation: ``fim_gtsam``, ``localize``, ``Localizer``, ``LocalizationStatus``,
+  ``localize_log``, ``LogLocalization``, ``RangeModel``
 - Planning: ``plan``, ``PlanResult``
 - Verification: ``check_trajectories``
 - Monte Carlo: ``evaluate``, ``EvaluationResult``
@@ -28,10 +29,13 @@ _LAZY = {
     "bundled_scenarios": "lcgp_gtsam.model.bundled",
     "LocalizabilityConstraint": "lcgp_gtsam.model.constraints",
     "RangeNoise": "lcgp_gtsam.model.noise",
+    "RangeModel": "lcgp_gtsam.model.noise",
     "World": "lcgp_gtsam.model.world",
     "build_roadmap": "lcgp_gtsam.model.roadmap",
     "fim_gtsam": "lcgp_gtsam.estimation.fim",
     "localize": "lcgp_gtsam.estimation.localize",
+    "localize_log": "lcgp_gtsam.estimation.log_localization",
+    "LogLocalization": "lcgp_gtsam.estimation.log_localization",
     "Localizer": "lcgp_gtsam.estimation.localizer",
     "LocalizationStatus": "lcgp_gtsam.estimation.localizer",
     "plan": "lcgp_gtsam.planning.api",
@@ -49,7 +53,9 @@ __all__ = [
     "LocalizabilityConstraint",
     "LocalizationStatus",
     "Localizer",
+    "LogLocalization",
     "PlanResult",
+    "RangeModel",
     "RangeNoise",
     "Scenario",
     "ScenarioError",
@@ -62,6 +68,7 @@ __all__ = [
     "fim_gtsam",
     "load_scenario",
     "localize",
+    "localize_log",
     "plan",
     "reproduce",
 ]
@@ -70,9 +77,10 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.fim import fim_gtsam
     from lcgp_gtsam.estimation.localize import localize
     from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
+    from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-    from lcgp_gtsam.model.noise import RangeNoise
+    from lcgp_gtsam.model.noise import RangeModel, RangeNoise
     from lcgp_gtsam.model.roadmap import build_roadmap
     from lcgp_gtsam.model.scenario import Scenario
     from lcgp_gtsam.model.schema import load_scenario

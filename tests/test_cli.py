@@ -67,6 +67,10 @@ MINIMAL_ARGS = {
     "plot": ["x"],
     "animate": ["x", "-o", "x.gif"],
     "reproduce": [],
+    "study": ["grid.yaml", "--out", "y"],
+    "export": ["x", "--format", "tum", "--out", "y"],
+    "localize": ["--scenario", "case1", "--ranges", "r.csv", "--out", "y"],
+    "simulate-ranges": ["x", "--out", "y"],
 }
 
 

@@ -17,6 +17,7 @@ import yaml
 
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.model.bundled import find_bundled
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import MAX_ROBOTS, load_scenario, parse_scenario
@@ -205,7 +206,7 @@ def edit_csv(plan: Path, tmp_path: Path, edit) -> Path:
         (lambda s: s + ",3,1.0,1.0\nzz,4,1.0,1.0\n", "robot: empty robot name in data row"),
         (lambda s: s + "r3,999,1.0,1.0,7.0\n", "not a readable CSV"),
         (lambda s: s + "r3\n", "t: must hold whole timesteps"),
-        (lambda s: s + "r3,1000000000,1.0,1.0\n", "timestep 34 is missing"),
+        (lambda s: s + "r3,1000000000,1.0,1.0\n", "timestep {T} is missing"),
         (lambda s: s + "r3,-1,1.0,1.0\n", "negative timestep -1"),
         (lambda s: s + "r3,2.5,1.0,1.0\n", "must hold whole timesteps"),
         (lambda s: s + "r3,1e300,1.0,1.0\n", "must hold whole timesteps"),
@@ -226,7 +227,9 @@ def edit_csv(plan: Path, tmp_path: Path, edit) -> Path:
 def test_bad_trajectories_are_one_line(plan_dir, tmp_path, capsys, edit, expect):
     d = edit_csv(plan_dir, tmp_path, edit)
     line = one_error_line(capsys, ["check", str(d)])
-    assert expect in line
+    # {T}: the plan's own number of timesteps, the first one missing after the huge one
+    steps = len(load_plan_dir(plan_dir)[1][0])
+    assert expect.format(T=steps) in line
 
 
 @pytest.mark.parametrize(

@@ -187,3 +187,46 @@ def test_paper_rules_and_explicit_overrides_reach_every_planner(tmp_path):
     assert lcgp["options"]["order"] == astar["options"]["order"] == "file"
     assert lcgp["options"]["anchor_release"] == 2
     assert lcgp["orderings"][0]["order"] == [r["name"] for r in lcgp["robots"]]
+
+
+def test_dask_gives_the_table_of_a_local_run(tmp_path):
+    """Plans, trials and the trade-off on a Dask cluster: the same table1.csv and tradeoff.csv
+    as a local run, planning times aside."""
+    from collections import Counter
+
+    from dask.distributed import Client, LocalCluster, get_task_stream
+
+    argv = ["reproduce", "--cases", "1", "--trials", "2", "--planners", "lcgp,astar", "-q"]
+    argv += ["--paper-trials", "0", "--no-figures", "--tradeoff-bounds", "0.25"]
+    assert main([*argv, "--out", str(tmp_path / "local")]) == 0
+    with (
+        LocalCluster(
+            n_workers=1, processes=False, threads_per_worker=1, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+        get_task_stream(client) as stream,
+    ):
+        address = cluster.scheduler_address
+        assert main([*argv, "--out", str(tmp_path / "dask"), "--dask", address]) == 0
+    ran = Counter(str(task["key"]).split("-")[0] for task in stream.data)
+    # the two plans and the trade-off's plan ran on the cluster, and the trials too
+    assert ran["plan_job"] == 3 and ran["_dask_chunk"] >= 3
+    for name in ("table1.csv", "tradeoff.csv"):
+        local = pd.read_csv(tmp_path / "local" / name)
+        dask = pd.read_csv(tmp_path / "dask" / name)
+        assert len(local) == (2 if name == "table1.csv" else 1)
+        pd.testing.assert_frame_equal(
+            local.drop(columns="planning_time_s"), dask.drop(columns="planning_time_s")
+        )
+
+
+def test_an_unreachable_scheduler_is_one_error_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("LCGP_DASK_TIMEOUT", "0.5")
+    argv = ["reproduce", "--out", str(tmp_path), "--cases", "1", "--planners", "astar"]
+    assert main([*argv, "--no-figures", "--dask", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("error: --dask: cannot connect to tcp://127.0.0.1:1")
+        and err.count("\n") == 1
+    )
+    assert not (tmp_path / "case1").exists()  # nothing planned before the cluster was there

@@ -47,6 +47,14 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         default="0.5",
         help="std (m) of the perturbation of --init perturbed (default 0.5)",
     )
+    p.add_argument(
+        "--solver",
+        default="gtsam",
+        metavar="gtsam|batched",
+        help="MAP solver: gtsam (default, the reference: GTSAM Levenberg-Marquardt per solve) "
+        "or batched (the same Levenberg-Marquardt in numpy on stacks of solves, much faster; "
+        "falls back to gtsam, with a warning, for estimators it does not model)",
+    )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
     p.add_argument(
         "--dask",
@@ -72,6 +80,19 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         help="how a trial-timestep without an estimate enters ALE/MLE: exclude (default; left "
         "out, reported as availability) or penalty=M (scored at an error of M metres)",
     )
+    p.add_argument(
+        "--estimator",
+        default="snapshot",
+        help="snapshot (default: per-timestep MAP, as the paper), smoothing (the whole "
+        "trajectory with simulated odometry, batch LM) or isam2 (the same online, filtered)",
+    )
+    p.add_argument(
+        "--odometry-sigma",
+        default="0.1",
+        metavar="S",
+        help="std (m) per axis per step of the simulated odometry of --estimator smoothing "
+        "or isam2 (default 0.1)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -84,6 +105,9 @@ _OPTION_FIELDS = (
     "resume",
     "dask",
     "unlocalizable",
+    "solver",
+    "estimator",
+    "odometry_sigma",
 )
 
 
@@ -192,6 +216,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     workers = _int(args.workers, "--workers")
     init_sigma = _float(args.init_sigma, "--init-sigma")
     unlocalizable = _unlocalizable(args.unlocalizable)
+    odometry_sigma = _float(args.odometry_sigma, "--odometry-sigma")
     scenario, traj, default_out = _load(args)
     out = Path(args.out) if args.out else default_out
     if not args.out and args.plan_dir is None:  # say where, before the trials run
@@ -213,6 +238,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             init_sigma=init_sigma,
             unlocalizable=unlocalizable,
             plan_fingerprint=fingerprint,
+            solver=args.solver,
+            estimator=args.estimator,
+            odometry_sigma=odometry_sigma,
         )
     except InputError as exc:
         if exc.field in _OPTION_FIELDS:  # name the option the user typed, not the parameter
@@ -240,8 +268,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     print(
         f"scenario   {s['scenario']}: {s['robots']} robots ({s['non_anchors']} non-anchors), "
         f"{s['evaluated_timesteps']} timesteps evaluated, {s['trials']} trials, "
-        f"init {s['init']}, seed {s['seed']}"
+        f"init {s['init']}, seed {s['seed']}, solver {s['solver_used']}"
     )
+    if s["estimator"] != "snapshot":
+        print(
+            f"estimator  {s['estimator']} with odometry (sigma {s['odometry_sigma']:g} m "
+            "per axis per step)"
+        )
     print(f"variant    {variant}")
     print(f"ALE        {_stat(s['ale'])}")
     print(f"MLE        {_stat(s['mle'])}")
@@ -260,8 +293,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     crlb_txt = "n/a" if not math.isfinite(crlb) else f"{crlb:.4f} m"
     print(f"CRLB       mean {crlb_txt} (per-robot RMS bound); RMS error {s['rms_error']:.4f} m")
     print(f"LC         {s['lc_violating_timesteps']} timestep(s) violate the constraint")
+    undetermined = (
+        "with singular F"
+        if s["estimator"] == "snapshot"
+        else f"left undetermined by the {s['estimator']} graph"
+    )
     print(
-        f"unlocal.   {s['unlocalizable_timesteps']} timestep(s) with singular F; "
+        f"unlocal.   {s['unlocalizable_timesteps']} timestep(s) {undetermined}; "
         f"{s['unlocalizable_solves']} trial-timestep(s) without an estimate "
         f"({s['solver_failures']} solver failure(s))"
     )

@@ -42,6 +42,9 @@ COMMAND_MODULES = (
     "lcgp_gtsam.cli.plot",
     "lcgp_gtsam.cli.animate",
     "lcgp_gtsam.cli.reproduce",
+    "lcgp_gtsam.cli.study",
+    "lcgp_gtsam.cli.export",
+    "lcgp_gtsam.cli.localize",
 )
 
 #: Help text of every positional argument or option that names a scenario.

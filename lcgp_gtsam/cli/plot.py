@@ -1,6 +1,8 @@
-"""``lcgp plot``: the figures of a plan directory (and of its evaluation, when there is one).
+"""``lcgp plot``: the figures of a plan directory (and of its evaluation, when there is one),
+or of a localize result folder.
 
     lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
 
@@ -8,6 +10,11 @@ writes into OUT_DIR (default PLAN_DIR/figures):
     lambda_min.FMT     lambda_min(F) over time with the E-optimality bound
     errors.FMT         (with PLAN_DIR/evaluation) mean error per timestep, its 95% CI, the CRLB
     robot_errors.FMT   (with PLAN_DIR/evaluation) each robot's mean error per timestep
+    localization.FMT   (a localize result folder, with estimates.csv) estimated and true
+                       trajectories with 2-sigma covariance ellipses
+
+A localize result folder is drawn in its scenario: LOCALIZE_DIR/scenario.yaml, else
+``--scenario``, else the ``scenario`` recorded in LOCALIZE_DIR/summary.json.
 
 The figures come from :mod:`lcgp_gtsam.report.figures`, the same functions as in Python. A new
 OUT_DIR is written as a temporary folder beside it and renamed when complete; into an existing
@@ -87,7 +94,11 @@ def output_folder(out: Path) -> Iterator[Path]:
 
 
 def _plot_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("plan_dir", metavar="PLAN_DIR", help="plan directory, as `lcgp plan` writes")
+    p.add_argument(
+        "plan_dir",
+        metavar="PLAN_DIR",
+        help="plan directory, as `lcgp plan` writes, or a localize result folder",
+    )
     p.add_argument(
         "-o",
         "--output",
@@ -97,16 +108,26 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--format", choices=PLOT_FORMATS, default="png", help="image format (default png)"
     )
+    p.add_argument(
+        "--scenario",
+        help="scenario of a localize result folder that holds no scenario.yaml "
+        "(file or bundled name)",
+    )
 
 
 @command(
     "plot",
-    "figures of a plan directory: snapshots, lambda_min, and the evaluation's errors",
+    "figures of a plan directory (snapshots, lambda_min, the evaluation's errors) or of a "
+    "localize result folder (estimates with covariance ellipses)",
     _plot_args,
 )
 def cmd_plot(args: argparse.Namespace) -> int:
     from lcgp_gtsam.report import figures
 
+    if is_localization_dir(Path(args.plan_dir)):
+        return plot_localization(args)
+    if args.scenario is not None:
+        raise InputError("--scenario", "is for a localize result folder; a plan holds its own")
     scenario, traj, meta = load_plan(args.plan_dir)
     plan_dir = Path(args.plan_dir)
     out = Path(args.output) if args.output else plan_dir / "figures"
@@ -155,4 +176,60 @@ def cmd_plot(args: argparse.Namespace) -> int:
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
         print(f"wrote {out / file}")
+    return 0
+
+
+# -- localize result folders ------------------------------------------------------------------
+
+
+def is_localization_dir(directory: Path) -> bool:
+    """A localize result folder: estimates.csv, and no trajectories.csv of a plan."""
+    from lcgp_gtsam.io.export import ESTIMATES
+    from lcgp_gtsam.io.plan_dir import TRAJECTORIES
+
+    return (directory / ESTIMATES).is_file() and not (directory / TRAJECTORIES).is_file()
+
+
+def localization_scenario(directory: Path, given: str | None) -> Any:
+    """The scenario of a localize result folder: its scenario.yaml, ``--scenario``, or the
+    ``scenario`` its summary.json records (a file or bundled name)."""
+    import json
+
+    from lcgp_gtsam.io.export import SUMMARY
+    from lcgp_gtsam.io.plan_dir import SCENARIO
+    from lcgp_gtsam.model.schema import load_scenario
+
+    if given is not None:
+        return load_scenario(given)
+    if (directory / SCENARIO).is_file():
+        return load_scenario(directory / SCENARIO)
+    recorded = None
+    with contextlib.suppress(OSError, ValueError, RecursionError):
+        summary = json.loads((directory / SUMMARY).read_text(encoding="utf-8"))
+        if isinstance(summary, dict) and isinstance(summary.get("scenario"), str):
+            recorded = summary["scenario"]
+    if recorded is not None:
+        with contextlib.suppress(InputError):
+            return load_scenario(recorded)
+    where = f" ({SUMMARY} names {recorded!r}, which cannot be loaded)" if recorded else ""
+    raise InputError(str(directory), f"has no {SCENARIO}{where}: give the scenario with --scenario")
+
+
+def plot_localization(args: argparse.Namespace) -> int:
+    """``lcgp plot`` of a localize result folder: figures/localization.FMT."""
+    from lcgp_gtsam.io.export import ESTIMATES, read_estimates
+    from lcgp_gtsam.report.localization_figure import localization_figure
+
+    directory = Path(args.plan_dir)
+    scenario = localization_scenario(directory, args.scenario)
+    estimates = read_estimates(directory / ESTIMATES)
+    out = Path(args.output) if args.output else directory / "figures"
+    name = f"localization.{args.format}"
+    with output_folder(out) as folder:
+        logger.info("drawing the localization of %s", scenario.name)
+        try:
+            localization_figure(scenario, estimates, path=folder / name)
+        except InputError as exc:  # name the file, not the parameter
+            raise InputError(str(directory / ESTIMATES), exc.problem) from None
+    print(f"wrote {out / name}")
     return 0

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 from lcgp_gtsam.cli.main import command
@@ -62,8 +64,19 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
         type=int,
         help="trials of the paper's metric variant (default trials // 4)",
     )
-    p.add_argument("--workers", type=int, default=1, help="local worker processes")
-    p.add_argument("--dask", metavar="ADDRESS", help="run trials on a Dask cluster")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="local worker processes for the plans and the Monte Carlo trials (default 1: "
+        "plans one after the other, their times measured without other work beside them)",
+    )
+    p.add_argument(
+        "--dask",
+        metavar="ADDRESS",
+        help="run the plans and the trials on a Dask cluster, e.g. tcp://127.0.0.1:8786 "
+        "(the same table, planning times aside)",
+    )
     p.add_argument("--cases", default="1,2,3,4,5", help="comma-separated case numbers")
     p.add_argument(
         "--planners",
@@ -102,6 +115,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
         help=argparse.SUPPRESS,
     )
     p.add_argument("--no-figures", action="store_true")
+    p.add_argument(
+        "--solver",
+        choices=("gtsam", "batched"),
+        default="gtsam",
+        help="Monte Carlo MAP solver: gtsam (the reference, default) or batched (numpy, faster)",
+    )
     p.add_argument(
         "--resume", action="store_true", help="reuse the plans and finished trials already in --out"
     )
@@ -160,4 +179,13 @@ def _run(args: argparse.Namespace, planners: list[str] | None, bounds: list[floa
         anchor_release=None if args.anchor_release is None else _release(args.anchor_release),
         rules="paper" if args.paper_rules else "default",
         resume=args.resume,
+        solver=args.solver,
+        log=_progress_log(args.quiet),
     )
+
+
+def _progress_log(quiet: bool) -> Callable[[str], None]:
+    """One line per finished row on stderr (results go to stdout); nothing with -q."""
+    if quiet:
+        return lambda line: None
+    return lambda line: print(line, file=sys.stderr, flush=True)

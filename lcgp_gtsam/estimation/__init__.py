@@ -24,8 +24,9 @@ from lcgp_gtsam.estimation.localizer import (
     LocalizationStatus,
     Localizer,
 )
+from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
 __all__ = [
     "IncrementalLCChecker",
@@ -35,6 +36,7 @@ __all__ = [
     "LocalizationStatus",
     "Localizer",
     "RangeGraph",
+    "RangeModel",
     "RangeNoise",
     "a_optimality",
     "build_range_graph",
@@ -44,6 +46,7 @@ __all__ = [
     "fim_gtsam",
     "fim_numpy",
     "fim_profile",
+    "gtsam_range_noise",
     "localize",
     "measured_pairs",
     "robot_key",

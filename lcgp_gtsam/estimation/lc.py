@@ -121,6 +121,20 @@ def _psd_small(s: np.ndarray) -> np.ndarray:
     return (s00 >= 0) & (s11 >= 0) & (s22 >= 0) & (m01 >= 0) & (m02 >= 0) & (m12 >= 0) & (det >= 0)
 
 
+#: The entries (p, q), p <= q, of a symmetric d x d matrix, in the order ``_symmetric`` reads.
+_UPPER = {d: [(p, q) for p in range(d) for q in range(p, d)] for d in (2, 3)}
+
+
+def _symmetric(entries: np.ndarray, d: int) -> np.ndarray:
+    """(c, d, d) symmetric matrices from their upper entries (len(_UPPER[d]), c)."""
+    out = np.empty((entries.shape[1], d, d))
+    for e, (p, q) in enumerate(_UPPER[d]):
+        out[:, p, q] = entries[e]
+        if q != p:
+            out[:, q, p] = entries[e]
+    return out
+
+
 def _inv_small(s: np.ndarray) -> np.ndarray:
     """Inverse of a stack of 2x2 (closed form) or 3x3 matrices."""
     if s.shape[-1] == 2:
@@ -136,20 +150,73 @@ def _inv_small(s: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _Geometry:
-    """Candidate-to-planned geometry, planned robots sorted non-anchors first.
+    """Candidate-to-planned geometry as the list of measured pairs, planned robots sorted
+    non-anchors first.
 
-    ``comp[p]`` is the (c, n_planned) array of component p of a_j = sqrt(w_j) (x - x_j) / L_j
-    (zero for non-neighbors). Component-major storage keeps every per-component operation on
-    contiguous memory, which is several times faster than reducing over a trailing axis of 2.
+    Pair k joins candidate ``rows[k]`` and planned robot ``cols[k]`` (closer than the sensing
+    radius); ``vals[p, k]`` is component p of a_j = sqrt(w_j) (x - x_j) / L_j. A candidate
+    typically measures a small fraction of a large planned network, so the cheap stages work on
+    the pairs only; ``dense`` builds the (component-major) arrays of a subset for the matrix
+    stages. Component-major storage keeps every per-component operation on contiguous memory.
     """
 
-    comp: np.ndarray  # (d, c, n_planned)
-    neighbors: np.ndarray  # (c, n_planned) bool
+    rows: np.ndarray  # (P,) candidate of each pair
+    cols: np.ndarray  # (P,) planned robot of each pair (sorted order)
+    vals: np.ndarray  # (d, P)
     coincident: np.ndarray  # (c,) bool: within COINCIDENT_TOLERANCE of a planned robot
+    n_planned: int
+
+    @property
+    def size(self) -> int:
+        return int(self.coincident.shape[0])
+
+    def counts(self) -> np.ndarray:
+        """Planned robots in range of each candidate."""
+        return np.bincount(self.rows, minlength=self.size)
 
     def take(self, idx: np.ndarray) -> _Geometry:
-        """The geometry of a subset of the candidates."""
-        return _Geometry(self.comp[:, idx], self.neighbors[idx], self.coincident[idx])
+        """The geometry of a subset of the candidates (distinct indices)."""
+        where = np.full(self.size, -1, dtype=np.intp)
+        where[idx] = np.arange(len(idx))
+        new = where[self.rows]
+        keep = new >= 0
+        return _Geometry(
+            new[keep], self.cols[keep], self.vals[:, keep], self.coincident[idx], self.n_planned
+        )
+
+    def dense(
+        self, idx: np.ndarray | None = None, columns: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(comp (d, c', k), neighbors (c', k)) for candidates ``idx`` (default: all) and the
+        first ``columns`` planned robots (default: all); zero / False off the pairs."""
+        k = self.n_planned if columns is None else columns
+        rows, cols, vals = self.rows, self.cols, self.vals
+        if columns is not None and columns < self.n_planned:
+            keep = cols < columns
+            rows, cols, vals = rows[keep], cols[keep], vals[:, keep]
+        if idx is None:
+            c = self.size
+        else:
+            c = len(idx)
+            where = np.full(self.size, -1, dtype=np.intp)
+            where[idx] = np.arange(c)
+            rows = where[rows]
+            keep = rows >= 0
+            rows, cols, vals = rows[keep], cols[keep], vals[:, keep]
+        comp = np.zeros((vals.shape[0], c, k))
+        comp[:, rows, cols] = vals
+        neighbors = np.zeros((c, k), dtype=bool)
+        neighbors[rows, cols] = True
+        return comp, neighbors
+
+    @property
+    def comp(self) -> np.ndarray:
+        """The a_j of every candidate and planned robot, (d, c, n_planned)."""
+        return self.dense()[0]
+
+    @property
+    def neighbors(self) -> np.ndarray:
+        return self.dense()[1]
 
     @property
     def a(self) -> np.ndarray:
@@ -226,6 +293,7 @@ class IncrementalLCChecker:
         self._beta = float(constraint.e_bound) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv_pq: np.ndarray | None = None
         self._minv_cm: np.ndarray | None = None
+        self._minv_flat = np.zeros((d, d, 0))
         self._mu = math.inf
         self.e_fallback = False
         if constraint.e_active and m:
@@ -235,6 +303,7 @@ class IncrementalLCChecker:
                 self.e_fallback = True
             else:
                 self._minv_pq = self._component_blocks(minv, n_na, d)
+                self._minv_flat = self._minv_pq.reshape(d, d, n_na * n_na)
                 # Component-major layout (index p * n_na + j) for the bound stage's GEMM.
                 self._minv_cm = np.ascontiguousarray(
                     self._minv_pq.transpose(0, 2, 1, 3).reshape(m, m)
@@ -295,13 +364,15 @@ class IncrementalLCChecker:
         lambda_min(mat) = 1 / lambda_max(inverse) >= 1 / (the inverse's largest absolute row
         sum); only when that certificate is too weak is ``mat - margin I`` factored as well.
         """
-        chol, info = lapack.dpotrf(mat, lower=1, clean=0)
+        chol, info = lapack.dpotrf(mat, lower=1, clean=1)
         if info != 0:
             return None
         inv, info = lapack.dpotri(chol, lower=1)
         if info != 0:
             return None
-        inv = np.tril(inv) + np.tril(inv, -1).T
+        # potri fills the lower triangle; the strict upper one is still the zeros of ``clean``
+        inv = inv + inv.T
+        inv.flat[:: len(inv) + 1] *= 0.5
         if margin > 0 and not float(np.abs(inv).sum(axis=1).max()) * margin < 0.5:
             try:
                 np.linalg.cholesky(mat - margin * np.eye(len(mat)))
@@ -323,17 +394,27 @@ class IncrementalLCChecker:
         return cand
 
     def _geometry(self, cand: np.ndarray) -> _Geometry:
-        """Same arithmetic as ``fim_batch`` so the neighbor sets agree bit for bit."""
+        """Same arithmetic as ``fim_batch`` so the neighbor sets agree bit for bit.
+
+        The squared distances are computed densely; the square root, the neighbor test and
+        the a_j only on the pairs within a hair above the radius squared (a superset: a
+        correctly rounded square root below the radius has its square below this bound).
+        """
         diff = cand.T[:, :, None] - self._sorted_t[:, None, :]  # (d, c, n): x - x_j
         sq = diff[0] * diff[0] + diff[1] * diff[1]
         if self.dimension == 3:
             sq = sq + diff[2] * diff[2]
-        dist = np.sqrt(sq)
-        neighbors = dist < self.sensing_radius
-        coincident = np.any(dist < COINCIDENT_TOLERANCE, axis=1)
-        safe = np.where(neighbors & (dist >= COINCIDENT_TOLERANCE), dist, 1.0)
-        scale = np.where(neighbors, np.sqrt(self.noise.weight(safe)) / safe, 0.0)
-        return _Geometry(comp=diff * scale[None], neighbors=neighbors, coincident=coincident)
+        rows, cols = np.nonzero(sq < self.sensing_radius**2 * (1.0 + 1e-12))
+        dist = np.sqrt(sq[rows, cols])
+        keep = dist < self.sensing_radius
+        rows, cols, dist = rows[keep], cols[keep], dist[keep]
+        close = dist < COINCIDENT_TOLERANCE
+        coincident = np.zeros(cand.shape[0], dtype=bool)
+        coincident[rows[close]] = True
+        safe = np.where(close, 1.0, dist)
+        scale = np.sqrt(self.noise.weight(safe)) / safe
+        vals = diff[:, rows, cols] * scale[None]
+        return _Geometry(rows, cols, vals, coincident, int(sq.shape[1]))
 
     @staticmethod
     def _union_columns(mask_n: np.ndarray) -> np.ndarray:
@@ -408,21 +489,26 @@ class IncrementalLCChecker:
         """E test lambda_min(F_new) >= beta for candidates that passed the Lemma 1 filter."""
         if self.e_fallback:
             return self._full_spectra(geo.a)[:, 0] >= self._beta
-        d, c, _ = geo.comp.shape
+        d, c = self.dimension, geo.size
         n_na, beta = self._n_na, self._beta
         eye = np.eye(d)
-        an = geo.comp[:, :, :n_na]
-        aa = geo.comp[:, :, n_na:]
-        # prod[p][q] = a_p a_q per neighbor; n1 = A_n A_n^T, c0 = A_a A_a^T - beta I.
-        prod: dict[tuple[int, int], np.ndarray] = {}
-        n1 = np.empty((c, d, d))
-        c0 = np.empty((c, d, d))
-        for p in range(d):
-            for q in range(p, d):
-                prod[p, q] = prod[q, p] = an[p] * an[q]
-                n1[:, p, q] = n1[:, q, p] = prod[p, q].sum(axis=1)
-                c0[:, p, q] = c0[:, q, p] = (aa[p] * aa[q]).sum(axis=1)
+        rows, vals = geo.rows, geo.vals
+        anchor_pair = geo.cols >= n_na
+        # per pair a_p a_q for the entries p <= q; n1 = A_n A_n^T and c0 = A_a A_a^T - beta I
+        # summed over the pairs in one bincount (entry, candidate, anchor or not)
+        upper = _UPPER[d]
+        prods = np.empty((len(upper), rows.shape[0]))
+        for e, (p, q) in enumerate(upper):
+            np.multiply(vals[p], vals[q], out=prods[e])
+        key = 2 * rows + anchor_pair
+        keys = (key[None, :] + (2 * c) * np.arange(len(upper))[:, None]).reshape(-1)
+        sums = np.bincount(keys, prods.reshape(-1), minlength=2 * c * len(upper))
+        sums = sums.reshape(len(upper), c, 2)
+        n1 = _symmetric(sums[:, :, 0], d)
+        c0 = _symmetric(sums[:, :, 1], d)
         c0 -= beta * eye
+        prod = {pq: prods[e] for e, pq in enumerate(upper)}
+        prod.update({(q, p): prods[e] for e, (p, q) in enumerate(upper)})
         # Stage 2 (interlacing): the candidate's own block must already clear beta.
         ok = _psd_small(c0 + n1)
         if self._minv_cm is None:  # no planned non-anchors: S = A A^T - beta I exactly
@@ -431,31 +517,36 @@ class IncrementalLCChecker:
         if todo.size == 0:
             return ok
         if not self.screen:
-            ok[todo] = self._e_exact(
-                geo.comp[:, todo, :n_na], geo.neighbors[todo, :n_na], n1[todo], c0[todo]
-            )
+            an, mask_n = geo.dense(todo, n_na)
+            ok[todo] = self._e_exact(an, mask_n, n1[todo], c0[todo])
             return ok
         margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
         # Stage 3a: S >= c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2), no M^-1 product needed.
-        weight = 1.0 / (1.0 + self._mu * (an[:, todo] ** 2).sum(axis=0))  # (ct, n_na)
-        lb = c0[todo] - margin[todo, None, None] * eye
-        for p in range(d):
-            for q in range(p, d):
-                x = (prod[p, q][todo] * weight).sum(axis=1)
-                lb[:, p, q] += x
-                if q != p:
-                    lb[:, q, p] += x
-        todo = todo[~_psd_small(lb)]
+        na_pair = np.flatnonzero(~anchor_pair)
+        pn = prods[:, na_pair]  # (entries, pairs with a non-anchor)
+        sq_norm = pn[0].copy()
+        for e, (p, q) in enumerate(upper):
+            if e and p == q:
+                sq_norm += pn[e]
+        pn *= 1.0 / (1.0 + self._mu * sq_norm)
+        keys = (rows[na_pair][None, :] + c * np.arange(len(upper))[:, None]).reshape(-1)
+        x = np.bincount(keys, pn.reshape(-1), minlength=c * len(upper)).reshape(len(upper), c)
+        lb = c0 - margin[:, None, None] * eye
+        lb += _symmetric(x, d)
+        todo = todo[~_psd_small(lb[todo])]
         if todo.size == 0:
             return ok
         ct = todo.size
         n1, c0, margin = n1[todo], c0[todo], margin[todo]
+        an, mask_n = geo.dense(todo, n_na)  # (d, ct, n_na)
         # Stage 3b: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
         # stored component-major (index p * n_na + j) to match self._minv_cm.
         v = np.empty((d, ct, d, n_na))
         for p in range(d):
-            for r in range(d):
-                v[r, :, p, :] = prod[p, r][todo]
+            for r in range(p, d):
+                np.multiply(an[p], an[r], out=v[r, :, p, :])
+                if r != p:
+                    v[p, :, r, :] = v[r, :, p, :]
         v = v.reshape(d, ct, d * n_na)
         w = _rowwise_gemm(v.reshape(d * ct, -1), self._minv_cm).reshape(d, ct, -1)
         n2 = np.empty((ct, d, d))  # A_n G A_n^T = V^T M^-1 V
@@ -468,10 +559,7 @@ class IncrementalLCChecker:
         accepted = np.any(_psd_small(bounds), axis=0)
         rest = np.flatnonzero(~accepted)
         if rest.size:
-            sel = todo[rest]
-            ok[sel] = self._e_exact(
-                geo.comp[:, sel, :n_na], geo.neighbors[sel, :n_na], n1[rest], c0[rest]
-            )
+            ok[todo[rest]] = self._e_exact(an[:, rest], mask_n[rest], n1[rest], c0[rest])
         return ok
 
     def _e_exact(
@@ -492,7 +580,7 @@ class IncrementalLCChecker:
         graph's degree. Either way a padded slot has a_j = 0: it adds an identity row and
         column to I + G and changes nothing else (padding is exact).
         """
-        c = an.shape[1]
+        d, c = an.shape[0], an.shape[1]
         counts = mask_n.sum(axis=1)
         cols = self._union_columns(mask_n)
         if self._share(cols, counts, an.shape[0]):  # small networks: the whole batch at once
@@ -511,7 +599,9 @@ class IncrementalLCChecker:
             # by non-neighbor columns, whose a_j are zero
             idx = np.argsort(~own, axis=1, kind="stable")[:, :k]  # (cs, k)
             a_own = np.take_along_axis(an[:, sel], idx[None], axis=2)  # (d, cs, k)
-            blocks = self._minv_pq[:, :, idx[:, :, None], idx[:, None, :]]  # type: ignore[index]
+            # one flat take of M^-1's (j, l) blocks: far cheaper than a 2-D fancy index
+            flat = (idx[:, :, None] * self._n_na + idx[:, None, :]).reshape(-1)
+            blocks = np.take(self._minv_flat, flat, axis=2).reshape(d, d, len(sel), k, k)
             out[sel] = self._e_exact_block(a_own, n1[sel], c0[sel], blocks)
         return out
 
@@ -566,28 +656,29 @@ class IncrementalLCChecker:
         trace(P^-1) = trace(F_old^-1) - trace((I + H)^-1 K) (Woodbury) and
         S = A_a A_a^T + A_n Y is the Schur complement of P.
         """
-        d, c, _ = geo.comp.shape
+        d, c = self.dimension, geo.size
         if c == 0:
             return np.zeros(0)
         self._prepare_a()
+        comp, neighbors = geo.dense()
         if self._a_fallback:
-            lam = self._full_spectra(geo.a)
+            lam = self._full_spectra(comp.transpose(1, 2, 0))
             singular = is_singular_spectrum(lam[:, 0], lam[:, -1])
             tr = np.sum(1.0 / np.where(singular[:, None], 1.0, lam), axis=1)
             return np.where(singular, -np.inf, -tr)
         n_na = self._n_na
-        aa = geo.comp[:, :, n_na:]
+        aa = comp[:, :, n_na:]
         s_anchor = np.empty((c, d, d))
         for p in range(d):
             for q in range(p, d):
                 s_anchor[:, p, q] = s_anchor[:, q, p] = (aa[p] * aa[q]).sum(axis=1)
         if self._m == 0:
             return self._a_block(s_anchor, None, None, None)
-        cols = self._union_columns(geo.neighbors[:, :n_na])
+        cols = self._union_columns(neighbors[:, :n_na])
         k = cols.shape[0]
         if k == 0:
             return self._a_block(s_anchor, None, None, None)
-        an = geo.comp[:, :, cols]
+        an = comp[:, :, cols]
         finv = self._sub_blocks(self._finv_pq, cols)  # type: ignore[arg-type]
         finv2 = self._sub_blocks(self._finv2_pq, cols)  # type: ignore[arg-type]
         out = np.empty(c)
@@ -635,7 +726,7 @@ class IncrementalLCChecker:
     # ------------------------------------------------------------------ public API
     def neighbor_counts(self, candidates: np.ndarray) -> np.ndarray:
         """Number of planned robots (anchors included) in sensing range of each candidate."""
-        return self._geometry(self._candidates(candidates)).neighbors.sum(axis=1)
+        return self._geometry(self._candidates(candidates)).counts()
 
     def check(self, candidates: np.ndarray) -> np.ndarray:
         """For each candidate x (c, d): does the planned network plus x satisfy the LC?"""
@@ -644,11 +735,11 @@ class IncrementalLCChecker:
         if self.constraint.is_trivial:
             return ok
         # Lemma 1: fewer than d neighbors -> F_new singular -> both bounds fail.
-        ok &= geo.neighbors.sum(axis=1) >= self.dimension
+        ok &= geo.counts() >= self.dimension
         if self.constraint.e_active:
             idx = np.flatnonzero(ok)
             if idx.size:
-                ok[idx] = self._e_ok(geo.take(idx))
+                ok[idx] = self._e_ok(geo if idx.size == geo.size else geo.take(idx))
         if self.constraint.a_active:
             idx = np.flatnonzero(ok)
             if idx.size:

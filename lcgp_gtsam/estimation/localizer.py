@@ -15,6 +15,14 @@ non-finite estimate or error is ``failed``, a run that used every allowed LM ite
 ``max_iterations``, anything else ``converged``. ``localize`` and the Monte Carlo evaluation
 both solve through it.
 
+With a :class:`~lcgp_gtsam.model.noise.RangeModel` (``range_model=``) the range factors get the
+model's robust kernel (:func:`~lcgp_gtsam.estimation.range_noise.gtsam_range_noise`), its known
+bias is subtracted from every measured range, and the biases it estimates are extra unknowns
+``gtsam.symbol('b', i)`` (one 1-D vector per biased robot, a zero-mean Gaussian prior of
+``bias_prior_sigma`` on each): a range of robots i and j is then a ``gtsam.CustomFactor`` with
+error ``|p_i - p_j| + b_i + b_j - z`` over the biases its ends have. Without a range model the
+graph is exactly the plain one.
+
 Anchors are held by tight priors (``anchor_sigma``, default 1e-6 m) rather than removed as
 constants: GTSAM's point-to-point ``RangeFactor2/3`` needs both ends to be variables, and a
 prior a million times tighter than any range moves an anchor by a negligible amount. Reported
@@ -42,7 +50,8 @@ from lcgp_gtsam.estimation.graph import (
     pair_distances,
     robot_key,
 )
-from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
 
 class LocalizationStatus(StrEnum):
@@ -106,6 +115,11 @@ LM_ABSOLUTE_TOLERANCE = 1e-5
 ANCHOR_SIGMA = 1e-6
 
 
+def bias_key(i: int) -> int:
+    """GTSAM key of the estimated range bias of robot ``i``."""
+    return int(gtsam.symbol("b", i))
+
+
 @dataclass(frozen=True)
 class LMSettings:
     """Levenberg-Marquardt settings: iteration cap and GTSAM's two error tolerances."""
@@ -140,9 +154,12 @@ class LocalizationResult:
 
     ``estimates`` (n, d): anchors at their known positions, NaN rows for the non-anchors when
     the network is unlocalizable or the solve failed. ``final_error``: the graph's nonlinear
-    error (0.5 * sum of squared whitened residuals) at the estimate (NaN without estimate).
-    ``iterations``: LM iterations run. ``truth`` (n, d): the true positions when the caller
-    knows them (``localize`` does); :attr:`errors` and :attr:`rms_error` need them.
+    error (0.5 * sum of squared whitened residuals, robust loss with a kernel) at the estimate
+    (NaN without estimate). ``iterations``: LM iterations run. ``truth`` (n, d): the true
+    positions when the caller knows them (``localize`` does); :attr:`errors` and
+    :attr:`rms_error` need them. ``biases`` (n,): with estimated biases, each robot's total
+    range bias (known + estimated; NaN for robots without one), else None. ``covariances``
+    (n, d, d): marginal covariances when asked for (NaN for anchors and when unavailable).
     """
 
     estimates: np.ndarray
@@ -151,6 +168,8 @@ class LocalizationResult:
     status: LocalizationStatus
     anchors: np.ndarray
     truth: np.ndarray | None = None
+    biases: np.ndarray | None = None
+    covariances: np.ndarray | None = None
 
     @property
     def localized(self) -> bool:
@@ -204,6 +223,11 @@ class Localizer:
     anchor priors. The graph of :meth:`solve` holds one ``RangeFactor2/3`` per pair in ``pairs``
     order, then one ``PriorFactorPoint2/3`` per anchor in index order.
 
+    ``range_model``: robust kernel, known bias and estimated biases of the ranges (see the
+    module docstring); the sigmas stay those of ``sigmas``. With estimated biases a pair with a
+    biased end is a ``gtsam.CustomFactor`` and one ``PriorFactorVector`` per bias follows the
+    anchor priors.
+
     :meth:`for_network` builds one from true positions, a sensing radius and a noise model.
     """
 
@@ -216,6 +240,7 @@ class Localizer:
         *,
         lm: LMSettings | gtsam.LevenbergMarquardtParams | None = None,
         anchor_sigma: float = ANCHOR_SIGMA,
+        range_model: RangeModel | None = None,
     ) -> None:
         if np.ndim(anchors) != 1:
             raise InputError("anchors", f"expected a 1-D bool array, got shape {np.shape(anchors)}")
@@ -273,15 +298,45 @@ class Localizer:
         self._extract = gtsam.utilities.extractPoint2 if d == 2 else gtsam.utilities.extractPoint3
         iso = gtsam.noiseModel.Isotropic.Sigma
         self._keypairs = [(self.keys[i], self.keys[j]) for i, j in pairs_arr.tolist()]
+        if range_model is not None and not isinstance(range_model, RangeModel):
+            raise InputError("range_model", "expected a RangeModel or None")
+        self.range_model = range_model
+        noise_of = iso if range_model is None else lambda _, s: gtsam_range_noise(range_model, s)
         if k and np.all(sig == sig[0]):
-            self._models: list[Any] = [iso(1, float(sig[0]))] * k
+            self._models: list[Any] = [noise_of(1, float(sig[0]))] * k
         else:
-            self._models = [iso(1, s) for s in sig.tolist()]
+            self._models = [noise_of(1, s) for s in sig.tolist()]
+        self._known_bias = 0.0 if range_model is None else float(range_model.bias)
+        self._init_biases(range_model, n)
         prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
         anchor_noise = iso(d, a_sig)
         self._priors = [
             prior(key, p, anchor_noise)
             for key, p in zip(self._anchor_keys, self._anchor_points, strict=True)
+        ]
+
+    def _init_biases(self, range_model: RangeModel | None, n: int) -> None:
+        """Bias unknowns: which robots have one and the bias keys of each pair's factor."""
+        how = "none" if range_model is None else range_model.estimate_bias
+        #: (n,) whether robot i has an estimated bias (all False without bias estimation).
+        self.biased = np.zeros(n, dtype=bool)
+        self._pair_bias_keys: list[list[int]] | None = None
+        self._bias_priors: list[Any] = []
+        if how == "none" or range_model is None:
+            return
+        has = self.anchors.copy() if how == "per_anchor" else np.ones(n, dtype=bool)
+        used = np.zeros(n, dtype=bool)
+        used[self.pairs.reshape(-1)] = True
+        self.biased = has & used
+        self._pair_bias_keys = [
+            [bias_key(v) for v in (i, j) if self.biased[v]] for i, j in self.pairs.tolist()
+        ]
+        self._bias_idx = np.flatnonzero(self.biased)
+        self._bias_keys = [bias_key(i) for i in self._bias_idx.tolist()]
+        prior_noise = gtsam.noiseModel.Isotropic.Sigma(1, float(range_model.bias_prior_sigma))
+        zero = np.zeros(1)
+        self._bias_priors = [
+            gtsam.PriorFactorVector(key, zero, prior_noise) for key in self._bias_keys
         ]
 
     @classmethod
@@ -345,12 +400,23 @@ class Localizer:
             insert(key, p)
         for key, p in zip(self._na_keys, start, strict=True):
             insert(key, p)
+        if self._pair_bias_keys is not None:
+            for key in self._bias_keys:
+                insert(key, np.zeros(1))
         return vals
 
-    def solve(self, ranges: np.ndarray, init: np.ndarray | gtsam.Values) -> LocalizationResult:
+    def solve(
+        self,
+        ranges: np.ndarray,
+        init: np.ndarray | gtsam.Values,
+        *,
+        marginals: bool = False,
+    ) -> LocalizationResult:
         """MAP estimate from measured ``ranges`` (k,), aligned with ``pairs``, by LM from
         ``init``: (n, d) or (m, d) start positions (see :meth:`start_values`) or a ``Values``
-        made by it. Never raises for a GTSAM failure: the status says what happened."""
+        made by it. Never raises for a GTSAM failure: the status says what happened.
+        ``marginals``: also compute the non-anchors' marginal covariances
+        (``gtsam.Marginals``) into ``covariances``."""
         graph = self._graph(self._ranges(ranges))
         start = init if isinstance(init, gtsam.Values) else self.start_values(init)
         try:
@@ -373,7 +439,12 @@ class Localizer:
             if iterations >= self.max_iterations
             else LocalizationStatus.CONVERGED
         )
-        return LocalizationResult(est, final_error, iterations, status, self.anchors)
+        out = LocalizationResult(est, final_error, iterations, status, self.anchors)
+        if self._pair_bias_keys is not None:
+            out.biases = self._read_biases(result)
+        if marginals:
+            out.covariances = self._marginals(graph, result)
+        return out
 
     # ------------------------------------------------------------------ internals
     def _ranges(self, ranges: np.ndarray) -> list[float]:
@@ -387,9 +458,13 @@ class Localizer:
         zl: list[float] = z.tolist()
         if not (math.isfinite(sum(zl)) or np.all(np.isfinite(z))):
             raise InputError("ranges", "contains NaN or infinite values")
+        if self._known_bias != 0.0:
+            zl = (z - self._known_bias).tolist()
         return zl
 
     def _graph(self, z: list[float]) -> gtsam.NonlinearFactorGraph:
+        if self._pair_bias_keys is not None:
+            return self._bias_graph(z)
         graph = gtsam.NonlinearFactorGraph()
         add = graph.add
         factor = self._factor
@@ -399,13 +474,60 @@ class Localizer:
             add(p)
         return graph
 
+    def _bias_graph(self, z: list[float]) -> gtsam.NonlinearFactorGraph:
+        graph = gtsam.NonlinearFactorGraph()
+        add = graph.add
+        factor = self._factor
+        assert self._pair_bias_keys is not None
+        point = "atPoint2" if self.dimension == 2 else "atPoint3"
+        for (ki, kj), zz, model, bkeys in zip(
+            self._keypairs, z, self._models, self._pair_bias_keys, strict=True
+        ):
+            if bkeys:
+                error = _range_bias_error(zz, point, len(bkeys))
+                add(gtsam.CustomFactor(model, [ki, kj, *bkeys], error))
+            else:
+                add(factor(ki, kj, zz, model))
+        for p in self._priors:
+            add(p)
+        for p in self._bias_priors:
+            add(p)
+        return graph
+
+    def _read_biases(self, values: gtsam.Values) -> np.ndarray:
+        out = np.full(self.num_robots, np.nan)
+        for i, key in zip(self._bias_idx.tolist(), self._bias_keys, strict=True):
+            out[i] = float(values.atVector(key)[0]) + self._known_bias
+        return out
+
+    def covariances(self, ranges: np.ndarray, estimates: np.ndarray) -> np.ndarray:
+        """(n, d, d) marginal covariances (``gtsam.Marginals``) of the non-anchors at
+        ``estimates`` (n, d) for measured ``ranges``; NaN for anchors, all NaN when the
+        information is singular. With estimated biases they start at zero (known bias added)."""
+        return self._marginals(self.graph(ranges), self.start_values(estimates))
+
+    def _marginals(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> np.ndarray:
+        n, d = self.num_robots, self.dimension
+        cov = np.full((n, d, d), np.nan)
+        try:
+            marg = gtsam.Marginals(graph, values)
+            for i in self._nonanchors.tolist():
+                cov[i] = marg.marginalCovariance(self.keys[i])
+        except RuntimeError:  # singular information: no marginal exists
+            cov[self._nonanchors] = np.nan
+        return cov
+
     def _read(self, values: gtsam.Values) -> np.ndarray:
         """(n, d) positions of the robots in ``values``, anchors at their known positions.
 
         ``extractPoint2/3`` copies every point in key order, which is robot order because
         ``gtsam.symbol('x', i)`` grows with i; one call instead of one per robot.
         """
-        est = np.array(self._extract(values), dtype=float)
+        if self._pair_bias_keys is not None:  # extractPoint2/3 misreads the 1-D bias vectors
+            at = values.atPoint2 if self.dimension == 2 else values.atPoint3
+            est = np.array([at(key) for key in self.keys], dtype=float)
+        else:
+            est = np.array(self._extract(values), dtype=float)
         if est.shape != self._unknown.shape:  # not the Values of this graph
             raise InputError("values", f"expected {self.num_robots} points, got {est.shape}")
         if self._anchor_idx.size:
@@ -416,3 +538,25 @@ class Localizer:
         return LocalizationResult(
             self._unknown.copy(), float("nan"), iterations, status, self.anchors
         )
+
+
+def _range_bias_error(z: float, point: str, n_bias: int) -> Any:
+    """The error function of a ``gtsam.CustomFactor`` on keys (p_i, p_j, biases...): the range
+    residual ``|p_i - p_j| + sum(b) - z`` and its Jacobians (unit vector, minus it, ones)."""
+    one = np.ones((1, 1))
+
+    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
+        keys = this.keys()
+        at = getattr(values, point)
+        diff = at(keys[0]) - at(keys[1])
+        dist = float(np.linalg.norm(diff))
+        bias = sum(float(values.atVector(keys[2 + b])[0]) for b in range(n_bias))
+        if jacobians is not None:
+            unit = (diff / dist if dist > 0 else np.zeros_like(diff)).reshape(1, -1)
+            jacobians[0] = unit
+            jacobians[1] = -unit
+            for b in range(n_bias):
+                jacobians[2 + b] = one
+        return np.array([dist + bias - z])
+
+    return error

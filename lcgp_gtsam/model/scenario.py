@@ -15,9 +15,27 @@ import numpy as np
 import yaml
 
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
 AXES = ("x", "y", "z")
+
+
+def noise_to_dict(noise: RangeNoise) -> dict[str, Any]:
+    """The scenario's ``noise:`` block; the bias, outlier and NLOS keys only when they are not
+    at their defaults (so the plain model's block, and every fingerprint of it, is unchanged)."""
+    d = RangeNoise()
+    out: dict[str, Any] = {"model": noise.model, "sigma": noise.sigma}
+    if noise.bias != d.bias:
+        out["bias"] = noise.bias
+    if noise.outlier_rate != d.outlier_rate:
+        out["outliers"] = {
+            "rate": noise.outlier_rate,
+            "low": noise.outlier_low,
+            "high": noise.outlier_high,
+        }
+    if noise.nlos_bias != d.nlos_bias or noise.nlos_sigma_scale != d.nlos_sigma_scale:
+        out["nlos"] = {"bias": noise.nlos_bias, "sigma_scale": noise.nlos_sigma_scale}
+    return out
 
 
 class ScenarioWarning(UserWarning):
@@ -128,6 +146,8 @@ class Scenario:
     robots: tuple[Robot, ...]
     sensing_radius: float = 8.0
     noise: RangeNoise = field(default_factory=RangeNoise)
+    #: What the estimator assumes (the YAML ``estimator:`` block); None: matched to ``noise``.
+    estimator: RangeModel | None = None
     constraints: LocalizabilityConstraint = field(
         default_factory=lambda: LocalizabilityConstraint(e_bound=0.25)
     )
@@ -136,6 +156,8 @@ class Scenario:
     seed: int = 0
     order: tuple[str, ...] | None = None
     description: str = ""
+    #: Duration of one timestep in seconds: time = t * dt in exported trajectories and estimates.
+    dt: float = 1.0
 
     # -- derived views ------------------------------------------------------------------------
 
@@ -174,6 +196,11 @@ class Scenario:
             i for i in idx if not self.robots[i].anchor
         ]
 
+    @property
+    def range_model(self) -> RangeModel:
+        """The estimator's range model: the ``estimator:`` block, or matched to ``noise``."""
+        return self.estimator if self.estimator is not None else RangeModel.matched(self.noise)
+
     def circle_obstacles(self) -> np.ndarray:
         """All disc obstacles as an (m, 3) array of (cx, cy, r)."""
         rows = [c for ob in self.obstacles for c in ob.circles()]
@@ -199,7 +226,7 @@ class Scenario:
                 for r in self.robots
             ],
             "sensing_radius": self.sensing_radius,
-            "noise": {"model": self.noise.model, "sigma": self.noise.sigma},
+            "noise": noise_to_dict(self.noise),
             "constraints": {
                 "e_bound": self.constraints.e_bound,
                 "a_bound": self.constraints.a_bound,
@@ -218,6 +245,10 @@ class Scenario:
             out["order"] = list(self.order)
         if self.description:
             out["description"] = self.description
+        if self.estimator is not None:
+            out["estimator"] = self.estimator.to_dict()
+        if self.dt != 1.0:  # omitted at its default, so older plans keep their fingerprints
+            out["dt"] = self.dt
         return out
 
     def to_yaml(self) -> str:

@@ -24,7 +24,14 @@ from scipy.spatial import cKDTree
 from lcgp_gtsam.errors import ScenarioError
 from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-from lcgp_gtsam.model.noise import NOISE_MODELS, RangeNoise
+from lcgp_gtsam.model.noise import (
+    BIAS_ESTIMATIONS,
+    MAX_BIAS,
+    NOISE_MODELS,
+    ROBUST_KERNELS,
+    RangeModel,
+    RangeNoise,
+)
 from lcgp_gtsam.model.scenario import (
     AXES,
     Circle,
@@ -223,6 +230,8 @@ _TOP_KEYS = {
     "seed": False,
     "order": False,
     "description": False,
+    "estimator": False,
+    "dt": False,
 }
 
 
@@ -346,6 +355,7 @@ class _Parser:
         robots = self.robots(top["robots"], dim)
         sensing = self.number(top.get("sensing_radius", 8.0), "sensing_radius", positive=True)
         noise = self.noise(top.get("noise", {}), bounds)
+        estimator = self.estimator(top.get("estimator"), noise, bounds)
         constraints = self.constraints(top.get("constraints", {}))
         radius = self.number(top.get("robot_radius", 0.2), "robot_radius", positive=True)
         roadmap = self.roadmap(top.get("roadmap", {}), bounds)
@@ -354,6 +364,7 @@ class _Parser:
         description = top.get("description", "") or ""
         if not isinstance(description, str):
             raise self.fail("description", "expected a string")
+        dt = self.number(top.get("dt", 1.0), "dt", positive=True)
         scn = Scenario(
             name=name,
             dimension=dim,
@@ -362,12 +373,14 @@ class _Parser:
             robots=robots,
             sensing_radius=sensing,
             noise=noise,
+            estimator=estimator,
             constraints=constraints,
             robot_radius=radius,
             roadmap=roadmap,
             seed=seed,
             order=order,
             description=description,
+            dt=dt,
         )
         self.geometry(scn)
         return scn
@@ -458,23 +471,98 @@ class _Parser:
             )
         return tuple(robots)
 
-    def noise(self, value: Any, bounds: tuple[tuple[float, float], ...]) -> RangeNoise:
-        n = self.mapping(value or {}, "noise", {"model": False, "sigma": False})
-        model = n.get("model", "gaussian")
-        if model not in NOISE_MODELS:
-            choices = " or ".join(NOISE_MODELS)
-            raise self.fail("noise.model", f"unknown model {show(model)} (use {choices})")
+    def noise_sigma(
+        self, n: Mapping[str, Any], fld: str, model: str, default: float, bounds: Any
+    ) -> float:
         if model == "gaussian":  # in metres: relative to the size of the world
             side = max(hi - lo for lo, hi in bounds)
             low, high = MIN_SIGMA_RELATIVE * side, MAX_SIGMA_RELATIVE * side
         else:  # log-normal sigma is relative already
             low, high = MIN_SIGMA_RELATIVE, MAX_LOGNORMAL_SIGMA
-        sigma = self.number(n.get("sigma", 0.25), "noise.sigma", positive=True)
+        sigma = self.number(n.get("sigma", default), f"{fld}.sigma", positive=True)
         if not low <= sigma <= high:
             raise self.fail(
-                "noise.sigma", f"must be in [{low:.3g}, {high:.3g}] for this world, got {sigma:g}"
+                f"{fld}.sigma", f"must be in [{low:.3g}, {high:.3g}] for this world, got {sigma:g}"
             )
-        return RangeNoise(model=model, sigma=sigma)
+        return sigma
+
+    def noise(self, value: Any, bounds: tuple[tuple[float, float], ...]) -> RangeNoise:
+        allowed = {"model": False, "sigma": False, "bias": False, "outliers": False, "nlos": False}
+        n = self.mapping(value or {}, "noise", allowed)
+        model = n.get("model", "gaussian")
+        if model not in NOISE_MODELS:
+            choices = " or ".join(NOISE_MODELS)
+            raise self.fail("noise.model", f"unknown model {show(model)} (use {choices})")
+        sigma = self.noise_sigma(n, "noise", model, 0.25, bounds)
+        d = RangeNoise()
+        lim = MAX_BIAS
+        bias = self.number(n.get("bias", d.bias), "noise.bias", min_=-lim, max_=lim)
+        fo = "noise.outliers"
+        o = self.mapping(n.get("outliers") or {}, fo, {"rate": False, "low": False, "high": False})
+        rate = self.number(o.get("rate", d.outlier_rate), f"{fo}.rate", min_=0.0, max_=1.0)
+        low = self.number(o.get("low", d.outlier_low), f"{fo}.low", min_=-lim, max_=lim)
+        high = self.number(o.get("high", d.outlier_high), f"{fo}.high", min_=-lim, max_=lim)
+        if low > high:
+            raise self.fail(f"{fo}.low", f"must not exceed {fo}.high ({low:g} > {high:g})")
+        fn = "noise.nlos"
+        nl = self.mapping(n.get("nlos") or {}, fn, {"bias": False, "sigma_scale": False})
+        nlos_bias = self.number(nl.get("bias", d.nlos_bias), f"{fn}.bias", min_=-lim, max_=lim)
+        scale = self.number(
+            nl.get("sigma_scale", d.nlos_sigma_scale), f"{fn}.sigma_scale", positive=True, max_=1e6
+        )
+        return RangeNoise(
+            model=model,
+            sigma=sigma,
+            bias=bias,
+            outlier_rate=rate,
+            outlier_low=low,
+            outlier_high=high,
+            nlos_bias=nlos_bias,
+            nlos_sigma_scale=scale,
+        )
+
+    def estimator(
+        self, value: Any, noise: RangeNoise, bounds: tuple[tuple[float, float], ...]
+    ) -> RangeModel | None:
+        """The ``estimator:`` block; missing keys are matched to the ``noise:`` block."""
+        if value is None:
+            return None
+        keys = ("model", "sigma", "bias", "robust", "robust_k", "estimate_bias")
+        allowed = dict.fromkeys((*keys, "bias_prior_sigma"), False)
+        e = self.mapping(value, "estimator", allowed)
+        m = RangeModel.matched(noise)
+        model = e.get("model", m.model)
+        if model not in NOISE_MODELS:
+            choices = " or ".join(NOISE_MODELS)
+            raise self.fail("estimator.model", f"unknown model {show(model)} (use {choices})")
+        sigma = self.noise_sigma(e, "estimator", model, noise.sigma, bounds)
+        lim = MAX_BIAS
+        bias = self.number(e.get("bias", m.bias), "estimator.bias", min_=-lim, max_=lim)
+        robust = e.get("robust", m.robust)
+        if robust not in ROBUST_KERNELS:
+            choices = ", ".join(ROBUST_KERNELS)
+            raise self.fail("estimator.robust", f"unknown kernel {show(robust)} (use {choices})")
+        k_raw = e.get("robust_k")
+        k = None if k_raw is None else self.number(k_raw, "estimator.robust_k", positive=True)
+        how = e.get("estimate_bias", m.estimate_bias)
+        if how not in BIAS_ESTIMATIONS:
+            choices = ", ".join(BIAS_ESTIMATIONS)
+            raise self.fail("estimator.estimate_bias", f"unknown value {show(how)} (use {choices})")
+        prior = self.number(
+            e.get("bias_prior_sigma", m.bias_prior_sigma),
+            "estimator.bias_prior_sigma",
+            positive=True,
+            max_=lim,
+        )
+        return RangeModel(
+            model=model,
+            sigma=sigma,
+            bias=bias,
+            robust=robust,
+            robust_k=k,
+            estimate_bias=how,
+            bias_prior_sigma=prior,
+        )
 
     def constraints(self, value: Any) -> LocalizabilityConstraint:
         allowed = {

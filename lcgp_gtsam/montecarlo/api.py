@@ -10,12 +10,14 @@ interrupted-then-resumed run give identical output.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import math
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +30,7 @@ from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.io.atomic import FolderLock
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
 from lcgp_gtsam.montecarlo.executors import (
@@ -40,7 +43,10 @@ from lcgp_gtsam.montecarlo.executors import (
     run_serial,
 )
 from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
-from lcgp_gtsam.montecarlo.trials import INITS, ChunkResult, TrialSetup, make_setup
+from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
+from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
+from lcgp_gtsam.montecarlo.trajectory_trials import check_estimator
+from lcgp_gtsam.montecarlo.trials import INITS, SOLVERS, ChunkResult, TrialSetup, make_setup
 
 #: Bumped whenever a change would alter the numbers, so stale chunk files are never resumed.
 RESULTS_FORMAT = 1
@@ -169,6 +175,26 @@ def _check_memory(trials: int, steps: int, non_anchors: int) -> None:
         )
 
 
+def batched_unsupported(scenario: Scenario) -> str | None:
+    """Why the batched solver cannot reproduce the GTSAM solves of ``scenario``, or None.
+
+    It solves plain least squares on the ranges with the simulated noise's first-order sigmas
+    (Gaussian or log-normal, 2-D or 3-D). An ``estimator:`` with a robust kernel, a range bias
+    (known or estimated) or another model or sigma than the noise's is left to GTSAM.
+    """
+    model = scenario.range_model
+    if model.robust != "none":
+        return f"the estimator's robust kernel ({model.robust}) is not supported"
+    if model.estimate_bias != "none":
+        return f"estimating range biases ({model.estimate_bias}) is not supported"
+    if model.bias != 0.0:
+        return "a known range bias is not supported"
+    noise = scenario.noise
+    if (model.model, model.sigma) != (noise.model, noise.sigma):
+        return "an estimator model or sigma other than the noise's is not supported"
+    return None
+
+
 def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
     """The plan fingerprint of trajectories given as an array rather than a plan directory:
     :func:`~lcgp_gtsam.io.plan_dir.plan_fingerprint` of their CSV, without a planner."""
@@ -196,6 +222,10 @@ def evaluate(
     dask_address: str | None = None,
     unlocalizable: str | tuple[str, float] = "exclude",
     plan_fingerprint: str | None = None,
+    solver: str = "gtsam",
+    estimator: str = "snapshot",
+    odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
+    range_model: RangeModel | None = None,
 ) -> EvaluationResult:
     """Monte Carlo MAP localization of ``trajectories`` (n, T, d) in ``scenario``.
 
@@ -209,16 +239,37 @@ def evaluate(
     here) or a ``dask.distributed.Client`` (used and left open); ``dask_address`` is the older
     name of the same argument. ``out_dir``: write chunk files while running and the result files
     at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
-    chunk file (default: about four chunks per worker, at most 10). ``progress``: a progress bar
+    chunk file (default: about four chunks per worker, at most 10; with the batched solver one
+    chunk per worker, at most 50, as it solves a chunk's problems together). ``progress``: a
+    progress bar
     (a widget in a notebook, text on stderr elsewhere). ``unlocalizable``: how a trial-timestep
     without an estimate enters ALE, MLE and the per-timestep error statistics: "exclude" (left
-    out; the default) or ``("penalty", metres)`` (scored at that timestep error). Either way
+    out; the default) or ``("penalty", metres)`` (scored at that timestep error). ``solver``:
+    "gtsam" (the default and the reference: one GTSAM Levenberg-Marquardt per solve) or
+    "batched" (the same Levenberg-Marquardt in numpy on stacks of problems, much faster; see
+    :mod:`lcgp_gtsam.montecarlo.batched`). What the batched solver does not model (a robust
+    kernel, a known or estimated range bias, an estimator whose sigmas differ from the
+    simulated noise's) runs on GTSAM instead, with a warning; the summary records the solver
+    asked for (``solver``) and the one used (``solver_used``). Either way
     ``availability`` reports the fraction of trial-timesteps localized. ``plan_fingerprint``
     identifies the plan scored (plan.json's ``fingerprint``; computed from the trajectories and
     the scenario when not given); it is recorded in the summary and the chunk files. One
     ``out_dir`` is written by one evaluation at a time (a lock file; a second one is refused).
     Evaluations whose tables would exceed the machine's physical memory are refused. Bad
     arguments raise ``InputError``.
+
+    ``estimator``: "snapshot" (the default: per-timestep MAP from that timestep's ranges, the
+    paper's evaluation), "smoothing" (the whole team trajectory in one GTSAM graph with
+    simulated odometry, batch Levenberg-Marquardt) or "isam2" (the same graph solved online
+    with ISAM2; the estimate at t is the filtered one); see
+    :mod:`lcgp_gtsam.montecarlo.trajectory_trials`. ``odometry_sigma``: the simulated
+    odometry's std in metres per axis per step (trajectory estimators only). The trajectory
+    estimators draw the same ranges as the snapshot one for the same seed, run on GTSAM (with
+    ``solver="batched"`` a warning says so) and do not support ``paper_metrics``.
+    ``range_model``: what the estimator assumes (robust kernel, known bias, model and sigma),
+    instead of the scenario's ``estimator:`` block (default; matched to the simulated noise
+    when there is none): e.g. outliers simulated by the scenario's noise and a Huber kernel in
+    the estimator. Estimator, odometry sigma and range model are recorded in the summary.
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
@@ -232,6 +283,18 @@ def evaluate(
     workers = _check_int(workers, "workers", 1)
     if init not in INITS:
         raise InputError("init", f"unknown init {init!r} (use {', '.join(INITS)})")
+    if not isinstance(solver, str) or solver not in SOLVERS:
+        raise InputError("solver", f"unknown solver {solver!r} (use {' or '.join(SOLVERS)})")
+    estimator = check_estimator(estimator)
+    odometry_sigma = check_odometry_sigma(odometry_sigma)
+    if range_model is not None and not isinstance(range_model, RangeModel):
+        raise InputError("range_model", f"expected a RangeModel, got {type(range_model).__name__}")
+    if estimator != "snapshot" and paper_metrics:
+        raise InputError(
+            "estimator",
+            f"{estimator} estimates whole trajectories; the paper's variant (paper_metrics) "
+            "averages snapshot solves: use estimator snapshot",
+        )
     if (
         isinstance(init_sigma, bool)
         or not isinstance(init_sigma, int | float)
@@ -259,6 +322,26 @@ def evaluate(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
         )
 
+    model = scenario.range_model if range_model is None else range_model
+    if range_model is not None:
+        scenario = dataclasses.replace(scenario, estimator=range_model)
+    matched = model == RangeModel.matched(scenario.noise)
+    solver_used = solver
+    if solver == "batched" and estimator != "snapshot":
+        solver_used = "gtsam"
+        warnings.warn(
+            f"solver batched: the {estimator} estimator runs on GTSAM; solving with GTSAM",
+            UserWarning,
+            stacklevel=2,
+        )
+    elif solver == "batched":
+        reason = batched_unsupported(scenario)
+        if reason is not None:
+            solver_used = "gtsam"
+            warnings.warn(
+                f"solver batched: {reason}; solving with GTSAM instead", UserWarning, stacklevel=2
+            )
+
     began = time.perf_counter()
     setup = make_setup(
         traj,
@@ -268,6 +351,11 @@ def evaluate(
         init=init,
         init_sigma=float(init_sigma),
         paper_metrics=paper_metrics,
+        solver=solver_used,
+        range_model=None if matched else model,
+        obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
+        estimator=estimator,
+        odometry_sigma=odometry_sigma,
     )
     S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
     estimates = np.full((trials, S, m, d), np.nan)
@@ -296,12 +384,27 @@ def evaluate(
         "sensing_radius": scenario.sensing_radius,
         "results_format": RESULTS_FORMAT,
     }
+    if solver_used != "gtsam":  # GTSAM runs keep the fingerprints (and chunk files) they had
+        settings["solver"] = solver_used
+    # the same for the estimator settings: recorded in the fingerprint when not the defaults
+    if estimator != "snapshot":
+        settings["estimator"] = estimator
+        settings["odometry_sigma"] = odometry_sigma
+    if not matched:
+        settings["range_model"] = model.to_dict()
+    if not scenario.noise.ideal:
+        settings["noise"] = dataclasses.asdict(scenario.noise)
     chunk_settings = {**settings, "trials": trials}
     settings_fp = hashlib.sha256(
         json.dumps({**chunk_settings, "setup": setup.token}, sort_keys=True).encode()
     ).hexdigest()
     settings = {
         **settings,
+        "solver": solver,
+        "solver_used": solver_used,
+        "estimator": estimator,
+        "odometry_sigma": odometry_sigma if estimator != "snapshot" else None,
+        "range_model": model.to_dict(),
         "unlocalizable_penalty_m": penalty,
         "plan_fingerprint": plan_fingerprint,
         "settings_fingerprint": settings_fp,
@@ -361,7 +464,7 @@ def _run(
     """Run the ``todo`` trials on the chosen executor, saving and filling each chunk."""
     computed = 0
     parallelism = dask_threads(client) if client is not None else workers
-    size = chunk_trials or auto_chunk_trials(trials, parallelism)
+    size = chunk_trials or auto_chunk_trials(trials, parallelism, setup.solver)
     chunks = plan_chunks(todo, seeds, size)
     if not chunks:
         results: Any = iter(())
@@ -533,6 +636,11 @@ def assemble(
         "sensing_radius": scenario.sensing_radius,
         "e_optimality": c.e_bound,
         "a_optimality": c.a_bound,
+        "solver": settings.get("solver", "gtsam"),
+        "solver_used": settings.get("solver_used", "gtsam"),
+        "estimator": settings.get("estimator", "snapshot"),
+        "odometry_sigma": settings.get("odometry_sigma"),
+        "range_model": settings.get("range_model"),
         "plan_fingerprint": settings.get("plan_fingerprint"),
         "settings_fingerprint": settings.get("settings_fingerprint"),
         "lcgp_gtsam_version": __version__,

@@ -55,9 +55,20 @@ def plan_chunks(
     return chunks
 
 
-def auto_chunk_trials(trials: int, parallelism: int) -> int:
-    """About four chunks per worker (load balance), at most 10 trials (resume granularity)."""
-    return max(1, min(10, math.ceil(trials / (4 * max(1, parallelism)))))
+#: Most trials per chunk the batched solver gets by default: its stacks grow with the chunk
+#: (and every stack pays for its slowest problems' last iterations), while a chunk of this many
+#: trials still takes only seconds (resume granularity).
+BATCHED_CHUNK_TRIALS = 200
+
+
+def auto_chunk_trials(trials: int, parallelism: int, solver: str = "gtsam") -> int:
+    """GTSAM: about four chunks per worker (load balance), at most 10 trials (resume
+    granularity). Batched: one chunk per worker, at most :data:`BATCHED_CHUNK_TRIALS` trials
+    (a chunk is solved as stacks, which pays off with many problems per stack)."""
+    workers = max(1, parallelism)
+    if solver == "batched":
+        return max(1, min(BATCHED_CHUNK_TRIALS, math.ceil(trials / workers)))
+    return max(1, min(10, math.ceil(trials / (4 * workers))))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -99,7 +110,8 @@ def _init_worker(setup: TrialSetup, parent: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
     _WORKER_SETUP = setup
-    solver_for(setup)  # build the GTSAM structures while the parent is still submitting
+    if setup.solver == "gtsam" and setup.trajectory is None:
+        solver_for(setup)  # build the GTSAM structures while the parent is still submitting
 
 
 def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:

@@ -7,7 +7,9 @@ docs/localizability.md section 4 with the timestep's
 sigma = noise.std(true length), ``PriorFactorPoint`` sigma 1e-6 on each anchor, the package's LM
 settings). The trial is one task, because the "previous" start needs the previous timestep's
 estimate. How trials are spread over processes or a Dask cluster is
-:mod:`lcgp_gtsam.montecarlo.executors`' business.
+:mod:`lcgp_gtsam.montecarlo.executors`' business. With ``solver="batched"`` the same problems
+are solved by :mod:`lcgp_gtsam.montecarlo.batched` instead, all the solves of a chunk of trials
+as stacks (:func:`run_trials_batched`), from the same draws.
 
 Reproducibility is the design constraint: trial k uses the generator
 ``default_rng(SeedSequence(seed).spawn(N)[k])`` and nothing else, so its numbers depend only on
@@ -21,6 +23,13 @@ are made in one fixed order:
 2. with ``init="perturbed"`` only: ``rng.standard_normal((ensemble, T, m, d)) * init_sigma``,
    added to the true non-anchor positions as the LM start.
 
+With NLOS effects in the noise (``RangeNoise.needs_world``) the draw of 1. gets the ``blocked``
+mask of the pairs whose segment crosses an obstacle (computed once in the setup). With another
+estimator model than the simulated noise (``range_model``) the Localizer uses its sigmas, robust
+kernel and known bias. The trajectory estimators (``smoothing``, ``isam2``) run from
+:mod:`lcgp_gtsam.montecarlo.trajectory_trials` on the same setup (``trajectory`` set), with
+the same draws 1. and 2. followed by the odometry noise.
+
 Everything that does not depend on the noise is computed once per timestep and shared by all
 trials: measured pairs, true lengths, noise sigmas, the FIM measures (whether F_t is singular)
 and - per worker process - the timestep's ``Localizer`` (keys, noise models, anchor priors) and
@@ -33,17 +42,27 @@ import hashlib
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import gtsam
 import numpy as np
 
 from lcgp_gtsam._blas_threads import single_threaded_blas
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.estimation.graph import measured_pairs, pair_distances
-from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
-from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus, Localizer
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.montecarlo.line_of_sight import blocked_pairs
+from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA
+
+if TYPE_CHECKING:
+    from lcgp_gtsam.montecarlo.trajectory_trials import TrajectoryOptions
 
 INITS = ("truth", "previous", "perturbed")
+#: The MAP solvers of the trials: GTSAM per solve (the reference, the default) or the batched
+#: numpy Levenberg-Marquardt of :mod:`lcgp_gtsam.montecarlo.batched`.
+SOLVERS = ("gtsam", "batched")
 #: The paper's Table I averages this many noisy solves per timestep into one estimate.
 PAPER_ENSEMBLE = 10
 #: Per-process solvers kept at once (one per setup; evaluations of a few plans at a time).
@@ -58,7 +77,8 @@ class TrialSetup:
     of all timesteps concatenated, timestep t at ``offsets[t]:offsets[t+1]``; ``lambda_min`` and
     ``trace_inv`` (T,) the FIM measures of every timestep (:func:`fim_profile`); ``singular[t]``
     whether F_t is singular (no solve then); ``steps`` the evaluated timesteps. ``token`` is a
-    content hash, the key of the per-process cache of GTSAM objects.
+    content hash, the key of the per-process cache of GTSAM objects. ``solver`` one of
+    :data:`SOLVERS`.
     """
 
     token: str
@@ -76,6 +96,13 @@ class TrialSetup:
     init: str
     init_sigma: float
     ensemble: int
+    solver: str = "gtsam"
+    #: The estimator's range model when it is not the one matched to ``noise`` (else None).
+    range_model: RangeModel | None = None
+    #: (sum_t E_t,) NLOS mask of the measured pairs, when the noise has NLOS effects.
+    blocked: np.ndarray | None = None
+    #: The trajectory estimator's options (None: snapshot, the per-timestep Localizer).
+    trajectory: TrajectoryOptions | None = None
 
     @property
     def nonanchors(self) -> np.ndarray:
@@ -119,10 +146,20 @@ def make_setup(
     init: str,
     init_sigma: float,
     paper_metrics: bool,
+    solver: str = "gtsam",
+    range_model: RangeModel | None = None,
+    obstacles: Any = None,
+    estimator: str = "snapshot",
+    odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
 ) -> TrialSetup:
     """Per-timestep precomputation shared by every trial (and the FIM measures for the metrics).
 
-    Raises ``InputError`` for coincident robots within range (undefined FIM).
+    ``range_model``: the estimator's model when it differs from the matched one (its sigmas,
+    kernel and bias are used); ``obstacles``: the shapely footprints NLOS ranges cross (used
+    when the noise has NLOS effects); ``estimator``: "snapshot" or a trajectory estimator of
+    :mod:`lcgp_gtsam.montecarlo.trajectory_trials` (``singular`` then marks the timesteps the
+    trajectory graph leaves undetermined). Raises ``InputError`` for coincident robots within
+    range (undefined FIM).
     """
     traj = np.asarray(trajectories, float)
     positions = np.ascontiguousarray(np.transpose(traj, (1, 0, 2)))
@@ -138,9 +175,35 @@ def make_setup(
         if T
         else np.zeros(0)
     )
-    sigmas = np.asarray(noise.std(lengths), dtype=float).reshape(-1)
+    weights_of = noise if range_model is None else range_model
+    sigmas = np.asarray(weights_of.std(lengths), dtype=float).reshape(-1)
+    blocked = None
+    if obstacles is not None and noise.needs_world:
+        blocked = np.concatenate(
+            [blocked_pairs(obstacles, positions[t], p) for t, p in enumerate(per_t)]
+        )
     steps = np.arange(T - 1 if paper_metrics else T, dtype=np.int64)
     ensemble = PAPER_ENSEMBLE if paper_metrics else 1
+    if solver not in SOLVERS:
+        raise InputError("solver", f"unknown solver {solver!r} (use {' or '.join(SOLVERS)})")
+    trajectory = None
+    anc = np.asarray(anchors, bool)
+    if estimator != "snapshot":
+        from lcgp_gtsam.montecarlo.trajectory_trials import (
+            trajectory_options,
+            undetermined_timesteps,
+        )
+
+        trajectory = trajectory_options(
+            positions, anc, offsets, pairs, sigmas, estimator, odometry_sigma
+        )
+        singular = undetermined_timesteps(trajectory, anc)
+    # extras only when not at their defaults, so that the default setup keeps its token
+    extra = f"{noise.model}|{noise.sigma!r}|{init}|{init_sigma!r}|{ensemble}"
+    extra += "" if solver == "gtsam" else f"|{solver}"
+    extra += "" if noise.ideal else f"|{noise!r}"
+    extra += "" if range_model is None else f"|{range_model!r}"
+    extra += "" if trajectory is None else f"|{estimator}|{float(odometry_sigma)!r}"
     token = _fingerprint(
         positions,
         anchors.astype(np.int8),
@@ -148,7 +211,8 @@ def make_setup(
         lengths,
         sigmas,
         steps,
-        extra=f"{noise.model}|{noise.sigma!r}|{init}|{init_sigma!r}|{ensemble}",
+        *(() if blocked is None else (blocked,)),
+        extra=extra,
     )
     return TrialSetup(
         token=token,
@@ -166,6 +230,10 @@ def make_setup(
         init=init,
         init_sigma=float(init_sigma),
         ensemble=ensemble,
+        solver=solver,
+        range_model=range_model,
+        blocked=blocked,
+        trajectory=trajectory,
     )
 
 
@@ -191,7 +259,13 @@ class _Solver:
             if setup.singular[t]:
                 continue
             a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
-            loc = Localizer(anchors, pos[t, anchors], setup.pairs[a:b], setup.sigmas[a:b])
+            loc = Localizer(
+                anchors,
+                pos[t, anchors],
+                setup.pairs[a:b],
+                setup.sigmas[a:b],
+                range_model=setup.range_model,
+            )
             self.localizers[t] = loc
             self.truth_values[t] = loc.start_values(pos[t, ~anchors])
 
@@ -225,7 +299,8 @@ def run_trial(
     solver = solver_for(setup)
     rng = np.random.default_rng(seed)
     ens = setup.ensemble
-    z = setup.noise.sample(np.broadcast_to(setup.lengths, (ens, setup.lengths.shape[0])), rng)
+    shape = (ens, setup.lengths.shape[0])
+    z = setup.noise.sample(np.broadcast_to(setup.lengths, shape), rng, blocked=setup.blocked)
     T = setup.positions.shape[0]
     na = setup.nonanchors
     m, d = na.shape[0], setup.dimension
@@ -285,12 +360,227 @@ def run_trial(
 def run_chunk(
     setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
 ) -> ChunkResult:
-    """Run several trials in a row (the unit of parallel work and of the chunk files)."""
+    """Run several trials in a row (the unit of parallel work and of the chunk files); with
+    ``setup.solver == "batched"`` all their solves as stacks (:func:`run_trials_batched`)."""
+    if setup.solver == "batched":
+        with single_threaded_blas():
+            est, status, iters = run_trials_batched(setup, seeds)
+        return ChunkResult(
+            trials=np.asarray(trials, dtype=np.int64),
+            estimates=est,
+            status=status,
+            iterations=iters,
+        )
+    run = run_trial
+    if setup.trajectory is not None:
+        from lcgp_gtsam.montecarlo.trajectory_trials import run_trajectory_trial as run
     with single_threaded_blas():  # small matrices, often beside other workers
-        outs = [run_trial(setup, s) for s in seeds]
+        outs = [run(setup, s) for s in seeds]
     return ChunkResult(
         trials=np.asarray(trials, dtype=np.int64),
         estimates=np.stack([o[0] for o in outs]),
         status=np.stack([o[1] for o in outs]),
         iterations=np.stack([o[2] for o in outs]),
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# The batched solver: every solve of a chunk of trials as stacks of numpy LM problems.
+
+#: Memory a stack of batched problems may take (bytes); larger evaluations run several stacks.
+BATCH_BYTES = 64 * 2**20
+
+
+def _draws(
+    setup: TrialSetup, seeds: Sequence[np.random.SeedSequence]
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Every trial's noisy ranges (N, ensemble, sum_t E_t) and LM start perturbations
+    (N, ensemble, T, m, d) or None, drawn exactly as :func:`run_trial` draws them."""
+    ens = setup.ensemble
+    T, m, d = setup.positions.shape[0], setup.nonanchors.shape[0], setup.dimension
+    shape = (ens, setup.lengths.shape[0])
+    zs, perturbs = [], []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        lengths = np.broadcast_to(setup.lengths, shape)
+        zs.append(setup.noise.sample(lengths, rng, blocked=setup.blocked))
+        if setup.init == "perturbed":
+            perturbs.append(rng.standard_normal((ens, T, m, d)) * setup.init_sigma)
+    z = np.stack(zs).reshape(len(seeds), *shape)
+    return z, (np.stack(perturbs) if perturbs else None)
+
+
+def _structures(setup: TrialSetup, steps: list[int]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Pairs (G, K, 2) and weights 1/sigma (G, K) of timesteps ``steps``, padded with weight
+    0 to K, the most pairs of any timestep of the setup (so that a problem's arithmetic does
+    not depend on which timesteps share its stack)."""
+    K = int(np.diff(setup.offsets).max()) if setup.offsets.size > 1 else 0
+    pairs = np.zeros((len(steps), K, 2), dtype=np.int64)
+    weights = np.zeros((len(steps), K))
+    for g, t in enumerate(steps):
+        a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
+        pairs[g, : b - a] = setup.pairs[a:b]
+        weights[g, : b - a] = 1.0 / setup.sigmas[a:b]
+    return pairs, weights, K
+
+
+def _batch_size(setup: TrialSetup, K: int) -> int:
+    """Problems per stack within :data:`BATCH_BYTES`."""
+    D = setup.nonanchors.shape[0] * setup.dimension
+    d = setup.dimension
+    per_problem = 8 * (5 * D * D + (14 + 3 * d + d * d) * max(K, 1))
+    return max(1, BATCH_BYTES // per_problem)
+
+
+def _solve_stacks(
+    setup: TrialSetup,
+    steps: list[int],
+    group: np.ndarray,
+    ranges: np.ndarray,
+    start: np.ndarray,
+    lm: LMSettings,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Solve problems (structure index ``group`` into ``steps``, sorted) in stacks of bounded
+    memory: (B, m, d) estimates (NaN when failed), (B,) status codes, (B,) iterations.
+
+    The stacks take the problems in the order of their structure's number of ranges, and a
+    stack pads its ranges only to the most of its own structures (padding is trailing zero
+    weight, which changes no problem's arithmetic)."""
+    from lcgp_gtsam.montecarlo.batched import solve_range_batch
+
+    pairs, weights, K = _structures(setup, steps)
+    counts = np.array([int(setup.offsets[t + 1] - setup.offsets[t]) for t in steps], dtype=int)
+    rank = np.empty(len(steps), dtype=np.int64)  # structures in the order of their counts
+    by_count = np.argsort(counts, kind="stable")
+    rank[by_count] = np.arange(len(steps))
+    order = np.argsort(rank[group], kind="stable")
+    known = setup.positions[steps]
+    B = group.shape[0]
+    m, d = setup.nonanchors.shape[0], setup.dimension
+    est = np.full((B, m, d), np.nan)
+    status = np.full(B, LocalizationStatus.FAILED.code, dtype=np.int8)
+    iters = np.zeros(B, dtype=np.int32)
+    size = _batch_size(setup, K)
+    for lo in range(0, B, size):
+        sel = order[lo : lo + size]
+        ranked = rank[group[sel]]
+        present = np.unique(ranked)
+        used = by_count[present]  # the structures of this stack, in count order
+        width = int(counts[used].max())
+        sol = solve_range_batch(
+            known[used],
+            setup.nonanchors,
+            pairs[used, :width],
+            weights[used, :width],
+            np.searchsorted(present, ranked),
+            ranges[sel, :width],
+            start[sel],
+            max_iterations=lm.max_iterations,
+            relative_tolerance=lm.relative_tolerance,
+            absolute_tolerance=lm.absolute_tolerance,
+        )
+        ok = sol.finite
+        e = np.full((sel.shape[0], m, d), np.nan)
+        e[ok] = sol.estimates[ok]
+        est[sel] = e
+        iters[sel] = sol.iterations
+        status[sel] = np.where(
+            ~ok,
+            LocalizationStatus.FAILED.code,
+            np.where(
+                sol.iterations >= lm.max_iterations,
+                LocalizationStatus.MAX_ITERATIONS.code,
+                LocalizationStatus.CONVERGED.code,
+            ),
+        )
+    return est, status, iters
+
+
+def _pad_ranges(setup: TrialSetup, z: np.ndarray, t: int, K: int) -> np.ndarray:
+    """The ranges of timestep t from draws z (..., sum_t E_t), padded with 0 to K."""
+    a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
+    out = np.zeros((*z.shape[:-1], K))
+    out[..., : b - a] = z[..., a:b]
+    return out
+
+
+def _combine(
+    est: np.ndarray, status: np.ndarray, iters: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One timestep's result per trial from its ensemble's solves, as :func:`run_trial` does:
+    ``est`` (N, ens, m, d), ``status``/``iters`` (N, ens) -> (N, m, d), (N,), (N,)."""
+    loc_codes = LocalizationStatus.localized_codes()
+    good = np.isin(status, loc_codes)
+    n_good = good.sum(axis=1)
+    if est.shape[1] == 1:
+        mean = est[:, 0].copy()
+    else:
+        total = np.where(good[..., None, None], est, 0.0).sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = total / n_good[:, None, None]
+    mean[n_good == 0] = np.nan
+    any_max = (status == LocalizationStatus.MAX_ITERATIONS.code).any(axis=1)
+    any_unloc = (status == LocalizationStatus.UNLOCALIZABLE.code).any(axis=1)
+    code = np.where(
+        n_good > 0,
+        np.where(
+            any_max, LocalizationStatus.MAX_ITERATIONS.code, LocalizationStatus.CONVERGED.code
+        ),
+        np.where(any_unloc, LocalizationStatus.UNLOCALIZABLE.code, LocalizationStatus.FAILED.code),
+    ).astype(np.int8)
+    return mean, code, iters.sum(axis=1).astype(np.int32)
+
+
+def run_trials_batched(
+    setup: TrialSetup, seeds: Sequence[np.random.SeedSequence]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The trials of ``seeds`` with the batched solver: (N, S, m, d) estimates, (N, S) status,
+    (N, S) iterations, the same quantities :func:`run_trial` gives per trial, from the same
+    draws. "truth" and "perturbed" starts solve every (trial, timestep, ensemble member) of
+    the chunk as independent problems; "previous" solves timestep by timestep, every trial's
+    problems of a timestep as one stack, each started at its trial's latest estimate.
+    """
+    lm = LMSettings()
+    N, ens = len(seeds), setup.ensemble
+    na = setup.nonanchors
+    m, d = na.shape[0], setup.dimension
+    S = setup.steps.shape[0]
+    est_out = np.full((N, S, m, d), np.nan)
+    status_out = np.full((N, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
+    iter_out = np.zeros((N, S), dtype=np.int32)
+    if N == 0:
+        return est_out, status_out, iter_out
+    z, perturb = _draws(setup, seeds)
+    truth = setup.positions[:, na]  # (T, m, d)
+    solve_at = [(k, t) for k, t in enumerate(setup.steps.tolist()) if not setup.singular[t]]
+    if not solve_at:
+        return est_out, status_out, iter_out
+    K = int(np.diff(setup.offsets).max())
+    if setup.init == "previous":
+        last = np.full((N, m, d), np.nan)
+        for k, t in solve_at:
+            start = np.where(np.isnan(last[:, None]), truth[t], last[:, None])
+            start = np.broadcast_to(start, (N, ens, m, d)).reshape(N * ens, m, d)
+            ranges = _pad_ranges(setup, z, t, K).reshape(N * ens, K)
+            e, st, it = _solve_stacks(
+                setup, [t], np.zeros(N * ens, dtype=np.int64), ranges, start, lm
+            )
+            mean, code, total = _combine(
+                e.reshape(N, ens, m, d), st.reshape(N, ens), it.reshape(N, ens)
+            )
+            est_out[:, k], status_out[:, k], iter_out[:, k] = mean, code, total
+            found = np.isin(code, LocalizationStatus.localized_codes())
+            last[found] = mean[found]
+        return est_out, status_out, iter_out
+    steps = [t for _, t in solve_at]
+    G = len(steps)
+    group = np.repeat(np.arange(G), N * ens)  # problems ordered (timestep, trial, member)
+    ranges = np.concatenate([_pad_ranges(setup, z, t, K).reshape(N * ens, K) for t in steps])
+    start = np.broadcast_to(truth[steps][:, None, None], (G, N, ens, m, d))
+    if perturb is not None:  # (N, ens, T, m, d) -> (G, N, ens, m, d)
+        start = start + np.transpose(perturb[:, :, steps], (2, 0, 1, 3, 4))
+    e, st, it = _solve_stacks(setup, steps, group, ranges, start.reshape(-1, m, d), lm)
+    e, st, it = e.reshape(G, N, ens, m, d), st.reshape(G, N, ens), it.reshape(G, N, ens)
+    for g, (k, _) in enumerate(solve_at):
+        est_out[:, k], status_out[:, k], iter_out[:, k] = _combine(e[g], st[g], it[g])
+    return est_out, status_out, iter_out

@@ -7,6 +7,11 @@ interrupted run keeps the rows it finished. The paper's cases are the bundled on
 (``model.bundled``), so it runs from any folder; the planners, their motion models and which
 of them report orderings come from the planner registry.
 
+It is a study (``lcgp_gtsam.study``) with its own files: every plan is made first, on local
+worker processes or on a Dask cluster when asked (``plan_all``; plans are deterministic, so
+the table does not depend on where they ran, planning times aside), then each plan is checked
+and evaluated in table order, the trials on the same workers or cluster.
+
 Layout of ``out``:
 
     table1.csv, table1.md     one row per case and planner, ours beside the paper's numbers
@@ -19,6 +24,7 @@ Layout of ``out``:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -43,7 +49,8 @@ from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import get_planner, plan
 from lcgp_gtsam.planning.registry import planners as registered_planners
 from lcgp_gtsam.planning.registry import rules_preset
-from lcgp_gtsam.planning.result import TIMING_DECIMALS
+from lcgp_gtsam.study.executors import run_tasks
+from lcgp_gtsam.study.tasks import outcome_columns, summary_stat
 from lcgp_gtsam.verify import check_trajectories
 
 #: E-optimality bounds of the case-3 trade-off study.
@@ -77,54 +84,14 @@ class ReproduceResult:
     elapsed: float = 0.0
 
 
-def _stat(summary: dict[str, Any], key: str) -> dict[str, float]:
-    s = summary.get(key) or {}
-    return {
-        k: (float("nan") if s.get(k) is None else float(s[k]))
-        for k in ("mean", "ci95_low", "ci95_high")
-    }
-
-
 def _row(case: int, scn: Scenario, planner: str, res, rep, ev, ev_paper) -> dict[str, Any]:
     row: dict[str, Any] = {
         "case": case,
         "robots": len(scn.robots),
         "env": PAPER_CASE_ENVIRONMENTS.get(case, ""),
         "planner": planner,
-        "success": bool(res.success),
-        # from the value as plan.json stores it, so that a resumed run (which reads plan.json)
-        # writes the same table: rounding 0.1234499 to 4 places directly gives 0.1234, through
-        # the stored 0.12345 it gives 0.1235
-        "planning_time_s": round(round(res.timing["total"], TIMING_DECIMALS), 4),
-        "orderings": res.orderings_tried if _prioritized(planner) else None,
-        "timesteps": res.num_timesteps,
-        "ad_m": round(float(res.path_lengths().mean()), 4) if res.success else float("nan"),
-        "geometry_ok": rep.geometry_ok,
-        "lc_violating_timesteps": rep.lc_violating_timesteps,
-        "min_lambda_min": float(np.min(rep.lambda_min)) if len(rep.lambda_min) else float("nan"),
-        "reason": res.reason or "",
     }
-    for prefix, e in (("", ev), ("variant_", ev_paper)):
-        for metric in ("ale", "mle"):
-            st = _stat(e.summary, metric) if e is not None else _stat({}, metric)
-            row[f"{prefix}{metric}_m"] = st["mean"]
-            if not prefix:
-                row[f"{metric}_ci95_low"] = st["ci95_low"]
-                row[f"{metric}_ci95_high"] = st["ci95_high"]
-    # fraction of trial-timesteps localized: ALE/MLE leave the others out
-    av = _stat(ev.summary, "availability") if ev is not None else _stat({}, "availability")
-    row["availability"] = av["mean"]
-    row["availability_ci95_low"] = av["ci95_low"]
-    row["availability_ci95_high"] = av["ci95_high"]
-    row["crlb_mean_m"] = ev.summary["crlb_mean"] if ev is not None else float("nan")
-    row["unlocalizable_timesteps"] = ev.summary["unlocalizable_timesteps"] if ev else None
-    row["trials"] = ev.summary["trials"] if ev is not None else 0
-    return row
-
-
-def _prioritized(planner: str) -> bool:
-    spec = registered_planners().get(planner)
-    return spec is not None and spec.prioritized
+    return {**row, **outcome_columns(planner, res, rep, ev, ev_paper)}
 
 
 def _with_paper(table: pd.DataFrame) -> pd.DataFrame:
@@ -195,31 +162,66 @@ def table_markdown(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plan_case(
+@dataclass(frozen=True)
+class PlanJob:
+    """One plan of the study: what a worker needs to run ``plan`` (see :func:`plan_job`)."""
+
+    scenario: Scenario
+    planner: str
+    rules: str
+    options: tuple[tuple[str, Any], ...]
+
+
+def plan_job(job: PlanJob) -> Any:
+    """The ``PlanResult`` of ``job`` (runs here, in a worker process or on a Dask worker)."""
+    return plan(job.scenario, job.planner, rules=job.rules, **dict(job.options))
+
+
+def plan_all(
+    jobs: Sequence[PlanJob],
+    *,
+    workers: int = 1,
+    client: Any = None,
+    done: Callable[[int, Any], None] | None = None,
+) -> list[Any]:
+    """Every job's ``PlanResult`` in job order, planned on ``client`` (Dask), on ``workers``
+    local processes or here; ``done(k, result)`` is called as each plan finishes."""
+    results: list[Any] = [None] * len(jobs)
+    finished = run_tasks(plan_job, jobs, workers=workers, client=client)
+    try:
+        for k, res in finished:
+            results[k] = res
+            if done is not None:
+                done(k, res)
+    finally:
+        close = getattr(finished, "close", None)
+        if close is not None:
+            close()
+    return results
+
+
+def _options_for(planner: str, plan_options: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+    # each planner gets the options it takes (anchor_release is LCGP's, order is not the
+    # potential field's, ...)
+    spec = get_planner(planner, field="--planners")
+    return tuple((k, v) for k, v in plan_options.items() if spec.has_option(k))
+
+
+def _check_and_evaluate(
     scn: Scenario,
     planner: str,
+    res: Any,
     plan_dir: Path,
-    source_text: str | None,
     *,
     trials: int,
     paper_trials: int,
     seed: int,
     workers: int,
-    dask_address: str | None,
-    plan_options: dict[str, Any],
-    rules: str = "default",
+    dask: Any,
     resume: bool = False,
+    solver: str = "gtsam",
 ):
-    spec = get_planner(planner, field="--planners")
-    # each planner gets the options it takes (anchor_release is LCGP's, order is not the
-    # potential field's, ...)
-    options = {k: v for k, v in plan_options.items() if spec.has_option(k)}
-    if resume and (plan_dir / PLAN).is_file():
-        res = load_plan_result(plan_dir)
-    else:
-        res = plan(scn, planner, rules=rules, **options)
-        write_plan(plan_dir, res, source_text)
-    rep = check_trajectories(scn, res.trajectories, spec.motion)
+    rep = check_trajectories(scn, res.trajectories, get_planner(planner).motion)
     (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
@@ -229,9 +231,10 @@ def _plan_case(
             trials=trials,
             seed=seed,
             workers=workers,
-            dask_address=dask_address,
+            dask=dask,
             out_dir=plan_dir / "evaluation",
             resume=resume,
+            solver=solver,
         )
         if paper_trials > 0:
             ev_paper = evaluate(
@@ -240,12 +243,13 @@ def _plan_case(
                 trials=paper_trials,
                 seed=seed,
                 workers=workers,
-                dask_address=dask_address,
+                dask=dask,
                 paper_metrics=True,
                 out_dir=plan_dir / "evaluation-paper",
                 resume=resume,
+                solver=solver,
             )
-    return res, rep, ev, ev_paper
+    return rep, ev, ev_paper
 
 
 def run_tradeoff(
@@ -256,55 +260,77 @@ def run_tradeoff(
     trials: int,
     seed: int,
     workers: int,
-    dask_address: str | None,
+    dask_address: Any = None,
     max_orderings: int,
     log: Callable[[str], None],
     lcgp_options: dict[str, Any] | None = None,
+    solver: str = "gtsam",
 ) -> pd.DataFrame:
     """LCGP on one scenario at several E-optimality bounds (the localizability / distance
-    trade-off); stops after the first failure. Plans go to ``out/beta-<b>``, the table to
-    ``tradeoff.csv`` beside ``out``."""
-    rows = []
-    for beta in bounds:
-        s = scn.with_changes(
+    trade-off); the table stops at the first failure. Plans go to ``out/beta-<b>``, the table
+    to ``tradeoff.csv`` beside ``out``. The bounds are planned at once (on ``workers``
+    processes, or on Dask: ``dask_address`` is an address or a ``Client``), then evaluated in
+    order; plans are deterministic, so this gives the table a bound-by-bound run gives."""
+    options = {"max_orderings": max_orderings, **(lcgp_options or {})}
+    rules = options.pop("rules", "default")
+    scenarios = [
+        scn.with_changes(
             constraints={"e_optimality": float(beta), "a_optimality": scn.constraints.a_bound}
         )
-        res = plan(s, "lcgp", max_orderings=max_orderings, **(lcgp_options or {}))
-        row: dict[str, Any] = {
-            "bound": float(beta),
-            "success": bool(res.success),
-            "planning_time_s": round(res.timing["total"], 4),
-            "orderings": res.orderings_tried,
-            "reason": res.reason or "",
-        }
-        if res.success:
-            d = out / f"beta-{beta:g}"
-            write_plan(d, res)
-            ev = evaluate(
-                s,
-                res.trajectories,
-                trials=trials,
-                seed=seed,
-                workers=workers,
-                dask_address=dask_address,
-                out_dir=d / "evaluation",
+        for beta in bounds
+    ]
+    jobs = [PlanJob(s, "lcgp", rules, tuple(options.items())) for s in scenarios]
+    client, owned = _client(dask_address)
+    try:
+        results = plan_all(jobs, workers=workers, client=client)
+        rows = []
+        for beta, s, res in zip(bounds, scenarios, results, strict=True):
+            row: dict[str, Any] = {
+                "bound": float(beta),
+                "success": bool(res.success),
+                "planning_time_s": round(res.timing["total"], 4),
+                "orderings": res.orderings_tried,
+                "reason": res.reason or "",
+            }
+            if res.success:
+                d = out / f"beta-{beta:g}"
+                write_plan(d, res)
+                ev = evaluate(
+                    s,
+                    res.trajectories,
+                    trials=trials,
+                    seed=seed,
+                    workers=workers,
+                    dask=client,
+                    out_dir=d / "evaluation",
+                    solver=solver,
+                )
+                for metric in ("ale", "mle", "ad"):
+                    st = summary_stat(ev.summary, metric)
+                    row[f"{metric}_mean"] = st["mean"]
+                    row[f"{metric}_ci_low"] = st["ci95_low"]
+                    row[f"{metric}_ci_high"] = st["ci95_high"]
+                if res.lambda_min is not None:
+                    row["min_lambda_min"] = float(np.min(res.lambda_min))
+            rows.append(row)
+            log(
+                f"  trade-off beta={beta:g}: {'ok' if res.success else 'failed'} "
+                f"({res.timing['total']:.2f} s)"
             )
-            for metric in ("ale", "mle", "ad"):
-                st = _stat(ev.summary, metric)
-                row[f"{metric}_mean"] = st["mean"]
-                row[f"{metric}_ci_low"] = st["ci95_low"]
-                row[f"{metric}_ci_high"] = st["ci95_high"]
-            if res.lambda_min is not None:
-                row["min_lambda_min"] = float(np.min(res.lambda_min))
-        rows.append(row)
-        log(
-            f"  trade-off beta={beta:g}: {'ok' if res.success else 'failed'} "
-            f"({res.timing['total']:.2f} s)"
-        )
-        pd.DataFrame(rows).to_csv(out.parent / "tradeoff.csv", index=False)
-        if not res.success:
-            break
+            pd.DataFrame(rows).to_csv(out.parent / "tradeoff.csv", index=False)
+            if not res.success:
+                break
+    finally:
+        if owned:
+            client.close()
     return pd.DataFrame(rows)
+
+
+def _client(dask: Any) -> tuple[Any, bool]:
+    """(client or None, whether this call opened it) for an address, a Client or None."""
+    from lcgp_gtsam.montecarlo.executors import dask_client
+
+    return dask_client(dask) if dask is not None else (None, False)
 
 
 def reproduce(
@@ -316,7 +342,7 @@ def reproduce(
     paper_trials: int | None = None,
     seed: int = 0,
     workers: int = 1,
-    dask_address: str | None = None,
+    dask_address: Any = None,
     scenario_dir: str | Path | None = None,
     tradeoff: Sequence[float] | None = DEFAULT_TRADEOFF,
     tradeoff_case: int | None = None,
@@ -326,6 +352,7 @@ def reproduce(
     anchor_release: int | str | None = None,
     rules: str = "default",
     resume: bool = False,
+    solver: str = "gtsam",
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
     """Plan, check and evaluate every case with every planner; write the table and figures.
@@ -340,7 +367,14 @@ def reproduce(
     trade-off study runs on ``tradeoff_case`` (default: case 3 when it is included, else the
     first case). ``resume``: reuse plan directories already in ``out`` and complete their
     evaluations (finished Monte Carlo chunks are kept), so an interrupted run picks up where
-    it stopped.
+    it stopped. ``solver``: the Monte Carlo MAP solver of every evaluation, "gtsam" (the
+    reference) or "batched" (see ``evaluate``).
+
+    Where it runs: every plan first (``workers`` > 1: that many local processes; otherwise
+    one after the other here), then the evaluations, their trials on ``workers`` processes.
+    ``dask_address``: a Dask scheduler address or a ``dask.distributed.Client``; plans and
+    trials then run on that cluster. The table is the same wherever it ran, planning times
+    aside (measured where each plan ran, so under the load of the plans running beside it).
     """
     t_start = time.perf_counter()
     unknown = [c for c in cases if c not in PAPER_CASES]
@@ -363,6 +397,7 @@ def reproduce(
     rows: list[dict[str, Any]] = []
     results: dict[tuple[int, str], Any] = {}
     scenarios: dict[int, Scenario] = {}
+    texts: dict[int, str] = {}
     plan_options: dict[str, Any] = {"max_orderings": max_orderings}
     if order is not None:
         plan_options["order"] = order
@@ -370,25 +405,47 @@ def reproduce(
         plan_options["anchor_release"] = anchor_release
     for case in cases:
         text, source = case_text(case, scenario_dir)
-        scn = parse_scenario(text, source=source)
-        scenarios[case] = scn
-        for planner in planners:
+        scenarios[case] = parse_scenario(text, source=source)
+        texts[case] = text
+    pairs = [(case, planner) for case in cases for planner in planners]
+
+    def plan_dir(case: int, planner: str) -> Path:
+        return out / f"case{case}" / planner
+
+    with contextlib.ExitStack() as stack:
+        # connect first: a scheduler that cannot be reached must not cost the plans
+        client, owned = _client(dask_address)
+        if owned:
+            stack.callback(client.close)
+        for case, planner in pairs:
+            if resume and (plan_dir(case, planner) / PLAN).is_file():
+                results[(case, planner)] = load_plan_result(plan_dir(case, planner))
+        todo = [pair for pair in pairs if pair not in results]
+        jobs = [PlanJob(scenarios[c], p, rules, _options_for(p, plan_options)) for c, p in todo]
+
+        def planned(k: int, res: Any) -> None:
+            case, planner = todo[k]
+            write_plan(plan_dir(case, planner), res, texts[case])
+            results[(case, planner)] = res
+
+        plan_all(jobs, workers=workers, client=client, done=planned)
+        for case, planner in pairs:
             t0 = time.perf_counter()
-            res, rep, ev, ev_paper = _plan_case(
+            res = results[(case, planner)]
+            scn = scenarios[case]
+            rep, ev, ev_paper = _check_and_evaluate(
                 scn,
                 planner,
-                out / f"case{case}" / planner,
-                text,
+                res,
+                plan_dir(case, planner),
                 trials=trials,
                 paper_trials=paper_trials,
                 seed=seed,
                 workers=workers,
-                dask_address=dask_address,
-                plan_options=plan_options,
-                rules=rules,
+                dask=client,
                 resume=resume,
+                solver=solver,
             )
-            results[(case, planner)] = res
             rows.append(_row(case, scn, planner, res, rep, ev, ev_paper))
             table = _with_paper(pd.DataFrame(rows))
             table.to_csv(out / "table1.csv", index=False)
@@ -397,26 +454,27 @@ def reproduce(
             log(
                 f"case {case} {planner:<16} {status}: plan {res.timing['total']:.2f} s, "
                 f"LC-violating timesteps {rep.lc_violating_timesteps}, "
-                f"{time.perf_counter() - t0:.1f} s with evaluation"
+                f"{time.perf_counter() - t0:.1f} s evaluation"
             )
-    table = _with_paper(pd.DataFrame(rows))
+        table = _with_paper(pd.DataFrame(rows))
 
-    tradeoff_df = None
-    if tradeoff and tradeoff_case in scenarios and "lcgp" in planners:
-        log(f"trade-off study on case {tradeoff_case}")
-        lcgp_options = {k: v for k, v in plan_options.items() if k != "max_orderings"}
-        tradeoff_df = run_tradeoff(
-            scenarios[tradeoff_case],
-            out / "tradeoff",
-            tradeoff,
-            trials=trials,
-            seed=seed,
-            workers=workers,
-            dask_address=dask_address,
-            max_orderings=min(3, max_orderings),
-            log=log,
-            lcgp_options={**lcgp_options, "rules": rules},
-        )
+        tradeoff_df = None
+        if tradeoff and tradeoff_case in scenarios and "lcgp" in planners:
+            log(f"trade-off study on case {tradeoff_case}")
+            lcgp_options = {k: v for k, v in plan_options.items() if k != "max_orderings"}
+            tradeoff_df = run_tradeoff(
+                scenarios[tradeoff_case],
+                out / "tradeoff",
+                tradeoff,
+                trials=trials,
+                seed=seed,
+                workers=workers,
+                dask_address=client,
+                max_orderings=min(3, max_orderings),
+                log=log,
+                lcgp_options={**lcgp_options, "rules": rules},
+                solver=solver,
+            )
 
     written: list[Path] = []
     if figures:

@@ -14,10 +14,12 @@ into a long, nearly collinear chain behind its only grounding; the robots at its
 localizability when the chain turns (paper cases 4 and 5). ``anchor_release=k`` holds each
 anchor at its start for k timesteps (waits, with the usual validity and collision checks), so
 that robots leaving at once can travel ahead of the anchors and the network forms around them.
-``"auto"`` picks k = ceil(sensing_radius / (2 * mean roadmap edge length)): the time a robot
-needs to cover half a sensing radius. If an anchor has no path under its release time (never
-seen), it is planned without it. Which robots are anchors and their trajectories never depend on
-the planning order.
+``"auto"`` picks k = ceil(sensing_radius / mean roadmap edge length): the time a robot needs to
+cover one sensing radius: when the anchors set off, the robots that left first are about one
+sensing radius ahead of them, so the anchors travel in the middle of the network rather than
+near its head. If an anchor has no path under its release time
+(never seen), it is planned without it. Which robots are anchors and their trajectories never
+depend on the planning order.
 """
 
 from __future__ import annotations
@@ -222,7 +224,7 @@ def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | st
         lengths = np.array([w for _, _, w in edges], dtype=float)
         if not len(lengths):
             return 0
-        return math.ceil(scenario.sensing_radius / (2.0 * float(lengths.mean())))
+        return math.ceil(scenario.sensing_radius / float(lengths.mean()))
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
     return int(value)
@@ -414,7 +416,7 @@ _ANCHOR_RELEASE = OptionSpec(
     int,
     "auto",
     help="hold the anchors at their starts for k timesteps so the network forms around "
-    "them; 'auto': half a sensing radius of travel; 0: the paper's free anchors",
+    "them; 'auto': one sensing radius of travel; 0: the paper's free anchors",
     keywords=("auto",),
     minimum=0,
 )

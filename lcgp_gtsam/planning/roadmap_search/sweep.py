@@ -44,6 +44,9 @@ from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats
 
 #: Cost limits of the successive sweeps, as multiples of the start's heuristic (then none).
+#: The validity memo is shared by the passes, so a state a failed pass evaluated is not
+#: evaluated again; but every pass asks again about each timestep, one more LC batch with its
+#: fixed cost, so more and tighter limits do not pay (benchmarks/README.md, planner scaling).
 COST_LIMIT_GROWTH = (1.1, 1.3)
 #: Distances closer than this are ties (the label-setting search rounds to 1e-9 m likewise).
 TIE_TOL = 1e-9

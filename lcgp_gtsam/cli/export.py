@@ -1,0 +1,65 @@
+"""``lcgp export``: trajectories of a plan or a localization as TUM files (for evo) or a CSV.
+
+    lcgp export DIR --format tum|csv --out OUT_DIR [--dt SECONDS]
+
+DIR is a plan folder (``lcgp plan``) or a localize result folder (``lcgp localize``); the
+formats are in docs/export.md and :mod:`lcgp_gtsam.io.export`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+from lcgp_gtsam.cli.main import command
+
+logger = logging.getLogger(__name__)
+
+
+def _export_args(p: argparse.ArgumentParser) -> None:
+    from lcgp_gtsam.io.export import EXPORT_FORMATS
+
+    p.add_argument(
+        "source", metavar="DIR", help="plan folder (lcgp plan) or localize result folder"
+    )
+    p.add_argument(
+        "--format",
+        required=True,
+        choices=EXPORT_FORMATS,
+        help="tum: one <robot>.tum per robot (timestamp x y z qx qy qz qw, for evo); "
+        "csv: one positions.csv (robot,t,time,x,y,z)",
+    )
+    p.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write")
+    p.add_argument(
+        "--dt",
+        type=float,
+        metavar="SECONDS",
+        help="seconds per timestep (default: the scenario's dt for a plan, the time column "
+        "of estimates.csv for a localization)",
+    )
+
+
+@command(
+    "export", "export trajectories of a plan or a localization (TUM for evo, CSV)", _export_args
+)
+def cmd_export(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.errors import InputError
+    from lcgp_gtsam.io.export import check_dt, export_positions
+
+    dt = None if args.dt is None else check_dt(args.dt, "--dt")
+    try:
+        summary = export_positions(args.source, args.out, args.format, dt=dt)
+    except InputError as exc:
+        if exc.field == str(args.out):  # a problem of the output folder: name the option
+            raise InputError("--out", f"{args.out}: {exc.problem}") from None
+        raise
+    for robot in summary["robots_without_positions"]:
+        logger.warning("%s has no estimated position; nothing exported for it", robot)
+    for robot, name in summary["renamed"].items():
+        logger.info("robot %r written as %s", robot, name)
+    files = sorted(set(summary["files"].values()))
+    print(
+        f"wrote {len(files)} file(s) ({summary['rows']} positions, {summary['format']}) "
+        f"and summary.json to {args.out}"
+    )
+    return 0

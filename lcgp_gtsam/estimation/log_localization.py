@@ -1,0 +1,610 @@
+"""Localize a team from a measured range log (no true position needed): ``localize_log``.
+
+The log is pandas frames in the formats of :mod:`lcgp_gtsam.io.range_log` (docs/formats.md,
+"Range logs"). Three estimators:
+
+- ``snapshot``: one :class:`~lcgp_gtsam.estimation.localizer.Localizer` per timestep, from the
+  ranges of that timestep only, started from the previous timestep's estimate (the scenario
+  starts at the first timestep) or from the scenario starts or a given trajectory. A
+  non-anchor whose position the timestep's ranges do not determine (its coordinates touch the
+  null space of the information matrix at the estimate) gets NaN and status
+  ``unlocalizable``; the others keep theirs. Marginal covariances come from
+  ``gtsam.Marginals``; when some robot is undetermined (no marginal exists for the whole
+  graph) those of the others are the inverse of the information restricted to them.
+- ``smoothing`` / ``isam2``: the whole trajectory at once, with odometry, by
+  :func:`lcgp_gtsam.estimation.smoother.smooth_trajectory` (batch LM or one ISAM2 update per
+  timestep). The initial guess is the scenario starts (or the given trajectory), carried
+  forward by the odometry when there is some.
+
+Each range's sigma is the log's ``sigma`` column, else the estimator's: ``range_model.sigma``
+for Gaussian ranges, ``sigma * measured range`` for log-normal ones.
+
+With ``truth`` the summary holds the RMS position error over every localized (non-anchor
+robot, timestep) and, beside it, the Cramer-Rao bound of the scenario's measurement model at
+the true positions (:func:`lcgp_gtsam.estimation.fim.fim_numpy`: every pair closer than the
+sensing radius measured once with the estimator's nominal noise):
+``crlb_rms_m = sqrt(mean over timesteps of trace(F_t^-1) / non-anchors)``. That is the
+snapshot bound (``crlb_kind: snapshot``). The smoothing estimators use more information (the
+odometry links the timesteps), so their bound is that of the trajectory problem
+(:func:`lcgp_gtsam.estimation.trajectory_crlb.trajectory_crlb`, the same F_t plus the
+odometry information with the estimator's odometry sigma where the log has odometry):
+``crlb_kind: smoothing`` for the batch smoother (every measurement of the trajectory) and
+``filtering`` for ``isam2``, whose estimate at t uses the measurements up to t only; F_t^-1 is
+then the CRLB block of timestep t of that problem. The snapshot bound is kept beside it
+(``crlb_snapshot_rms_m``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import fim_numpy
+from lcgp_gtsam.estimation.localizer import (
+    LMSettings,
+    LocalizationResult,
+    LocalizationStatus,
+    Localizer,
+)
+from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
+from lcgp_gtsam.io.range_log import (
+    RangeLog,
+    estimates_frame,
+    parse_odometry,
+    parse_positions,
+    parse_range_log,
+)
+from lcgp_gtsam.model.measures import SINGULAR_RTOL
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.scenario import Scenario
+
+__all__ = ["ESTIMATORS", "INIT_MODES", "LogLocalization", "localize_log"]
+
+ESTIMATORS: tuple[str, ...] = ("snapshot", "smoothing", "isam2")
+INIT_MODES: tuple[str, ...] = ("starts", "previous")
+EstimatorName = Literal["snapshot", "smoothing", "isam2"]
+#: The Cramer-Rao bound each estimator is compared with (module docstring).
+CRLB_KINDS: dict[str, str] = {
+    "snapshot": "snapshot",
+    "smoothing": "smoothing",
+    "isam2": "filtering",
+}
+#: Smallest range (m) a log-normal sigma is scaled by (a zero range would give sigma 0).
+MIN_LOGNORMAL_RANGE = 1.0e-3
+#: A robot whose coordinates have more than this weight in the information's null space is
+#: not determined by the timestep's ranges.
+NULL_SPACE_TOLERANCE = 1.0e-6
+_ANCHOR = "anchor"
+#: Robust kernels whose influence falls back to zero: started from the Huber estimate.
+REDESCENDING = ("cauchy", "tukey")
+#: A timestep's solve whose 2 * final error exceeds this chi-square quantile is tried again
+#: from a multilateration start.
+CONSISTENCY_LEVEL = 0.999
+
+
+@dataclass
+class LogLocalization:
+    """What :func:`localize_log` found.
+
+    ``estimates``: the ``estimates.csv`` frame (docs/formats.md). ``summary``: counts,
+    statuses, RMSE and CRLB when truth was given, estimated biases. ``times`` (T,),
+    ``positions`` (T, n, d) (NaN where not localized), ``status`` (T, n) texts (``anchor`` for
+    anchors), ``covariances`` (T, n, d, d) or None, ``biases`` (T, n) total estimated range
+    biases per timestep (snapshot with ``estimate_bias``; NaN elsewhere) or None.
+    """
+
+    estimates: pd.DataFrame
+    summary: dict[str, Any]
+    times: np.ndarray
+    positions: np.ndarray
+    status: np.ndarray
+    covariances: np.ndarray | None = None
+    biases: np.ndarray | None = None
+    truth: np.ndarray | None = field(default=None, repr=False)
+
+
+def _sigmas(step_sigmas: np.ndarray, ranges: np.ndarray, model: RangeModel) -> np.ndarray:
+    """Each range's sigma: the log's where given, else the estimator model's."""
+    if model.model == "gaussian":
+        own = np.full(ranges.shape, float(model.sigma))
+    else:
+        own = model.sigma * np.maximum(ranges, MIN_LOGNORMAL_RANGE)
+    return np.where(np.isfinite(step_sigmas), step_sigmas, own)
+
+
+def _information(
+    positions: np.ndarray, anchors: np.ndarray, pairs: np.ndarray, sigmas: np.ndarray
+) -> np.ndarray:
+    """(d m, d m) range information of the non-anchors at ``positions`` for these pairs."""
+    n, d = positions.shape
+    na = np.flatnonzero(~anchors)
+    col = np.full(n, -1)
+    col[na] = np.arange(na.size)
+    info = np.zeros((na.size * d, na.size * d))
+    if pairs.shape[0] == 0 or na.size == 0:
+        return info
+    diff = positions[pairs[:, 0]] - positions[pairs[:, 1]]
+    dist = np.linalg.norm(diff, axis=1)
+    unit = np.where(dist[:, None] > 0, diff / np.where(dist > 0, dist, 1.0)[:, None], 0.0)
+    w = 1.0 / sigmas**2
+    outer = w[:, None, None] * unit[:, :, None] * unit[:, None, :]
+    blocks = np.zeros((na.size, na.size, d, d))
+    ci, cj = col[pairs[:, 0]], col[pairs[:, 1]]
+    for a, b, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
+        keep = (a >= 0) & (b >= 0)
+        np.add.at(blocks, (a[keep], b[keep]), sign * outer[keep])
+    return blocks.transpose(0, 2, 1, 3).reshape(na.size * d, na.size * d)
+
+
+def _undetermined(info: np.ndarray, d: int) -> np.ndarray:
+    """(m,) whether each non-anchor touches the null space of ``info`` (m d square)."""
+    m = info.shape[0] // d
+    if m == 0:
+        return np.zeros(0, dtype=bool)
+    lam, vec = np.linalg.eigh(info)
+    null = lam <= SINGULAR_RTOL * max(1.0, float(lam[-1]))
+    if not null.any():
+        return np.zeros(m, dtype=bool)
+    weight = (vec[:, null] ** 2).sum(axis=1).reshape(m, d).sum(axis=1)
+    return weight > NULL_SPACE_TOLERANCE
+
+
+def _restricted_covariance(info: np.ndarray, keep: np.ndarray, d: int) -> np.ndarray:
+    """(m, d, d) covariances of the kept non-anchors from the information restricted to them
+    (NaN for the others or when it is singular)."""
+    m = keep.shape[0]
+    out = np.full((m, d, d), np.nan)
+    idx = np.flatnonzero(keep)
+    if idx.size == 0:
+        return out
+    cols = (idx[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+    try:
+        inv = np.linalg.inv(info[np.ix_(cols, cols)])
+    except np.linalg.LinAlgError:
+        return out
+    for k, i in enumerate(idx.tolist()):
+        out[i] = inv[k * d : (k + 1) * d, k * d : (k + 1) * d]
+    return out
+
+
+def _init_trajectory(
+    scenario: Scenario, log: RangeLog, init: object, source: str = "init"
+) -> np.ndarray | None:
+    """(T, n, d) initial guess given as an array or a frame; None for the named modes."""
+    if isinstance(init, str):
+        if init not in INIT_MODES:
+            raise InputError(
+                "init", f"unknown mode {init!r} (use starts, previous or a trajectory)"
+            )
+        return None
+    T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
+    if isinstance(init, pd.DataFrame):
+        every = np.ones(n, dtype=bool)
+        return parse_positions(scenario, init, log.times, every, source=source, what="a robot")
+    arr = np.asarray(init, dtype=float)
+    if arr.shape != (T, n, d) or not np.all(np.isfinite(arr)):
+        raise InputError("init", f"expected a finite ({T}, {n}, {d}) trajectory")
+    return arr
+
+
+def _multilaterate(
+    anchors: np.ndarray, start: np.ndarray, pairs: np.ndarray, ranges: np.ndarray
+) -> np.ndarray:
+    """A start from the ranges alone: robots placed one by one (most placed neighbours first)
+    by linear least-squares multilateration from d + 1 or more placed neighbours, or, from
+    exactly d, the circle intersection nearer ``start``; robots that cannot be placed keep
+    ``start``. Repeated ranges of a pair are averaged."""
+    n, d = start.shape
+    pos = start.copy()
+    placed = anchors.copy()
+    if pairs.shape[0] == 0:
+        return pos
+    key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
+    uniq, inv = np.unique(key, return_inverse=True)
+    mean = np.bincount(inv, weights=ranges) / np.bincount(inv)
+    dist = np.full((n, n), np.nan)
+    dist[uniq // n, uniq % n] = mean
+    dist[uniq % n, uniq // n] = mean
+    while not placed.all():
+        known = np.isfinite(dist) & placed[None, :]
+        count = np.where(placed, -1, known.sum(axis=1))
+        i = int(np.argmax(count))
+        if count[i] < d:
+            break
+        nb = np.flatnonzero(known[i])
+        p, r = pos[nb], dist[i, nb]
+        if nb.size > d:
+            a = 2.0 * (p[1:] - p[0])
+            rhs = r[0] ** 2 - r[1:] ** 2 + (p[1:] ** 2).sum(axis=1) - (p[0] ** 2).sum()
+            x, *_ = np.linalg.lstsq(a, rhs, rcond=None)
+        elif d == 2:
+            x = _circle_intersection(p[0], p[1], r[0], r[1], start[i])
+        else:
+            break
+        if np.all(np.isfinite(x)):
+            pos[i] = x
+        placed[i] = True
+    return pos
+
+
+def _circle_intersection(
+    c0: np.ndarray, c1: np.ndarray, r0: float, r1: float, near: np.ndarray
+) -> np.ndarray:
+    """The intersection of two circles nearer ``near`` (the closest point when they miss)."""
+    base = c1 - c0
+    gap = float(np.linalg.norm(base))
+    if gap == 0:
+        return near.copy()
+    u = base / gap
+    along = (gap**2 + r0**2 - r1**2) / (2 * gap)
+    half = math.sqrt(max(r0**2 - along**2, 0.0))
+    mid = c0 + along * u
+    perp = np.array([-u[1], u[0]])
+    a, b = mid + half * perp, mid - half * perp
+    return a if np.linalg.norm(a - near) <= np.linalg.norm(b - near) else b
+
+
+def _solve_chain(locs: list[Localizer], z: np.ndarray, start: np.ndarray) -> LocalizationResult:
+    """Solve with the first localizer from ``start``, then each next one from the estimate."""
+    res = locs[0].solve(z, start)
+    for loc in locs[1:]:
+        if res.localized:
+            res = loc.solve(z, res.estimates)
+    return res
+
+
+def _consistent(res: LocalizationResult, ranges: int, unknowns: int) -> bool:
+    """Whether the final error passes the chi-square test at :data:`CONSISTENCY_LEVEL`."""
+    from scipy.stats import chi2
+
+    dof = max(ranges - unknowns, 1)
+    return 2.0 * res.final_error <= float(chi2.ppf(CONSISTENCY_LEVEL, dof))
+
+
+def _best_solve(
+    locs: list[Localizer], z: np.ndarray, start: np.ndarray, fallback: Callable[[], np.ndarray]
+) -> LocalizationResult:
+    """The solve from ``start``; only when it fails or its error is inconsistent with the
+    noise, also the solve from ``fallback()``, keeping the one of least final error (a start
+    near the previous estimate is kept otherwise: it settles the flip ambiguities that the
+    ranges alone leave)."""
+    res = _solve_chain(locs, z, start)
+    unknowns = locs[-1].nonanchors.size * locs[-1].dimension
+    if res.localized and _consistent(res, locs[-1].num_pairs, unknowns):
+        return res
+    other = _solve_chain(locs, z, fallback())
+    if other.localized and (not res.localized or other.final_error < res.final_error):
+        return other
+    return res
+
+
+def _snapshot(
+    scenario: Scenario,
+    log: RangeLog,
+    model: RangeModel,
+    init: object,
+    lm: LMSettings | None,
+    marginals: bool,
+    progress: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, dict[str, int]]:
+    from tqdm.auto import tqdm
+
+    anc = scenario.anchors
+    na = np.flatnonzero(~anc)
+    T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
+    given = _init_trajectory(scenario, log, init)
+    positions = np.full((T, n, d), np.nan)
+    status = np.full((T, n), LocalizationStatus.UNLOCALIZABLE.value, dtype=object)
+    status[:, anc] = _ANCHOR
+    cov = np.full((T, n, d, d), np.nan) if marginals else None
+    biases = np.full((T, n), np.nan) if model.estimate_bias != "none" else None
+    solves = dict.fromkeys((s.value for s in LocalizationStatus), 0)
+    # a redescending kernel (Cauchy, Tukey) is started from the Huber estimate
+    staged = [replace(model, robust="huber", robust_k=None)] if model.robust in REDESCENDING else []
+    last = scenario.starts.copy()
+    for k in tqdm(range(T), desc="localize", disable=not progress, leave=False):
+        pairs, z, step_sig = log.steps[k]
+        apos = log.anchor_positions[k]
+        sig = _sigmas(step_sig, z, model)
+        if given is not None:
+            start = given[k].copy()
+        elif init == "previous":
+            start = last.copy()
+        else:
+            start = scenario.starts.copy()
+        start[anc] = apos
+        locs = [Localizer(anc, apos, pairs, sig, lm=lm, range_model=m) for m in [*staged, model]]
+        fallback = partial(_multilaterate, anc, start, pairs, z - model.bias)
+        res = _best_solve(locs, z, start, fallback)
+        solves[res.status.value] += 1
+        positions[k, anc] = apos
+        if not res.localized:
+            status[k, na] = res.status.value
+            continue
+        est = res.estimates
+        info = _information(est, anc, pairs, sig)
+        lost = _undetermined(info, d)
+        ok = na[~lost]
+        positions[k, ok] = est[ok]
+        status[k, ok] = res.status.value
+        status[k, na[lost]] = LocalizationStatus.UNLOCALIZABLE.value
+        last[ok] = est[ok]
+        last[anc] = apos
+        if biases is not None and res.biases is not None:
+            biases[k] = res.biases
+        if cov is not None:
+            if lost.any() or biases is not None:
+                cov[k, na] = _restricted_covariance(info, ~lost, d)
+            else:
+                cov[k] = locs[-1].covariances(z, est)
+    return positions, status, cov, biases, solves
+
+
+def _smoothed(
+    scenario: Scenario,
+    log: RangeLog,
+    model: RangeModel,
+    estimator: str,
+    init: object,
+    odometry: pd.DataFrame | np.ndarray | None,
+    odometry_sigma: float | np.ndarray,
+    lm: LMSettings | None,
+    marginals: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, dict[str, int]]:
+    try:
+        from lcgp_gtsam.estimation.smoother import smooth_trajectory
+    except ImportError:
+        raise InputError(
+            "estimator", f"{estimator!r} needs the trajectory smoother, which is not available"
+        ) from None
+    anc = scenario.anchors
+    T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
+    odo = _odometry_array(scenario, log, odometry)
+    given = _init_trajectory(scenario, log, init)
+    if given is None:
+        start = np.broadcast_to(scenario.starts, (T, n, d)).copy()
+        if odo is not None and T > 1:
+            steps = np.nan_to_num(odo, nan=0.0)
+            start[1:] += np.cumsum(steps, axis=0)
+    else:
+        start = given
+    start[:, anc] = log.anchor_positions
+    steps_in = [(p, z, _sigmas(s, z, model)) for p, z, s in log.steps]
+    method = "batch" if estimator == "smoothing" else "isam2"
+    out = smooth_trajectory(
+        anc,
+        log.anchor_positions,
+        steps_in,
+        start,
+        odometry=odo,
+        odometry_sigma=odometry_sigma,
+        range_model=model,
+        method=method,
+        lm=lm,
+        marginals=marginals,
+    )
+    codes = np.asarray(out.status)
+    texts = LocalizationStatus.decode(codes)
+    status = np.empty((T, n), dtype=object)
+    status[:] = texts[:, None]
+    status[:, anc] = _ANCHOR
+    positions = np.asarray(out.estimates, dtype=float)
+    lost = ~np.isfinite(positions[..., 0])
+    lost[:, anc] = False
+    status[lost] = LocalizationStatus.UNLOCALIZABLE.value
+    solves = dict.fromkeys((s.value for s in LocalizationStatus), 0)
+    for text in texts.tolist():
+        solves[text] += 1
+    return positions, status, out.covariances, None, solves
+
+
+def _odometry_array(
+    scenario: Scenario, log: RangeLog, odometry: pd.DataFrame | np.ndarray | None
+) -> np.ndarray | None:
+    """(T-1, n, d) odometry displacements (NaN rows: none) from a frame or an array."""
+    if isinstance(odometry, pd.DataFrame):
+        return parse_odometry(scenario, odometry, log.times)
+    if odometry is None:
+        return None
+    return np.asarray(odometry, dtype=float)
+
+
+def _trajectory_crlb(
+    scenario: Scenario,
+    truth: np.ndarray,
+    model: RangeModel,
+    estimator: str,
+    odometry: np.ndarray | None,
+    odometry_sigma: float | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, n) per-robot sqrt(trace) CRLB blocks and (T,) traces of the trajectory problem the
+    smoothing estimators solve (module docstring), at the true positions."""
+    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    has = None if odometry is None else np.isfinite(odometry).all(axis=-1)
+    bound = trajectory_crlb(
+        truth,
+        scenario.anchors,
+        scenario.sensing_radius,
+        nominal,
+        odometry_sigma=None if odometry is None else odometry_sigma,
+        has_odometry=has,
+        kind="filtering" if estimator == "isam2" else "smoothing",
+    )
+    return bound.per_robot, bound.trace
+
+
+def _crlb(
+    scenario: Scenario, truth: np.ndarray, model: RangeModel
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, n) per-robot sqrt(trace) CRLB blocks and (T,) trace(F^-1) per timestep, at the true
+    positions under the scenario's measurement model (inf where F is singular)."""
+    anc = scenario.anchors
+    na = np.flatnonzero(~anc)
+    d = scenario.dimension
+    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    T, n = truth.shape[0], truth.shape[1]
+    per_robot = np.full((T, n), np.nan)
+    trace = np.full(T, np.inf)
+    for k in range(T):
+        try:
+            fim = fim_numpy(truth[k], anc, scenario.sensing_radius, nominal)
+        except InputError:  # coincident robots: no bound
+            continue
+        if fim.shape[0] == 0:
+            trace[k] = 0.0
+            continue
+        lam = np.linalg.eigvalsh(fim)
+        if lam[0] <= SINGULAR_RTOL * max(1.0, float(lam[-1])):
+            per_robot[k, na] = np.inf
+            continue
+        inv = np.linalg.inv(fim)
+        diag = np.diag(inv).reshape(na.size, d).sum(axis=1)
+        per_robot[k, na] = np.sqrt(diag)
+        trace[k] = float(diag.sum())
+    return per_robot, trace
+
+
+def localize_log(
+    scenario: Scenario,
+    ranges: pd.DataFrame,
+    anchors: pd.DataFrame | None = None,
+    *,
+    init: str | np.ndarray | pd.DataFrame = "previous",
+    range_model: RangeModel | None = None,
+    estimator: str = "snapshot",
+    odometry: pd.DataFrame | np.ndarray | None = None,
+    odometry_sigma: float | np.ndarray = 0.1,
+    truth: pd.DataFrame | None = None,
+    marginals: bool = True,
+    lm: LMSettings | None = None,
+    progress: bool = False,
+) -> LogLocalization:
+    """Localize the team of ``scenario`` from a range log (module docstring).
+
+    ``ranges``/``anchors``/``odometry``/``truth``: frames in the formats of docs/formats.md
+    (``anchors`` None: static anchors at their scenario starts; ``odometry`` also as a
+    (T-1, n, d) array, for ``smoothing``/``isam2`` only). ``init``: "previous" (default: the
+    previous timestep's estimate, the scenario starts at the first), "starts", or a (T, n, d)
+    array / ``robot,t,x,y[,z]`` frame. ``range_model``: the estimator's model (default
+    ``scenario.range_model``). ``estimator``: snapshot, smoothing or isam2. ``marginals``:
+    marginal std/cov columns. ``truth`` is only compared with, never used to estimate.
+    """
+    if not isinstance(scenario, Scenario):
+        raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    if estimator not in ESTIMATORS:
+        raise InputError(
+            "estimator", f"unknown estimator {estimator!r} (use {', '.join(ESTIMATORS)})"
+        )
+    model = scenario.range_model if range_model is None else range_model
+    if not isinstance(model, RangeModel):
+        raise InputError("range_model", "expected a RangeModel or None")
+    log = parse_range_log(scenario, ranges, anchors)
+    if isinstance(init, str) and init not in INIT_MODES:
+        raise InputError("init", f"unknown mode {init!r} (use starts, previous or a trajectory)")
+    true_pos = None
+    if truth is not None:
+        every = np.ones(len(scenario.robots), dtype=bool)
+        true_pos = parse_positions(
+            scenario, truth, log.times, every, source="truth.csv", what="a robot"
+        )
+    if estimator == "snapshot":
+        if odometry is not None:
+            raise InputError("odometry", "the snapshot estimator uses no odometry (use smoothing)")
+        positions, status, cov, biases, solves = _snapshot(
+            scenario, log, model, init, lm, marginals, progress
+        )
+    else:
+        positions, status, cov, biases, solves = _smoothed(
+            scenario, log, model, estimator, init, odometry, odometry_sigma, lm, marginals
+        )
+    crlb_rows = crlb_trace = None
+    if true_pos is not None:
+        crlb_rows, crlb_trace = _crlb(scenario, true_pos, model)
+        snapshot_trace = crlb_trace
+        if estimator != "snapshot":
+            odo = _odometry_array(scenario, log, odometry)
+            crlb_rows, crlb_trace = _trajectory_crlb(
+                scenario, true_pos, model, estimator, odo, odometry_sigma
+            )
+    frame = estimates_frame(scenario, log.times, positions, status, cov, true_pos, crlb_rows)
+    summary = _summary(scenario, log, model, estimator, status, positions, solves, biases)
+    if true_pos is not None and crlb_trace is not None:
+        summary.update(_accuracy(scenario, positions, true_pos, crlb_trace))
+        summary["crlb_kind"] = CRLB_KINDS[estimator]
+        if estimator != "snapshot":
+            snap = _accuracy(scenario, positions, true_pos, snapshot_trace)
+            summary["crlb_snapshot_rms_m"] = snap["crlb_rms_m"]
+            summary["rmse_over_snapshot_crlb"] = snap["rmse_over_crlb"]
+    return LogLocalization(frame, summary, log.times, positions, status, cov, biases, true_pos)
+
+
+def _summary(
+    scenario: Scenario,
+    log: RangeLog,
+    model: RangeModel,
+    estimator: str,
+    status: np.ndarray,
+    positions: np.ndarray,
+    solves: dict[str, int],
+    biases: np.ndarray | None,
+) -> dict[str, Any]:
+    anc = scenario.anchors
+    texts, counts = np.unique(status[:, ~anc].astype(str), return_counts=True)
+    out: dict[str, Any] = {
+        "estimator": estimator,
+        "range_model": {
+            "model": model.model,
+            "sigma": model.sigma,
+            "bias": model.bias,
+            "robust": model.robust,
+            "robust_k": model.kernel_k,
+            "estimate_bias": model.estimate_bias,
+            "bias_prior_sigma": model.bias_prior_sigma,
+        },
+        "timesteps": log.num_timesteps,
+        "first_t": int(log.times[0]),
+        "last_t": int(log.times[-1]),
+        "ranges": log.num_ranges,
+        "robots": len(scenario.robots),
+        "anchors": int(anc.sum()),
+        "localized": int(np.isfinite(positions[:, ~anc, 0]).sum()),
+        "robot_statuses": {str(t): int(c) for t, c in zip(texts, counts, strict=True)},
+        "timestep_statuses": {k: v for k, v in solves.items() if v},
+    }
+    if biases is not None:
+        names = scenario.robot_names
+        mean = {}
+        for i in range(len(names)):
+            col = biases[:, i]
+            if np.isfinite(col).any():
+                mean[names[i]] = float(np.nanmean(col))
+        out["estimated_bias_m"] = mean
+    return out
+
+
+def _accuracy(
+    scenario: Scenario, positions: np.ndarray, truth: np.ndarray, trace: np.ndarray
+) -> dict[str, Any]:
+    na = ~scenario.anchors
+    err = np.linalg.norm(positions[:, na] - truth[:, na], axis=-1)
+    done = np.isfinite(err)
+    m = int(na.sum())
+    rmse = float(np.sqrt(np.mean(err[done] ** 2))) if done.any() else float("nan")
+    finite = np.isfinite(trace)
+    crlb_rms = float(np.sqrt(np.mean(trace[finite]) / m)) if finite.any() and m else float("nan")
+    ratio = rmse / crlb_rms if crlb_rms > 0 and math.isfinite(crlb_rms) else float("nan")
+    return {
+        "rmse_m": rmse,
+        "crlb_rms_m": crlb_rms,
+        "rmse_over_crlb": ratio,
+        "errors_compared": int(done.sum()),
+        "max_error_m": float(err[done].max()) if done.any() else float("nan"),
+        "crlb_singular_timesteps": int((~finite).sum()),
+    }

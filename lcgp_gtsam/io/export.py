@@ -1,0 +1,463 @@
+"""Trajectories out of the package: TUM files for ``evo`` and one tidy CSV, from a plan folder
+or a localization result folder (what ``lcgp export`` writes; docs/export.md has the formats).
+
+A source folder is one of
+
+    plan folder          scenario.yaml + trajectories.csv (+ plan.json), as ``lcgp plan`` writes
+    localization folder  estimates.csv (+ summary.json), as ``lcgp localize`` writes
+
+and the export folder, written atomically (:func:`lcgp_gtsam.io.atomic.replace_dir`), holds
+
+    <robot>.tum          (format tum) one file per robot: ``timestamp x y z qx qy qz qw``
+    positions.csv        (format csv) ``robot,t,time,x,y,z`` for every robot
+    summary.json         what was exported from where: source, its fingerprint, dt, files
+
+Positions only: the orientation of a TUM pose is the identity quaternion ``0 0 0 1`` and z is 0
+in 2-D. A timestep ``t`` is at ``time = t * dt`` seconds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pandas as pd
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.model.scenario import AXES
+from lcgp_gtsam.model.schema import show
+
+EXPORT_FORMATS = ("tum", "csv")
+ESTIMATES = "estimates.csv"
+SUMMARY = "summary.json"
+POSITIONS = "positions.csv"
+TUM_SUFFIX = ".tum"
+#: The comment line opening every TUM file (evo skips lines starting with ``#``).
+TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
+#: ``summary.json`` ``kind`` of an export folder (an existing one may be replaced).
+EXPORT_KIND = "lcgp-export"
+#: Longest file stem made from a robot name.
+MAX_STEM = 100
+
+SourceKind = Literal["plan", "localization"]
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9_.-]")
+_RESERVED = {"con", "prn", "aux", "nul"} | {f"{p}{k}" for p in ("com", "lpt") for k in range(10)}
+
+
+@dataclass(frozen=True)
+class PositionSource:
+    """Positions read from a source folder, in the tidy layout ``robot,t,time,x,y,z``.
+
+    ``frame`` holds only rows with a position (estimates without one are counted in
+    ``skipped_rows``); ``robots`` lists every robot of the source in its order, including
+    those without any position (``robots_without_positions``).
+    """
+
+    kind: SourceKind
+    directory: Path
+    frame: pd.DataFrame
+    robots: list[str]
+    dimension: int
+    dt: float | None
+    time_from: str
+    fingerprints: dict[str, str] = field(default_factory=dict)
+    skipped_rows: int = 0
+
+    @property
+    def robots_without_positions(self) -> list[str]:
+        present = set(self.frame["robot"])
+        return [r for r in self.robots if r not in present]
+
+
+# -- detecting and reading a source -----------------------------------------------------------
+
+
+def source_kind(directory: str | Path) -> SourceKind:
+    """``"plan"`` or ``"localization"``: what a folder holds; ``InputError`` for anything else."""
+    from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES
+
+    d = Path(directory)
+    if not d.exists():
+        raise InputError(str(d), "no such folder")
+    if not d.is_dir():
+        raise InputError(str(d), "is not a folder (give a plan folder or a localize result folder)")
+    plan = (d / TRAJECTORIES).is_file()
+    estimates = (d / ESTIMATES).is_file()
+    if plan and estimates:
+        raise InputError(
+            str(d), f"holds both {TRAJECTORIES} and {ESTIMATES}; cannot tell what to export"
+        )
+    if estimates:
+        return "localization"
+    if plan:
+        if not (d / SCENARIO).is_file():
+            raise InputError(str(d), f"has {TRAJECTORIES} but no {SCENARIO}: not a plan folder")
+        return "plan"
+    raise InputError(
+        str(d),
+        f"is neither a plan folder ({SCENARIO} + {TRAJECTORIES}) nor a localize result "
+        f"folder ({ESTIMATES})",
+    )
+
+
+def check_dt(dt: Any, fld: str = "dt") -> float:
+    """A timestep duration: a finite number of seconds > 0."""
+    if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
+        raise InputError(fld, f"expected a number of seconds, got {show(dt)}")
+    value = float(dt)
+    if not math.isfinite(value) or value <= 0:
+        raise InputError(fld, f"must be a finite number of seconds > 0, got {show(dt)}")
+    return value
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def read_plan_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
+    """A plan folder's trajectories; ``time = t * dt`` with ``dt`` or the scenario's ``dt``."""
+    from lcgp_gtsam.io.plan_dir import TRAJECTORIES, load_plan_dir
+
+    d = Path(directory)
+    scenario, traj, meta = load_plan_dir(d)
+    step = scenario.dt if dt is None else check_dt(dt)
+    n, T, dim = traj.shape
+    frame = pd.DataFrame(
+        {
+            "robot": np.repeat(scenario.robot_names, T),
+            "t": np.tile(np.arange(T, dtype=np.int64), n),
+        }
+    )
+    frame["time"] = frame["t"].to_numpy(dtype=float) * step
+    for k, axis in enumerate(AXES):
+        frame[axis] = traj[:, :, k].ravel() if k < dim else 0.0
+    fingerprints = {TRAJECTORIES: _sha256(d / TRAJECTORIES)}
+    if isinstance(meta.get("fingerprint"), str):
+        fingerprints["plan"] = meta["fingerprint"]
+    return PositionSource(
+        kind="plan",
+        directory=d,
+        frame=frame,
+        robots=scenario.robot_names,
+        dimension=dim,
+        dt=step,
+        time_from="--dt" if dt is not None else "scenario dt",
+        fingerprints=fingerprints,
+    )
+
+
+def read_estimates(path: str | Path) -> pd.DataFrame:
+    """Read an ``estimates.csv`` (``lcgp localize``): validated, numbers as floats.
+
+    Required columns ``robot,t,x,y``; ``z``, ``time``, ``std_*``, ``cov_*`` and ``true_*`` are
+    read as numbers when present (an empty cell is NaN: a robot not localized at that
+    timestep). Each robot has at most one row per timestep. Rows keep the file's order.
+    """
+    src = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(src, "no such estimates file")
+    try:
+        frame = pd.read_csv(p, dtype={"robot": str}, keep_default_na=False, na_values=[""])
+    except (
+        pd.errors.ParserError,
+        pd.errors.EmptyDataError,
+        UnicodeDecodeError,
+        ValueError,
+        OverflowError,
+    ) as exc:
+        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
+        raise InputError(src, f"not a readable CSV ({first})") from None
+    missing = [c for c in ("robot", "t", "x", "y") if c not in frame.columns]
+    if missing:
+        raise InputError(src, f"missing column(s) {', '.join(missing)} (expected robot,t,x,y,...)")
+    if frame.empty:
+        raise InputError(src, "has no rows")
+    names = frame["robot"]
+    named = names.map(lambda v: isinstance(v, str) and v != "")
+    if not named.all():
+        row = int(np.flatnonzero(~named.to_numpy())[0])
+        raise InputError(f"{src}: robot", f"empty robot name in data row {row + 1}")
+    t_num = pd.to_numeric(frame["t"], errors="coerce").to_numpy(dtype=float)
+    whole = np.isfinite(t_num) & (np.round(t_num) == t_num) & (t_num >= 0) & (t_num < 2**53)
+    if not whole.all():
+        row = int(np.flatnonzero(~whole)[0])
+        raise InputError(
+            f"{src}: t",
+            f"must hold whole timesteps 0, 1, 2, ..., got {show(frame['t'].iloc[row])} "
+            f"in data row {row + 1}",
+        )
+    frame["t"] = t_num.astype(np.int64)
+    numeric = [c for c in frame.columns if _numeric_column(str(c))]
+    for c in numeric:
+        values = pd.to_numeric(frame[c], errors="coerce")
+        given = frame[c].notna().to_numpy()
+        bad = given & values.isna().to_numpy()
+        if bad.any():
+            row = int(np.flatnonzero(bad)[0])
+            raise InputError(
+                f"{src}: {c}",
+                f"not a number in data row {row + 1}: {show(frame[c].iloc[row])}",
+            )
+        frame[c] = values.astype(float)
+    twice = frame.duplicated(["robot", "t"])
+    if twice.any():
+        row = int(np.flatnonzero(twice.to_numpy())[0])
+        raise InputError(
+            f"{src}: t",
+            f"robot {show(frame['robot'].iloc[row])} has two rows for timestep "
+            f"{frame['t'].iloc[row]} (data row {row + 1})",
+        )
+    return frame
+
+
+def _numeric_column(name: str) -> bool:
+    """Whether an estimates.csv column holds numbers (other columns are kept as text)."""
+    return name in {*AXES, "time", "error", "crlb"} or name.startswith(("std_", "cov_", "true_"))
+
+
+def _localization_dt(directory: Path) -> float | None:
+    """``dt`` recorded in a localize folder's summary.json (``dt`` key), if any."""
+    path = directory / SUMMARY
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, ValueError):
+        raise InputError(str(path), "not valid JSON") from None
+    if not isinstance(data, dict) or data.get("dt") is None:
+        return None
+    return check_dt(data["dt"], f"{path}: dt")
+
+
+def read_localization_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
+    """A localize result folder's estimated positions (rows without a position are skipped).
+
+    The time of a row is ``t * dt`` with ``dt`` given; else the file's ``time`` column; else
+    ``t * dt`` with the ``dt`` of the folder's summary.json; else ``InputError`` asking for dt.
+    """
+    d = Path(directory)
+    path = d / ESTIMATES
+    est = read_estimates(path)
+    dim = 3 if "z" in est.columns else 2
+    axes = list(AXES[:dim])
+    xyz = est[axes].to_numpy(dtype=float)
+    infinite = np.isinf(xyz).any(axis=1)
+    if infinite.any():
+        row = int(np.flatnonzero(infinite)[0])
+        raise InputError(f"{path}", f"infinite coordinate in data row {row + 1}")
+    located = np.isfinite(xyz).all(axis=1)
+    order = list(dict.fromkeys(est["robot"]))
+    rank = est["robot"].map({r: k for k, r in enumerate(order)})
+    rows = est.assign(_rank=rank).loc[located].sort_values(["_rank", "t"], kind="stable")
+    step: float | None
+    if dt is not None:
+        step, time_from = check_dt(dt), "--dt"
+        times = rows["t"].to_numpy(dtype=float) * step
+    elif "time" in est.columns:
+        step, time_from = None, f"{ESTIMATES} time column"
+        times = rows["time"].to_numpy(dtype=float)
+        if not np.isfinite(times).all():
+            raise InputError(f"{path}: time", "missing or not finite in a row with a position")
+    else:
+        step = _localization_dt(d)
+        if step is None:
+            raise InputError(
+                str(path), f"has no time column and {SUMMARY} records no dt: give --dt SECONDS"
+            )
+        time_from = f"{SUMMARY} dt"
+        times = rows["t"].to_numpy(dtype=float) * step
+    frame = pd.DataFrame(
+        {
+            "robot": rows["robot"].to_numpy(dtype=object),
+            "t": rows["t"].to_numpy(dtype=np.int64),
+            "time": times,
+        }
+    )
+    for k, axis in enumerate(AXES):
+        frame[axis] = rows[axis].to_numpy(dtype=float) if k < dim else 0.0
+    fingerprints = {ESTIMATES: _sha256(path)}
+    return PositionSource(
+        kind="localization",
+        directory=d,
+        frame=frame,
+        robots=order,
+        dimension=dim,
+        dt=step,
+        time_from=time_from,
+        fingerprints=fingerprints,
+        skipped_rows=int((~located).sum()),
+    )
+
+
+def read_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
+    """The positions of a plan folder or a localize result folder (:func:`source_kind`)."""
+    if source_kind(directory) == "plan":
+        return read_plan_positions(directory, dt)
+    return read_localization_positions(directory, dt)
+
+
+# -- writing ----------------------------------------------------------------------------------
+
+
+def _safe_stem(name: str) -> str:
+    """``name`` with unsafe characters replaced (see :func:`safe_file_stems`), not deduplicated."""
+    stem = _UNSAFE.sub("_", name).strip(".")[:MAX_STEM].rstrip(".")
+    if stem.startswith("-"):  # would read as an option on a command line
+        stem = "_" + stem[1:]
+    if not stem:
+        return "robot"
+    head, dot, rest = stem.partition(".")
+    if head.lower() in _RESERVED:
+        stem = f"{head}_{dot}{rest}"[:MAX_STEM].rstrip(".")
+    return stem
+
+
+def safe_file_stems(names: list[str]) -> dict[str, str]:
+    """A file stem for every robot name, safe on every common file system, all different.
+
+    Characters other than letters, digits, ``_``, ``.`` and ``-`` become ``_``; leading and
+    trailing dots are dropped (no hidden files, no ``..``) and a leading ``-`` becomes ``_``;
+    Windows device names (``CON``, ``NUL``, ...) get a ``_``; stems are cut at
+    :data:`MAX_STEM` characters. Stems must differ even on case-insensitive file systems: a
+    safe name that no other name equals up to letter case is kept as it is; the others, in
+    order, get ``-2``, ``-3``, ... appended when their stem is taken.
+    """
+    safe = {n: _safe_stem(n) for n in names}
+    counts: dict[str, int] = {}
+    for name in names:
+        counts[name.lower()] = counts.get(name.lower(), 0) + 1
+    kept = {n for n in names if safe[n] == n and counts[n.lower()] == 1}
+    taken = {n.lower() for n in kept}
+    stems: dict[str, str] = {}
+    for name in names:
+        if name in kept:
+            stems[name] = name
+            continue
+        stem = candidate = safe[name]
+        k = 1
+        while candidate.lower() in taken:
+            k += 1
+            suffix = f"-{k}"
+            candidate = stem[: MAX_STEM - len(suffix)] + suffix
+        taken.add(candidate.lower())
+        stems[name] = candidate
+    return stems
+
+
+def tum_text(rows: pd.DataFrame) -> str:
+    """TUM lines (``timestamp x y z 0 0 0 1``, single spaces) of one robot's rows, by time.
+
+    Numbers are written in their shortest form that reads back exactly.
+    """
+    ordered = rows.sort_values("time", kind="stable")
+    table = pd.DataFrame(
+        {
+            "timestamp": ordered["time"].to_numpy(dtype=float),
+            "tx": ordered["x"].to_numpy(dtype=float),
+            "ty": ordered["y"].to_numpy(dtype=float),
+            "tz": ordered["z"].to_numpy(dtype=float),
+            "qx": 0.0,
+            "qy": 0.0,
+            "qz": 0.0,
+            "qw": 1.0,
+        }
+    )
+    body = table.to_csv(sep=" ", header=False, index=False, lineterminator="\n")
+    return f"{TUM_HEADER}\n{body}"
+
+
+def _replaceable(out: Path) -> bool:
+    """A folder that may be replaced by an export: missing, empty, or an earlier export."""
+    if not out.exists():
+        return True
+    if not out.is_dir():
+        return False
+    if not any(out.iterdir()):
+        return True
+    try:
+        data = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return False
+    return isinstance(data, dict) and data.get("kind") == EXPORT_KIND
+
+
+def export_positions(
+    directory: str | Path,
+    out: str | Path,
+    fmt: str,
+    *,
+    dt: float | None = None,
+) -> dict[str, Any]:
+    """Export a plan folder or a localize result folder to ``out``; returns its summary.json.
+
+    ``fmt`` is ``"tum"`` (one ``<robot>.tum`` per robot that has a position) or ``"csv"``
+    (``positions.csv``). ``dt`` (seconds per timestep) overrides the source's times. ``out``
+    is written atomically; an existing ``out`` is replaced only if it is empty or an earlier
+    export, and it may not be the source folder or hold it.
+    """
+    if fmt not in EXPORT_FORMATS:
+        choices = " or ".join(EXPORT_FORMATS)
+        raise InputError("format", f"unknown format {show(fmt)} (use {choices})")
+    src = read_positions(directory, dt)
+    target = Path(out)
+    source_dir, target_abs = src.directory.resolve(), target.resolve()
+    if target_abs == source_dir or target_abs in source_dir.parents:
+        raise InputError(str(target), f"is or holds the source folder {src.directory}")
+    if not _replaceable(target):
+        raise InputError(
+            str(target),
+            "exists and is not an earlier export (no summary.json of lcgp export); give a new "
+            "or empty folder, so that nothing unrelated in it is replaced",
+        )
+    from lcgp_gtsam import __version__
+    from lcgp_gtsam.io.atomic import replace_dir
+
+    frame = src.frame
+    files: dict[str, str] = {}
+    texts: dict[str, str] = {}
+    if fmt == "tum":
+        present = [r for r in src.robots if r not in set(src.robots_without_positions)]
+        stems = safe_file_stems(present)
+        groups = dict(tuple(frame.groupby("robot", sort=False)))
+        for robot in present:
+            name = stems[robot] + TUM_SUFFIX
+            files[robot] = name
+            texts[name] = tum_text(groups[robot])
+    else:
+        texts[POSITIONS] = frame[["robot", "t", "time", *AXES]].to_csv(
+            index=False, lineterminator="\n"
+        )
+        files = dict.fromkeys(src.robots, POSITIONS)
+    summary: dict[str, Any] = {
+        "kind": EXPORT_KIND,
+        "format": fmt,
+        "source": str(src.directory),
+        "source_kind": src.kind,
+        "source_fingerprints": src.fingerprints,
+        "dimension": src.dimension,
+        "dt": src.dt,
+        "time_from": src.time_from,
+        "files": files,
+        "renamed": {r: f for r, f in files.items() if fmt == "tum" and f != r + TUM_SUFFIX},
+        "rows": len(frame),
+        "skipped_rows_without_position": src.skipped_rows,
+        "robots_without_positions": src.robots_without_positions,
+        "orientation": "identity quaternion (qx qy qz qw = 0 0 0 1)" if fmt == "tum" else None,
+        "lcgp_gtsam_version": __version__,
+    }
+
+    def build(tmp: Path) -> None:
+        for name, text in texts.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+
+    replace_dir(target, build)
+    return summary
