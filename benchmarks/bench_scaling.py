@@ -79,9 +79,17 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
             continue
         n = np.array([r["robots"] for r in mine], dtype=float)
         t = np.array([r["plan_s"] for r in mine])
-        ax.loglog(n, t, "o-", label=f"{planner} (~ n^{fit_exponent(n, t):.2f})")
+        cpu = np.array([r["cpu_s"] for r in mine])
+        (line,) = ax.loglog(n, t, "o-", label=f"{planner} planning (~ n^{fit_exponent(n, t):.2f})")
+        ax.loglog(
+            n,
+            cpu,
+            "s--",
+            color=line.get_color(),
+            label=f"{planner} CPU (~ n^{fit_exponent(n, cpu):.2f})",
+        )
     ax.set_xlabel("robots")
-    ax.set_ylabel("planning time (s)")
+    ax.set_ylabel("time (s)")
     ax.set_title("Planner scaling, scale-* scenarios, default settings")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()

@@ -44,6 +44,9 @@ _LAZY = {
     "evaluate": "lcgp_gtsam.montecarlo.api",
     "EvaluationResult": "lcgp_gtsam.montecarlo.api",
     "reproduce": "lcgp_gtsam.report.reproduce",
+    "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
+    "load_grid": "lcgp_gtsam.study",
+    "run_study": "lcgp_gtsam.study",
 }
 
 __all__ = [
@@ -66,11 +69,14 @@ __all__ = [
     "check_trajectories",
     "evaluate",
     "fim_gtsam",
+    "load_grid",
     "load_scenario",
     "localize",
     "localize_log",
     "plan",
     "reproduce",
+    "run_study",
+    "smooth_trajectory",
 ]
 
 if TYPE_CHECKING:
@@ -78,6 +84,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.localize import localize
     from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
+    from lcgp_gtsam.estimation.smoother import smooth_trajectory
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise
@@ -89,6 +96,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.planning.api import plan
     from lcgp_gtsam.planning.result import PlanResult
     from lcgp_gtsam.report.reproduce import reproduce
+    from lcgp_gtsam.study import load_grid, run_study
     from lcgp_gtsam.verify import check_trajectories
 
 

@@ -199,6 +199,15 @@ def test_a_robot_out_of_range_is_bounded_through_its_odometry_only():
     assert np.isinf(cut.per_robot[2, 5]) and np.isfinite(cut.per_robot[[0, 1, 3, 4], 5]).all()
 
 
+def test_coincident_robots_give_no_range_information_at_that_timestep():
+    pos, anc = _network(7, T=5)
+    pos[2, 4] = pos[2, 3]
+    snap = trajectory_crlb(pos, anc, RADIUS, NOISE)
+    assert np.isinf(snap.trace[2]) and np.isfinite(np.delete(snap.trace, 2)).all()
+    linked = trajectory_crlb(pos, anc, RADIUS, NOISE, odometry_sigma=0.1)
+    assert np.isfinite(linked.trace).all()
+
+
 def test_bad_inputs():
     pos, anc = _network(0, T=3)
     with pytest.raises(InputError, match="odometry_sigma"):
@@ -209,6 +218,8 @@ def test_bad_inputs():
         trajectory_crlb(pos, anc, RADIUS, NOISE, kind="snapshot")
     with pytest.raises(InputError, match="positions"):
         trajectory_crlb(pos[0], anc, RADIUS, NOISE)
+    with pytest.raises(InputError, match="dimension"):
+        trajectory_crlb(np.zeros((3, 7, 4)), anc, RADIUS, NOISE)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ from lcgp_gtsam.estimation.localizer import (
     Localizer,
 )
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
+from lcgp_gtsam.estimation.smoother import TrajectoryEstimate, smooth_trajectory
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
@@ -38,6 +39,7 @@ __all__ = [
     "RangeGraph",
     "RangeModel",
     "RangeNoise",
+    "TrajectoryEstimate",
     "a_optimality",
     "build_range_graph",
     "crlb",
@@ -51,4 +53,5 @@ __all__ = [
     "measured_pairs",
     "robot_key",
     "robot_of_key",
+    "smooth_trajectory",
 ]

@@ -45,8 +45,8 @@ import scipy.sparse as sp
 
 from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.estimation.fim import fim_batch, fim_numpy
-from lcgp_gtsam.estimation.graph import check_anchors
+from lcgp_gtsam.estimation.fim import fim_batch
+from lcgp_gtsam.estimation.graph import COINCIDENT_TOLERANCE, check_anchors, norm_last
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
 from lcgp_gtsam.model.noise import RangeNoise
 
@@ -103,18 +103,21 @@ def range_fims(
     pos = np.asarray(positions, dtype=float)
     if pos.ndim != 3:
         raise InputError("positions", f"expected a (T, n, d) array, got shape {pos.shape}")
-    try:
-        return fim_batch(pos, anchors, sensing_radius, noise)
-    except InputError:
-        pass
-    out = []
-    for t in range(pos.shape[0]):
-        try:
-            out.append(fim_numpy(pos[t], anchors, sensing_radius, noise))
-        except InputError:
-            k = int((~check_anchors(anchors, pos.shape[1])).sum()) * pos.shape[2]
-            out.append(np.zeros((k, k)))
-    return np.stack(out)
+    T, n, d = pos.shape
+    if d not in (2, 3):
+        raise InputError("positions", f"dimension must be 2 or 3, got {d}")
+    if not np.all(np.isfinite(pos)):
+        raise InputError("positions", "contains NaN or infinite coordinates")
+    anc = check_anchors(anchors, n)
+    k = int((~anc).sum()) * d
+    out = np.zeros((T, k, k))
+    i, j = np.triu_indices(n, k=1)
+    measured = ~(anc[i] & anc[j])  # a pair of anchors carries no information
+    gaps = norm_last(pos[:, i[measured]] - pos[:, j[measured]])
+    good = ~np.any(gaps < COINCIDENT_TOLERANCE, axis=1)
+    if good.any():
+        out[good] = fim_batch(pos[good], anc, sensing_radius, noise)
+    return out
 
 
 def odometry_weights(

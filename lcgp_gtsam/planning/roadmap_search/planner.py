@@ -260,9 +260,12 @@ class RoadmapContext:
         """
         global _LAST_CONTEXT
         key = _geometry_key(scenario)
-        if _LAST_CONTEXT is None or _LAST_CONTEXT[0] != key:
-            _LAST_CONTEXT = (key, cls.build(scenario))
-        return _LAST_CONTEXT[1]
+        # read the global once: another thread (a Dask worker's) may replace it meanwhile
+        entry = _LAST_CONTEXT
+        if entry is None or entry[0] != key:
+            entry = (key, cls.build(scenario))
+            _LAST_CONTEXT = entry
+        return entry[1]
 
 
 def _geometry_key(scenario: Scenario) -> tuple[Any, ...]:
