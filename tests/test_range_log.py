@@ -133,8 +133,7 @@ def test_bad_anchor_files_are_one_line(scn):
 def test_odometry_forms(scn):
     times = np.arange(3)
     unicycle = pd.DataFrame({"robot": ["r0"], "t": [0], "distance": [1.0], "heading_change": [0]})
-    with pytest.raises(InputError, match=r"unicycle odometry .* not supported for teams"):
-        parse_odometry(scn, unicycle, times)
+    np.testing.assert_array_equal(parse_odometry(scn, unicycle, times)[0, 4], [1.0, 0.0])
     odo = pd.DataFrame({"robot": ["r0", "r1", "r0"], "t": [0, 0, 1], "dx": [1, 2, 3], "dy": 0.5})
     out = parse_odometry(scn, odo, times)
     assert out.shape == (2, 7, 2)

@@ -111,8 +111,18 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimate-bias", choices=["none", "per_anchor", "per_robot"], default=None)
     p.add_argument("--sigma", type=float, default=None, help="range sigma the estimator assumes")
     p.add_argument("--estimator", choices=["snapshot", "smoothing", "isam2"], default="snapshot")
-    p.add_argument("--odometry", help="odometry.csv: robot,t,dx,dy[,dz] (smoothing/isam2)")
+    p.add_argument(
+        "--odometry",
+        help="odometry.csv: robot,t,dx,dy[,dz] or robot,t,distance,heading_change "
+        "(smoothing/isam2)",
+    )
     p.add_argument("--odometry-sigma", type=float, default=0.1, help="odometry std (m/step)")
+    p.add_argument(
+        "--odometry-heading-sigma",
+        type=float,
+        default=0.05,
+        help="unicycle odometry: heading change std (rad/step, default 0.05)",
+    )
     p.add_argument("--truth", help="truth.csv robot,t,x,y[,z]: only compared with")
     p.add_argument("--dataset", help="a bundled real dataset instead of a log (plaza1, plaza2)")
 
@@ -166,6 +176,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     model = _range_model(args, scenario)
     sigma = _finite(args.odometry_sigma, "--odometry-sigma", positive=True)
+    heading_sigma = _finite(args.odometry_heading_sigma, "--odometry-heading-sigma", positive=True)
     inputs: dict[str, Path] = {"ranges": Path(args.ranges)}
     ranges = read_log_csv(args.ranges, ("robot_a", "robot_b"))
     anchors = None
@@ -193,6 +204,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         estimator=args.estimator,
         odometry=odometry,
         odometry_sigma=sigma,
+        odometry_heading_sigma=heading_sigma,
         truth=truth,
         progress=args.progress,
     )
@@ -201,7 +213,11 @@ def cmd_localize(args: argparse.Namespace) -> int:
         "scenario": scenario.name,
         "scenario_sha256": hashlib.sha256(scenario.to_yaml().encode()).hexdigest(),
         "inputs": {k: {"path": str(p), "sha256": _sha256(p)} for k, p in inputs.items()},
-        "settings": {"init": str(args.init), "odometry_sigma": sigma},
+        "settings": {
+            "init": str(args.init),
+            "odometry_sigma": sigma,
+            "odometry_heading_sigma": heading_sigma,
+        },
         **result.summary,
         "versions": _versions(),
     }
@@ -253,6 +269,19 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
         default=None,
         help="also write odometry.csv: true displacements + N(0, S^2) per axis",
     )
+    p.add_argument(
+        "--odometry-form",
+        choices=["world", "unicycle"],
+        default="world",
+        help="odometry.csv as world-frame dx,dy[,dz] (default) or unicycle "
+        "distance,heading_change (2-D; distance + N(0, S^2))",
+    )
+    p.add_argument(
+        "--odometry-heading-sigma",
+        type=float,
+        default=0.05,
+        help="unicycle odometry: heading change noise std (rad/step, default 0.05)",
+    )
 
 
 @command("simulate-ranges", "write the range log a plan's team would record", _simulate_args)
@@ -293,7 +322,17 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         odo_sigma = _finite(args.odometry_sigma, "--odometry-sigma")
         if odo_sigma < 0:
             raise InputError("--odometry-sigma", f"must be >= 0, got {odo_sigma:g}")
-        odometry = simulate_odometry(scenario, np.transpose(traj, (1, 0, 2)), args.seed, odo_sigma)
+        heading_sigma = _finite(args.odometry_heading_sigma, "--odometry-heading-sigma")
+        if heading_sigma < 0:
+            raise InputError("--odometry-heading-sigma", f"must be >= 0, got {heading_sigma:g}")
+        odometry = simulate_odometry(
+            scenario,
+            np.transpose(traj, (1, 0, 2)),
+            args.seed,
+            odo_sigma,
+            form=args.odometry_form,
+            heading_sigma=heading_sigma,
+        )
     plan_dir = Path(args.plan_dir)
     summary = {
         "kind": RANGE_LOG_KIND,
@@ -305,6 +344,10 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         "timesteps": int(traj.shape[1]),
         "ranges": len(ranges),
         "odometry_sigma": args.odometry_sigma,
+        "odometry_form": args.odometry_form,
+        "odometry_heading_sigma": (
+            args.odometry_heading_sigma if args.odometry_form == "unicycle" else None
+        ),
         "versions": _versions(),
     }
     scenario_text = (plan_dir / "scenario.yaml").read_text()

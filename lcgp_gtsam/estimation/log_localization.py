@@ -14,7 +14,12 @@ The log is pandas frames in the formats of :mod:`lcgp_gtsam.io.range_log` (docs/
 - ``smoothing`` / ``isam2``: the whole trajectory at once, with odometry, by
   :func:`lcgp_gtsam.estimation.smoother.smooth_trajectory` (batch LM or one ISAM2 update per
   timestep). The initial guess is the scenario starts (or the given trajectory), carried
-  forward by the odometry when there is some.
+  forward by the odometry when there is some. Unicycle odometry
+  (``robot,t,distance,heading_change``, 2-D) makes the states ``Pose2``; without a given
+  trajectory its initial guess is a first solve without odometry (the robots a timestep does
+  not determine keep their previous estimate, the scenario start at first), whose motion gives
+  the initial headings. Its bound is not computed: the summary then gives the snapshot bound
+  (``crlb_kind: snapshot``).
 
 Each range's sigma is the log's ``sigma`` column, else the estimator's: ``range_model.sigma``
 for Gaussian ranges, ``sigma * measured range`` for log-normal ones.
@@ -55,12 +60,14 @@ from lcgp_gtsam.estimation.localizer import (
 )
 from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
 from lcgp_gtsam.io.range_log import (
+    ODOMETRY_FORMS,
     RangeLog,
     estimates_frame,
     parse_odometry,
     parse_positions,
     parse_range_log,
 )
+from lcgp_gtsam.io.range_log import odometry_form as frame_odometry_form
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
@@ -357,6 +364,8 @@ def _smoothed(
     odometry_sigma: float | np.ndarray,
     lm: LMSettings | None,
     marginals: bool,
+    odometry_kind: str = "world",
+    odometry_heading_sigma: float = 0.05,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, dict[str, int]]:
     try:
         from lcgp_gtsam.estimation.smoother import smooth_trajectory
@@ -368,7 +377,11 @@ def _smoothed(
     T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
     odo = _odometry_array(scenario, log, odometry)
     given = _init_trajectory(scenario, log, init)
-    if given is None:
+    steps_in = [(p, z, _sigmas(s, z, model)) for p, z, s in log.steps]
+    unicycle = odometry_kind == "unicycle" and odo is not None
+    if given is None and unicycle:
+        start = _snapshot_start(smooth_trajectory, scenario, log, steps_in, model, lm)
+    elif given is None:
         start = np.broadcast_to(scenario.starts, (T, n, d)).copy()
         if odo is not None and T > 1:
             steps = np.nan_to_num(odo, nan=0.0)
@@ -376,7 +389,6 @@ def _smoothed(
     else:
         start = given
     start[:, anc] = log.anchor_positions
-    steps_in = [(p, z, _sigmas(s, z, model)) for p, z, s in log.steps]
     method = "batch" if estimator == "smoothing" else "isam2"
     out = smooth_trajectory(
         anc,
@@ -389,6 +401,8 @@ def _smoothed(
         method=method,
         lm=lm,
         marginals=marginals,
+        odometry_kind=odometry_kind if odo is not None else "world",
+        odometry_heading_sigma=odometry_heading_sigma,
     )
     codes = np.asarray(out.status)
     texts = LocalizationStatus.decode(codes)
@@ -403,6 +417,46 @@ def _smoothed(
     for text in texts.tolist():
         solves[text] += 1
     return positions, status, out.covariances, None, solves
+
+
+def _snapshot_start(
+    smooth: Callable[..., Any],
+    scenario: Scenario,
+    log: RangeLog,
+    steps: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    model: RangeModel,
+    lm: LMSettings | None,
+) -> np.ndarray:
+    """(T, n, d) a start for unicycle smoothing: the trajectory solved without odometry, each
+    undetermined robot at its previous estimate (its scenario start at first)."""
+    T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
+    start = np.broadcast_to(scenario.starts, (T, n, d)).copy()
+    start[:, scenario.anchors] = log.anchor_positions
+    plain = replace(model, estimate_bias="none")
+    pre = smooth(
+        scenario.anchors,
+        log.anchor_positions,
+        steps,
+        start,
+        range_model=plain,
+        method="batch",
+        lm=lm,
+    )
+    est = np.asarray(pre.estimates, dtype=float)
+    for t in range(T):
+        lost = ~np.isfinite(est[t, :, 0])
+        est[t, lost] = est[t - 1, lost] if t > 0 else start[0, lost]
+    return est
+
+
+def odometry_form_of(odometry: object, given: str) -> str:
+    """The odometry's form: a frame's own (:func:`~lcgp_gtsam.io.range_log.odometry_form`),
+    else ``given`` (for an array)."""
+    if given not in ODOMETRY_FORMS:
+        raise InputError("odometry_form", f"unknown form {given!r} (use world or unicycle)")
+    if isinstance(odometry, pd.DataFrame):
+        return frame_odometry_form(odometry)
+    return given
 
 
 def _odometry_array(
@@ -481,6 +535,8 @@ def localize_log(
     estimator: str = "snapshot",
     odometry: pd.DataFrame | np.ndarray | None = None,
     odometry_sigma: float | np.ndarray = 0.1,
+    odometry_form: str = "world",
+    odometry_heading_sigma: float = 0.05,
     truth: pd.DataFrame | None = None,
     marginals: bool = True,
     lm: LMSettings | None = None,
@@ -495,6 +551,8 @@ def localize_log(
     array / ``robot,t,x,y[,z]`` frame. ``range_model``: the estimator's model (default
     ``scenario.range_model``). ``estimator``: snapshot, smoothing or isam2. ``marginals``:
     marginal std/cov columns. ``truth`` is only compared with, never used to estimate.
+    ``odometry_form``: "world" or "unicycle" for an odometry array (a frame's columns say
+    which it is); ``odometry_heading_sigma``: the unicycle heading change's sigma (rad/step).
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
@@ -521,14 +579,26 @@ def localize_log(
             scenario, log, model, init, lm, marginals, progress
         )
     else:
+        form = odometry_form_of(odometry, odometry_form)
         positions, status, cov, biases, solves = _smoothed(
-            scenario, log, model, estimator, init, odometry, odometry_sigma, lm, marginals
+            scenario,
+            log,
+            model,
+            estimator,
+            init,
+            odometry,
+            odometry_sigma,
+            lm,
+            marginals,
+            form,
+            odometry_heading_sigma,
         )
+    unicycle = odometry is not None and odometry_form_of(odometry, odometry_form) == "unicycle"
     crlb_rows = crlb_trace = None
     if true_pos is not None:
         crlb_rows, crlb_trace = _crlb(scenario, true_pos, model)
         snapshot_trace = crlb_trace
-        if estimator != "snapshot":
+        if estimator != "snapshot" and not unicycle:
             odo = _odometry_array(scenario, log, odometry)
             crlb_rows, crlb_trace = _trajectory_crlb(
                 scenario, true_pos, model, estimator, odo, odometry_sigma
@@ -537,7 +607,7 @@ def localize_log(
     summary = _summary(scenario, log, model, estimator, status, positions, solves, biases)
     if true_pos is not None and crlb_trace is not None:
         summary.update(_accuracy(scenario, positions, true_pos, crlb_trace))
-        summary["crlb_kind"] = CRLB_KINDS[estimator]
+        summary["crlb_kind"] = "snapshot" if unicycle else CRLB_KINDS[estimator]
         if estimator != "snapshot":
             snap = _accuracy(scenario, positions, true_pos, snapshot_trace)
             summary["crlb_snapshot_rms_m"] = snap["crlb_rms_m"]

@@ -73,10 +73,13 @@ from lcgp_gtsam.model.measures import SINGULAR_RTOL
 from lcgp_gtsam.model.noise import RangeModel
 
 __all__ = [
+    "HEADING_PRIOR_SIGMA",
     "METHODS",
+    "ODOMETRY_KINDS",
     "WEAK_PRIOR_SIGMA",
     "TrajectoryEstimate",
     "first_determined",
+    "initial_headings",
     "smooth_trajectory",
     "trajectory_key",
 ]
@@ -92,6 +95,13 @@ _NULL_COMPONENT_TOL = 1.0e-6
 ISAM2_RELINEARIZE_THRESHOLD = 0.01
 #: Extra ISAM2 updates per timestep at most, to converge after the update of t.
 ISAM2_MAX_RELINEARIZATIONS = 10
+#: Sigma (rad) of the prior on the heading at the first pose of a robot's unicycle odometry
+#: chain: it fixes the heading of a robot whose motion never determines it (one that waits),
+#: and is too weak to pull a heading that the ranges along its motion do determine.
+HEADING_PRIOR_SIGMA = math.pi
+#: Default heading sigma (rad per step) of unicycle odometry.
+ODOMETRY_HEADING_SIGMA = 0.05
+ODOMETRY_KINDS: tuple[str, ...] = ("world", "unicycle")
 _SYMBOL = "x"
 _BIAS_SYMBOL = "b"
 
@@ -394,12 +404,12 @@ class _GraphBuilder:
         self.range_model = range_model
         self.known_bias = 0.0 if range_model is None else float(range_model.bias)
         self._init_biases(range_model, steps)
-        self.range_factor = gtsam.RangeFactor2 if d == 2 else gtsam.RangeFactor3
+        self.range_factor: Any = gtsam.RangeFactor2 if d == 2 else gtsam.RangeFactor3
         self.prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
         self.between = gtsam.BetweenFactorPoint2 if d == 2 else gtsam.BetweenFactorPoint3
         iso = gtsam.noiseModel.Isotropic.Sigma
-        self.anchor_noise = iso(d, ANCHOR_SIGMA)
-        self.weak_noise = iso(d, WEAK_PRIOR_SIGMA)
+        self.anchor_noise: Any = iso(d, ANCHOR_SIGMA)
+        self.weak_noise: Any = iso(d, WEAK_PRIOR_SIGMA)
         self._range_noise: dict[float, Any] = {}
         self._odo_noise: dict[float, Any] = {}
 
@@ -483,6 +493,158 @@ class _GraphBuilder:
     def weak_prior(self, t: int, i: int, point: np.ndarray) -> Any:
         return self.prior(self.key(t, i), np.ascontiguousarray(point), self.weak_noise)
 
+    def initial(self, t: int, i: int, point: np.ndarray) -> Any:
+        """The initial value of variable (t, i) at ``point``."""
+        return np.ascontiguousarray(point)
+
+    def read_points(self, values: gtsam.Values, keys: list[int]) -> np.ndarray:
+        """(len(keys), d) positions of the variables ``keys`` in ``values``."""
+        return _read_points(values, keys, self.d)
+
+    def isam_point(self, isam: gtsam.ISAM2, key: int) -> np.ndarray:
+        """The current ISAM2 estimate of the position of variable ``key``."""
+        at = isam.calculateEstimatePoint2 if self.d == 2 else isam.calculateEstimatePoint3
+        return np.asarray(at(key), dtype=float)
+
+    def position_covariance(self, cov: np.ndarray, heading: float) -> np.ndarray:
+        """The (d, d) world-frame position block of a variable's marginal covariance."""
+        return cov
+
+    def heading(self, values: gtsam.Values, key: int) -> float:
+        """The heading of variable ``key`` in ``values`` (0 for a point)."""
+        return 0.0
+
+    def isam_heading(self, isam: gtsam.ISAM2, key: int) -> float:
+        """The current ISAM2 heading of variable ``key`` (0 for a point)."""
+        return 0.0
+
+
+class _PoseGraphBuilder(_GraphBuilder):
+    """The unicycle variant: a ``Pose2`` per (robot, t), ``BetweenFactorPose2`` odometry
+    ``Pose2(distance, 0, heading_change)`` (sigmas: distance and lateral ``odometry_sigma``, a
+    unicycle's sideways slip within a discrete step being of the order of its distance error,
+    heading ``heading_sigma``), ``RangeFactorPose2`` ranges between the poses' translations,
+    ``PriorFactorPose2`` on the anchors (position sigma ``ANCHOR_SIGMA``, heading
+    ``HEADING_PRIOR_SIGMA``; the anchors' odometry is ignored, as with world-frame odometry),
+    and a heading-only prior (a ``gtsam.CustomFactor``, sigma ``HEADING_PRIOR_SIGMA``, at the
+    initial heading) at the first pose of every odometry chain of a robot."""
+
+    def __init__(
+        self,
+        n: int,
+        anchors: np.ndarray,
+        anchor_positions: np.ndarray,
+        steps: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+        odometry: np.ndarray,
+        has_odometry: np.ndarray,
+        odometry_sigma: np.ndarray,
+        heading_sigma: float,
+        range_model: RangeModel | None,
+        headings: np.ndarray,
+    ) -> None:
+        super().__init__(
+            n,
+            2,
+            anchors,
+            anchor_positions,
+            steps,
+            odometry,
+            has_odometry,
+            odometry_sigma,
+            range_model,
+        )
+        self.headings = headings
+        self.heading_sigma = heading_sigma
+        self.range_factor = gtsam.RangeFactorPose2
+        diag = gtsam.noiseModel.Diagonal.Sigmas
+        self.anchor_noise = diag(np.array([ANCHOR_SIGMA, ANCHOR_SIGMA, HEADING_PRIOR_SIGMA]))
+        self.weak_noise = diag(np.array([WEAK_PRIOR_SIGMA, WEAK_PRIOR_SIGMA, HEADING_PRIOR_SIGMA]))
+        self.heading_noise = gtsam.noiseModel.Isotropic.Sigma(1, HEADING_PRIOR_SIGMA)
+
+    def odometry_noise(self, sigma: float) -> Any:
+        model = self._odo_noise.get(sigma)
+        if model is None:
+            sigmas = np.array([sigma, sigma, self.heading_sigma])
+            model = self._odo_noise[sigma] = gtsam.noiseModel.Diagonal.Sigmas(sigmas)
+        return model
+
+    def pose(self, t: int, i: int, point: np.ndarray) -> gtsam.Pose2:
+        return gtsam.Pose2(float(point[0]), float(point[1]), float(self.headings[t, i]))
+
+    def add_timestep(self, graph: gtsam.NonlinearFactorGraph, t: int) -> None:
+        pairs, ranges, sigmas = self.steps[t]
+        z = ranges - self.known_bias if self.known_bias else ranges
+        for (i, j), zz, s in zip(pairs.tolist(), z.tolist(), sigmas.tolist(), strict=True):
+            noise = self.range_noise(s)
+            graph.add(self.range_factor(self.key(t, i), self.key(t, j), zz, noise))
+        for q, i in enumerate(self.anchor_idx.tolist()):
+            pose = self.pose(t, i, self.anchor_positions[t, q])
+            graph.add(gtsam.PriorFactorPose2(self.key(t, i), pose, self.anchor_noise))
+        linked = self.has_odometry[t - 1] if t > 0 else np.zeros(self.n, dtype=bool)
+        for i in np.flatnonzero(~self.anchors & ~linked).tolist():
+            error = _heading_prior_error(float(self.headings[t, i]))
+            graph.add(gtsam.CustomFactor(self.heading_noise, [self.key(t, i)], error))
+        for i in np.flatnonzero(linked).tolist():
+            distance, turn = (float(v) for v in self.odometry[t - 1, i])
+            graph.add(
+                gtsam.BetweenFactorPose2(
+                    self.key(t - 1, i),
+                    self.key(t, i),
+                    gtsam.Pose2(distance, 0.0, turn),
+                    self.odometry_noise(float(self.odometry_sigma[t - 1, i])),
+                )
+            )
+
+    def weak_prior(self, t: int, i: int, point: np.ndarray) -> Any:
+        return gtsam.PriorFactorPose2(self.key(t, i), self.pose(t, i, point), self.weak_noise)
+
+    def initial(self, t: int, i: int, point: np.ndarray) -> Any:
+        return self.pose(t, i, point)
+
+    def read_points(self, values: gtsam.Values, keys: list[int]) -> np.ndarray:
+        return np.array([values.atPose2(k).translation() for k in keys], dtype=float).reshape(-1, 2)
+
+    def isam_point(self, isam: gtsam.ISAM2, key: int) -> np.ndarray:
+        return np.asarray(isam.calculateEstimatePose2(key).translation(), dtype=float)
+
+    def heading(self, values: gtsam.Values, key: int) -> float:
+        return float(values.atPose2(key).theta())
+
+    def isam_heading(self, isam: gtsam.ISAM2, key: int) -> float:
+        return float(isam.calculateEstimatePose2(key).theta())
+
+    def position_covariance(self, cov: np.ndarray, heading: float) -> np.ndarray:
+        """A Pose2 covariance is in the body frame (x, y, theta): rotate its translation block
+        to the world frame (to first order a body step v moves the position by R v)."""
+        c, s = math.cos(heading), math.sin(heading)
+        rot = np.array([[c, -s], [s, c]])
+        return rot @ np.asarray(cov)[:2, :2] @ rot.T
+
+
+def initial_headings(init: np.ndarray, moved: float = COINCIDENT_TOLERANCE) -> np.ndarray:
+    """(T, n) headings of a (T, n, 2) trajectory: the direction of the step t -> t+1 where the
+    robot moves (more than ``moved``), else the previous heading (a robot that waits keeps its
+    heading); before its first move a robot has its first move's heading, 0 if it never moves.
+    """
+    x = np.asarray(init, dtype=float)
+    T, n = x.shape[0], x.shape[1]
+    out = np.full((T, n), np.nan)
+    if T > 1:
+        step = np.diff(x, axis=0)
+        moves = np.linalg.norm(step, axis=-1) > moved
+        out[:-1] = np.where(moves, np.arctan2(step[..., 1], step[..., 0]), np.nan)
+    for i in range(n):
+        col = out[:, i]
+        seen = np.flatnonzero(np.isfinite(col))
+        if not seen.size:
+            col[:] = 0.0
+            continue
+        col[: seen[0]] = col[seen[0]]
+        for t in range(seen[0] + 1, T):
+            if not np.isfinite(col[t]):
+                col[t] = col[t - 1]
+    return out
+
 
 def smooth_trajectory(
     anchors: np.ndarray,
@@ -498,6 +660,8 @@ def smooth_trajectory(
     marginals: bool = False,
     determinacy_at: np.ndarray | None = None,
     determined_from: np.ndarray | None = None,
+    odometry_kind: str = "world",
+    odometry_heading_sigma: float = ODOMETRY_HEADING_SIGMA,
 ) -> TrajectoryEstimate:
     """MAP estimate of a team's whole trajectory from ranges, anchor positions and odometry.
 
@@ -517,11 +681,22 @@ def smooth_trajectory(
     ``determinacy_at`` (T, n, d): where determinacy is judged (default ``init``);
     ``determined_from``: the (T, n) result of :func:`first_determined` for these inputs
     (``causal=True`` for isam2), given by a caller that solves the same structure many times
-    (``determinacy_at`` is then unused). Never raises for a GTSAM failure (the status says
-    what happened); bad input raises ``InputError``.
+    (``determinacy_at`` is then unused).
+
+    ``odometry_kind="unicycle"`` (2-D only): ``odometry`` (T-1, n, 2) holds each robot's
+    ``(distance, heading_change)`` per step (drive ``distance`` along the heading, then turn);
+    the states are then ``Pose2`` (see :class:`_PoseGraphBuilder`), ``odometry_sigma`` is the
+    distance (and lateral) sigma and ``odometry_heading_sigma`` the turn's (rad per step);
+    the initial heading of a chain's first pose comes from ``init`` (:func:`initial_headings`),
+    the later ones add up the chain's heading changes; estimated biases are not
+    supported with it. Determinacy is judged as for world-frame odometry on the same links
+    (the heading prior fixes the rotation a chain could otherwise have). Never raises for a
+    GTSAM failure (the status says what happened); bad input raises ``InputError``.
     """
     if method not in METHODS:
         raise InputError("method", f"unknown method {method!r} (use {' or '.join(METHODS)})")
+    if odometry_kind not in ODOMETRY_KINDS:
+        raise InputError("odometry_kind", f"unknown kind {odometry_kind!r} (use world or unicycle)")
     if np.ndim(anchors) != 1:
         raise InputError("anchors", f"expected a 1-D bool array, got shape {np.shape(anchors)}")
     anc = check_anchors(anchors, len(anchors))
@@ -559,10 +734,55 @@ def smooth_trajectory(
         if not np.all(np.isfinite(at)):
             raise InputError("determinacy_at", "contains NaN or infinite coordinates")
         first = first_determined(anc, at, checked, has, causal=method == "isam2")
-    builder = _GraphBuilder(n, d, anc, apos, checked, odo, has, odo_sig, range_model)
+    builder: _GraphBuilder
+    if odometry_kind == "unicycle":
+        builder = _unicycle_builder(
+            anc, apos, checked, x0, odo, has, odo_sig, odometry_heading_sigma, range_model
+        )
+    else:
+        builder = _GraphBuilder(n, d, anc, apos, checked, odo, has, odo_sig, range_model)
     if method == "batch":
         return _solve_batch(builder, x0, first, lm, marginals)
     return _solve_isam2(builder, x0, first, marginals)
+
+
+def _unicycle_builder(
+    anc: np.ndarray,
+    apos: np.ndarray,
+    checked: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    x0: np.ndarray,
+    odo: np.ndarray,
+    has: np.ndarray,
+    odo_sig: np.ndarray,
+    heading_sigma: float,
+    range_model: RangeModel | None,
+) -> _PoseGraphBuilder:
+    if x0.shape[2] != 2:
+        raise InputError("odometry_kind", "unicycle odometry needs a 2-D scenario")
+    if not (isinstance(heading_sigma, int | float) and math.isfinite(heading_sigma)):
+        raise InputError(
+            "odometry_heading_sigma", f"must be a positive number, got {heading_sigma!r}"
+        )
+    if heading_sigma <= 0:
+        raise InputError("odometry_heading_sigma", f"must be positive, got {heading_sigma!r}")
+    if range_model is not None and range_model.estimate_bias != "none":
+        raise InputError("estimate_bias", "bias estimation is not supported with unicycle odometry")
+    headings = initial_headings(x0)
+    for t in range(1, x0.shape[0]):  # along a chain: dead-reckoned from its first heading
+        link = has[t - 1]
+        headings[t, link] = headings[t - 1, link] + odo[t - 1, link, 1]
+    return _PoseGraphBuilder(
+        anc.shape[0],
+        anc,
+        apos,
+        checked,
+        odo,
+        has,
+        odo_sig,
+        float(heading_sigma),
+        range_model,
+        headings,
+    )
 
 
 def _read_points(values: gtsam.Values, keys: list[int], d: int) -> np.ndarray:
@@ -590,8 +810,9 @@ def _solve_batch(
         solvable.add(b.weak_prior(int(t), int(i), x0[t, i]))
     values = gtsam.Values()
     keys = [b.key(t, i) for t in range(T) for i in range(n)]
-    for key, p in zip(keys, x0.reshape(-1, d), strict=True):
-        values.insert(key, np.ascontiguousarray(p))
+    for t in range(T):
+        for i in range(n):
+            values.insert(b.key(t, i), b.initial(t, i, x0[t, i]))
     for i in np.flatnonzero(b.biased).tolist():
         values.insert(bias_key(i), np.zeros(1))
     params = lm.params()
@@ -605,7 +826,7 @@ def _solve_batch(
         status[:] = _failure_status(exc).code
         return TrajectoryEstimate(est, status, None, 0, float("nan"), determined)
     iterations = int(optimizer.iterations())
-    points = _read_points(result, keys, d).reshape(T, n, d)
+    points = b.read_points(result, keys).reshape(T, n, d)
     final_error = float(graph.error(result))
     if not (np.all(np.isfinite(points)) and math.isfinite(final_error)):
         return TrajectoryEstimate(est, status, None, iterations, float("nan"), determined)
@@ -623,7 +844,9 @@ def _solve_batch(
         try:
             marg = gtsam.Marginals(solvable, result)
             for t, i in zip(*np.nonzero(determined & ~anc[None, :]), strict=True):
-                cov[t, i] = marg.marginalCovariance(b.key(int(t), int(i)))
+                key = b.key(int(t), int(i))
+                heading = b.heading(result, key)
+                cov[t, i] = b.position_covariance(marg.marginalCovariance(key), heading)
         except RuntimeError:
             cov[:] = np.nan
     out = TrajectoryEstimate(est, status, cov, iterations, final_error, determined)
@@ -677,7 +900,7 @@ def _solve_isam2(
             graph.add(b.weak_prior(t, i, x0[t, i]))
         values = gtsam.Values()
         for i in range(n):
-            values.insert(b.key(t, i), np.ascontiguousarray(x0[t, i]))
+            values.insert(b.key(t, i), b.initial(t, i, x0[t, i]))
         for i in b.bias_start.get(t, []):
             values.insert(bias_key(i), np.zeros(1))
         remove = [weak.pop(v) for v in [v for v in weak if first[v] <= t]]
@@ -691,8 +914,7 @@ def _solve_isam2(
         indices = list(result.getNewFactorsIndices())
         for i, index in zip(new_weak, indices[len(indices) - len(new_weak) :], strict=True):
             weak[(t, i)] = int(index)
-        estimate = isam.calculateEstimatePoint2 if d == 2 else isam.calculateEstimatePoint3
-        points = np.array([estimate(b.key(t, i)) for i in na.tolist()], dtype=float)
+        points = np.array([b.isam_point(isam, b.key(t, i)) for i in na.tolist()], dtype=float)
         points = points.reshape(-1, d)
         if not np.all(np.isfinite(points)):
             status[t:] = LocalizationStatus.FAILED.code
@@ -705,7 +927,9 @@ def _solve_isam2(
         if cov is not None:
             try:
                 for i in na[ok].tolist():
-                    cov[t, i] = isam.marginalCovariance(b.key(t, i))
+                    key = b.key(t, i)
+                    heading = b.isam_heading(isam, key)
+                    cov[t, i] = b.position_covariance(isam.marginalCovariance(key), heading)
             except RuntimeError:
                 cov[t] = np.nan
     final = isam.calculateEstimate()
@@ -714,6 +938,20 @@ def _solve_isam2(
     out = TrajectoryEstimate(est, status, cov, updates, final_error, determined, per_t)
     out.biases = b.read_biases(final) if done == T else b.read_biases(None)
     return out
+
+
+def _heading_prior_error(heading: float) -> Any:
+    """Error function of a ``gtsam.CustomFactor`` on one Pose2: the heading's difference from
+    ``heading`` (wrapped to [-pi, pi)); its Jacobian in the Pose2 tangent (x, y, theta)."""
+    jac = np.array([[0.0, 0.0, 1.0]])
+
+    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
+        theta = float(values.atPose2(this.keys()[0]).theta())
+        if jacobians is not None:
+            jacobians[0] = jac
+        return np.array([(theta - heading + math.pi) % (2.0 * math.pi) - math.pi])
+
+    return error
 
 
 def _range_bias_error(z: float, point: str, n_bias: int) -> Any:

@@ -5,6 +5,7 @@ The formats (docs/formats.md, "Range logs") are tidy CSV files, one measurement 
     ranges.csv     t,robot_a,robot_b,range[,sigma]   t integer timestep, several rows per pair
     anchors.csv    robot,t,x,y[,z]                   every anchor at every timestep of the log
     odometry.csv   robot,t,dx,dy[,dz]                world-frame displacement from t to t+1
+                   robot,t,distance,heading_change   or a unicycle's step (2-D only)
     truth.csv      robot,t,x,y[,z]                   every robot at every timestep (optional)
     estimates.csv  robot,t,time,x,y[,z],status,std_*,cov_* [,true_*,error,crlb]
 
@@ -36,8 +37,10 @@ from lcgp_gtsam.model.schema import show
 
 __all__ = [
     "MAX_LOG_TIMESTEPS",
+    "ODOMETRY_FORMS",
     "RangeLog",
     "estimates_frame",
+    "odometry_form",
     "parse_odometry",
     "parse_positions",
     "parse_range_log",
@@ -50,8 +53,10 @@ __all__ = [
 
 #: Most timesteps one log may span (last t - first t + 1): arrays grow with it.
 MAX_LOG_TIMESTEPS = 1_000_000
-#: Columns of an odometry file in the unicycle form, which is not supported for teams.
+#: Columns of an odometry file in the unicycle form.
 UNICYCLE_COLUMNS = ("distance", "heading_change")
+#: The forms of odometry: world-frame displacements or a unicycle's (distance, heading change).
+ODOMETRY_FORMS = ("world", "unicycle")
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -299,21 +304,41 @@ def parse_positions(
     return out
 
 
+def odometry_form(frame: pd.DataFrame, *, source: str = "odometry.csv") -> str:
+    """Which form an odometry frame is in: "unicycle" when it has a ``distance`` or
+    ``heading_change`` column, else "world" (``dx,dy[,dz]``); both at once is an error."""
+    if not isinstance(frame, pd.DataFrame):
+        raise InputError(source, f"expected a pandas DataFrame, got {type(frame).__name__}")
+    unicycle = any(c in frame.columns for c in UNICYCLE_COLUMNS)
+    if unicycle and any(f"d{a}" in frame.columns for a in AXES):
+        raise InputError(
+            source, "has both world-frame (dx, dy) and unicycle (distance, heading_change) columns"
+        )
+    return "unicycle" if unicycle else "world"
+
+
 def parse_odometry(
     scenario: Scenario, frame: pd.DataFrame, times: np.ndarray, *, source: str = "odometry.csv"
 ) -> np.ndarray:
-    """Validate a ``robot,t,dx,dy[,dz]`` frame: (T-1, n, d) world-frame displacements from
-    ``times[k]`` to ``times[k + 1]``, NaN where a robot has none. Rows at the last timestep or
-    outside ``times`` are ignored; anchors' rows are kept (the estimators ignore them)."""
-    if isinstance(frame, pd.DataFrame) and all(c in frame.columns for c in UNICYCLE_COLUMNS):
-        raise InputError(
-            source,
-            "unicycle odometry (distance, heading_change) is not supported for teams: "
-            "give world-frame displacements robot,t,dx,dy[,dz]",
-        )
+    """Validate an odometry frame: ``robot,t,dx,dy[,dz]`` gives (T-1, n, d) world-frame
+    displacements from ``times[k]`` to ``times[k + 1]``; the unicycle form
+    ``robot,t,distance,heading_change`` (2-D scenarios, :func:`odometry_form` tells which) gives
+    (T-1, n, 2) ``(distance, heading_change)`` per step. NaN where a robot has none. Rows at
+    the last timestep or outside ``times`` are ignored; anchors' rows are kept (the estimators
+    ignore them)."""
     d = scenario.dimension
-    axes = _axes(frame, scenario, "d", source)
-    _require(frame, source, ("robot", "t", *axes[:2]), axes[2:])
+    if odometry_form(frame, source=source) == "unicycle":
+        if d != 2:
+            raise InputError(
+                source,
+                "unicycle odometry (distance, heading_change) needs a 2-D scenario: "
+                "give world-frame displacements robot,t,dx,dy,dz",
+            )
+        axes = list(UNICYCLE_COLUMNS)
+        _require(frame, source, ("robot", "t", *axes), ())
+    else:
+        axes = _axes(frame, scenario, "d", source)
+        _require(frame, source, ("robot", "t", *axes[:2]), axes[2:])
     idx = _robots(frame, "robot", scenario, source)
     t = _timesteps(frame, source)
     disp = np.stack([_numbers(frame, a, source) for a in axes], axis=1)
@@ -494,11 +519,27 @@ def simulate_range_log(
 
 
 def simulate_odometry(
-    scenario: Scenario, trajectories: np.ndarray, seed: int, sigma: float
+    scenario: Scenario,
+    trajectories: np.ndarray,
+    seed: int,
+    sigma: float,
+    *,
+    form: str = "world",
+    heading_sigma: float = 0.05,
 ) -> pd.DataFrame:
     """``robot,t,dx,dy[,dz]`` odometry of every non-anchor following ``trajectories`` (T, n, d):
     the true displacement from t to t + 1 plus ``N(0, sigma^2)`` per axis, drawn from
-    ``numpy.random.default_rng([seed, 1])`` (independent of the ranges of the same seed)."""
+    ``numpy.random.default_rng([seed, 1])`` (independent of the ranges of the same seed).
+
+    ``form="unicycle"`` (2-D): ``robot,t,distance,heading_change`` instead, with the headings
+    of the true motion (the direction of each step; a robot that waits keeps its heading,
+    :func:`~lcgp_gtsam.estimation.smoother.initial_headings`): the step length plus
+    ``N(0, sigma^2)`` and the heading change (wrapped to [-pi, pi)) plus
+    ``N(0, heading_sigma^2)``."""
+    if form not in ODOMETRY_FORMS:
+        raise InputError("odometry_form", f"unknown form {form!r} (use world or unicycle)")
+    if form == "unicycle":
+        return _simulate_unicycle(scenario, trajectories, seed, sigma, heading_sigma)
     traj = np.asarray(trajectories, dtype=float)
     n, d = len(scenario.robots), scenario.dimension
     if traj.ndim != 3 or traj.shape[1:] != (n, d) or traj.shape[0] < 2:
@@ -512,3 +553,31 @@ def simulate_odometry(
     robots = ~scenario.anchors
     frame = positions_frame(scenario, step, np.arange(step.shape[0]), robots)
     return frame.rename(columns={a: f"d{a}" for a in AXES[:d]})
+
+
+def _simulate_unicycle(
+    scenario: Scenario, trajectories: np.ndarray, seed: int, sigma: float, heading_sigma: float
+) -> pd.DataFrame:
+    from lcgp_gtsam.estimation.smoother import initial_headings
+
+    traj = np.asarray(trajectories, dtype=float)
+    n = len(scenario.robots)
+    if scenario.dimension != 2:
+        raise InputError("odometry_form", "unicycle odometry needs a 2-D scenario")
+    if traj.ndim != 3 or traj.shape[1:] != (n, 2) or traj.shape[0] < 2:
+        raise InputError("trajectories", f"expected a (T >= 2, {n}, 2) array, got {traj.shape}")
+    for name, value in (("odometry_sigma", sigma), ("odometry_heading_sigma", heading_sigma)):
+        if not (np.isfinite(value) and value >= 0):
+            raise InputError(name, f"must be a number >= 0, got {value!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise InputError("seed", f"must be a non-negative integer, got {seed!r}")
+    heading = initial_headings(traj)
+    distance = np.linalg.norm(np.diff(traj, axis=0), axis=-1)
+    turn = (np.diff(heading, axis=0) + np.pi) % (2.0 * np.pi) - np.pi
+    rng = np.random.default_rng([int(seed), 1])
+    distance = distance + rng.normal(0.0, float(sigma), distance.shape)
+    turn = turn + rng.normal(0.0, float(heading_sigma), turn.shape)
+    steps = np.stack([distance, turn], axis=-1)
+    robots = ~scenario.anchors
+    frame = positions_frame(scenario, steps, np.arange(steps.shape[0]), robots)
+    return frame.rename(columns={"x": UNICYCLE_COLUMNS[0], "y": UNICYCLE_COLUMNS[1]})
