@@ -37,7 +37,6 @@ COMMAND_MODULES = (
     "lcgp_gtsam.cli.show",
     "lcgp_gtsam.cli.plan",
     "lcgp_gtsam.cli.check",
-    "lcgp_gtsam.cli.check",
     "lcgp_gtsam.cli.evaluate",
     "lcgp_gtsam.cli.plot",
     "lcgp_gtsam.cli.animate",
