@@ -50,7 +50,7 @@ from lcgp_gtsam.estimation.graph import (
     pair_distances,
     robot_key,
 )
-from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
+from lcgp_gtsam.estimation.range_noise import gtsam_range_noise, range_bias_error
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
 
@@ -484,7 +484,7 @@ class Localizer:
             self._keypairs, z, self._models, self._pair_bias_keys, strict=True
         ):
             if bkeys:
-                error = _range_bias_error(zz, point, len(bkeys))
+                error = range_bias_error(zz, point, len(bkeys))
                 add(gtsam.CustomFactor(model, [ki, kj, *bkeys], error))
             else:
                 add(factor(ki, kj, zz, model))
@@ -538,25 +538,3 @@ class Localizer:
         return LocalizationResult(
             self._unknown.copy(), float("nan"), iterations, status, self.anchors
         )
-
-
-def _range_bias_error(z: float, point: str, n_bias: int) -> Any:
-    """The error function of a ``gtsam.CustomFactor`` on keys (p_i, p_j, biases...): the range
-    residual ``|p_i - p_j| + sum(b) - z`` and its Jacobians (unit vector, minus it, ones)."""
-    one = np.ones((1, 1))
-
-    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
-        keys = this.keys()
-        at = getattr(values, point)
-        diff = at(keys[0]) - at(keys[1])
-        dist = float(np.linalg.norm(diff))
-        bias = sum(float(values.atVector(keys[2 + b])[0]) for b in range(n_bias))
-        if jacobians is not None:
-            unit = (diff / dist if dist > 0 else np.zeros_like(diff)).reshape(1, -1)
-            jacobians[0] = unit
-            jacobians[1] = -unit
-            for b in range(n_bias):
-                jacobians[2 + b] = one
-        return np.array([dist + bias - z])
-
-    return error

@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 import gtsam
+import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.noise import RangeModel
@@ -47,3 +48,25 @@ def gtsam_range_noise(model: RangeModel | None, sigma: float) -> gtsam.noiseMode
     if kernel is None:
         return base
     return gtsam.noiseModel.Robust.Create(kernel, base)
+
+
+def range_bias_error(z: float, point: str, n_bias: int) -> Any:
+    """Error function of a ``gtsam.CustomFactor`` on keys (p_i, p_j, biases...): the range
+    residual ``|p_i - p_j| + sum(b) - z`` and its Jacobians (unit vector, minus it, ones)."""
+    one = np.ones((1, 1))
+
+    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
+        keys = this.keys()
+        at = getattr(values, point)
+        diff = at(keys[0]) - at(keys[1])
+        dist = float(np.linalg.norm(diff))
+        bias = sum(float(values.atVector(keys[2 + b])[0]) for b in range(n_bias))
+        if jacobians is not None:
+            unit = (diff / dist if dist > 0 else np.zeros_like(diff)).reshape(1, -1)
+            jacobians[0] = unit
+            jacobians[1] = -unit
+            for b in range(n_bias):
+                jacobians[2 + b] = one
+        return np.array([dist + bias - z])
+
+    return error

@@ -68,7 +68,7 @@ from lcgp_gtsam.estimation.localizer import (
     LMSettings,
     LocalizationStatus,
 )
-from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
+from lcgp_gtsam.estimation.range_noise import gtsam_range_noise, range_bias_error
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
 from lcgp_gtsam.model.noise import RangeModel
 
@@ -470,7 +470,7 @@ class _GraphBuilder:
             ki, kj, noise = self.key(t, i), self.key(t, j), self.range_noise(s)
             if biased[i] or biased[j]:
                 bkeys = [bias_key(v) for v in (i, j) if biased[v]]
-                error = _range_bias_error(zz, self._point, len(bkeys))
+                error = range_bias_error(zz, self._point, len(bkeys))
                 graph.add(gtsam.CustomFactor(noise, [ki, kj, *bkeys], error))
             else:
                 graph.add(self.range_factor(ki, kj, zz, noise))
@@ -950,27 +950,5 @@ def _heading_prior_error(heading: float) -> Any:
         if jacobians is not None:
             jacobians[0] = jac
         return np.array([(theta - heading + math.pi) % (2.0 * math.pi) - math.pi])
-
-    return error
-
-
-def _range_bias_error(z: float, point: str, n_bias: int) -> Any:
-    """Error function of a ``gtsam.CustomFactor`` on keys (p_i, p_j, biases...): the range
-    residual ``|p_i - p_j| + sum(b) - z`` and its Jacobians (unit vector, minus it, ones)."""
-    one = np.ones((1, 1))
-
-    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
-        keys = this.keys()
-        at = getattr(values, point)
-        diff = at(keys[0]) - at(keys[1])
-        dist = float(np.linalg.norm(diff))
-        bias = sum(float(values.atVector(keys[2 + b])[0]) for b in range(n_bias))
-        if jacobians is not None:
-            unit = (diff / dist if dist > 0 else np.zeros_like(diff)).reshape(1, -1)
-            jacobians[0] = unit
-            jacobians[1] = -unit
-            for b in range(n_bias):
-                jacobians[2 + b] = one
-        return np.array([dist + bias - z])
 
     return error
