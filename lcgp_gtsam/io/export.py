@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.model.scenario import AXES
 from lcgp_gtsam.model.schema import show
 
@@ -161,20 +162,13 @@ def read_estimates(path: str | Path) -> pd.DataFrame:
     timestep). Each robot has at most one row per timestep. Rows keep the file's order.
     """
     src = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(src, "no such estimates file")
-    try:
-        frame = pd.read_csv(p, dtype={"robot": str}, keep_default_na=False, na_values=[""])
-    except (
-        pd.errors.ParserError,
-        pd.errors.EmptyDataError,
-        UnicodeDecodeError,
-        ValueError,
-        OverflowError,
-    ) as exc:
-        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
-        raise InputError(src, f"not a readable CSV ({first})") from None
+    frame = read_csv_table(
+        path,
+        missing="no such estimates file",
+        dtype={"robot": str},
+        keep_default_na=False,
+        na_values=[""],
+    )
     missing = [c for c in ("robot", "t", "x", "y") if c not in frame.columns]
     if missing:
         raise InputError(src, f"missing column(s) {', '.join(missing)} (expected robot,t,x,y,...)")

@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.model.schema import load_scenario, show
 
@@ -45,21 +46,10 @@ def write_trajectories(path: str | Path, names: list[str], trajectories: np.ndar
 def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
     """Read a trajectories CSV for ``scenario``: (n, T, d) in the scenario's robot order."""
     src = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(src, "no such trajectories file")
-    try:
-        # robot names are text as written ("nan", "007", "1.0" are names, not numbers)
-        frame = pd.read_csv(p, dtype={"robot": str}, keep_default_na=False)
-    except (
-        pd.errors.ParserError,
-        pd.errors.EmptyDataError,
-        UnicodeDecodeError,
-        ValueError,
-        OverflowError,
-    ) as exc:
-        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
-        raise InputError(src, f"not a readable CSV ({first})") from None
+    # robot names are text as written ("nan", "007", "1.0" are names, not numbers)
+    frame = read_csv_table(
+        path, missing="no such trajectories file", dtype={"robot": str}, keep_default_na=False
+    )
     axes = list(AXES[: scenario.dimension])
     missing = [c for c in ["robot", "t", *axes] if c not in frame.columns]
     if missing:

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.model.schema import show
@@ -91,21 +92,7 @@ class RangeLog:
 
 def read_log_csv(path: str | Path, name_columns: Sequence[str] = ("robot",)) -> pd.DataFrame:
     """Read one log CSV into a frame; ``name_columns`` are read as text, as written."""
-    src = str(path)
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(src, "no such file")
-    try:
-        frame = pd.read_csv(p, dtype=dict.fromkeys(name_columns, str), keep_default_na=False)
-    except (
-        pd.errors.ParserError,
-        pd.errors.EmptyDataError,
-        UnicodeDecodeError,
-        ValueError,
-        OverflowError,
-    ) as exc:
-        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
-        raise InputError(src, f"not a readable CSV ({first})") from None
+    frame = read_csv_table(path, dtype=dict.fromkeys(name_columns, str), keep_default_na=False)
     frame.columns = [str(c).strip() for c in frame.columns]
     return frame
 

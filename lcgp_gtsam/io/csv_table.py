@@ -1,0 +1,35 @@
+"""Reading a user's CSV file into a pandas frame, every failure as one ``InputError`` line."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from lcgp_gtsam.errors import InputError
+
+#: What pandas raises for a file that is not a readable CSV.
+_CSV_ERRORS = (
+    pd.errors.ParserError,
+    pd.errors.EmptyDataError,
+    UnicodeDecodeError,
+    ValueError,
+    OverflowError,
+)
+
+
+def read_csv_table(
+    path: str | Path, *, missing: str = "no such file", **options: Any
+) -> pd.DataFrame:
+    """``pd.read_csv(path, **options)``. A missing file raises ``InputError(path, missing)``, an
+    unreadable one ``InputError(path, "not a readable CSV (<first line of pandas' reason>)")``."""
+    src = str(path)
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(src, missing)
+    try:
+        return pd.read_csv(p, **options)
+    except _CSV_ERRORS as exc:
+        first = (str(exc).splitlines() or [type(exc).__name__])[0][:100]
+        raise InputError(src, f"not a readable CSV ({first})") from None
