@@ -5,11 +5,8 @@ spacing, 3 anchors), sensing radius 8, Gaussian ranges sigma 0.25, E bound beta 
 candidate positions for the next robot spread over (and beyond) the area, so the number of
 neighbors varies. Every method must give the same booleans; the script checks that.
 
-Then the stage-3b product of the check (``_rowwise_gemm``, one GEMM in row blocks small enough
-for single-threaded OpenBLAS) against a plain ``x @ y``, on a 100-robot network where most
-candidates reach that stage, with the default BLAS threads and with one thread (the planner's
-setting); the two must give the same booleans. Finally the per-solve time of MAP localization
-(``localize``, and a reused ``Localizer``) for 8 and 20 robots.
+Finally the per-solve time of MAP localization (``localize``, and a reused ``Localizer``) for
+8 and 20 robots.
 
 Run: ``python benchmarks/bench_lc_check.py``
 """
@@ -22,7 +19,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.estimation import (
     IncrementalLCChecker,
     LocalizabilityConstraint,
@@ -35,7 +31,6 @@ from lcgp_gtsam.estimation import (
     localize,
     measured_pairs,
 )
-from lcgp_gtsam.estimation import lc as lc_module
 
 RADIUS = 8.0
 NOISE = RangeNoise("gaussian", 0.25)
@@ -66,58 +61,6 @@ def seconds_per_call(fn: Callable[[], object], repeats: int = 7, min_time: float
                 break
         samples.append(elapsed / calls)
     return statistics.median(samples)
-
-
-def gemm_comparison() -> None:
-    """Stage-3b GEMM: ``_rowwise_gemm`` against a plain product, same checks, ms per batch."""
-    rng = np.random.default_rng(3)
-    gx, gy = np.meshgrid(np.arange(10) * 2.5, np.arange(10) * 2.5)
-    pos = np.stack([gx.ravel(), gy.ravel()], axis=1) + rng.normal(0.0, 0.3, (100, 2))
-    anchors = np.zeros(100, dtype=bool)
-    anchors[[0, 9, 45, 90, 99]] = True
-    cands = rng.uniform(pos.min(axis=0) - 4.0, pos.max(axis=0) + 4.0, (1000, 2))
-    probe = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, LocalizabilityConstraint(0.25))
-    lam = probe.lambda_min(cands)
-    beta = float(np.quantile(lam[np.isfinite(lam)], 0.1))  # most candidates pass: stage 3b
-    checker = IncrementalLCChecker(pos, anchors, RADIUS, NOISE, LocalizabilityConstraint(beta))
-    rowwise = lc_module._rowwise_gemm
-    rows = {"n": 0}
-
-    def counting(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        rows["n"] += x.shape[0]
-        return rowwise(x, y)
-
-    lc_module._rowwise_gemm = counting
-    reference = checker.check(cands)
-    variants = {"rowwise (kept)": rowwise, "plain x @ y": lambda x, y: x @ y}
-    times: dict[tuple[str, str], float] = {}
-    try:
-        for fn in variants.values():
-            lc_module._rowwise_gemm = fn
-            assert np.array_equal(checker.check(cands), reference)
-        for _ in range(3):  # interleaved rounds, best of them
-            for name, fn in variants.items():
-                lc_module._rowwise_gemm = fn
-                for threads in ("default BLAS threads", "1 BLAS thread"):
-                    if threads == "1 BLAS thread":
-                        with single_threaded_blas():
-                            t = seconds_per_call(lambda: checker.check(cands), repeats=3)
-                    else:
-                        t = seconds_per_call(lambda: checker.check(cands), repeats=3)
-                    key = (name, threads)
-                    times[key] = min(times.get(key, np.inf), t)
-    finally:
-        lc_module._rowwise_gemm = rowwise
-    print(
-        f"stage-3b GEMM: 100 robots (5 anchors), 1,000 candidates, beta = {beta:.2f} "
-        f"(10% quantile), {rows['n']} GEMM rows x {checker._m} per check; same booleans"
-    )
-    print(f"{'check() ms per batch':<28} {'default BLAS threads':>22} {'1 BLAS thread':>15}")
-    for name in variants:
-        print(
-            f"{name:<28} {times[name, 'default BLAS threads'] * 1e3:>22.2f} "
-            f"{times[name, '1 BLAS thread'] * 1e3:>15.2f}"
-        )
 
 
 def main() -> None:
@@ -220,9 +163,6 @@ def main() -> None:
     base = rates["full FIM eigvalsh, per candidate (numpy)"]
     for name, _, _ in rows:
         print(f"{name:<48} {rates[name]:>12,.0f} {rates[name] / base:>19.1f}x")
-
-    print()
-    gemm_comparison()
 
     print()
     print(f"{'MAP solve (GTSAM LM, from truth, noisy ranges)':<48} {'ms/solve':>12}")

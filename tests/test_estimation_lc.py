@@ -338,13 +338,11 @@ def test_checker_equals_brute_force(scn):
 
 
 @pytest.mark.parametrize("screen", [True, False])
-def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(screen):
+def test_large_spread_network_matches_brute_force(screen):
     """A 12 x 10 grid network, 2.5 m spacing, radius 4 m: each candidate sees a handful of
     robots while a batch spread over the whole network sees them all, so the exact stage builds
-    per-candidate systems from gathered blocks of M^-1 (checked below). Decisions must still
-    equal the full FIM's lambda_min."""
-    from lcgp_gtsam.estimation import lc
-
+    systems over each candidate's own neighbors from scattered blocks of M^-1 (checked below).
+    Decisions must still equal the full FIM's lambda_min."""
     rng = np.random.default_rng(3)
     gx, gy = np.meshgrid(np.arange(12) * 2.5, np.arange(10) * 2.5)
     pos = np.stack([gx.ravel(), gy.ravel()], 1) + rng.normal(0, 0.3, (120, 2))
@@ -361,7 +359,7 @@ def test_large_spread_network_gathers_per_candidate_and_matches_brute_force(scre
     # the batch's union of non-anchor neighbors far exceeds each candidate's own
     own = (np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).sum(1)
     union = int(((np.linalg.norm(cands[:, None] - pos[None, ~anchors], axis=2) < 4.0).any(0)).sum())
-    assert (union + 2) ** 3 > lc._GATHER_OVERHEAD * np.mean((own + 2.0) ** 3)
+    assert union > 5 * own.mean()
     got = checker.check(cands)
     want, exempt = expected_and_exempt(lam, np.full_like(lam, np.nan), con)
     np.testing.assert_array_equal(got[~exempt], want[~exempt])

@@ -16,6 +16,7 @@ from typing import Literal
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim_kernel import assemble_fim
 from lcgp_gtsam.estimation.graph import (
     COINCIDENT_TOLERANCE,
     build_range_graph,
@@ -130,48 +131,30 @@ def fim_batch(
 def fim_numpy(
     positions: np.ndarray, anchors: np.ndarray, sensing_radius: float, noise: RangeNoise
 ) -> np.ndarray:
-    """The FIM of one network by vectorized numpy assembly (equal to :func:`fim_gtsam`).
+    """The FIM of one network assembled directly (equal to :func:`fim_gtsam`).
 
-    Only the measured pairs are assembled (one w u u^T per pair, scattered into the blocks),
-    not the dense (k, n, d, d) outer products of :func:`fim_batch`: in a large network, where
-    each robot measures a few neighbors, several times less memory traffic. The neighbor test
-    uses the same distances, so both give the same measured pairs bit for bit.
+    Only the measured pairs are assembled (one w u u^T per pair into its blocks), in compiled
+    code (:mod:`lcgp_gtsam.estimation.fim_kernel`), not the dense (k, n, d, d) outer products
+    of :func:`fim_batch`. The neighbor test uses the same distances, so both give the same
+    measured pairs bit for bit.
     """
     pos = check_positions(positions)
-    n, d = pos.shape
+    n, _ = pos.shape
     anc = check_anchors(anchors, n)
     r = check_radius(sensing_radius)
     na = np.flatnonzero(~anc)
-    k = na.shape[0]
-    if k == 0:
+    if na.shape[0] == 0:
         return np.zeros((0, 0))
-    diff = pos[na, None, :] - pos[None, :, :]  # (k, n, d): x_i - x_j, rows the non-anchors
-    dist = norm_last(diff)
-    measured = dist < r
-    measured[np.arange(k), na] = False
-    ii, jj = np.nonzero(measured)
-    length = dist[ii, jj]
-    if np.any(length < COINCIDENT_TOLERANCE):
-        p = int(np.flatnonzero(length < COINCIDENT_TOLERANCE)[0])
+    col = np.full(n, -1, dtype=np.int64)
+    col[na] = np.arange(na.shape[0])
+    fim, i, j = assemble_fim(
+        pos, col, r, float(noise.sigma), int(noise.gamma), COINCIDENT_TOLERANCE
+    )
+    if i >= 0:
         raise InputError(
             "positions",
-            f"robots {int(na[ii[p]])} and {int(jj[p])} coincide; "
-            "a range between them has no defined direction",
+            f"robots {i} and {j} coincide; a range between them has no defined direction",
         )
-    a = diff[ii, jj] * (np.sqrt(noise.weight(length)) / length)[:, None]  # sqrt(w) u
-    col = np.full(n, -1)
-    col[na] = np.arange(k)
-    cj = col[jj]
-    both = cj >= 0  # both ends non-anchors: an off-diagonal block
-    ri, rj = ii[both] * d, cj[both] * d
-    own = np.arange(k) * d
-    fim = np.zeros((k * d, k * d))
-    for p in range(d):
-        for q in range(d):
-            w = a[:, p] * a[:, q]  # (w u u^T)_pq per pair
-            fim[ri + p, rj + q] = -w[both]
-            # diagonal blocks: every neighbor, anchors included
-            fim[own + p, own + q] = np.bincount(ii, weights=w, minlength=k)
     return fim
 
 

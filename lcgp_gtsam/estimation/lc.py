@@ -10,26 +10,21 @@ E-optimality (lambda_min(F_new) >= beta), with M = F_old - beta I positive defin
     lambda_min(F_new) >= beta  <=>  S = A_a A_a^T + A_n (I_k + G)^-1 A_n^T - beta I  is PSD,
     G = U^T M^-1 U  (k x k, k = number of non-anchor neighbors).
 
-Per candidate the pipeline is (all stages vectorized over candidates, every stage exact):
+Per candidate the pipeline is (every stage exact; compiled, one candidate at a time, in
+:mod:`lcgp_gtsam.estimation.lc_kernel`):
 
 1. Lemma 1: fewer than d neighbors -> F_new singular -> reject.
 2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
    block), so A A^T - beta I not PSD -> reject.
-3a. A lower bound needing no product with M^-1: U's columns (a_j in robot j's block) are
+3. A lower bound needing no product with M^-1: U's columns (a_j in robot j's block) are
    disjoint, so U^T U = D = diag(|a_j|^2) and G <= mu D for any mu >= lambda_max(M^-1) (here
    its Gershgorin bound, kept from the setup). Inversion is operator monotone, so
    (I + G)^-1 >= (I + mu D)^-1 and S >= A_a A_a^T - beta I + sum_j a_j a_j^T / (1 + mu |a_j|^2):
    O(k) per candidate. In a large, well-conditioned network this alone accepts most of the
-   candidates that reach it (benchmarks/README.md).
-3b. Rigorous lower bounds on S accept most clearly-good candidates without any k x k solve. For
-   every t in (0, 1], (I + G)^-1 >= (2t - t^2) I - t^2 G (the tangent line of the convex
-   1 / (1 + g) at g = 1/t - 1 lies below it, and G is symmetric PSD), hence
-   S >= A_a A_a^T - beta I + (2t - t^2) A_n A_n^T - t^2 A_n G A_n^T, where
-   A_n G A_n^T = V^T M^-1 V (V = U A_n^T, m x d) costs one GEMM for the whole batch. A bound
-   that is PSD with a safety margin accepts the candidate.
-4. The rest get the exact Schur test: one batched Cholesky of [[I + G, A_n^T], [A_n, C]]
-   (padded, exactly, to the non-anchors that neighbor any candidate of the batch) whose
-   trailing block yields A_n (I + G)^-1 A_n^T.
+   candidates that reach it.
+4. The rest get the exact Schur test: the Cholesky factor of [[I + G, A_n^T], [A_n, C]] over
+   the candidate's own k non-anchor neighbors, whose trailing block yields
+   A_n (I + G)^-1 A_n^T.
 
 A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
 identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_bound`.
@@ -60,38 +55,14 @@ from lcgp_gtsam.estimation.graph import (
     check_positions,
     check_radius,
 )
+from lcgp_gtsam.estimation.lc_kernel import e_check
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 
-#: The interpolation parameters t of the lower-bound family of stage 3 (t = 1 is I - G).
-_BOUND_TS = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
 #: A lower bound must clear zero by this (relative to the scale of A A^T) to accept.
 _BOUND_MARGIN_RTOL = 1e-9
-#: Candidates per chunk of the exact Schur stage (bounds the gathered (d, d, c, k, k) blocks).
-_EXACT_CHUNK = 32
-#: A batch, or a chunk, shares one system over the union of its candidates' neighbors unless
-#: that costs this many times more than per-candidate systems: the factor is the cost of
-#: gathering M^-1's blocks per candidate relative to a shared system of the same size.
-_GATHER_OVERHEAD = 2.0
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
-
-
-#: OpenBLAS runs a GEMM multithreaded above m * n * k = 4 * 65536; when the other cores are
-#: busy its threads wait on each other, which costs more than the product itself. Products
-#: split into blocks below that size stay single-threaded (benchmarks/README.md compares).
-_SINGLE_THREAD_GEMM_FLOPS = 4 * 65536
-
-
-def _rowwise_gemm(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``x @ y`` for a tall ``x``, in row chunks small enough for single-threaded OpenBLAS."""
-    rows = max(1, _SINGLE_THREAD_GEMM_FLOPS // max(1, y.shape[0] * y.shape[1]))
-    if x.shape[0] <= rows:
-        return x @ y
-    out = np.empty((x.shape[0], y.shape[1]))
-    for start in range(0, x.shape[0], rows):
-        np.matmul(x[start : start + rows], y, out=out[start : start + rows])
-    return out
 
 
 def _min_eig_small(s: np.ndarray) -> np.ndarray:
@@ -101,38 +72,6 @@ def _min_eig_small(s: np.ndarray) -> np.ndarray:
         half_diff = 0.5 * (s[..., 0, 0] - s[..., 1, 1])
         return half_tr - np.hypot(half_diff, s[..., 0, 1])
     return np.linalg.eigvalsh(s)[..., 0]
-
-
-def _psd_small(s: np.ndarray) -> np.ndarray:
-    """PSD test of a stack of 2x2 or 3x3 symmetric matrices: all principal minors >= 0.
-
-    Sylvester's criterion over *all* principal minors is exact for semidefiniteness and needs
-    no eigen-decomposition, which matters when it runs on every candidate.
-    """
-    s00, s11 = s[..., 0, 0], s[..., 1, 1]
-    s01 = s[..., 0, 1]
-    if s.shape[-1] == 2:
-        return (s00 >= 0) & (s11 >= 0) & (s00 * s11 - s01 * s01 >= 0)
-    s22, s02, s12 = s[..., 2, 2], s[..., 0, 2], s[..., 1, 2]
-    m01 = s00 * s11 - s01 * s01
-    m02 = s00 * s22 - s02 * s02
-    m12 = s11 * s22 - s12 * s12
-    det = s00 * m12 - s01 * (s01 * s22 - s12 * s02) + s02 * (s01 * s12 - s11 * s02)
-    return (s00 >= 0) & (s11 >= 0) & (s22 >= 0) & (m01 >= 0) & (m02 >= 0) & (m12 >= 0) & (det >= 0)
-
-
-#: The entries (p, q), p <= q, of a symmetric d x d matrix, in the order ``_symmetric`` reads.
-_UPPER = {d: [(p, q) for p in range(d) for q in range(p, d)] for d in (2, 3)}
-
-
-def _symmetric(entries: np.ndarray, d: int) -> np.ndarray:
-    """(c, d, d) symmetric matrices from their upper entries (len(_UPPER[d]), c)."""
-    out = np.empty((entries.shape[1], d, d))
-    for e, (p, q) in enumerate(_UPPER[d]):
-        out[:, p, q] = entries[e]
-        if q != p:
-            out[:, q, p] = entries[e]
-    return out
 
 
 def _inv_small(s: np.ndarray) -> np.ndarray:
@@ -291,9 +230,7 @@ class IncrementalLCChecker:
         # lambda_min(F_old) - beta > fallback_rtol * max(lambda_max, beta), tested (with the
         # bound for lambda_max, so never more permissive) by a Cholesky of the shifted matrix.
         self._beta = float(constraint.e_bound) if constraint.e_active else 0.0  # type: ignore[arg-type]
-        self._minv_pq: np.ndarray | None = None
-        self._minv_cm: np.ndarray | None = None
-        self._minv_flat = np.zeros((d, d, 0))
+        self._minv = np.zeros((0, 0))  # M^-1, robot-blocked like F_old
         self._mu = math.inf
         self.e_fallback = False
         if constraint.e_active and m:
@@ -302,15 +239,11 @@ class IncrementalLCChecker:
             if minv is None:
                 self.e_fallback = True
             else:
-                self._minv_pq = self._component_blocks(minv, n_na, d)
-                self._minv_flat = self._minv_pq.reshape(d, d, n_na * n_na)
-                # Component-major layout (index p * n_na + j) for the bound stage's GEMM.
-                self._minv_cm = np.ascontiguousarray(
-                    self._minv_pq.transpose(0, 2, 1, 3).reshape(m, m)
-                )
+                self._minv = minv
                 # mu >= lambda_max(M^-1) (Gershgorin), widened against the rounding of the
-                # computed inverse, for stage 3a
+                # computed inverse, for the bound stage
                 self._mu = float(np.abs(minv).sum(axis=1).max()) * (1.0 + 1e-6)
+        self._planned = np.ascontiguousarray(self._sorted_t.T)  # (n, d), non-anchors first
 
         # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
         # lazily so that E-only checkers (the common case) do not pay for them.
@@ -484,168 +417,6 @@ class IncrementalLCChecker:
             out[sl] = np.linalg.eigvalsh(self._full_fim(a[sl]))
         return out
 
-    # ------------------------------------------------------------------ E bound
-    def _e_ok(self, geo: _Geometry) -> np.ndarray:
-        """E test lambda_min(F_new) >= beta for candidates that passed the Lemma 1 filter."""
-        if self.e_fallback:
-            return self._full_spectra(geo.a)[:, 0] >= self._beta
-        d, c = self.dimension, geo.size
-        n_na, beta = self._n_na, self._beta
-        eye = np.eye(d)
-        rows, vals = geo.rows, geo.vals
-        anchor_pair = geo.cols >= n_na
-        # per pair a_p a_q for the entries p <= q; n1 = A_n A_n^T and c0 = A_a A_a^T - beta I
-        # summed over the pairs in one bincount (entry, candidate, anchor or not)
-        upper = _UPPER[d]
-        prods = np.empty((len(upper), rows.shape[0]))
-        for e, (p, q) in enumerate(upper):
-            np.multiply(vals[p], vals[q], out=prods[e])
-        key = 2 * rows + anchor_pair
-        keys = (key[None, :] + (2 * c) * np.arange(len(upper))[:, None]).reshape(-1)
-        sums = np.bincount(keys, prods.reshape(-1), minlength=2 * c * len(upper))
-        sums = sums.reshape(len(upper), c, 2)
-        n1 = _symmetric(sums[:, :, 0], d)
-        c0 = _symmetric(sums[:, :, 1], d)
-        c0 -= beta * eye
-        prod = {pq: prods[e] for e, pq in enumerate(upper)}
-        prod.update({(q, p): prods[e] for e, (p, q) in enumerate(upper)})
-        # Stage 2 (interlacing): the candidate's own block must already clear beta.
-        ok = _psd_small(c0 + n1)
-        if self._minv_cm is None:  # no planned non-anchors: S = A A^T - beta I exactly
-            return ok
-        todo = np.flatnonzero(ok)
-        if todo.size == 0:
-            return ok
-        if not self.screen:
-            an, mask_n = geo.dense(todo, n_na)
-            ok[todo] = self._e_exact(an, mask_n, n1[todo], c0[todo])
-            return ok
-        margin = _BOUND_MARGIN_RTOL * (np.abs(c0 + n1).max(axis=(1, 2)) + beta)
-        # Stage 3a: S >= c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2), no M^-1 product needed.
-        na_pair = np.flatnonzero(~anchor_pair)
-        pn = prods[:, na_pair]  # (entries, pairs with a non-anchor)
-        sq_norm = pn[0].copy()
-        for e, (p, q) in enumerate(upper):
-            if e and p == q:
-                sq_norm += pn[e]
-        pn *= 1.0 / (1.0 + self._mu * sq_norm)
-        keys = (rows[na_pair][None, :] + c * np.arange(len(upper))[:, None]).reshape(-1)
-        x = np.bincount(keys, pn.reshape(-1), minlength=c * len(upper)).reshape(len(upper), c)
-        lb = c0 - margin[:, None, None] * eye
-        lb += _symmetric(x, d)
-        todo = todo[~_psd_small(lb[todo])]
-        if todo.size == 0:
-            return ok
-        ct = todo.size
-        n1, c0, margin = n1[todo], c0[todo], margin[todo]
-        an, mask_n = geo.dense(todo, n_na)  # (d, ct, n_na)
-        # Stage 3b: rigorous lower bounds. V = U A_n^T; column r has block j equal to a_j a_jr,
-        # stored component-major (index p * n_na + j) to match self._minv_cm.
-        v = np.empty((d, ct, d, n_na))
-        for p in range(d):
-            for r in range(p, d):
-                np.multiply(an[p], an[r], out=v[r, :, p, :])
-                if r != p:
-                    v[p, :, r, :] = v[r, :, p, :]
-        v = v.reshape(d, ct, d * n_na)
-        w = _rowwise_gemm(v.reshape(d * ct, -1), self._minv_cm).reshape(d, ct, -1)
-        n2 = np.empty((ct, d, d))  # A_n G A_n^T = V^T M^-1 V
-        for r in range(d):
-            for s in range(r, d):
-                n2[:, r, s] = n2[:, s, r] = np.einsum("cm,cm->c", v[r], w[s])
-        ts = _BOUND_TS[:, None, None, None]
-        bounds = (c0 - margin[:, None, None] * eye)[None] + (2 * ts - ts * ts) * n1[None]
-        bounds -= (ts * ts) * n2[None]
-        accepted = np.any(_psd_small(bounds), axis=0)
-        rest = np.flatnonzero(~accepted)
-        if rest.size:
-            ok[todo[rest]] = self._e_exact(an[:, rest], mask_n[rest], n1[rest], c0[rest])
-        return ok
-
-    def _e_exact(
-        self, an: np.ndarray, mask_n: np.ndarray, n1: np.ndarray, c0: np.ndarray
-    ) -> np.ndarray:
-        """Stage 4: the exact Schur test, one batched Cholesky per chunk of candidates.
-
-        ``an`` (d, c, n_na) are the non-anchor a_j by component. The trailing d x d block of
-        the Cholesky factor of [[I + G, A_n^T], [A_n, C]] gives C - A_n (I + G)^-1 A_n^T; with
-        C = A_n A_n^T + I the matrix is positive definite (as (I + G)^-1 <= I), so the
-        factorization cannot fail, and S = c0 + C - (that block).
-
-        Candidates are chunked in order of their neighbor count. A chunk's systems are built
-        on the union of its candidates' non-anchor neighbors with M^-1's blocks shared (small
-        networks), or, when that union is much larger than the candidates' own neighbor sets
-        (large networks, batches spread over a large area), on each candidate's own neighbors
-        with M^-1's blocks gathered per candidate, so the systems stay as small as the sensing
-        graph's degree. Either way a padded slot has a_j = 0: it adds an identity row and
-        column to I + G and changes nothing else (padding is exact).
-        """
-        d, c = an.shape[0], an.shape[1]
-        counts = mask_n.sum(axis=1)
-        cols = self._union_columns(mask_n)
-        if self._share(cols, counts, an.shape[0]):  # small networks: the whole batch at once
-            return self._e_exact_shared(an, n1, c0, cols)
-        out = np.empty(c, dtype=bool)
-        order = np.argsort(counts, kind="stable")
-        for s in range(0, c, _EXACT_CHUNK):
-            sel = order[s : s + _EXACT_CHUNK]
-            own = mask_n[sel]
-            cols = self._union_columns(own)
-            if self._share(cols, counts[sel], an.shape[0]):
-                out[sel] = self._e_exact_shared(an[:, sel], n1[sel], c0[sel], cols)
-                continue
-            k = int(counts[sel[-1]])
-            # each candidate's neighbor columns first (stable: in index order), then padding
-            # by non-neighbor columns, whose a_j are zero
-            idx = np.argsort(~own, axis=1, kind="stable")[:, :k]  # (cs, k)
-            a_own = np.take_along_axis(an[:, sel], idx[None], axis=2)  # (d, cs, k)
-            # one flat take of M^-1's (j, l) blocks: far cheaper than a 2-D fancy index
-            flat = (idx[:, :, None] * self._n_na + idx[:, None, :]).reshape(-1)
-            blocks = np.take(self._minv_flat, flat, axis=2).reshape(d, d, len(sel), k, k)
-            out[sel] = self._e_exact_block(a_own, n1[sel], c0[sel], blocks)
-        return out
-
-    @staticmethod
-    def _share(cols: np.ndarray, counts: np.ndarray, d: int) -> bool:
-        """Whether one system over the union ``cols`` beats per-candidate systems (cost model:
-        a Cholesky per candidate, cubic in its size; gathering costs _GATHER_OVERHEAD)."""
-        own_cost = float(np.mean((counts.astype(float) + d) ** 3)) if len(counts) else 0.0
-        return float(len(cols) + d) ** 3 <= _GATHER_OVERHEAD * own_cost
-
-    def _e_exact_shared(
-        self, an: np.ndarray, n1: np.ndarray, c0: np.ndarray, cols: np.ndarray
-    ) -> np.ndarray:
-        """The exact test with one system over the neighbor union ``cols`` for all candidates
-        (M^-1's blocks shared), in cache-sized chunks."""
-        if len(cols) == 0:
-            return _psd_small(c0)
-        blocks = self._sub_blocks(self._minv_pq, cols)  # type: ignore[arg-type]
-        an = an[:, :, cols]
-        out = np.empty(an.shape[1], dtype=bool)
-        step = self._chunk(len(cols))
-        for s in range(0, an.shape[1], step):
-            sl = slice(s, s + step)
-            out[sl] = self._e_exact_block(an[:, sl], n1[sl], c0[sl], blocks)
-        return out
-
-    def _e_exact_block(
-        self, an: np.ndarray, n1: np.ndarray, c0: np.ndarray, blocks: np.ndarray
-    ) -> np.ndarray:
-        """:meth:`_e_exact` on one cache-sized chunk (``an``, ``blocks`` restricted to k)."""
-        d, c, k = an.shape
-        aug = np.empty((c, k + d, k + d))
-        aug[:, :k, :k] = self._grams(an, blocks)[0]
-        aug[:, np.arange(k), np.arange(k)] += 1.0
-        for p in range(d):
-            aug[:, :k, k + p] = an[p]
-            aug[:, k + p, :k] = an[p]
-        cap = n1 + np.eye(d)
-        aug[:, k:, k:] = cap
-        chol = np.linalg.cholesky(aug)
-        tail = chol[:, k:, k:]
-        x = cap - tail @ tail.transpose(0, 2, 1)  # = A_n (I + G)^-1 A_n^T
-        return _psd_small(c0 + x)
-
     # ------------------------------------------------------------------ A bound
     def _a_values(self, geo: _Geometry) -> np.ndarray:
         """-trace(F_new^-1) for each candidate (-inf when singular).
@@ -730,20 +501,43 @@ class IncrementalLCChecker:
 
     def check(self, candidates: np.ndarray) -> np.ndarray:
         """For each candidate x (c, d): does the planned network plus x satisfy the LC?"""
-        geo = self._geometry(self._candidates(candidates))
+        cand = self._candidates(candidates)
+        con = self.constraint
+        if con.e_active and not self.e_fallback:
+            # compiled: coincidence, Lemma 1, interlacing, bound and exact Schur stages
+            ok = e_check(
+                cand,
+                self._planned,
+                self._n_na,
+                self.sensing_radius,
+                float(self.noise.sigma),
+                int(self.noise.gamma),
+                COINCIDENT_TOLERANCE,
+                self._beta,
+                self._minv,
+                self._mu,
+                _BOUND_MARGIN_RTOL,
+                self.screen,
+            )
+            if con.a_active:
+                idx = np.flatnonzero(ok)
+                if idx.size:
+                    ok[idx] = self._a_values(self._geometry(cand[idx])) >= con.a_bound
+            return ok
+        geo = self._geometry(cand)
         ok = ~geo.coincident
-        if self.constraint.is_trivial:
+        if con.is_trivial:
             return ok
         # Lemma 1: fewer than d neighbors -> F_new singular -> both bounds fail.
         ok &= geo.counts() >= self.dimension
-        if self.constraint.e_active:
+        if con.e_active:  # the fallback: lambda_min of every candidate's full F_new
             idx = np.flatnonzero(ok)
             if idx.size:
-                ok[idx] = self._e_ok(geo if idx.size == geo.size else geo.take(idx))
-        if self.constraint.a_active:
+                ok[idx] = self._full_spectra(geo.take(idx).a)[:, 0] >= self._beta
+        if con.a_active:
             idx = np.flatnonzero(ok)
             if idx.size:
-                ok[idx] = self._a_values(geo.take(idx)) >= self.constraint.a_bound
+                ok[idx] = self._a_values(geo.take(idx)) >= con.a_bound
         return ok
 
     def lambda_min(self, candidates: np.ndarray) -> np.ndarray:

@@ -1,0 +1,228 @@
+"""The E-optimality test of :class:`~lcgp_gtsam.estimation.lc.IncrementalLCChecker`, compiled.
+
+One call answers a batch of candidate positions for the next robot against a fixed planned
+network: does ``lambda_min(F_new) >= beta`` hold? The stages are those of the checker's module
+docstring (docs/localizability.md, section 3), run per candidate in compiled code:
+
+1. the candidate's ranges: every planned robot closer than the sensing radius, with
+   ``a_j = sqrt(w_j) (x - x_j) / L_j`` (the arithmetic of ``fim_batch``, so that the
+   neighbour sets agree bit for bit); a candidate within the coincidence tolerance of a planned
+   robot is rejected;
+2. Lemma 1: fewer than d ranges -> F_new singular -> reject;
+3. Cauchy interlacing: ``A A^T - beta I`` (the candidate's own block) not PSD -> reject;
+4. the lower bound that needs no product with M^-1 (``mu >= lambda_max(M^-1)``):
+   ``c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2)`` PSD with the safety margin -> accept;
+5. the exact Schur test: with ``G = U^T M^-1 U`` over the candidate's own non-anchor
+   neighbours (k of them), the Cholesky factor of ``[[I + G, A_n^T], [A_n, C]]``,
+   ``C = A_n A_n^T + I``, has the trailing block ``T`` with ``T T^T = C - A_n (I + G)^-1 A_n^T``,
+   and ``S = c0 + C - T T^T`` must be PSD. The matrix is positive definite
+   (``(I + G)^-1 <= I``), so the factorization cannot fail.
+
+Stage 4 only saves work (an accepted candidate passes stage 5 too); ``screen=False`` skips it.
+In numpy the exact test needed padded shared systems and a GEMM-based screen to amortize call
+overhead; compiled, each candidate's own (k + d)-square system costs less than those did.
+The PSD tests of 2x2 and 3x3 matrices use all principal minors (exact for semidefiniteness).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lcgp_gtsam._jit import jit
+
+#: The result codes of :func:`e_check` per candidate.
+REJECTED, ACCEPTED = 0, 1
+
+
+@jit
+def _psd(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float, d: int) -> bool:
+    """Whether a symmetric 2x2 (d = 2, the s_2 entries ignored) or 3x3 matrix is PSD."""
+    if d == 2:
+        return s00 >= 0 and s11 >= 0 and s00 * s11 - s01 * s01 >= 0
+    m01 = s00 * s11 - s01 * s01
+    m02 = s00 * s22 - s02 * s02
+    m12 = s11 * s22 - s12 * s12
+    det = s00 * m12 - s01 * (s01 * s22 - s12 * s02) + s02 * (s01 * s12 - s11 * s02)
+    return s00 >= 0 and s11 >= 0 and s22 >= 0 and m01 >= 0 and m02 >= 0 and m12 >= 0 and det >= 0
+
+
+@jit
+def e_check(
+    cand: np.ndarray,
+    planned: np.ndarray,
+    n_na: int,
+    radius: float,
+    sigma: float,
+    gamma: int,
+    coincident_tol: float,
+    beta: float,
+    minv: np.ndarray,
+    mu: float,
+    margin_rtol: float,
+    screen: bool,
+) -> np.ndarray:
+    """E test of every candidate (c, d) against the planned network (n, d), non-anchors first.
+
+    ``minv`` is M^-1 = (F_old - beta I)^-1 over the n_na non-anchors (robot-blocked, index
+    j * d + p); with ``n_na == 0`` it is unused and S = A A^T - beta I. ``mu`` bounds
+    lambda_max(M^-1) from above. Returns (c,) booleans.
+    """
+    c, d = cand.shape
+    n = planned.shape[0]
+    out = np.zeros(c, dtype=np.bool_)
+    r2 = radius * radius * (1.0 + 1e-12)
+    w_const = 1.0 / sigma**2
+    a = np.empty((n, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
+    nb = np.empty(n, dtype=np.int64)  # their non-anchor indices
+    aug = np.empty((n + 3, n + 3))
+    for i in range(c):
+        # 1. ranges; non-anchor pairs into a[:k], anchors summed into c0 directly
+        k = 0
+        count = 0
+        coincident = False
+        c00 = c01 = c02 = c11 = c12 = c22 = 0.0  # A_a A_a^T
+        n00 = n01 = n02 = n11 = n12 = n22 = 0.0  # A_n A_n^T
+        for j in range(n):
+            d0 = cand[i, 0] - planned[j, 0]
+            d1 = cand[i, 1] - planned[j, 1]
+            sq = d0 * d0 + d1 * d1
+            d2 = 0.0
+            if d == 3:
+                d2 = cand[i, 2] - planned[j, 2]
+                sq = sq + d2 * d2
+            if not sq < r2:
+                continue
+            dist = math.sqrt(sq)
+            if not dist < radius:
+                continue
+            count += 1
+            if dist < coincident_tol:
+                coincident = True
+                break
+            w = w_const if gamma == 1 else 1.0 / (sigma**2 * dist**2)
+            scale = math.sqrt(w) / dist
+            a0, a1, a2 = d0 * scale, d1 * scale, d2 * scale
+            if j < n_na:
+                a[k, 0], a[k, 1], a[k, 2] = a0, a1, a2
+                nb[k] = j
+                k += 1
+                n00 += a0 * a0
+                n01 += a0 * a1
+                n11 += a1 * a1
+                if d == 3:
+                    n02 += a0 * a2
+                    n12 += a1 * a2
+                    n22 += a2 * a2
+            else:
+                c00 += a0 * a0
+                c01 += a0 * a1
+                c11 += a1 * a1
+                if d == 3:
+                    c02 += a0 * a2
+                    c12 += a1 * a2
+                    c22 += a2 * a2
+        # 2. Lemma 1
+        if coincident or count < d:
+            continue
+        c00 -= beta
+        c11 -= beta
+        if d == 3:
+            c22 -= beta
+        # 3. interlacing: the candidate's own block must clear beta
+        if not _psd(c00 + n00, c01 + n01, c02 + n02, c11 + n11, c12 + n12, c22 + n22, d):
+            continue
+        if n_na == 0 or k == 0:
+            out[i] = True  # S = A A^T - beta I exactly
+            continue
+        # 4. the bound without M^-1 products
+        big = max(abs(c00 + n00), abs(c01 + n01), abs(c11 + n11))
+        if d == 3:
+            big = max(big, abs(c02 + n02), abs(c12 + n12), abs(c22 + n22))
+        margin = margin_rtol * (big + beta)
+        if screen:
+            x00 = x01 = x02 = x11 = x12 = x22 = 0.0
+            for q in range(k):
+                a0, a1, a2 = a[q, 0], a[q, 1], a[q, 2]
+                sqn = a0 * a0 + a1 * a1
+                if d == 3:
+                    sqn += a2 * a2
+                f = 1.0 / (1.0 + mu * sqn)
+                x00 += a0 * a0 * f
+                x01 += a0 * a1 * f
+                x11 += a1 * a1 * f
+                if d == 3:
+                    x02 += a0 * a2 * f
+                    x12 += a1 * a2 * f
+                    x22 += a2 * a2 * f
+            if _psd(
+                (c00 - margin) + x00,
+                c01 + x01,
+                c02 + x02,
+                (c11 - margin) + x11,
+                c12 + x12,
+                (c22 - margin) + x22,
+                d,
+            ):
+                out[i] = True
+                continue
+        # 5. exact Schur test on the candidate's own neighbours
+        size = k + d
+        for p in range(k):
+            jp = nb[p] * d
+            for q in range(p + 1):
+                jq = nb[q] * d
+                g = 0.0
+                for u in range(d):
+                    row = 0.0
+                    for v in range(d):
+                        row += minv[jp + u, jq + v] * a[q, v]
+                    g += a[p, u] * row
+                aug[p, q] = g
+            aug[p, p] += 1.0
+        for u in range(d):
+            for q in range(k):
+                aug[k + u, q] = a[q, u]
+        aug[k, k] = n00 + 1.0
+        aug[k + 1, k] = n01
+        aug[k + 1, k + 1] = n11 + 1.0
+        if d == 3:
+            aug[k + 2, k] = n02
+            aug[k + 2, k + 1] = n12
+            aug[k + 2, k + 2] = n22 + 1.0
+        # in-place lower Cholesky (the matrix is positive definite, see the module docstring)
+        for p in range(size):
+            s = aug[p, p]
+            for v in range(p):
+                s -= aug[p, v] * aug[p, v]
+            piv = math.sqrt(s)
+            aug[p, p] = piv
+            for q in range(p + 1, size):
+                s = aug[q, p]
+                for v in range(p):
+                    s -= aug[q, v] * aug[p, v]
+                aug[q, p] = s / piv
+        # T T^T of the trailing d x d block; S = c0 + C - T T^T
+        t00 = aug[k, k] * aug[k, k]
+        t01 = aug[k + 1, k] * aug[k, k]
+        t11 = aug[k + 1, k] * aug[k + 1, k] + aug[k + 1, k + 1] * aug[k + 1, k + 1]
+        t02 = t12 = t22 = 0.0
+        if d == 3:
+            t02 = aug[k + 2, k] * aug[k, k]
+            t12 = aug[k + 2, k] * aug[k + 1, k] + aug[k + 2, k + 1] * aug[k + 1, k + 1]
+            t22 = (
+                aug[k + 2, k] * aug[k + 2, k]
+                + aug[k + 2, k + 1] * aug[k + 2, k + 1]
+                + aug[k + 2, k + 2] * aug[k + 2, k + 2]
+            )
+        out[i] = _psd(
+            c00 + ((n00 + 1.0) - t00),
+            c01 + (n01 - t01),
+            c02 + (n02 - t02),
+            c11 + ((n11 + 1.0) - t11),
+            c12 + (n12 - t12),
+            c22 + ((n22 + 1.0) - t22),
+            d,
+        )
+    return out
