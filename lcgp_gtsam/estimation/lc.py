@@ -54,6 +54,7 @@ from lcgp_gtsam.estimation.graph import (
     check_anchors,
     check_positions,
     check_radius,
+    norm_last,
 )
 from lcgp_gtsam.estimation.lc_kernel import e_check
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
@@ -61,6 +62,12 @@ from lcgp_gtsam.model.noise import RangeNoise
 
 #: A lower bound must clear zero by this (relative to the scale of A A^T) to accept.
 _BOUND_MARGIN_RTOL = 1e-9
+#: An updated M^-1 (see ``IncrementalLCChecker(previous=...)``) is used when the residual of
+#: M y = 1 is below this, relative to ||M|| ||y||: a fresh factorization's backward error is
+#: about m * 1e-16, so this allows drift of a few hundred factorizations' worth, no more.
+UPDATE_RTOL = 1e-12
+#: Consecutive updates of M^-1 before it is factored afresh (bounds the drift).
+MAX_UPDATES = 64
 #: Candidates per chunk in the full-F_new fallback (bounds the (c, D, D) memory).
 _FULL_CHUNK = 1024
 
@@ -180,6 +187,14 @@ class IncrementalLCChecker:
     ``fallback_rtol * max(lambda_max(F_old), beta)``. ``screen=False`` skips the lower-bound
     stage and sends every candidate that survives stages 1-2 to the exact Schur test (same
     answers, for benchmarking the exact route alone).
+
+    ``previous``: a checker of this same network without its last robot (same radius, noise
+    and constraint). Its M^-1 is then updated for the added robot (a rank-k Woodbury update
+    for the k non-anchors the robot measures, and a bordering by the robot's own block when it
+    is a non-anchor: O(m^2 k) instead of the O(m^3) factorization). The update is used only
+    when its residual is at the level of a fresh factorization's and the margin is certified
+    from it; otherwise, and every :data:`MAX_UPDATES` updates, M is factored afresh. A
+    ``previous`` that does not match is ignored.
     """
 
     def __init__(
@@ -192,6 +207,7 @@ class IncrementalLCChecker:
         *,
         fallback_rtol: float = 1e-9,
         screen: bool = True,
+        previous: IncrementalLCChecker | None = None,
     ) -> None:
         pos = np.asarray(planned_positions, dtype=float)
         if pos.ndim == 2 and pos.shape[0] == 0:
@@ -231,11 +247,17 @@ class IncrementalLCChecker:
         # bound for lambda_max, so never more permissive) by a Cholesky of the shifted matrix.
         self._beta = float(constraint.e_bound) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv = np.zeros((0, 0))  # M^-1, robot-blocked like F_old
+        self._generation = 0  # updates of M^-1 since its last factorization
         self._mu = math.inf
         self.e_fallback = False
         if constraint.e_active and m:
             margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
-            minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m), margin)
+            minv = None
+            if previous is not None and self._extends(previous):
+                minv = self._extended_inverse(previous, margin)
+            if minv is None:
+                self._generation = 0
+                minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m), margin)
             if minv is None:
                 self.e_fallback = True
             else:
@@ -276,6 +298,84 @@ class IncrementalLCChecker:
         """Whether A values come from the full F_new spectrum (F_old singular/ill-conditioned)."""
         self._prepare_a()
         return self._a_fallback
+
+    # ------------------------------------------------------------------ updated M^-1
+    def _extends(self, prev: IncrementalLCChecker) -> bool:
+        """Whether ``prev`` checks this network minus its last robot, with a usable M^-1."""
+        n = self.positions.shape[0]
+        return (
+            prev.positions.shape[0] == n - 1
+            and prev._m > 0
+            and not prev.e_fallback
+            and prev._generation < MAX_UPDATES
+            and prev.dimension == self.dimension
+            and prev.sensing_radius == self.sensing_radius
+            and prev.noise == self.noise
+            and prev._beta == self._beta
+            and np.array_equal(prev.anchors, self.anchors[:-1])
+            and np.array_equal(prev.positions, self.positions[:-1])
+        )
+
+    def _extended_inverse(self, prev: IncrementalLCChecker, margin: float) -> np.ndarray | None:
+        """M^-1 of this network from ``prev``'s, or None when the update is not certified.
+
+        With the new robot x measuring the non-anchors j (a_j as in the FIM assembly), the old
+        non-anchor block becomes P = M + U U^T, U's column j being a_j in block j (Woodbury:
+        P^-1 = M^-1 - W (I + U^T W)^-1 W^T, W = M^-1 U). A non-anchor x adds the border
+        [[P, Q], [Q^T, R - beta I]] (Q and R read from this checker's F_old), whose inverse
+        follows from the d x d Schur complement S = R - beta I - Q^T P^-1 Q.
+        """
+        d, m_old = self.dimension, prev._m
+        x = self.positions[-1]
+        na_old = np.flatnonzero(~prev.anchors)
+        diff = prev.positions[na_old] - x  # x_j - x: the FIM assembly's rows are the non-anchors
+        dist = norm_last(diff)
+        near = np.flatnonzero(dist < self.sensing_radius)
+        if np.any(dist[near] < COINCIDENT_TOLERANCE):
+            return None
+        minv = prev._minv
+        if near.size:
+            length = dist[near]
+            a = diff[near] * (np.sqrt(self.noise.weight(length)) / length)[:, None]  # (k, d)
+            cols = (near[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+            w = np.einsum("mkp,kp->mk", minv[:, cols].reshape(m_old, near.size, d), a)
+            cap = np.einsum("kp,kpl->kl", a, w[cols].reshape(near.size, d, near.size))
+            cap = 0.5 * (cap + cap.T)
+            cap.flat[:: near.size + 1] += 1.0
+            pinv = minv - w @ np.linalg.solve(cap, w.T)
+        else:
+            pinv = minv.copy()
+        if self.anchors[-1]:
+            out = pinv
+        else:
+            q = self.fim_old[:m_old, m_old:]  # (m_old, d)
+            r = self.fim_old[m_old:, m_old:] - self._beta * np.eye(d)
+            z = pinv @ q
+            schur = r - q.T @ z
+            schur = 0.5 * (schur + schur.T)
+            try:
+                np.linalg.cholesky(schur)
+            except np.linalg.LinAlgError:
+                return None
+            sinv = np.linalg.inv(schur)
+            zs = z @ sinv
+            out = np.empty((m_old + d, m_old + d))
+            out[:m_old, :m_old] = pinv + zs @ z.T
+            out[:m_old, m_old:] = -zs
+            out[m_old:, :m_old] = -zs.T
+            out[m_old:, m_old:] = sinv
+        out = 0.5 * (out + out.T)
+        # accuracy: the residual of M y = 1 at the level of a fresh factorization's
+        shifted_norm = self._lambda_max_bound + self._beta  # >= ||M||_inf
+        y = out.sum(axis=1)
+        res = (self.fim_old @ y - self._beta * y) - 1.0
+        if not np.abs(res).max() <= UPDATE_RTOL * shifted_norm * np.abs(y).max():
+            return None
+        # margin certificate, as in _spd_inverse: lambda_min(M) >= 1 / max row sum of M^-1
+        if margin > 0 and not float(np.abs(out).sum(axis=1).max()) * margin < 0.5:
+            return None
+        self._generation = prev._generation + 1
+        return out
 
     # ------------------------------------------------------------------ helpers
     @staticmethod

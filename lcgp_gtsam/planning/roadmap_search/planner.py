@@ -49,7 +49,7 @@ from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
-from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
+from lcgp_gtsam.planning.roadmap_search.validity import CheckerChain, ValidSets
 
 SEARCHES = ("sweep", "sipp")
 
@@ -85,6 +85,7 @@ def roadmap_robot_planner(
         min_separation=min_sep,
         sensing_radius=scenario.sensing_radius,
     )
+    checkers = CheckerChain()
     if stats is not None:
         stats.setdefault("expanded", 0)
         stats.setdefault("lc_checks", 0)
@@ -108,6 +109,7 @@ def roadmap_robot_planner(
             # forward reachable set (the sweep asks exactly that set, one batch per timestep)
             start=roadmap.start_nodes[i] if constrained and search == "sipp" else None,
             adjacency=roadmap.adjacency if constrained and search == "sipp" else None,
+            checkers=checkers,
         )
 
         def run(hold: int) -> tuple[list[int], SearchStats]:

@@ -25,6 +25,46 @@ from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 UNKNOWN, INVALID, VALID = -1, 0, 1
 
 
+class CheckerChain:
+    """The latest LC checker per timestep, shared by the robots of one planning order.
+
+    Robots are planned one after another, so the network the next robot is checked against at
+    t is the previous robot's network at t plus the previous robot: its checker is built as an
+    update of the previous one (``IncrementalLCChecker(previous=...)``) instead of from
+    scratch. Asked again for the same network (a robot searched a second time), it returns
+    the same checker.
+    """
+
+    def __init__(self) -> None:
+        self._latest: dict[int, IncrementalLCChecker] = {}
+
+    def get(
+        self,
+        t: int,
+        positions: np.ndarray,
+        anchors: np.ndarray,
+        sensing_radius: float,
+        noise: RangeNoise,
+        constraint: LocalizabilityConstraint,
+    ) -> IncrementalLCChecker:
+        prev = self._latest.get(t)
+        if (
+            prev is not None
+            and prev.positions.shape == positions.shape
+            and prev.constraint == constraint
+            and prev.noise == noise
+            and prev.sensing_radius == sensing_radius
+            and np.array_equal(prev.anchors, anchors)
+            and np.array_equal(prev.positions, positions)
+        ):
+            return prev
+        checker = IncrementalLCChecker(
+            positions, anchors, sensing_radius, noise, constraint, previous=prev
+        )
+        self._latest[t] = checker
+        return checker
+
+
 class ValidSets:
     """Lazily evaluated, memoized node validity for one robot against a planned network."""
 
@@ -41,6 +81,7 @@ class ValidSets:
         occupancy: NetworkOccupancy | None = None,
         start: int | None = None,
         adjacency: csr_matrix | None = None,
+        checkers: CheckerChain | None = None,
     ) -> None:
         self.nodes = nodes
         self.network = network
@@ -60,6 +101,7 @@ class ValidSets:
         self.occupancy = occupancy.sync(network) if occupancy is not None else None
         self._memo: dict[int, np.ndarray] = {}
         self._checkers: dict[int, IncrementalLCChecker] = {}
+        self._chain = checkers
         self.lc_checks = 0
         self.lc_rejections = 0
         self.separation_rejections = 0
@@ -171,12 +213,19 @@ class ValidSets:
         return ok
 
     def _checker(self, t: int, others: np.ndarray) -> IncrementalLCChecker:
-        """One incremental checker per timestep: its setup (M^-1) is shared by all batches."""
+        """One incremental checker per timestep: its setup (M^-1) is shared by all batches,
+        and with a :class:`CheckerChain` it extends the previous robot's."""
         checker = self._checkers.get(t)
         if checker is None:
             assert self.constraint is not None
-            checker = IncrementalLCChecker(
-                others, self.network.anchor_mask, self.sensing_radius, self.noise, self.constraint
-            )
+            anchors = self.network.anchor_mask
+            if self._chain is not None:
+                checker = self._chain.get(
+                    t, others, anchors, self.sensing_radius, self.noise, self.constraint
+                )
+            else:
+                checker = IncrementalLCChecker(
+                    others, anchors, self.sensing_radius, self.noise, self.constraint
+                )
             self._checkers[t] = checker
         return checker
