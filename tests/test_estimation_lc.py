@@ -364,3 +364,74 @@ def test_large_spread_network_matches_brute_force(screen):
     want, exempt = expected_and_exempt(lam, np.full_like(lam, np.nan), con)
     np.testing.assert_array_equal(got[~exempt], want[~exempt])
     assert 0.5 < want.mean() < 0.95
+
+
+# ----------------------------------------------------------------------------- updated M^-1
+@pytest.mark.parametrize("d", [2, 3])
+def test_checkers_built_by_updates_match_fresh_ones_and_brute_force(d):
+    """A chain of checkers, each made from the previous one by adding a robot (anchor or
+    not; IncrementalLCChecker(previous=...)), decides every candidate as a fresh checker does
+    and as the brute-force full FIM does."""
+    pos, anchors = grid_network(d)
+    order = np.r_[np.flatnonzero(anchors), np.flatnonzero(~anchors)]
+    pos, anchors = pos[order], anchors[order]
+    pos = pos[:, :d]
+    noise = RangeNoise("gaussian", 0.25)
+    cands = np.random.default_rng(5).uniform(pos.min(0) - 2, pos.max(0) + 2, (200, d))
+    con = LocalizabilityConstraint(e_bound=0.25)
+    prev = None
+    updated = 0
+    for n in range(2, len(pos) + 1):
+        chk = IncrementalLCChecker(pos[:n], anchors[:n], 8.0, noise, con, previous=prev)
+        fresh = IncrementalLCChecker(pos[:n], anchors[:n], 8.0, noise, con)
+        assert chk.e_fallback == fresh.e_fallback
+        if prev is not None and not prev.e_fallback and prev._m and not chk.e_fallback:
+            assert chk.updates == prev.updates + 1
+            updated += 1
+        np.testing.assert_array_equal(chk.check(cands), fresh.check(cands))
+        prev = chk
+    assert updated >= 10
+    lam, _ = brute(pos, anchors, 8.0, noise, cands)
+    want, exempt = expected_and_exempt(lam, np.full_like(lam, np.nan), con)
+    np.testing.assert_array_equal(prev.check(cands)[~exempt], want[~exempt])
+
+
+def test_a_previous_checker_of_another_network_is_ignored():
+    pos, anchors = grid_network()
+    noise = RangeNoise("gaussian", 0.25)
+    con = LocalizabilityConstraint(e_bound=0.25)
+    other = IncrementalLCChecker(pos[:-1] + 0.5, anchors[:-1], 8.0, noise, con)
+    tighter = IncrementalLCChecker(
+        pos[:-1], anchors[:-1], 8.0, noise, LocalizabilityConstraint(1.0)
+    )
+    for prev in (other, tighter):
+        chk = IncrementalLCChecker(pos, anchors, 8.0, noise, con, previous=prev)
+        assert chk.updates == 0
+
+
+def test_updates_are_refactored_after_max_updates():
+    """Along a chain longer than MAX_UPDATES the inverse is factored afresh once the limit is
+    reached, and the decisions stay those of fresh checkers."""
+    from lcgp_gtsam.estimation import lc
+
+    rng = np.random.default_rng(2)
+    gx, gy = np.meshgrid(np.arange(9) * 2.5, np.arange(9) * 2.5)
+    pos = np.stack([gx.ravel(), gy.ravel()], 1) + rng.normal(0, 0.2, (81, 2))
+    anchors = np.zeros(81, bool)
+    anchors[[0, 8, 40]] = True
+    order = np.r_[np.flatnonzero(anchors), np.flatnonzero(~anchors)]
+    pos, anchors = pos[order], anchors[order]
+    noise = RangeNoise("gaussian", 0.25)
+    con = LocalizabilityConstraint(e_bound=0.25)
+    cands = rng.uniform(-2, 22, (100, 2))
+    prev = IncrementalLCChecker(pos[:4], anchors[:4], 8.0, noise, con)
+    seen = []
+    for n in range(5, 81):
+        chk = IncrementalLCChecker(pos[:n], anchors[:n], 8.0, noise, con, previous=prev)
+        seen.append(chk.updates)
+        prev = chk
+    assert max(seen) == lc.MAX_UPDATES
+    assert seen[seen.index(lc.MAX_UPDATES) + 1] == 0
+    fresh = IncrementalLCChecker(pos, anchors[:80].tolist() + [False], 8.0, noise, con)
+    last = IncrementalLCChecker(pos, fresh.anchors, 8.0, noise, con, previous=prev)
+    np.testing.assert_array_equal(last.check(cands), fresh.check(cands))

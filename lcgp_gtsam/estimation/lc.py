@@ -294,6 +294,11 @@ class IncrementalLCChecker:
         self._tr_finv = float(np.trace(finv))
 
     @property
+    def updates(self) -> int:
+        """Updates of M^-1 since it was last factored (0: factored for this network)."""
+        return self._generation
+
+    @property
     def a_fallback(self) -> bool:
         """Whether A values come from the full F_new spectrum (F_old singular/ill-conditioned)."""
         self._prepare_a()
