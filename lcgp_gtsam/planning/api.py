@@ -82,11 +82,13 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
             result = infeasible_result(constrained, spec.name, report, elapsed)
         else:
             result = spec.function(scenario, **values)
-    if not isinstance(result, PlanResult):
-        raise LCGPError(f"planner {spec.name} returned {type(result).__name__}, not a PlanResult")
+        if not isinstance(result, PlanResult):
+            raise LCGPError(
+                f"planner {spec.name} returned {type(result).__name__}, not a PlanResult"
+            )
+        if result.crlb is None:  # the predicted guarantee, outside the timed planning
+            result.crlb = crlb_profile(result.scenario, result.trajectories, result.planned)
     result.info = {**result.info, "rules": rules, "options": values}
-    if result.crlb is None:  # the predicted guarantee, outside the timed planning
-        result.crlb = crlb_profile(result.scenario, result.trajectories, result.planned)
     return result
 
 

@@ -28,7 +28,7 @@ from lcgp_gtsam.planning.result import (
     OrderingAttempt,
     PlanningFailure,
     PlanResult,
-    lambda_min_profile,
+    guarantee_profiles,
 )
 
 #: plan_robot(robot index, planned network) -> positions (T_i + 1, d); raises PlanningFailure
@@ -251,6 +251,7 @@ def prioritized_result(
             reason = (
                 f"robot {a.failed_robot} failed{at}: {a.reason} (after {len(attempts)} ordering(s))"
             )
+    lambda_min, crlb = guarantee_profiles(scenario, traj, planned)
     return PlanResult(
         planner=name,
         scenario=scenario,
@@ -260,7 +261,8 @@ def prioritized_result(
         attempts=attempts,
         timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
         reason=reason,
-        lambda_min=lambda_min_profile(scenario, traj, planned),
+        lambda_min=lambda_min,
+        crlb=crlb,
         info={**info, "initial_order": attempts[0].order if attempts else None},
     )
 

@@ -55,6 +55,24 @@ def crlb_profile(
     return np.sqrt(trace_inv / m)
 
 
+def guarantee_profiles(
+    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``lambda_min_profile`` and ``crlb_profile`` together, from one eigendecomposition per
+    timestep (a timestep where two robots coincide is singular: lambda_min 0, CRLB inf)."""
+    from lcgp_gtsam.estimation.fim import fim_profile
+
+    anchors = scenario.anchors
+    if planned is not None:
+        trajectories, anchors = trajectories[planned], anchors[planned]
+    lam, trace_inv = fim_profile(
+        trajectories, anchors, scenario.sensing_radius, scenario.noise, coincident="singular"
+    )
+    m = int(np.count_nonzero(~np.asarray(anchors, dtype=bool)))
+    crlb = np.zeros(len(trace_inv)) if m == 0 else np.sqrt(trace_inv / m)
+    return lam, crlb
+
+
 class PlanningFailure(Exception):
     """A robot found no valid path. Carries who, when and why, for the report."""
 
