@@ -252,9 +252,9 @@ class IncrementalLCChecker:
         self.e_fallback = False
         if constraint.e_active and m:
             margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
-            minv = None
+            minv, rowsum = None, None
             if previous is not None and self._extends(previous):
-                minv = self._extended_inverse(previous, margin)
+                minv, rowsum = self._extended_inverse(previous, margin)
             if minv is None:
                 self._generation = 0
                 minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m), margin)
@@ -264,7 +264,9 @@ class IncrementalLCChecker:
                 self._minv = minv
                 # mu >= lambda_max(M^-1) (Gershgorin), widened against the rounding of the
                 # computed inverse, for the bound stage
-                self._mu = float(np.abs(minv).sum(axis=1).max()) * (1.0 + 1e-6)
+                if rowsum is None:
+                    rowsum = float(np.abs(minv).sum(axis=1).max())
+                self._mu = rowsum * (1.0 + 1e-6)
         self._planned = np.ascontiguousarray(self._sorted_t.T)  # (n, d), non-anchors first
 
         # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
@@ -321,8 +323,11 @@ class IncrementalLCChecker:
             and np.array_equal(prev.positions, self.positions[:-1])
         )
 
-    def _extended_inverse(self, prev: IncrementalLCChecker, margin: float) -> np.ndarray | None:
-        """M^-1 of this network from ``prev``'s, or None when the update is not certified.
+    def _extended_inverse(
+        self, prev: IncrementalLCChecker, margin: float
+    ) -> tuple[np.ndarray | None, float | None]:
+        """M^-1 of this network from ``prev``'s and its largest absolute row sum, or Nones when
+        the update is not certified.
 
         With the new robot x measuring the non-anchors j (a_j as in the FIM assembly), the old
         non-anchor block becomes P = M + U U^T, U's column j being a_j in block j (Woodbury:
@@ -337,8 +342,11 @@ class IncrementalLCChecker:
         dist = norm_last(diff)
         near = np.flatnonzero(dist < self.sensing_radius)
         if np.any(dist[near] < COINCIDENT_TOLERANCE):
-            return None
+            return None, None
         minv = prev._minv
+        m_new = self._m
+        out = np.empty((m_new, m_new))
+        pinv = out[:m_old, :m_old]
         if near.size:
             length = dist[near]
             a = diff[near] * (np.sqrt(self.noise.weight(length)) / length)[:, None]  # (k, d)
@@ -347,12 +355,11 @@ class IncrementalLCChecker:
             cap = np.einsum("kp,kpl->kl", a, w[cols].reshape(near.size, d, near.size))
             cap = 0.5 * (cap + cap.T)
             cap.flat[:: near.size + 1] += 1.0
-            pinv = minv - w @ np.linalg.solve(cap, w.T)
+            np.matmul(w, np.linalg.solve(cap, w.T), out=pinv)
+            np.subtract(minv, pinv, out=pinv)
         else:
-            pinv = minv.copy()
-        if self.anchors[-1]:
-            out = pinv
-        else:
+            pinv[...] = minv
+        if not self.anchors[-1]:
             q = self.fim_old[:m_old, m_old:]  # (m_old, d)
             r = self.fim_old[m_old:, m_old:] - self._beta * np.eye(d)
             z = pinv @ q
@@ -361,26 +368,25 @@ class IncrementalLCChecker:
             try:
                 np.linalg.cholesky(schur)
             except np.linalg.LinAlgError:
-                return None
+                return None, None
             sinv = np.linalg.inv(schur)
             zs = z @ sinv
-            out = np.empty((m_old + d, m_old + d))
-            out[:m_old, :m_old] = pinv + zs @ z.T
+            pinv += zs @ z.T
             out[:m_old, m_old:] = -zs
             out[m_old:, :m_old] = -zs.T
             out[m_old:, m_old:] = sinv
-        out = 0.5 * (out + out.T)
         # accuracy: the residual of M y = 1 at the level of a fresh factorization's
         shifted_norm = self._lambda_max_bound + self._beta  # >= ||M||_inf
         y = out.sum(axis=1)
         res = (self.fim_old @ y - self._beta * y) - 1.0
         if not np.abs(res).max() <= UPDATE_RTOL * shifted_norm * np.abs(y).max():
-            return None
+            return None, None
         # margin certificate, as in _spd_inverse: lambda_min(M) >= 1 / max row sum of M^-1
-        if margin > 0 and not float(np.abs(out).sum(axis=1).max()) * margin < 0.5:
-            return None
+        rowsum = float(np.abs(out).sum(axis=1).max())
+        if margin > 0 and not rowsum * margin < 0.5:
+            return None, None
         self._generation = prev._generation + 1
-        return out
+        return out, rowsum
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
