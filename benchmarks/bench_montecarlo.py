@@ -249,14 +249,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--only-batched", action="store_true", help="only the batched-vs-GTSAM table (4.)"
     )
-    ap.add_argument("--batched-init", default="truth", help="LM start of table 4 (default truth)")
+    ap.add_argument(
+        "--batched-init",
+        default="truth",
+        help="LM starts of table 4, comma-separated (default truth; e.g. truth,previous)",
+    )
     args = ap.parse_args(argv)
     plans = args.plans or Path(tempfile.mkdtemp(prefix="lcgp-bench-"))
     cases = load_or_plan(plans)
 
     print(f"machine: {os.cpu_count()} CPUs (nproc); load average before: {load()}")
+    inits = args.batched_init.split(",")
     if args.only_batched:
-        batched_table(cases, args.trials, args.batched_init)
+        for init in inits:
+            batched_table(cases, args.trials, init)
         return 0
     print()
     print("1. solver: CPU us per solve (best of interleaved repeats; same solves in each loop)")
@@ -317,7 +323,8 @@ def main(argv: list[str] | None = None) -> int:
         f"({total_solves / wall:.0f} solves/s wall)"
     )
     print(f"load average after: {load()}")
-    batched_table(cases, args.trials, args.batched_init)
+    for init in inits:
+        batched_table(cases, args.trials, init)
     return 0
 
 

@@ -19,7 +19,6 @@ from lcgp_gtsam.io.plan_dir import write_trajectories
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.montecarlo import evaluate
-from lcgp_gtsam.montecarlo import trials as trials_mod
 from lcgp_gtsam.montecarlo.batched import solve_range_batch
 
 TOL = 1e-6
@@ -133,6 +132,9 @@ def test_agrees_with_gtsam_on_paper_case_1(case1_plan):
     scn, traj = case1_plan
     g, b = both(scn, traj, trials=3, seed=0)
     assert_agree(g, b)
+    # previous starts: every trial's chain of timesteps, per solve as GTSAM
+    g, b = both(scn, traj, trials=3, seed=1, init="previous")
+    assert_agree(g, b)
     g, b = both(scn, traj, trials=1, seed=4, init="previous", paper_metrics=True)
     assert_agree(g, b)
 
@@ -206,6 +208,39 @@ def test_iteration_cap_stops_where_gtsam_stops(cap):
     np.testing.assert_allclose(sol.estimates[0], ref.estimates[~anchors], atol=TOL)
 
 
+def test_failed_factorizations_are_rejected_steps_as_in_gtsam():
+    """A robot with a single range of sigma 1e-12: its normal matrix is singular with entries
+    of 1e24, so no damping up to lambda's upper bound makes the damped system factorable in
+    double precision. Every try is rejected and LM gives up without a step, as GTSAM does:
+    0 iterations, the start returned unchanged, the start's error."""
+    anchors = np.array([True, True, False])
+    pos = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 5.0]])
+    pairs = np.array([[0, 2]])
+    z = np.array([7.0])
+    start = np.array([[5.3, 4.1]])
+    sig = 1e-12
+    ref = Localizer(anchors, pos[anchors], pairs, np.array([sig])).solve(z, start)
+    lm = LMSettings()
+    sol = solve_range_batch(
+        pos[None],
+        np.array([2]),
+        pairs[None],
+        np.array([[1 / sig]]),
+        np.zeros(1, dtype=np.int64),
+        z[None],
+        start[None],
+        max_iterations=lm.max_iterations,
+        relative_tolerance=lm.relative_tolerance,
+        absolute_tolerance=lm.absolute_tolerance,
+    )
+    assert ref.iterations == 0 == sol.iterations[0]
+    assert ref.status.value == "converged"
+    assert sol.estimates[0].tobytes() == start.tobytes()
+    np.testing.assert_array_equal(ref.estimates[~anchors], start)
+    expected = 0.5 * ((np.linalg.norm(start[0] - pos[0]) - z[0]) / sig) ** 2
+    assert sol.final_error[0] == pytest.approx(expected, rel=1e-12)
+
+
 # ----------------------------------------------------------------------------- determinism
 def _solve_stack(known, unknown, pairs, weights, group, ranges, start):
     lm = LMSettings()
@@ -223,10 +258,12 @@ def _solve_stack(known, unknown, pairs, weights, group, ranges, start):
     )
 
 
-def test_a_problem_does_not_depend_on_its_padding_or_its_stack():
-    """Two structures with different numbers of ranges and a problem whose factorization
-    fails (a NaN range): solved alone without padding and together, padded with weight-0
-    ranges, every good problem gives the same bytes, and GTSAM's numbers."""
+@pytest.mark.parametrize("order", [[0, 2, 1, 3], [3, 0, 2, 1]])
+def test_a_problem_does_not_depend_on_its_padding_or_its_stack(order):
+    """Two structures with different numbers of ranges and a problem that cannot converge
+    (a NaN range, no step is ever valid): solved alone without padding and together, padded
+    with weight-0 ranges and in any order, every good problem gives the same bytes, and
+    GTSAM's numbers; the NaN problem fails."""
     anchors = np.array([True, True, True, False, False])
     pos = np.array([[0.0, 0.0], [10.0, 0.0], [0.0, 10.0], [4.0, 3.0], [6.0, 7.0]])
     unknown = np.flatnonzero(~anchors)
@@ -257,7 +294,7 @@ def test_a_problem_does_not_depend_on_its_padding_or_its_stack():
             )
         )
     K = len(full) + 3  # padding beyond the longest structure
-    order = [0, 2, 1, 3]  # sorted by structure
+    structure = [0, 1, 0, 1]  # of problem k: full, part, full, part
     pairs_p = np.tile([0, 3], (2, K, 1))  # padding: a real pair, but weight 0 and range 0
     weights_p = np.zeros((2, K))
     ranges_p = np.zeros((4, K))
@@ -271,7 +308,7 @@ def test_a_problem_does_not_depend_on_its_padding_or_its_stack():
         unknown,
         pairs_p,
         weights_p,
-        np.array([0, 0, 1, 1]),
+        np.array([structure[k] for k in order]),
         ranges_p,
         np.stack([problems[k][2] for k in order]),
     )
@@ -289,19 +326,22 @@ def test_a_problem_does_not_depend_on_its_padding_or_its_stack():
         np.testing.assert_allclose(one.estimates[0], ref.estimates[~anchors], atol=TOL)
 
 
-def test_results_do_not_depend_on_chunks_workers_or_stack_size(monkeypatch):
+@pytest.mark.parametrize(
+    ("init", "paper"), [("perturbed", False), ("previous", False), ("previous", True)]
+)
+def test_results_do_not_depend_on_chunks_or_workers(init, paper):
     scn = scenario()
     traj = straight(scn, 5)
-    base = evaluate(scn, traj, trials=6, seed=9, solver="batched", init="perturbed")
-    one = evaluate(scn, traj, trials=6, seed=9, solver="batched", init="perturbed", chunk_trials=1)
-    two = evaluate(scn, traj, trials=6, seed=9, solver="batched", init="perturbed", workers=2)
-    monkeypatch.setattr(trials_mod, "BATCH_BYTES", 1)  # one problem per stack
-    tiny = evaluate(scn, traj, trials=6, seed=9, solver="batched", init="perturbed")
-    for other in (one, two, tiny):
+    kw = dict(seed=9, solver="batched", init=init, paper_metrics=paper)
+    base = evaluate(scn, traj, trials=6, **kw)
+    one = evaluate(scn, traj, trials=6, chunk_trials=1, **kw)
+    two = evaluate(scn, traj, trials=6, workers=2, **kw)
+    for other in (one, two):
         assert other.raw.estimates.tobytes() == base.raw.estimates.tobytes()
         np.testing.assert_array_equal(other.raw.iterations, base.raw.iterations)
+        np.testing.assert_array_equal(other.raw.status, base.raw.status)
     # a trial's numbers depend on its seed only, not on the number of trials
-    fewer = evaluate(scn, traj, trials=2, seed=9, solver="batched", init="perturbed")
+    fewer = evaluate(scn, traj, trials=2, **kw)
     assert fewer.raw.estimates.tobytes() == base.raw.estimates[:2].tobytes()
 
 

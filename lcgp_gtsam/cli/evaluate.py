@@ -52,7 +52,7 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         default="gtsam",
         metavar="gtsam|batched",
         help="MAP solver: gtsam (default, the reference: GTSAM Levenberg-Marquardt per solve) "
-        "or batched (the same Levenberg-Marquardt in numpy on stacks of solves, much faster; "
+        "or batched (the same Levenberg-Marquardt, compiled, much faster; "
         "falls back to gtsam, with a warning, for estimators it does not model)",
     )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")

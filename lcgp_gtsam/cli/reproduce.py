@@ -119,7 +119,7 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
         "--solver",
         choices=("gtsam", "batched"),
         default="gtsam",
-        help="Monte Carlo MAP solver: gtsam (the reference, default) or batched (numpy, faster)",
+        help="Monte Carlo MAP solver: gtsam (the reference, default) or batched (compiled, faster)",
     )
     p.add_argument(
         "--resume", action="store_true", help="reuse the plans and finished trials already in --out"

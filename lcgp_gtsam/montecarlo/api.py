@@ -240,16 +240,17 @@ def evaluate(
     name of the same argument. ``out_dir``: write chunk files while running and the result files
     at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
     chunk file (default: about four chunks per worker, at most 10; with the batched solver one
-    chunk per worker, at most 50, as it solves a chunk's problems together). ``progress``: a
+    chunk per worker, at most 200: its per-chunk costs are what remains). ``progress``: a
     progress bar
     (a widget in a notebook, text on stderr elsewhere). ``unlocalizable``: how a trial-timestep
     without an estimate enters ALE, MLE and the per-timestep error statistics: "exclude" (left
     out; the default) or ``("penalty", metres)`` (scored at that timestep error). ``solver``:
     "gtsam" (the default and the reference: one GTSAM Levenberg-Marquardt per solve) or
-    "batched" (the same Levenberg-Marquardt in numpy on stacks of problems, much faster; see
-    :mod:`lcgp_gtsam.montecarlo.batched`). What the batched solver does not model (a robust
-    kernel, a known or estimated range bias, an estimator whose sigmas differ from the
-    simulated noise's) runs on GTSAM instead, with a warning; the summary records the solver
+    "batched" (the same Levenberg-Marquardt compiled, one problem after another with no
+    per-solve Python work, much faster; see :mod:`lcgp_gtsam.montecarlo.batched`). What the
+    batched solver does not model (a robust kernel, a known or estimated range bias, an
+    estimator whose sigmas differ from the simulated noise's) runs on GTSAM instead, with a
+    warning; the summary records the solver
     asked for (``solver``) and the one used (``solver_used``). Either way
     ``availability`` reports the fraction of trial-timesteps localized. ``plan_fingerprint``
     identifies the plan scored (plan.json's ``fingerprint``; computed from the trajectories and

@@ -55,16 +55,16 @@ def plan_chunks(
     return chunks
 
 
-#: Most trials per chunk the batched solver gets by default: its stacks grow with the chunk
-#: (and every stack pays for its slowest problems' last iterations), while a chunk of this many
-#: trials still takes only seconds (resume granularity).
+#: Most trials per chunk the batched solver gets by default: few, large chunks keep the per-chunk
+#: costs (task dispatch, chunk files) small, while a chunk of this many trials still takes only
+#: seconds (resume granularity).
 BATCHED_CHUNK_TRIALS = 200
 
 
 def auto_chunk_trials(trials: int, parallelism: int, solver: str = "gtsam") -> int:
     """GTSAM: about four chunks per worker (load balance), at most 10 trials (resume
     granularity). Batched: one chunk per worker, at most :data:`BATCHED_CHUNK_TRIALS` trials
-    (a chunk is solved as stacks, which pays off with many problems per stack)."""
+    (its solves are cheap, so per-chunk costs, dispatch and files, are what to keep small)."""
     workers = max(1, parallelism)
     if solver == "batched":
         return max(1, min(BATCHED_CHUNK_TRIALS, math.ceil(trials / workers)))

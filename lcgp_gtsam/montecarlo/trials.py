@@ -9,7 +9,7 @@ settings). The trial is one task, because the "previous" start needs the previou
 estimate. How trials are spread over processes or a Dask cluster is
 :mod:`lcgp_gtsam.montecarlo.executors`' business. With ``solver="batched"`` the same problems
 are solved by :mod:`lcgp_gtsam.montecarlo.batched` instead, all the solves of a chunk of trials
-as stacks (:func:`run_trials_batched`), from the same draws.
+in one compiled call (:func:`run_trials_batched`), from the same draws.
 
 Reproducibility is the design constraint: trial k uses the generator
 ``default_rng(SeedSequence(seed).spawn(N)[k])`` and nothing else, so its numbers depend only on
@@ -61,7 +61,7 @@ if TYPE_CHECKING:
 
 INITS = ("truth", "previous", "perturbed")
 #: The MAP solvers of the trials: GTSAM per solve (the reference, the default) or the batched
-#: numpy Levenberg-Marquardt of :mod:`lcgp_gtsam.montecarlo.batched`.
+#: compiled Levenberg-Marquardt of :mod:`lcgp_gtsam.montecarlo.batched`.
 SOLVERS = ("gtsam", "batched")
 #: The paper's Table I averages this many noisy solves per timestep into one estimate.
 PAPER_ENSEMBLE = 10
@@ -361,10 +361,9 @@ def run_chunk(
     setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
 ) -> ChunkResult:
     """Run several trials in a row (the unit of parallel work and of the chunk files); with
-    ``setup.solver == "batched"`` all their solves as stacks (:func:`run_trials_batched`)."""
-    if setup.solver == "batched":
-        with single_threaded_blas():
-            est, status, iters = run_trials_batched(setup, seeds)
+    ``setup.solver == "batched"`` all their solves in one call (:func:`run_trials_batched`)."""
+    if setup.solver == "batched":  # compiled code, no BLAS
+        est, status, iters = run_trials_batched(setup, seeds)
         return ChunkResult(
             trials=np.asarray(trials, dtype=np.int64),
             estimates=est,
@@ -385,10 +384,7 @@ def run_chunk(
 
 
 # ---------------------------------------------------------------------------------------------
-# The batched solver: every solve of a chunk of trials as stacks of numpy LM problems.
-
-#: Memory a stack of batched problems may take (bytes); larger evaluations run several stacks.
-BATCH_BYTES = 64 * 2**20
+# The batched solver: every solve of a chunk of trials in one compiled call.
 
 
 def _draws(
@@ -410,125 +406,23 @@ def _draws(
     return z, (np.stack(perturbs) if perturbs else None)
 
 
-def _structures(setup: TrialSetup, steps: list[int]) -> tuple[np.ndarray, np.ndarray, int]:
-    """Pairs (G, K, 2) and weights 1/sigma (G, K) of timesteps ``steps``, padded with weight
-    0 to K, the most pairs of any timestep of the setup (so that a problem's arithmetic does
-    not depend on which timesteps share its stack)."""
-    K = int(np.diff(setup.offsets).max()) if setup.offsets.size > 1 else 0
-    pairs = np.zeros((len(steps), K, 2), dtype=np.int64)
-    weights = np.zeros((len(steps), K))
-    for g, t in enumerate(steps):
-        a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
-        pairs[g, : b - a] = setup.pairs[a:b]
-        weights[g, : b - a] = 1.0 / setup.sigmas[a:b]
-    return pairs, weights, K
-
-
-def _batch_size(setup: TrialSetup, K: int) -> int:
-    """Problems per stack within :data:`BATCH_BYTES`."""
-    D = setup.nonanchors.shape[0] * setup.dimension
-    d = setup.dimension
-    per_problem = 8 * (5 * D * D + (14 + 3 * d + d * d) * max(K, 1))
-    return max(1, BATCH_BYTES // per_problem)
-
-
-def _solve_stacks(
-    setup: TrialSetup,
-    steps: list[int],
-    group: np.ndarray,
-    ranges: np.ndarray,
-    start: np.ndarray,
-    lm: LMSettings,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Solve problems (structure index ``group`` into ``steps``, sorted) in stacks of bounded
-    memory: (B, m, d) estimates (NaN when failed), (B,) status codes, (B,) iterations.
-
-    The stacks take the problems in the order of their structure's number of ranges, and a
-    stack pads its ranges only to the most of its own structures (padding is trailing zero
-    weight, which changes no problem's arithmetic)."""
-    from lcgp_gtsam.montecarlo.batched import solve_range_batch
-
-    pairs, weights, K = _structures(setup, steps)
-    counts = np.array([int(setup.offsets[t + 1] - setup.offsets[t]) for t in steps], dtype=int)
-    rank = np.empty(len(steps), dtype=np.int64)  # structures in the order of their counts
-    by_count = np.argsort(counts, kind="stable")
-    rank[by_count] = np.arange(len(steps))
-    order = np.argsort(rank[group], kind="stable")
-    known = setup.positions[steps]
-    B = group.shape[0]
-    m, d = setup.nonanchors.shape[0], setup.dimension
-    est = np.full((B, m, d), np.nan)
-    status = np.full(B, LocalizationStatus.FAILED.code, dtype=np.int8)
-    iters = np.zeros(B, dtype=np.int32)
-    size = _batch_size(setup, K)
-    for lo in range(0, B, size):
-        sel = order[lo : lo + size]
-        ranked = rank[group[sel]]
-        present = np.unique(ranked)
-        used = by_count[present]  # the structures of this stack, in count order
-        width = int(counts[used].max())
-        sol = solve_range_batch(
-            known[used],
-            setup.nonanchors,
-            pairs[used, :width],
-            weights[used, :width],
-            np.searchsorted(present, ranked),
-            ranges[sel, :width],
-            start[sel],
-            max_iterations=lm.max_iterations,
-            relative_tolerance=lm.relative_tolerance,
-            absolute_tolerance=lm.absolute_tolerance,
-        )
-        ok = sol.finite
-        e = np.full((sel.shape[0], m, d), np.nan)
-        e[ok] = sol.estimates[ok]
-        est[sel] = e
-        iters[sel] = sol.iterations
-        status[sel] = np.where(
-            ~ok,
-            LocalizationStatus.FAILED.code,
-            np.where(
-                sol.iterations >= lm.max_iterations,
-                LocalizationStatus.MAX_ITERATIONS.code,
-                LocalizationStatus.CONVERGED.code,
-            ),
-        )
-    return est, status, iters
-
-
-def _pad_ranges(setup: TrialSetup, z: np.ndarray, t: int, K: int) -> np.ndarray:
-    """The ranges of timestep t from draws z (..., sum_t E_t), padded with 0 to K."""
-    a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])
-    out = np.zeros((*z.shape[:-1], K))
-    out[..., : b - a] = z[..., a:b]
-    return out
-
-
 def _combine(
-    est: np.ndarray, status: np.ndarray, iters: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One timestep's result per trial from its ensemble's solves, as :func:`run_trial` does:
-    ``est`` (N, ens, m, d), ``status``/``iters`` (N, ens) -> (N, m, d), (N,), (N,)."""
-    loc_codes = LocalizationStatus.localized_codes()
-    good = np.isin(status, loc_codes)
-    n_good = good.sum(axis=1)
-    if est.shape[1] == 1:
-        mean = est[:, 0].copy()
-    else:
-        total = np.where(good[..., None, None], est, 0.0).sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = total / n_good[:, None, None]
-    mean[n_good == 0] = np.nan
-    any_max = (status == LocalizationStatus.MAX_ITERATIONS.code).any(axis=1)
-    any_unloc = (status == LocalizationStatus.UNLOCALIZABLE.code).any(axis=1)
+    finite: np.ndarray, iters: np.ndarray, max_iterations: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """One timestep's status and iterations per trial from its ensemble's solves, as
+    :func:`run_trial` does: ``finite``/``iters`` (..., ens) -> codes (...), summed iterations
+    (...). A finite solve is localized (max_iterations when it used every iteration); a trial
+    is max_iterations if one of its localized solves is, converged if it has one, else failed
+    (the batched solver has no unlocalizable solves: singular timesteps are not solved)."""
+    any_max = (finite & (iters >= max_iterations)).any(axis=-1)
     code = np.where(
-        n_good > 0,
+        finite.any(axis=-1),
         np.where(
             any_max, LocalizationStatus.MAX_ITERATIONS.code, LocalizationStatus.CONVERGED.code
         ),
-        np.where(any_unloc, LocalizationStatus.UNLOCALIZABLE.code, LocalizationStatus.FAILED.code),
+        LocalizationStatus.FAILED.code,
     ).astype(np.int8)
-    return mean, code, iters.sum(axis=1).astype(np.int32)
+    return code, iters.sum(axis=-1).astype(np.int32)
 
 
 def run_trials_batched(
@@ -536,51 +430,40 @@ def run_trials_batched(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The trials of ``seeds`` with the batched solver: (N, S, m, d) estimates, (N, S) status,
     (N, S) iterations, the same quantities :func:`run_trial` gives per trial, from the same
-    draws. "truth" and "perturbed" starts solve every (trial, timestep, ensemble member) of
-    the chunk as independent problems; "previous" solves timestep by timestep, every trial's
-    problems of a timestep as one stack, each started at its trial's latest estimate.
+    draws, by one call of :func:`~lcgp_gtsam.montecarlo.batched.solve_range_trials`. With
+    "previous" starts each trial walks its timesteps in order there, every solve of timestep t
+    started at the trial's latest localized estimate (the ensemble mean), the truth until it
+    has one.
     """
+    from lcgp_gtsam.montecarlo.batched import solve_range_trials
+
     lm = LMSettings()
-    N, ens = len(seeds), setup.ensemble
+    N = len(seeds)
     na = setup.nonanchors
     m, d = na.shape[0], setup.dimension
     S = setup.steps.shape[0]
     est_out = np.full((N, S, m, d), np.nan)
     status_out = np.full((N, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
     iter_out = np.zeros((N, S), dtype=np.int32)
-    if N == 0:
+    solve_at = [(k, t) for k, t in enumerate(setup.steps.tolist()) if not setup.singular[t]]
+    if N == 0 or not solve_at:
         return est_out, status_out, iter_out
     z, perturb = _draws(setup, seeds)
-    truth = setup.positions[:, na]  # (T, m, d)
-    solve_at = [(k, t) for k, t in enumerate(setup.steps.tolist()) if not setup.singular[t]]
-    if not solve_at:
-        return est_out, status_out, iter_out
-    K = int(np.diff(setup.offsets).max())
-    if setup.init == "previous":
-        last = np.full((N, m, d), np.nan)
-        for k, t in solve_at:
-            start = np.where(np.isnan(last[:, None]), truth[t], last[:, None])
-            start = np.broadcast_to(start, (N, ens, m, d)).reshape(N * ens, m, d)
-            ranges = _pad_ranges(setup, z, t, K).reshape(N * ens, K)
-            e, st, it = _solve_stacks(
-                setup, [t], np.zeros(N * ens, dtype=np.int64), ranges, start, lm
-            )
-            mean, code, total = _combine(
-                e.reshape(N, ens, m, d), st.reshape(N, ens), it.reshape(N, ens)
-            )
-            est_out[:, k], status_out[:, k], iter_out[:, k] = mean, code, total
-            found = np.isin(code, LocalizationStatus.localized_codes())
-            last[found] = mean[found]
-        return est_out, status_out, iter_out
-    steps = [t for _, t in solve_at]
-    G = len(steps)
-    group = np.repeat(np.arange(G), N * ens)  # problems ordered (timestep, trial, member)
-    ranges = np.concatenate([_pad_ranges(setup, z, t, K).reshape(N * ens, K) for t in steps])
-    start = np.broadcast_to(truth[steps][:, None, None], (G, N, ens, m, d))
-    if perturb is not None:  # (N, ens, T, m, d) -> (G, N, ens, m, d)
-        start = start + np.transpose(perturb[:, :, steps], (2, 0, 1, 3, 4))
-    e, st, it = _solve_stacks(setup, steps, group, ranges, start.reshape(-1, m, d), lm)
-    e, st, it = e.reshape(G, N, ens, m, d), st.reshape(G, N, ens), it.reshape(G, N, ens)
-    for g, (k, _) in enumerate(solve_at):
-        est_out[:, k], status_out[:, k], iter_out[:, k] = _combine(e[g], st[g], it[g])
+    ks = np.array([k for k, _ in solve_at], dtype=np.int64)
+    sol = solve_range_trials(
+        setup.positions,
+        na,
+        setup.pairs,
+        1.0 / setup.sigmas,
+        setup.offsets,
+        np.array([t for _, t in solve_at], dtype=np.int64),
+        z,
+        perturb=perturb,
+        previous=setup.init == "previous",
+        max_iterations=lm.max_iterations,
+        relative_tolerance=lm.relative_tolerance,
+        absolute_tolerance=lm.absolute_tolerance,
+    )
+    est_out[:, ks] = sol.mean
+    status_out[:, ks], iter_out[:, ks] = _combine(sol.finite, sol.iterations, lm.max_iterations)
     return est_out, status_out, iter_out
