@@ -22,6 +22,7 @@ out of v are ``edge_offset[v]`` .. ``edge_offset[v + 1] - 1``, in the order of `
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import chain
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -66,10 +67,18 @@ class NetworkOccupancy:
         n = len(self.nodes)
         self._included = 0
         self.end = 0
-        self.too_close = np.zeros((1, n), dtype=bool)
-        self.in_range = np.zeros((1, n), dtype=np.int16)
-        self.wait_blocked = np.zeros((1, n), dtype=bool)
-        self.move_blocked = np.zeros((1, len(self.edge_from)), dtype=bool)
+        # each table is a view of the first end + 1 rows of a buffer with spare rows, so that
+        # growing it copies only the new rows (the buffers grow geometrically)
+        self._buffers = {
+            "too_close": np.zeros((1, n), dtype=bool),
+            "in_range": np.zeros((1, n), dtype=np.int16),
+            "wait_blocked": np.zeros((1, n), dtype=bool),
+            "move_blocked": np.zeros((1, len(self.edge_from)), dtype=bool),
+        }
+        self.too_close = self._buffers["too_close"]
+        self.in_range = self._buffers["in_range"]
+        self.wait_blocked = self._buffers["wait_blocked"]
+        self.move_blocked = self._buffers["move_blocked"]
 
     def sync(self, network: PlannedNetwork) -> NetworkOccupancy:
         """Bring the tables up to date with ``network`` (a new network starts from scratch)."""
@@ -89,21 +98,18 @@ class NetworkOccupancy:
 
     # ------------------------------------------------------------------ building
     def _extend(self, end: int) -> None:
-        """Grow the tables to rows 0..end: the robots already in are at rest after self.end."""
+        """Grow the tables to rows 0..end: the robots already in are at rest after self.end,
+        so the new rows repeat row self.end, and no robot passes a node during those steps."""
         if end <= self.end:
             return
-        extra = end - self.end
         last = self.end
-
-        def held(table: np.ndarray) -> np.ndarray:
-            return np.concatenate([table, np.repeat(table[last:], extra, axis=0)])
-
-        self.too_close = held(self.too_close)
-        self.in_range = held(self.in_range)
-        self.move_blocked = held(self.move_blocked)
-        self.wait_blocked = np.concatenate(
-            [self.wait_blocked, np.zeros((extra, len(self.nodes)), dtype=bool)]
-        )
+        for name, buf in self._buffers.items():
+            if len(buf) < end + 1:
+                grown = np.empty((max(end + 1, 2 * len(buf)), buf.shape[1]), dtype=buf.dtype)
+                grown[: last + 1] = buf[: last + 1]
+                self._buffers[name] = buf = grown
+            buf[last + 1 : end + 1] = False if name == "wait_blocked" else buf[last]
+            setattr(self, name, buf[: end + 1])
         self.end = end
 
     def _pairs(
@@ -118,9 +124,9 @@ class NetworkOccupancy:
         radii = np.asarray(radii, dtype=float) * (1.0 + 1e-9) + 1e-12
         tree = self.tree if tree is None else tree
         hits = tree.query_ball_point(centres, radii, return_sorted=False)
-        counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=len(hits))
+        counts = np.fromiter(map(len, hits), dtype=np.intp, count=len(hits))
         rows = np.repeat(np.arange(len(hits)), counts)
-        cols = np.fromiter((j for h in hits for j in h), dtype=np.intp, count=int(counts.sum()))
+        cols = np.fromiter(chain.from_iterable(hits), dtype=np.intp, count=int(counts.sum()))
         return rows, cols
 
     def _add(self, path: np.ndarray, moving_until: int) -> None:
@@ -147,7 +153,9 @@ class NetworkOccupancy:
         keep = d < self.sensing_radius
         rows, cols = rows[keep], cols[keep]
         tail = rows == last
-        np.add.at(self.in_range, (rows[~tail], cols[~tail]), 1)
+        # each (row, node) pair occurs once (a ball query lists a point once), so a buffered
+        # fancy-index increment counts exactly as np.add.at would
+        self.in_range[rows[~tail], cols[~tail]] += 1
         self.in_range[last:, cols[tail]] += 1
 
         if last > 0:

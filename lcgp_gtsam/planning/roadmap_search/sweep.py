@@ -1,4 +1,4 @@
-"""Optimal (node, timestep) planning for one robot as a forward sweep over time, vectorized.
+"""Optimal (node, timestep) planning for one robot as a forward sweep over time.
 
 The same problem, objective and answers as the label-setting search (``sipp.search_path``):
 moves along a roadmap edge and waits take one timestep, states must be valid (``ValidSets``)
@@ -12,12 +12,12 @@ Why a sweep: the best distance to be at node v at timestep t+1 depends only on l
     g[t+1][v] = min(g[t][v] if the wait at v during t is clear,
                     min over clear moves u -> v during t of g[t][u] + |uv|),   v valid at t+1,
 
-so each timestep is one vectorized pass over the directed roadmap edges (numpy on every edge at
-once instead of a Python loop per search state). Validity is asked for exactly the nodes one
-clear move or wait away from a reachable state, one batch per timestep: the forward reachable
-set, which the label-setting search also ends up evaluating, since its runs walk every timestep
-to ``end``. After ``end`` the world is static and the rest is one Dijkstra (scipy, compiled) to
-the goal over the static valid graph.
+so each timestep is one pass over the directed roadmap edges out of the live states (two
+compiled calls of ``sweep_kernel`` around the validity question, not a Python loop per search
+state). Validity is asked for exactly the nodes one clear move or wait away from a reachable
+state, one batch per timestep: the forward reachable set, which the label-setting search also
+ends up evaluating, since its runs walk every timestep to ``end``. After ``end`` the world is
+static and the rest is one Dijkstra (scipy, compiled) to the goal over the static valid graph.
 
 Exact and complete for a fixed order, like the label-setting search: every (node, t) layer up
 to ``end`` is exhausted and the static continuation is a shortest path. Ties (equal distance
@@ -42,6 +42,12 @@ from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats
+from lcgp_gtsam.planning.roadmap_search.sweep_kernel import (
+    NONE,
+    WAIT,
+    layer_advance,
+    layer_candidates,
+)
 
 #: Cost limits of the successive sweeps, as multiples of the start's heuristic (then none).
 #: The validity memo is shared by the passes, so a state a failed pass evaluated is not
@@ -50,7 +56,6 @@ from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchSt
 COST_LIMIT_GROWTH = (1.1, 1.3)
 #: Distances closer than this are ties (the label-setting search rounds to 1e-9 m likewise).
 TIE_TOL = 1e-9
-_WAIT, _NONE = -1, -2
 
 
 def sweep_path(
@@ -161,44 +166,33 @@ def _sweep(
     goal_g = [0.0 if start == goal else np.inf]
     goal_valid = [bool(valid.valid(np.array([goal]), 0)[0])]
     _note(stats, heuristic, live, 0)
+    limited = cost_limit < math.inf
+    limit = round(cost_limit, 9) if limited else math.inf
     for t in range(end):
         deadline.check(t)
-        # clear waits and moves out of the live states during step t
-        waits = live[~occ.wait_blocked[t, live]]
-        if t >= release:
-            moves = _edges_out(offset, live)
-            moves = moves[edge_useful[moves]]
-            if cost_limit < math.inf:
-                f = g[ef[moves]] + el[moves] + heuristic[et[moves]]
-                moves = moves[np.round(f, 9) <= round(cost_limit, 9)]
-            blocked = occ.move_blocked[t, moves]
-            stats.motion_rejections += int(blocked.sum())
-            moves = moves[~blocked]
-        else:
-            moves = np.zeros(0, dtype=np.intp)
-        mark = np.zeros(n, dtype=bool)  # the nodes to ask about, each once (no sort)
-        mark[waits] = True
-        mark[et[moves]] = True
-        mark[goal] = True
-        cand = np.flatnonzero(mark)
-        ok = valid.valid(cand, t + 1)
-        is_valid = np.zeros(n, dtype=bool)
-        is_valid[cand[ok]] = True
-        goal_valid.append(bool(is_valid[goal]))
-        waits = waits[is_valid[waits]]
-        moves = moves[is_valid[et[moves]]]
-        new_g = np.full(n, np.inf)
-        new_g[waits] = g[waits]
-        cost = g[ef[moves]] + el[moves]
-        np.minimum.at(new_g, et[moves], cost)
-        pred = np.full(n, _NONE, dtype=np.int32)
-        best = moves[cost == new_g[et[moves]]]
-        targets, first = np.unique(et[best], return_index=True)
-        pred[targets] = best[first]  # the first (lowest id) of equally good moves
-        pred[waits[g[waits] == new_g[waits]]] = _WAIT  # ties: wait rather than move
+        # clear waits and moves out of the live states during step t, and the nodes they reach
+        waits, moves, move_to, move_cost, cand, rejected = layer_candidates(
+            live,
+            g,
+            occ.wait_blocked[t],
+            occ.move_blocked[t],
+            offset,
+            et,
+            el,
+            edge_useful,
+            heuristic,
+            t >= release,
+            limited,
+            limit,
+            goal,
+        )
+        stats.motion_rejections += rejected
+        ok = np.asarray(valid.valid(cand, t + 1), dtype=np.bool_)
+        goal_valid.append(bool(ok[np.searchsorted(cand, goal)]))
+        g, pred, live, nearest = layer_advance(
+            g, waits, moves, move_to, move_cost, cand, ok, heuristic
+        )
         preds.append(pred)
-        g = new_g
-        live = np.flatnonzero(np.isfinite(g))
         goal_g.append(float(g[goal]))
         if len(live) == 0:
             reason = (
@@ -207,7 +201,10 @@ def _sweep(
                 f"{stats.best_h:.2f} m of roadmap distance to the goal)"
             )
             raise NoPath(t + 1, reason, stats)
-        _note(stats, heuristic, live, t + 1)
+        stats.expanded += len(live)
+        stats.max_t = t + 1
+        if heuristic[nearest] < stats.best_h:
+            stats.best_h, stats.best_node = float(heuristic[nearest]), int(nearest)
 
     # the goal may be the last stop at layer t only if staying there is valid until end
     stay = np.zeros(end + 1, dtype=bool)
@@ -268,17 +265,6 @@ def _note(stats: SearchStats, heuristic: np.ndarray, live: np.ndarray, t: int) -
     k = int(np.argmin(heuristic[live]))
     if heuristic[live[k]] < stats.best_h:
         stats.best_h, stats.best_node = float(heuristic[live[k]]), int(live[k])
-
-
-def _edges_out(offset: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Directed edge ids out of ``nodes`` (the occupancy's CSR layout), concatenated."""
-    lo, hi = offset[nodes], offset[nodes + 1]
-    counts = hi - lo
-    total = int(counts.sum())
-    if total == 0:
-        return np.zeros(0, dtype=np.intp)
-    shift = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
-    return np.arange(total, dtype=np.intp) + shift
 
 
 def _best_layer(layer_g: np.ndarray, objective: str) -> int | None:
@@ -366,9 +352,9 @@ def _unwind(
     v = node
     for t in range(layer - 1, -1, -1):
         p = int(preds[t][v])
-        if p == _NONE:
+        if p == NONE:
             raise AssertionError("broken predecessor chain")  # pragma: no cover
-        if p != _WAIT:
+        if p != WAIT:
             v = int(edge_from[p])
         path.append(v)
     path.reverse()
