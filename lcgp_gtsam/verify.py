@@ -22,6 +22,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.model.roadmap import build_roadmap
@@ -313,14 +314,15 @@ def check_trajectories(
     ok = np.ones(T, dtype=bool)
     c = scenario.constraints
     if not anchors.all():
-        lam, trace_inv = fim_profile(
-            traj[sel],
-            anchors,
-            scenario.sensing_radius,
-            scenario.noise,
-            method="gtsam",
-            coincident="singular",
-        )
+        with single_threaded_blas():  # one eigendecomposition per timestep: see _blas_threads
+            lam, trace_inv = fim_profile(
+                traj[sel],
+                anchors,
+                scenario.sensing_radius,
+                scenario.noise,
+                method="gtsam",
+                coincident="singular",
+            )
         ok = c.satisfied_measures(lam, trace_inv)
         for t in np.flatnonzero(~ok).tolist():
             add(
