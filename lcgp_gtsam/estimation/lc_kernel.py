@@ -13,10 +13,10 @@ docstring (docs/localizability.md, section 3), run per candidate in compiled cod
 4. the lower bound that needs no product with M^-1 (``mu >= lambda_max(M^-1)``):
    ``c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2)`` PSD with the safety margin -> accept;
 5. the exact Schur test: with ``G = U^T M^-1 U`` over the candidate's own non-anchor
-   neighbours (k of them), the Cholesky factor of ``[[I + G, A_n^T], [A_n, C]]``,
-   ``C = A_n A_n^T + I``, has the trailing block ``T`` with ``T T^T = C - A_n (I + G)^-1 A_n^T``,
-   and ``S = c0 + C - T T^T`` must be PSD. The matrix is positive definite
-   (``(I + G)^-1 <= I``), so the factorization cannot fail.
+   neighbours (k of them), the Cholesky factor ``L`` of ``I + G`` (positive definite, so the
+   factorization cannot fail) carried on through the rows of ``A_n`` gives
+   ``L21 = A_n L^-T``, and ``S = A_a A_a^T - beta I + L21 L21^T`` must be PSD. ``L21 L21^T``
+   is a sum of squares: nothing cancels, whatever the scale of the weights.
 
 Stage 4 only saves work (an accepted candidate passes stage 5 too); ``screen=False`` skips it.
 In numpy the exact test needed padded shared systems and a GEMM-based screen to amortize call
@@ -38,7 +38,18 @@ REJECTED, ACCEPTED = 0, 1
 
 @jit
 def _psd(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float, d: int) -> bool:
-    """Whether a symmetric 2x2 (d = 2, the s_2 entries ignored) or 3x3 matrix is PSD."""
+    """Whether a symmetric 2x2 (d = 2, the s_2 entries ignored) or 3x3 matrix is PSD.
+
+    The entries are first scaled by a power of two near the largest one (exact, so the signs
+    of the minors are those of the unscaled matrix), so that the products of the minors can
+    neither overflow nor underflow, whatever the units of the ranges and sigma.
+    """
+    big = max(abs(s00), abs(s01), abs(s11))
+    if d == 3:
+        big = max(big, abs(s02), abs(s12), abs(s22))
+    if big > 0.0 and big < math.inf:
+        f = math.ldexp(1.0, -min(max(math.frexp(big)[1], -1000), 1000))
+        s00, s01, s02, s11, s12, s22 = s00 * f, s01 * f, s02 * f, s11 * f, s12 * f, s22 * f
     if d == 2:
         return s00 >= 0 and s11 >= 0 and s00 * s11 - s01 * s01 >= 0
     m01 = s00 * s11 - s01 * s01
@@ -72,11 +83,11 @@ def e_check(
     c, d = cand.shape
     n = planned.shape[0]
     out = np.zeros(c, dtype=np.bool_)
-    r2 = radius * radius * (1.0 + 1e-12)
+    radius_sq = radius * radius * (1.0 + 1e-12)
     w_const = 1.0 / sigma**2
-    a = np.empty((n, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
-    nb = np.empty(n, dtype=np.int64)  # their non-anchor indices
-    aug = np.empty((n + 3, n + 3))
+    a = np.empty((n_na, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
+    nb = np.empty(n_na, dtype=np.int64)  # their non-anchor indices
+    aug = np.empty((n_na + 3, n_na + 3))
     for i in range(c):
         # 1. ranges; non-anchor pairs into a[:k], anchors summed into c0 directly
         k = 0
@@ -92,7 +103,7 @@ def e_check(
             if d == 3:
                 d2 = cand[i, 2] - planned[j, 2]
                 sq = sq + d2 * d2
-            if not sq < r2:
+            if not sq < radius_sq:
                 continue
             dist = math.sqrt(sq)
             if not dist < radius:
@@ -184,15 +195,9 @@ def e_check(
         for u in range(d):
             for q in range(k):
                 aug[k + u, q] = a[q, u]
-        aug[k, k] = n00 + 1.0
-        aug[k + 1, k] = n01
-        aug[k + 1, k + 1] = n11 + 1.0
-        if d == 3:
-            aug[k + 2, k] = n02
-            aug[k + 2, k + 1] = n12
-            aug[k + 2, k + 2] = n22 + 1.0
-        # in-place lower Cholesky (the matrix is positive definite, see the module docstring)
-        for p in range(size):
+        # in-place lower Cholesky of I + G (positive definite) and of the rows of A_n below it:
+        # [[L, 0], [L21, .]] with L21 = A_n L^-T, so A_n (I + G)^-1 A_n^T = L21 L21^T
+        for p in range(k):
             s = aug[p, p]
             for v in range(p):
                 s -= aug[p, v] * aug[p, v]
@@ -203,26 +208,17 @@ def e_check(
                 for v in range(p):
                     s -= aug[q, v] * aug[p, v]
                 aug[q, p] = s / piv
-        # T T^T of the trailing d x d block; S = c0 + C - T T^T
-        t00 = aug[k, k] * aug[k, k]
-        t01 = aug[k + 1, k] * aug[k, k]
-        t11 = aug[k + 1, k] * aug[k + 1, k] + aug[k + 1, k + 1] * aug[k + 1, k + 1]
-        t02 = t12 = t22 = 0.0
-        if d == 3:
-            t02 = aug[k + 2, k] * aug[k, k]
-            t12 = aug[k + 2, k] * aug[k + 1, k] + aug[k + 2, k + 1] * aug[k + 1, k + 1]
-            t22 = (
-                aug[k + 2, k] * aug[k + 2, k]
-                + aug[k + 2, k + 1] * aug[k + 2, k + 1]
-                + aug[k + 2, k + 2] * aug[k + 2, k + 2]
-            )
-        out[i] = _psd(
-            c00 + ((n00 + 1.0) - t00),
-            c01 + (n01 - t01),
-            c02 + (n02 - t02),
-            c11 + ((n11 + 1.0) - t11),
-            c12 + (n12 - t12),
-            c22 + ((n22 + 1.0) - t22),
-            d,
-        )
+        x00 = x01 = x02 = x11 = x12 = x22 = 0.0
+        for v in range(k):
+            l0, l1 = aug[k, v], aug[k + 1, v]
+            x00 += l0 * l0
+            x01 += l0 * l1
+            x11 += l1 * l1
+            if d == 3:
+                l2 = aug[k + 2, v]
+                x02 += l0 * l2
+                x12 += l1 * l2
+                x22 += l2 * l2
+        # S = A_a A_a^T - beta I + A_n (I + G)^-1 A_n^T: sums of terms, nothing cancels
+        out[i] = _psd(c00 + x00, c01 + x01, c02 + x02, c11 + x11, c12 + x12, c22 + x22, d)
     return out

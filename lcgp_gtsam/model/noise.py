@@ -109,6 +109,12 @@ class RangeNoise:
             choices = " or ".join(NOISE_MODELS)
             raise InputError("noise.model", f"unknown model {self.model!r} (use {choices})")
         _sigma(self.sigma, "noise.sigma")
+        # numpy scalars become Python floats: a float32 sigma would otherwise make every
+        # weight float32 while GTSAM and the compiled paths compute in double precision
+        numbers = ("sigma", "bias", "outlier_rate", "outlier_low", "outlier_high", "nlos_bias")
+        for name in (*numbers, "nlos_sigma_scale"):
+            if isinstance(getattr(self, name), np.generic):
+                object.__setattr__(self, name, float(getattr(self, name)))
         _bounded(self.bias, "noise.bias", -MAX_BIAS, MAX_BIAS)
         _bounded(self.outlier_rate, "noise.outliers.rate", 0.0, 1.0)
         low = _bounded(self.outlier_low, "noise.outliers.low", -MAX_BIAS, MAX_BIAS)
