@@ -97,6 +97,20 @@ MUTANTS = (
         (*THRESHOLD_TESTS, "tests/test_estimation_lc.py"),
     ),
     Mutant(
+        "lc-bound-margin-negative",
+        "lcgp_gtsam/estimation/lc_kernel.py",
+        "        margin = margin_rtol * (big + beta)\n",
+        "        margin = -0.01 * (big + beta)\n",
+        ("tests/test_lc_adversarial.py", "tests/test_estimation_lc.py"),
+    ),
+    Mutant(
+        "lc-update-residual-unchecked",
+        "lcgp_gtsam/estimation/lc.py",
+        "UPDATE_RTOL = 1e-12\n",
+        "UPDATE_RTOL = 1.0\n",
+        ("tests/test_lc_adversarial.py", "tests/test_estimation_lc.py"),
+    ),
+    Mutant(
         "constraint-e-bound-ignored",
         "lcgp_gtsam/model/constraints.py",
         "            ok &= np.asarray(lambda_min) >= beta\n",

@@ -559,3 +559,26 @@ def test_random_chains_match_the_definition(case):
             assert_matches(chk, cands, lam_m, aval_m, scale_m)
         prev = chk
     assert_matches(prev, cands, lam, aval, scale)
+
+
+def test_an_update_that_cancels_too_much_is_refactored():
+    """The Woodbury update of a nearly singular M cancels most of M^-1; below some margin its
+    residual exceeds the bound (UPDATE_RTOL) and the checker factors M afresh (updates == 0),
+    above it the update is used. Either way the decisions are the definition's."""
+    pos, anchors = grown_grid()
+    pos, anchors = pos[:25], anchors[:25]
+    noise = RangeNoise("gaussian", 0.25)
+    lam_all, vec = np.linalg.eigh(fim_gtsam(pos, anchors, 6.0, noise))
+    weakest = np.flatnonzero(~anchors)[np.argmax(np.abs(vec[:, 0]).reshape(-1, 2).sum(1))]
+    grown, grown_anchors = np.vstack([pos, pos[weakest] + [0.7, 0.4]]), np.r_[anchors, True]
+    cands = np.random.default_rng(12).uniform(0, 15, (100, 2))
+    lam, aval, scale = truth(grown, grown_anchors, 6.0, noise, cands)
+    used = {}
+    for rel in (1e-5, 1e-7):
+        con = LocalizabilityConstraint(e_bound=lam_all[0] * (1 - rel))
+        first = IncrementalLCChecker(pos, anchors, 6.0, noise, con)
+        assert not first.e_fallback
+        second = IncrementalLCChecker(grown, grown_anchors, 6.0, noise, con, previous=first)
+        used[rel] = second.updates
+        assert_matches(second, cands, lam, aval, scale)
+    assert used == {1e-5: 1, 1e-7: 0}
