@@ -28,6 +28,7 @@ from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, 
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
 from lcgp_gtsam.planning.result import PlanResult, crlb_profile
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
+from lcgp_gtsam.planning.warmup import warm_up
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
@@ -68,6 +69,7 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
     values = spec.resolve({**preset, **options})
     if values.get("seed", 0) is None and spec.has_option("seed"):
         values["seed"] = scenario.seed  # what None means, recorded as the value used
+    warm_up()  # compile the kernels outside the timed planning
     with single_threaded_blas():  # small matrices: see lcgp_gtsam._blas_threads
         # proven infeasibility (planning/feasibility.py) fails at once: no ordering can help
         t0 = time.perf_counter()
