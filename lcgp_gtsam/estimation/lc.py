@@ -235,7 +235,7 @@ class IncrementalLCChecker:
         self._sorted_t = np.ascontiguousarray(
             pos[np.concatenate([na, np.flatnonzero(anchors)])].T
         )  # (d, n)
-        self.fim_old = (
+        self._fim_old: np.ndarray | None = (
             fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
         )
         # Upper bound on lambda_max(F_old) (Gershgorin: largest absolute row sum), so that the
@@ -278,6 +278,22 @@ class IncrementalLCChecker:
         self._a_fallback = False
         if constraint.a_active:
             self._prepare_a()
+        elif not self.e_fallback:
+            # the E route no longer needs F_old (it is rebuilt if asked for): a planner keeps
+            # one checker per timestep, so this halves their memory
+            self._fim_old = None
+
+    @property
+    def fim_old(self) -> np.ndarray:
+        """F_old, the FIM of the planned network (non-anchor blocks)."""
+        if self._fim_old is None:
+            n_na = self._n_na
+            self._fim_old = (
+                fim_numpy(self.positions, self.anchors, self.sensing_radius, self.noise)
+                if n_na
+                else np.zeros((0, 0))
+            )
+        return self._fim_old
 
     def _prepare_a(self) -> None:
         if self._a_ready:
