@@ -15,6 +15,7 @@ from lcgp_gtsam.estimation import (
     RangeNoise,
     a_optimality,
     e_optimality,
+    fim_gtsam,
     fim_numpy,
 )
 
@@ -435,3 +436,23 @@ def test_updates_are_refactored_after_max_updates():
     fresh = IncrementalLCChecker(pos, anchors[:80].tolist() + [False], 8.0, noise, con)
     last = IncrementalLCChecker(pos, fresh.anchors, 8.0, noise, con, previous=prev)
     np.testing.assert_array_equal(last.check(cands), fresh.check(cands))
+
+
+def test_fim_old_is_the_planned_networks_fim_on_every_route():
+    """E-only checkers rebuild F_old on demand; A and fallback checkers keep it: either way it
+    is the planned network's FIM, and lambda_min (which needs it) matches the brute force."""
+    pos, anchors = grid_network()
+    noise = RangeNoise("gaussian", 0.25)
+    want = fim_gtsam(pos, anchors, 8.0, noise)
+    lam_old = float(np.linalg.eigvalsh(want)[0])
+    cands = np.random.default_rng(3).uniform(0, 10, (20, 2))
+    lam, _ = brute(pos, anchors, 8.0, noise, cands)
+    for con, fallback in (
+        (LocalizabilityConstraint(e_bound=0.25), False),
+        (LocalizabilityConstraint(e_bound=0.25, a_bound=-50.0), False),
+        (LocalizabilityConstraint(e_bound=2.0 * lam_old), True),  # the full-matrix fallback
+    ):
+        chk = IncrementalLCChecker(pos, anchors, 8.0, noise, con)
+        assert chk.e_fallback == fallback
+        np.testing.assert_allclose(chk.fim_old, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+        np.testing.assert_allclose(chk.lambda_min(cands), lam, rtol=1e-9, atol=1e-9)
