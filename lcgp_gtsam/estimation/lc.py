@@ -22,9 +22,8 @@ Per candidate the pipeline is (every stage exact; compiled, one candidate at a t
    (I + G)^-1 >= (I + mu D)^-1 and S >= A_a A_a^T - beta I + sum_j a_j a_j^T / (1 + mu |a_j|^2):
    O(k) per candidate. In a large, well-conditioned network this alone accepts most of the
    candidates that reach it.
-4. The rest get the exact Schur test: the Cholesky factor of [[I + G, A_n^T], [A_n, C]] over
-   the candidate's own k non-anchor neighbors, whose trailing block yields
-   A_n (I + G)^-1 A_n^T.
+4. The rest get the exact Schur test over the candidate's own k non-anchor neighbors: with
+   the Cholesky factor L of I + G, A_n (I + G)^-1 A_n^T = L21 L21^T, L21 = A_n L^-T.
 
 A-optimality (-trace(F_new^-1) >= alpha) uses the block inverse with P^-1 from the Woodbury
 identity on a stored F_old^-1 (doc section 3); see :meth:`IncrementalLCChecker.a_bound`.
@@ -102,8 +101,9 @@ class _Geometry:
     Pair k joins candidate ``rows[k]`` and planned robot ``cols[k]`` (closer than the sensing
     radius); ``vals[p, k]`` is component p of a_j = sqrt(w_j) (x - x_j) / L_j. A candidate
     typically measures a small fraction of a large planned network, so the cheap stages work on
-    the pairs only; ``dense`` builds the (component-major) arrays of a subset for the matrix
-    stages. Component-major storage keeps every per-component operation on contiguous memory.
+    the pairs only; ``dense`` builds the (component-major) arrays for the matrix stages of the
+    A route and the fallback. Component-major storage keeps every per-component operation on
+    contiguous memory.
     """
 
     rows: np.ndarray  # (P,) candidate of each pair
@@ -130,39 +130,18 @@ class _Geometry:
             new[keep], self.cols[keep], self.vals[:, keep], self.coincident[idx], self.n_planned
         )
 
-    def dense(
-        self, idx: np.ndarray | None = None, columns: int | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(comp (d, c', k), neighbors (c', k)) for candidates ``idx`` (default: all) and the
-        first ``columns`` planned robots (default: all); zero / False off the pairs."""
-        k = self.n_planned if columns is None else columns
-        rows, cols, vals = self.rows, self.cols, self.vals
-        if columns is not None and columns < self.n_planned:
-            keep = cols < columns
-            rows, cols, vals = rows[keep], cols[keep], vals[:, keep]
-        if idx is None:
-            c = self.size
-        else:
-            c = len(idx)
-            where = np.full(self.size, -1, dtype=np.intp)
-            where[idx] = np.arange(c)
-            rows = where[rows]
-            keep = rows >= 0
-            rows, cols, vals = rows[keep], cols[keep], vals[:, keep]
-        comp = np.zeros((vals.shape[0], c, k))
-        comp[:, rows, cols] = vals
-        neighbors = np.zeros((c, k), dtype=bool)
-        neighbors[rows, cols] = True
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """(comp (d, c, n_planned), neighbors (c, n_planned)); zero / False off the pairs."""
+        comp = np.zeros((self.vals.shape[0], self.size, self.n_planned))
+        comp[:, self.rows, self.cols] = self.vals
+        neighbors = np.zeros((self.size, self.n_planned), dtype=bool)
+        neighbors[self.rows, self.cols] = True
         return comp, neighbors
 
     @property
     def comp(self) -> np.ndarray:
         """The a_j of every candidate and planned robot, (d, c, n_planned)."""
         return self.dense()[0]
-
-    @property
-    def neighbors(self) -> np.ndarray:
-        return self.dense()[1]
 
     @property
     def a(self) -> np.ndarray:
@@ -174,7 +153,7 @@ class IncrementalLCChecker:
     """Exact LC check of one more (non-anchor) robot against a fixed planned network.
 
     Build one per (timestep, planned set); the O(m^3) work (F_old, its inverses) happens here
-    once, and :meth:`check` costs a few small vectorized operations per candidate.
+    once, and :meth:`check` costs a few hundred floating-point operations per candidate.
 
     Behaviour at the edges: candidates within 1e-9 of a planned robot are rejected (the FIM is
     undefined there); a planned set of anchors only works (F_old is empty); a planned set whose
@@ -232,9 +211,7 @@ class IncrementalLCChecker:
         m = d * n_na
         self._m = m
         # Non-anchors first (in index order, matching F_old's blocks), then the anchors.
-        self._sorted_t = np.ascontiguousarray(
-            pos[np.concatenate([na, np.flatnonzero(anchors)])].T
-        )  # (d, n)
+        self._planned = np.ascontiguousarray(pos[np.concatenate([na, np.flatnonzero(anchors)])])
         self._fim_old: np.ndarray | None = (
             fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
         )
@@ -267,7 +244,6 @@ class IncrementalLCChecker:
                 if rowsum is None:
                     rowsum = float(np.abs(minv).sum(axis=1).max())
                 self._mu = rowsum * (1.0 + 1e-6)
-        self._planned = np.ascontiguousarray(self._sorted_t.T)  # (n, d), non-anchors first
 
         # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
         # lazily so that E-only checkers (the common case) do not pay for them.
@@ -460,7 +436,7 @@ class IncrementalLCChecker:
         the a_j only on the pairs within a hair above the radius squared (a superset: a
         correctly rounded square root below the radius has its square below this bound).
         """
-        diff = cand.T[:, :, None] - self._sorted_t[:, None, :]  # (d, c, n): x - x_j
+        diff = cand.T[:, :, None] - self._planned.T[:, None, :]  # (d, c, n): x - x_j
         sq = diff[0] * diff[0] + diff[1] * diff[1]
         if self.dimension == 3:
             sq = sq + diff[2] * diff[2]

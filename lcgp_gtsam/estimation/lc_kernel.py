@@ -19,8 +19,6 @@ docstring (docs/localizability.md, section 3), run per candidate in compiled cod
    is a sum of squares: nothing cancels, whatever the scale of the weights.
 
 Stage 4 only saves work (an accepted candidate passes stage 5 too); ``screen=False`` skips it.
-In numpy the exact test needed padded shared systems and a GEMM-based screen to amortize call
-overhead; compiled, each candidate's own (k + d)-square system costs less than those did.
 The PSD tests of 2x2 and 3x3 matrices use all principal minors (exact for semidefiniteness).
 """
 
@@ -31,9 +29,6 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
-
-#: The result codes of :func:`e_check` per candidate.
-REJECTED, ACCEPTED = 0, 1
 
 
 @jit

@@ -41,18 +41,7 @@ def crlb_profile(
     The Cramer-Rao bound on the per-robot RMS position error (``model.measures.crlb``): inf
     where F_t is singular, 0 with no non-anchors. ``planned`` as in ``lambda_min_profile``.
     """
-    from lcgp_gtsam.estimation.fim import fim_profile
-
-    anchors = scenario.anchors
-    if planned is not None:
-        trajectories, anchors = trajectories[planned], anchors[planned]
-    m = int(np.count_nonzero(~np.asarray(anchors, dtype=bool)))
-    trace_inv = fim_profile(
-        trajectories, anchors, scenario.sensing_radius, scenario.noise, coincident="singular"
-    )[1]
-    if m == 0:
-        return np.zeros(len(trace_inv))
-    return np.sqrt(trace_inv / m)
+    return guarantee_profiles(scenario, trajectories, planned)[1]
 
 
 def guarantee_profiles(
