@@ -124,7 +124,11 @@ def test_help_lists_every_planner_and_option():
         ("lcgp", {"search": "bfs"}, r"search: must be one of 'sweep', 'sipp', got 'bfs'"),
         ("astar", {"objective": "tme"}, r"objective: .*did you mean 'time'"),
         ("lcgp", {"anchor_release": "atuo"}, r"anchor_release: .*did you mean 'auto'"),
-        ("lcgp", {"anchor_release": -1}, r"anchor_release: must be an integer >= 0 or 'auto'"),
+        (
+            "lcgp",
+            {"anchor_release": -1},
+            r"anchor_release: must be an integer in \[0, 10000\] or 'auto'",
+        ),
         ("lcgp", {"order": ["n0"]}, r"order: must list every robot of corridor exactly once"),
         ("lcgp", {"order": ["a0", "a1", "a2", "zz"]}, r"order: .*unknown: zz"),
         ("rrt", {"goal_bias": 1.5}, r"goal_bias: must be a number in \[0, 1\]"),

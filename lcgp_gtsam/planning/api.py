@@ -5,8 +5,9 @@ planner up, checks every option against its ``OptionSpec`` (an unknown name, a w
 value outside the choices is an ``InputError`` naming the option), fills in the defaults,
 applies a preset (``rules="paper"``) and runs it. Every planner returns a ``PlanResult`` with
 the same fields and timing split, so results are comparable like for like; the options it ran
-with are recorded in ``PlanResult.info`` (and so in ``plan.json``). The LC profile of the plan
-(lambda_min per timestep) is computed afterwards, outside the timed planning.
+with are recorded in ``PlanResult.info`` (and so in ``plan.json``). The guarantee profiles of
+the plan (``lambda_min`` and the predicted ``crlb`` per timestep) are filled in afterwards for
+every planner that did not compute them, outside the timed planning.
 
 ``plan.__doc__`` (``help(plan)``) lists every registered planner with its options, read from
 the registry when it is asked for, so third-party planners appear too.
@@ -18,15 +19,13 @@ import time
 from collections.abc import Callable
 from typing import Any, Generic, ParamSpec, TypeVar
 
-import numpy as np
-
 from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError, LCGPError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.feasibility import check_feasibility, infeasible_result
 from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
-from lcgp_gtsam.planning.result import PlanResult, crlb_profile
+from lcgp_gtsam.planning.result import PlanResult, guarantee_profiles
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 from lcgp_gtsam.planning.warmup import warm_up
 
@@ -34,35 +33,13 @@ _P = ParamSpec("_P")
 _R = TypeVar("_R")
 
 
-#: Largest ``anchor_release`` (timesteps the anchors are held): every held timestep is a layer
-#: of the time sweep, so a larger value only exhausts memory.
-MAX_ANCHOR_RELEASE = 10_000
-
-
-def _check_arguments(scenario: Any, options: dict[str, Any]) -> None:
-    """The checks the option registry cannot make: the scenario's type, seed and release."""
-    if not isinstance(scenario, Scenario):
+def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
+    if not isinstance(scenario, Scenario):  # the options are checked by their specs
         raise InputError(
             "scenario",
             f"expected a Scenario (load_scenario or Scenario.from_dict), "
             f"got {type(scenario).__name__}",
         )
-    seed = options.get("seed")
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed < 0:
-        raise InputError("seed", f"must be a non-negative integer, got {seed}")
-    release = options.get("anchor_release")
-    if (
-        isinstance(release, int | np.integer)
-        and not isinstance(release, bool)
-        and release > MAX_ANCHOR_RELEASE
-    ):
-        raise InputError(
-            "anchor_release", f"must be at most {MAX_ANCHOR_RELEASE} timesteps, got {release}"
-        )
-
-
-def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResult:
-    _check_arguments(scenario, options)
     spec = get_planner(planner)
     rules = options.pop("rules", "default")
     preset = {k: v for k, v in _rules_preset(rules).items() if spec.has_option(k)}
@@ -88,8 +65,10 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
             raise LCGPError(
                 f"planner {spec.name} returned {type(result).__name__}, not a PlanResult"
             )
-        if result.crlb is None:  # the predicted guarantee, outside the timed planning
-            result.crlb = crlb_profile(result.scenario, result.trajectories, result.planned)
+        if result.lambda_min is None or result.crlb is None:  # outside the timed planning
+            lam, crlb = guarantee_profiles(result.scenario, result.trajectories, result.planned)
+            result.lambda_min = lam if result.lambda_min is None else result.lambda_min
+            result.crlb = crlb if result.crlb is None else result.crlb
     result.info = {**result.info, "rules": rules, "options": values}
     return result
 

@@ -26,9 +26,6 @@ TIME_LIMIT = OptionSpec(
     minimum=0.0,
 )
 
-#: The ``cause`` of a ``PlanningFailure`` that ran out of time.
-TIME_LIMIT_CAUSE = "time_limit"
-
 
 class TimeLimitReached(Exception):
     """The deadline passed during a search; ``timestep`` says how far the search had got."""

@@ -36,6 +36,7 @@ import shapely
 from lcgp_gtsam.model.roadmap import Roadmap
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
+from lcgp_gtsam.planning.failure import FailureCause
 
 if TYPE_CHECKING:
     from lcgp_gtsam.planning.result import PlanResult
@@ -61,10 +62,14 @@ _SCOPE_TEXT = {
 class InfeasibilityReason:
     """One proven obstacle to any plan: what, for which robots, the evidence, whom it blocks."""
 
-    kind: str  # start_lc, goal_lc, roadmap, free_space, separation, isolated
+    #: START_LC, GOAL_LC, ROADMAP, FREE_SPACE, SEPARATION or ISOLATED (a text is read as such)
+    kind: FailureCause
     robots: tuple[str, ...]
     evidence: str
     scope: Scope
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kind", FailureCause.of(self.kind))
 
     def blocks(self, planner: str, motion: str | None = None) -> bool:
         """Whether this rules out every plan of ``planner`` (its registered name).
@@ -85,7 +90,7 @@ class InfeasibilityReason:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "kind": self.kind,
+            "kind": self.kind.value,
             "robots": list(self.robots),
             "evidence": self.evidence,
             "blocks": self.scope,
@@ -185,7 +190,8 @@ def _configuration_lc(
     evidence = f"the {which} configuration violates the LC ({', '.join(failed)})"
     if detail:
         evidence += ": " + "; ".join(detail)
-    return lam, InfeasibilityReason(f"{which}_lc", culprits, evidence, "lc")
+    kind = FailureCause.START_LC if which == "start" else FailureCause.GOAL_LC
+    return lam, InfeasibilityReason(kind, culprits, evidence, "lc")
 
 
 def _weakest_robots(scenario: Scenario, points: np.ndarray) -> list[str]:
@@ -255,7 +261,7 @@ def check_feasibility(
         for i, j in zip(*np.nonzero(np.triu(dist < sep, 1)), strict=True):
             add(
                 InfeasibilityReason(
-                    "separation",
+                    FailureCause.SEPARATION,
                     (names[i], names[j]),
                     f"the {which}s of {names[i]} and {names[j]} are {dist[i, j]:.3f} m "
                     f"apart (need {sep:g})",
@@ -283,7 +289,7 @@ def check_feasibility(
         if not ok:
             add(
                 InfeasibilityReason(
-                    "free_space",
+                    FailureCause.FREE_SPACE,
                     (names[i],),
                     f"robot {names[i]}: its goal is not connected to its start in free space "
                     "(obstacles inflated by the robot radius): no planner and no roadmap can "
@@ -302,7 +308,7 @@ def check_feasibility(
             if label[rm.start_nodes[i]] != label[rm.goal_nodes[i]]:
                 add(
                     InfeasibilityReason(
-                        "roadmap",
+                        FailureCause.ROADMAP,
                         (names[i],),
                         f"robot {names[i]}: its goal is not connected to its start on the "
                         "roadmap, though they are connected in free space (more "
@@ -327,7 +333,7 @@ def check_feasibility(
             if others and all(own.distance(o) >= rho for o in others):
                 add(
                     InfeasibilityReason(
-                        "isolated",
+                        FailureCause.ISOLATED,
                         (names[i],),
                         f"robot {names[i]}: every place it can reach is at least "
                         f"rho = {rho:g} m from every place another robot can reach: it never "
@@ -356,5 +362,6 @@ def infeasible_result(
         timing={"feasibility": elapsed, "roadmap": 0.0, "search": 0.0, "total": elapsed},
         reason=report.summary(planner),
         lambda_min=None,
+        cause=blocking[0].kind if blocking else FailureCause.UNKNOWN,
         info={"infeasible": [r.to_dict() for r in blocking]},
     )

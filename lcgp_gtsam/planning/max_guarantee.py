@@ -47,7 +47,8 @@ import numpy as np
 
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline
+from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.result import PlanResult
 from lcgp_gtsam.planning.roadmap_search.planner import (
     RoadmapContext,
@@ -171,7 +172,7 @@ class _Search:
         )
         elapsed = time.perf_counter() - t0
         self.last = result
-        timed_out = bool(result.attempts) and result.attempts[-1].cause == TIME_LIMIT_CAUSE
+        timed_out = bool(result.attempts) and result.attempts[-1].cause == FailureCause.TIME_LIMIT
         record: dict[str, Any] = {
             "kind": kind,
             "bound": bound_of(kind, s),
@@ -313,8 +314,8 @@ def plan_max_guarantee(
     options: dict[str, Any] = dict(
         order=order, max_orderings=max_orderings, seed=seed, objective=objective, search=search
     )
-    reference = plan_on_roadmap(
-        "astar", base, context, enforce_lc=False, deadline=deadline, **options
+    reference = plan_on_roadmap(  # A* holds no anchor
+        "astar", base, context, enforce_lc=False, deadline=deadline, anchor_release=0, **options
     )
     ref_ad = _mean_distance(reference) if reference.success else None
     max_distance = (
@@ -381,11 +382,18 @@ def plan_max_guarantee(
     # no plan within the budget: the last LCGP attempt (or the A* reference), as a failure
     last = run.last if run.last is not None else reference
     why = run.attempts[-1]["reason"] if run.attempts else "no bound could be tried"
+    if info["stop_reason"] == "time limit":
+        cause = FailureCause.TIME_LIMIT
+    elif not last.success and last.cause is not None:
+        cause = last.cause  # the last attempt failed: why it did
+    else:
+        cause = FailureCause.DISTANCE_BUDGET  # it planned, over the budget
     return replace(
         last,
         planner="lcgp",
         success=False,
         reason=f"no bound met within the distance budget: {why}",
+        cause=cause,
         timing=timing,
         info={**last.info, "max_guarantee": info},
     )

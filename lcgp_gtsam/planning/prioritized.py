@@ -21,7 +21,8 @@ import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.planning.budget import TIME_LIMIT, TIME_LIMIT_CAUSE, Deadline
+from lcgp_gtsam.planning.budget import TIME_LIMIT, Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.registry import OptionSpec
 from lcgp_gtsam.planning.result import (
@@ -61,6 +62,7 @@ PRIORITIZED_OPTIONS: tuple[OptionSpec, ...] = (
         help="seed of the random reorderings (and of the planner's own sampling, if any); "
         "None: the scenario's seed",
         nullable=True,
+        minimum=0,
     ),
     TIME_LIMIT,
 )
@@ -70,7 +72,7 @@ def next_order(
     scenario: Scenario,
     order: list[int],
     failed: int,
-    hint: str,
+    hint: FailureCause,
     doomed: set[tuple[int, ...]],
     tried: set[tuple[int, ...]],
     rng: np.random.Generator,
@@ -95,7 +97,7 @@ def next_order(
         return g + others if is_anchor else anchors + g
 
     front, back = with_group([failed, *rest]), with_group([*rest, failed])
-    candidates = [back, front] if hint == "localizability" else [front, back]
+    candidates = [back, front] if hint == FailureCause.LOCALIZABILITY else [front, back]
     candidates += [with_group(list(rng.permutation(group))) for _ in range(500)]
     for cand in candidates:
         cand = [int(i) for i in cand]
@@ -148,12 +150,12 @@ def plan_prioritized(
     scenario: Scenario,
     plan_robot: RobotPlanner,
     *,
-    order: str | Sequence[str] | None = None,
-    max_orderings: int = 10,
-    seed: int | None = None,
+    order: str | Sequence[str] | None,
+    max_orderings: int,
+    seed: int | None,
     deadline: Deadline | None = None,
 ) -> tuple[PlannedNetwork | None, list[OrderingAttempt], PlannedNetwork]:
-    """Run prioritized planning with reordering.
+    """Run prioritized planning with reordering (the options as ``PRIORITIZED_OPTIONS``).
 
     Returns (the successful network or None, every attempt, the last attempt's network, which
     holds the robots planned before the failure). ``deadline`` is asked before every robot
@@ -176,14 +178,16 @@ def plan_prioritized(
         attempt = OrderingAttempt(order=[names[i] for i in current], success=False)
         t0 = time.perf_counter()
         failed: int | None = None
-        cause = hint = "unknown"
+        cause = hint = FailureCause.UNKNOWN
         for k, i in enumerate(current):
             prefix = tuple(current[: k + 1])
             traj = cache.get(prefix)
             if traj is None:
                 try:
                     if deadline.expired():
-                        raise PlanningFailure(names[i], None, deadline.reason, TIME_LIMIT_CAUSE)
+                        raise PlanningFailure(
+                            names[i], None, deadline.reason, FailureCause.TIME_LIMIT
+                        )
                     traj = plan_robot(i, network)
                 except PlanningFailure as exc:
                     attempt.failed_robot = exc.robot
@@ -201,7 +205,7 @@ def plan_prioritized(
         if failed is None:
             attempt.success = True
             return network, attempts, network
-        if cause in (TIME_LIMIT_CAUSE, "unreachable"):
+        if cause in (FailureCause.TIME_LIMIT, FailureCause.UNREACHABLE):
             break  # no other order can help
         doomed.add(tuple(current[: current.index(failed) + 1]))
         current = next_order(scenario, current, failed, hint, doomed, tried, rng)
@@ -242,7 +246,7 @@ def prioritized_result(
     if ok is None:
         a = attempts[-1]
         at = f" at t={a.failed_timestep}" if a.failed_timestep is not None else ""
-        if a.cause == TIME_LIMIT_CAUSE:
+        if a.cause == FailureCause.TIME_LIMIT:
             reason = (
                 f"{a.reason} while planning robot {a.failed_robot}{at} in ordering "
                 f"{len(attempts)} ({a.robots_planned} robot(s) planned before it)"

@@ -22,16 +22,14 @@ from __future__ import annotations
 
 import difflib
 import importlib
-import math
 import textwrap
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
-
+from lcgp_gtsam._options import OptionSpec
 from lcgp_gtsam.errors import InputError
 
 if TYPE_CHECKING:
@@ -58,145 +56,6 @@ RULES: dict[str, dict[str, Any]] = {
     # once; on failure, the reordering of Algorithm 1 (``prioritized.next_order``).
     "paper": {"order": "file", "anchor_release": 0},
 }
-
-_TYPE_WORDS = {
-    bool: "true or false",
-    int: "an integer",
-    float: "a number",
-    str: "a string",
-    list: "a list of robot names",
-}
-
-
-@dataclass(frozen=True)
-class OptionSpec:
-    """One option of a planner.
-
-    ``type`` is ``int``, ``float``, ``str``, ``bool`` or ``list`` (a list of robot names; on
-    the command line, comma-separated). ``choices``: the only values allowed (a choice
-    option), or None. ``keywords``: named values accepted besides the type (``"auto"`` for an
-    integer that can also be chosen automatically). ``nullable``: None is allowed (its meaning
-    is in ``help``). ``minimum`` / ``maximum`` bound numbers (inclusive), ``above`` from below
-    (exclusive).
-    """
-
-    name: str
-    type: type
-    default: Any
-    choices: tuple[Any, ...] | None = None
-    help: str = ""
-    keywords: tuple[str, ...] = ()
-    nullable: bool = False
-    minimum: float | None = None
-    maximum: float | None = None
-    above: float | None = None
-
-    def __post_init__(self) -> None:
-        if self.type not in _TYPE_WORDS:
-            raise InputError(f"option {self.name}", "type must be int, float, str, bool or list")
-
-    def kind(self) -> str:
-        """What a value must look like, for help and error messages."""
-        if self.choices is not None:
-            text = "one of " + ", ".join(repr(c) for c in self.choices)
-        else:
-            text = _TYPE_WORDS[self.type]
-            if self.minimum is not None and self.maximum is not None:
-                text += f" in [{self.minimum:g}, {self.maximum:g}]"
-            elif self.minimum is not None:
-                text += f" >= {self.minimum:g}"
-            elif self.maximum is not None:
-                text += f" <= {self.maximum:g}"
-            if self.above is not None:
-                text += f" > {self.above:g}"
-        extra = [repr(k) for k in self.keywords] + (["None"] if self.nullable else [])
-        if extra:
-            text += " or " + " or ".join(extra)
-        return text
-
-    def validate(self, value: Any, field: str | None = None) -> Any:
-        """``value`` checked and normalized (numpy scalars to Python, sequences to lists);
-        raises ``InputError`` naming ``field`` (default: the option's name)."""
-        where = field or self.name
-        if value is None:
-            if self.nullable:
-                return None
-            raise InputError(where, f"must be {self.kind()}, got None")
-        if isinstance(value, str) and value in self.keywords:
-            return value
-        out = self._typed(value)
-        if out is _BAD:
-            named = self.keywords if isinstance(value, str) else ()
-            close = difflib.get_close_matches(value, named, n=1) if named else []
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise InputError(where, f"must be {self.kind()}, got {value!r}{hint}")
-        if self.choices is not None and out not in self.choices:
-            close = difflib.get_close_matches(str(out), [str(c) for c in self.choices], n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise InputError(where, f"must be {self.kind()}, got {value!r}{hint}")
-        if self.type in (int, float):
-            if math.isnan(out):
-                raise InputError(where, f"must be {self.kind()}, got {value!r}")
-            low_ok = (self.minimum is None or out >= self.minimum) and (
-                self.above is None or out > self.above
-            )
-            if not low_ok or (self.maximum is not None and out > self.maximum):
-                raise InputError(where, f"must be {self.kind()}, got {value!r}")
-        return out
-
-    def _typed(self, value: Any) -> Any:
-        is_bool = isinstance(value, (bool, np.bool_))
-        if self.type is bool:
-            return bool(value) if is_bool else _BAD
-        if self.type is int:
-            return int(value) if isinstance(value, (int, np.integer)) and not is_bool else _BAD
-        if self.type is float:
-            number = isinstance(value, (int, float, np.integer, np.floating))
-            return float(value) if number and not is_bool else _BAD
-        if self.type is str:
-            return value if isinstance(value, str) else _BAD
-        # list of robot names
-        if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-            return _BAD
-        items = list(value)
-        return items if all(isinstance(v, str) for v in items) else _BAD
-
-    def parse(self, text: str, field: str | None = None) -> Any:
-        """The value of ``text`` (a command-line string), checked like ``validate``."""
-        where = field or self.name
-        s = text.strip()
-        if self.nullable and s.lower() in ("none", "null"):
-            return None
-        if s in self.keywords:
-            return s
-        value: Any
-        try:
-            if self.type is bool:
-                lowered = s.lower()
-                if lowered in ("true", "yes", "on", "1"):
-                    value = True
-                elif lowered in ("false", "no", "off", "0"):
-                    value = False
-                else:
-                    raise ValueError(s)
-            elif self.type is int:
-                value = int(s)
-            elif self.type is float:
-                value = float(s)
-            elif self.type is list:
-                value = [n.strip() for n in s.split(",") if n.strip()]
-            else:
-                value = s
-        except ValueError:
-            raise InputError(where, f"must be {self.kind()}, got {text!r}") from None
-        return self.validate(value, where)
-
-    def describe(self) -> str:
-        """One line for help texts: name, what it takes, default, help."""
-        return f"{self.name} ({self.kind()}; default {self.default!r}): {self.help}"
-
-
-_BAD = object()
 
 
 @dataclass(frozen=True)

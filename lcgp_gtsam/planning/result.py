@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.planning.failure import FailureCause
 
 #: Decimal places of the timings written to plan.json.
 TIMING_DECIMALS = 6
@@ -70,21 +71,21 @@ class PlanningFailure(Exception):
         robot: str,
         timestep: int | None,
         reason: str,
-        cause: str = "unknown",
-        dominant: str | None = None,
+        cause: FailureCause | str = FailureCause.UNKNOWN,
+        dominant: FailureCause | str | None = None,
     ) -> None:
         self.robot = robot
         self.timestep = timestep
         self.reason = reason
-        #: why: "localizability" (a path avoiding the planned robots exists, the LC cut it
-        #: off), "collision" (the planned robots block every path), "unreachable" (the goal is
-        #: not connected to the start: no order helps), "unknown", or "time_limit" when the
-        #: planning budget ran out
-        self.cause = cause
-        #: what cut the robot's valid sets most, "localizability" or "collision" (counted
+        #: why (``FailureCause``): LOCALIZABILITY (a path avoiding the planned robots exists,
+        #: the LC cut it off), COLLISION (the planned robots block every path), UNREACHABLE
+        #: (the goal is not connected to the start: no order helps), TIME_LIMIT (the planning
+        #: budget ran out), ITERATION_LIMIT (the planner's own budget ran out) or UNKNOWN
+        self.cause: FailureCause = FailureCause.of(cause) or FailureCause.UNKNOWN
+        #: what cut the robot's valid sets most, LOCALIZABILITY or COLLISION (counted
         #: rejections): the reordering's hint, which may differ from the cause (the LC can
         #: cut a path off even where the planned robots rejected more states)
-        self.dominant = dominant
+        self.dominant: FailureCause | None = FailureCause.of(dominant)
         at = f" at t={timestep}" if timestep is not None else ""
         super().__init__(f"robot {robot} failed{at}: {reason}")
 
@@ -98,9 +99,13 @@ class OrderingAttempt:
     failed_robot: str | None = None
     failed_timestep: int | None = None
     reason: str | None = None
-    cause: str | None = None
+    #: why it failed (None on success); a text (plan.json's) is read as its ``FailureCause``
+    cause: FailureCause | None = None
     search_time: float = 0.0
     robots_planned: int = 0
+
+    def __post_init__(self) -> None:
+        self.cause = FailureCause.of(self.cause)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -109,7 +114,7 @@ class OrderingAttempt:
             "failed_robot": self.failed_robot,
             "failed_timestep": self.failed_timestep,
             "reason": self.reason,
-            "cause": self.cause,
+            "cause": None if self.cause is None else self.cause.value,
             "search_time_s": round(self.search_time, 6),
             "robots_planned": self.robots_planned,
         }
@@ -137,6 +142,24 @@ class PlanResult:
     info: dict[str, Any] = field(default_factory=dict)
     #: predicted CRLB per timestep (``crlb_profile``), filled in by ``plan()`` after planning
     crlb: np.ndarray | None = None
+    #: why the plan failed (None on success); when not given, that of the proven
+    #: infeasibility (``info["infeasible"]``) or of the last ordering tried (plan.json's
+    #: ``cause``)
+    cause: FailureCause | None = None
+
+    def __post_init__(self) -> None:
+        self.cause = None if self.success else FailureCause.of(self.cause) or self._cause()
+
+    def _cause(self) -> FailureCause:
+        stored = self.info.get("cause")  # a plan read back from its plan.json
+        if isinstance(stored, str):
+            return FailureCause.of(stored) or FailureCause.UNKNOWN
+        infeasible = self.info.get("infeasible")
+        if infeasible:
+            return FailureCause.of(infeasible[0].get("kind")) or FailureCause.UNKNOWN
+        if self.attempts and self.attempts[-1].cause is not None:
+            return self.attempts[-1].cause
+        return FailureCause.UNKNOWN
 
     @property
     def num_timesteps(self) -> int:
@@ -185,6 +208,7 @@ class PlanResult:
             "scenario": self.scenario.name,
             "success": self.success,
             "reason": self.reason,
+            "cause": None if self.cause is None else self.cause.value,
             "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in self.timing.items()},
             "orderings_tried": self.orderings_tried,
             "orderings": [a.to_dict() for a in self.attempts],

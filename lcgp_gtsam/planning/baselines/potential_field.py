@@ -42,7 +42,8 @@ from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.budget import TIME_LIMIT, TIME_LIMIT_CAUSE, Deadline
+from lcgp_gtsam.planning.budget import TIME_LIMIT, Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.motion import closest_approach
 from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
 from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult, lambda_min_profile
@@ -325,7 +326,7 @@ def plan_potential_field(
         failed_robot=failed,
         failed_timestep=t if outcome is not None else None,
         reason=reason,
-        cause=TIME_LIMIT_CAUSE if outcome == "time" else None,
+        cause=_OUTCOME_CAUSE.get(outcome) if outcome is not None else None,
         search_time=t2 - t1,
         robots_planned=len(names),
     )
@@ -351,6 +352,13 @@ def plan_potential_field(
         },
     )
 
+
+#: The failure cause of each way the field stops short of the goals.
+_OUTCOME_CAUSE = {
+    "time": FailureCause.TIME_LIMIT,
+    "budget": FailureCause.ITERATION_LIMIT,
+    "stuck": FailureCause.LOCAL_MINIMUM,
+}
 
 PLANNER_SPECS = (
     PlannerSpec(

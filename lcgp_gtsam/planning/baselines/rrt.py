@@ -42,10 +42,10 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline
+from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.motion import closest_approach, motions_clear
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import (
@@ -57,10 +57,6 @@ from lcgp_gtsam.planning.prioritized import (
 from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
 from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
 
-#: Defaults of the planner's parameters (also reported in ``PlanResult.info``).
-DEFAULT_STEP = 1.0
-DEFAULT_GOAL_BIAS = 0.1
-DEFAULT_MAX_ITERATIONS = 20_000
 #: Iterations between two looks at the clock.
 DEADLINE_EVERY = 32
 
@@ -177,24 +173,19 @@ def rrt_robot_planner(
     scenario: Scenario,
     world: World,
     *,
-    step: float = DEFAULT_STEP,
-    goal_bias: float = DEFAULT_GOAL_BIAS,
-    max_iterations: int = DEFAULT_MAX_ITERATIONS,
-    seed: int | None = None,
+    step: float,
+    goal_bias: float,
+    max_iterations: int,
+    seed: int | None,
     stats: RRTStats | None = None,
     deadline: Deadline | None = None,
 ) -> RobotPlanner:
-    """A per-robot planner for ``plan_prioritized``: one time-aware RRT per call.
+    """A per-robot planner for ``plan_prioritized``: one time-aware RRT per call (the options
+    as ``PLANNER_SPECS`` declares and ``plan()`` checks them).
 
     Raises ``PlanningFailure`` (robot name, deepest timestep reached, reason) when the
     iteration budget or the ``deadline`` runs out before the goal is connected.
     """
-    if not step > 0:
-        raise InputError("step", f"must be positive, got {step!r}")
-    if not 0.0 <= goal_bias <= 1.0:
-        raise InputError("goal_bias", f"must be in [0, 1], got {goal_bias!r}")
-    if max_iterations < 1:
-        raise InputError("max_iterations", f"must be at least 1, got {max_iterations!r}")
     deadline = deadline if deadline is not None else Deadline(None)
     base_seed = scenario.seed if seed is None else int(seed)
     min_sep = 2.0 * scenario.robot_radius
@@ -245,7 +236,7 @@ def rrt_robot_planner(
             if it % DEADLINE_EVERY == 0 and deadline.expired():
                 record(it)
                 deepest = int(tree.t[: tree.size].max())
-                raise PlanningFailure(robot.name, deepest, deadline.reason, TIME_LIMIT_CAUSE)
+                raise PlanningFailure(robot.name, deepest, deadline.reason, FailureCause.TIME_LIMIT)
             q = goal if rng.random() < goal_bias else rng.uniform(lo, hi)
             k = tree.nearest(q)
             p, t = tree.pos[k], int(tree.t[k])
@@ -285,6 +276,7 @@ def rrt_robot_planner(
             deepest,
             f"iteration budget of {max_iterations} exhausted (tree of {tree.size} nodes, deepest "
             f"t={deepest}, closest approach {best_dist:.2f} m to the goal)",
+            FailureCause.ITERATION_LIMIT,
         )
 
     return plan_robot
@@ -353,13 +345,11 @@ PLANNER_SPECS = (
         prioritized=True,
         options=(
             *PRIORITIZED_OPTIONS,
-            OptionSpec(
-                "step", float, DEFAULT_STEP, help="longest motion per timestep (m)", above=0.0
-            ),
+            OptionSpec("step", float, 1.0, help="longest motion per timestep (m)", above=0.0),
             OptionSpec(
                 "goal_bias",
                 float,
-                DEFAULT_GOAL_BIAS,
+                0.1,
                 help="probability of sampling the goal",
                 minimum=0.0,
                 maximum=1.0,
@@ -367,7 +357,7 @@ PLANNER_SPECS = (
             OptionSpec(
                 "max_iterations",
                 int,
-                DEFAULT_MAX_ITERATIONS,
+                20_000,
                 help="sampling budget of one robot's tree",
                 minimum=1,
             ),

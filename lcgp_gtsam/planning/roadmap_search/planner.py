@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.roadmap import Roadmap, build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline, TimeLimitReached
+from lcgp_gtsam.planning.budget import Deadline, TimeLimitReached
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import (
     PRIORITIZED_OPTIONS,
@@ -53,29 +53,31 @@ from lcgp_gtsam.planning.roadmap_search.validity import CheckerChain, ValidSets
 
 SEARCHES = ("sweep", "sipp")
 
+#: Largest ``anchor_release`` (timesteps the anchors are held), the option's ``maximum``.
+MAX_ANCHOR_RELEASE = 10_000
+
 
 def roadmap_robot_planner(
     scenario: Scenario,
     roadmap: Roadmap,
     *,
     enforce_lc: bool,
-    objective: str = "distance",
+    objective: str,
+    anchor_release: int | str,
+    search: str,
     stats: dict | None = None,
-    anchor_release: int | str = 0,
-    search: str = "sweep",
     deadline: Deadline | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
 
-    ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
-    edges per timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe
-    intervals). Both return optimal paths for the same objective and both honour
-    ``deadline``; ties between equally good paths may be broken differently.
+    ``search``: ``"sweep"`` (``sweep.sweep_path``, vectorized over the roadmap's edges per
+    timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe intervals). Both
+    return optimal paths for the same objective and both honour ``deadline``; ties between
+    equally good paths may be broken differently. The options are those of the planner's
+    ``PlannerSpec`` (checked here against it too).
     """
-    if search not in SEARCHES:
-        raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
-    if objective not in OBJECTIVES:
-        raise InputError("objective", f"must be 'distance' or 'time', got {objective!r}")
+    search = _search_option(search).validate(search)
+    objective = _OBJECTIVE.validate(objective)
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
@@ -152,7 +154,9 @@ def roadmap_robot_planner(
         except TimeLimitReached as exc:
             if stats is not None:
                 stats["lc_checks"] += valid.lc_checks
-            raise PlanningFailure(robot.name, exc.timestep, exc.reason, TIME_LIMIT_CAUSE) from None
+            raise PlanningFailure(
+                robot.name, exc.timestep, exc.reason, FailureCause.TIME_LIMIT
+            ) from None
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
@@ -161,7 +165,11 @@ def roadmap_robot_planner(
                 scenario, roadmap, i, network, occupancy, constrained, heuristics[goal][0], deadline
             )
             blocked = valid.separation_rejections + exc.stats.motion_rejections
-            dominant = "localizability" if valid.lc_rejections > blocked else "collision"
+            dominant = (
+                FailureCause.LOCALIZABILITY
+                if valid.lc_rejections > blocked
+                else FailureCause.COLLISION
+            )
             raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause, dominant) from None
         if stats is not None:
             stats["expanded"] += st.expanded
@@ -180,17 +188,17 @@ def failure_cause(
     constrained: bool,
     heuristic: np.ndarray,
     deadline: Deadline | None,
-) -> str:
-    """Why robot i found no path: ``"unreachable"`` (its goal is not connected to its start on
-    the roadmap: no order helps), ``"localizability"`` (a path that only avoids the planned
-    robots exists, so the LC cut it off) or ``"collision"`` (the planned robots block every
-    path). Decided by a second search without the LC, for a robot planned under it.
+) -> FailureCause:
+    """Why robot i found no path: UNREACHABLE (its goal is not connected to its start on the
+    roadmap: no order helps), LOCALIZABILITY (a path that only avoids the planned robots
+    exists, so the LC cut it off) or COLLISION (the planned robots block every path). Decided
+    by a second search without the LC, for a robot planned under it.
     """
     start, goal = roadmap.start_nodes[i], roadmap.goal_nodes[i]
     if not np.isfinite(heuristic[start]):
-        return "unreachable"
+        return FailureCause.UNREACHABLE
     if not constrained:
-        return "collision"
+        return FailureCause.COLLISION
     free = ValidSets(
         roadmap.positions,
         network,
@@ -213,22 +221,22 @@ def failure_cause(
             deadline=deadline,
         )
     except NoPath:
-        return "collision"
+        return FailureCause.COLLISION
     except TimeLimitReached:
-        return "unknown"  # the time ran out while finding out
-    return "localizability"
+        return FailureCause.UNKNOWN  # the time ran out while finding out
+    return FailureCause.LOCALIZABILITY
 
 
 def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | str) -> int:
-    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``)."""
+    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``,
+    checked against the option's spec)."""
+    value = _ANCHOR_RELEASE.validate(value)
     if value == "auto":
         edges = roadmap.graph.edges(data="length")
         lengths = np.array([w for _, _, w in edges], dtype=float)
         if not len(lengths):
             return 0
         return math.ceil(scenario.sensing_radius / float(lengths.mean()))
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
     return int(value)
 
 
@@ -291,7 +299,7 @@ def plan_on_roadmap(
     seed: int | None,
     objective: str,
     search: str,
-    anchor_release: int | str = 0,
+    anchor_release: int | str,
 ) -> PlanResult:
     """One prioritized roadmap plan of ``scenario`` on ``context``'s roadmap (built for the same
     geometry; ``scenario`` may carry other constraints). Timing: the context's setup time, then
@@ -330,9 +338,10 @@ def plan_on_roadmap(
 def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
     """The ``plan()`` function of a roadmap planner: LCGP (``enforce_lc``) or prioritized A*.
 
-    Its options are those of its ``PlannerSpec`` (defaults there); ``plan()`` passes them all.
-    LCGP's ``e_bound`` / ``a_bound``: a number replaces the scenario's bound, ``"max"`` plans
-    for the largest bound within ``distance_budget`` (``planning.max_guarantee``).
+    Its options are those of its ``PlannerSpec``, defaults and limits there: ``plan()`` checks
+    them and passes them all (``PlannerSpec.resolve``). LCGP's ``e_bound`` / ``a_bound``: a
+    number replaces the scenario's bound, ``"max"`` plans for the largest bound within
+    ``distance_budget`` (``planning.max_guarantee``). A* has no anchor release and no bounds.
     """
 
     def run(
@@ -344,11 +353,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         time_limit: float | None,
         objective: str,
         search: str,
-        anchor_release: int | str = 0,
-        e_bound: float | str | None = None,
-        a_bound: float | str | None = None,
-        distance_budget: float | None = None,
-        bound_tolerance: float = 0.1,
+        **lcgp: Any,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
         common: dict[str, Any] = dict(
@@ -357,8 +362,10 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             seed=seed,
             objective=objective,
             search=search,
-            anchor_release=anchor_release,
+            # A* holds no anchor and has no bound options: it plans the scenario's bounds
+            anchor_release=lcgp["anchor_release"] if enforce_lc else 0,
         )
+        e_bound, a_bound = (lcgp["e_bound"], lcgp["a_bound"]) if enforce_lc else (None, None)
         if "max" in (e_bound, a_bound):
             from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
 
@@ -366,8 +373,8 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
                 scenario,
                 e_bound=e_bound,
                 a_bound=a_bound,
-                distance_budget=distance_budget,
-                bound_tolerance=bound_tolerance,
+                distance_budget=lcgp["distance_budget"],
+                bound_tolerance=lcgp["bound_tolerance"],
                 deadline=deadline,
                 **common,
             )
@@ -424,6 +431,8 @@ _ANCHOR_RELEASE = OptionSpec(
     "them; 'auto': one sensing radius of travel; 0: the paper's free anchors",
     keywords=("auto",),
     minimum=0,
+    # every held timestep is a layer of the time sweep: a larger value only exhausts memory
+    maximum=MAX_ANCHOR_RELEASE,
 )
 
 #: LCGP's bound options: a number replaces the scenario's bound, "max" searches for the largest
