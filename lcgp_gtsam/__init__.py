@@ -7,9 +7,9 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
   ``World``, ``build_roadmap``, ``bundled_scenarios``
 - Estimation: ``fim_gtsam``, ``localize``, ``Localizer``, ``LocalizationStatus``,
   ``localize_log``, ``LogLocalization``, ``RangeModel``
-- Planning: ``plan``, ``PlanResult``
+- Planning: ``plan``, ``PlanResult``, ``FailureCause``
 - Verification: ``check_trajectories``
-- Monte Carlo: ``evaluate``, ``EvaluationResult``
+- Monte Carlo: ``evaluate``, ``EvaluationSettings``, ``EvaluationResult``
 - Reports: ``reproduce``
 - Errors: ``InputError``, ``LCGPError``
 """
@@ -40,9 +40,11 @@ _LAZY = {
     "LocalizationStatus": "lcgp_gtsam.estimation.localizer",
     "plan": "lcgp_gtsam.planning.api",
     "PlanResult": "lcgp_gtsam.planning.result",
+    "FailureCause": "lcgp_gtsam.planning.failure",
     "check_trajectories": "lcgp_gtsam.verify",
     "evaluate": "lcgp_gtsam.montecarlo.api",
     "EvaluationResult": "lcgp_gtsam.montecarlo.api",
+    "EvaluationSettings": "lcgp_gtsam.montecarlo.settings",
     "reproduce": "lcgp_gtsam.report.reproduce",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
@@ -51,6 +53,8 @@ _LAZY = {
 
 __all__ = [
     "EvaluationResult",
+    "EvaluationSettings",
+    "FailureCause",
     "InputError",
     "LCGPError",
     "LocalizabilityConstraint",
@@ -93,7 +97,9 @@ if TYPE_CHECKING:
     from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.model.world import World
     from lcgp_gtsam.montecarlo.api import EvaluationResult, evaluate
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
     from lcgp_gtsam.planning.api import plan
+    from lcgp_gtsam.planning.failure import FailureCause
     from lcgp_gtsam.planning.result import PlanResult
     from lcgp_gtsam.report.reproduce import reproduce
     from lcgp_gtsam.study import load_grid, run_study

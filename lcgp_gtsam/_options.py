@@ -77,14 +77,17 @@ class OptionSpec:
             text = "one of " + ", ".join(repr(c) for c in self.choices)
         else:
             text = _TYPE_WORDS[self.type]
-            if self.minimum is not None and self.maximum is not None:
-                text += f" in [{self.minimum:g}, {self.maximum:g}]"
+            low = None
+            if self.above is not None and (self.minimum is None or self.above >= self.minimum):
+                low = ("(", ">", self.above)
             elif self.minimum is not None:
-                text += f" >= {self.minimum:g}"
+                low = ("[", ">=", self.minimum)
+            if low is not None and self.maximum is not None:
+                text += f" in {low[0]}{low[2]:g}, {self.maximum:g}]"
+            elif low is not None:
+                text += f" {low[1]} {low[2]:g}"
             elif self.maximum is not None:
                 text += f" <= {self.maximum:g}"
-            if self.above is not None:
-                text += f" > {self.above:g}"
         extra = [repr(k) for k in self.keywords] + (["None"] if self.nullable else [])
         if extra:
             text += " or " + " or ".join(extra)

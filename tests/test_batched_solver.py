@@ -389,7 +389,7 @@ def test_solver_is_in_the_fingerprint_and_resume_does_not_mix_solvers(tmp_path):
 
 def test_unknown_solver_is_an_input_error():
     scn = scenario()
-    with pytest.raises(InputError, match="unknown solver"):
+    with pytest.raises(InputError, match="solver: must be one of"):
         evaluate(scn, straight(scn, 2), trials=1, solver="numpy")
 
 
@@ -409,4 +409,4 @@ def test_cli_solver_option(tmp_path, capsys):
     code = cli.main(["evaluate", str(d), "--trials", "2", "--quiet", "--solver", "fast"])
     err = capsys.readouterr().err
     assert code == 2
-    assert err.strip().splitlines()[-1].startswith("error: --solver: unknown solver")
+    assert err.strip().splitlines()[-1].startswith("error: --solver: must be one of")

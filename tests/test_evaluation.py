@@ -380,7 +380,7 @@ def test_resume_refuses_chunks_of_another_run(tiny, tmp_path):
     ("kwargs", "match"),
     [
         ({"trials": 0}, "trials"),
-        ({"init": "zero"}, "unknown init"),
+        ({"init": "zero"}, "init: must be one of"),
         ({"workers": 0}, "workers"),
         ({"seed": -1}, "seed"),
         ({"resume": True}, "resume"),

@@ -116,9 +116,9 @@ def _nan(lines):
         ("no_scenario", "scenario.yaml"),
         ("no_dir", "no such plan directory"),
         ("failed_plan", "failed plan"),
-        ("trials_zero", "--trials: must be at least 1"),
+        ("trials_zero", "--trials: must be an integer >= 1"),
         ("trials_text", "--trials"),
-        ("unknown_init", "--init: unknown init"),
+        ("unknown_init", "--init: must be one of"),
         ("both_inputs", "not both"),
         ("scenario_only", "--trajectories"),
         ("nothing", "plan directory"),
@@ -189,4 +189,4 @@ def test_command_line_process_exit_code(plan_dir):
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "error: --trials: must be at least 1, got -3"
+    assert proc.stderr.strip() == "error: --trials: must be an integer >= 1, got -3"

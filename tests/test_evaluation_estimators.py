@@ -245,7 +245,7 @@ def test_cli_estimator_options(tiny, tmp_path, capsys):
     summary = json.loads((d / "evaluation" / "summary.json").read_text())
     assert summary["estimator"] == "isam2" and summary["odometry_sigma"] == 0.2
     for bad, expect in (
-        (["--estimator", "kalman"], "error: --estimator: unknown estimator"),
+        (["--estimator", "kalman"], "error: --estimator: must be one of"),
         (["--estimator", "smoothing", "--odometry-sigma", "-1"], "error: --odometry-sigma:"),
         (["--estimator", "smoothing", "--odometry-sigma", "x"], "error: --odometry-sigma:"),
     ):

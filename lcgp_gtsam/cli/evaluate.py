@@ -3,8 +3,10 @@
     lcgp evaluate PLAN_DIR [options]                      # writes PLAN_DIR/evaluation/
     lcgp evaluate --scenario S.yaml --trajectories T.csv  # writes T.csv's folder/evaluation/
 
-Numbers are parsed here rather than by argparse ``type=``/``choices=`` so that a bad value is
-reported like every other input mistake: one ``error: ...`` line and exit code 2. Ctrl-C stops
+The settings' flags are those of ``EvaluationSettings`` (their help, defaults, limits and
+choices are read from its declaration); values are parsed with its ``OptionSpec`` rather than
+by argparse ``type=``/``choices=``, so that a bad value is reported like every other input
+mistake: one ``error: --flag: ...`` line and exit code 2. Ctrl-C stops
 the run with exit code 130; the trials finished until then stay in OUT/chunks for ``--resume``.
 """
 
@@ -21,6 +23,7 @@ from lcgp_gtsam.errors import InputError
 
 
 def _evaluate_args(p: argparse.ArgumentParser) -> None:
+    p.formatter_class = _EvaluateHelpFormatter
     p.add_argument(
         "plan_dir",
         nargs="?",
@@ -35,37 +38,20 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--trajectories", metavar="T.csv", help="trajectories CSV robot,t,x,y[,z] (with --scenario)"
     )
-    p.add_argument("--trials", default="100", help="independent Monte Carlo trials (default 100)")
-    p.add_argument("--seed", default="0", help="seed of numpy SeedSequence (default 0)")
-    p.add_argument(
-        "--init",
-        default="truth",
-        help="LM start: truth (default, as the paper), previous, perturbed",
-    )
-    p.add_argument(
-        "--init-sigma",
-        default="0.5",
-        help="std (m) of the perturbation of --init perturbed (default 0.5)",
-    )
-    p.add_argument(
-        "--solver",
-        default="gtsam",
-        metavar="gtsam|batched",
-        help="MAP solver: gtsam (default, the reference: GTSAM Levenberg-Marquardt per solve) "
-        "or batched (the same Levenberg-Marquardt, compiled, much faster; "
-        "falls back to gtsam, with a warning, for estimators it does not model)",
-    )
-    p.add_argument("--workers", default="1", help="local worker processes (default 1)")
+    for name in EVALUATION_FLAGS:
+        # no argparse default: a flag left out is the setting's default (EvaluationSettings)
+        flag = flag_of(name)
+        if name in _SWITCHES:
+            action = p.add_argument(flag, dest=name, action="store_true", default=None)
+        else:
+            action = p.add_argument(flag, dest=name, metavar=_METAVARS.get(name))
+        action.help = "(from EvaluationSettings)"
+        action.evaluation_setting = name  # type: ignore[attr-defined]
     p.add_argument(
         "--dask",
         metavar="ADDRESS",
-        help="run on a Dask cluster, e.g. tcp://host:8786 (needs dask[distributed])",
-    )
-    p.add_argument(
-        "--paper-metrics",
-        action="store_true",
-        help="the paper's Table I variant: 10 solves averaged per timestep, error "
-        "over all robots (anchors 0), goal timestep excluded",
+        help="run on a Dask cluster, e.g. tcp://host:8786 (needs dask[distributed]); "
+        "--workers is then ignored",
     )
     p.add_argument("--out", metavar="OUT", help="output directory (default DIR/evaluation)")
     p.add_argument(
@@ -73,55 +59,87 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the trials already in OUT/chunks and run only the missing ones",
     )
-    p.add_argument(
-        "--unlocalizable",
-        default="exclude",
-        metavar="exclude|penalty=M",
-        help="how a trial-timestep without an estimate enters ALE/MLE: exclude (default; left "
-        "out, reported as availability) or penalty=M (scored at an error of M metres)",
-    )
-    p.add_argument(
-        "--estimator",
-        default="snapshot",
-        help="snapshot (default: per-timestep MAP, as the paper), smoothing (the whole "
-        "trajectory with simulated odometry, batch LM) or isam2 (the same online, filtered)",
-    )
-    p.add_argument(
-        "--odometry-sigma",
-        default="0.1",
-        metavar="S",
-        help="std (m) per axis per step of the simulated odometry of --estimator smoothing "
-        "or isam2 (default 0.1)",
-    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-_OPTION_FIELDS = (
+#: The evaluation settings with a flag of their own, ``--`` + the name with dashes (every
+#: setting with a text form; ``range_model`` is the Python API's only).
+EVALUATION_FLAGS = (
     "trials",
     "seed",
     "init",
     "init_sigma",
-    "workers",
-    "resume",
-    "dask",
-    "unlocalizable",
     "solver",
+    "workers",
+    "chunk_trials",
+    "paper_metrics",
+    "unlocalizable",
     "estimator",
     "odometry_sigma",
 )
+#: Settings given as a bare switch (true when given).
+_SWITCHES = frozenset({"paper_metrics"})
+_METAVARS = {"unlocalizable": "exclude|penalty=M"}
 
 
-def _unlocalizable(text: str) -> str | tuple[str, float]:
-    """``--unlocalizable``: "exclude" or ("penalty", metres) from "penalty=M"."""
-    key, sep, value = text.partition("=")
-    if text == "exclude":
-        return "exclude"
-    if key == "penalty" and sep:
-        metres = _float(value, "--unlocalizable")
-        if metres < 0:
-            raise InputError("--unlocalizable", f"the penalty must be >= 0 m, got {value!r}")
-        return ("penalty", metres)
-    raise InputError("--unlocalizable", f"expected exclude or penalty=METRES, got {text!r}")
+def flag_of(name: str) -> str:
+    """The flag of evaluation setting ``name``."""
+    return "--" + name.replace("_", "-")
+
+
+def setting_help(name: str) -> str:
+    """A flag's help, from the setting's declaration: its help, what it takes, its default."""
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
+
+    spec = EvaluationSettings.option(name)
+    if name in _SWITCHES:
+        return f"{spec.help} (default: off)"
+    return f"{spec.help} ({spec.kind()}; default {spec.default!r})"
+
+
+def setting_metavar(name: str) -> str:
+    """What the flag of setting ``name`` takes, from its declaration."""
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
+
+    spec = EvaluationSettings.option(name)
+    if spec.choices is not None:
+        return "|".join(map(str, spec.choices))
+    return {int: "N", float: "X"}.get(spec.type, "VALUE")
+
+
+class _EvaluateHelpFormatter(argparse.HelpFormatter):
+    """Reads the settings' help and metavars from ``EvaluationSettings`` when the help is
+    printed (not when the parser is built: that would import the Monte Carlo code)."""
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        name = getattr(action, "evaluation_setting", None)
+        return setting_help(name) if name is not None else super()._expand_help(action)
+
+    def _metavar_formatter(self, action: argparse.Action, default_metavar: str) -> Any:
+        name = getattr(action, "evaluation_setting", None)
+        if name is not None and action.metavar is None and action.nargs != 0:
+            metavar = setting_metavar(name)
+            return lambda size: (metavar,) * size if isinstance(size, int) else (metavar,)
+        return super()._metavar_formatter(action, default_metavar)
+
+
+def evaluation_settings(args: argparse.Namespace) -> Any:
+    """The ``EvaluationSettings`` of parsed ``lcgp evaluate`` arguments; errors name the flag."""
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
+
+    values: dict[str, Any] = {}
+    for name in EVALUATION_FLAGS:
+        given = getattr(args, name, None)
+        if given is None:
+            continue
+        spec = EvaluationSettings.option(name)
+        values[name] = given if name in _SWITCHES else spec.parse(given, flag_of(name))
+    try:
+        return EvaluationSettings(**values)
+    except InputError as exc:
+        if exc.field in EVALUATION_FLAGS:  # a check across settings: name the flag
+            raise InputError(flag_of(exc.field), exc.problem) from None
+        raise
 
 
 def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str | None]:
@@ -151,23 +169,6 @@ def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str
             "(its fingerprint differs); scored the files as they are"
         )
     return plan_fingerprint((d / TRAJECTORIES).read_bytes(), scenario, None, None), warning
-
-
-def _int(value: str, name: str) -> int:
-    try:
-        return int(value)
-    except (TypeError, ValueError):
-        raise InputError(name, f"expected an integer, got {value!r}") from None
-
-
-def _float(value: str, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, f"expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise InputError(name, f"must be finite, got {value!r}")
-    return v
 
 
 def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
@@ -211,12 +212,7 @@ def _stat(s: dict[str, Any]) -> str:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from lcgp_gtsam.montecarlo import evaluate
 
-    trials = _int(args.trials, "--trials")
-    seed = _int(args.seed, "--seed")
-    workers = _int(args.workers, "--workers")
-    init_sigma = _float(args.init_sigma, "--init-sigma")
-    unlocalizable = _unlocalizable(args.unlocalizable)
-    odometry_sigma = _float(args.odometry_sigma, "--odometry-sigma")
+    settings = evaluation_settings(args)
     scenario, traj, default_out = _load(args)
     out = Path(args.out) if args.out else default_out
     if not args.out and args.plan_dir is None:  # say where, before the trials run
@@ -226,25 +222,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         result = evaluate(
             scenario,
             traj,
-            trials=trials,
-            seed=seed,
-            init=args.init,
-            workers=workers,
+            settings,
             dask=args.dask,
-            paper_metrics=args.paper_metrics,
             out_dir=out,
             resume=args.resume,
             progress=not args.quiet,
-            init_sigma=init_sigma,
-            unlocalizable=unlocalizable,
             plan_fingerprint=fingerprint,
-            solver=args.solver,
-            estimator=args.estimator,
-            odometry_sigma=odometry_sigma,
         )
     except InputError as exc:
-        if exc.field in _OPTION_FIELDS:  # name the option the user typed, not the parameter
-            raise InputError(f"--{exc.field.replace('_', '-')}", exc.problem) from None
+        if exc.field in EVALUATION_FLAGS or exc.field in ("resume", "dask"):
+            raise InputError(flag_of(exc.field), exc.problem) from None  # the flag typed
         if exc.field == "out_dir":
             raise InputError("--out", exc.problem) from None
         raise

@@ -1,11 +1,13 @@
 """``lcgp plan``: plan a scenario with any registered planner into a plan directory.
 
 The planner and its options come from the registry (``lcgp_gtsam.planning.registry``): the
-common options have flags of their own (``OPTION_FLAGS``), and every option of the chosen
-planner, a third-party planner's too, is reachable as ``-O NAME=VALUE``, parsed with its
-``OptionSpec``. A flag the chosen planner does not take is an error naming the flag.
-``lcgp plan --help`` ends with the list of planners and their options, read from the registry
-only when the help is printed.
+common options have flags of their own (``OPTION_FLAGS``: only the flag's name is chosen
+here; its help, default, limits and choices are read from the planners' ``OptionSpec``), and
+every option of the chosen planner, a third-party planner's too, is reachable as
+``-O NAME=VALUE``, parsed with its ``OptionSpec``. A flag left out means the chosen planner's
+default; a flag the chosen planner does not take is an error naming the flag. ``lcgp plan
+--help`` ends with the list of planners and their options; the registry is read only when the
+help is printed.
 """
 
 from __future__ import annotations
@@ -50,13 +52,60 @@ def planner_listing(width: int = 96) -> str:
     return "\n\n".join([head, *(spec.help_text(indent="  ", width=width) for spec in specs)])
 
 
+def flag_help(name: str) -> str:
+    """The help of the flag of option ``name``, from the specs of the planners that take it:
+    its help line, what it takes and its default (per planner where they differ)."""
+    from lcgp_gtsam.planning.registry import planners
+
+    taking = [(p.name, p.option(name)) for p in planners().values() if p.has_option(name)]
+    if not taking:
+        return "(no registered planner takes this option)"
+    first = taking[0][1]
+    kinds = {o.kind() for _, o in taking}
+    defaults = {repr(o.default) for _, o in taking}
+    who = ", ".join(n for n, _ in taking)
+    kind = first.kind() if len(kinds) == 1 else "; ".join(f"{n}: {o.kind()}" for n, o in taking)
+    if len(defaults) == 1:
+        default = f"default {first.default!r}"
+    else:
+        default = "default " + ", ".join(f"{o.default!r} ({n})" for n, o in taking)
+    return f"{who}: {first.help} ({kind}; {default})"
+
+
+def flag_metavar(name: str) -> str:
+    """What the flag of option ``name`` takes, from its spec (the first planner's)."""
+    from lcgp_gtsam.planning.registry import planners
+
+    spec = next((p.option(name) for p in planners().values() if p.has_option(name)), None)
+    if spec is None:
+        return "VALUE"
+    if spec.choices is not None:
+        words = [str(c) for c in spec.choices]
+    else:
+        words = [{int: "N", float: "X", list: "NAMES", bool: "BOOL"}.get(spec.type, "VALUE")]
+    words += list(spec.keywords)
+    return "|".join(words)
+
+
 class _PlanHelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """Keeps the planner listing's layout and builds it only when the help is printed."""
+    """Builds the planner listing and the option flags' help and metavars from the registry,
+    only when the help is printed."""
 
     def _fill_text(self, text: str, width: int, indent: str) -> str:
         if text == _PLANNER_LIST:
             text = planner_listing(max(width, 40))
         return super()._fill_text(text, width, indent)
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        name = getattr(action, "planner_option", None)
+        return flag_help(name) if name is not None else super()._expand_help(action)
+
+    def _metavar_formatter(self, action: argparse.Action, default_metavar: str) -> Any:
+        name = getattr(action, "planner_option", None)
+        if name is not None and action.metavar is None:
+            metavar = flag_metavar(name)
+            return lambda size: (metavar,) * size if isinstance(size, int) else (metavar,)
+        return super()._metavar_formatter(action, default_metavar)
 
 
 def _plan_args(p: argparse.ArgumentParser) -> None:
@@ -67,62 +116,11 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
         "--planner", default="lcgp", help="a registered planner (default lcgp; listed below)"
     )
     p.add_argument("--out", required=True, help="plan directory to write")
-    p.add_argument(
-        "--order",
-        help="initial planning order: comma-separated robot names, 'file' (the scenario's, "
-        "the paper's rule) or 'auto' (default; localizable_order); anchors always go first",
-    )
-    p.add_argument(
-        "--anchor-release",
-        metavar="K",
-        help="lcgp: hold the anchors at their start for K timesteps, or 'auto' (default; "
-        "0 is the paper's unconstrained anchors)",
-    )
-    p.add_argument(
-        "--search",
-        help="roadmap planners: the (node, t) search, 'sweep' (a vectorized time sweep) or "
-        "'sipp' (A* on safe intervals); the same optimal costs",
-    )
-    p.add_argument(
-        "--objective",
-        help="roadmap planners: 'distance' (default; distance travelled, then arrival time) "
-        "or 'time' (arrival time first)",
-    )
-    p.add_argument(
-        "--max-orderings", metavar="N", help="prioritized planners: planning orders to try"
-    )
-    p.add_argument("--seed", help="seed (default: the scenario's)")
-    p.add_argument(
-        "--time-limit",
-        metavar="SECONDS",
-        help="planning budget of the whole call, every ordering included (default: none); "
-        "when it runs out the plan fails and says so",
-    )
-    p.add_argument(
-        "--beta",
-        dest="e_bound",
-        metavar="B",
-        help="lcgp: the E-optimality bound (replaces the scenario's), or 'max': the largest "
-        "one LCGP meets within --distance-budget",
-    )
-    p.add_argument(
-        "--alpha",
-        dest="a_bound",
-        metavar="A",
-        help="lcgp: the A-optimality bound (<= 0; replaces the scenario's), or 'max' (with "
-        "--beta max too: E first, then A at the E bound reached)",
-    )
-    p.add_argument(
-        "--distance-budget",
-        metavar="F",
-        help="lcgp with a 'max' bound: mean path length at most F times prioritized A*'s "
-        "(default 1.10; 'none': unlimited)",
-    )
-    p.add_argument(
-        "--bound-tolerance",
-        metavar="R",
-        help="lcgp with a 'max' bound: relative resolution of the bound search",
-    )
+    for name, flag in OPTION_FLAGS.items():
+        # no argparse default: a flag left out is the chosen planner's default (plan() fills
+        # it in from the spec), and a flag given is checked against that planner's spec
+        action = p.add_argument(flag, dest=name, help="(from the planner registry)")
+        action.planner_option = name  # type: ignore[attr-defined]
     p.add_argument(
         "--paper-rules",
         action="store_true",

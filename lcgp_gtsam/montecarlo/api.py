@@ -13,7 +13,6 @@ import contextlib
 import dataclasses
 import hashlib
 import json
-import math
 import os
 import sys
 import time
@@ -44,9 +43,8 @@ from lcgp_gtsam.montecarlo.executors import (
 )
 from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
 from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
-from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
-from lcgp_gtsam.montecarlo.trajectory_trials import check_estimator
-from lcgp_gtsam.montecarlo.trials import INITS, SOLVERS, ChunkResult, TrialSetup, make_setup
+from lcgp_gtsam.montecarlo.settings import EvaluationSettings
+from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, make_setup
 
 #: Bumped whenever a change would alter the numbers, so stale chunk files are never resumed.
 RESULTS_FORMAT = 1
@@ -105,14 +103,6 @@ class EvaluationResult:
         return float(self.summary["ad"]["mean"])
 
 
-def _check_int(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InputError(name, f"expected an integer, got {value!r}")
-    if value < minimum:
-        raise InputError(name, f"must be at least {minimum}, got {value}")
-    return int(value)
-
-
 def _check_trajectories(scenario: Scenario, trajectories: Any, paper_metrics: bool) -> np.ndarray:
     traj = np.asarray(trajectories, dtype=float)
     n, d = len(scenario.robots), scenario.dimension
@@ -136,26 +126,6 @@ def _check_trajectories(scenario: Scenario, trajectories: Any, paper_metrics: bo
             f"robot {scenario.robots[n_bad].name} has a NaN or infinite coordinate at t={t_bad}",
         )
     return traj
-
-
-def _check_unlocalizable(value: Any) -> float | None:
-    """None for "exclude", the penalty in metres for ("penalty", metres)."""
-    if isinstance(value, str) and value == "exclude":
-        return None
-    if (
-        isinstance(value, tuple | list)
-        and len(value) == 2
-        and value[0] == "penalty"
-        and isinstance(value[1], int | float)
-        and not isinstance(value[1], bool)
-        and math.isfinite(value[1])
-        and value[1] >= 0
-    ):
-        return float(value[1])
-    raise InputError(
-        "unlocalizable",
-        f'expected "exclude" or ("penalty", metres >= 0), got {value!r}',
-    )
 
 
 def _check_memory(trials: int, steps: int, non_anchors: int) -> None:
@@ -207,210 +177,100 @@ def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
 def evaluate(
     scenario: Scenario,
     trajectories: np.ndarray,
+    settings: EvaluationSettings | None = None,
     *,
-    trials: int = 100,
-    seed: int = 0,
-    init: str = "truth",
-    workers: int = 1,
-    dask: Any = None,
-    paper_metrics: bool = False,
     out_dir: str | Path | None = None,
     resume: bool = False,
     progress: bool = False,
-    init_sigma: float = 0.5,
-    chunk_trials: int | None = None,
+    dask: Any = None,
     dask_address: str | None = None,
-    unlocalizable: str | tuple[str, float] = "exclude",
     plan_fingerprint: str | None = None,
-    solver: str = "gtsam",
-    estimator: str = "snapshot",
-    odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
-    range_model: RangeModel | None = None,
+    **options: Any,
 ) -> EvaluationResult:
     """Monte Carlo MAP localization of ``trajectories`` (n, T, d) in ``scenario``.
 
-    ``trials`` independent trials, trial k seeded with ``SeedSequence(seed).spawn(trials)[k]``.
-    ``init``: LM start "truth" (the paper's setting), "previous" (the previous timestep's
-    estimate, as a robot would; truth at t = 0) or "perturbed" (truth + N(0, init_sigma^2) per
-    coordinate, from the trial's generator). ``paper_metrics``: the paper's Table I variant
-    (ten solves averaged per timestep, error divided by all robots, goal timestep excluded).
-    ``workers`` > 1 runs local processes; ``dask`` runs on a Dask cluster instead (``workers``
-    is then ignored): a scheduler address such as "tcp://host:8786" (connected and closed
-    here) or a ``dask.distributed.Client`` (used and left open); ``dask_address`` is the older
-    name of the same argument. ``out_dir``: write chunk files while running and the result files
-    at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
-    chunk file (default: about four chunks per worker, at most 10; with the batched solver one
-    chunk per worker, at most 200: its per-chunk costs are what remains). ``progress``: a
-    progress bar
-    (a widget in a notebook, text on stderr elsewhere). ``unlocalizable``: how a trial-timestep
+    What is computed is set by ``settings`` (an ``EvaluationSettings``; every option is
+    declared there with its default, limits and help) or by the same options as keywords,
+    which build the settings (``evaluate(scn, traj, trials=200)``; with ``settings`` too, they
+    replace its fields). ``trials`` independent trials, trial k seeded with
+    ``SeedSequence(seed).spawn(trials)[k]``. ``init``: LM start "truth" (the paper's
+    setting), "previous" (the previous timestep's estimate, as a robot would; truth at t = 0)
+    or "perturbed" (truth + N(0, init_sigma^2) per coordinate, from the trial's generator).
+    ``paper_metrics``: the paper's Table I variant (ten solves averaged per timestep, error
+    divided by all robots, goal timestep excluded). ``unlocalizable``: how a trial-timestep
     without an estimate enters ALE, MLE and the per-timestep error statistics: "exclude" (left
-    out; the default) or ``("penalty", metres)`` (scored at that timestep error). ``solver``:
-    "gtsam" (the default and the reference: one GTSAM Levenberg-Marquardt per solve) or
-    "batched" (the same Levenberg-Marquardt compiled, one problem after another with no
-    per-solve Python work, much faster; see :mod:`lcgp_gtsam.montecarlo.batched`). What the
-    batched solver does not model (a robust kernel, a known or estimated range bias, an
-    estimator whose sigmas differ from the simulated noise's) runs on GTSAM instead, with a
-    warning; the summary records the solver
-    asked for (``solver``) and the one used (``solver_used``). Either way
-    ``availability`` reports the fraction of trial-timesteps localized. ``plan_fingerprint``
-    identifies the plan scored (plan.json's ``fingerprint``; computed from the trajectories and
-    the scenario when not given); it is recorded in the summary and the chunk files. One
-    ``out_dir`` is written by one evaluation at a time (a lock file; a second one is refused).
-    Evaluations whose tables would exceed the machine's physical memory are refused. Bad
-    arguments raise ``InputError``.
-
-    ``estimator``: "snapshot" (the default: per-timestep MAP from that timestep's ranges, the
-    paper's evaluation), "smoothing" (the whole team trajectory in one GTSAM graph with
-    simulated odometry, batch Levenberg-Marquardt) or "isam2" (the same graph solved online
-    with ISAM2; the estimate at t is the filtered one); see
-    :mod:`lcgp_gtsam.montecarlo.trajectory_trials`. ``odometry_sigma``: the simulated
-    odometry's std in metres per axis per step (trajectory estimators only). The trajectory
-    estimators draw the same ranges as the snapshot one for the same seed, run on GTSAM (with
-    ``solver="batched"`` a warning says so) and do not support ``paper_metrics``.
+    out) or ``("penalty", metres)`` (scored at that timestep error); either way
+    ``availability`` reports the fraction of trial-timesteps localized. ``solver``: "gtsam"
+    (the reference: one GTSAM Levenberg-Marquardt per solve) or "batched" (the same
+    Levenberg-Marquardt compiled, one problem after another with no per-solve Python work,
+    much faster; see :mod:`lcgp_gtsam.montecarlo.batched`). What the batched solver does not
+    model (a robust kernel, a known or estimated range bias, an estimator whose sigmas differ
+    from the simulated noise's, a trajectory estimator) runs on GTSAM instead, with a warning;
+    the summary records the solver asked for (``solver``) and the one used (``solver_used``).
+    ``estimator``: "snapshot" (per-timestep MAP from that timestep's ranges, the paper's
+    evaluation), "smoothing" (the whole team trajectory in one GTSAM graph with simulated
+    odometry of ``odometry_sigma`` metres per axis per step, batch Levenberg-Marquardt) or
+    "isam2" (the same graph solved online with ISAM2; the estimate at t is the filtered one);
+    see :mod:`lcgp_gtsam.montecarlo.trajectory_trials`. The trajectory estimators draw the
+    same ranges as the snapshot one for the same seed and do not support ``paper_metrics``.
     ``range_model``: what the estimator assumes (robust kernel, known bias, model and sigma),
-    instead of the scenario's ``estimator:`` block (default; matched to the simulated noise
-    when there is none): e.g. outliers simulated by the scenario's noise and a Huber kernel in
-    the estimator. Estimator, odometry sigma and range model are recorded in the summary.
+    instead of the scenario's ``estimator:`` block: e.g. outliers simulated by the scenario's
+    noise and a Huber kernel in the estimator. ``workers`` > 1 runs local processes;
+    ``chunk_trials``: trials per task and chunk file.
+
+    How and where it runs (not part of the settings: the numbers never depend on it):
+    ``dask`` runs on a Dask cluster instead of local processes: a scheduler address such as
+    "tcp://host:8786" (connected and closed here) or a ``dask.distributed.Client`` (used and
+    left open); ``dask_address`` is the older name of the same argument. ``out_dir``: write
+    chunk files while running and the result files at the end (one evaluation at a time: a
+    lock file; a second one is refused); ``resume`` reuses the chunk files there.
+    ``progress``: a progress bar (a widget in a notebook, text on stderr elsewhere).
+    ``plan_fingerprint`` identifies the plan scored (plan.json's ``fingerprint``; computed
+    from the trajectories and the scenario when not given); it is recorded in the summary and
+    the chunk files. Evaluations whose tables would exceed the machine's physical memory are
+    refused. Bad arguments raise ``InputError``.
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
-    try:
-        trajectories = np.asarray(trajectories, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        kind = type(trajectories).__name__
-        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
-    trials = _check_int(trials, "trials", 1)
-    seed = _check_int(seed, "seed", 0)
-    workers = _check_int(workers, "workers", 1)
-    if init not in INITS:
-        raise InputError("init", f"unknown init {init!r} (use {', '.join(INITS)})")
-    if not isinstance(solver, str) or solver not in SOLVERS:
-        raise InputError("solver", f"unknown solver {solver!r} (use {' or '.join(SOLVERS)})")
-    estimator = check_estimator(estimator)
-    odometry_sigma = check_odometry_sigma(odometry_sigma)
-    if range_model is not None and not isinstance(range_model, RangeModel):
-        raise InputError("range_model", f"expected a RangeModel, got {type(range_model).__name__}")
-    if estimator != "snapshot" and paper_metrics:
-        raise InputError(
-            "estimator",
-            f"{estimator} estimates whole trajectories; the paper's variant (paper_metrics) "
-            "averages snapshot solves: use estimator snapshot",
-        )
-    if (
-        isinstance(init_sigma, bool)
-        or not isinstance(init_sigma, int | float)
-        or not (math.isfinite(init_sigma) and init_sigma > 0)
-    ):
-        raise InputError("init_sigma", f"must be a positive number, got {init_sigma!r}")
-    if chunk_trials is not None:
-        chunk_trials = _check_int(chunk_trials, "chunk_trials", 1)
+    if settings is not None and not isinstance(settings, EvaluationSettings):
+        raise InputError("settings", f"expected EvaluationSettings, got {type(settings).__name__}")
+    settings = EvaluationSettings.from_options(settings, **options)
+    traj = _check_inputs(scenario, trajectories, settings)
     if resume and out_dir is None:
         raise InputError("resume", "needs an output directory (out_dir / --out)")
     if dask_address is not None:
         if dask is not None:
             raise InputError("dask_address", "give dask= or its older name dask_address=, not both")
         dask = dask_address
-    penalty = _check_unlocalizable(unlocalizable)
-    traj = _check_trajectories(scenario, trajectories, paper_metrics)
-    anchors = scenario.anchors
-    if anchors.all():
-        raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
-    _check_memory(trials, traj.shape[1] - (1 if paper_metrics else 0), int((~anchors).sum()))
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
         raise InputError(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
         )
-
-    model = scenario.range_model if range_model is None else range_model
-    if range_model is not None:
-        scenario = dataclasses.replace(scenario, estimator=range_model)
+    model = scenario.range_model if settings.range_model is None else settings.range_model
+    if settings.range_model is not None:
+        scenario = dataclasses.replace(scenario, estimator=settings.range_model)
     matched = model == RangeModel.matched(scenario.noise)
-    solver_used = solver
-    if solver == "batched" and estimator != "snapshot":
-        solver_used = "gtsam"
-        warnings.warn(
-            f"solver batched: the {estimator} estimator runs on GTSAM; solving with GTSAM",
-            UserWarning,
-            stacklevel=2,
-        )
-    elif solver == "batched":
-        reason = batched_unsupported(scenario)
-        if reason is not None:
-            solver_used = "gtsam"
-            warnings.warn(
-                f"solver batched: {reason}; solving with GTSAM instead", UserWarning, stacklevel=2
-            )
+    solver_used = _solver_used(scenario, settings)
 
     began = time.perf_counter()
     setup = make_setup(
         traj,
-        anchors,
+        scenario.anchors,
         scenario.sensing_radius,
         scenario.noise,
-        init=init,
-        init_sigma=float(init_sigma),
-        paper_metrics=paper_metrics,
+        init=settings.init,
+        init_sigma=settings.init_sigma,
+        paper_metrics=settings.paper_metrics,
         solver=solver_used,
         range_model=None if matched else model,
         obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
-        estimator=estimator,
-        odometry_sigma=odometry_sigma,
+        estimator=settings.estimator,
+        odometry_sigma=settings.odometry_sigma,
     )
-    S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
-    estimates = np.full((trials, S, m, d), np.nan)
-    status = np.full((trials, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
-    iterations = np.zeros((trials, S), dtype=np.int32)
-    done = np.zeros(trials, dtype=bool)
-
-    def fill(chunk: ChunkResult) -> int:
-        keep = chunk.trials < trials
-        idx = chunk.trials[keep]
-        estimates[idx] = chunk.estimates[keep]
-        status[idx] = chunk.status[keep]
-        iterations[idx] = chunk.iterations[keep]
-        new = int(np.sum(~done[idx]))
-        done[idx] = True
-        return new
-
-    settings = {
-        "scenario": scenario.name,
-        "seed": seed,
-        "init": init,
-        "init_sigma": float(init_sigma),
-        "paper_metrics": bool(paper_metrics),
-        "noise_model": scenario.noise.model,
-        "noise_sigma": scenario.noise.sigma,
-        "sensing_radius": scenario.sensing_radius,
-        "results_format": RESULTS_FORMAT,
-    }
-    if solver_used != "gtsam":  # GTSAM runs keep the fingerprints (and chunk files) they had
-        settings["solver"] = solver_used
-    # the same for the estimator settings: recorded in the fingerprint when not the defaults
-    if estimator != "snapshot":
-        settings["estimator"] = estimator
-        settings["odometry_sigma"] = odometry_sigma
-    if not matched:
-        settings["range_model"] = model.to_dict()
-    if not scenario.noise.ideal:
-        settings["noise"] = dataclasses.asdict(scenario.noise)
-    chunk_settings = {**settings, "trials": trials}
-    settings_fp = hashlib.sha256(
-        json.dumps({**chunk_settings, "setup": setup.token}, sort_keys=True).encode()
-    ).hexdigest()
-    settings = {
-        **settings,
-        "solver": solver,
-        "solver_used": solver_used,
-        "estimator": estimator,
-        "odometry_sigma": odometry_sigma if estimator != "snapshot" else None,
-        "range_model": model.to_dict(),
-        "unlocalizable_penalty_m": penalty,
-        "plan_fingerprint": plan_fingerprint,
-        "settings_fingerprint": settings_fp,
-    }
-
+    record = _Record.of(scenario, settings, setup, solver_used, model, matched, plan_fingerprint)
+    arrays = _TrialArrays(settings.trials, setup)
     with contextlib.ExitStack() as stack:
         if out_dir is not None:
             stack.enter_context(FolderLock(out_dir, field="out_dir"))
@@ -420,27 +280,17 @@ def evaluate(
             stack.callback(client.close)
         store = None
         if out_dir is not None:
-            store = ChunkStore(out_dir, plan_fingerprint, settings_fp, chunk_settings, (S, m, d))
+            store = ChunkStore(
+                out_dir, plan_fingerprint, record.fingerprint, record.chunk, arrays.shape
+            )
             for chunk in store.start(resume):
-                fill(chunk)
-        seeds = np.random.SeedSequence(seed).spawn(trials)
-        todo = np.flatnonzero(~done).tolist()
+                arrays.fill(chunk)
+        seeds = np.random.SeedSequence(settings.seed).spawn(settings.trials)
+        todo = np.flatnonzero(~arrays.done).tolist()
         computed = _run(
-            setup,
-            seeds,
-            todo,
-            client,
-            workers,
-            chunk_trials,
-            trials,
-            done,
-            store,
-            fill,
-            scenario.name,
-            progress,
+            setup, seeds, todo, client, settings, arrays, store, scenario.name, progress
         )
-        raw = ChunkResult(np.arange(trials), estimates, status, iterations)
-        result = assemble(scenario, traj, setup, raw, settings)
+        result = assemble(scenario, traj, setup, arrays.raw(), record.summary)
         result.elapsed = time.perf_counter() - began
         result.computed_trials = computed
         if out_dir is not None:
@@ -448,24 +298,148 @@ def evaluate(
     return result
 
 
+def _check_inputs(
+    scenario: Scenario, trajectories: Any, settings: EvaluationSettings
+) -> np.ndarray:
+    """The trajectories as a checked float array; the scenario has non-anchors to localize and
+    the result tables fit in memory."""
+    try:
+        array = np.asarray(trajectories, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        kind = type(trajectories).__name__
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
+    traj = _check_trajectories(scenario, array, settings.paper_metrics)
+    anchors = scenario.anchors
+    if anchors.all():
+        raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
+    steps = traj.shape[1] - (1 if settings.paper_metrics else 0)
+    _check_memory(settings.trials, steps, int((~anchors).sum()))
+    return traj
+
+
+def _solver_used(scenario: Scenario, settings: EvaluationSettings) -> str:
+    """The solver the trials run on: the one asked for, or GTSAM (with a warning) where the
+    batched solver does not model the estimator."""
+    if settings.solver != "batched":
+        return settings.solver
+    if settings.estimator != "snapshot":
+        why = f"the {settings.estimator} estimator runs on GTSAM"
+        warnings.warn(f"solver batched: {why}; solving with GTSAM", UserWarning, stacklevel=3)
+        return "gtsam"
+    unsupported = batched_unsupported(scenario)
+    if unsupported is not None:
+        warnings.warn(
+            f"solver batched: {unsupported}; solving with GTSAM instead", UserWarning, stacklevel=3
+        )
+        return "gtsam"
+    return "batched"
+
+
+@dataclass(frozen=True)
+class _Record:
+    """What an evaluation records of its settings: in its chunk files (``chunk``), as their
+    fingerprint (``fingerprint``) and in its summary (``summary``)."""
+
+    chunk: dict[str, Any]
+    fingerprint: str
+    summary: dict[str, Any]
+
+    @classmethod
+    def of(
+        cls,
+        scenario: Scenario,
+        settings: EvaluationSettings,
+        setup: TrialSetup,
+        solver_used: str,
+        model: RangeModel,
+        matched: bool,
+        plan_fingerprint: str,
+    ) -> _Record:
+        estimator = settings.estimator
+        numbers: dict[str, Any] = {
+            "scenario": scenario.name,
+            "seed": settings.seed,
+            "init": settings.init,
+            "init_sigma": settings.init_sigma,
+            "paper_metrics": settings.paper_metrics,
+            "noise_model": scenario.noise.model,
+            "noise_sigma": scenario.noise.sigma,
+            "sensing_radius": scenario.sensing_radius,
+            "results_format": RESULTS_FORMAT,
+        }
+        # recorded in the fingerprint only when not the defaults, so that GTSAM snapshot runs
+        # keep the fingerprints (and chunk files) they had before these settings existed
+        if solver_used != "gtsam":
+            numbers["solver"] = solver_used
+        if estimator != "snapshot":
+            numbers["estimator"] = estimator
+            numbers["odometry_sigma"] = settings.odometry_sigma
+        if not matched:
+            numbers["range_model"] = model.to_dict()
+        if not scenario.noise.ideal:
+            numbers["noise"] = dataclasses.asdict(scenario.noise)
+        chunk = {**numbers, "trials": settings.trials}
+        fingerprint = hashlib.sha256(
+            json.dumps({**chunk, "setup": setup.token}, sort_keys=True).encode()
+        ).hexdigest()
+        unlocalizable = settings.unlocalizable
+        summary = {
+            **numbers,
+            "solver": settings.solver,
+            "solver_used": solver_used,
+            "estimator": estimator,
+            "odometry_sigma": settings.odometry_sigma if estimator != "snapshot" else None,
+            "range_model": model.to_dict(),
+            "unlocalizable_penalty_m": None if unlocalizable == "exclude" else unlocalizable[1],
+            "plan_fingerprint": plan_fingerprint,
+            "settings_fingerprint": fingerprint,
+        }
+        return cls(chunk, fingerprint, summary)
+
+
+class _TrialArrays:
+    """The per-trial result arrays of one evaluation, filled chunk by chunk in trial order."""
+
+    def __init__(self, trials: int, setup: TrialSetup) -> None:
+        S, m, d = setup.steps.shape[0], setup.nonanchors.shape[0], setup.dimension
+        self.shape = (S, m, d)
+        self.trials = trials
+        self.estimates = np.full((trials, S, m, d), np.nan)
+        self.status = np.full((trials, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
+        self.iterations = np.zeros((trials, S), dtype=np.int32)
+        self.done = np.zeros(trials, dtype=bool)
+
+    def fill(self, chunk: ChunkResult) -> int:
+        """Store ``chunk``'s trials; returns how many of them were new."""
+        keep = chunk.trials < self.trials
+        idx = chunk.trials[keep]
+        self.estimates[idx] = chunk.estimates[keep]
+        self.status[idx] = chunk.status[keep]
+        self.iterations[idx] = chunk.iterations[keep]
+        new = int(np.sum(~self.done[idx]))
+        self.done[idx] = True
+        return new
+
+    def raw(self) -> ChunkResult:
+        return ChunkResult(np.arange(self.trials), self.estimates, self.status, self.iterations)
+
+
 def _run(
     setup: TrialSetup,
     seeds: list[np.random.SeedSequence],
     todo: list[int],
     client: Any,
-    workers: int,
-    chunk_trials: int | None,
-    trials: int,
-    done: np.ndarray,
+    settings: EvaluationSettings,
+    arrays: _TrialArrays,
     store: ChunkStore | None,
-    fill: Any,
     name: str,
     progress: bool,
 ) -> int:
     """Run the ``todo`` trials on the chosen executor, saving and filling each chunk."""
     computed = 0
+    workers, trials = settings.workers, settings.trials
     parallelism = dask_threads(client) if client is not None else workers
-    size = chunk_trials or auto_chunk_trials(trials, parallelism, setup.solver)
+    size = settings.chunk_trials or auto_chunk_trials(trials, parallelism, setup.solver)
     chunks = plan_chunks(todo, seeds, size)
     if not chunks:
         results: Any = iter(())
@@ -479,7 +453,7 @@ def _run(
 
     with tqdm(
         total=trials,
-        initial=int(done.sum()),
+        initial=int(arrays.done.sum()),
         unit="trial",
         desc=name,
         file=sys.stderr,
@@ -491,7 +465,7 @@ def _run(
             for chunk in results:
                 if store is not None:
                     store.save(chunk)
-                new = fill(chunk)
+                new = arrays.fill(chunk)
                 computed += new
                 bar.update(new)
         finally:
