@@ -8,6 +8,7 @@ before any search; ``plan()`` runs it first.
 
 from lcgp_gtsam.planning.api import plan
 from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.feasibility import (
     FeasibilityReport,
     InfeasibilityReason,
@@ -30,6 +31,7 @@ __all__ = [
     "ENTRY_POINT_GROUP",
     "RULES",
     "Deadline",
+    "FailureCause",
     "FeasibilityReport",
     "InfeasibilityReason",
     "OptionSpec",

@@ -35,9 +35,6 @@ STUDY_FORMAT = 1
 #: Largest number of grid points in one study (a typo such as ``seeds: 100000`` is refused).
 MAX_POINTS = 100_000
 
-#: Monte Carlo initializations ``init`` accepts (those of ``evaluate``).
-INITS = ("truth", "previous", "perturbed")
-
 #: Settings that change the scenario rather than a planner option; every planner sees them
 #: (so a baseline's LC violations are counted against the same bound as LCGP's).
 SCENARIO_SETTINGS = ("e_bound", "a_bound", "sensing_radius", "noise_sigma", "robot_radius")
@@ -216,11 +213,7 @@ def grid_from_data(
     seeds = _seeds(top.get("seeds", [0]))
     trials = _integer(top.get("trials", 20), "trials", 0)
     paper_trials = _integer(top.get("paper_trials", 0), "paper_trials", 0)
-    init = top.get("init", "truth")
-    if init not in INITS:
-        close = difflib.get_close_matches(str(init), INITS, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise InputError("init", f"must be one of {', '.join(INITS)}, got {show(init)}{hint}")
+    init = _evaluation_setting(top, "init")
     save_plans = top.get("save_plans", False)
     if not isinstance(save_plans, bool):
         raise InputError("save_plans", f"expected true or false, got {show(save_plans)}")
@@ -303,6 +296,15 @@ def _no_repeats(values: Sequence[str], fld: str) -> None:
         if v in seen:
             raise InputError(f"{fld}[{k}]", f"{v!r} is listed twice")
         seen.add(v)
+
+
+def _evaluation_setting(top: Mapping[str, Any], key: str) -> Any:
+    """The grid's evaluation setting ``key``, checked by its declaration in
+    ``EvaluationSettings`` (its default there when the grid does not set it)."""
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
+
+    spec = EvaluationSettings.option(key)
+    return spec.validate(top.get(key, spec.default), key)
 
 
 def _integer(value: Any, fld: str, minimum: int) -> int:

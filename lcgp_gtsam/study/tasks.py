@@ -102,7 +102,7 @@ def plan_config(config: Any) -> Any:
 
 def run_plan_task(task: PlanTask) -> PlanOutcome:
     """Plan, check and evaluate (serially: the parallelism is across tasks)."""
-    from lcgp_gtsam.montecarlo import evaluate
+    from lcgp_gtsam.montecarlo import EvaluationSettings, evaluate
     from lcgp_gtsam.planning import get_planner
     from lcgp_gtsam.verify import check_trajectories
 
@@ -113,17 +113,12 @@ def run_plan_task(task: PlanTask) -> PlanOutcome:
     for seed in task.seeds:
         ev = ev_paper = None
         if res.success and task.trials > 0:
-            ev = evaluate(
-                cfg.scenario, res.trajectories, trials=task.trials, seed=seed, init=task.init
-            )
+            settings = EvaluationSettings(trials=task.trials, seed=seed, init=task.init)
+            ev = evaluate(cfg.scenario, res.trajectories, settings)
             if task.paper_trials > 0:
-                ev_paper = evaluate(
-                    cfg.scenario,
-                    res.trajectories,
-                    trials=task.paper_trials,
-                    seed=seed,
-                    init=task.init,
-                    paper_metrics=True,
+                paper = EvaluationSettings.from_options(
+                    settings, trials=task.paper_trials, paper_metrics=True
                 )
+                ev_paper = evaluate(cfg.scenario, res.trajectories, paper)
         outcome.rows[seed] = outcome_columns(cfg.planner, res, rep, ev, ev_paper)
     return outcome
