@@ -188,7 +188,7 @@ def test_every_setting_is_declared_with_its_default_and_checked():
             assert caught.value.field == spec.name
     with pytest.raises(InputError, match="trails: not an evaluation setting; did you mean"):
         EvaluationSettings.from_options(trails=3)
-    with pytest.raises(InputError, match="estimator: .*paper"):
+    with pytest.raises(InputError, match=r"estimator: .*paper"):
         EvaluationSettings(estimator="isam2", paper_metrics=True)
 
 

@@ -11,24 +11,10 @@ displacement in the world frame): heading errors are not modelled.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-
-from lcgp_gtsam.errors import InputError
 
 #: Standard deviation (m) per axis per step of simulated odometry.
 DEFAULT_ODOMETRY_SIGMA = 0.1
-
-
-def check_odometry_sigma(sigma: object) -> float:
-    """``sigma`` as a positive finite float, or ``InputError`` naming ``odometry_sigma``."""
-    if isinstance(sigma, bool) or not isinstance(sigma, int | float | np.integer | np.floating):
-        raise InputError("odometry_sigma", f"must be a number, got {type(sigma).__name__}")
-    s = float(sigma)
-    if not (math.isfinite(s) and s > 0):
-        raise InputError("odometry_sigma", f"must be a positive number, got {sigma!r}")
-    return s
 
 
 def true_displacements(positions: np.ndarray) -> np.ndarray:

@@ -55,15 +55,6 @@ class TrajectoryOptions:
         return SMOOTHER_METHOD[self.estimator]
 
 
-def check_estimator(estimator: object) -> str:
-    """``estimator`` if it is one of :data:`ESTIMATORS`, else ``InputError``."""
-    if not isinstance(estimator, str) or estimator not in ESTIMATORS:
-        raise InputError(
-            "estimator", f"unknown estimator {estimator!r} (use {', '.join(ESTIMATORS)})"
-        )
-    return estimator
-
-
 def _steps(setup: TrialSetup, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     off = setup.offsets
     return [

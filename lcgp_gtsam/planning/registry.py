@@ -4,9 +4,12 @@ A planner is a ``PlannerSpec``: the function that plans (``function(scenario, **
 returns a ``PlanResult``), how its robots move (``"roadmap"``: along roadmap edges, one edge
 or a wait per timestep; ``"continuous"``: straight segments anywhere free), whether it plans
 robots one after another with reordering (``prioritized``), and its options, each an
-``OptionSpec`` with a type, a default, the values it allows and one line of help. ``plan()``,
-``lcgp plan``, ``lcgp check`` (the motion model), ``lcgp reproduce`` and the benchmarks all
-read this registry, so a planner registered here is usable everywhere at once.
+``OptionSpec`` (``lcgp_gtsam._options``, re-exported here) with a type, a default, the values
+and limits it allows and one line of help. The options are declared there only: ``plan()``
+checks them and fills in the defaults before the planner's function is called (which restates
+none), and the flags of ``lcgp plan`` read their help, defaults and limits from them.
+``plan()``, ``lcgp plan``, ``lcgp check`` (the motion model), ``lcgp reproduce`` and the
+benchmarks all read this registry, so a planner registered here is usable everywhere at once.
 
 The four built-in planners (lcgp, astar, rrt, potential-field) are registered the first time
 the registry is asked (``planners()``, ``get_planner()``), and so are third-party planners
@@ -30,6 +33,20 @@ from importlib.metadata import entry_points
 from typing import TYPE_CHECKING, Any, Literal
 
 from lcgp_gtsam._options import OptionSpec
+
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "MOTIONS",
+    "RULES",
+    "OptionSpec",
+    "PlannerSpec",
+    "define_planner",
+    "get_planner",
+    "planners",
+    "register_planner",
+    "rules_preset",
+    "unregister_planner",
+]
 from lcgp_gtsam.errors import InputError
 
 if TYPE_CHECKING:
