@@ -308,7 +308,9 @@ def test_gtsam_numpy_batch_agree(net):
     scale = max(1e-300, np.abs(fg).max(initial=0.0))
     np.testing.assert_allclose(fn, fg, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(fb[0], fg, rtol=0, atol=1e-9 * scale)
-    np.testing.assert_array_equal(fb[1], fim_numpy(other, anchors, radius, noise))
+    f_other = fim_numpy(other, anchors, radius, noise)  # compiled; the batch is vectorized numpy
+    other_scale = max(1e-300, np.abs(f_other).max(initial=0.0))
+    np.testing.assert_allclose(fb[1], f_other, rtol=0, atol=1e-12 * other_scale)
     np.testing.assert_array_equal(fn, fn.T)
     if fn.size:
         lam = np.linalg.eigvalsh(fn)
