@@ -21,7 +21,7 @@ from typing import Any
 from lcgp_gtsam.model.bundled import PAPER_CASES
 from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.planning import get_planner, plan, planners
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 CASES = [f"case{k}" for k in PAPER_CASES]
 SCALE = [f"scale-{n}robots" for n in (20, 50, 100)]

@@ -25,7 +25,7 @@ import numpy as np
 
 from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.planning import plan
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = HERE.parent / "data" / "scenarios"

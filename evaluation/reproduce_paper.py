@@ -3,8 +3,8 @@
 For each of the paper's five cases and each registered planner: plan (with the planner's
 defaults), verify the plan independently against the planner's motion model, and run Monte
 Carlo localization; print one row per (case, planner). This is what ``lcgp reproduce`` does
-(``lcgp_gtsam.report.reproduce.reproduce`` also writes the files, the paper's numbers beside
-ours, the trade-off study and the figures).
+(``lcgp_gtsam.report.paper_reproduction.reproduce`` also writes the files, the paper's
+numbers beside ours, the trade-off study and the figures).
 
 Run from any folder:  python evaluation/reproduce_paper.py [--trials 20] [--workers 1]
   [--paper-rules]

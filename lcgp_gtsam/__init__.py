@@ -19,9 +19,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from lcgp_gtsam.errors import InputError, LCGPError, ScenarioError
-
 __version__ = "0.1.0"
+from lcgp_gtsam.errors import InputError, LCGPError, ScenarioError
 
 _LAZY = {
     "Scenario": "lcgp_gtsam.model.scenario",
@@ -33,17 +32,17 @@ _LAZY = {
     "World": "lcgp_gtsam.model.world",
     "build_roadmap": "lcgp_gtsam.model.roadmap",
     "fim_gtsam": "lcgp_gtsam.estimation.fim",
-    "localize": "lcgp_gtsam.estimation.localize",
+    "localize": "lcgp_gtsam.estimation.snapshot",
     "localize_log": "lcgp_gtsam.estimation.log_localization",
     "LogLocalization": "lcgp_gtsam.estimation.log_localization",
     "Localizer": "lcgp_gtsam.estimation.localizer",
     "LocalizationStatus": "lcgp_gtsam.estimation.localizer",
     "plan": "lcgp_gtsam.planning.api",
     "PlanResult": "lcgp_gtsam.planning.result",
-    "check_trajectories": "lcgp_gtsam.verify",
-    "evaluate": "lcgp_gtsam.montecarlo.api",
-    "EvaluationResult": "lcgp_gtsam.montecarlo.api",
-    "reproduce": "lcgp_gtsam.report.reproduce",
+    "check_trajectories": "lcgp_gtsam.planning.trajectory_check",
+    "evaluate": "lcgp_gtsam.montecarlo.evaluation",
+    "EvaluationResult": "lcgp_gtsam.montecarlo.evaluation",
+    "reproduce": "lcgp_gtsam.report.paper_reproduction",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
     "run_study": "lcgp_gtsam.study",
@@ -81,10 +80,10 @@ __all__ = [
 
 if TYPE_CHECKING:
     from lcgp_gtsam.estimation.fim import fim_gtsam
-    from lcgp_gtsam.estimation.localize import localize
     from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.estimation.smoother import smooth_trajectory
+    from lcgp_gtsam.estimation.snapshot import localize
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise
@@ -92,12 +91,12 @@ if TYPE_CHECKING:
     from lcgp_gtsam.model.scenario import Scenario
     from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.model.world import World
-    from lcgp_gtsam.montecarlo.api import EvaluationResult, evaluate
+    from lcgp_gtsam.montecarlo.evaluation import EvaluationResult, evaluate
     from lcgp_gtsam.planning.api import plan
     from lcgp_gtsam.planning.result import PlanResult
-    from lcgp_gtsam.report.reproduce import reproduce
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
+    from lcgp_gtsam.report.paper_reproduction import reproduce
     from lcgp_gtsam.study import load_grid, run_study
-    from lcgp_gtsam.verify import check_trajectories
 
 
 def __getattr__(name: str) -> Any:

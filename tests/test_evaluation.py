@@ -12,7 +12,7 @@ from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import localize, measured_pairs
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.montecarlo import PAPER_ENSEMBLE, evaluate
-from lcgp_gtsam.montecarlo import export as export_mod
+from lcgp_gtsam.montecarlo import files as export_mod
 from lcgp_gtsam.montecarlo.metrics import mean_std_ci, path_lengths
 
 FILES = ("errors.csv", "timesteps.csv", "trials.csv", "summary.json", "summary.csv")
@@ -130,7 +130,7 @@ def test_dask_local_cluster_identical_to_serial(tiny, tmp_path):
 # ----------------------------------------------------------------------------- the solver path
 @pytest.mark.parametrize("model", ["gaussian", "lognormal"])
 def test_fast_solver_path_equals_localize(model):
-    """Trial 0 re-solved with estimation.localize from the documented noise draws."""
+    """Trial 0 re-solved with estimation.snapshot from the documented noise draws."""
     scn = make_scenario(model=model, sigma=0.25 if model == "gaussian" else 0.05)
     traj = straight_trajectories(scn, 5)
     res = evaluate(scn, traj, trials=2, seed=5)

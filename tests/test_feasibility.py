@@ -19,7 +19,7 @@ from lcgp_gtsam.estimation.fim import fim_gtsam
 from lcgp_gtsam.io.plan_dir import write_plan
 from lcgp_gtsam.model.scenario import Robot, Scenario
 from lcgp_gtsam.planning import check_feasibility, get_planner, plan
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 ANCHORS = [
     {"name": "a0", "start": [3, 3], "goal": [3, 3], "anchor": True},

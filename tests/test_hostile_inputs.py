@@ -372,7 +372,7 @@ def test_plan_validates_its_arguments():
     ids=["2d", "robots", "no-steps", "nan", "text", "none", "motion"],
 )
 def test_check_trajectories_validates(traj, motion, fld):
-    from lcgp_gtsam.verify import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
     with pytest.raises(InputError) as info:
         check_trajectories(load_scenario("case1"), traj, motion)
@@ -380,7 +380,7 @@ def test_check_trajectories_validates(traj, motion, fld):
 
 
 def test_check_trajectories_rejects_a_non_scenario():
-    from lcgp_gtsam.verify import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
     with pytest.raises(InputError) as info:
         check_trajectories({"name": "x"}, np.zeros((1, 1, 2)))  # type: ignore[arg-type]
@@ -389,7 +389,7 @@ def test_check_trajectories_rejects_a_non_scenario():
 
 @pytest.mark.parametrize("traj", ["abc", None, [[1, 2], [3]], np.zeros((6, 2))])
 def test_evaluate_validates_trajectories(traj):
-    from lcgp_gtsam.montecarlo.api import evaluate
+    from lcgp_gtsam.montecarlo.evaluation import evaluate
 
     with pytest.raises(InputError) as info:
         evaluate(load_scenario("case1"), traj, trials=1)

@@ -18,7 +18,7 @@ from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 
 def lam_min(scn: Scenario, positions: np.ndarray) -> float:

@@ -29,7 +29,7 @@ from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.planner import resolve_anchor_release
 from lcgp_gtsam.planning.roadmap_search.sipp import NoPath
 from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 
 # ----------------------------------------------------------------------------- LC checker

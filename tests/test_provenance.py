@@ -16,13 +16,13 @@ import pytest
 from test_evaluation import make_scenario, straight_trajectories
 
 from lcgp_gtsam import cli
+from lcgp_gtsam._atomic import LOCK_NAME
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import LOCK_NAME
 from lcgp_gtsam.io.plan_dir import load_plan_dir, write_plan
 from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import plan
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 RESULT_FILES = ("errors.csv", "timesteps.csv", "trials.csv", "summary.json", "summary.csv")
 

@@ -10,7 +10,7 @@ import pytest
 
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.io.plan_dir import load_plan_dir
-from lcgp_gtsam.report.reproduce import paper_table
+from lcgp_gtsam.report.paper_reproduction import paper_table
 
 
 @pytest.fixture(scope="module")
@@ -162,8 +162,8 @@ def test_table_time_is_the_same_from_a_fresh_and_a_reloaded_plan(tmp_path, case_
     from lcgp_gtsam.io.plan_dir import load_plan_result, write_plan
     from lcgp_gtsam.model.schema import load_scenario
     from lcgp_gtsam.planning import plan
-    from lcgp_gtsam.report.reproduce import _row
-    from lcgp_gtsam.verify import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
+    from lcgp_gtsam.report.paper_reproduction import _row
 
     scn = load_scenario(case_files[1])
     res = plan(scn, "astar")

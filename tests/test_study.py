@@ -11,8 +11,8 @@ import pytest
 
 from lcgp_gtsam import InputError, evaluate, load_scenario, plan
 from lcgp_gtsam.cli.main import main
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 from lcgp_gtsam.study import TIME_COLUMNS, load_grid, parse_grid, run_study
-from lcgp_gtsam.verify import check_trajectories
 
 #: Two plans (LCGP and A* on case 1 at beta = 0.5), two seeds each.
 TINY = """

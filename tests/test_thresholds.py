@@ -14,7 +14,7 @@ import pytest
 
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning import plan
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 R = 0.2  # robot radius
 EPS = 1e-4  # far above the checker's round-off tolerance, far below any real margin

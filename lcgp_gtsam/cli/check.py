@@ -44,7 +44,7 @@ def plan_motion(planner: str | None) -> Literal["roadmap", "continuous"]:
 @command("check", "independently verify a plan directory (geometry, collisions, LC)", _check_args)
 def cmd_check(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import load_plan_dir
-    from lcgp_gtsam.verify import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
     scn, traj, meta = load_plan_dir(args.plan_dir)
     motion: Literal["roadmap", "continuous"]

@@ -3,7 +3,7 @@
     lcgp export DIR --format tum|csv --out OUT_DIR [--dt SECONDS]
 
 DIR is a plan folder (``lcgp plan``) or a localize result folder (``lcgp localize``); the
-formats are in docs/export.md and :mod:`lcgp_gtsam.io.export`.
+formats are in docs/export.md and :mod:`lcgp_gtsam.io.tum`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ logger = logging.getLogger(__name__)
 
 
 def _export_args(p: argparse.ArgumentParser) -> None:
-    from lcgp_gtsam.io.export import EXPORT_FORMATS
+    from lcgp_gtsam.io.tum import EXPORT_FORMATS
 
     p.add_argument(
         "source", metavar="DIR", help="plan folder (lcgp plan) or localize result folder"
@@ -44,7 +44,7 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_export(args: argparse.Namespace) -> int:
     from lcgp_gtsam.errors import InputError
-    from lcgp_gtsam.io.export import check_dt, export_positions
+    from lcgp_gtsam.io.tum import check_dt, export_positions
 
     dt = None if args.dt is None else check_dt(args.dt, "--dt")
     try:

@@ -166,8 +166,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise InputError("--scenario", "required (or --dataset)")
     if not args.ranges:
         raise InputError("--ranges", "required (or --dataset)")
+    from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.estimation.log_localization import localize_log
-    from lcgp_gtsam.io.atomic import replace_dir
     from lcgp_gtsam.io.range_log import read_log_csv
     from lcgp_gtsam.model.schema import load_scenario
 
@@ -288,7 +288,7 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lcgp_gtsam.io.atomic import replace_dir
+    from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.io.plan_dir import load_plan_dir
     from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
     from lcgp_gtsam.model.noise import RangeNoise

@@ -184,8 +184,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def is_localization_dir(directory: Path) -> bool:
     """A localize result folder: estimates.csv, and no trajectories.csv of a plan."""
-    from lcgp_gtsam.io.export import ESTIMATES
     from lcgp_gtsam.io.plan_dir import TRAJECTORIES
+    from lcgp_gtsam.io.tum import ESTIMATES
 
     return (directory / ESTIMATES).is_file() and not (directory / TRAJECTORIES).is_file()
 
@@ -195,8 +195,8 @@ def localization_scenario(directory: Path, given: str | None) -> Any:
     ``scenario`` its summary.json records (a file or bundled name)."""
     import json
 
-    from lcgp_gtsam.io.export import SUMMARY
     from lcgp_gtsam.io.plan_dir import SCENARIO
+    from lcgp_gtsam.io.tum import SUMMARY
     from lcgp_gtsam.model.schema import load_scenario
 
     if given is not None:
@@ -217,7 +217,7 @@ def localization_scenario(directory: Path, given: str | None) -> Any:
 
 def plot_localization(args: argparse.Namespace) -> int:
     """``lcgp plot`` of a localize result folder: figures/localization.FMT."""
-    from lcgp_gtsam.io.export import ESTIMATES, read_estimates
+    from lcgp_gtsam.io.tum import ESTIMATES, read_estimates
     from lcgp_gtsam.report.localization_figure import localization_figure
 
     directory = Path(args.plan_dir)

@@ -160,7 +160,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace, planners: list[str] | None, bounds: list[float]) -> Any:
-    from lcgp_gtsam.report.reproduce import reproduce
+    from lcgp_gtsam.report.paper_reproduction import reproduce
 
     return reproduce(
         args.out,

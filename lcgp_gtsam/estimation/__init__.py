@@ -17,7 +17,6 @@ from lcgp_gtsam.estimation.graph import (
     robot_of_key,
 )
 from lcgp_gtsam.estimation.lc import IncrementalLCChecker
-from lcgp_gtsam.estimation.localize import localize
 from lcgp_gtsam.estimation.localizer import (
     LMSettings,
     LocalizationResult,
@@ -26,6 +25,7 @@ from lcgp_gtsam.estimation.localizer import (
 )
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
 from lcgp_gtsam.estimation.smoother import TrajectoryEstimate, smooth_trajectory
+from lcgp_gtsam.estimation.snapshot import localize
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 

@@ -163,13 +163,13 @@ def _replaceable(d: Path) -> bool:
 def write_plan(directory: str | Path, result: Any, scenario_text: str | None = None) -> Path:
     """Write a ``PlanResult`` as a plan directory; returns the directory.
 
-    The folder is written atomically (:func:`lcgp_gtsam.io.atomic.replace_dir`): it holds the
+    The folder is written atomically (:func:`lcgp_gtsam._atomic.replace_dir`): it holds the
     complete new plan or, after a failure or an interrupt, the complete old one. Replacing a
     plan directory removes what else it held (:func:`stale_results`: evaluations of the old
     plan); a folder that is not empty and holds no plan is refused, so that nothing unrelated
     is deleted. plan.json carries the plan's ``fingerprint`` (:func:`plan_fingerprint`).
     """
-    from lcgp_gtsam.io.atomic import replace_dir
+    from lcgp_gtsam._atomic import replace_dir
 
     out = Path(directory)
     if not _replaceable(out):
@@ -179,7 +179,7 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
             "empty folder, so that nothing unrelated in it is replaced",
         )
     if out.is_dir():
-        from lcgp_gtsam.io.atomic import FolderLock
+        from lcgp_gtsam._atomic import FolderLock
 
         for sub in (out, *(p for p in out.iterdir() if p.is_dir())):
             holder = FolderLock(sub).holder()

@@ -6,7 +6,7 @@ Metric definitions are in :mod:`lcgp_gtsam.montecarlo.metrics`, the trial maths 
 :mod:`lcgp_gtsam.montecarlo.trials`, where the trials run in :mod:`lcgp_gtsam.montecarlo.executors`.
 """
 
-from lcgp_gtsam.montecarlo.api import EvaluationResult, assemble, evaluate
+from lcgp_gtsam.montecarlo.evaluation import EvaluationResult, assemble, evaluate
 from lcgp_gtsam.montecarlo.trials import (
     INITS,
     PAPER_ENSEMBLE,

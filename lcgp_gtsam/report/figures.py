@@ -48,7 +48,7 @@ from lcgp_gtsam.report.canvas import atomic_path, new_figure, save_figure
 from lcgp_gtsam.report.drawing import ROBOT_COLOR, draw_world
 
 if TYPE_CHECKING:
-    from lcgp_gtsam.montecarlo.api import EvaluationResult
+    from lcgp_gtsam.montecarlo.evaluation import EvaluationResult
 
 logger = logging.getLogger(__name__)
 

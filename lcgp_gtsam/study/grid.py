@@ -483,7 +483,7 @@ def _plan_config(
 
 
 def _fingerprint(config: PlanConfig, spec: Any, evaluation: dict[str, Any], seed: int) -> str:
-    from lcgp_gtsam.montecarlo.api import RESULTS_FORMAT
+    from lcgp_gtsam.montecarlo.evaluation import RESULTS_FORMAT
     from lcgp_gtsam.planning.registry import rules_preset
 
     preset = {k: v for k, v in rules_preset(config.rules).items() if spec.has_option(k)}

@@ -104,7 +104,7 @@ def run_plan_task(task: PlanTask) -> PlanOutcome:
     """Plan, check and evaluate (serially: the parallelism is across tasks)."""
     from lcgp_gtsam.montecarlo import evaluate
     from lcgp_gtsam.planning import get_planner
-    from lcgp_gtsam.verify import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
     cfg = task.config
     res = plan_config(cfg)

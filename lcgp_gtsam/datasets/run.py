@@ -3,7 +3,7 @@
 :func:`localize_dataset` loads the dataset (:func:`~lcgp_gtsam.datasets.plaza.load_plaza`),
 runs :func:`~lcgp_gtsam.estimation.range_slam.solve_range_slam` with the beacons as anchors and
 only the initial ground-truth pose as input, and writes ``DIR`` atomically
-(:func:`~lcgp_gtsam.io.atomic.replace_dir`):
+(:func:`~lcgp_gtsam._atomic.replace_dir`):
 
 - ``estimates.csv``: ``t,x,y`` at the ground-truth time stamps (seconds, as in ``GT``);
 - ``summary.json``: RMSE against the ground truth, the dead-reckoning RMSE, the estimated
@@ -213,7 +213,7 @@ def localize_dataset(
     """
     from tqdm.auto import tqdm
 
-    from lcgp_gtsam.io.atomic import replace_dir
+    from lcgp_gtsam._atomic import replace_dir
 
     slam_settings = dataset_settings(**settings)
     data = load_plaza(name)

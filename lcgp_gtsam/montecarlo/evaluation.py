@@ -2,7 +2,7 @@
 
 The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), where they run from
 :mod:`lcgp_gtsam.montecarlo.executors`, the definitions from :mod:`lcgp_gtsam.montecarlo.metrics`,
-the files from :mod:`lcgp_gtsam.montecarlo.export`. Whatever runs the trials, the result is
+the files from :mod:`lcgp_gtsam.montecarlo.files`. Whatever runs the trials, the result is
 assembled from per-trial arrays in trial order, so 1 worker, N workers, a Dask cluster and an
 interrupted-then-resumed run give identical output.
 """
@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
-from lcgp_gtsam.io.atomic import FolderLock
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario
@@ -42,7 +42,7 @@ from lcgp_gtsam.montecarlo.executors import (
     run_processes,
     run_serial,
 )
-from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
+from lcgp_gtsam.montecarlo.files import ChunkStore, write_outputs
 from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
 from lcgp_gtsam.montecarlo.trajectory_trials import check_estimator

@@ -49,9 +49,9 @@ from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import get_planner, plan
 from lcgp_gtsam.planning.registry import planners as registered_planners
 from lcgp_gtsam.planning.registry import rules_preset
-from lcgp_gtsam.study.executors import run_tasks
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
+from lcgp_gtsam.study.dispatch import run_tasks
 from lcgp_gtsam.study.tasks import outcome_columns, summary_stat
-from lcgp_gtsam.verify import check_trajectories
 
 #: E-optimality bounds of the case-3 trade-off study.
 DEFAULT_TRADEOFF = (0.0, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)

@@ -6,7 +6,7 @@ A source folder is one of
     plan folder          scenario.yaml + trajectories.csv (+ plan.json), as ``lcgp plan`` writes
     localization folder  estimates.csv (+ summary.json), as ``lcgp localize`` writes
 
-and the export folder, written atomically (:func:`lcgp_gtsam.io.atomic.replace_dir`), holds
+and the export folder, written atomically (:func:`lcgp_gtsam._atomic.replace_dir`), holds
 
     <robot>.tum          (format tum) one file per robot: ``timestamp x y z qx qy qz qw``
     positions.csv        (format csv) ``robot,t,time,x,y,z`` for every robot
@@ -411,8 +411,8 @@ def export_positions(
             "exists and is not an earlier export (no summary.json of lcgp export); give a new "
             "or empty folder, so that nothing unrelated in it is replaced",
         )
+    from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam import __version__
-    from lcgp_gtsam.io.atomic import replace_dir
 
     frame = src.frame
     files: dict[str, str] = {}

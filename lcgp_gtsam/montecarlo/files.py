@@ -12,7 +12,7 @@ is unreadable or carries other fingerprints, and runs only the missing trials; b
 k depends on (seed, k) alone and the final tables are computed from the assembled arrays, the
 final files are byte-identical to an uninterrupted run. The chunk files can be deleted once
 the run has finished. While an evaluation writes OUT it holds the lock file ``OUT/.lcgp.lock``
-(:class:`lcgp_gtsam.io.atomic.FolderLock`): a second evaluation into the same folder is refused.
+(:class:`lcgp_gtsam._atomic.FolderLock`): a second evaluation into the same folder is refused.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._atomic import atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.montecarlo.trials import ChunkResult
 
 CHUNK_DIR = "chunks"
