@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError, LCGPError, ScenarioError
 
 _LAZY = {

@@ -33,7 +33,7 @@ ESTIMATES = "estimates.csv"
 
 
 def _versions() -> dict[str, str | None]:
-    from lcgp_gtsam import __version__
+    from lcgp_gtsam._version import __version__
 
     out: dict[str, str | None] = {"python": platform.python_version(), "lcgp_gtsam": __version__}
     for name in ("gtsam", "numpy", "scipy", "pandas"):

@@ -107,7 +107,7 @@ def _load_plugins() -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     _load_plugins()
-    from lcgp_gtsam import __version__
+    from lcgp_gtsam._version import __version__
 
     parser = _Parser(
         prog="lcgp",

@@ -412,7 +412,7 @@ def export_positions(
             "or empty folder, so that nothing unrelated in it is replaced",
         )
     from lcgp_gtsam._atomic import replace_dir
-    from lcgp_gtsam import __version__
+    from lcgp_gtsam._version import __version__
 
     frame = src.frame
     files: dict[str, str] = {}

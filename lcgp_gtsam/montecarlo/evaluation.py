@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam._atomic import FolderLock
-from lcgp_gtsam import __version__
+from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint

@@ -32,7 +32,7 @@ from typing import Any
 import pandas as pd
 
 from lcgp_gtsam._atomic import LOCK_NAME, FolderLock, atomic_write_text
-from lcgp_gtsam import __version__
+from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.montecarlo.files import csv_text, json_ready
 from lcgp_gtsam.study.dispatch import run_tasks
