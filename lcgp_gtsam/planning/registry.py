@@ -45,7 +45,7 @@ MOTIONS: tuple[str, ...] = ("roadmap", "continuous")
 
 #: The modules that register the built-in planners, in the order the planners are listed.
 _BUILTIN_MODULES = (
-    "lcgp_gtsam.planning.roadmap_search.planner",
+    "lcgp_gtsam.planning.roadmap_search.specs",
     "lcgp_gtsam.planning.baselines.rrt",
     "lcgp_gtsam.planning.baselines.potential_field",
 )
