@@ -25,34 +25,16 @@ for all estimators. ``iterations``: the batch solve's LM iterations at every tim
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.estimation.smoother import first_determined, smooth_trajectory
 from lcgp_gtsam.montecarlo.odometry import simulate_odometry
-from lcgp_gtsam.montecarlo.trials import TrialSetup
+from lcgp_gtsam.montecarlo.trial_setup import TrajectoryOptions, TrialSetup
 
 #: The estimators of ``evaluate``: per-timestep MAP (the paper's), batch smoothing, ISAM2.
 ESTIMATORS: tuple[str, ...] = ("snapshot", "smoothing", "isam2")
-#: The smoother method of each trajectory estimator.
-SMOOTHER_METHOD = {"smoothing": "batch", "isam2": "isam2"}
-
-
-@dataclass(frozen=True)
-class TrajectoryOptions:
-    """What a trajectory setup adds to a :class:`TrialSetup`: the estimator, the odometry
-    noise sigma and, from the true positions, the smoother's (T, n) ``first_determined``."""
-
-    estimator: str
-    odometry_sigma: float
-    determined_from: np.ndarray
-
-    @property
-    def method(self) -> str:
-        return SMOOTHER_METHOD[self.estimator]
 
 
 def check_estimator(estimator: object) -> str:

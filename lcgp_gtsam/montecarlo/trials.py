@@ -41,8 +41,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -55,9 +54,7 @@ from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus, Loca
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.montecarlo.line_of_sight import blocked_pairs
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA
-
-if TYPE_CHECKING:
-    from lcgp_gtsam.montecarlo.trajectory_trials import TrajectoryOptions
+from lcgp_gtsam.montecarlo.trial_setup import ChunkResult, TrialSetup
 
 INITS = ("truth", "previous", "perturbed")
 #: The MAP solvers of the trials: GTSAM per solve (the reference, the default) or the batched
@@ -67,65 +64,6 @@ SOLVERS = ("gtsam", "batched")
 PAPER_ENSEMBLE = 10
 #: Per-process solvers kept at once (one per setup; evaluations of a few plans at a time).
 _CACHE_SIZE = 4
-
-
-@dataclass(frozen=True)
-class TrialSetup:
-    """Everything a worker needs to run trials: plain numpy data, cheap to pickle once.
-
-    ``positions`` (T, n, d) true positions; ``pairs``/``lengths``/``sigmas`` the measured pairs
-    of all timesteps concatenated, timestep t at ``offsets[t]:offsets[t+1]``; ``lambda_min`` and
-    ``trace_inv`` (T,) the FIM measures of every timestep (:func:`fim_profile`); ``singular[t]``
-    whether F_t is singular (no solve then); ``steps`` the evaluated timesteps. ``token`` is a
-    content hash, the key of the per-process cache of GTSAM objects. ``solver`` one of
-    :data:`SOLVERS`.
-    """
-
-    token: str
-    positions: np.ndarray
-    anchors: np.ndarray
-    offsets: np.ndarray
-    pairs: np.ndarray
-    lengths: np.ndarray
-    sigmas: np.ndarray
-    noise: RangeNoise
-    lambda_min: np.ndarray
-    trace_inv: np.ndarray
-    singular: np.ndarray
-    steps: np.ndarray
-    init: str
-    init_sigma: float
-    ensemble: int
-    solver: str = "gtsam"
-    #: The estimator's range model when it is not the one matched to ``noise`` (else None).
-    range_model: RangeModel | None = None
-    #: (sum_t E_t,) NLOS mask of the measured pairs, when the noise has NLOS effects.
-    blocked: np.ndarray | None = None
-    #: The trajectory estimator's options (None: snapshot, the per-timestep Localizer).
-    trajectory: TrajectoryOptions | None = None
-
-    @property
-    def nonanchors(self) -> np.ndarray:
-        return np.flatnonzero(~self.anchors)
-
-    @property
-    def dimension(self) -> int:
-        return int(self.positions.shape[2])
-
-
-@dataclass
-class ChunkResult:
-    """Raw output of some trials: what a chunk file stores and what the metrics are made from.
-
-    ``estimates`` (k, S, m, d): non-anchor estimates at the S evaluated timesteps (NaN when not
-    localized); ``status`` (k, S) int8 :attr:`LocalizationStatus.code` values; ``iterations``
-    (k, S) LM iterations (summed over the ensemble).
-    """
-
-    trials: np.ndarray
-    estimates: np.ndarray
-    status: np.ndarray
-    iterations: np.ndarray
 
 
 def _fingerprint(*arrays: np.ndarray, extra: str = "") -> str:
