@@ -58,7 +58,7 @@ CASES = {
 
 def load_or_plan(plans: Path) -> dict[int, tuple]:
     """(scenario, trajectories) per case; plans with LCGP what is not in ``plans`` yet."""
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
 
     out = {}

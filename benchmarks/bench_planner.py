@@ -19,7 +19,7 @@ import argparse
 from typing import Any
 
 from lcgp_gtsam.model.bundled import PAPER_CASES
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.planning import get_planner, plan, planners
 from lcgp_gtsam.planning.trajectory_check import check_trajectories
 

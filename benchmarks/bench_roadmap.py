@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from lcgp_gtsam.model.roadmap import build_roadmap
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.model.world import World
 
 DATA = Path(__file__).resolve().parent.parent / "data" / "scenarios"

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.trajectory_check import check_trajectories
 

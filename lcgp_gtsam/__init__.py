@@ -24,7 +24,7 @@ from lcgp_gtsam.errors import InputError, LCGPError, ScenarioError
 
 _LAZY = {
     "Scenario": "lcgp_gtsam.model.scenario",
-    "load_scenario": "lcgp_gtsam.model.schema",
+    "load_scenario": "lcgp_gtsam.model.scenario",
     "bundled_scenarios": "lcgp_gtsam.model.bundled",
     "LocalizabilityConstraint": "lcgp_gtsam.model.constraints",
     "RangeNoise": "lcgp_gtsam.model.noise",
@@ -88,8 +88,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.scenario import Scenario
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import Scenario, load_scenario
     from lcgp_gtsam.model.world import World
     from lcgp_gtsam.montecarlo.evaluation import EvaluationResult, evaluate
     from lcgp_gtsam.planning.api import plan

@@ -14,8 +14,7 @@ import pytest
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.model.noise import RangeNoise
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan, planners
 from lcgp_gtsam.planning.baselines.potential_field import lambda_min_gradient
 

@@ -16,8 +16,7 @@ from lcgp_gtsam import cli
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LMSettings, Localizer
 from lcgp_gtsam.io.plan_dir import write_trajectories
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.montecarlo.batched import solve_range_batch
 

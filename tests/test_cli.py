@@ -17,7 +17,7 @@ from test_figures import scenario_3d
 from lcgp_gtsam.cli.main import COMMANDS, build_parser, main
 from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.model.bundled import PAPER_CASES, bundled_scenarios
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -18,7 +18,7 @@ from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_fingerprint
 from lcgp_gtsam.io.tum import export_positions, safe_file_stems
-from lcgp_gtsam.model.schema import load_scenario, parse_scenario
+from lcgp_gtsam.model.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE1 = ROOT / "data" / "scenarios" / "case1-rectangle-6robots.yaml"

@@ -455,7 +455,7 @@ def test_obstacle_bands_merge_where_they_overlap():
 
 
 def test_real_astar_plan_violations_match_lambda_min(case_files, tmp_path):
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
 
     scn = load_scenario(case_files[2])

@@ -19,8 +19,8 @@ from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.model.bundled import find_bundled
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import MAX_ROBOTS, load_scenario, parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario, parse_scenario
+from lcgp_gtsam.model.schema import MAX_ROBOTS
 
 CASE1 = yaml.safe_load(find_bundled("case1").read_text(encoding="utf-8"))
 

@@ -12,7 +12,7 @@ from matplotlib.patches import Ellipse
 
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.report.localization_figure import covariance_ellipse, localization_figure
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

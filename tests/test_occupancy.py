@@ -112,7 +112,7 @@ def test_valid_sets_with_tables_and_reachable_batches_equal_plain_and_gtsam(case
     with the definition: separation, a planned robot in range, lambda_min of the GTSAM FIM."""
     from lcgp_gtsam.estimation.fim import fim_gtsam
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
     from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
 
@@ -165,7 +165,7 @@ def test_reachable_batches_are_forward_reachability_and_cover_every_search_quest
     """R_k (the batches of ValidSets) is forward reachability through the valid sets, computed
     independently here from plain validity; and the search never asks outside of it."""
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning.prioritized import resolve_order
     from lcgp_gtsam.planning.roadmap_search.planner import resolve_anchor_release
     from lcgp_gtsam.planning.roadmap_search.validity import ValidSets

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 
 STARTS_2_3 = "(2,2) (2,4) (4,2) (4,4) (6,4) (6,6) (8,6) (8,8)"
 GOALS_2_3 = "(26,27) (26,29) (28,27) (28,29) (30,29) (30,31) (32,31) (32,33)"

@@ -11,8 +11,7 @@ from hypothesis import strategies as st
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_gtsam
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy

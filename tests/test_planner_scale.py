@@ -20,8 +20,7 @@ from lcgp_gtsam.estimation.lc import IncrementalLCChecker
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.roadmap import build_roadmap
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search import sweep

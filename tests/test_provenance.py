@@ -19,7 +19,7 @@ from lcgp_gtsam import cli
 from lcgp_gtsam._atomic import LOCK_NAME
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.plan_dir import load_plan_dir, write_plan
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.trajectory_check import check_trajectories

@@ -14,8 +14,7 @@ from lcgp_gtsam.estimation.graph import measured_pairs, pair_distances
 from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
 from lcgp_gtsam.model.noise import DEFAULT_ROBUST_K, RangeModel, RangeNoise
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 
 # a well-conditioned hand-made network: 4 anchors on a square, 3 robots inside
 POS = np.array([[0, 0], [10, 0], [10, 10], [0, 10], [4, 5], [6, 3], [3, 8.0]])

@@ -17,8 +17,7 @@ import pytest
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.roadmap import build_roadmap
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import (
     Deadline,
     OptionSpec,

@@ -160,7 +160,7 @@ def test_table_time_is_the_same_from_a_fresh_and_a_reloaded_plan(tmp_path, case_
     """A resumed run reads plan.json (timings at 6 decimals): the table must not change by a
     double rounding (0.12344999 -> 0.1234 directly, 0.12345 -> 0.1235 through the file)."""
     from lcgp_gtsam.io.plan_dir import load_plan_result, write_plan
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
     from lcgp_gtsam.planning.trajectory_check import check_trajectories
     from lcgp_gtsam.report.paper_reproduction import _row

@@ -10,8 +10,7 @@ import pytest
 
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import ScenarioError
-from lcgp_gtsam.model.scenario import Scenario, ScenarioWarning
-from lcgp_gtsam.model.schema import load_scenario, parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, ScenarioWarning, load_scenario, parse_scenario
 
 HERE = Path(__file__).resolve().parent
 BAD = sorted((HERE / "bad_scenarios").glob("*.yaml"))

@@ -22,8 +22,7 @@ from lcgp_gtsam.io.range_log import (
     simulate_odometry,
     simulate_range_log,
 )
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 
 SCENARIO = {
     "name": "unicycle-log",

@@ -9,7 +9,7 @@ import sys
 SCRIPT = """
 import json
 from lcgp_gtsam.estimation import fim_kernel, lc_kernel
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.planning.registry import get_planner
 from lcgp_gtsam.planning.roadmap_search import sweep_kernel
 from lcgp_gtsam.planning.warmup import warm_up

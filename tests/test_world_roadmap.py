@@ -9,8 +9,7 @@ import pytest
 import shapely
 
 from lcgp_gtsam.model.roadmap import build_roadmap, halton_samples
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.model.world import World
 
 HERE = Path(__file__).resolve().parent

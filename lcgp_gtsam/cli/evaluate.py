@@ -173,7 +173,7 @@ def _float(value: str, name: str) -> float:
 def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
     """(scenario, trajectories, default output directory) from DIR or --scenario/--trajectories."""
     from lcgp_gtsam.io.plan_dir import load_plan_dir, read_trajectories
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     if args.plan_dir is not None:
         if args.scenario or args.trajectories:

@@ -169,7 +169,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.estimation.log_localization import localize_log
     from lcgp_gtsam.io.range_log import read_log_csv
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     out = Path(args.out)
     _check_out(out, LOCALIZE_KIND)

@@ -198,7 +198,7 @@ def max_guarantee_line(info: dict[str, Any]) -> str:
 )
 def cmd_plan(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import stale_results, write_plan
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import get_planner, plan
 
     spec = get_planner(args.planner, field="--planner")

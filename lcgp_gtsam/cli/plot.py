@@ -197,7 +197,7 @@ def localization_scenario(directory: Path, given: str | None) -> Any:
 
     from lcgp_gtsam.io.plan_dir import SCENARIO
     from lcgp_gtsam.io.tum import SUMMARY
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     if given is not None:
         return load_scenario(given)

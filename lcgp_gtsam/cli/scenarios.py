@@ -21,7 +21,7 @@ def _scenarios_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_scenarios(args: argparse.Namespace) -> int:
     from lcgp_gtsam.model.bundled import bundled_scenarios, scenario_aliases
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     files = bundled_scenarios()
     alias_of = {full: short for short, full in scenario_aliases().items()}

@@ -68,7 +68,7 @@ def _show_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_show(args: argparse.Namespace) -> int:
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.report.drawing import scenario_figure
 
     out = output_path(args.output, args.format)

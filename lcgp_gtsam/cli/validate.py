@@ -22,7 +22,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     import networkx as nx
 
     from lcgp_gtsam.model.roadmap import build_roadmap
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning.feasibility import check_feasibility
 
     scn = load_scenario(args.scenario)

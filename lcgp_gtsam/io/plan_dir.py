@@ -21,8 +21,8 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
-from lcgp_gtsam.model.scenario import AXES, Scenario
-from lcgp_gtsam.model.schema import load_scenario, show
+from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
+from lcgp_gtsam.model.schema import show
 
 TRAJECTORIES = "trajectories.csv"
 PLAN = "plan.json"

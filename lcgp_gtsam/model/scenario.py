@@ -1,23 +1,58 @@
 """The scenario: everything a planning problem is made of, validated once, then immutable.
 
-These are the value types (obstacles, robots, roadmap settings, the scenario). They are built
-only through the schema (:mod:`lcgp_gtsam.model.schema`): ``load_scenario`` for YAML files and
-bundled names, ``Scenario.from_dict`` for plain data, so every scenario in memory is valid.
+``load_scenario`` reads YAML files and bundled names, ``Scenario.from_dict`` plain data; both
+validate through the schema (:mod:`lcgp_gtsam.model.schema`), so every scenario in memory is
+valid. The parts (obstacles, robots, roadmap settings) are in
+:mod:`lcgp_gtsam.model.scenario_parts`.
 """
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from lcgp_gtsam.errors import ScenarioError
+from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.scenario_parts import (
+    AXES,
+    Circle,
+    CircleRow,
+    Obstacle,
+    Polygon,
+    RoadmapSettings,
+    Robot,
+    ScenarioWarning,
+)
+from lcgp_gtsam.model.schema import (
+    _SafeLoader,
+    _YAMLLimit,
+    check_scenario_geometry,
+    scenario_fields,
+    show,
+)
 
-AXES = ("x", "y", "z")
+__all__ = [
+    "AXES",
+    "Circle",
+    "CircleRow",
+    "Obstacle",
+    "Polygon",
+    "RoadmapSettings",
+    "Robot",
+    "Scenario",
+    "ScenarioWarning",
+    "load_scenario",
+    "noise_to_dict",
+    "parse_scenario",
+]
 
 
 def noise_to_dict(noise: RangeNoise) -> dict[str, Any]:
@@ -36,103 +71,6 @@ def noise_to_dict(noise: RangeNoise) -> dict[str, Any]:
     if noise.nlos_bias != d.nlos_bias or noise.nlos_sigma_scale != d.nlos_sigma_scale:
         out["nlos"] = {"bias": noise.nlos_bias, "sigma_scale": noise.nlos_sigma_scale}
     return out
-
-
-class ScenarioWarning(UserWarning):
-    """A scenario that is usable but outside what the paper's theory assumes."""
-
-
-# ---------------------------------------------------------------------------------------------
-# Obstacles: kept as the user wrote them (so a scenario round-trips), expanded to shapely shapes.
-
-
-@dataclass(frozen=True)
-class Circle:
-    """A disc obstacle (a vertical cylinder in 3-D)."""
-
-    center: tuple[float, float]
-    radius: float
-
-    def circles(self) -> list[tuple[float, float, float]]:
-        return [(self.center[0], self.center[1], self.radius)]
-
-    def polygons(self) -> list[tuple[tuple[float, float], ...]]:
-        return []
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"circle": {"center": list(self.center), "radius": self.radius}}
-
-
-@dataclass(frozen=True)
-class CircleRow:
-    """``count`` discs with centres spaced like ``numpy.linspace(start, stop, count)``: a wall."""
-
-    start: tuple[float, float]
-    stop: tuple[float, float]
-    count: int
-    radius: float
-
-    def circles(self) -> list[tuple[float, float, float]]:
-        xs = np.linspace(self.start[0], self.stop[0], self.count)
-        ys = np.linspace(self.start[1], self.stop[1], self.count)
-        return [(float(x), float(y), self.radius) for x, y in zip(xs, ys, strict=True)]
-
-    def polygons(self) -> list[tuple[tuple[float, float], ...]]:
-        return []
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "circle_row": {
-                "from": list(self.start),
-                "to": list(self.stop),
-                "count": self.count,
-                "radius": self.radius,
-            }
-        }
-
-
-@dataclass(frozen=True)
-class Polygon:
-    """A simple polygon obstacle (a vertical prism in 3-D)."""
-
-    points: tuple[tuple[float, float], ...]
-
-    def circles(self) -> list[tuple[float, float, float]]:
-        return []
-
-    def polygons(self) -> list[tuple[tuple[float, float], ...]]:
-        return [self.points]
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"polygon": {"points": [list(p) for p in self.points]}}
-
-
-Obstacle = Circle | CircleRow | Polygon
-
-
-@dataclass(frozen=True)
-class Robot:
-    """One robot: where it starts, where it must end, and whether it knows its position."""
-
-    name: str
-    start: tuple[float, ...]
-    goal: tuple[float, ...]
-    anchor: bool = False
-
-
-@dataclass(frozen=True)
-class RoadmapSettings:
-    """Halton roadmap parameters (paper section V: 850 samples, edges under 2 m, 9 neighbors).
-
-    ``margin`` shrinks the sampling box inside the bounds (the paper samples [0.1, 34.9]^2).
-    ``scramble`` uses a seeded, scrambled Halton sequence instead of the plain one.
-    """
-
-    samples: int = 850
-    max_edge: float = 2.0
-    neighbors: int = 9
-    margin: float = 0.1
-    scramble: bool = False
 
 
 @dataclass(frozen=True)
@@ -257,6 +195,51 @@ class Scenario:
     @classmethod
     def from_dict(cls, data: Any, *, source: str = "scenario") -> Scenario:
         """Validate plain data and build a scenario; ``ScenarioError`` on the first problem."""
-        from lcgp_gtsam.model.schema import scenario_from_data  # the schema builds this class
+        scenario = cls(**scenario_fields(data, source=source))
+        check_scenario_geometry(scenario, source=source)
+        return scenario
 
-        return scenario_from_data(data, source=source)
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario: a YAML file, or the name of a bundled one (``case3``).
+
+    A path that exists is always read as a file; otherwise a bundled scenario of that name
+    (see ``lcgp scenarios`` / :func:`lcgp_gtsam.model.bundled.bundled_scenarios`) is loaded.
+    """
+    src = str(path)
+    p = Path(path)
+    if not p.exists():
+        bundled = find_bundled(src) if isinstance(path, str) else None
+        if bundled is None:
+            names = [*scenario_aliases(), *bundled_scenarios()]
+            close = difflib.get_close_matches(src, names, n=1)
+            hint = f" (did you mean the bundled scenario {close[0]!r}?)" if close else ""
+            raise ScenarioError(src, f"no such file or bundled scenario{hint}")
+        return parse_scenario(bundled.read_text(encoding="utf-8"), source=src)
+    if p.is_dir():
+        raise ScenarioError(src, "is a directory, expected a scenario YAML file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(src, f"cannot be read ({exc.__class__.__name__})") from None
+    return parse_scenario(text, source=src)
+
+
+def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
+    """Parse YAML text into a validated scenario."""
+    if not text.strip():
+        raise ScenarioError(source, "file is empty")
+    try:
+        data = yaml.load(text, Loader=_SafeLoader)  # a SafeLoader subclass
+    except _YAMLLimit as exc:
+        raise ScenarioError(exc.field or source, exc.problem) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "syntax error"
+        raise ScenarioError(source, f"not valid YAML{where}: {problem}") from None
+    except (ValueError, OverflowError) as exc:  # e.g. an impossible !!timestamp
+        raise ScenarioError(source, f"not valid YAML: {show(str(exc))}") from None
+    if data is None:
+        raise ScenarioError(source, "file is empty")
+    return Scenario.from_dict(data, source=source)

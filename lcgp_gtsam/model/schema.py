@@ -13,7 +13,6 @@ import math
 import reprlib
 import warnings
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,7 +21,6 @@ import yaml
 from scipy.spatial import cKDTree
 
 from lcgp_gtsam.errors import ScenarioError
-from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import (
     BIAS_ESTIMATIONS,
@@ -32,7 +30,7 @@ from lcgp_gtsam.model.noise import (
     RangeModel,
     RangeNoise,
 )
-from lcgp_gtsam.model.scenario import (
+from lcgp_gtsam.model.scenario_parts import (
     AXES,
     Circle,
     CircleRow,
@@ -40,9 +38,9 @@ from lcgp_gtsam.model.scenario import (
     Polygon,
     RoadmapSettings,
     Robot,
-    Scenario,
     ScenarioWarning,
 )
+from lcgp_gtsam.model.world import World
 
 #: Old names of the constraint keys, still read: e_optimality is e_bound, a_optimality a_bound.
 LEGACY_CONSTRAINT_KEYS = ("e_optimality", "a_optimality")
@@ -163,54 +161,15 @@ class _SafeLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def scenario_from_data(data: Any, *, source: str = "scenario") -> Scenario:
-    """Validate plain data (what a scenario YAML file holds) and build the scenario."""
+def scenario_fields(data: Any, *, source: str = "scenario") -> dict[str, Any]:
+    """Validate plain data (what a scenario YAML file holds): the scenario's fields, each a
+    value type, for ``Scenario(**fields)``; then :func:`check_scenario_geometry`."""
     return _Parser(source).scenario(data)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Load and validate a scenario: a YAML file, or the name of a bundled one (``case3``).
-
-    A path that exists is always read as a file; otherwise a bundled scenario of that name
-    (see ``lcgp scenarios`` / :func:`lcgp_gtsam.model.bundled.bundled_scenarios`) is loaded.
-    """
-    src = str(path)
-    p = Path(path)
-    if not p.exists():
-        bundled = find_bundled(src) if isinstance(path, str) else None
-        if bundled is None:
-            names = [*scenario_aliases(), *bundled_scenarios()]
-            close = difflib.get_close_matches(src, names, n=1)
-            hint = f" (did you mean the bundled scenario {close[0]!r}?)" if close else ""
-            raise ScenarioError(src, f"no such file or bundled scenario{hint}")
-        return parse_scenario(bundled.read_text(encoding="utf-8"), source=src)
-    if p.is_dir():
-        raise ScenarioError(src, "is a directory, expected a scenario YAML file")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(src, f"cannot be read ({exc.__class__.__name__})") from None
-    return parse_scenario(text, source=src)
-
-
-def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
-    """Parse YAML text into a validated scenario."""
-    if not text.strip():
-        raise ScenarioError(source, "file is empty")
-    try:
-        data = yaml.load(text, Loader=_SafeLoader)  # a SafeLoader subclass
-    except _YAMLLimit as exc:
-        raise ScenarioError(exc.field or source, exc.problem) from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "syntax error"
-        raise ScenarioError(source, f"not valid YAML{where}: {problem}") from None
-    except (ValueError, OverflowError) as exc:  # e.g. an impossible !!timestamp
-        raise ScenarioError(source, f"not valid YAML: {show(str(exc))}") from None
-    if data is None:
-        raise ScenarioError(source, "file is empty")
-    return Scenario.from_dict(data, source=source)
+def check_scenario_geometry(scenario: Any, *, source: str = "scenario") -> None:
+    """Starts and goals of a built scenario inside the bounds, in free space and apart."""
+    _Parser(source).geometry(scenario)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,7 +289,7 @@ class _Parser:
 
     # -- fields -------------------------------------------------------------------------------
 
-    def scenario(self, data: Any) -> Scenario:
+    def scenario(self, data: Any) -> dict[str, Any]:
         if not isinstance(data, Mapping):
             raise self.fail(self.source, "expected a YAML mapping of scenario fields at top level")
         top = self.mapping(data, "", _TOP_KEYS)
@@ -365,7 +324,7 @@ class _Parser:
         if not isinstance(description, str):
             raise self.fail("description", "expected a string")
         dt = self.number(top.get("dt", 1.0), "dt", positive=True)
-        scn = Scenario(
+        return dict(
             name=name,
             dimension=dim,
             bounds=bounds,
@@ -382,8 +341,6 @@ class _Parser:
             description=description,
             dt=dt,
         )
-        self.geometry(scn)
-        return scn
 
     def bounds(self, value: Any, dim: int) -> tuple[tuple[float, float], ...]:
         allowed = {a: True for a in AXES[:dim]}
@@ -628,10 +585,8 @@ class _Parser:
             raise self.fail("order", f"must list every robot exactly once ({problem})")
         return tuple(names)
 
-    def geometry(self, scn: Scenario) -> None:
+    def geometry(self, scn: Any) -> None:
         """Starts and goals inside the bounds, in free space, and apart from each other."""
-        from lcgp_gtsam.model.world import World  # late import: world depends on this module
-
         world = World.from_scenario(scn)
         for which in ("start", "goal"):
             pts = np.array([getattr(r, which) for r in scn.robots], dtype=float)

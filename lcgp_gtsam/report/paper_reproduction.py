@@ -43,8 +43,7 @@ from lcgp_gtsam.model.bundled import (
     data_files,
     paper_case_file,
 )
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, parse_scenario
 from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import get_planner, plan
 from lcgp_gtsam.planning.registry import planners as registered_planners

@@ -26,8 +26,8 @@ from typing import Any
 import yaml
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, load_scenario, show
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, show
 
 #: Bumped whenever a change would alter the rows of a study, so old point files are not reused.
 STUDY_FORMAT = 1
