@@ -16,16 +16,12 @@ from lcgp_gtsam.estimation.fim import fim_gtsam
 from lcgp_gtsam.estimation.graph import measured_pairs, pair_distances
 from lcgp_gtsam.estimation.localizer import Localizer
 from lcgp_gtsam.estimation.log_localization import localize_log
+from lcgp_gtsam.io.log_csv import read_log_csv
 from lcgp_gtsam.io.plan_dir import write_trajectories
-from lcgp_gtsam.io.range_log import (
-    parse_odometry,
-    parse_range_log,
-    read_log_csv,
-    simulate_odometry,
-    simulate_range_log,
-)
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.range_log import parse_odometry, parse_range_log
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
 SCENARIO = {
     "name": "small-log",
@@ -387,7 +383,7 @@ def test_cli_bad_log_is_one_line_exit_2(tmp_path, scn, capsys):
 
 
 def test_simulated_odometry_is_the_true_displacement_plus_noise(scn, traj):
-    odo = simulate_odometry(scn, traj, 4, 0.1)
+    odo = simulate_odometry_log(scn, traj, 4, 0.1)
     assert list(odo.columns) == ["robot", "t", "dx", "dy"] and len(odo) == 3 * (T - 1)
     parsed = parse_odometry(scn, odo, np.arange(T))
     noise = np.random.default_rng([4, 1]).normal(0.0, 0.1, (T - 1, 7, 2))

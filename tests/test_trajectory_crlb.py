@@ -18,9 +18,9 @@ from lcgp_gtsam.estimation.trajectory_crlb import (
     trajectory_crlb,
     trajectory_information,
 )
-from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
 SIGMA = 0.3
 RADIUS = 9.0
@@ -272,7 +272,7 @@ def test_localize_log_compares_the_smoothers_with_the_trajectory_bound():
     ratios = []
     for seed in range(4):
         ranges, anchors, truth = simulate_range_log(scn, traj, seed)
-        odometry = simulate_odometry(scn, traj, seed, ODO_SIGMA)
+        odometry = simulate_odometry_log(scn, traj, seed, ODO_SIGMA)
         res = localize_log(
             scn, ranges, anchors, estimator="smoothing", odometry=odometry,
             odometry_sigma=ODO_SIGMA, truth=truth, marginals=False,

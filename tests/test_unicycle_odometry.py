@@ -14,15 +14,11 @@ from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.log_localization import localize_log
 from lcgp_gtsam.estimation.smoother import initial_headings, smooth_trajectory
+from lcgp_gtsam.io.log_csv import read_log_csv
 from lcgp_gtsam.io.plan_dir import write_trajectories
-from lcgp_gtsam.io.range_log import (
-    odometry_form,
-    parse_odometry,
-    read_log_csv,
-    simulate_odometry,
-    simulate_range_log,
-)
+from lcgp_gtsam.model.range_log import odometry_form, parse_odometry
 from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
 SCENARIO = {
     "name": "unicycle-log",
@@ -127,7 +123,7 @@ def test_unicycle_covariance_is_the_world_frame_translation_block(scn):
 
 def test_simulated_unicycle_odometry_dead_reckons_the_truth(scn):
     pos, odo = _unicycle_truth(scn)
-    frame = simulate_odometry(scn, pos, 0, 0.0, form="unicycle", heading_sigma=0.0)
+    frame = simulate_odometry_log(scn, pos, 0, 0.0, form="unicycle", heading_sigma=0.0)
     assert list(frame.columns) == ["robot", "t", "distance", "heading_change"]
     assert odometry_form(frame) == "unicycle"
     parsed = parse_odometry(scn, frame, np.arange(T))
@@ -140,7 +136,9 @@ def test_simulated_unicycle_odometry_dead_reckons_the_truth(scn):
             h += turn
             np.testing.assert_allclose(p, pos[t + 1, i], atol=1e-9)
     np.testing.assert_allclose(parsed[:, ~scn.anchors, 0], odo[:, ~scn.anchors, 0], atol=1e-12)
-    noisy = parse_odometry(scn, simulate_odometry(scn, pos, 5, 0.1, form="unicycle"), np.arange(T))
+    noisy = parse_odometry(
+        scn, simulate_odometry_log(scn, pos, 5, 0.1, form="unicycle"), np.arange(T)
+    )
     err = (noisy - parsed)[:, ~scn.anchors]
     assert 0.05 < err[..., 0].std() < 0.2 and 0.02 < err[..., 1].std() < 0.1
 
@@ -152,8 +150,8 @@ def test_noisy_unicycle_log_is_about_as_accurate_as_world_frame_odometry(scn):
     better than ranges at a single timestep)."""
     pos, _ = _unicycle_truth(scn)
     ranges, anchors, truth = simulate_range_log(scn, pos, 11)
-    world = simulate_odometry(scn, pos, 11, 0.05)
-    unicycle = simulate_odometry(scn, pos, 11, 0.05, form="unicycle", heading_sigma=0.02)
+    world = simulate_odometry_log(scn, pos, 11, 0.05)
+    unicycle = simulate_odometry_log(scn, pos, 11, 0.05, form="unicycle", heading_sigma=0.02)
     common = {"estimator": "smoothing", "odometry_sigma": 0.05, "truth": truth}
     w = localize_log(scn, ranges, anchors, odometry=world, **common)
     u = localize_log(scn, ranges, anchors, odometry=unicycle, odometry_heading_sigma=0.02, **common)
@@ -184,7 +182,7 @@ def test_unicycle_parse_errors_are_one_line(scn, tmp_path):
         parse_odometry(scn3, uni, times)
     assert "\n" not in str(info.value)
     with pytest.raises(InputError, match="needs a 2-D scenario"):
-        simulate_odometry(scn3, np.zeros((3, 5, 3)), 0, 0.1, form="unicycle")
+        simulate_odometry_log(scn3, np.zeros((3, 5, 3)), 0, 0.1, form="unicycle")
 
 
 def _case1_plan(tmp: Path, scn: Scenario, steps: int) -> Path:

@@ -168,7 +168,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise InputError("--ranges", "required (or --dataset)")
     from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.estimation.log_localization import localize_log
-    from lcgp_gtsam.io.range_log import read_log_csv
+    from lcgp_gtsam.io.log_csv import read_log_csv
     from lcgp_gtsam.model.scenario import load_scenario
 
     out = Path(args.out)
@@ -290,9 +290,9 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
 
     from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.io.plan_dir import load_plan_dir
-    from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
     from lcgp_gtsam.model.noise import RangeNoise
     from lcgp_gtsam.model.scenario import noise_to_dict
+    from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
     out = Path(args.out)
     _check_out(out, RANGE_LOG_KIND)
@@ -325,7 +325,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         heading_sigma = _finite(args.odometry_heading_sigma, "--odometry-heading-sigma")
         if heading_sigma < 0:
             raise InputError("--odometry-heading-sigma", f"must be >= 0, got {heading_sigma:g}")
-        odometry = simulate_odometry(
+        odometry = simulate_odometry_log(
             scenario,
             np.transpose(traj, (1, 0, 2)),
             args.seed,

@@ -1,6 +1,6 @@
 """Localize a team from a measured range log (no true position needed): ``localize_log``.
 
-The log is pandas frames in the formats of :mod:`lcgp_gtsam.io.range_log` (docs/formats.md,
+The log is pandas frames in the formats of :mod:`lcgp_gtsam.io.log_csv` (docs/formats.md,
 "Range logs"). Three estimators:
 
 - ``snapshot``: one :class:`~lcgp_gtsam.estimation.localizer.Localizer` per timestep, from the
@@ -59,7 +59,9 @@ from lcgp_gtsam.estimation.localizer import (
     Localizer,
 )
 from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
-from lcgp_gtsam.io.range_log import (
+from lcgp_gtsam.model.measures import SINGULAR_RTOL
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.range_log import (
     ODOMETRY_FORMS,
     RangeLog,
     estimates_frame,
@@ -67,9 +69,7 @@ from lcgp_gtsam.io.range_log import (
     parse_positions,
     parse_range_log,
 )
-from lcgp_gtsam.io.range_log import odometry_form as frame_odometry_form
-from lcgp_gtsam.model.measures import SINGULAR_RTOL
-from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.range_log import odometry_form as frame_odometry_form
 from lcgp_gtsam.model.scenario import Scenario
 
 __all__ = ["ESTIMATORS", "INIT_MODES", "LogLocalization", "localize_log"]
@@ -450,7 +450,7 @@ def _snapshot_start(
 
 
 def odometry_form_of(odometry: object, given: str) -> str:
-    """The odometry's form: a frame's own (:func:`~lcgp_gtsam.io.range_log.odometry_form`),
+    """The odometry's form: a frame's own (:func:`~lcgp_gtsam.model.range_log.odometry_form`),
     else ``given`` (for an array)."""
     if given not in ODOMETRY_FORMS:
         raise InputError("odometry_form", f"unknown form {given!r} (use world or unicycle)")
