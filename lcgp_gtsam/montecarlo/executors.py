@@ -14,19 +14,15 @@ the pending tasks are cancelled.
 
 from __future__ import annotations
 
-import ctypes
 import math
-import multiprocessing
 import os
-import signal
-import sys
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.montecarlo.process_pool import finished, start_pool
 from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, run_chunk, solver_for
 
 Chunks = list[tuple[list[int], list[np.random.SeedSequence]]]
@@ -87,28 +83,8 @@ def run_serial(setup: TrialSetup, chunks: Chunks) -> Iterator[ChunkResult]:
 _WORKER_SETUP: TrialSetup | None = None
 
 
-def _die_with_parent(parent: int) -> None:
-    """Linux: have the kernel stop this worker when the parent dies (e.g. ``kill -9``).
-
-    Without it a killed evaluation leaves its pool workers blocked on their task queue forever.
-    Best effort: silently skipped where ``prctl`` is unavailable.
-    """
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:  # the parent died before prctl took effect
-        os._exit(1)
-
-
-def _init_worker(setup: TrialSetup, parent: int) -> None:
+def _init_worker(setup: TrialSetup) -> None:
     global _WORKER_SETUP
-    # Ctrl-C reaches the whole process group; the parent alone decides what to do with it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent)
     _WORKER_SETUP = setup
     if setup.solver == "gtsam" and setup.trajectory is None:
         solver_for(setup)  # build the GTSAM structures while the parent is still submitting
@@ -119,53 +95,17 @@ def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
     return run_chunk(_WORKER_SETUP, trials, seeds)
 
 
-def _mp_context() -> multiprocessing.context.BaseContext:
-    """fork where available (workers inherit the imported modules: fast start), else spawn."""
-    methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-
-
 def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[ChunkResult]:
     """Local worker processes, one chunk of trials per task, the setup sent once per worker.
 
     The pool is started and every task submitted before this returns (before the caller opens
     its progress bar, whose monitor thread should not exist yet when the workers fork).
     """
-    workers = max(1, min(workers, len(chunks)))
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=_mp_context(),
-        initializer=_init_worker,
-        initargs=(setup, os.getpid()),
-    )
-    pending = {pool.submit(_worker_chunk, trials, seeds) for trials, seeds in chunks}
-
-    def results() -> Iterator[ChunkResult]:
-        nonlocal pending
-        finished = False
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    yield fut.result()
-            finished = True
-        finally:
-            if not finished:  # interrupted or failed: stop the running chunks too
-                _stop_workers(pool)
-            pool.shutdown(wait=True, cancel_futures=True)
-
-    return results()
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """Terminate the workers (the chunks not started are cancelled by the shutdown)."""
-    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-    if terminate is not None:
-        terminate()
-        return
-    for proc in list(getattr(pool, "_processes", {}).values()):  # older Pythons
-        if proc.is_alive():
-            proc.terminate()
+    pool = start_pool(min(workers, len(chunks)), _init_worker, (setup,))
+    futures = {
+        pool.submit(_worker_chunk, trials, seeds): k for k, (trials, seeds) in enumerate(chunks)
+    }
+    return (chunk for _, chunk in finished(pool, futures))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,21 +1,18 @@
 """Where study tasks run: in this process, in local worker processes, or on a Dask cluster.
 
 :func:`run_tasks` yields ``(index, result)`` for every task as it finishes; the caller stores
-results by index, so the order of completion never shows in the output. The local pool and the
-Dask tasks follow the Monte Carlo executors (``montecarlo.executors``): workers ignore Ctrl-C
-and die with the parent, and an interrupted run stops the workers (or cancels the Dask tasks)
-before the interrupt reaches the caller.
+results by index, so the order of completion never shows in the output. The local pool is the
+package's one process pool (``montecarlo.process_pool``): workers ignore Ctrl-C and die with
+the parent, and an interrupted run stops the workers (or cancels the Dask tasks) before the
+interrupt reaches the caller.
 """
 
 from __future__ import annotations
 
-import os
-import signal
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, TypeVar
 
-from lcgp_gtsam.montecarlo.executors import _die_with_parent, _mp_context, _stop_workers
+from lcgp_gtsam.montecarlo.process_pool import finished, start_pool
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -36,39 +33,11 @@ def run_tasks(
     return ((k, fn(task)) for k, task in enumerate(tasks))
 
 
-def _init_worker(parent: int) -> None:
-    # Ctrl-C reaches the whole process group; the parent alone decides what to do with it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _die_with_parent(parent)
-
-
 def _run_processes(
     fn: Callable[[T], R], tasks: Sequence[T], workers: int
 ) -> Iterator[tuple[int, R]]:
-    pool = ProcessPoolExecutor(
-        max_workers=max(1, min(workers, len(tasks))),
-        mp_context=_mp_context(),
-        initializer=_init_worker,
-        initargs=(os.getpid(),),
-    )
-    index = {pool.submit(fn, task): k for k, task in enumerate(tasks)}
-    pending = set(index)
-
-    def results() -> Iterator[tuple[int, R]]:
-        nonlocal pending
-        finished = False
-        try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in sorted(done, key=index.__getitem__):
-                    yield index[fut], fut.result()
-            finished = True
-        finally:
-            if not finished:  # interrupted or failed: stop the running tasks too
-                _stop_workers(pool)
-            pool.shutdown(wait=True, cancel_futures=True)
-
-    return results()
+    pool = start_pool(min(workers, len(tasks)))
+    return finished(pool, {pool.submit(fn, task): k for k, task in enumerate(tasks)})
 
 
 def _run_dask(fn: Callable[[T], R], tasks: Sequence[T], client: Any) -> Iterator[tuple[int, R]]:
