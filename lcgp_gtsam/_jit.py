@@ -5,8 +5,12 @@ loops over small problems (a few dozen robots, a dozen neighbours) millions of t
 each of those loops is dozens of tiny array calls whose overhead dwarfs the arithmetic; compiled,
 they run at the speed of the arithmetic. Every kernel of the package uses :func:`jit`:
 
-* ``cache=True``: the machine code is kept next to the module (or in numba's user cache when
-  that folder is read-only), so only the first run after an install or a change compiles;
+* ``cache=True``: the machine code is kept on disk, so only the first run after an install or
+  a change compiles. The cache folder is the user's cache, ``$XDG_CACHE_HOME/lcgp-gtsam/numba``
+  (``~/.cache/lcgp-gtsam/numba``), not the package folder: files left there would outlive a
+  ``pip uninstall`` and turn the folder into an empty namespace package that hides a later
+  editable install. ``NUMBA_CACHE_DIR`` chooses another folder; where neither is writable,
+  numba's own choice applies. Only this package's kernels use that folder;
 * ``nogil=True``: a kernel releases the GIL, so threads of a Dask worker do not wait on it;
 * ``error_model="numpy"``: a division by zero gives inf/NaN as in numpy, no exception, and
   no per-division check;
@@ -16,14 +20,49 @@ they run at the speed of the arithmetic. Every kernel of the package uses :func:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from functools import cache
 from typing import Any, TypeVar, cast
 
 import numba
 
 F = TypeVar("F", bound=Callable[..., Any])
+_numba_config: Any = numba.config  # its settings are module attributes, untyped
+
+
+@cache
+def cache_folder() -> str | None:
+    """Where the kernels' machine code is kept: ``NUMBA_CACHE_DIR`` if set, else the user's
+    cache folder if it is writable, else None (numba's default: next to the module)."""
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    if chosen:
+        return chosen
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "lcgp-gtsam", "numba")
+    try:
+        os.makedirs(folder, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return None
+    return folder
+
+
+@contextlib.contextmanager
+def _cache_folder_for_this_package() -> Iterator[None]:
+    # numba fixes a function's cache folder when caching is enabled, at decoration: setting
+    # its CACHE_DIR around the decoration alone leaves every other package's numba as it was.
+    previous = _numba_config.CACHE_DIR
+    _numba_config.CACHE_DIR = cache_folder() or previous
+    try:
+        yield
+    finally:
+        _numba_config.CACHE_DIR = previous
 
 
 def jit(func: F) -> F:
     """Compile ``func`` with the package's numba settings (see the module docstring)."""
-    return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy")(func))
+    with _cache_folder_for_this_package():
+        return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy")(func))
