@@ -29,8 +29,7 @@ from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_gtsam
 from lcgp_gtsam.io.plan_dir import load_plan_result
 from lcgp_gtsam.model.noise import RangeModel
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.montecarlo import EvaluationSettings, evaluate
 from lcgp_gtsam.planning import FailureCause, OptionSpec, plan, planners
 
