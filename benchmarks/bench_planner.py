@@ -42,7 +42,7 @@ def run(
     gets the ``options`` it takes (``rules`` goes to every one)."""
     print(
         f"{'scenario':<30} {'planner':<16} {'ok':<3} {'order':>5} {'steps':>5} "
-        f"{'roadmap s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}"
+        f"{'setup s':>9} {'search s':>9} {'total s':>8} {'AD m':>7} {'LC viol':>7}"
     )
     totals: dict[str, float] = {}
     for scenario_name in names:
@@ -59,7 +59,7 @@ def run(
                 rows.append((len(scn.robots), name, t["total"]))
             print(
                 f"{scn.name:<30} {name:<16} {'yes' if res.success else 'NO':<3} "
-                f"{res.orderings_tried:>5} {res.num_timesteps - 1:>5} {t['roadmap']:>9.3f} "
+                f"{res.orderings_tried:>5} {res.num_timesteps - 1:>5} {t['setup']:>9.3f} "
                 f"{t['search']:>9.3f} {t['total']:>8.3f} {res.path_lengths().mean():>7.2f} "
                 f"{rep.lc_violating_timesteps:>7}"
             )

@@ -186,7 +186,7 @@ def test_rrt_budget_exhaustion_is_reported():
     assert not result.success
     assert "iteration budget of 5" in result.reason and "robot" in result.reason
     assert len(result.attempts) == 2
-    assert set(result.timing) == {"roadmap", "search", "total"}
+    assert set(result.timing) == {"setup", "search", "total"}
 
 
 def test_rrt_solves_paper_case_1(case_files):
@@ -251,7 +251,7 @@ def test_potential_field_succeeds_on_paper_case_1(case_files):
     # nearly straight lines, as in the paper (AD 34.6 m there)
     straight = np.linalg.norm(scn.goals - scn.starts, axis=1)
     assert result.path_lengths().mean() < 1.1 * straight.mean()
-    assert set(result.timing) == {"roadmap", "search", "total"}
+    assert set(result.timing) == {"setup", "search", "total"}
 
 
 def test_potential_field_deterministic_and_takes_no_order_or_seed(case_files):

@@ -353,7 +353,7 @@ def infeasible_result(
         trajectories=scenario.starts[:, None, :].copy(),
         planned=np.zeros(len(scenario.robots), dtype=bool),
         attempts=[],
-        timing={"feasibility": elapsed, "roadmap": 0.0, "search": 0.0, "total": elapsed},
+        timing={"feasibility": elapsed, "setup": 0.0, "search": 0.0, "total": elapsed},
         reason=report.summary(planner),
         lambda_min=None,
         info={"infeasible": [r.to_dict() for r in blocking]},

@@ -370,7 +370,7 @@ def plan_max_guarantee(
         ),
         "attempts": run.attempts,
     }
-    timing = {"roadmap": context.setup_time, "search": total - context.setup_time, "total": total}
+    timing = {"setup": context.setup_time, "search": total - context.setup_time, "total": total}
     if best is not None:
         return replace(
             best,

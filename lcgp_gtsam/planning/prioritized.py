@@ -259,7 +259,7 @@ def prioritized_result(
         trajectories=traj,
         planned=planned,
         attempts=attempts,
-        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
+        timing={"setup": t1 - t0, "search": t2 - t1, "total": t2 - t0},
         reason=reason,
         lambda_min=lambda_min,
         crlb=crlb,

@@ -337,7 +337,7 @@ def plan_potential_field(
         trajectories=traj,
         planned=planned,
         attempts=[attempt],
-        timing={"roadmap": t1 - t0, "search": t2 - t1, "total": t2 - t0},
+        timing={"setup": t1 - t0, "search": t2 - t1, "total": t2 - t0},
         reason=reason,
         lambda_min=lambda_min_profile(scenario, traj, planned),
         info={
