@@ -15,6 +15,7 @@ timesteps; the LC at every timestep.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -193,7 +194,7 @@ def check_trajectories(
     report lists them as ``unplanned``.
     """
     traj = _checked_input(scenario, trajectories, motion)
-    n, T, d = traj.shape
+    n, T, _ = traj.shape
     names = scenario.robot_names
     sel = _planned_mask(planned, n)
     rep = CheckReport(
@@ -204,6 +205,22 @@ def check_trajectories(
     )
     add = rep.violations.append
 
+    _check_endpoints(scenario, traj, sel, add)
+    if motion == "roadmap" and T > 1:
+        _check_roadmap_steps(scenario, traj, sel, add)
+    _check_bounds(scenario, traj, sel, add)
+    _check_obstacles(scenario, traj, sel, add)
+    _check_collisions(scenario, traj, sel, add)
+    rep.lambda_min, rep.lc_ok = _check_lc(scenario, traj, sel, add)
+    rep.violations.sort(key=lambda v: (v.t, v.kind))
+    return rep
+
+
+def _check_endpoints(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> None:
+    """Every planned robot starts at its start and ends at its goal."""
+    T = traj.shape[1]
     for i, r in enumerate(scenario.robots):
         if not sel[i]:
             continue
@@ -226,31 +243,42 @@ def check_trajectories(
                 )
             )
 
-    # Steps: roadmap edges (or waits), or any straight segment for continuous planners.
-    if motion == "roadmap" and T > 1:
-        rm = build_roadmap(scenario)
-        tree = cKDTree(rm.positions)
-        dist, node = tree.query(traj.reshape(-1, d))
-        node = node.reshape(n, T)
-        off = dist.reshape(n, T) > POSITION_TOL
-        for i in map(int, np.flatnonzero(sel)):
-            for t in range(T):
-                if off[i, t]:
-                    add(Violation("teleport", t, (names[i],), "position is not a roadmap node"))
-            for t in range(T - 1):
-                u, v = node[i, t], node[i, t + 1]
-                if not (off[i, t] or off[i, t + 1]) and u != v and not rm.graph.has_edge(u, v):
-                    jump = float(np.linalg.norm(traj[i, t + 1] - traj[i, t]))
-                    add(
-                        Violation(
-                            "teleport",
-                            t,
-                            (names[i],),
-                            f"step {t}->{t + 1} jumps {jump:.2f} m between nodes that "
-                            "share no roadmap edge",
-                        )
-                    )
 
+def _check_roadmap_steps(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> None:
+    """Roadmap motion: every position a roadmap node, every move a roadmap edge (or a wait)."""
+    n, T, d = traj.shape
+    names = scenario.robot_names
+    rm = build_roadmap(scenario)
+    tree = cKDTree(rm.positions)
+    dist, node = tree.query(traj.reshape(-1, d))
+    node = node.reshape(n, T)
+    off = dist.reshape(n, T) > POSITION_TOL
+    for i in map(int, np.flatnonzero(sel)):
+        for t in range(T):
+            if off[i, t]:
+                add(Violation("teleport", t, (names[i],), "position is not a roadmap node"))
+        for t in range(T - 1):
+            u, v = node[i, t], node[i, t + 1]
+            if not (off[i, t] or off[i, t + 1]) and u != v and not rm.graph.has_edge(u, v):
+                jump = float(np.linalg.norm(traj[i, t + 1] - traj[i, t]))
+                add(
+                    Violation(
+                        "teleport",
+                        t,
+                        (names[i],),
+                        f"step {t}->{t + 1} jumps {jump:.2f} m between nodes that "
+                        "share no roadmap edge",
+                    )
+                )
+
+
+def _check_bounds(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> None:
+    """Every position inside the bounds (within the clearance tolerance)."""
+    names = scenario.robot_names
     lo = np.array([b[0] for b in scenario.bounds])
     hi = np.array([b[1] for b in scenario.bounds])
     outside = np.any((traj < lo - CLEARANCE_TOL) | (traj > hi + CLEARANCE_TOL), axis=2)
@@ -258,7 +286,13 @@ def check_trajectories(
     for i, t in zip(*np.nonzero(outside), strict=True):
         add(Violation("bounds", int(t), (names[i],), "outside the bounds"))
 
-    # Obstacles: exact discs and polygons against every step's segment (waits included).
+
+def _check_obstacles(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> None:
+    """Exact discs and polygons against every step's segment (waits included)."""
+    n, T, _ = traj.shape
+    names = scenario.robot_names
     radius = scenario.robot_radius
     circles = scenario.circle_obstacles()
     polys = [shapely.Polygon(p) for ob in scenario.obstacles for p in ob.polygons()]
@@ -287,7 +321,14 @@ def check_trajectories(
             )
         )
 
-    # Robots: at every timestep and along every step.
+
+def _check_collisions(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> None:
+    """Robot pairs apart by 2 x robot_radius at every timestep and along every step."""
+    n, T, _ = traj.shape
+    names = scenario.robot_names
+    radius = scenario.robot_radius
     min_sep = 2 * radius
     iu = np.triu_indices(n, 1)
     both = sel[iu[0]] & sel[iu[1]]
@@ -307,8 +348,14 @@ def check_trajectories(
                 )
             )
 
-    # The LC at every timestep, from the GTSAM FIM (a timestep with coincident robots has no
-    # defined FIM: singular, so it violates every active bound).
+
+def _check_lc(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The LC at every timestep, from the GTSAM FIM (a timestep with coincident robots has no
+    defined FIM: singular, so it violates every active bound). Returns lambda_min and the
+    per-timestep verdicts."""
+    T = traj.shape[1]
     anchors = scenario.anchors[sel]
     lam = np.full(T, np.inf)
     ok = np.ones(T, dtype=bool)
@@ -333,6 +380,4 @@ def check_trajectories(
                     f"lambda_min = {lam[t]:.4g}, bound {c.e_bound}, A-bound {c.a_bound}",
                 )
             )
-    rep.lambda_min, rep.lc_ok = lam, ok
-    rep.violations.sort(key=lambda v: (v.t, v.kind))
-    return rep
+    return lam, ok
