@@ -16,7 +16,6 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
-from scipy.stats import qmc
 
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
@@ -76,6 +75,8 @@ class Roadmap:
 
 def halton_samples(scenario: Scenario) -> np.ndarray:
     """The roadmap's raw Halton points in the bounds shrunk by the margin (before filtering)."""
+    from scipy.stats import qmc  # scipy.stats takes about a second to import: only when sampling
+
     s = scenario.roadmap
     sampler = qmc.Halton(
         d=scenario.dimension,
