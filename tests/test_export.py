@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.io.export import export_positions, safe_file_stems
-from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_fingerprint
+from lcgp_gtsam.io.plan_dir import load_plan_dir
+from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 from lcgp_gtsam.model.schema import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -124,7 +125,7 @@ def test_tum_files_hold_the_plan_trajectories_at_t_times_dt(plan_dir, tmp_path, 
     assert summary["source_kind"] == "plan" and summary["rows"] == n * T
     assert summary["source_fingerprints"]["plan"] == meta["fingerprint"]
     csv = (plan_dir / "trajectories.csv").read_bytes()
-    assert meta["fingerprint"] == plan_fingerprint(
+    assert meta["fingerprint"] == fingerprint_of_text(
         csv, scenario, meta["planner"], {"rules": meta.get("rules"), "options": meta["options"]}
     )
     assert summary["files"] == {r: f"{r}.tum" for r in scenario.robot_names}

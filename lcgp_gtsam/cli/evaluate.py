@@ -135,10 +135,11 @@ def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str
     """
     import json
 
-    from lcgp_gtsam.io.plan_dir import PLAN, TRAJECTORIES, folder_fingerprint, plan_fingerprint
+    from lcgp_gtsam.io.plan_dir import PLAN, TRAJECTORIES, folder_fingerprint
+    from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 
     if args.plan_dir is None:
-        return plan_fingerprint(Path(args.trajectories).read_bytes(), scenario, None, None), None
+        return fingerprint_of_text(Path(args.trajectories).read_bytes(), scenario, None, None), None
     d = Path(args.plan_dir)
     meta = json.loads((d / PLAN).read_text()) if (d / PLAN).is_file() else {}
     stored = meta.get("fingerprint") if isinstance(meta, dict) else None
@@ -150,7 +151,7 @@ def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str
             f"warning: {d}: {TRAJECTORIES} or scenario.yaml is not the plan {PLAN} describes "
             "(its fingerprint differs); scored the files as they are"
         )
-    return plan_fingerprint((d / TRAJECTORIES).read_bytes(), scenario, None, None), warning
+    return fingerprint_of_text((d / TRAJECTORIES).read_bytes(), scenario, None, None), warning
 
 
 def _int(value: str, name: str) -> int:

@@ -6,36 +6,47 @@ A plan directory is what ``lcgp plan`` writes and what ``lcgp check`` / ``lcgp e
     DIR/trajectories.csv   robot,t,x,y[,z]: one row per robot and timestep, tidy for pandas
     DIR/plan.json          planner, success, timing, orderings tried, per-robot lengths, ...
 
+plan.json is a ``PlanResult`` written by :func:`plan_json` and read back by
+:func:`plan_from_json`, both driven by one key list (:data:`PLAN_KEYS`); it opens with the
+folder's ``kind`` (:data:`KIND`) and ``schema_version`` and carries the provenance keys of
+:mod:`lcgp_gtsam.io.provenance` (``inputs``, ``settings``, ``versions``).
+
 Readers validate what they read and raise ``InputError`` naming the file and the problem.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
+from lcgp_gtsam.model.fingerprint import fingerprint_of_text, trajectories_table
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.model.schema import load_scenario, show
 
+if TYPE_CHECKING:
+    from lcgp_gtsam.planning.result import PlanResult
+
+#: ``kind`` of a plan folder (plan.json).
+KIND = "lcgp-plan"
+#: Layout version of a plan folder; plan.json files without one are version 1 too.
+SCHEMA_VERSION = 1
 TRAJECTORIES = "trajectories.csv"
 PLAN = "plan.json"
 SCENARIO = "scenario.yaml"
+#: The default folder of a plan's figures (``lcgp plot``).
+FIGURES = "figures"
+#: Decimal places of the timings written to plan.json.
+TIMING_DECIMALS = 6
 
-
-def trajectories_frame(names: list[str], trajectories: np.ndarray) -> pd.DataFrame:
-    """Tidy frame (robot, t, x, y[, z]) of (n, T, d) trajectories."""
-    n, T, d = trajectories.shape
-    frame = pd.DataFrame({"robot": np.repeat(names, T), "t": np.tile(np.arange(T), n)})
-    for k in range(d):
-        frame[AXES[k]] = trajectories[:, :, k].ravel()
-    return frame
+#: Tidy frame (robot, t, x, y[, z]) of (n, T, d) trajectories: what trajectories.csv holds.
+trajectories_frame = trajectories_table
 
 
 def write_trajectories(path: str | Path, names: list[str], trajectories: np.ndarray) -> None:
@@ -115,30 +126,16 @@ def read_trajectories(path: str | Path, scenario: Scenario) -> np.ndarray:
     return out
 
 
-def plan_fingerprint(
-    trajectories_csv: bytes, scenario: Scenario, planner: str | None, settings: Any
-) -> str:
-    """sha256 identifying a plan: its trajectories file bytes, the scenario's canonical YAML
-    (``Scenario.to_yaml``, so comments or key order of the user's file do not matter), the
-    planner's name and its settings (plan.json ``rules`` and ``options``)."""
-    h = hashlib.sha256(b"lcgp-plan-fingerprint-1\0")
-    h.update(trajectories_csv)
-    h.update(b"\0")
-    h.update(scenario.to_yaml().encode("utf-8"))
-    h.update(b"\0")
-    h.update(json.dumps({"planner": planner, "settings": settings}, sort_keys=True).encode())
-    return h.hexdigest()
-
-
 def plan_settings(meta: dict[str, Any]) -> dict[str, Any]:
     """The planner settings that enter :func:`plan_fingerprint`, from plan.json content."""
     return {"rules": meta.get("rules"), "options": meta.get("options")}
 
 
 def folder_fingerprint(directory: str | Path, scenario: Scenario, meta: dict[str, Any]) -> str:
-    """:func:`plan_fingerprint` recomputed from the files of a plan directory as they are."""
+    """The plan fingerprint (:mod:`lcgp_gtsam.model.fingerprint`) recomputed from the files
+    of a plan directory as they are."""
     csv = (Path(directory) / TRAJECTORIES).read_bytes()
-    return plan_fingerprint(csv, scenario, meta.get("planner"), plan_settings(meta))
+    return fingerprint_of_text(csv, scenario, meta.get("planner"), plan_settings(meta))
 
 
 def stale_results(directory: str | Path) -> list[str]:
@@ -167,7 +164,8 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
     complete new plan or, after a failure or an interrupt, the complete old one. Replacing a
     plan directory removes what else it held (:func:`stale_results`: evaluations of the old
     plan); a folder that is not empty and holds no plan is refused, so that nothing unrelated
-    is deleted. plan.json carries the plan's ``fingerprint`` (:func:`plan_fingerprint`).
+    is deleted. plan.json (:func:`plan_json`) carries the plan's ``fingerprint``
+    (:func:`lcgp_gtsam.model.fingerprint.plan_fingerprint`).
     """
     from lcgp_gtsam.io.atomic import replace_dir
 
@@ -189,9 +187,9 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
                     f"{sub} is being written by another process (pid {holder[0]} on "
                     f"{holder[1]}); wait for it to finish before planning into {out}",
                 )
-    meta = result.to_dict()
+    meta = plan_json(result)
     csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(index=False)
-    meta["fingerprint"] = plan_fingerprint(
+    meta["fingerprint"] = fingerprint_of_text(
         csv.encode("utf-8"), result.scenario, meta.get("planner"), plan_settings(meta)
     )
 
@@ -233,19 +231,115 @@ def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str
     return scenario, traj, meta
 
 
-def load_plan_result(directory: str | Path):
+def load_plan_result(directory: str | Path) -> PlanResult:
     """A ``PlanResult`` read back from a plan directory written by ``write_plan``."""
     scenario, traj, meta = load_plan_dir(directory)
     if not meta:
         raise InputError(str(directory), f"has no {PLAN}")
     try:
-        return _plan_result(scenario, traj, meta)
+        return plan_from_json(scenario, traj, meta)
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         problem = f"missing key {exc}" if isinstance(exc, KeyError) else show(str(exc))
         raise InputError(str(Path(directory) / PLAN), f"malformed ({problem})") from None
 
 
-def _plan_result(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]):
+# -- plan.json <-> PlanResult -----------------------------------------------------------------
+
+#: The keys of plan.json that hold fields of a ``PlanResult``, in the order written. Every
+#: other key (but those of :data:`FOLDER_KEYS`) is planner-specific and goes to ``info``.
+PLAN_KEYS = (
+    "planner",
+    "scenario",
+    "success",
+    "reason",
+    "timing_s",
+    "orderings_tried",
+    "orderings",
+    "timesteps",
+    "robots",
+    "mean_path_length_m",
+    "lambda_min",
+    "crlb",
+)
+#: Keys of plan.json about the folder rather than the plan: written by :func:`write_plan`.
+FOLDER_KEYS = ("kind", "schema_version", "fingerprint", "inputs", "settings", "versions")
+
+
+def _profile_json(values: np.ndarray | None) -> list[float | None] | None:
+    """A per-timestep profile as JSON: infinities and NaN as null."""
+    if values is None:
+        return None
+    return [None if not np.isfinite(v) else float(v) for v in values]
+
+
+def _profile(values: Any) -> np.ndarray | None:
+    """A profile read back (null means infinite: a singular FIM, or no non-anchors)."""
+    if values is None:
+        return None
+    return np.array([np.inf if v is None else v for v in values], dtype=float)
+
+
+def plan_json(result: PlanResult) -> dict[str, Any]:
+    """The content of ``plan.json`` for ``result`` (without the trajectories, which go to a
+    CSV, and without the ``fingerprint``, which :func:`write_plan` adds)."""
+    names = result.scenario.robot_names
+    lengths = result.path_lengths()
+    arrivals = result.arrival_times()
+    values: dict[str, Any] = {
+        "planner": result.planner,
+        "scenario": result.scenario.name,
+        "success": result.success,
+        "reason": result.reason,
+        "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in result.timing.items()},
+        "orderings_tried": result.orderings_tried,
+        "orderings": [
+            {
+                "order": a.order,
+                "success": a.success,
+                "failed_robot": a.failed_robot,
+                "failed_timestep": a.failed_timestep,
+                "reason": a.reason,
+                "cause": a.cause,
+                "search_time_s": round(a.search_time, 6),
+                "robots_planned": a.robots_planned,
+            }
+            for a in result.attempts
+        ],
+        "timesteps": result.num_timesteps,
+        "robots": [
+            {
+                "name": n,
+                "anchor": bool(result.scenario.robots[i].anchor),
+                "planned": bool(result.planned[i]),
+                "path_length_m": round(float(lengths[i]), 6),
+                "arrival_t": int(arrivals[i]),
+            }
+            for i, n in enumerate(names)
+        ],
+        "mean_path_length_m": round(float(lengths[result.planned].mean()), 6)
+        if result.planned.any()
+        else None,
+        "lambda_min": _profile_json(result.lambda_min),
+        "crlb": _profile_json(result.crlb),
+    }
+    out: dict[str, Any] = folder_header(KIND, SCHEMA_VERSION)
+    for key in PLAN_KEYS:
+        if key in ("lambda_min", "crlb") and values[key] is None:
+            continue  # a profile that was not computed is left out
+        out[key] = values[key]
+    info = {k: v for k, v in result.info.items() if k not in FOLDER_KEYS}
+    out.update(info)
+    out.update(
+        provenance(
+            inputs={"scenario": {"sha256": text_sha256(result.scenario.to_yaml())}},
+            settings=plan_settings(info),
+        )
+    )
+    return out
+
+
+def plan_from_json(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]) -> PlanResult:
+    """The ``PlanResult`` of plan.json content ``meta`` (:func:`plan_json` read back)."""
     from lcgp_gtsam.planning.result import OrderingAttempt, PlanResult
 
     names = scenario.robot_names
@@ -265,20 +359,7 @@ def _plan_result(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]):
         )
         for a in meta.get("orderings", [])
     ]
-    lam = meta.get("lambda_min")
-    known = {
-        "planner",
-        "scenario",
-        "success",
-        "reason",
-        "timing_s",
-        "orderings_tried",
-        "orderings",
-        "timesteps",
-        "robots",
-        "mean_path_length_m",
-        "lambda_min",
-    }
+    own = set(PLAN_KEYS) | set(FOLDER_KEYS)
     return PlanResult(
         planner=meta["planner"],
         scenario=scenario,
@@ -288,8 +369,7 @@ def _plan_result(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]):
         attempts=attempts,
         timing={k: float(v) for k, v in meta.get("timing_s", {}).items()},
         reason=meta.get("reason"),
-        lambda_min=None
-        if lam is None
-        else np.array([np.inf if v is None else v for v in lam], dtype=float),
-        info={k: v for k, v in meta.items() if k not in known},
+        lambda_min=_profile(meta.get("lambda_min")),
+        crlb=_profile(meta.get("crlb")),
+        info={k: v for k, v in meta.items() if k not in own},
     )

@@ -30,6 +30,7 @@ from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.io.atomic import FolderLock
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+from lcgp_gtsam.model.fingerprint import plan_fingerprint as fingerprint_of_plan
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
@@ -195,15 +196,6 @@ def batched_unsupported(scenario: Scenario) -> str | None:
     return None
 
 
-def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
-    """The plan fingerprint of trajectories given as an array rather than a plan directory:
-    :func:`~lcgp_gtsam.io.plan_dir.plan_fingerprint` of their CSV, without a planner."""
-    from lcgp_gtsam.io.plan_dir import plan_fingerprint, trajectories_frame
-
-    csv = trajectories_frame(scenario.robot_names, trajectories).to_csv(index=False)
-    return plan_fingerprint(csv.encode("utf-8"), scenario, None, None)
-
-
 def evaluate(
     scenario: Scenario,
     trajectories: np.ndarray,
@@ -317,7 +309,7 @@ def evaluate(
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to localize")
     _check_memory(trials, traj.shape[1] - (1 if paper_metrics else 0), int((~anchors).sum()))
     if plan_fingerprint is None:
-        plan_fingerprint = arrays_fingerprint(scenario, traj)
+        plan_fingerprint = fingerprint_of_plan(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
         raise InputError(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"

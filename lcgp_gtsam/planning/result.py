@@ -1,7 +1,7 @@
 """What every planner returns: trajectories, timing, every ordering tried, and why it failed.
 
-One result type for LCGP and the baselines keeps comparisons like for like: the same files
-(``trajectories.csv``, ``plan.json``) and the same fields, whatever produced them.
+One result type for LCGP and the baselines keeps comparisons like for like: the same fields,
+whatever produced them (and the same plan folder, :mod:`lcgp_gtsam.io.plan_dir`).
 """
 
 from __future__ import annotations
@@ -12,9 +12,6 @@ from typing import Any
 import numpy as np
 
 from lcgp_gtsam.model.scenario import Scenario
-
-#: Decimal places of the timings written to plan.json.
-TIMING_DECIMALS = 6
 
 
 def lambda_min_profile(
@@ -102,18 +99,6 @@ class OrderingAttempt:
     search_time: float = 0.0
     robots_planned: int = 0
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "order": self.order,
-            "success": self.success,
-            "failed_robot": self.failed_robot,
-            "failed_timestep": self.failed_timestep,
-            "reason": self.reason,
-            "cause": self.cause,
-            "search_time_s": round(self.search_time, 6),
-            "robots_planned": self.robots_planned,
-        }
-
 
 @dataclass
 class PlanResult:
@@ -174,38 +159,3 @@ class PlanResult:
                 f"{self.orderings_tried} ordering(s), mean distance {ad:.2f} m"
             )
         return f"{self.planner}: planning failed: {self.reason}"
-
-    def to_dict(self) -> dict[str, Any]:
-        """The content of ``plan.json`` (without the trajectories, which go to a CSV)."""
-        names = self.scenario.robot_names
-        lengths = self.path_lengths()
-        arrivals = self.arrival_times()
-        out: dict[str, Any] = {
-            "planner": self.planner,
-            "scenario": self.scenario.name,
-            "success": self.success,
-            "reason": self.reason,
-            "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in self.timing.items()},
-            "orderings_tried": self.orderings_tried,
-            "orderings": [a.to_dict() for a in self.attempts],
-            "timesteps": self.num_timesteps,
-            "robots": [
-                {
-                    "name": n,
-                    "anchor": bool(self.scenario.robots[i].anchor),
-                    "planned": bool(self.planned[i]),
-                    "path_length_m": round(float(lengths[i]), 6),
-                    "arrival_t": int(arrivals[i]),
-                }
-                for i, n in enumerate(names)
-            ],
-            "mean_path_length_m": round(float(lengths[self.planned].mean()), 6)
-            if self.planned.any()
-            else None,
-        }
-        if self.lambda_min is not None:
-            out["lambda_min"] = [None if not np.isfinite(v) else float(v) for v in self.lambda_min]
-        if self.crlb is not None:
-            out["crlb"] = [None if not np.isfinite(v) else float(v) for v in self.crlb]
-        out.update(self.info)
-        return out

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.planning.result import TIMING_DECIMALS
+from lcgp_gtsam.io.plan_dir import TIMING_DECIMALS
 
 
 @dataclass(frozen=True)
