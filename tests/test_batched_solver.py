@@ -15,6 +15,7 @@ import pytest
 from lcgp_gtsam import cli
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LMSettings, Localizer
+from lcgp_gtsam.io.evaluation_dir import evaluate_into
 from lcgp_gtsam.io.plan_dir import write_trajectories
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import load_scenario
@@ -376,12 +377,12 @@ def test_robust_estimator_falls_back_to_gtsam_with_a_warning():
 def test_solver_is_in_the_fingerprint_and_resume_does_not_mix_solvers(tmp_path):
     scn = scenario()
     traj = straight(scn, 3)
-    g = evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path)
+    g = evaluate_into(tmp_path, scn, traj, trials=2, seed=1)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["solver"] == summary["solver_used"] == "gtsam"
     with pytest.raises(InputError):
-        evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path, resume=True, solver="batched")
-    b = evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path, solver="batched")
+        evaluate_into(tmp_path, scn, traj, trials=2, seed=1, resume=True, solver="batched")
+    b = evaluate_into(tmp_path, scn, traj, trials=2, seed=1, solver="batched")
     assert b.summary["settings_fingerprint"] != g.summary["settings_fingerprint"]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["solver_used"] == "batched"

@@ -10,6 +10,7 @@ import scipy.stats
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import localize, measured_pairs
+from lcgp_gtsam.io.evaluation_dir import evaluate_into
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.montecarlo import PAPER_ENSEMBLE, evaluate
 from lcgp_gtsam.montecarlo import export as export_mod
@@ -67,9 +68,9 @@ def tiny():
 # ----------------------------------------------------------------------------- reproducibility
 def test_same_seed_gives_byte_identical_files_other_seed_differs(tiny, tmp_path):
     scn, traj = tiny
-    evaluate(scn, traj, trials=4, seed=3, out_dir=tmp_path / "a")
-    evaluate(scn, traj, trials=4, seed=3, out_dir=tmp_path / "b")
-    evaluate(scn, traj, trials=4, seed=4, out_dir=tmp_path / "c")
+    evaluate_into(tmp_path / "a", scn, traj, trials=4, seed=3)
+    evaluate_into(tmp_path / "b", scn, traj, trials=4, seed=3)
+    evaluate_into(tmp_path / "c", scn, traj, trials=4, seed=4)
     a, b, c = (read_all(tmp_path / x) for x in "abc")
     assert a == b
     assert a["errors.csv"] != c["errors.csv"]
@@ -88,16 +89,9 @@ def test_trial_results_do_not_depend_on_the_number_of_trials(tiny):
 
 def test_workers_1_and_2_identical(tiny, tmp_path):
     scn, traj = tiny
-    r1 = evaluate(scn, traj, trials=6, seed=1, init="perturbed", workers=1, out_dir=tmp_path / "w1")
-    r2 = evaluate(
-        scn,
-        traj,
-        trials=6,
-        seed=1,
-        init="perturbed",
-        workers=2,
-        chunk_trials=2,
-        out_dir=tmp_path / "w2",
+    r1 = evaluate_into(tmp_path / "w1", scn, traj, trials=6, seed=1, init="perturbed", workers=1)
+    r2 = evaluate_into(
+        tmp_path / "w2", scn, traj, trials=6, seed=1, init="perturbed", workers=2, chunk_trials=2
     )
     assert r2.computed_trials == 6
     assert read_all(tmp_path / "w1") == read_all(tmp_path / "w2")
@@ -109,14 +103,14 @@ def test_dask_local_cluster_identical_to_serial(tiny, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
     scn, traj = tiny
     kw = {"trials": 4, "seed": 2, "init": "previous", "chunk_trials": 1}
-    evaluate(scn, traj, out_dir=tmp_path / "serial", **kw)
+    evaluate_into(tmp_path / "serial", scn, traj, **kw)
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
-        evaluate(scn, traj, dask=cluster.scheduler_address, out_dir=tmp_path / "addr", **kw)
-        evaluate(scn, traj, dask_address=cluster.scheduler_address, out_dir=tmp_path / "old", **kw)
+        evaluate_into(tmp_path / "addr", scn, traj, dask=cluster.scheduler_address, **kw)
+        evaluate_into(tmp_path / "old", scn, traj, dask_address=cluster.scheduler_address, **kw)
         with distributed.Client(cluster) as client:
-            evaluate(scn, traj, dask=client, out_dir=tmp_path / "client", **kw)
+            evaluate_into(tmp_path / "client", scn, traj, dask=client, **kw)
             assert client.status == "running"  # the caller's client is not closed
         with pytest.raises(InputError, match="not both"):
             evaluate(scn, traj, dask="tcp://a:1", dask_address="tcp://a:1")
@@ -164,7 +158,7 @@ def test_three_dimensional_scenario_has_z_columns(tmp_path):
             "robots": robots,
         }
     )
-    res = evaluate(scn, straight_trajectories(scn, 3), trials=3, out_dir=tmp_path)
+    res = evaluate_into(tmp_path, scn, straight_trajectories(scn, 3), trials=3)
     header = (tmp_path / "errors.csv").read_text().splitlines()[0]
     assert header == "trial,t,robot,error,est_x,est_y,est_z,true_x,true_y,true_z,status"
     assert res.summary["dimension"] == 3 and np.isfinite(res.summary["ale"]["mean"])
@@ -322,7 +316,7 @@ def test_paper_metrics_match_a_computation_by_hand():
 def test_resume_after_deleted_chunks_reproduces_identical_files(tiny, tmp_path):
     scn, traj = tiny
     out = tmp_path / "run"
-    first = evaluate(scn, traj, trials=6, seed=4, chunk_trials=2, out_dir=out)
+    first = evaluate_into(out, scn, traj, trials=6, seed=4, chunk_trials=2)
     assert first.computed_trials == 6
     reference = read_all(out)
     chunks = sorted((out / "chunks").glob("trials-*.npz"))
@@ -335,7 +329,7 @@ def test_resume_after_deleted_chunks_reproduces_identical_files(tiny, tmp_path):
     for f in FILES:
         (out / f).unlink()
     kept = chunks[0].stat().st_mtime_ns
-    again = evaluate(scn, traj, trials=6, seed=4, chunk_trials=2, out_dir=out, resume=True)
+    again = evaluate_into(out, scn, traj, trials=6, seed=4, chunk_trials=2, resume=True)
     assert again.computed_trials == 2
     assert chunks[0].stat().st_mtime_ns == kept
     assert read_all(out) == reference
@@ -344,7 +338,7 @@ def test_resume_after_deleted_chunks_reproduces_identical_files(tiny, tmp_path):
 def test_interrupted_run_keeps_chunks_and_resume_completes(tiny, tmp_path, monkeypatch):
     scn, traj = tiny
     reference = tmp_path / "ref"
-    evaluate(scn, traj, trials=5, seed=8, chunk_trials=1, out_dir=reference)
+    evaluate_into(reference, scn, traj, trials=5, seed=8, chunk_trials=1)
     out = tmp_path / "run"
     original = export_mod.ChunkStore.save
     calls = {"n": 0}
@@ -357,22 +351,22 @@ def test_interrupted_run_keeps_chunks_and_resume_completes(tiny, tmp_path, monke
 
     monkeypatch.setattr(export_mod.ChunkStore, "save", save_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
-        evaluate(scn, traj, trials=5, seed=8, chunk_trials=1, out_dir=out)
+        evaluate_into(out, scn, traj, trials=5, seed=8, chunk_trials=1)
     monkeypatch.setattr(export_mod.ChunkStore, "save", original)
     assert len(list((out / "chunks").glob("trials-*.npz"))) == 2
     assert not (out / "errors.csv").exists()
-    done = evaluate(scn, traj, trials=5, seed=8, chunk_trials=1, out_dir=out, resume=True)
+    done = evaluate_into(out, scn, traj, trials=5, seed=8, chunk_trials=1, resume=True)
     assert done.computed_trials == 3
     assert read_all(out) == read_all(reference)
 
 
 def test_resume_refuses_chunks_of_another_run(tiny, tmp_path):
     scn, traj = tiny
-    evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path)
+    evaluate_into(tmp_path, scn, traj, trials=2, seed=1)
     with pytest.raises(InputError, match="seed"):
-        evaluate(scn, traj, trials=2, seed=2, out_dir=tmp_path, resume=True)
+        evaluate_into(tmp_path, scn, traj, trials=2, seed=2, resume=True)
     # without --resume a new run simply replaces the old chunks
-    evaluate(scn, traj, trials=2, seed=2, out_dir=tmp_path)
+    evaluate_into(tmp_path, scn, traj, trials=2, seed=2)
 
 
 # ----------------------------------------------------------------------------- API input errors

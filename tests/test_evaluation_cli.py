@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import subprocess
@@ -69,8 +70,17 @@ def test_scenario_and_trajectories_options_give_the_same_numbers(plan_dir, tmp_p
         capsys,
     )
     assert code == 0, err
-    for f in ("errors.csv", "timesteps.csv", "summary.json"):
+    for f in ("errors.csv", "timesteps.csv", "summary.csv"):
         assert (out / f).read_bytes() == (plan_dir / "evaluation" / f).read_bytes()
+    # the same summary; only the recorded input files' paths differ
+    given = json.loads((out / "summary.json").read_text())
+    planned = json.loads((plan_dir / "evaluation" / "summary.json").read_text())
+    assert given.pop("inputs")["trajectories"]["path"] == str(plan_dir / "trajectories.csv")
+    assert (
+        planned.pop("inputs")["trajectories"]["sha256"]
+        == hashlib.sha256((plan_dir / "trajectories.csv").read_bytes()).hexdigest()
+    )
+    assert given == planned
 
 
 def test_resume_and_paper_metrics_flags(plan_dir, capsys):

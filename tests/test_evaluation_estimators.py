@@ -14,6 +14,7 @@ from test_evaluation import make_scenario, straight_trajectories
 from lcgp_gtsam import cli, load_scenario, plan
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation import LocalizationStatus
+from lcgp_gtsam.io.evaluation_dir import evaluate_into
 from lcgp_gtsam.io.plan_dir import write_trajectories
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
@@ -90,8 +91,9 @@ def test_isam2_is_filtered_and_its_last_timestep_matches_smoothing(tiny):
 def test_trajectory_estimators_do_not_depend_on_workers_or_chunks(tiny, tmp_path):
     scn, traj = tiny
     for estimator in ("smoothing", "isam2"):
-        a = evaluate(scn, traj, trials=4, seed=2, estimator=estimator, out_dir=tmp_path / "a")
-        b = evaluate(
+        a = evaluate_into(tmp_path / "a", scn, traj, trials=4, seed=2, estimator=estimator)
+        b = evaluate_into(
+            tmp_path / "b",
             scn,
             traj,
             trials=4,
@@ -99,7 +101,6 @@ def test_trajectory_estimators_do_not_depend_on_workers_or_chunks(tiny, tmp_path
             estimator=estimator,
             workers=2,
             chunk_trials=1,
-            out_dir=tmp_path / "b",
         )
         for f in ("errors.csv", "timesteps.csv", "trials.csv", "summary.json"):
             assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f

@@ -18,6 +18,7 @@ from test_evaluation import make_scenario, straight_trajectories
 from lcgp_gtsam import cli
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.atomic import LOCK_NAME
+from lcgp_gtsam.io.evaluation_dir import evaluate_into
 from lcgp_gtsam.io.plan_dir import load_plan_dir, write_plan
 from lcgp_gtsam.model.schema import load_scenario
 from lcgp_gtsam.montecarlo import evaluate
@@ -123,27 +124,27 @@ def test_resume_without_manifest_recomputes_chunks_of_other_settings(tmp_path, c
     scn = make_scenario()
     traj = straight_trajectories(scn, 5)
     out, ref = tmp_path / "out", tmp_path / "ref"
-    evaluate(scn, traj, trials=6, seed=7, chunk_trials=2, out_dir=out)
+    evaluate_into(out, scn, traj, trials=6, seed=7, chunk_trials=2)
     (out / "chunks" / "manifest.json").unlink()
-    again = evaluate(scn, traj, trials=6, seed=8, chunk_trials=2, out_dir=out, resume=True)
+    again = evaluate_into(out, scn, traj, trials=6, seed=8, chunk_trials=2, resume=True)
     assert again.computed_trials == 6
     assert capfd.readouterr().err.count("computed with other evaluation settings") == 3
-    evaluate(scn, traj, trials=6, seed=8, chunk_trials=2, out_dir=ref)
+    evaluate_into(ref, scn, traj, trials=6, seed=8, chunk_trials=2)
     assert results(out) == results(ref)
     # a chunk of another plan is recomputed too (manifest gone again)
     (out / "chunks" / "manifest.json").unlink()
     moved = traj.copy()
     moved[3, :, 0] += 0.5
-    evaluate(scn, moved, trials=6, seed=8, chunk_trials=2, out_dir=out, resume=True)
+    evaluate_into(out, scn, moved, trials=6, seed=8, chunk_trials=2, resume=True)
     assert capfd.readouterr().err.count("computed for another plan") == 3
 
 
 def test_resume_with_manifest_of_another_plan_is_refused(tmp_path):
     scn = make_scenario()
     traj = straight_trajectories(scn, 5)
-    evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path)
+    evaluate_into(tmp_path, scn, traj, trials=2, seed=1)
     with pytest.raises(InputError, match="the plan scored"):
-        evaluate(scn, traj, trials=2, seed=1, out_dir=tmp_path, resume=True, plan_fingerprint="x")
+        evaluate_into(tmp_path, scn, traj, trials=2, seed=1, resume=True, plan_fingerprint="x")
 
 
 @pytest.mark.parametrize("damage", ["truncate", "empty", "garbage"])
@@ -151,14 +152,14 @@ def test_unreadable_chunk_is_recomputed_with_a_warning(tmp_path, capfd, damage):
     scn = make_scenario()
     traj = straight_trajectories(scn, 5)
     out, ref = tmp_path / "out", tmp_path / "ref"
-    evaluate(scn, traj, trials=4, seed=2, chunk_trials=2, out_dir=ref)
-    evaluate(scn, traj, trials=4, seed=2, chunk_trials=2, out_dir=out)
+    evaluate_into(ref, scn, traj, trials=4, seed=2, chunk_trials=2)
+    evaluate_into(out, scn, traj, trials=4, seed=2, chunk_trials=2)
     chunk = sorted((out / "chunks").glob("trials-*.npz"))[0]
     data = chunk.read_bytes()
     chunk.write_bytes(
         {"truncate": data[: len(data) // 2], "empty": b"", "garbage": b"not a zip"}[damage]
     )
-    again = evaluate(scn, traj, trials=4, seed=2, chunk_trials=2, out_dir=out, resume=True)
+    again = evaluate_into(out, scn, traj, trials=4, seed=2, chunk_trials=2, resume=True)
     assert again.computed_trials == 2
     assert "unreadable chunk file" in capfd.readouterr().err
     assert results(out) == results(ref)
@@ -184,7 +185,7 @@ def test_second_writer_of_an_output_folder_is_refused_and_stale_lock_taken_over(
 
         (out / LOCK_NAME).write_text(f"{holder.pid} {socket.gethostname()} 0\n")
         with pytest.raises(InputError, match=f"pid {holder.pid}") as info:
-            evaluate(scn, traj, trials=2, out_dir=out)
+            evaluate_into(out, scn, traj, trials=2)
         assert info.value.field == "out_dir" and str(out) in info.value.problem
         assert "\n" not in str(info.value)
         assert not (out / "summary.json").exists()
@@ -193,7 +194,7 @@ def test_second_writer_of_an_output_folder_is_refused_and_stale_lock_taken_over(
         holder.wait()
     # the holder is gone: its lock is stale and taken over, and released at the end
     (out / LOCK_NAME).write_text(f"{_dead_pid()} {socket.gethostname()} 0\n")
-    evaluate(scn, traj, trials=2, out_dir=out)
+    evaluate_into(out, scn, traj, trials=2)
     assert (out / "summary.json").is_file()
     assert not (out / LOCK_NAME).exists()
 
@@ -213,10 +214,10 @@ def test_cli_names_the_out_folder_when_locked(hand_plan, capsys):
 def test_bad_dask_address_leaves_earlier_chunks_alone(tmp_path):
     scn = make_scenario()
     traj = straight_trajectories(scn, 4)
-    evaluate(scn, traj, trials=3, seed=1, chunk_trials=1, out_dir=tmp_path)
+    evaluate_into(tmp_path, scn, traj, trials=3, seed=1, chunk_trials=1)
     before = sorted(p.name for p in (tmp_path / "chunks").iterdir())
     with pytest.raises(InputError, match="dask"):
-        evaluate(scn, traj, trials=3, seed=2, out_dir=tmp_path, dask="  ")
+        evaluate_into(tmp_path, scn, traj, trials=3, seed=2, dask="  ")
     assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == before
 
 
@@ -231,7 +232,7 @@ def test_result_files_have_the_mode_of_new_files(tmp_path):
     scn = make_scenario()
     old = os.umask(0o027)
     try:
-        evaluate(scn, straight_trajectories(scn, 4), trials=2, out_dir=tmp_path / "ev")
+        evaluate_into(tmp_path / "ev", scn, straight_trajectories(scn, 4), trials=2)
     finally:
         os.umask(old)
     files = [*(tmp_path / "ev").iterdir(), *(tmp_path / "ev" / "chunks").iterdir()]

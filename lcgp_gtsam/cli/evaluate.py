@@ -154,6 +154,20 @@ def _plan_fingerprint(args: argparse.Namespace, scenario: Any) -> tuple[str, str
     return fingerprint_of_text((d / TRAJECTORIES).read_bytes(), scenario, None, None), warning
 
 
+def _inputs(args: argparse.Namespace) -> dict[str, Any]:
+    """The input files of the evaluation, for its provenance."""
+    from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES
+    from lcgp_gtsam.io.provenance import input_files
+
+    if args.plan_dir is not None:
+        d = Path(args.plan_dir)
+        return input_files({"scenario": d / SCENARIO, "trajectories": d / TRAJECTORIES})
+    files = {"trajectories": Path(args.trajectories)}
+    if Path(args.scenario).is_file():
+        files["scenario"] = Path(args.scenario)
+    return input_files(files)
+
+
 def _int(value: str, name: str) -> int:
     try:
         return int(value)
@@ -173,6 +187,7 @@ def _float(value: str, name: str) -> float:
 
 def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
     """(scenario, trajectories, default output directory) from DIR or --scenario/--trajectories."""
+    from lcgp_gtsam.io.evaluation_dir import EVALUATION
     from lcgp_gtsam.io.plan_dir import load_plan_dir, read_trajectories
     from lcgp_gtsam.model.schema import load_scenario
 
@@ -187,7 +202,7 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
             raise InputError(
                 f"{args.plan_dir}", f"holds a failed plan ({reason}); nothing to evaluate"
             )
-        return scenario, traj, Path(args.plan_dir) / "evaluation"
+        return scenario, traj, Path(args.plan_dir) / EVALUATION
     if not (args.scenario and args.trajectories):
         missing = "--trajectories" if args.scenario else "--scenario" if args.trajectories else None
         if missing:
@@ -195,7 +210,7 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
         raise InputError("evaluate", "give a plan directory DIR, or --scenario and --trajectories")
     scenario = load_scenario(args.scenario)
     traj = read_trajectories(args.trajectories, scenario)
-    return scenario, traj, Path(args.trajectories).resolve().parent / "evaluation"
+    return scenario, traj, Path(args.trajectories).resolve().parent / EVALUATION
 
 
 def _stat(s: dict[str, Any]) -> str:
@@ -210,7 +225,8 @@ def _stat(s: dict[str, Any]) -> str:
     "evaluate", "Monte Carlo localization errors (ALE, MLE, AD, CRLB) of a plan", _evaluate_args
 )
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.montecarlo import evaluate
+    from lcgp_gtsam.io.evaluation_dir import evaluate_into
+    from lcgp_gtsam.montecarlo.export import CHUNK_DIR
 
     trials = _int(args.trials, "--trials")
     seed = _int(args.seed, "--seed")
@@ -224,16 +240,17 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"note: writing to {out}/ (next to --trajectories; --out to choose)", file=sys.stderr)
     fingerprint, mismatch = _plan_fingerprint(args, scenario)
     try:
-        result = evaluate(
+        result = evaluate_into(
+            out,
             scenario,
             traj,
+            inputs=_inputs(args),
             trials=trials,
             seed=seed,
             init=args.init,
             workers=workers,
             dask=args.dask,
             paper_metrics=args.paper_metrics,
-            out_dir=out,
             resume=args.resume,
             progress=not args.quiet,
             init_sigma=init_sigma,
@@ -250,7 +267,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise InputError("--out", exc.problem) from None
         raise
     except KeyboardInterrupt:
-        chunks = out / "chunks"
+        chunks = out / CHUNK_DIR
         kept = len(list(chunks.glob("trials-*.npz"))) if chunks.is_dir() else 0
         print(
             f"interrupted: {kept} chunk file(s) of finished trials kept in {chunks}/; "

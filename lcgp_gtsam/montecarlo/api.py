@@ -2,7 +2,8 @@
 
 The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), where they run from
 :mod:`lcgp_gtsam.montecarlo.executors`, the definitions from :mod:`lcgp_gtsam.montecarlo.metrics`,
-the files from :mod:`lcgp_gtsam.montecarlo.export`. Whatever runs the trials, the result is
+the resumable chunk files from :mod:`lcgp_gtsam.montecarlo.export` (the result files are
+written by :mod:`lcgp_gtsam.io.evaluation_dir`). Whatever runs the trials, the result is
 assembled from per-trial arrays in trial order, so 1 worker, N workers, a Dask cluster and an
 interrupted-then-resumed run give identical output.
 """
@@ -43,7 +44,7 @@ from lcgp_gtsam.montecarlo.executors import (
     run_processes,
     run_serial,
 )
-from lcgp_gtsam.montecarlo.export import ChunkStore, write_outputs
+from lcgp_gtsam.montecarlo.export import ChunkStore
 from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
 from lcgp_gtsam.montecarlo.trajectory_trials import check_estimator
@@ -77,16 +78,6 @@ class EvaluationResult:
     elapsed: float = 0.0
     computed_trials: int = 0
     out_dir: Path | None = field(default=None)
-
-    def write(self, directory: str | Path) -> Path:
-        """Write errors.csv, timesteps.csv, trials.csv, summary.json and summary.csv."""
-        return write_outputs(
-            directory,
-            errors=self.errors,
-            timesteps=self.timesteps,
-            trials=self.trials,
-            summary=self.summary,
-        )
 
     @property
     def ale(self) -> float:
@@ -229,8 +220,10 @@ def evaluate(
     ``workers`` > 1 runs local processes; ``dask`` runs on a Dask cluster instead (``workers``
     is then ignored): a scheduler address such as "tcp://host:8786" (connected and closed
     here) or a ``dask.distributed.Client`` (used and left open); ``dask_address`` is the older
-    name of the same argument. ``out_dir``: write chunk files while running and the result files
-    at the end; ``resume`` reuses the chunk files there. ``chunk_trials``: trials per task and
+    name of the same argument. ``out_dir``: write chunk files while running (the result files
+    are written by :func:`lcgp_gtsam.io.evaluation_dir.write_evaluation`, or
+    ``evaluate_into`` there, which does both); ``resume`` reuses the chunk files there.
+    ``chunk_trials``: trials per task and
     chunk file (default: about four chunks per worker, at most 10; with the batched solver one
     chunk per worker, at most 200: its per-chunk costs are what remains). ``progress``: a
     progress bar
@@ -435,8 +428,6 @@ def evaluate(
         result = assemble(scenario, traj, setup, raw, settings)
         result.elapsed = time.perf_counter() - began
         result.computed_trials = computed
-        if out_dir is not None:
-            result.out_dir = result.write(out_dir)
     return result
 
 

@@ -1,4 +1,4 @@
-"""Evaluation files: resumable chunk files while running, the tidy CSVs and JSON at the end.
+"""The resumable trial chunks of an evaluation (result files: :mod:`lcgp_gtsam.io.evaluation_dir`).
 
 While trials run, every finished chunk of trials is saved at once as
 ``OUT/chunks/trials-FIRST-LAST.npz`` (raw estimates, status codes, iterations; written to a
@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.atomic import atomic_write_bytes, atomic_write_text
@@ -37,18 +36,7 @@ from lcgp_gtsam.montecarlo.trials import ChunkResult
 CHUNK_DIR = "chunks"
 MANIFEST = "manifest.json"
 MANIFEST_FORMAT = 2
-ERRORS = "errors.csv"
-TIMESTEPS = "timesteps.csv"
-TRIALS = "trials.csv"
-SUMMARY_JSON = "summary.json"
-SUMMARY_CSV = "summary.csv"
-FLOAT_FORMAT = "%.9g"
 _CHUNK_RE = re.compile(r"^trials-(\d{6,})-(\d{6,})\.npz$")
-
-
-def csv_text(frame: pd.DataFrame) -> str:
-    """The one CSV formatting used for every output table (fixed float format, LF endings)."""
-    return frame.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
 
 
 def json_ready(value: Any) -> Any:
@@ -195,40 +183,3 @@ class ChunkStore:
             settings_fingerprint=np.array(self.settings_fingerprint),
         )
         atomic_write_bytes(self.dir / f"trials-{first:06d}-{last:06d}.npz", buf.getvalue())
-
-
-def flatten_summary(summary: dict[str, Any]) -> dict[str, Any]:
-    """One flat row for ``summary.csv``: nested statistics become ``ale_mean``, ``ale_std``..."""
-    row: dict[str, Any] = {}
-    for key, value in summary.items():
-        if isinstance(value, dict):
-            for sub, v in value.items():
-                row[f"{key}_{sub}"] = v
-        elif isinstance(value, list | tuple):
-            row[key] = " ".join(str(v) for v in value)
-        else:
-            row[key] = value
-    return row
-
-
-def write_outputs(
-    directory: str | Path,
-    *,
-    errors: pd.DataFrame,
-    timesteps: pd.DataFrame,
-    trials: pd.DataFrame,
-    summary: dict[str, Any],
-) -> Path:
-    """Write the five result files into ``directory`` (each atomically)."""
-    out = Path(directory)
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / ERRORS, csv_text(errors))
-    atomic_write_text(out / TIMESTEPS, csv_text(timesteps))
-    atomic_write_text(out / TRIALS, csv_text(trials))
-    atomic_write_text(out / SUMMARY_JSON, json.dumps(json_ready(summary), indent=2) + "\n")
-    flat = {
-        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-        for k, v in flatten_summary(json_ready(summary)).items()
-    }
-    atomic_write_text(out / SUMMARY_CSV, csv_text(pd.DataFrame([flat])))
-    return out

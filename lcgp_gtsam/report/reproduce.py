@@ -36,7 +36,8 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.plan_dir import PLAN, load_plan_result, write_plan
+from lcgp_gtsam.io.evaluation_dir import EVALUATION, PAPER_EVALUATION, evaluate_into
+from lcgp_gtsam.io.plan_dir import FIGURES, PLAN, load_plan_result, write_plan
 from lcgp_gtsam.model.bundled import (
     PAPER_CASE_ENVIRONMENTS,
     PAPER_CASES,
@@ -45,7 +46,6 @@ from lcgp_gtsam.model.bundled import (
 )
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import parse_scenario
-from lcgp_gtsam.montecarlo import evaluate
 from lcgp_gtsam.planning import get_planner, plan
 from lcgp_gtsam.planning.registry import planners as registered_planners
 from lcgp_gtsam.planning.registry import rules_preset
@@ -225,19 +225,20 @@ def _check_and_evaluate(
     (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
-        ev = evaluate(
+        ev = evaluate_into(
+            plan_dir / EVALUATION,
             scn,
             res.trajectories,
             trials=trials,
             seed=seed,
             workers=workers,
             dask=dask,
-            out_dir=plan_dir / "evaluation",
             resume=resume,
             solver=solver,
         )
         if paper_trials > 0:
-            ev_paper = evaluate(
+            ev_paper = evaluate_into(
+                plan_dir / PAPER_EVALUATION,
                 scn,
                 res.trajectories,
                 trials=paper_trials,
@@ -245,7 +246,6 @@ def _check_and_evaluate(
                 workers=workers,
                 dask=dask,
                 paper_metrics=True,
-                out_dir=plan_dir / "evaluation-paper",
                 resume=resume,
                 solver=solver,
             )
@@ -295,14 +295,14 @@ def run_tradeoff(
             if res.success:
                 d = out / f"beta-{beta:g}"
                 write_plan(d, res)
-                ev = evaluate(
+                ev = evaluate_into(
+                    d / EVALUATION,
                     s,
                     res.trajectories,
                     trials=trials,
                     seed=seed,
                     workers=workers,
                     dask=client,
-                    out_dir=d / "evaluation",
                     solver=solver,
                 )
                 for metric in ("ale", "mle", "ad"):
@@ -499,7 +499,7 @@ def make_figures(
     """Fig. 2-like snapshots, Fig. 3-like MLE bars, lambda_min profiles, a GIF, the trade-off."""
     from lcgp_gtsam.report import figures as fig
 
-    fdir = out / "figures"
+    fdir = out / FIGURES
     fdir.mkdir(parents=True, exist_ok=True)
     # Each call saves its file; the returned figures are not registered with pyplot, so
     # dropping them frees them (there is nothing to close).

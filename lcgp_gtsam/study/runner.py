@@ -34,7 +34,8 @@ import pandas as pd
 from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.atomic import LOCK_NAME, FolderLock, atomic_write_text
-from lcgp_gtsam.montecarlo.export import csv_text, json_ready
+from lcgp_gtsam.io.evaluation_dir import csv_text
+from lcgp_gtsam.montecarlo.export import json_ready
 from lcgp_gtsam.study.executors import run_tasks
 from lcgp_gtsam.study.grid import GridPoint, StudyGrid
 from lcgp_gtsam.study.tasks import PlanOutcome, PlanTask, run_plan_task
