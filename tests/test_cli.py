@@ -292,11 +292,16 @@ def test_plot_of_an_unfinished_evaluation_warns_and_skips_the_error_plots(
 
 def test_plot_bad_inputs_exit_2_with_one_line(plan_dir, tmp_path, capsys):
     code, _, err = run(["plot", str(tmp_path / "missing")], capsys)
-    assert code == 2 and "no such plan directory" in one_error_line(err)
+    assert code == 2 and "no such folder" in one_error_line(err)
     empty = tmp_path / "empty"
     empty.mkdir()
     code, _, err = run(["plot", str(empty)], capsys)
-    assert code == 2 and "scenario.yaml" in one_error_line(err)
+    assert code == 2 and one_error_line(err).endswith(
+        "is not a result folder of lcgp (lcgp plot takes a plan, evaluation or localization folder)"
+    )
+    (empty / "trajectories.csv").write_text("robot,t,x,y\n")
+    code, _, err = run(["plot", str(empty)], capsys)
+    assert code == 2 and "has no scenario.yaml" in one_error_line(err)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
     code, _, err = run(["plot", str(plan_dir), "-o", str(a_file)], capsys)
@@ -388,4 +393,4 @@ def test_python_dash_m_runs_the_command_line(tmp_path):
         check=False,
     )
     assert bad.returncode == 2 and bad.stdout == ""
-    assert "no such plan directory" in one_error_line(bad.stderr)
+    assert "missing: no such folder" in one_error_line(bad.stderr)

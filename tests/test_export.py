@@ -283,7 +283,9 @@ def test_bad_sources_and_options_are_one_error_line(plan_dir, tmp_path, capsys):
     )
     assert code == 2 and "no such folder" in one_error_line(err)
     code, _, err = run(["export", str(tmp_path), "--format", "tum", "--out", out], capsys)
-    assert code == 2 and "neither a plan folder" in one_error_line(err)
+    line = one_error_line(err)
+    assert code == 2 and "is not a result folder of lcgp" in line
+    assert line.endswith("(lcgp export takes a plan, evaluation or localization folder)")
     both = tmp_path / "both"
     shutil.copytree(plan_dir, both)
     estimates_frame().to_csv(both / "estimates.csv", index=False)

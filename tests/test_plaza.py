@@ -164,10 +164,13 @@ def test_plaza1_end_to_end(tmp_path) -> None:
     # The RMSE in the summary is the one of the written estimates against GT.
     with open(out / "estimates.csv", newline="") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == ["t", "x", "y"]
-    est = np.array(rows[1:], dtype=float)
-    np.testing.assert_allclose(est[:, 0], data.times, atol=1e-6)
-    rmse = math.sqrt(np.mean(np.sum((est[:, 1:] - data.truth[:, :2]) ** 2, axis=1)))
+    assert rows[0] == ["robot", "t", "time", "x", "y", "true_x", "true_y"]
+    assert {r[0] for r in rows[1:]} == {"vehicle"}
+    est = np.array([r[1:] for r in rows[1:]], dtype=float)
+    np.testing.assert_array_equal(est[:, 0], np.arange(len(data.times)))
+    np.testing.assert_allclose(est[:, 1], data.times, atol=1e-6)
+    np.testing.assert_allclose(est[:, 4:], data.truth[:, :2], atol=1e-6)
+    rmse = math.sqrt(np.mean(np.sum((est[:, 2:4] - data.truth[:, :2]) ** 2, axis=1)))
     assert rmse == pytest.approx(summary["rmse_m"], abs=1e-4)
     on_disk = json.loads((out / "summary.json").read_text())
     mat = data.files["Plaza1_.mat"]

@@ -2,8 +2,10 @@
 
     lcgp export DIR --format tum|csv --out OUT_DIR [--dt SECONDS]
 
-DIR is a plan folder (``lcgp plan``) or a localize result folder (``lcgp localize``); the
-formats are in docs/export.md and :mod:`lcgp_gtsam.io.export`.
+DIR is a plan folder (``lcgp plan``), an evaluation folder inside one (its plan is exported) or
+a localization folder (``lcgp localize``, of a range log or a bundled dataset: its estimates);
+other folders are refused in one line. The formats are in docs/export.md and
+:mod:`lcgp_gtsam.io.export`.
 """
 
 from __future__ import annotations
@@ -20,7 +22,10 @@ def _export_args(p: argparse.ArgumentParser) -> None:
     from lcgp_gtsam.io.export import EXPORT_FORMATS
 
     p.add_argument(
-        "source", metavar="DIR", help="plan folder (lcgp plan) or localize result folder"
+        "source",
+        metavar="DIR",
+        help="plan folder (lcgp plan), its evaluation folder, or localization folder "
+        "(lcgp localize)",
     )
     p.add_argument(
         "--format",
@@ -44,8 +49,11 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 )
 def cmd_export(args: argparse.Namespace) -> int:
     from lcgp_gtsam.errors import InputError
+    from lcgp_gtsam.io import folders
     from lcgp_gtsam.io.export import check_dt, export_positions
 
+    accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION)
+    folders.require_kind(args.source, accepted, "lcgp export")
     dt = None if args.dt is None else check_dt(args.dt, "--dt")
     try:
         summary = export_positions(args.source, args.out, args.format, dt=dt)

@@ -1,83 +1,28 @@
 """``lcgp localize`` (a range log -> estimates) and ``lcgp simulate-ranges`` (a plan -> a log).
 
 ``lcgp localize --scenario S --ranges R.csv [--anchors A.csv] --out DIR ...`` localizes the team
-with :func:`lcgp_gtsam.estimation.log_localization.localize_log` and writes ``DIR/estimates.csv``
-and ``DIR/summary.json`` atomically. ``--truth T.csv`` is only compared with (RMSE and CRLB in
+with :func:`lcgp_gtsam.estimation.log_localization.localize_log` and writes the localization
+folder (:mod:`lcgp_gtsam.io.localization_dir`: estimates.csv, a copy of the scenario,
+summary.json) atomically. ``--truth T.csv`` is only compared with (RMSE and CRLB in
 the summary). ``--dataset NAME --out DIR`` runs a bundled real dataset instead
 (:func:`lcgp_gtsam.datasets.localize_dataset`).
 
 ``lcgp simulate-ranges PLAN_DIR --out DIR [--seed K] [noise options]`` writes the range log a
 team following the plan would record: ``ranges.csv``, ``anchors.csv``, ``truth.csv``, a copy
-of ``scenario.yaml`` and ``summary.json``. Formats: docs/formats.md, "Range logs".
+of ``scenario.yaml`` and ``summary.json`` (:mod:`lcgp_gtsam.io.range_log_dir`). Formats:
+docs/formats.md, "Range logs".
 """
 
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import math
-import platform
 from dataclasses import replace
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 from lcgp_gtsam.cli.main import SCENARIO_HELP, command
 from lcgp_gtsam.errors import InputError
-
-LOCALIZE_KIND = "lcgp-localize"
-RANGE_LOG_KIND = "lcgp-range-log"
-SUMMARY = "summary.json"
-ESTIMATES = "estimates.csv"
-
-
-def _versions() -> dict[str, str | None]:
-    from lcgp_gtsam import __version__
-
-    out: dict[str, str | None] = {"python": platform.python_version(), "lcgp_gtsam": __version__}
-    for name in ("gtsam", "numpy", "scipy", "pandas"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
-def _strict(value: Any) -> Any:
-    """``value`` with every NaN or infinite float replaced by None (strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_strict(v) for v in value]
-    return value
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _check_out(out: Path, kind: str, flag: str = "--out") -> None:
-    """Refuse an output folder that exists, is not empty and was not written by ``kind``."""
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise InputError(flag, f"{out} exists and is not a folder")
-    names = {p.name for p in out.iterdir()}
-    if not names:
-        return
-    try:
-        prev = json.loads((out / SUMMARY).read_text())
-    except (OSError, ValueError):
-        prev = None
-    if not (isinstance(prev, dict) and prev.get("kind") == kind):
-        raise InputError(
-            flag,
-            f"{out} exists and was not written by this command (no {SUMMARY} of kind "
-            f"{kind!r}); give a new or empty folder, so that nothing unrelated is replaced",
-        )
 
 
 def _finite(value: float, flag: str, *, positive: bool = False) -> float:
@@ -166,13 +111,20 @@ def cmd_localize(args: argparse.Namespace) -> int:
         raise InputError("--scenario", "required (or --dataset)")
     if not args.ranges:
         raise InputError("--ranges", "required (or --dataset)")
+    from lcgp_gtsam.cli.plan import scenario_text
     from lcgp_gtsam.estimation.log_localization import localize_log
-    from lcgp_gtsam.io.atomic import replace_dir
+    from lcgp_gtsam.io.localization_dir import (
+        ESTIMATES,
+        KIND,
+        check_output,
+        write_localization,
+    )
+    from lcgp_gtsam.io.provenance import input_files, provenance, text_sha256
     from lcgp_gtsam.io.range_log import read_log_csv
     from lcgp_gtsam.model.schema import load_scenario
 
     out = Path(args.out)
-    _check_out(out, LOCALIZE_KIND)
+    check_output(out, (KIND,))
     scenario = load_scenario(args.scenario)
     model = _range_model(args, scenario)
     sigma = _finite(args.odometry_sigma, "--odometry-sigma", positive=True)
@@ -209,25 +161,25 @@ def cmd_localize(args: argparse.Namespace) -> int:
         progress=args.progress,
     )
     summary = {
-        "kind": LOCALIZE_KIND,
         "scenario": scenario.name,
-        "scenario_sha256": hashlib.sha256(scenario.to_yaml().encode()).hexdigest(),
-        "inputs": {k: {"path": str(p), "sha256": _sha256(p)} for k, p in inputs.items()},
-        "settings": {
-            "init": str(args.init),
-            "odometry_sigma": sigma,
-            "odometry_heading_sigma": heading_sigma,
-        },
+        "scenario_sha256": text_sha256(scenario.to_yaml()),
         **result.summary,
-        "versions": _versions(),
+        **provenance(
+            inputs=input_files(inputs),
+            settings={
+                "init": str(args.init),
+                "odometry_sigma": sigma,
+                "odometry_heading_sigma": heading_sigma,
+            },
+        ),
     }
-    text = result.estimates.to_csv(index=False)
-
-    def build(tmp: Path) -> None:
-        (tmp / ESTIMATES).write_text(text)
-        (tmp / SUMMARY).write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
-
-    replace_dir(out, build)
+    write_localization(
+        out,
+        estimates=result.estimates,
+        scenario_text=scenario_text(args.scenario) or scenario.to_yaml(),
+        source="range-log",
+        summary=summary,
+    )
     s = result.summary
     print(
         f"{scenario.name}: {s['timesteps']} timesteps, {s['ranges']} ranges, "
@@ -288,14 +240,16 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lcgp_gtsam.io.atomic import replace_dir
-    from lcgp_gtsam.io.plan_dir import load_plan_dir
+    from lcgp_gtsam.io.localization_dir import check_output
+    from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES, load_plan_dir
+    from lcgp_gtsam.io.provenance import file_sha256, input_files, provenance
     from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
+    from lcgp_gtsam.io.range_log_dir import KIND, write_range_log
     from lcgp_gtsam.model.noise import RangeNoise
     from lcgp_gtsam.model.scenario import noise_to_dict
 
     out = Path(args.out)
-    _check_out(out, RANGE_LOG_KIND)
+    check_output(out, (KIND,))
     if args.seed < 0:
         raise InputError("--seed", f"must be a non-negative integer, got {args.seed}")
     scenario, traj, _ = load_plan_dir(args.plan_dir)
@@ -335,10 +289,9 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         )
     plan_dir = Path(args.plan_dir)
     summary = {
-        "kind": RANGE_LOG_KIND,
         "scenario": scenario.name,
         "plan_dir": str(plan_dir),
-        "trajectories_sha256": _sha256(plan_dir / "trajectories.csv"),
+        "trajectories_sha256": file_sha256(plan_dir / TRAJECTORIES),
         "seed": args.seed,
         "noise": noise_to_dict(noise),
         "timesteps": int(traj.shape[1]),
@@ -348,20 +301,22 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         "odometry_heading_sigma": (
             args.odometry_heading_sigma if args.odometry_form == "unicycle" else None
         ),
-        "versions": _versions(),
+        **provenance(
+            inputs=input_files(
+                {"scenario": plan_dir / SCENARIO, "trajectories": plan_dir / TRAJECTORIES}
+            ),
+            settings={"seed": args.seed, "noise": noise_to_dict(noise)},
+        ),
     }
-    scenario_text = (plan_dir / "scenario.yaml").read_text()
-
-    def build(tmp: Path) -> None:
-        ranges.to_csv(tmp / "ranges.csv", index=False)
-        anchors.to_csv(tmp / "anchors.csv", index=False)
-        truth.to_csv(tmp / "truth.csv", index=False)
-        if odometry is not None:
-            odometry.to_csv(tmp / "odometry.csv", index=False)
-        (tmp / "scenario.yaml").write_text(scenario_text)
-        (tmp / SUMMARY).write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n")
-
-    replace_dir(out, build)
+    write_range_log(
+        out,
+        ranges=ranges,
+        anchors=anchors,
+        truth=truth,
+        odometry=odometry,
+        scenario_text=(plan_dir / SCENARIO).read_text(encoding="utf-8"),
+        summary=summary,
+    )
     print(
         f"{scenario.name}: {len(ranges)} ranges over {traj.shape[1]} timesteps (seed "
         f"{args.seed}) -> {out}"

@@ -1,7 +1,8 @@
 """``lcgp plot``: the figures of a plan directory (and of its evaluation, when there is one),
-or of a localize result folder.
+of an evaluation folder inside a plan directory, or of a localization folder.
 
     lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg]
     lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
@@ -13,8 +14,10 @@ writes into OUT_DIR (default PLAN_DIR/figures):
     localization.FMT   (a localize result folder, with estimates.csv) estimated and true
                        trajectories with 2-sigma covariance ellipses
 
-A localize result folder is drawn in its scenario: LOCALIZE_DIR/scenario.yaml, else
-``--scenario``, else the ``scenario`` recorded in LOCALIZE_DIR/summary.json.
+A localization folder (``lcgp localize``, of a range log or of a bundled dataset) is drawn in
+its scenario: ``--scenario``, else LOCALIZE_DIR/scenario.yaml, else (a folder written before it
+kept one) the ``scenario`` recorded in LOCALIZE_DIR/summary.json. Other folders (a study, an
+export, a range log) are refused in one line naming the kinds plot takes.
 
 The figures come from :mod:`lcgp_gtsam.report.figures`, the same functions as in Python. A new
 OUT_DIR is written as a temporary folder beside it and renamed when complete; into an existing
@@ -38,7 +41,6 @@ from lcgp_gtsam.errors import InputError
 logger = logging.getLogger(__name__)
 
 PLOT_FORMATS = ("png", "pdf", "svg")
-EVALUATION = "evaluation"
 
 
 def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
@@ -57,16 +59,6 @@ def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
         traj.shape[1],
     )
     return scenario, traj, meta
-
-
-def _read_csv(path: Path, columns: list[str]) -> Any:
-    import pandas as pd
-
-    try:
-        frame = pd.read_csv(path, usecols=lambda c: c in columns)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), f"not a readable CSV ({str(exc).splitlines()[0]})") from None
-    return frame
 
 
 @contextlib.contextmanager
@@ -97,7 +89,8 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "plan_dir",
         metavar="PLAN_DIR",
-        help="plan directory, as `lcgp plan` writes, or a localize result folder",
+        help="plan directory (lcgp plan), its evaluation folder, or a localization folder "
+        "(lcgp localize)",
     )
     p.add_argument(
         "-o",
@@ -122,29 +115,39 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
     _plot_args,
 )
 def cmd_plot(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.evaluation_dir import (
+        ERRORS,
+        EVALUATION,
+        TIMESTEPS,
+        is_evaluation_dir,
+        read_evaluation,
+    )
+    from lcgp_gtsam.io.plan_dir import FIGURES
     from lcgp_gtsam.report import figures
 
-    if is_localization_dir(Path(args.plan_dir)):
+    accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION)
+    kind = folders.require_kind(args.plan_dir, accepted, "lcgp plot")
+    if kind == folders.LOCALIZATION:
         return plot_localization(args)
     if args.scenario is not None:
-        raise InputError("--scenario", "is for a localize result folder; a plan holds its own")
-    scenario, traj, meta = load_plan(args.plan_dir)
+        raise InputError("--scenario", "is for a localization folder; a plan holds its own")
     plan_dir = Path(args.plan_dir)
-    out = Path(args.output) if args.output else plan_dir / "figures"
+    evaluation = plan_dir / EVALUATION
+    if kind == folders.EVALUATION:  # drawn with the plan it evaluated
+        evaluation, plan_dir = plan_dir, plan_dir.parent
+    scenario, traj, meta = load_plan(str(plan_dir))
+    out = Path(args.output) if args.output else plan_dir / FIGURES
     label = f"{figures.planner_label(str(meta.get('planner', 'plan')))}, {scenario.name}"
     planner = str(meta.get("planner", "plan"))
     fmt = args.format
 
-    evaluation = plan_dir / EVALUATION
     timesteps = errors = None
-    if evaluation.is_dir():
-        ts_file, err_file = evaluation / "timesteps.csv", evaluation / "errors.csv"
-        if ts_file.is_file():
-            timesteps = _read_csv(ts_file, ["t", "mean_error", "ci95", "crlb", "lc_ok"])
-        else:
-            logger.warning("%s has no timesteps.csv (unfinished?); no error plots", evaluation)
-        if err_file.is_file():
-            errors = _read_csv(err_file, ["t", "robot", "error"])
+    if evaluation.is_dir() and is_evaluation_dir(evaluation):
+        ev = read_evaluation(evaluation)
+        timesteps, errors = ev.timesteps, ev.errors
+        if timesteps is None:
+            logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
 
     written: list[str] = []
     with output_folder(out) as folder:
@@ -164,8 +167,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
             path=name("lambda_min"),
         )
         for stem, frame, draw, source in (
-            ("errors", timesteps, figures.error_plot, "timesteps.csv"),
-            ("robot_errors", errors, figures.robot_error_plot, "errors.csv"),
+            ("errors", timesteps, figures.error_plot, TIMESTEPS),
+            ("robot_errors", errors, figures.robot_error_plot, ERRORS),
         ):
             if frame is None:
                 continue
@@ -179,56 +182,23 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- localize result folders ------------------------------------------------------------------
-
-
-def is_localization_dir(directory: Path) -> bool:
-    """A localize result folder: estimates.csv, and no trajectories.csv of a plan."""
-    from lcgp_gtsam.io.export import ESTIMATES
-    from lcgp_gtsam.io.plan_dir import TRAJECTORIES
-
-    return (directory / ESTIMATES).is_file() and not (directory / TRAJECTORIES).is_file()
-
-
-def localization_scenario(directory: Path, given: str | None) -> Any:
-    """The scenario of a localize result folder: its scenario.yaml, ``--scenario``, or the
-    ``scenario`` its summary.json records (a file or bundled name)."""
-    import json
-
-    from lcgp_gtsam.io.export import SUMMARY
-    from lcgp_gtsam.io.plan_dir import SCENARIO
-    from lcgp_gtsam.model.schema import load_scenario
-
-    if given is not None:
-        return load_scenario(given)
-    if (directory / SCENARIO).is_file():
-        return load_scenario(directory / SCENARIO)
-    recorded = None
-    with contextlib.suppress(OSError, ValueError, RecursionError):
-        summary = json.loads((directory / SUMMARY).read_text(encoding="utf-8"))
-        if isinstance(summary, dict) and isinstance(summary.get("scenario"), str):
-            recorded = summary["scenario"]
-    if recorded is not None:
-        with contextlib.suppress(InputError):
-            return load_scenario(recorded)
-    where = f" ({SUMMARY} names {recorded!r}, which cannot be loaded)" if recorded else ""
-    raise InputError(str(directory), f"has no {SCENARIO}{where}: give the scenario with --scenario")
+# -- localization folders ---------------------------------------------------------------------
 
 
 def plot_localization(args: argparse.Namespace) -> int:
-    """``lcgp plot`` of a localize result folder: figures/localization.FMT."""
-    from lcgp_gtsam.io.export import ESTIMATES, read_estimates
+    """``lcgp plot`` of a localization folder: figures/localization.FMT."""
+    from lcgp_gtsam.io.localization_dir import ESTIMATES, read_localization
+    from lcgp_gtsam.io.plan_dir import FIGURES
     from lcgp_gtsam.report.localization_figure import localization_figure
 
     directory = Path(args.plan_dir)
-    scenario = localization_scenario(directory, args.scenario)
-    estimates = read_estimates(directory / ESTIMATES)
-    out = Path(args.output) if args.output else directory / "figures"
+    folder_read = read_localization(directory, args.scenario)
+    out = Path(args.output) if args.output else directory / FIGURES
     name = f"localization.{args.format}"
     with output_folder(out) as folder:
-        logger.info("drawing the localization of %s", scenario.name)
+        logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:
-            localization_figure(scenario, estimates, path=folder / name)
+            localization_figure(folder_read.scenario, folder_read.estimates, path=folder / name)
         except InputError as exc:  # name the file, not the parameter
             raise InputError(str(directory / ESTIMATES), exc.problem) from None
     print(f"wrote {out / name}")

@@ -2,10 +2,15 @@
 
 :func:`localize_dataset` loads the dataset (:func:`~lcgp_gtsam.datasets.plaza.load_plaza`),
 runs :func:`~lcgp_gtsam.estimation.range_slam.solve_range_slam` with the beacons as anchors and
-only the initial ground-truth pose as input, and writes ``DIR`` atomically
-(:func:`~lcgp_gtsam.io.atomic.replace_dir`):
+only the initial ground-truth pose as input, and writes ``DIR`` as a localization folder
+(:mod:`lcgp_gtsam.io.localization_dir`, source ``dataset``), atomically:
 
-- ``estimates.csv``: ``t,x,y`` at the ground-truth time stamps (seconds, as in ``GT``);
+- ``estimates.csv``: ``robot,t,time,x,y,true_x,true_y``: the robot ``vehicle`` at every
+  ground-truth time stamp (``t`` its index, ``time`` in seconds as in ``GT``), with the
+  ground truth;
+- ``scenario.yaml``: the dataset as a scenario (:func:`dataset_scenario`): the beacons as
+  anchors, the vehicle as the one robot, so that ``lcgp plot`` and ``lcgp export`` read the
+  folder like any localization;
 - ``summary.json``: RMSE against the ground truth, the dead-reckoning RMSE, the estimated
   beacon offsets and range scale, the noise settings, the dataset files' SHA-256 and the
   package versions;
@@ -14,23 +19,27 @@ only the initial ground-truth pose as input, and writes ``DIR`` atomically
 
 from __future__ import annotations
 
-import json
 import math
-import platform
 import time
 from dataclasses import asdict, fields, replace
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from lcgp_gtsam.datasets.plaza import PlazaData, file_sha256, load_plaza
 from lcgp_gtsam.errors import InputError, LCGPError
 from lcgp_gtsam.estimation.range_slam import RangeSlamResult, RangeSlamSettings, solve_range_slam
 from lcgp_gtsam.model.noise import RangeModel
+from lcgp_gtsam.model.scenario import Scenario
 
-__all__ = ["dataset_settings", "localize_dataset", "position_rmse"]
+__all__ = ["dataset_scenario", "dataset_settings", "localize_dataset", "position_rmse"]
+
+#: The robot name of a dataset's vehicle in estimates.csv and scenario.yaml.
+VEHICLE = "vehicle"
+#: Margin (m) of a dataset scenario's world around the track and the beacons.
+WORLD_MARGIN = 5.0
 
 _RANGE_MODEL_KEYS = {
     "robust": "robust",
@@ -92,16 +101,6 @@ def interpolate_positions(times: np.ndarray, xy: np.ndarray, at: np.ndarray) -> 
     return np.column_stack([np.interp(at, times, xy[:, c]) for c in range(2)])
 
 
-def _versions() -> dict[str, str | None]:
-    out: dict[str, str | None] = {"python": platform.python_version()}
-    for name in ("lcgp-gtsam", "gtsam", "numpy", "scipy", "matplotlib"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
-
-
 def _settings_json(settings: RangeSlamSettings) -> dict[str, Any]:
     out = asdict(settings)
     out["range_model"] = asdict(settings.range_model)
@@ -147,16 +146,54 @@ def _summary(
         "settings": _settings_json(settings),
         "ground_truth_used": "GT[0] position (the initial pose); the heading is searched",
         "files": {name: {"sha256": file_sha256(p)} for name, p in data.files.items()},
-        "versions": _versions(),
         "seconds": seconds,
     }
 
 
-def _estimates_csv(data: PlazaData, result: RangeSlamResult) -> str:
+def dataset_scenario(data: PlazaData, settings: RangeSlamSettings) -> Scenario:
+    """A dataset as a scenario: its beacons (``beacon<id>``) as static anchors, the vehicle as
+    the one robot from its first to its last ground-truth position, in a world spanning the
+    track and the beacons; the sensing radius covers the whole world (every range is kept)."""
+    points = np.vstack([data.truth[:, :2], data.beacons])
+    low = np.floor(points.min(axis=0) - WORLD_MARGIN)
+    high = np.ceil(points.max(axis=0) + WORLD_MARGIN)
+
+    def xy(p: np.ndarray) -> list[float]:
+        return [float(p[0]), float(p[1])]
+
+    robots: list[dict[str, Any]] = [
+        {"name": f"beacon{int(i)}", "start": xy(p), "goal": xy(p), "anchor": True}
+        for i, p in zip(data.beacon_ids, data.beacons, strict=True)
+    ]
+    robots.append({"name": VEHICLE, "start": xy(data.truth[0]), "goal": xy(data.truth[-1])})
+    return Scenario.from_dict(
+        {
+            "name": data.name,
+            "description": f"{data.name} dataset: UWB beacons (anchors) and one vehicle",
+            "dimension": 2,
+            "bounds": {"x": [float(low[0]), float(high[0])], "y": [float(low[1]), float(high[1])]},
+            "robots": robots,
+            "sensing_radius": float(np.ceil(np.hypot(*(high - low)))),
+            "noise": {"model": "gaussian", "sigma": float(settings.range_model.sigma)},
+        },
+        source=data.name,
+    )
+
+
+def _estimates(data: PlazaData, result: RangeSlamResult) -> pd.DataFrame:
+    """The vehicle's estimates in the layout of every localization folder (6 decimals)."""
     xy = interpolate_positions(data.times, result.poses[:, :2], data.times)
-    lines = ["t,x,y"]
-    lines.extend(f"{t:.6f},{x:.6f},{y:.6f}" for t, (x, y) in zip(data.times, xy, strict=True))
-    return "\n".join(lines) + "\n"
+    return pd.DataFrame(
+        {
+            "robot": VEHICLE,
+            "t": np.arange(len(data.times)),
+            "time": np.round(data.times, 6),
+            "x": np.round(xy[:, 0], 6),
+            "y": np.round(xy[:, 1], 6),
+            "true_x": np.round(data.truth[:, 0], 6),
+            "true_y": np.round(data.truth[:, 1], 6),
+        }
+    )
 
 
 def _figure(data: PlazaData, result: RangeSlamResult, summary: dict[str, Any], path: Path) -> None:
@@ -213,7 +250,8 @@ def localize_dataset(
     """
     from tqdm.auto import tqdm
 
-    from lcgp_gtsam.io.atomic import replace_dir
+    from lcgp_gtsam.io.localization_dir import TRAJECTORY_FIGURE, write_localization
+    from lcgp_gtsam.io.provenance import provenance
 
     slam_settings = dataset_settings(**settings)
     data = load_plaza(name)
@@ -243,10 +281,23 @@ def localize_dataset(
     if not all(math.isfinite(v) for v in (summary["rmse_m"], summary["range_scale"])):
         raise LCGPError(f"{data.name}: the solve did not give a finite estimate")
 
-    def build(tmp: Path) -> None:
-        (tmp / "estimates.csv").write_text(_estimates_csv(data, result))
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=False) + "\n")
-        _figure(data, result, summary, tmp / "trajectory.png")
-
-    replace_dir(Path(out_dir), build)
+    scenario = dataset_scenario(data, slam_settings)
+    written = {
+        **summary,
+        "scenario": scenario.name,
+        **provenance(
+            inputs={
+                name: {"path": str(p), **summary["files"][name]} for name, p in data.files.items()
+            },
+            settings=summary["settings"],
+        ),
+    }
+    write_localization(
+        Path(out_dir),
+        estimates=_estimates(data, result),
+        scenario_text=scenario.to_yaml(),
+        source="dataset",
+        summary=written,
+        extra=lambda tmp: _figure(data, result, summary, tmp / TRAJECTORY_FIGURE),
+    )
     return summary

@@ -29,7 +29,7 @@ from lcgp_gtsam.io.atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance
 from lcgp_gtsam.montecarlo.api import EvaluationResult
-from lcgp_gtsam.montecarlo.export import json_ready
+from lcgp_gtsam.montecarlo.export import CHUNK_DIR, json_ready
 
 #: ``kind`` of an evaluation folder (summary.json).
 KIND = "lcgp-evaluation"
@@ -144,9 +144,10 @@ class EvaluationFolder:
 
 
 def is_evaluation_dir(directory: str | Path) -> bool:
-    """A folder holding an evaluation's files (or its summary.json of kind :data:`KIND`)."""
+    """A folder holding an evaluation's files, its summary.json of kind :data:`KIND`, or the
+    chunk files of an unfinished run."""
     d = Path(directory)
-    if (d / TIMESTEPS).is_file() or (d / ERRORS).is_file():
+    if (d / TIMESTEPS).is_file() or (d / ERRORS).is_file() or (d / CHUNK_DIR).is_dir():
         return True
     return _summary(d).get("kind") == KIND
 

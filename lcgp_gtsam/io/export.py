@@ -4,13 +4,17 @@ or a localization result folder (what ``lcgp export`` writes; docs/export.md has
 A source folder is one of
 
     plan folder          scenario.yaml + trajectories.csv (+ plan.json), as ``lcgp plan`` writes
-    localization folder  estimates.csv (+ summary.json), as ``lcgp localize`` writes
+    evaluation folder    PLAN/evaluation: the plan it evaluated is exported
+    localization folder  estimates.csv (+ summary.json), as ``lcgp localize`` writes (from a
+                         range log or a bundled dataset): the estimated positions
 
 and the export folder, written atomically (:func:`lcgp_gtsam.io.atomic.replace_dir`), holds
 
     <robot>.tum          (format tum) one file per robot: ``timestamp x y z qx qy qz qw``
     positions.csv        (format csv) ``robot,t,time,x,y,z`` for every robot
-    summary.json         what was exported from where: source, its fingerprint, dt, files
+    summary.json         kind lcgp-export, schema_version, what was exported from where:
+                         source, its fingerprint, dt, files; provenance (inputs, settings,
+                         versions)
 
 Positions only: the orientation of a TUM pose is the identity quaternion ``0 0 0 1`` and z is 0
 in 2-D. A timestep ``t`` is at ``time = t * dt`` seconds.
@@ -18,7 +22,6 @@ in 2-D. A timestep ``t`` is at ``time = t * dt`` seconds.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import re
@@ -30,19 +33,21 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.localization_dir import ESTIMATES, read_estimates, read_summary
+from lcgp_gtsam.io.provenance import file_sha256, folder_header, provenance
 from lcgp_gtsam.model.scenario import AXES
 from lcgp_gtsam.model.schema import show
 
 EXPORT_FORMATS = ("tum", "csv")
-ESTIMATES = "estimates.csv"
 SUMMARY = "summary.json"
 POSITIONS = "positions.csv"
 TUM_SUFFIX = ".tum"
 #: The comment line opening every TUM file (evo skips lines starting with ``#``).
 TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
 #: ``summary.json`` ``kind`` of an export folder (an existing one may be replaced).
-EXPORT_KIND = "lcgp-export"
+KIND = EXPORT_KIND = "lcgp-export"
+#: Layout version of an export folder.
+SCHEMA_VERSION = 1
 #: Longest file stem made from a robot name.
 MAX_STEM = 100
 
@@ -81,7 +86,8 @@ class PositionSource:
 
 
 def source_kind(directory: str | Path) -> SourceKind:
-    """``"plan"`` or ``"localization"``: what a folder holds; ``InputError`` for anything else."""
+    """``"plan"`` or ``"localization"``: what a folder holds; ``InputError`` for anything else
+    (see :func:`source_folder` for an evaluation folder)."""
     from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES
 
     d = Path(directory)
@@ -118,10 +124,6 @@ def check_dt(dt: Any, fld: str = "dt") -> float:
     return value
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def read_plan_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
     """A plan folder's trajectories; ``time = t * dt`` with ``dt`` or the scenario's ``dt``."""
     from lcgp_gtsam.io.plan_dir import TRAJECTORIES, load_plan_dir
@@ -139,7 +141,7 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
     frame["time"] = frame["t"].to_numpy(dtype=float) * step
     for k, axis in enumerate(AXES):
         frame[axis] = traj[:, :, k].ravel() if k < dim else 0.0
-    fingerprints = {TRAJECTORIES: _sha256(d / TRAJECTORIES)}
+    fingerprints = {TRAJECTORIES: file_sha256(d / TRAJECTORIES)}
     if isinstance(meta.get("fingerprint"), str):
         fingerprints["plan"] = meta["fingerprint"]
     return PositionSource(
@@ -154,81 +156,12 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
     )
 
 
-def read_estimates(path: str | Path) -> pd.DataFrame:
-    """Read an ``estimates.csv`` (``lcgp localize``): validated, numbers as floats.
-
-    Required columns ``robot,t,x,y``; ``z``, ``time``, ``std_*``, ``cov_*`` and ``true_*`` are
-    read as numbers when present (an empty cell is NaN: a robot not localized at that
-    timestep). Each robot has at most one row per timestep. Rows keep the file's order.
-    """
-    src = str(path)
-    frame = read_csv_table(
-        path,
-        missing="no such estimates file",
-        dtype={"robot": str},
-        keep_default_na=False,
-        na_values=[""],
-    )
-    missing = [c for c in ("robot", "t", "x", "y") if c not in frame.columns]
-    if missing:
-        raise InputError(src, f"missing column(s) {', '.join(missing)} (expected robot,t,x,y,...)")
-    if frame.empty:
-        raise InputError(src, "has no rows")
-    names = frame["robot"]
-    named = names.map(lambda v: isinstance(v, str) and v != "")
-    if not named.all():
-        row = int(np.flatnonzero(~named.to_numpy())[0])
-        raise InputError(f"{src}: robot", f"empty robot name in data row {row + 1}")
-    t_num = pd.to_numeric(frame["t"], errors="coerce").to_numpy(dtype=float)
-    whole = np.isfinite(t_num) & (np.round(t_num) == t_num) & (t_num >= 0) & (t_num < 2**53)
-    if not whole.all():
-        row = int(np.flatnonzero(~whole)[0])
-        raise InputError(
-            f"{src}: t",
-            f"must hold whole timesteps 0, 1, 2, ..., got {show(frame['t'].iloc[row])} "
-            f"in data row {row + 1}",
-        )
-    frame["t"] = t_num.astype(np.int64)
-    numeric = [c for c in frame.columns if _numeric_column(str(c))]
-    for c in numeric:
-        values = pd.to_numeric(frame[c], errors="coerce")
-        given = frame[c].notna().to_numpy()
-        bad = given & values.isna().to_numpy()
-        if bad.any():
-            row = int(np.flatnonzero(bad)[0])
-            raise InputError(
-                f"{src}: {c}",
-                f"not a number in data row {row + 1}: {show(frame[c].iloc[row])}",
-            )
-        frame[c] = values.astype(float)
-    twice = frame.duplicated(["robot", "t"])
-    if twice.any():
-        row = int(np.flatnonzero(twice.to_numpy())[0])
-        raise InputError(
-            f"{src}: t",
-            f"robot {show(frame['robot'].iloc[row])} has two rows for timestep "
-            f"{frame['t'].iloc[row]} (data row {row + 1})",
-        )
-    return frame
-
-
-def _numeric_column(name: str) -> bool:
-    """Whether an estimates.csv column holds numbers (other columns are kept as text)."""
-    return name in {*AXES, "time", "error", "crlb"} or name.startswith(("std_", "cov_", "true_"))
-
-
 def _localization_dt(directory: Path) -> float | None:
     """``dt`` recorded in a localize folder's summary.json (``dt`` key), if any."""
-    path = directory / SUMMARY
-    if not path.is_file():
+    data = read_summary(directory)
+    if data.get("dt") is None:
         return None
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError, ValueError):
-        raise InputError(str(path), "not valid JSON") from None
-    if not isinstance(data, dict) or data.get("dt") is None:
-        return None
-    return check_dt(data["dt"], f"{path}: dt")
+    return check_dt(data["dt"], f"{directory / SUMMARY}: dt")
 
 
 def read_localization_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
@@ -277,7 +210,7 @@ def read_localization_positions(directory: str | Path, dt: float | None = None) 
     )
     for k, axis in enumerate(AXES):
         frame[axis] = rows[axis].to_numpy(dtype=float) if k < dim else 0.0
-    fingerprints = {ESTIMATES: _sha256(path)}
+    fingerprints = {ESTIMATES: file_sha256(path)}
     return PositionSource(
         kind="localization",
         directory=d,
@@ -291,11 +224,25 @@ def read_localization_positions(directory: str | Path, dt: float | None = None) 
     )
 
 
+def source_folder(directory: str | Path) -> tuple[SourceKind, Path]:
+    """What to export from ``directory`` and where it is: a plan folder, the plan folder of an
+    evaluation folder inside one, or a localization folder (:func:`source_kind`)."""
+    from lcgp_gtsam.io.evaluation_dir import is_evaluation_dir
+    from lcgp_gtsam.io.plan_dir import TRAJECTORIES
+
+    d = Path(directory)
+    if d.is_dir() and is_evaluation_dir(d) and (d.parent / TRAJECTORIES).is_file():
+        return "plan", d.parent
+    return source_kind(d), d
+
+
 def read_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
-    """The positions of a plan folder or a localize result folder (:func:`source_kind`)."""
-    if source_kind(directory) == "plan":
-        return read_plan_positions(directory, dt)
-    return read_localization_positions(directory, dt)
+    """The positions of a plan folder (or of an evaluation folder's plan) or of a localization
+    folder (:func:`source_folder`)."""
+    kind, d = source_folder(directory)
+    if kind == "plan":
+        return read_plan_positions(d, dt)
+    return read_localization_positions(d, dt)
 
 
 # -- writing ----------------------------------------------------------------------------------
@@ -411,7 +358,6 @@ def export_positions(
             "exists and is not an earlier export (no summary.json of lcgp export); give a new "
             "or empty folder, so that nothing unrelated in it is replaced",
         )
-    from lcgp_gtsam import __version__
     from lcgp_gtsam.io.atomic import replace_dir
 
     frame = src.frame
@@ -431,7 +377,7 @@ def export_positions(
         )
         files = dict.fromkeys(src.robots, POSITIONS)
     summary: dict[str, Any] = {
-        "kind": EXPORT_KIND,
+        **folder_header(KIND, SCHEMA_VERSION),
         "format": fmt,
         "source": str(src.directory),
         "source_kind": src.kind,
@@ -445,7 +391,14 @@ def export_positions(
         "skipped_rows_without_position": src.skipped_rows,
         "robots_without_positions": src.robots_without_positions,
         "orientation": "identity quaternion (qx qy qz qw = 0 0 0 1)" if fmt == "tum" else None,
-        "lcgp_gtsam_version": __version__,
+        **provenance(
+            inputs={
+                name: {"path": str(src.directory / name), "sha256": digest}
+                for name, digest in src.fingerprints.items()
+                if name != "plan"
+            },
+            settings={"format": fmt, "dt": dt},
+        ),
     }
 
     def build(tmp: Path) -> None:

@@ -1,12 +1,7 @@
 """``run_study``: every point of a grid planned, checked and evaluated, into one tidy table.
 
-Layout of the output folder:
-
-    study.csv          one row per grid point, in grid order (written atomically at the end)
-    summary.json       the grid, its fingerprint, the counts, versions and the command
-    grid.yaml          the grid file as given
-    points/<id>.json   one finished point: its fingerprint and its row (written as it finishes)
-    plans/<key>/       with ``save_plans``: the plan directory of every plan, with check.txt
+The output folder is a study folder (:mod:`lcgp_gtsam.io.study_dir`: study.csv, summary.json,
+grid.yaml, points/, plans/).
 
 Tasks (one plan and its seeds) run here, on local processes or on Dask; rows are assembled in
 grid order from the point files, so the table does not depend on where or in which order the
@@ -16,25 +11,30 @@ points ran, nor on whether the run was resumed. Planning times are measured wher
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import logging
-import platform
 import shutil
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from lcgp_gtsam import __version__
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import LOCK_NAME, FolderLock, atomic_write_text
+from lcgp_gtsam.io.atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.io.evaluation_dir import csv_text
+from lcgp_gtsam.io.plan_dir import PLAN
+from lcgp_gtsam.io.study_dir import (
+    CHECK_TXT,
+    PLANS,
+    POINTS,
+    check_study_folder,
+    table_of_text,
+    write_study,
+)
 from lcgp_gtsam.montecarlo.export import json_ready
 from lcgp_gtsam.study.executors import run_tasks
 from lcgp_gtsam.study.grid import GridPoint, StudyGrid
@@ -42,13 +42,6 @@ from lcgp_gtsam.study.tasks import PlanOutcome, PlanTask, run_plan_task
 
 log = logging.getLogger(__name__)
 
-STUDY_CSV = "study.csv"
-SUMMARY_JSON = "summary.json"
-GRID_YAML = "grid.yaml"
-POINTS = "points"
-PLANS = "plans"
-#: Everything a study folder may hold (anything else: the folder is not a study's).
-OWN_ENTRIES = {STUDY_CSV, SUMMARY_JSON, GRID_YAML, POINTS, PLANS, LOCK_NAME}
 #: Columns whose values depend on the machine, not on the grid.
 TIME_COLUMNS = ("planning_time_s",)
 
@@ -63,17 +56,6 @@ class StudyResult:
     computed_points: int
     reused_points: int
     elapsed: float
-
-
-def package_versions() -> dict[str, str | None]:
-    """Versions of Python and of the packages the numbers depend on."""
-    out: dict[str, str | None] = {"python": platform.python_version(), "lcgp_gtsam": __version__}
-    for name in ("gtsam", "numpy", "scipy", "pandas", "distributed"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 def run_study(
@@ -104,7 +86,7 @@ def run_study(
         raise InputError("workers", f"must be an integer >= 1, got {workers!r}")
     began = time.perf_counter()
     out = Path(out_dir)
-    _check_folder(out)
+    check_study_folder(out)
     with contextlib.ExitStack() as stack:
         stack.enter_context(FolderLock(out, field="out"))
         points_dir = out / POINTS
@@ -160,7 +142,7 @@ def run_study(
             log.warning(f"removed {stale} result(s) of points that are not in this grid")
         # the table as study.csv holds it (so the result and the file read back are equal)
         csv = csv_text(pd.DataFrame([rows[p.index] for p in grid.points]))
-        table = pd.read_csv(io.StringIO(csv))
+        table = table_of_text(csv)
         elapsed = time.perf_counter() - began
         summary = {
             "name": grid.name,
@@ -178,27 +160,11 @@ def run_study(
             },
             "elapsed_s": round(elapsed, 3),
             "command": list(command) if command is not None else None,
-            "versions": package_versions(),
             "columns": list(table.columns),
         }
-        atomic_write_text(out / STUDY_CSV, csv)
-        atomic_write_text(out / GRID_YAML, grid.text)
-        atomic_write_text(out / SUMMARY_JSON, json.dumps(json_ready(summary), indent=2) + "\n")
+        settings = {"trials": grid.trials, "paper_trials": grid.paper_trials, "init": grid.init}
+        summary = write_study(out, csv=csv, grid_text=grid.text, summary=summary, settings=settings)
     return StudyResult(out, table, summary, len(todo), reused, elapsed)
-
-
-def _check_folder(out: Path) -> None:
-    """Refuse a folder that holds something else than a study (nothing unrelated is lost)."""
-    if out.exists() and not out.is_dir():
-        raise InputError("out", f"{out} exists and is not a folder")
-    if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in OWN_ENTRIES)
-        if foreign:
-            raise InputError(
-                "out",
-                f"{out} holds {foreign[0]!r}, which is not part of a study; give a new or "
-                "empty folder, or a study folder",
-            )
 
 
 def _tasks(grid: StudyGrid, todo: Sequence[GridPoint]) -> tuple[list[PlanTask], list[list[Any]]]:
@@ -239,11 +205,11 @@ def _store(out: Path, grid: StudyGrid, point: GridPoint, outcome: PlanOutcome) -
     back from JSON, so that a fresh and a resumed row are the same values."""
     if grid.save_plans:
         plan_dir = out / PLANS / point.plan.key
-        if not (plan_dir / "plan.json").is_file():
+        if not (plan_dir / PLAN).is_file():
             from lcgp_gtsam.io.plan_dir import write_plan
 
             write_plan(plan_dir, outcome.result)
-            atomic_write_text(plan_dir / "check.txt", outcome.check_text + "\n")
+            atomic_write_text(plan_dir / CHECK_TXT, outcome.check_text + "\n")
     row = {
         **identity_columns(grid, point),
         **outcome.rows[point.seed],
