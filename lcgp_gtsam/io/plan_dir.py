@@ -42,6 +42,8 @@ PLAN = "plan.json"
 SCENARIO = "scenario.yaml"
 #: The default folder of a plan's figures (``lcgp plot``).
 FIGURES = "figures"
+#: The check report that ``lcgp reproduce`` and studies write next to a plan.
+CHECK_TXT = "check.txt"
 #: Decimal places of the timings written to plan.json.
 TIMING_DECIMALS = 6
 

@@ -36,8 +36,6 @@ SUMMARY_JSON = "summary.json"
 GRID_YAML = "grid.yaml"
 POINTS = "points"
 PLANS = "plans"
-#: The check report next to each saved plan.
-CHECK_TXT = "check.txt"
 #: Everything a study folder may hold (anything else: the folder is not a study's).
 OWN_ENTRIES = {STUDY_CSV, SUMMARY_JSON, GRID_YAML, POINTS, PLANS, LOCK_NAME}
 

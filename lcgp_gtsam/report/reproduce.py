@@ -37,7 +37,7 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.evaluation_dir import EVALUATION, PAPER_EVALUATION, evaluate_into
-from lcgp_gtsam.io.plan_dir import FIGURES, PLAN, load_plan_result, write_plan
+from lcgp_gtsam.io.plan_dir import CHECK_TXT, FIGURES, PLAN, load_plan_result, write_plan
 from lcgp_gtsam.model.bundled import (
     PAPER_CASE_ENVIRONMENTS,
     PAPER_CASES,
@@ -222,7 +222,7 @@ def _check_and_evaluate(
     solver: str = "gtsam",
 ):
     rep = check_trajectories(scn, res.trajectories, get_planner(planner).motion)
-    (plan_dir / "check.txt").write_text(rep.text(limit=50) + "\n")
+    (plan_dir / CHECK_TXT).write_text(rep.text(limit=50) + "\n")
     ev = ev_paper = None
     if res.success and trials > 0:
         ev = evaluate_into(

@@ -26,9 +26,8 @@ import pandas as pd
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.io.evaluation_dir import csv_text
-from lcgp_gtsam.io.plan_dir import PLAN
+from lcgp_gtsam.io.plan_dir import CHECK_TXT, PLAN
 from lcgp_gtsam.io.study_dir import (
-    CHECK_TXT,
     PLANS,
     POINTS,
     check_study_folder,
