@@ -199,7 +199,9 @@ def test_cli_bound_errors_name_the_flag(tmp_path, capsys):
 
 def test_crlb_is_null_in_json_where_the_fim_is_singular(case1):
     r = plan(case1, "astar")
-    d = r.to_dict()
+    from lcgp_gtsam.io.plan_dir import plan_json
+
+    d = plan_json(r)
     assert len(d["crlb"]) == r.num_timesteps
     for t, value in enumerate(d["crlb"]):
         x = r.trajectories[:, t]
