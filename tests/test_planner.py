@@ -11,14 +11,13 @@ from hypothesis import strategies as st
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_gtsam
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 
 def lam_min(scn: Scenario, positions: np.ndarray) -> float:

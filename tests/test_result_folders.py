@@ -25,7 +25,7 @@ from lcgp_gtsam.io.localization_dir import read_localization
 from lcgp_gtsam.io.plan_dir import load_plan_dir, load_plan_result, write_plan
 from lcgp_gtsam.io.study_dir import read_study, write_study
 from lcgp_gtsam.model.fingerprint import plan_fingerprint
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.planning.result import PlanResult, guarantee_profiles
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -189,7 +189,7 @@ def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
     """(scenario, trajectories, default output directory) from DIR or --scenario/--trajectories."""
     from lcgp_gtsam.io.evaluation_dir import EVALUATION
     from lcgp_gtsam.io.plan_dir import load_plan_dir, read_trajectories
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     if args.plan_dir is not None:
         if args.scenario or args.trajectories:
@@ -226,7 +226,7 @@ def _stat(s: dict[str, Any]) -> str:
 )
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.evaluation_dir import evaluate_into
-    from lcgp_gtsam.montecarlo.export import CHUNK_DIR
+    from lcgp_gtsam.montecarlo.files import CHUNK_DIR
 
     trials = _int(args.trials, "--trials")
     seed = _int(args.seed, "--seed")

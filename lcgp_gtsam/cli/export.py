@@ -5,7 +5,7 @@
 DIR is a plan folder (``lcgp plan``), an evaluation folder inside one (its plan is exported) or
 a localization folder (``lcgp localize``, of a range log or a bundled dataset: its estimates);
 other folders are refused in one line. The formats are in docs/export.md and
-:mod:`lcgp_gtsam.io.export`.
+:mod:`lcgp_gtsam.io.tum`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ logger = logging.getLogger(__name__)
 
 
 def _export_args(p: argparse.ArgumentParser) -> None:
-    from lcgp_gtsam.io.export import EXPORT_FORMATS
+    from lcgp_gtsam.io.tum import EXPORT_FORMATS
 
     p.add_argument(
         "source",
@@ -50,7 +50,7 @@ def _export_args(p: argparse.ArgumentParser) -> None:
 def cmd_export(args: argparse.Namespace) -> int:
     from lcgp_gtsam.errors import InputError
     from lcgp_gtsam.io import folders
-    from lcgp_gtsam.io.export import check_dt, export_positions
+    from lcgp_gtsam.io.tum import check_dt, export_positions
 
     accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION)
     folders.require_kind(args.source, accepted, "lcgp export")

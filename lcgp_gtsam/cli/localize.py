@@ -119,9 +119,9 @@ def cmd_localize(args: argparse.Namespace) -> int:
         check_output,
         write_localization,
     )
+    from lcgp_gtsam.io.log_csv import read_log_csv
     from lcgp_gtsam.io.provenance import input_files, provenance, text_sha256
-    from lcgp_gtsam.io.range_log import read_log_csv
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
 
     out = Path(args.out)
     check_output(out, (KIND,))
@@ -243,10 +243,10 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.localization_dir import check_output
     from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES, load_plan_dir
     from lcgp_gtsam.io.provenance import file_sha256, input_files, provenance
-    from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
     from lcgp_gtsam.io.range_log_dir import KIND, write_range_log
     from lcgp_gtsam.model.noise import RangeNoise
     from lcgp_gtsam.model.scenario import noise_to_dict
+    from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
     out = Path(args.out)
     check_output(out, (KIND,))
@@ -279,7 +279,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         heading_sigma = _finite(args.odometry_heading_sigma, "--odometry-heading-sigma")
         if heading_sigma < 0:
             raise InputError("--odometry-heading-sigma", f"must be >= 0, got {heading_sigma:g}")
-        odometry = simulate_odometry(
+        odometry = simulate_odometry_log(
             scenario,
             np.transpose(traj, (1, 0, 2)),
             args.seed,

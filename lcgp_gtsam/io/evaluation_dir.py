@@ -7,7 +7,7 @@
                                     and the provenance keys (inputs, settings, versions)
     PLAN/evaluation/summary.csv     the summary flattened to one row
     PLAN/evaluation/chunks/         the resumable trial chunks of the run
-                                    (:mod:`lcgp_gtsam.montecarlo.export`)
+                                    (:mod:`lcgp_gtsam.montecarlo.files`)
 
 :func:`evaluate_into` runs :func:`lcgp_gtsam.montecarlo.evaluate` with its chunk files in the
 folder and writes the result files there (:func:`write_evaluation`); :func:`read_evaluation`
@@ -24,12 +24,12 @@ from typing import Any
 
 import pandas as pd
 
+from lcgp_gtsam._atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance
-from lcgp_gtsam.montecarlo.api import EvaluationResult
-from lcgp_gtsam.montecarlo.export import CHUNK_DIR, json_ready
+from lcgp_gtsam.montecarlo.evaluation import EvaluationResult
+from lcgp_gtsam.montecarlo.files import CHUNK_DIR, json_ready
 
 #: ``kind`` of an evaluation folder (summary.json).
 KIND = "lcgp-evaluation"

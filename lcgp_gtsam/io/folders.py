@@ -7,7 +7,7 @@ Every folder lcgp writes names its kind in its summary (``kind`` in plan.json or
     localization   lcgp localize             (:mod:`lcgp_gtsam.io.localization_dir`; a range
                                               log's or a bundled dataset's estimates)
     range-log      lcgp simulate-ranges      (:mod:`lcgp_gtsam.io.range_log_dir`)
-    export         lcgp export               (:mod:`lcgp_gtsam.io.export`)
+    export         lcgp export               (:mod:`lcgp_gtsam.io.tum`)
     study          lcgp study                (:mod:`lcgp_gtsam.io.study_dir`)
 
 :func:`folder_kind` reads that, and for folders written before the kinds were recorded tells
@@ -25,11 +25,11 @@ from pathlib import Path
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io import (
     evaluation_dir,
-    export,
     localization_dir,
     plan_dir,
     range_log_dir,
     study_dir,
+    tum,
 )
 
 PLAN = "plan"
@@ -44,7 +44,7 @@ KINDS = {
     evaluation_dir.KIND: EVALUATION,
     localization_dir.KIND: LOCALIZATION,
     range_log_dir.KIND: RANGE_LOG,
-    export.KIND: EXPORT,
+    tum.KIND: EXPORT,
     study_dir.KIND: STUDY,
 }
 

@@ -27,14 +27,14 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._atomic import replace_dir
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import replace_dir
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.plan_dir import SCENARIO
 from lcgp_gtsam.io.provenance import folder_header
-from lcgp_gtsam.model.scenario import AXES, Scenario
-from lcgp_gtsam.model.schema import load_scenario, show
-from lcgp_gtsam.montecarlo.export import json_ready
+from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
+from lcgp_gtsam.model.schema import show
+from lcgp_gtsam.montecarlo.files import json_ready
 
 #: ``kind`` of a localization folder (summary.json), of either source.
 KIND = "lcgp-localize"

@@ -25,7 +25,7 @@ PACKAGES = ("gtsam", "numpy", "scipy", "pandas", "matplotlib", "numba", "distrib
 
 def package_versions() -> dict[str, str | None]:
     """Versions of Python, lcgp-gtsam and :data:`PACKAGES` (None: not installed)."""
-    from lcgp_gtsam import __version__
+    from lcgp_gtsam._version import __version__
 
     out: dict[str, str | None] = {"python": platform.python_version(), "lcgp_gtsam": __version__}
     for name in PACKAGES:

@@ -19,14 +19,13 @@ from typing import Any
 
 import pandas as pd
 
-from lcgp_gtsam.io.atomic import replace_dir
+from lcgp_gtsam._atomic import replace_dir
 from lcgp_gtsam.io.localization_dir import SUMMARY, check_output, read_summary
+from lcgp_gtsam.io.log_csv import read_log_csv
 from lcgp_gtsam.io.plan_dir import SCENARIO
 from lcgp_gtsam.io.provenance import folder_header
-from lcgp_gtsam.io.range_log import read_log_csv
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
-from lcgp_gtsam.montecarlo.export import json_ready
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.montecarlo.files import json_ready
 
 #: ``kind`` of a range-log folder (summary.json).
 KIND = "lcgp-range-log"

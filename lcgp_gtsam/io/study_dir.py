@@ -21,11 +21,11 @@ from typing import Any
 
 import pandas as pd
 
+from lcgp_gtsam._atomic import LOCK_NAME, atomic_write_text
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import LOCK_NAME, atomic_write_text
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
-from lcgp_gtsam.montecarlo.export import json_ready
+from lcgp_gtsam.montecarlo.files import json_ready
 
 #: ``kind`` of a study folder (summary.json).
 KIND = "lcgp-study"

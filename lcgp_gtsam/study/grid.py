@@ -26,8 +26,8 @@ from typing import Any
 import yaml
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, load_scenario, show
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
+from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, show
 
 #: Bumped whenever a change would alter the rows of a study, so old point files are not reused.
 STUDY_FORMAT = 1
@@ -483,7 +483,7 @@ def _plan_config(
 
 
 def _fingerprint(config: PlanConfig, spec: Any, evaluation: dict[str, Any], seed: int) -> str:
-    from lcgp_gtsam.montecarlo.api import RESULTS_FORMAT
+    from lcgp_gtsam.montecarlo.evaluation import RESULTS_FORMAT
     from lcgp_gtsam.planning.registry import rules_preset
 
     preset = {k: v for k, v in rules_preset(config.rules).items() if spec.has_option(k)}

@@ -23,8 +23,8 @@ from typing import Any
 
 import pandas as pd
 
+from lcgp_gtsam._atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.io.atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.io.evaluation_dir import csv_text
 from lcgp_gtsam.io.plan_dir import CHECK_TXT, PLAN
 from lcgp_gtsam.io.study_dir import (
@@ -34,8 +34,8 @@ from lcgp_gtsam.io.study_dir import (
     table_of_text,
     write_study,
 )
-from lcgp_gtsam.montecarlo.export import json_ready
-from lcgp_gtsam.study.executors import run_tasks
+from lcgp_gtsam.montecarlo.files import json_ready
+from lcgp_gtsam.study.dispatch import run_tasks
 from lcgp_gtsam.study.grid import GridPoint, StudyGrid
 from lcgp_gtsam.study.tasks import PlanOutcome, PlanTask, run_plan_task
 
