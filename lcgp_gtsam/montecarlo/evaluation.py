@@ -2,7 +2,8 @@
 
 The numbers come from :mod:`lcgp_gtsam.montecarlo.trials` (trials), where they run from
 :mod:`lcgp_gtsam.montecarlo.executors`, the definitions from :mod:`lcgp_gtsam.montecarlo.metrics`,
-the files from :mod:`lcgp_gtsam.montecarlo.files`. Whatever runs the trials, the result is
+the resumable chunk files from :mod:`lcgp_gtsam.montecarlo.files` (the result files are
+written by :mod:`lcgp_gtsam.io.evaluation_dir`). Whatever runs the trials, the result is
 assembled from per-trial arrays in trial order, so 1 worker, N workers, a Dask cluster and an
 interrupted-then-resumed run give identical output.
 """
@@ -29,6 +30,7 @@ from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+from lcgp_gtsam.model.fingerprint import plan_fingerprint as fingerprint_of_plan
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
@@ -41,7 +43,7 @@ from lcgp_gtsam.montecarlo.executors import (
     run_processes,
     run_serial,
 )
-from lcgp_gtsam.montecarlo.files import ChunkStore, write_outputs
+from lcgp_gtsam.montecarlo.files import ChunkStore
 from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.settings import EvaluationSettings
 from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, make_setup
@@ -74,16 +76,6 @@ class EvaluationResult:
     elapsed: float = 0.0
     computed_trials: int = 0
     out_dir: Path | None = field(default=None)
-
-    def write(self, directory: str | Path) -> Path:
-        """Write errors.csv, timesteps.csv, trials.csv, summary.json and summary.csv."""
-        return write_outputs(
-            directory,
-            errors=self.errors,
-            timesteps=self.timesteps,
-            trials=self.trials,
-            summary=self.summary,
-        )
 
     @property
     def ale(self) -> float:
@@ -165,15 +157,6 @@ def batched_unsupported(scenario: Scenario) -> str | None:
     return None
 
 
-def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
-    """The plan fingerprint of trajectories given as an array rather than a plan directory:
-    :func:`~lcgp_gtsam.io.plan_dir.plan_fingerprint` of their CSV, without a planner."""
-    from lcgp_gtsam.io.plan_dir import plan_fingerprint, trajectories_frame
-
-    csv = trajectories_frame(scenario.robot_names, trajectories).to_csv(index=False)
-    return plan_fingerprint(csv.encode("utf-8"), scenario, None, None)
-
-
 def evaluate(
     scenario: Scenario,
     trajectories: np.ndarray,
@@ -222,8 +205,9 @@ def evaluate(
     ``dask`` runs on a Dask cluster instead of local processes: a scheduler address such as
     "tcp://host:8786" (connected and closed here) or a ``dask.distributed.Client`` (used and
     left open); ``dask_address`` is the older name of the same argument. ``out_dir``: write
-    chunk files while running and the result files at the end (one evaluation at a time: a
-    lock file; a second one is refused); ``resume`` reuses the chunk files there.
+    chunk files while running (one evaluation at a time: a lock file; a second one is refused;
+    the result files are written by :func:`lcgp_gtsam.io.evaluation_dir.write_evaluation`, or
+    ``evaluate_into`` there, which does both); ``resume`` reuses the chunk files there.
     ``progress``: a progress bar (a widget in a notebook, text on stderr elsewhere).
     ``plan_fingerprint`` identifies the plan scored (plan.json's ``fingerprint``; computed
     from the trajectories and the scenario when not given); it is recorded in the summary and
@@ -243,7 +227,7 @@ def evaluate(
             raise InputError("dask_address", "give dask= or its older name dask_address=, not both")
         dask = dask_address
     if plan_fingerprint is None:
-        plan_fingerprint = arrays_fingerprint(scenario, traj)
+        plan_fingerprint = fingerprint_of_plan(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
         raise InputError(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
@@ -293,8 +277,6 @@ def evaluate(
         result = assemble(scenario, traj, setup, arrays.raw(), record.summary)
         result.elapsed = time.perf_counter() - began
         result.computed_trials = computed
-        if out_dir is not None:
-            result.out_dir = result.write(out_dir)
     return result
 
 

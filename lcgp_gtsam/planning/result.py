@@ -1,7 +1,7 @@
 """What every planner returns: trajectories, timing, every ordering tried, and why it failed.
 
-One result type for LCGP and the baselines keeps comparisons like for like: the same files
-(``trajectories.csv``, ``plan.json``) and the same fields, whatever produced them.
+One result type for LCGP and the baselines keeps comparisons like for like: the same fields,
+whatever produced them (and the same plan folder, :mod:`lcgp_gtsam.io.plan_dir`).
 """
 
 from __future__ import annotations
@@ -13,9 +13,6 @@ import numpy as np
 
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.failure import FailureCause
-
-#: Decimal places of the timings written to plan.json.
-TIMING_DECIMALS = 6
 
 
 def lambda_min_profile(
@@ -107,18 +104,6 @@ class OrderingAttempt:
     def __post_init__(self) -> None:
         self.cause = FailureCause.of(self.cause)
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "order": self.order,
-            "success": self.success,
-            "failed_robot": self.failed_robot,
-            "failed_timestep": self.failed_timestep,
-            "reason": self.reason,
-            "cause": None if self.cause is None else self.cause.value,
-            "search_time_s": round(self.search_time, 6),
-            "robots_planned": self.robots_planned,
-        }
-
 
 @dataclass
 class PlanResult:
@@ -143,17 +128,13 @@ class PlanResult:
     #: predicted CRLB per timestep (``crlb_profile``), filled in by ``plan()`` after planning
     crlb: np.ndarray | None = None
     #: why the plan failed (None on success); when not given, that of the proven
-    #: infeasibility (``info["infeasible"]``) or of the last ordering tried (plan.json's
-    #: ``cause``)
+    #: infeasibility (``info["infeasible"]``) or of the last ordering tried
     cause: FailureCause | None = None
 
     def __post_init__(self) -> None:
         self.cause = None if self.success else FailureCause.of(self.cause) or self._cause()
 
     def _cause(self) -> FailureCause:
-        stored = self.info.get("cause")  # a plan read back from its plan.json
-        if isinstance(stored, str):
-            return FailureCause.of(stored) or FailureCause.UNKNOWN
         infeasible = self.info.get("infeasible")
         if infeasible:
             return FailureCause.of(infeasible[0].get("kind")) or FailureCause.UNKNOWN
@@ -197,39 +178,3 @@ class PlanResult:
                 f"{self.orderings_tried} ordering(s), mean distance {ad:.2f} m"
             )
         return f"{self.planner}: planning failed: {self.reason}"
-
-    def to_dict(self) -> dict[str, Any]:
-        """The content of ``plan.json`` (without the trajectories, which go to a CSV)."""
-        names = self.scenario.robot_names
-        lengths = self.path_lengths()
-        arrivals = self.arrival_times()
-        out: dict[str, Any] = {
-            "planner": self.planner,
-            "scenario": self.scenario.name,
-            "success": self.success,
-            "reason": self.reason,
-            "cause": None if self.cause is None else self.cause.value,
-            "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in self.timing.items()},
-            "orderings_tried": self.orderings_tried,
-            "orderings": [a.to_dict() for a in self.attempts],
-            "timesteps": self.num_timesteps,
-            "robots": [
-                {
-                    "name": n,
-                    "anchor": bool(self.scenario.robots[i].anchor),
-                    "planned": bool(self.planned[i]),
-                    "path_length_m": round(float(lengths[i]), 6),
-                    "arrival_t": int(arrivals[i]),
-                }
-                for i, n in enumerate(names)
-            ],
-            "mean_path_length_m": round(float(lengths[self.planned].mean()), 6)
-            if self.planned.any()
-            else None,
-        }
-        if self.lambda_min is not None:
-            out["lambda_min"] = [None if not np.isfinite(v) else float(v) for v in self.lambda_min]
-        if self.crlb is not None:
-            out["crlb"] = [None if not np.isfinite(v) else float(v) for v in self.crlb]
-        out.update(self.info)
-        return out
