@@ -32,6 +32,8 @@ OPTION_FLAGS = {
     "a_bound": "--alpha",
     "distance_budget": "--distance-budget",
     "bound_tolerance": "--bound-tolerance",
+    "risk": "--risk",
+    "crlb_max": "--crlb-max",
 }
 
 _PLANNER_LIST = "<the registered planners>"
@@ -122,6 +124,19 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
         "--bound-tolerance",
         metavar="R",
         help="lcgp with a 'max' bound: relative resolution of the bound search",
+    )
+    p.add_argument(
+        "--risk",
+        metavar="DELTA",
+        help="lcgp, astar: allowed probability in (0, 1) of any collision or obstacle "
+        "intrusion in execution: plans with k-sigma margins from the predicted CRLB "
+        "(docs/risk.md), or 'min': the smallest delta within --distance-budget",
+    )
+    p.add_argument(
+        "--crlb-max",
+        metavar="S",
+        help="lcgp, astar: every non-anchor's predicted RMS error (CRLB) at most S metres at "
+        "every timestep",
     )
     p.add_argument(
         "--paper-rules",
@@ -222,6 +237,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(result.summary())
     if result.info.get("max_guarantee"):
         print(max_guarantee_line(result.info["max_guarantee"]))
+    if result.info.get("min_risk"):
+        mr = result.info["min_risk"]
+        print(
+            f"min risk: delta {mr['delta_reached']} reached after {len(mr['attempts'])} "
+            f"attempt(s) ({mr['stop_reason']}; budget {mr['distance_budget']} x A* "
+            f"{mr['reference']['mean_path_length_m']} m)"
+        )
     if result.success:
         lam = result.lambda_min
         if lam is not None and len(lam):

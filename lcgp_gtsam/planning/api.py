@@ -27,6 +27,7 @@ from lcgp_gtsam.planning.feasibility import check_feasibility, infeasible_result
 from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
 from lcgp_gtsam.planning.result import PlanResult, crlb_profile
+from lcgp_gtsam.planning.risk import risk_settings
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 from lcgp_gtsam.planning.warmup import warm_up
 
@@ -78,7 +79,8 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
         if spec.motion == "roadmap":  # the planner then reuses this world and roadmap
             context = RoadmapContext.shared(constrained)
             shared = {"world": context.world, "roadmap": context.roadmap}
-        report = check_feasibility(constrained, planner=spec.name, **shared)
+        risk = risk_settings(values) if spec.has_option("risk") else None
+        report = check_feasibility(constrained, planner=spec.name, risk=risk, **shared)
         if report.blocking(spec.name, spec.motion):
             elapsed = time.perf_counter() - t0
             result = infeasible_result(constrained, spec.name, report, elapsed)

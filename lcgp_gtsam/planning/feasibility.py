@@ -22,6 +22,14 @@ blocks):
   from every other robot's component can never measure a range, at any timestep (Lemma 1).
   Blocks the planners that enforce the LC.
 
+- ``start_risk`` / ``goal_risk`` (with risk options, ``planning.risk``): a robot of the start
+  or goal configuration cannot meet a margin even with the smallest CRLB any planning order
+  can predict there (that of the whole team: a prefix of it has less information): the
+  accuracy target ``crlb_max`` (both), and at the goal (reached at t >= 1, so with k_1 or
+  more; at t = 0 the team stands exactly at its starts) its obstacle clearance, its
+  separation from another robot or the LC margin. Blocks the planner asked about (the one
+  with those options).
+
 ``check_feasibility`` runs them all (those relevant to one planner, with ``planner=``).
 """
 
@@ -39,6 +47,7 @@ from lcgp_gtsam.model.world import World
 
 if TYPE_CHECKING:
     from lcgp_gtsam.planning.result import PlanResult
+    from lcgp_gtsam.planning.risk import RiskSettings
 
 #: Which planners a reason blocks: every planner, those searching the roadmap, or those that
 #: enforce the localizability constraint.
@@ -188,6 +197,83 @@ def _configuration_lc(
     return lam, InfeasibilityReason(f"{which}_lc", culprits, evidence, "lc")
 
 
+def _configuration_risk(
+    scenario: Scenario,
+    world: World,
+    points: np.ndarray,
+    which: str,
+    risk: RiskSettings,
+    lc: bool,
+) -> InfeasibilityReason | None:
+    """The margins a configuration of the whole team fails (``planning.risk``), as one reason
+    naming the robots and the margins; None when it meets them all."""
+    from lcgp_gtsam.estimation.fim_perturbation import lambda_min_drop
+    from lcgp_gtsam.estimation.predicted_covariance import block_rms, block_sigma, crlb_blocks
+    from lcgp_gtsam.planning.risk import k_at, point_clearance
+
+    names = scenario.robot_names
+    anchors = scenario.anchors
+    r = scenario.robot_radius
+    blocks = crlb_blocks(points, anchors, scenario.sensing_radius, scenario.noise)
+    sigma, rms = block_sigma(blocks), block_rms(blocks)
+    m = int(np.count_nonzero(~anchors))
+    k0 = 0.0
+    moving = bool(np.any(scenario.starts != scenario.goals))
+    margins = risk.delta is not None and which == "goal" and moving
+    if risk.delta is not None and margins:
+        k0 = float(k_at(risk.delta, risk.events(m), 1, scenario.dimension))
+    rho = np.where(anchors | (k0 == 0.0), 0.0, k0 * np.where(anchors, 0.0, sigma))
+    failed: list[str] = []
+    culprits: list[str] = []
+
+    def blame(*idx: int) -> None:
+        for i in idx:
+            if names[i] not in culprits:
+                culprits.append(names[i])
+
+    if risk.crlb_max is not None:
+        for i in np.flatnonzero(~anchors & ~(rms <= risk.crlb_max)):
+            failed.append(
+                f"{names[i]} accuracy: CRLB {_fmt(rms[i])} m > crlb_max {risk.crlb_max:g}"
+            )
+            blame(int(i))
+    if margins:
+        clear = point_clearance(world, points) - r
+        for i in np.flatnonzero(~(clear >= rho)):
+            failed.append(
+                f"{names[i]} obstacle margin: clearance {clear[i] + r:.3g} m < r + k sigma = "
+                f"{r:g} + {k0:.3g} x {_fmt(sigma[i])}"
+            )
+            blame(int(i))
+        dist = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+        sig = np.where(anchors, 0.0, sigma)
+        need = 2 * r + risk.pair_radius(k0, sig[:, None], sig[None, :])
+        form = "sqrt(sigma_i^2 + sigma_j^2)" if risk.pair_margin == "rss" else "(sigma_i + sigma_j)"
+        for i, j in zip(*np.nonzero(np.triu(~(dist >= need), 1)), strict=True):
+            failed.append(
+                f"{names[i]}-{names[j]} separation margin: {dist[i, j]:.3g} m < "
+                f"2r + k {form} = {_fmt(need[i, j])} m"
+            )
+            blame(int(i), int(j))
+        beta = scenario.constraints.active_e_bound
+        if lc and risk.lc_margin and beta is not None and m:
+            lam, _ = _configuration_lc(scenario, points, which)
+            drop = lambda_min_drop(points, anchors, rho, scenario.sensing_radius, scenario.noise)
+            if not lam >= beta + drop:
+                failed.append(
+                    f"LC margin: lambda_min {_fmt(lam)} < beta + D = {beta:g} + {_fmt(drop)}"
+                )
+    if not failed:
+        return None
+    shown = failed[:4] + ([f"{len(failed) - 4} more"] if len(failed) > 4 else [])
+    k_text = f"k_1 = {k0:.3g}, " if margins else ""
+    evidence = (
+        f"the {which} configuration cannot meet the risk margins ({k_text}sigma from "
+        f"the whole team's CRLB, the least any order predicts): {'; '.join(shown)}"
+    )
+    return InfeasibilityReason(f"{which}_risk", tuple(culprits), evidence, "all")
+
+
 def _weakest_robots(scenario: Scenario, points: np.ndarray) -> list[str]:
     """The non-anchors carrying most of the eigenvector of lambda_min(F), largest first."""
     from lcgp_gtsam.estimation.fim import fim_numpy
@@ -226,12 +312,14 @@ def check_feasibility(
     *,
     planner: str | None = None,
     world: World | None = None,
+    risk: RiskSettings | None = None,
 ) -> FeasibilityReport:
     """Order-independent necessary conditions of a plan (module docstring), with evidence.
 
     ``roadmap``: the roadmap to check connectivity on (built when needed and not given).
     ``planner``: only run the checks that can block that planner (e.g. no roadmap for a
-    continuous planner, no LC for a baseline); all checks by default.
+    continuous planner, no LC for a baseline); all checks by default. ``risk``: the risk
+    options of the plan, whose start and goal margins are checked too.
     """
     from lcgp_gtsam.model.roadmap import build_roadmap
 
@@ -273,6 +361,13 @@ def check_feasibility(
 
     # (b) start and goal connected: in free space, and on the roadmap
     world = world if world is not None else World.from_scenario(scenario)
+
+    # (e) the risk margins of the start and goal configurations
+    if risk is not None and risk.active:
+        for which, pts in (("start", starts), ("goal", goals)):
+            reason = _configuration_risk(scenario, world, pts, which, risk, wants_lc)
+            if reason is not None:
+                add(reason)
     free = _free_components(world)
     parts = list(getattr(free, "geoms", [free]))
     comp_s = [_component_of(parts, p) for p in starts]

@@ -46,6 +46,14 @@ from lcgp_gtsam.planning.prioritized import (
 )
 from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
 from lcgp_gtsam.planning.result import PlanningFailure, PlanResult
+from lcgp_gtsam.planning.risk import (
+    RISK_OPTIONS,
+    RiskPlanning,
+    RiskSettings,
+    RobotRisk,
+    risk_settings,
+    roadmap_clearance,
+)
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
@@ -64,13 +72,16 @@ def roadmap_robot_planner(
     anchor_release: int | str = 0,
     search: str = "sweep",
     deadline: Deadline | None = None,
+    risk: RiskPlanning | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
 
     ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
     edges per timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe
     intervals). Both return optimal paths for the same objective and both honour
-    ``deadline``; ties between equally good paths may be broken differently.
+    ``deadline``; ties between equally good paths may be broken differently. ``risk``: plan
+    with the chance-constraint margins of ``planning.risk``; it records every robot's
+    predicted rho and sigma.
     """
     if search not in SEARCHES:
         raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
@@ -86,6 +97,7 @@ def roadmap_robot_planner(
         sensing_radius=scenario.sensing_radius,
     )
     checkers = CheckerChain()
+    planning = risk
     if stats is not None:
         stats.setdefault("expanded", 0)
         stats.setdefault("lc_checks", 0)
@@ -96,6 +108,16 @@ def roadmap_robot_planner(
         if goal not in heuristics:
             heuristics[goal] = (roadmap.distances_to(goal), roadmap.hops_to(goal))
         constrained = enforce_lc and not robot.anchor
+        robot_risk = None
+        if planning is not None:
+            c = scenario.constraints
+            robot_risk = RobotRisk(
+                planning,
+                roadmap.positions,
+                network,
+                i,
+                lc_bound=float(c.e_bound) if constrained and c.e_active else None,  # type: ignore[arg-type]
+            )
         valid = ValidSets(
             roadmap.positions,
             network,
@@ -110,6 +132,7 @@ def roadmap_robot_planner(
             start=roadmap.start_nodes[i] if constrained and search == "sipp" else None,
             adjacency=roadmap.adjacency if constrained and search == "sipp" else None,
             checkers=checkers,
+            risk=robot_risk,
         )
 
         def run(hold: int) -> tuple[list[int], SearchStats]:
@@ -152,23 +175,49 @@ def roadmap_robot_planner(
         except TimeLimitReached as exc:
             if stats is not None:
                 stats["lc_checks"] += valid.lc_checks
+                _add_risk_stats(stats, robot_risk)
             raise PlanningFailure(robot.name, exc.timestep, exc.reason, TIME_LIMIT_CAUSE) from None
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
                 stats["lc_checks"] += valid.lc_checks
+                _add_risk_stats(stats, robot_risk)
             cause = failure_cause(
-                scenario, roadmap, i, network, occupancy, constrained, heuristics[goal][0], deadline
+                scenario,
+                roadmap,
+                i,
+                network,
+                occupancy,
+                constrained or robot_risk is not None,
+                heuristics[goal][0],
+                deadline,
             )
             blocked = valid.separation_rejections + exc.stats.motion_rejections
-            dominant = "localizability" if valid.lc_rejections > blocked else "collision"
-            raise PlanningFailure(robot.name, exc.timestep, exc.reason, cause, dominant) from None
+            margins = sum(robot_risk.rejections.values()) if robot_risk is not None else 0
+            dominant = "localizability" if valid.lc_rejections + margins > blocked else "collision"
+            reason = exc.reason
+            if robot_risk is not None:
+                reason += "; risk margins rejected " + ", ".join(
+                    f"{k} {v}" for k, v in robot_risk.rejections.items()
+                )
+            raise PlanningFailure(robot.name, exc.timestep, reason, cause, dominant) from None
         if stats is not None:
             stats["expanded"] += st.expanded
             stats["lc_checks"] += valid.lc_checks
+            _add_risk_stats(stats, robot_risk)
+        if planning is not None and robot_risk is not None:
+            planning.store_path(valid, robot_risk, network, i, nodes)
         return roadmap.positions[np.asarray(nodes)]
 
     return plan_robot
+
+
+def _add_risk_stats(stats: dict, robot_risk: RobotRisk | None) -> None:
+    if robot_risk is None:
+        return
+    total = stats.setdefault("risk_rejections", {})
+    for k, v in robot_risk.rejections.items():
+        total[k] = total.get(k, 0) + v
 
 
 def failure_cause(
@@ -292,13 +341,17 @@ def plan_on_roadmap(
     objective: str,
     search: str,
     anchor_release: int | str = 0,
+    risk: RiskSettings | None = None,
 ) -> PlanResult:
     """One prioritized roadmap plan of ``scenario`` on ``context``'s roadmap (built for the same
     geometry; ``scenario`` may carry other constraints). Timing: the context's setup time, then
-    the search of all orderings."""
+    the search of all orderings. ``risk``: the chance-constraint margins (``planning.risk``)."""
     roadmap = context.roadmap
     t1 = time.perf_counter()
     stats: dict[str, Any] = {}
+    planning = None
+    if risk is not None and risk.active:
+        planning = RiskPlanning(scenario, risk, roadmap_clearance(context.world, roadmap))
     robot_planner = roadmap_robot_planner(
         scenario,
         roadmap,
@@ -308,6 +361,7 @@ def plan_on_roadmap(
         anchor_release=anchor_release,
         search=search,
         deadline=deadline,
+        risk=planning,
     )
     outcome = plan_prioritized(
         scenario,
@@ -324,7 +378,10 @@ def plan_on_roadmap(
     }
     if enforce_lc:
         info["anchor_release_timesteps"] = resolve_anchor_release(scenario, roadmap, anchor_release)
-    return prioritized_result(name, scenario, outcome, (t1 - context.setup_time, t1, t2), info)
+    result = prioritized_result(name, scenario, outcome, (t1 - context.setup_time, t1, t2), info)
+    if planning is not None:
+        result.info["risk"] = planning.record(outcome[2])
+    return result
 
 
 def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
@@ -349,8 +406,20 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         a_bound: float | str | None = None,
         distance_budget: float | None = None,
         bound_tolerance: float = 0.1,
+        risk: float | str | None = None,
+        crlb_max: float | None = None,
+        lc_margin: bool = False,
+        pair_margin: str = "rss",
     ) -> PlanResult:
         deadline = Deadline(time_limit)
+        settings = risk_settings(
+            {
+                "risk": risk,
+                "crlb_max": crlb_max,
+                "lc_margin": lc_margin,
+                "pair_margin": pair_margin,
+            }
+        )
         common: dict[str, Any] = dict(
             order=order,
             max_orderings=max_orderings,
@@ -359,7 +428,23 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             search=search,
             anchor_release=anchor_release,
         )
+        if risk == "min":
+            if "max" in (e_bound, a_bound):
+                raise InputError("risk", "'min' cannot be combined with a 'max' bound")
+            from lcgp_gtsam.planning.min_risk import plan_min_risk
+
+            return plan_min_risk(
+                name,
+                with_bounds(scenario, e_bound, a_bound),
+                enforce_lc=enforce_lc,
+                settings=settings or RiskSettings(),
+                distance_budget=distance_budget,
+                deadline=deadline,
+                **common,
+            )
         if "max" in (e_bound, a_bound):
+            if settings is not None:
+                raise InputError("risk", "risk options cannot be combined with a 'max' bound")
             from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
 
             return plan_max_guarantee(
@@ -374,7 +459,13 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         scenario = with_bounds(scenario, e_bound, a_bound)
         context = RoadmapContext.shared(scenario)
         return plan_on_roadmap(
-            name, scenario, context, enforce_lc=enforce_lc, deadline=deadline, **common
+            name,
+            scenario,
+            context,
+            enforce_lc=enforce_lc,
+            deadline=deadline,
+            risk=settings,
+            **common,
         )
 
     run.__name__ = run.__qualname__ = f"plan_{name}"
@@ -470,6 +561,17 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
     ),
 )
 
+#: A*'s distance budget: only used by risk 'min' (LCGP's is among its bound options).
+_RISK_BUDGET = OptionSpec(
+    "distance_budget",
+    float,
+    1.10,
+    help="with risk 'min': the mean path length may be at most this times that of plain "
+    "prioritized A* on the same roadmap; None: unlimited",
+    nullable=True,
+    minimum=1.0,
+)
+
 # LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
 # walks at once; A* without the LC explores far less than that, which label-setting A* on safe
 # intervals exploits: hence their different default searches.
@@ -485,6 +587,7 @@ PLANNER_SPECS = (
             _search_option("sweep"),
             _OBJECTIVE,
             *BOUND_OPTIONS,
+            *RISK_OPTIONS,
         ),
         description="localizability-constrained prioritized planning on the roadmap "
         "(the paper's LCGP): the LC holds at every timestep",
@@ -494,7 +597,13 @@ PLANNER_SPECS = (
         function=roadmap_planner("astar", enforce_lc=False),
         motion="roadmap",
         prioritized=True,
-        options=(*PRIORITIZED_OPTIONS, _search_option("sipp"), _OBJECTIVE),
+        options=(
+            *PRIORITIZED_OPTIONS,
+            _search_option("sipp"),
+            _OBJECTIVE,
+            *RISK_OPTIONS,
+            _RISK_BUDGET,
+        ),
         description="prioritized A* on the same roadmap, without the localizability constraint",
     ),
 )

@@ -162,11 +162,16 @@ def search_path(
             vcache[(u, k)] = r
         return ok
 
+    risk = getattr(valid, "risk", None)  # the chance-constraint margins, if any
+
     def wait_clear(v: int, s: int) -> bool:
         """Waiting at v from s to s + 1 keeps the separation from every planned robot."""
         if s >= end:
-            return True  # static world: the separation is part of validity
-        return not occupancy.wait_blocked[s, v]
+            return True  # static world: the separation (and its margin) is part of validity
+        if occupancy.wait_blocked[s, v]:
+            return False
+        here = np.array([v])
+        return risk is None or bool(valid.motions_safe(s, here, here, None)[0])
 
     run_memo: dict[tuple[int, int], int] = {}
 
@@ -189,9 +194,14 @@ def search_path(
         """Moves along the directed edges ``eids`` during timestep s keep the separation from
         the planned robots."""
         if not has_planned:
-            return np.ones(len(eids), dtype=bool)
-        ok = ~occupancy.move_blocked[s if s < end else end, eids]
-        stats.motion_rejections += int(len(ok) - ok.sum())
+            ok = np.ones(len(eids), dtype=bool)
+        else:
+            ok = ~occupancy.move_blocked[s if s < end else end, eids]
+            stats.motion_rejections += int(len(ok) - ok.sum())
+        if risk is not None and ok.any():
+            idx = np.flatnonzero(ok)
+            e = eids[idx]
+            ok[idx] = valid.motions_safe(s, occupancy.edge_from[e], occupancy.edge_to[e], e)
         return ok
 
     succ: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}

@@ -188,6 +188,10 @@ def _sweep(
         )
         stats.motion_rejections += rejected
         ok = np.asarray(valid.valid(cand, t + 1), dtype=np.bool_)
+        if getattr(valid, "risk", None) is not None:  # the chance-constraint margins en route
+            waits = waits[valid.motions_safe(t, waits, waits, None)]
+            safe = valid.motions_safe(t, ef[moves], move_to, moves)
+            moves, move_to, move_cost = moves[safe], move_to[safe], move_cost[safe]
         goal_valid.append(bool(ok[np.searchsorted(cand, goal)]))
         g, pred, live, nearest = layer_advance(
             g, waits, moves, move_to, move_cost, cand, ok, heuristic
@@ -211,6 +215,8 @@ def _sweep(
     ok_after = True
     for t in range(end, -1, -1):
         ok_after = ok_after and goal_valid[t] and (t == end or not occ.wait_blocked[t, goal])
+        if ok_after and t < end and getattr(valid, "risk", None) is not None:
+            ok_after = bool(valid.motions_safe(t, np.array([goal]), np.array([goal]), None)[0])
         stay[t] = ok_after
     layer_g = np.where(stay, np.array(goal_g), np.inf)
     best_layer = _best_layer(layer_g, objective)
@@ -289,6 +295,8 @@ def _static_distances(
     if not ok[goal]:
         return None
     e = np.flatnonzero(ok[occ.edge_from] & ok[occ.edge_to] & ~occ.move_blocked[occ.row(end)])
+    if getattr(valid, "risk", None) is not None:
+        e = e[valid.motions_safe(end, occ.edge_from[e], occ.edge_to[e], e)]
     n = len(useful)
     src, dst, w = occ.edge_from[e], occ.edge_to[e], occ.edge_length[e]
 

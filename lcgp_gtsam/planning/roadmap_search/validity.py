@@ -20,6 +20,7 @@ from lcgp_gtsam.estimation.lc import IncrementalLCChecker
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.planning.network import PlannedNetwork
+from lcgp_gtsam.planning.risk import RobotRisk
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 
 UNKNOWN, INVALID, VALID = -1, 0, 1
@@ -82,6 +83,7 @@ class ValidSets:
         start: int | None = None,
         adjacency: csr_matrix | None = None,
         checkers: CheckerChain | None = None,
+        risk: RobotRisk | None = None,
     ) -> None:
         self.nodes = nodes
         self.network = network
@@ -102,6 +104,8 @@ class ValidSets:
         self._memo: dict[int, np.ndarray] = {}
         self._checkers: dict[int, IncrementalLCChecker] = {}
         self._chain = checkers
+        # the chance-constraint margins (planning.risk), None: the plain valid sets
+        self.risk = risk
         self.lc_checks = 0
         self.lc_rejections = 0
         self.separation_rejections = 0
@@ -176,6 +180,38 @@ class ValidSets:
             self._front, self._front_k = front, j
 
     def _evaluate(self, nodes: np.ndarray, t: int) -> np.ndarray:
+        ok = self._evaluate_plain(nodes, t)
+        if self.risk is not None:
+            idx = np.flatnonzero(ok)
+            others = self.network.at(t)
+            lc = self.constraint is not None and self.constraint.e_active
+
+            def lambda_min(points: np.ndarray) -> np.ndarray:
+                return self._checker(t, others).lambda_min(points)
+
+            passed = self.risk.evaluate(
+                nodes[idx], self.nodes[nodes[idx]], t, others, lambda_min if lc else None
+            )
+            ok[idx] = passed
+        return ok
+
+    def motions_safe(
+        self, t: int, src: np.ndarray, dst: np.ndarray, edges: np.ndarray | None
+    ) -> np.ndarray:
+        """Whether the moves src -> dst during step t (along the directed ``edges``; None for
+        waits) keep the risk margins (all True without risk). The ends' validity is
+        computed first when unknown."""
+        if self.risk is None or len(src) == 0:
+            return np.ones(len(src), dtype=bool)
+        self.valid(np.unique(src), t)
+        self.valid(np.unique(dst), t + 1)
+        return self.risk.motions_safe(t, src, dst, edges, self.row_of)
+
+    def row_of(self, t: int) -> int:
+        """The memo row of timestep t (timesteps after the network's end share one)."""
+        return t if t < self.network.end else self.network.end
+
+    def _evaluate_plain(self, nodes: np.ndarray, t: int) -> np.ndarray:
         pts = self.nodes[nodes]
         others = self.network.at(t)
         if len(others) == 0:

@@ -1,0 +1,509 @@
+"""Risk-bounded planning: chance constraints on collisions and intrusions as deterministic margins.
+
+``plan(scenario, "lcgp", risk=delta)`` (and ``"astar"``) plans so that, under the model of
+docs/risk.md, the executed run has a collision or an obstacle intrusion with probability at
+most delta. Each robot's predicted estimation error at each timestep is its block of the
+snapshot CRLB (:mod:`lcgp_gtsam.estimation.predicted_covariance`), predicted from the network
+planned so far when the robot is planned (an upper bound on its block in the final network).
+With sigma its worst-axis standard deviation and k_t from delta (``k_at``), the robot is
+within rho = k_t sigma of its plan at timestep t except with the probability the union bound
+allows, and the plan keeps, inside the valid sets:
+
+* obstacle clearance >= r + rho at every state, and along every motion with the larger rho
+  of the step's two ends;
+* separation >= 2 r + k_t sqrt(sigma_i^2 + sigma_j^2) (``pair_margin="rss"``, the default)
+  or 2 r + k_t (sigma_i + sigma_j) (``"sum"``) from every planned robot, at the timesteps and
+  along the motion of each step (closest approach of the two segments, with the larger sigma
+  of each robot's two ends and k_(t+1));
+* with the LC's E bound (LCGP): lambda_min(F_plan) >= beta + D, D the certified drop of
+  lambda_min when every robot moves within its rho (``estimation.fim_perturbation``), so that
+  lambda_min >= beta holds at the true positions too (``lc_margin``);
+* ``crlb_max``: every non-anchor's predicted RMS error sqrt(trace(block)) <= crlb_max.
+
+Anchors know their positions and follow their plans (rho = 0). ``RobotRisk`` is the part a
+robot's ``ValidSets`` asks (per state and per motion); ``RiskPlanning`` keeps, per planning
+order prefix, the rho of every robot planned so far.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from scipy.stats import chi2
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim_perturbation import pair_bounds, row_sums
+from lcgp_gtsam.estimation.predicted_covariance import (
+    CandidateCovariance,
+    block_rms,
+    block_sigma,
+)
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.world import World
+from lcgp_gtsam.planning.motion import closest_approach
+from lcgp_gtsam.planning.registry import OptionSpec
+
+#: The risk options of the roadmap planners (``plan(..., risk=..., crlb_max=...)``).
+RISK_OPTIONS: tuple[OptionSpec, ...] = (
+    OptionSpec(
+        "risk",
+        float,
+        None,
+        help="allowed probability delta in (0, 1) that the executed run has any collision or "
+        "obstacle intrusion: plans with k-sigma margins from the predicted CRLB "
+        "(docs/risk.md); 'min': the smallest delta planned within distance_budget; None: no "
+        "margins",
+        keywords=("min",),
+        nullable=True,
+        above=0.0,
+        maximum=1.0,
+    ),
+    OptionSpec(
+        "crlb_max",
+        float,
+        None,
+        help="accuracy target in metres: every non-anchor's predicted RMS error (sqrt of the "
+        "trace of its CRLB block) <= this at every timestep; None: none",
+        nullable=True,
+        above=0.0,
+    ),
+    OptionSpec(
+        "pair_margin",
+        str,
+        "rss",
+        ("rss", "sum"),
+        help="with risk: robot-robot separation 2r + k sqrt(sigma_i^2 + sigma_j^2) ('rss': "
+        "assumes the two errors are not negatively correlated; a union over every pair too) "
+        "or 2r + k (sigma_i + sigma_j) ('sum': for any correlation)",
+    ),
+    OptionSpec(
+        "lc_margin",
+        bool,
+        False,
+        help="with risk and an E bound: also plan with the certified (Weyl) margin that "
+        "keeps lambda_min >= beta at the true positions with the same probability; far more "
+        "conservative than the collision margins (docs/risk.md)",
+    ),
+)
+
+#: Sum over t >= 0 of 6 / (pi^2 (t + 1)^2) is 1: the share of delta of timestep t.
+_SERIES = 6.0 / math.pi**2
+
+
+@dataclass(frozen=True)
+class RiskSettings:
+    """The risk options of one plan: delta (None: no margins), the accuracy target and
+    whether the LC margin applies."""
+
+    delta: float | None = None
+    crlb_max: float | None = None
+    lc_margin: bool = False
+    pair_margin: str = "rss"
+
+    def events(self, non_anchors: int) -> int:
+        """Events per timestep of the union bound: each non-anchor's error outside k sigma,
+        and with ``"rss"`` each pair of non-anchors' error difference outside k sqrt(...)."""
+        m = max(non_anchors, 1)
+        return m if self.pair_margin == "sum" else m * (m + 1) // 2
+
+    def pair_radius(self, k: float, sigma_i: np.ndarray, sigma_j: np.ndarray) -> np.ndarray:
+        """The separation margin beyond 2r of two robots with worst-axis sigmas."""
+        if self.pair_margin == "sum":
+            return k * (sigma_i + sigma_j)
+        return k * np.sqrt(sigma_i * sigma_i + sigma_j * sigma_j)
+
+    @property
+    def active(self) -> bool:
+        return self.delta is not None or self.crlb_max is not None
+
+
+def risk_settings(values: dict[str, Any]) -> RiskSettings | None:
+    """The ``RiskSettings`` of resolved planner options, None when no risk option is set;
+    ``InputError`` for a delta of 1 (the option's own check admits it) or ``"min"``, which
+    is searched for by ``plan_min_risk``."""
+    delta = values.get("risk")
+    crlb_max = values.get("crlb_max")
+    if delta is None and crlb_max is None:
+        return None
+    if delta == "min":
+        delta = None
+    elif delta is not None and not 0.0 < float(delta) < 1.0:
+        raise InputError("risk", f"must be a probability in (0, 1) or 'min', got {delta!r}")
+    return RiskSettings(
+        delta,
+        crlb_max,
+        bool(values.get("lc_margin", False)),
+        str(values.get("pair_margin", "rss")),
+    )
+
+
+def k_at(delta: float, events: int, t: np.ndarray | int, dimension: int) -> np.ndarray:
+    """The margin multiplier k_t at timestep t (docs/risk.md).
+
+    delta is split over the timesteps as delta_t = delta 6 / (pi^2 (t + 1)^2) (a series
+    summing to delta for any horizon) and equally over the ``events`` of a timestep
+    (``RiskSettings.events``); k_t is the radius with P(chi^2_d > k_t^2) = delta_t / events,
+    so a Gaussian error of covariance C lies outside k_t sqrt(lambda_max(C)) with at most that
+    probability. In 2-D: k_t = sqrt(2 ln(events / delta_t)).
+    """
+    share = delta * _SERIES / (np.asarray(t, dtype=float) + 1.0) ** 2 / max(events, 1)
+    return np.sqrt(chi2.isf(share, dimension))
+
+
+# ---------------------------------------------------------------------------- clearances
+def _footprints(world: World) -> shapely.Geometry | None:
+    shapes = list(world.polygons)
+    if len(world.circles):
+        shapes.append(
+            shapely.union_all(
+                shapely.buffer(shapely.points(world.circles[:, :2]), world.circles[:, 2], 64)
+            )
+        )
+    return shapely.union_all(shapes) if shapes else None
+
+
+def point_clearance(world: World, points: np.ndarray) -> np.ndarray:
+    """Distance (m) of each point's centre to the nearest obstacle footprint (not inflated;
+    inf without obstacles; in 3-D, of the (x, y) projection: obstacles are vertical prisms)."""
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    geom = _footprints(world)
+    if geom is None:
+        return np.full(len(p), np.inf)
+    return np.asarray(shapely.distance(geom, shapely.points(p[:, :2])), dtype=float)
+
+
+def segment_clearance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (m) of each straight motion a[k] -> b[k] to the nearest obstacle footprint."""
+    a = np.atleast_2d(np.asarray(a, dtype=float))
+    b = np.atleast_2d(np.asarray(b, dtype=float))
+    geom = _footprints(world)
+    if geom is None:
+        return np.full(len(a), np.inf)
+    out = np.empty(len(a))
+    moving = np.any(a[:, :2] != b[:, :2], axis=1)
+    if moving.any():
+        lines = shapely.linestrings(np.stack([a[moving, :2], b[moving, :2]], axis=1))
+        out[moving] = shapely.distance(geom, lines)
+    if (~moving).any():
+        out[~moving] = shapely.distance(geom, shapely.points(a[~moving, :2]))
+    return out
+
+
+@dataclass(frozen=True)
+class RoadmapClearance:
+    """Obstacle clearance of every roadmap node and directed edge (occupancy's edge ids)."""
+
+    nodes: np.ndarray
+    edges: np.ndarray
+
+    @classmethod
+    def build(
+        cls, world: World, positions: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray
+    ) -> RoadmapClearance:
+        return cls(
+            point_clearance(world, positions),
+            segment_clearance(world, positions[edge_from], positions[edge_to]),
+        )
+
+
+# ---------------------------------------------------------------------------- planning
+class RiskPlanning:
+    """The risk model of one planning call: settings, clearances and the rho of every robot
+    planned so far, per planning-order prefix."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        settings: RiskSettings,
+        clearance: RoadmapClearance,
+    ) -> None:
+        self.scenario = scenario
+        self.settings = settings
+        self.clearance = clearance
+        self.radius = scenario.robot_radius
+        self.n_free = int(np.count_nonzero(~scenario.anchors))
+        self._rho: dict[tuple[int, ...], np.ndarray] = {}
+        self._sigma: dict[tuple[int, ...], np.ndarray] = {}
+
+    def k(self, t: int) -> float:
+        """k_t (0 without a delta: only ``crlb_max`` applies)."""
+        d = self.settings.delta
+        if d is None:
+            return 0.0
+        return float(k_at(d, self.settings.events(self.n_free), t, self.scenario.dimension))
+
+    def store(self, prefix: Sequence[int], rho: np.ndarray, sigma: np.ndarray) -> None:
+        self._rho[tuple(prefix)] = np.asarray(rho, dtype=float)
+        self._sigma[tuple(prefix)] = np.asarray(sigma, dtype=float)
+
+    def rho_of(self, robots: Sequence[int], t: int) -> np.ndarray:
+        """rho (m,) at t of the planned robots ``robots`` (in planning order)."""
+        out = np.zeros(len(robots))
+        for k in range(len(robots)):
+            r = self._rho.get(tuple(robots[: k + 1]))
+            if r is not None and len(r):
+                out[k] = r[min(t, len(r) - 1)]
+        return out
+
+    def sigma_of(self, robots: Sequence[int], t: int) -> np.ndarray:
+        """sigma (m,) at t of the planned robots ``robots`` (anchors: 0)."""
+        out = np.zeros(len(robots))
+        for k in range(len(robots)):
+            r = self._sigma.get(tuple(robots[: k + 1]))
+            if r is not None and len(r):
+                out[k] = r[min(t, len(r) - 1)]
+        return out
+
+    def predicted(self, robots: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(rho, sigma) per timestep of the last robot of the prefix ``robots``."""
+        key = tuple(robots)
+        return self._rho[key], self._sigma[key]
+
+    def store_path(
+        self, valid: Any, robot_risk: RobotRisk, network: Any, robot: int, nodes: Sequence[int]
+    ) -> None:
+        """Record rho and sigma of ``robot`` along its path ``nodes`` (found against
+        ``network`` with the valid sets ``valid``), held at its goal until the network's end."""
+        horizon = max(len(nodes) - 1, network.end)
+        rho = np.empty(horizon + 1)
+        sigma = np.empty(horizon + 1)
+        for t in range(horizon + 1):
+            v = np.array([nodes[min(t, len(nodes) - 1)]])
+            k = valid.row_of(t)
+            if np.isnan(robot_risk.rho_row(v, k)[0]):
+                valid.valid(v, t)
+            rho[t] = robot_risk.rho_row(v, k)[0]
+            sigma[t] = robot_risk.sigma_row(v, k)[0]
+        self.store([*network.robots, robot], rho, sigma)
+
+    def record(self, network: Any) -> dict[str, Any]:
+        """What ``PlanResult.info["risk"]`` holds: the settings, k_0 and, per robot of the
+        (last) planned network, its predicted sigma and rho at every timestep (m, rounded
+        up to micrometres so that they stay upper bounds)."""
+        s = self.settings
+        names = self.scenario.robot_names
+        predicted: dict[str, Any] = {}
+        for k, i in enumerate(network.robots):
+            key = tuple(network.robots[: k + 1])
+            if key not in self._rho:
+                continue
+            predicted[names[i]] = {
+                "sigma": _ceil6(self._sigma[key]),
+                "rho": _ceil6(self._rho[key]),
+            }
+        return {
+            "delta": s.delta,
+            "crlb_max": s.crlb_max,
+            "lc_margin": s.lc_margin,
+            "pair_margin": s.pair_margin,
+            "events_per_timestep": s.events(self.n_free),
+            "non_anchors": self.n_free,
+            "k_0": round(self.k(0), 6),
+            "predicted": predicted,
+        }
+
+
+def _ceil6(values: np.ndarray) -> list[float | None]:
+    return [float(math.ceil(v * 1e6) / 1e6) if math.isfinite(v) else None for v in values.tolist()]
+
+
+_CLEARANCE_CACHE: tuple[Any, Any, RoadmapClearance] | None = None
+
+
+def roadmap_clearance(world: World, roadmap: Any) -> RoadmapClearance:
+    """The ``RoadmapClearance`` of ``roadmap`` (its directed edges numbered as in
+    ``NetworkOccupancy``), kept for the last roadmap asked."""
+    global _CLEARANCE_CACHE
+    entry = _CLEARANCE_CACHE
+    if entry is not None and entry[0] is roadmap and entry[1] is world:
+        return entry[2]
+    degree = np.array([len(nb) for nb in roadmap.neighbors], dtype=np.intp)
+    edge_from = np.repeat(np.arange(len(degree), dtype=np.intp), degree)
+    edge_to = (
+        np.concatenate([np.asarray(nb, dtype=np.intp) for nb in roadmap.neighbors])
+        if degree.sum()
+        else np.zeros(0, dtype=np.intp)
+    )
+    clearance = RoadmapClearance.build(world, roadmap.positions, edge_from, edge_to)
+    _CLEARANCE_CACHE = (roadmap, world, clearance)
+    return clearance
+
+
+class RobotRisk:
+    """The risk conditions of one robot's states and motions against a planned network."""
+
+    def __init__(
+        self,
+        planning: RiskPlanning,
+        positions: np.ndarray,
+        network: Any,
+        robot: int,
+        *,
+        lc_bound: float | None,
+    ) -> None:
+        self.planning = planning
+        self.positions = positions
+        self.network = network
+        self.robot = robot
+        self.anchor = bool(planning.scenario.robots[robot].anchor)
+        self.lc_bound = lc_bound if planning.settings.lc_margin else None
+        self.n_nodes = len(planning.clearance.nodes)
+        self._rho: dict[int, np.ndarray] = {}
+        self._sigma: dict[int, np.ndarray] = {}
+        self._cov: dict[int, CandidateCovariance] = {}
+        self._rows: dict[int, np.ndarray] = {}
+        self.rejections: dict[str, int] = {"obstacle": 0, "separation": 0, "lc": 0, "crlb": 0}
+
+    # -- per state ----------------------------------------------------------------------
+    def _memo(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        if k not in self._rho:
+            self._rho[k] = np.full(self.n_nodes, np.nan)
+            self._sigma[k] = np.full(self.n_nodes, np.nan)
+        return self._rho[k], self._sigma[k]
+
+    def _covariance(self, k: int, others: np.ndarray) -> CandidateCovariance:
+        cov = self._cov.get(k)
+        if cov is None:
+            sc = self.planning.scenario
+            cov = CandidateCovariance(others, self.network.anchor_mask, sc.sensing_radius, sc.noise)
+            self._cov[k] = cov
+        return cov
+
+    def evaluate(
+        self,
+        nodes: np.ndarray,
+        pts: np.ndarray,
+        k: int,
+        others: np.ndarray,
+        lambda_min: Any = None,
+    ) -> np.ndarray:
+        """The risk conditions of ``nodes`` (at ``pts``) at memo row k (the network's rows:
+        timesteps after its end share row end), given the planned positions ``others``.
+        ``lambda_min(points)`` gives the exact lambda_min of the network with a candidate
+        (for the LC margin). Records rho and sigma of every node asked."""
+        p = self.planning
+        rho_memo, sigma_memo = self._memo(k)
+        n = len(nodes)
+        if self.anchor:
+            sigma = np.zeros(n)
+            rms = np.zeros(n)
+        elif len(others) == 0:
+            sigma = rms = np.full(n, np.inf)
+        else:
+            blocks = self._covariance(k, others).blocks(pts)
+            sigma, rms = block_sigma(blocks), block_rms(blocks)
+        # at t = 0 the team stands at its starts: no deviation yet (unless row 0 is also every
+        # later timestep, a network that never moves)
+        exact = k == 0 and self.network.end > 0
+        kt = 0.0 if exact else p.k(k)
+        rho = kt * sigma if kt > 0 else np.where(np.isfinite(sigma) | exact, 0.0, np.inf)
+        ok = np.ones(n, dtype=bool)
+        crlb_max = p.settings.crlb_max
+        if crlb_max is not None and not self.anchor:
+            bad = ~(rms <= crlb_max)
+            self.rejections["crlb"] += int(bad.sum())
+            ok &= ~bad
+        if p.settings.delta is not None and not exact:
+            bad = ok & ~(p.clearance.nodes[nodes] - p.radius >= rho)
+            self.rejections["obstacle"] += int(bad.sum())
+            ok &= ~bad
+            if len(others) and ok.any():
+                sigma_o = p.sigma_of(self.network.robots, k)
+                idx = np.flatnonzero(ok)
+                dist = np.sqrt(((pts[idx, None, :] - others[None, :, :]) ** 2).sum(axis=2))
+                need = 2.0 * p.radius + p.settings.pair_radius(
+                    kt, sigma[idx, None], sigma_o[None, :]
+                )
+                bad = ~np.all(dist >= need, axis=1)
+                self.rejections["separation"] += int(bad.sum())
+                ok[idx[bad]] = False
+            if self.lc_bound is not None and not self.anchor and ok.any():
+                idx = np.flatnonzero(ok)
+                passed = self._lc_margin(pts[idx], rho[idx], k, others, lambda_min)
+                self.rejections["lc"] += int((~passed).sum())
+                ok[idx[~passed]] = False
+        rho_memo[nodes] = np.where(ok, rho, np.inf)
+        sigma_memo[nodes] = sigma
+        return ok
+
+    def _lc_margin(
+        self, pts: np.ndarray, rho: np.ndarray, k: int, others: np.ndarray, lambda_min: Any
+    ) -> np.ndarray:
+        """lambda_min(F_plan) >= beta + D(candidate), D the certified drop (module docs)."""
+        p = self.planning
+        sc = p.scenario
+        anchors = self.network.anchor_mask
+        rho_o = p.rho_of(self.network.robots, k)
+        rows = self._rows.get(k)
+        if rows is None:
+            rows = self._rows[k] = row_sums(others, anchors, rho_o, sc.sensing_radius, sc.noise)
+        dist = np.sqrt(((pts[:, None, :] - others[None, :, :]) ** 2).sum(axis=2))
+        measured = dist < sc.sensing_radius
+        safe = np.where(measured, dist, 1.0)
+        b = np.where(
+            measured,
+            pair_bounds(safe, rho[:, None] + rho_o[None, :], sc.sensing_radius, sc.noise),
+            0.0,
+        )
+        factor = np.where(anchors, 1.0, 2.0)[None, :]
+        own = (b * factor).sum(axis=1)
+        free = ~anchors
+        theirs = np.where(free[None, :], rows[None, :] + 2.0 * b, 0.0)
+        drop = np.maximum(own, theirs.max(axis=1) if theirs.shape[1] else 0.0)
+        need = self.lc_bound + drop
+        out = np.zeros(len(pts), dtype=bool)
+        finite = np.flatnonzero(np.isfinite(need))
+        if finite.size:
+            out[finite] = lambda_min(pts[finite]) >= need[finite]
+        return out
+
+    def rho_row(self, nodes: np.ndarray, k: int) -> np.ndarray:
+        rho_memo, _ = self._memo(k)
+        return rho_memo[nodes]
+
+    def sigma_row(self, nodes: np.ndarray, k: int) -> np.ndarray:
+        _, sigma_memo = self._memo(k)
+        return sigma_memo[nodes]
+
+    # -- per motion ---------------------------------------------------------------------
+    def motions_safe(
+        self, t: int, src: np.ndarray, dst: np.ndarray, edges: np.ndarray | None, row: Any
+    ) -> np.ndarray:
+        """Whether the moves src -> dst during step t (along directed ``edges``, None for
+        waits) keep the margins; ``row(t)`` maps a timestep to its memo row. Both ends must
+        have been evaluated (a valid state at t, a valid state at t + 1)."""
+        p = self.planning
+        if p.settings.delta is None or len(src) == 0:
+            return np.ones(len(src), dtype=bool)
+        r0 = self.rho_row(src, row(t))
+        r1 = self.rho_row(dst, row(t + 1))
+        rho = np.fmax(r0, r1)
+        rho = np.where(np.isnan(rho), np.inf, rho)
+        ok = np.isfinite(rho)
+        if edges is not None:
+            ok &= p.clearance.edges[edges] - p.radius >= rho
+        net = self.network
+        if len(net) and ok.any():
+            a0, a1 = net.at(t), net.at(t + 1)
+            sigma_c = self.sigma_row(dst, row(t + 1))
+            sigma_o = p.sigma_of(net.robots, t + 1)
+            if t > 0 or net.end == 0:  # the deviation at t = 0 is nil (see ``evaluate``)
+                sigma_c = np.fmax(sigma_c, self.sigma_row(src, row(t)))
+                sigma_o = np.maximum(sigma_o, p.sigma_of(net.robots, t))
+            idx = np.flatnonzero(ok)
+            dist = closest_approach(
+                self.positions[src[idx]][:, None, :],
+                self.positions[dst[idx]][:, None, :],
+                a0[None, :, :],
+                a1[None, :, :],
+            )
+            need = 2.0 * p.radius + p.settings.pair_radius(
+                p.k(t + 1), sigma_c[idx, None], sigma_o[None, :]
+            )
+            ok[idx] = np.all(dist >= need, axis=1)
+        return ok

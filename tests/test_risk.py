@@ -1,0 +1,371 @@
+"""Risk-bounded planning: predicted CRLB blocks, margins, k from delta, feasibility, options.
+
+The oracle for every covariance is GTSAM's FIM (``fim_gtsam``, the definition) of the network
+in question, inverted with numpy; margins of a plan are recomputed by brute force from its
+trajectories (every pair, every obstacle, every step's closest approach).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from lcgp_gtsam.cli.main import main
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.fim import fim_gtsam
+from lcgp_gtsam.estimation.fim_perturbation import lambda_min_drop
+from lcgp_gtsam.estimation.predicted_covariance import CandidateCovariance, crlb_blocks
+from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.planning import check_feasibility, plan
+from lcgp_gtsam.planning.motion import closest_approach
+from lcgp_gtsam.planning.risk import RiskSettings, k_at
+
+
+def box(x0: float, y0: float, x1: float, y1: float) -> dict:
+    return {"polygon": {"points": [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]}}
+
+
+ANCHORS = [
+    {"name": "a0", "start": [2, 2], "goal": [2, 2], "anchor": True},
+    {"name": "a1", "start": [2, 8], "goal": [2, 8], "anchor": True},
+    {"name": "a2", "start": [18, 5], "goal": [18, 5], "anchor": True},
+]
+CROSSING = [
+    {"name": "n0", "start": [5, 3], "goal": [15, 7]},
+    {"name": "n1", "start": [5, 7], "goal": [15, 3]},
+]
+
+
+def scenario(robots: list[dict] | None = None, **kw) -> Scenario:
+    """20 x 10 m, a block in the middle that both non-anchors must pass, rho = 20."""
+    data = {
+        "name": "risk",
+        "bounds": {"x": [0, 20], "y": [0, 10]},
+        "robots": robots if robots is not None else [*ANCHORS, *CROSSING],
+        "obstacles": [box(9, 3.5, 11, 6.5)],
+        "sensing_radius": 20.0,
+        "constraints": {"e_bound": 1.0},
+        "roadmap": {"samples": 400, "max_edge": 2.0, "neighbors": 8},
+    }
+    data.update(kw)
+    return Scenario.from_dict(data)
+
+
+def gtsam_blocks(positions: np.ndarray, anchors: np.ndarray, rho: float, noise) -> np.ndarray:
+    """Every non-anchor's block of the inverse of GTSAM's FIM, (n, d, d) (anchors: 0)."""
+    n, d = positions.shape
+    out = np.zeros((n, d, d))
+    inv = np.linalg.inv(fim_gtsam(positions, anchors, rho, noise))
+    for k, i in enumerate(np.flatnonzero(~anchors)):
+        out[i] = inv[k * d : (k + 1) * d, k * d : (k + 1) * d]
+    return out
+
+
+def worst_sigma(blocks: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.array([np.linalg.eigvalsh(b)[-1] for b in blocks]))
+
+
+# -- predicted covariance against GTSAM -------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["gaussian", "lognormal"])
+def test_candidate_block_is_the_gtsam_crlb_block(model):
+    rng = np.random.default_rng(3)
+    noise = RangeNoise(model=model, sigma=0.2)
+    planned = rng.uniform(0, 10, size=(7, 2))
+    anchors = np.array([True, True, True, False, False, False, False])
+    cands = rng.uniform(0, 10, size=(5, 2))
+    got = CandidateCovariance(planned, anchors, 7.0, noise).blocks(cands)
+    for c, block in zip(cands, got, strict=True):
+        full = np.vstack([planned, c])
+        want = gtsam_blocks(full, np.append(anchors, False), 7.0, noise)[-1]
+        np.testing.assert_allclose(block, want, rtol=1e-8, atol=1e-12)
+
+
+def test_candidate_block_when_the_planned_network_is_singular():
+    # n0 hears one anchor only: F_old is singular, the candidate makes the network rigid
+    noise = RangeNoise(sigma=0.25)
+    planned = np.array([[0.0, 0.0], [6.0, 0.0], [12.0, 0.0]])
+    anchors = np.array([True, True, False])
+    cov = CandidateCovariance(planned, anchors, 9.0, noise)
+    assert cov.singular
+    cand = np.array([[5.0, 4.0], [0.0, -5.0]])
+    got = cov.blocks(cand)
+    want = gtsam_blocks(np.vstack([planned, cand[0]]), np.array([1, 1, 0, 0], bool), 9.0, noise)
+    np.testing.assert_allclose(got[0], want[-1], rtol=1e-8)
+    # the second candidate leaves n0 with one range: singular, an infinite block
+    assert np.all(np.isinf(got[1]))
+
+
+def test_crlb_blocks_and_adding_robots_only_shrinks_them():
+    rng = np.random.default_rng(5)
+    noise = RangeNoise(sigma=0.25)
+    pos = rng.uniform(0, 8, size=(8, 2))
+    anchors = np.arange(8) < 3
+    blocks = crlb_blocks(pos, anchors, 9.0, noise)
+    np.testing.assert_allclose(blocks, gtsam_blocks(pos, anchors, 9.0, noise), rtol=1e-8)
+    # each prefix network's predicted block bounds the final one (Loewner order)
+    for m in range(4, 8):
+        prefix = CandidateCovariance(pos[:m], anchors[:m], 9.0, noise).blocks(pos[m])[0]
+        diff = prefix - blocks[m]
+        assert np.linalg.eigvalsh(diff)[0] >= -1e-12
+
+
+# -- k from delta ------------------------------------------------------------------------------
+
+
+def test_k_from_delta_is_the_documented_union_bound():
+    delta, events = 0.01, 6
+    for t in (0, 1, 10, 500):
+        share = delta * 6 / (math.pi**2 * (t + 1) ** 2) / events
+        k2 = float(k_at(delta, events, t, 2))
+        assert k2 == pytest.approx(math.sqrt(-2 * math.log(share)), rel=1e-12)
+        # 3-D: the chi-square(3) tail in closed form
+        k3 = float(k_at(delta, events, t, 3))
+        tail = math.erfc(k3 / math.sqrt(2)) + math.sqrt(2 / math.pi) * k3 * math.exp(-(k3**2) / 2)
+        assert tail == pytest.approx(share, rel=1e-9)
+    # the shares over every timestep and event sum to delta
+    t = np.arange(200_000)
+    total = (delta * 6 / (math.pi**2 * (t + 1.0) ** 2)).sum()
+    assert total == pytest.approx(delta, rel=1e-5)
+    assert RiskSettings(0.1, pair_margin="rss").events(5) == 15
+    assert RiskSettings(0.1, pair_margin="sum").events(5) == 5
+
+
+def test_gaussian_tail_bound_holds_for_an_anisotropic_error():
+    rng = np.random.default_rng(0)
+    cov = np.array([[0.09, 0.03], [0.03, 0.02]])
+    sigma = math.sqrt(np.linalg.eigvalsh(cov)[-1])
+    e = rng.multivariate_normal([0, 0], cov, size=200_000)
+    for k in (1.5, 2.5, 3.0):
+        assert np.mean(np.linalg.norm(e, axis=1) > k * sigma) <= math.exp(-(k**2) / 2)
+
+
+# -- the certified lambda_min drop -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["gaussian", "lognormal"])
+def test_lambda_min_drop_bounds_every_perturbation(model):
+    rng = np.random.default_rng(11)
+    noise = RangeNoise(model=model, sigma=0.25)
+    pos = rng.uniform(0, 10, size=(7, 2))
+    anchors = np.arange(7) < 3
+    radii = np.where(anchors, 0.0, 0.3)
+    lam = np.linalg.eigvalsh(fim_gtsam(pos, anchors, 8.0, noise))[0]
+    drop = lambda_min_drop(pos, anchors, radii, 8.0, noise)
+    assert drop > 0
+    worst = math.inf
+    for _ in range(300):
+        angle = rng.uniform(0, 2 * math.pi, size=7)
+        r = radii * np.sqrt(rng.uniform(size=7))
+        moved = pos + r[:, None] * np.c_[np.cos(angle), np.sin(angle)]
+        worst = min(worst, np.linalg.eigvalsh(fim_gtsam(moved, anchors, 8.0, noise))[0])
+    assert worst >= lam - drop
+
+
+# -- plans keep their margins ------------------------------------------------------------------
+
+
+def final_sigmas(scn: Scenario, traj: np.ndarray) -> np.ndarray:
+    """(n, T) worst-axis sigma of every robot in the final network at each timestep (GTSAM)."""
+    n, T, _ = traj.shape
+    out = np.zeros((n, T))
+    for t in range(T):
+        out[:, t] = worst_sigma(
+            gtsam_blocks(traj[:, t], scn.anchors, scn.sensing_radius, scn.noise)
+        )
+    return out
+
+
+def footprint_distance(scn: Scenario, a: np.ndarray, b: np.ndarray) -> float:
+    geom = shapely.union_all([shapely.Polygon(p) for ob in scn.obstacles for p in ob.polygons()])
+    seg = shapely.LineString([a, b]) if np.any(a != b) else shapely.Point(a)
+    return float(geom.distance(seg))
+
+
+@pytest.mark.parametrize("planner", ["lcgp", "astar"])
+@pytest.mark.parametrize("pair_margin", ["rss", "sum"])
+def test_risk_plan_keeps_every_margin_at_gtsam_sigmas(planner, pair_margin):
+    scn = scenario()
+    delta = 0.01
+    res = plan(scn, planner, risk=delta, pair_margin=pair_margin)
+    assert res.success
+    traj = res.trajectories
+    n, T, _ = traj.shape
+    r = scn.robot_radius
+    sig = final_sigmas(scn, traj)
+    settings = RiskSettings(delta, pair_margin=pair_margin)
+    m = int((~scn.anchors).sum())
+    k = k_at(delta, settings.events(m), np.arange(T), 2)
+    k[0] = 0.0  # the team starts exactly at its starts
+    # the predicted sigmas (at each robot's planning time) bound the final network's
+    pred = res.info["risk"]["predicted"]
+    for i, name in enumerate(scn.robot_names):
+        p = np.array(pred[name]["sigma"])
+        p = np.concatenate([p, np.full(T - len(p), p[-1])])[:T]
+        assert np.all(p >= sig[i] - 1e-9)
+    # plain LCGP passes the block much closer than the margins allow
+    plain = plan(scn, planner)
+    assert res.path_lengths().sum() > plain.path_lengths().sum()
+    for t in range(T - 1):
+        kk = k[t + 1]
+        s = np.maximum(sig[:, t], sig[:, t + 1]) if t > 0 else sig[:, t + 1]
+        for i in range(n):
+            if not scn.anchors[i]:
+                clear = footprint_distance(scn, traj[i, t], traj[i, t + 1])
+                dev = max(k[t] * sig[i, t], k[t + 1] * sig[i, t + 1])
+                assert clear >= r + dev - 1e-9
+            for j in range(i + 1, n):
+                if scn.anchors[i] and scn.anchors[j]:
+                    continue
+                d = float(closest_approach(traj[i, t], traj[i, t + 1], traj[j, t], traj[j, t + 1]))
+                extra = settings.pair_radius(kk, s[i], s[j])
+                assert d >= 2 * r + extra - 1e-9
+
+
+def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():
+    scn = scenario()
+    target = 0.5
+    res = plan(scn, "lcgp", crlb_max=target)
+    assert res.success
+    traj = res.trajectories
+    for t in range(traj.shape[1]):
+        blocks = gtsam_blocks(traj[:, t], scn.anchors, scn.sensing_radius, scn.noise)
+        rms = np.sqrt(np.trace(blocks, axis1=1, axis2=2))
+        assert np.all(rms[~scn.anchors] <= target + 1e-12)
+    # and the target binds: the plain plan misses it somewhere
+    plain = plan(scn, "lcgp").trajectories
+    worst = max(
+        np.sqrt(
+            np.trace(
+                gtsam_blocks(plain[:, t], scn.anchors, scn.sensing_radius, scn.noise),
+                axis1=1,
+                axis2=2,
+            )
+        ).max()
+        for t in range(plain.shape[1])
+    )
+    assert worst > target
+
+
+def test_default_risk_none_is_the_plain_plan_bit_for_bit():
+    scn = scenario()
+    for planner in ("lcgp", "astar"):
+        a = plan(scn, planner)
+        b = plan(scn, planner, risk=None, crlb_max=None)
+        assert np.array_equal(a.trajectories, b.trajectories)
+        assert "risk" not in a.info["search"] and "risk" not in a.info
+
+
+# -- feasibility and hostile values ------------------------------------------------------------
+
+
+def test_goal_that_cannot_meet_the_obstacle_margin_is_reported_before_any_search():
+    # n0's goal hugs the block: 0.3 m of clearance, far less than r + k sigma
+    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.5, 5.0]}]
+    scn = scenario(robots)
+    assert plan(scn, "lcgp").success
+    rep = check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01))
+    kinds = [r.kind for r in rep.reasons]
+    assert kinds == ["goal_risk"]
+    assert rep.reasons[0].robots == ("n0",)
+    assert "n0 obstacle margin" in rep.reasons[0].evidence
+    res = plan(scn, "lcgp", risk=0.01)
+    assert not res.success and res.attempts == [] and res.orderings_tried == 0
+    assert res.info["infeasible"][0]["kind"] == "goal_risk"
+    assert "obstacle margin" in res.reason
+
+
+def test_cli_reports_infeasible_margins_in_one_line(tmp_path, capsys):
+    import yaml
+
+    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.5, 5.0]}]
+    scn = scenario(robots)
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(scn.to_dict()))
+    assert main(["plan", str(path), "--out", str(tmp_path / "p"), "--risk", "0.01"]) == 1
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if "goal configuration cannot meet" in ln]
+    assert len(lines) == 1 and "n0 obstacle margin" in lines[0]
+
+
+@pytest.mark.parametrize("value", [0, 1, 1.5, -0.1, math.nan, math.inf, "often", True])
+def test_hostile_risk_values_are_input_errors(value):
+    with pytest.raises(InputError) as err:
+        plan(scenario(), "lcgp", risk=value)
+    assert err.value.field == "risk"
+
+
+@pytest.mark.parametrize("value", ["0", "1", "-0.5", "nan", "inf", "often"])
+def test_hostile_risk_flags_are_one_line_errors(tmp_path, capsys, value):
+    import yaml
+
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(scenario().to_dict()))
+    assert main(["plan", str(path), "--out", str(tmp_path / "p"), "--risk", value]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --risk:")
+
+
+def test_risk_options_are_not_taken_by_rrt_and_crlb_max_must_be_positive():
+    with pytest.raises(InputError):
+        plan(scenario(), "rrt", risk=0.1)
+    with pytest.raises(InputError):
+        plan(scenario(), "lcgp", crlb_max=0.0)
+
+
+def test_risk_min_finds_a_delta_within_an_unlimited_budget():
+    res = plan(scenario(), "lcgp", risk="min", distance_budget=None)
+    assert res.success
+    info = res.info["min_risk"]
+    reached = info["delta_reached"]
+    assert reached is not None and 0 < reached <= 0.5
+    assert res.info["risk"]["delta"] == reached
+    tried = [a["delta"] for a in info["attempts"]]
+    ok = [a["delta"] for a in info["attempts"] if a["within_budget"]]
+    assert min(ok) == reached
+    # the bracket below the reached delta failed, within the resolution
+    failed = [d for d in tried if d < reached]
+    assert info["stop_reason"] == "smallest delta reached" or (
+        failed and reached / max(failed) <= 2.0 + 1e-12
+    )
+
+
+def test_rss_pair_margins_hold_for_the_exact_relative_covariance():
+    # the "rss" margin stands in for the exact covariance of e_i - e_j (it assumes the two
+    # errors are not negatively correlated): the plan keeps k sqrt(lambda_max) of the exact
+    # relative covariance of the final network (GTSAM's FIM, inverted) at every timestep too
+    scn = scenario()
+    delta = 0.01
+    res = plan(scn, "lcgp", risk=delta)
+    traj, r = res.trajectories, scn.robot_radius
+    free = np.flatnonzero(~scn.anchors)
+    d = scn.dimension
+    k = k_at(delta, RiskSettings(delta).events(len(free)), np.arange(traj.shape[1]), d)
+    for t in range(1, traj.shape[1]):
+        inv = np.linalg.inv(fim_gtsam(traj[:, t], scn.anchors, scn.sensing_radius, scn.noise))
+        for a in range(len(free)):
+            for b in range(a + 1, len(free)):
+                ia, ib = slice(a * d, (a + 1) * d), slice(b * d, (b + 1) * d)
+                rel = inv[ia, ia] + inv[ib, ib] - inv[ia, ib] - inv[ib, ia]
+                dist = np.linalg.norm(traj[free[a], t] - traj[free[b], t])
+                assert dist >= 2 * r + k[t] * math.sqrt(np.linalg.eigvalsh(rel)[-1])
+
+
+def test_lc_margin_is_the_certified_drop_and_is_reported_at_the_goal():
+    scn = scenario()
+    rep = check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01, lc_margin=True))
+    reason = [r for r in rep.reasons if r.kind == "goal_risk"]
+    assert reason and "LC margin" in reason[0].evidence
+    blocks = crlb_blocks(scn.goals, scn.anchors, scn.sensing_radius, scn.noise)
+    m = int((~scn.anchors).sum())
+    k1 = float(k_at(0.01, RiskSettings(0.01).events(m), 1, 2))
+    rho = np.where(scn.anchors, 0.0, k1 * worst_sigma(blocks))
+    drop = lambda_min_drop(scn.goals, scn.anchors, rho, scn.sensing_radius, scn.noise)
+    assert f"{drop:.4g}" in reason[0].evidence
+    # without the LC margin the same goal meets every margin
+    assert check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01)).feasible
