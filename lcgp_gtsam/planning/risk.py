@@ -229,13 +229,18 @@ class RiskPlanning:
         self.n_free = int(np.count_nonzero(~scenario.anchors))
         self._rho: dict[tuple[int, ...], np.ndarray] = {}
         self._sigma: dict[tuple[int, ...], np.ndarray] = {}
+        self._k: dict[int, float] = {}
 
     def k(self, t: int) -> float:
         """k_t (0 without a delta: only ``crlb_max`` applies)."""
         d = self.settings.delta
         if d is None:
             return 0.0
-        return float(k_at(d, self.settings.events(self.n_free), t, self.scenario.dimension))
+        k = self._k.get(t)
+        if k is None:
+            events = self.settings.events(self.n_free)
+            k = self._k[t] = float(k_at(d, events, t, self.scenario.dimension))
+        return k
 
     def store(self, prefix: Sequence[int], rho: np.ndarray, sigma: np.ndarray) -> None:
         self._rho[tuple(prefix)] = np.asarray(rho, dtype=float)
@@ -357,7 +362,22 @@ class RobotRisk:
         self._sigma: dict[int, np.ndarray] = {}
         self._cov: dict[int, CandidateCovariance] = {}
         self._rows: dict[int, np.ndarray] = {}
+        self._planned: dict[tuple[str, int], np.ndarray] = {}
         self.rejections: dict[str, int] = {"obstacle": 0, "separation": 0, "lc": 0, "crlb": 0}
+
+    def planned_sigma(self, t: int) -> np.ndarray:
+        """sigma (m,) of the planned robots at t (cached: the network is fixed)."""
+        out = self._planned.get(("sigma", t))
+        if out is None:
+            out = self._planned[("sigma", t)] = self.planning.sigma_of(self.network.robots, t)
+        return out
+
+    def planned_rho(self, t: int) -> np.ndarray:
+        """rho (m,) of the planned robots at t (cached)."""
+        out = self._planned.get(("rho", t))
+        if out is None:
+            out = self._planned[("rho", t)] = self.planning.rho_of(self.network.robots, t)
+        return out
 
     # -- per state ----------------------------------------------------------------------
     def _memo(self, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -413,7 +433,7 @@ class RobotRisk:
             self.rejections["obstacle"] += int(bad.sum())
             ok &= ~bad
             if len(others) and ok.any():
-                sigma_o = p.sigma_of(self.network.robots, k)
+                sigma_o = self.planned_sigma(k)
                 idx = np.flatnonzero(ok)
                 dist = np.sqrt(((pts[idx, None, :] - others[None, :, :]) ** 2).sum(axis=2))
                 need = 2.0 * p.radius + p.settings.pair_radius(
@@ -438,7 +458,7 @@ class RobotRisk:
         p = self.planning
         sc = p.scenario
         anchors = self.network.anchor_mask
-        rho_o = p.rho_of(self.network.robots, k)
+        rho_o = self.planned_rho(k)
         rows = self._rows.get(k)
         if rows is None:
             rows = self._rows[k] = row_sums(others, anchors, rho_o, sc.sensing_radius, sc.noise)
@@ -461,6 +481,11 @@ class RobotRisk:
         if finite.size:
             out[finite] = lambda_min(pts[finite]) >= need[finite]
         return out
+
+    def reject(self, nodes: np.ndarray, k: int) -> None:
+        """Record ``nodes`` as invalid at memo row k for another reason (infinite rho)."""
+        rho_memo, _ = self._memo(k)
+        rho_memo[nodes] = np.inf
 
     def rho_row(self, nodes: np.ndarray, k: int) -> np.ndarray:
         rho_memo, _ = self._memo(k)
@@ -491,10 +516,10 @@ class RobotRisk:
         if len(net) and ok.any():
             a0, a1 = net.at(t), net.at(t + 1)
             sigma_c = self.sigma_row(dst, row(t + 1))
-            sigma_o = p.sigma_of(net.robots, t + 1)
+            sigma_o = self.planned_sigma(t + 1)
             if t > 0 or net.end == 0:  # the deviation at t = 0 is nil (see ``evaluate``)
                 sigma_c = np.fmax(sigma_c, self.sigma_row(src, row(t)))
-                sigma_o = np.maximum(sigma_o, p.sigma_of(net.robots, t))
+                sigma_o = np.maximum(sigma_o, self.planned_sigma(t))
             idx = np.flatnonzero(ok)
             dist = closest_approach(
                 self.positions[src[idx]][:, None, :],

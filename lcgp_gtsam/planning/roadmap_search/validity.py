@@ -182,6 +182,7 @@ class ValidSets:
     def _evaluate(self, nodes: np.ndarray, t: int) -> np.ndarray:
         ok = self._evaluate_plain(nodes, t)
         if self.risk is not None:
+            self.risk.reject(nodes[~ok], t)
             idx = np.flatnonzero(ok)
             others = self.network.at(t)
             lc = self.constraint is not None and self.constraint.e_active
@@ -203,8 +204,10 @@ class ValidSets:
         computed first when unknown."""
         if self.risk is None or len(src) == 0:
             return np.ones(len(src), dtype=bool)
-        self.valid(np.unique(src), t)
-        self.valid(np.unique(dst), t + 1)
+        for nodes, k in ((src, t), (dst, t + 1)):
+            unknown = np.isnan(self.risk.rho_row(nodes, self.row_of(k)))
+            if unknown.any():  # (the searches ask about evaluated states only)
+                self.valid(np.unique(nodes[unknown]), k)
         return self.risk.motions_safe(t, src, dst, edges, self.row_of)
 
     def row_of(self, t: int) -> int:
