@@ -80,7 +80,7 @@ def goal_floor(scn: Scenario, settings: RiskSettings) -> float:
     return share * events * math.pi**2 * 4 / 6  # delta_1 = delta 6 / (4 pi^2)
 
 
-def short(text: str | None, width: int = 150) -> str:
+def short(text: str | None, width: int = 600) -> str:
     text = text or ""
     return text if len(text) <= width else text[: width - 3] + "..."
 
@@ -97,7 +97,7 @@ def main() -> None:
     settings = RiskSettings(args.risk, pair_margin=args.pair_margin)
     header = (
         f"{'case':<9} {'lcgp s':>7} {'astar AD':>8} {'risk ok':>7} {'risk s':>7} "
-        f"{'ratio':>6} {'AD/A*':>6} {'goal floor':>10}  why not"
+        f"{'ratio':>6} {'AD/A*':>6} {'goal floor':>10}"
     )
     print(header)
     scenarios = [load_scenario(f"case{k}") for k in PAPER_CASES] + [crossing()]
@@ -115,11 +115,14 @@ def main() -> None:
         rej = res.info.get("search", {}).get("risk_rejections")
         if rej and not res.success:
             why += f" [rejections {rej}]"
+        label = scn.name.split("-")[0]
         print(
-            f"{scn.name:<9} {plain.timing['total']:>7.2f} {ad_ref:>8.2f} "
-            f"{str(res.success):>7} {res.timing['total']:>7.2f} {ratio:>6.2f} {ad:>6} "
-            f"{goal_floor(scn, settings):>10.3g}  {why} (wall {wall:.2f} s)"
+            f"{label:<9} {plain.timing['total']:>7.2f} {ad_ref:>8.2f} "
+            f"{res.success!s:>7} {res.timing['total']:>7.2f} {ratio:>6.2f} {ad:>6} "
+            f"{goal_floor(scn, settings):>10.3g}  (wall {wall:.2f} s)"
         )
+        if why:
+            print(f"  why not: {why}")
         if args.min:
             t0 = time.perf_counter()
             mr = plan(scn, "lcgp", risk="min", distance_budget=None, pair_margin=args.pair_margin)
