@@ -545,8 +545,8 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
         "distance_budget",
         float,
         1.10,
-        help="with a 'max' bound: the mean path length may be at most this times that of "
-        "prioritized A* on the same roadmap; None: unlimited",
+        help="with a 'max' bound or risk 'min': the mean path length may be at most this "
+        "times that of prioritized A* on the same roadmap; None: unlimited",
         nullable=True,
         minimum=1.0,
     ),
