@@ -27,8 +27,7 @@ from scipy.stats import chi2
 
 from lcgp_gtsam.estimation.predicted_covariance import block_sigma, crlb_blocks
 from lcgp_gtsam.model.bundled import PAPER_CASES
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.model.world import World
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.risk import RiskSettings, point_clearance
