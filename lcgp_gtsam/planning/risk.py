@@ -156,41 +156,58 @@ def k_at(delta: float, events: int, t: np.ndarray | int, dimension: int) -> np.n
 
 
 # ---------------------------------------------------------------------------- clearances
-def _footprints(world: World) -> shapely.Geometry | None:
-    shapes = list(world.polygons)
-    if len(world.circles):
-        shapes.append(
-            shapely.union_all(
-                shapely.buffer(shapely.points(world.circles[:, :2]), world.circles[:, 2], 64)
-            )
-        )
-    return shapely.union_all(shapes) if shapes else None
+def _polygon_distance(world: World, geoms: np.ndarray) -> np.ndarray:
+    """Distance of each shapely geometry to the nearest polygon footprint (inf: none)."""
+    out = np.full(len(geoms), np.inf)
+    if not world.polygons or not len(geoms):
+        return out
+    tree = shapely.STRtree(list(world.polygons))
+    (rows, _), dist = tree.query_nearest(geoms, return_distance=True, all_matches=False)
+    np.minimum.at(out, rows, dist)
+    return out
+
+
+def _disc_distance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of each segment a[k] -> b[k] ((x, y) only) to the nearest disc obstacle, in
+    closed form: the centre's distance to the segment minus the radius (0 inside)."""
+    out = np.full(len(a), np.inf)
+    discs = world.circles
+    if not len(discs) or not len(a):
+        return out
+    centres, radii = discs[:, :2], discs[:, 2]
+    step = max(1, 2_000_000 // len(discs))
+    for s in range(0, len(a), step):
+        p0, p1 = a[s : s + step, None, :2], b[s : s + step, None, :2]
+        v = p1 - p0
+        w = centres[None] - p0
+        vv = np.broadcast_to((v * v).sum(-1), w.shape[:2])
+        wv = (w * v).sum(-1)
+        f = np.clip(np.divide(wv, vv, out=np.zeros_like(wv), where=vv > 0), 0.0, 1.0)
+        gap = np.sqrt(((w - f[..., None] * v) ** 2).sum(-1)) - radii[None]
+        out[s : s + step] = np.maximum(gap.min(axis=1), 0.0)
+    return out
 
 
 def point_clearance(world: World, points: np.ndarray) -> np.ndarray:
     """Distance (m) of each point's centre to the nearest obstacle footprint (not inflated;
     inf without obstacles; in 3-D, of the (x, y) projection: obstacles are vertical prisms)."""
     p = np.atleast_2d(np.asarray(points, dtype=float))
-    geom = _footprints(world)
-    if geom is None:
-        return np.full(len(p), np.inf)
-    return np.asarray(shapely.distance(geom, shapely.points(p[:, :2])), dtype=float)
+    return segment_clearance(world, p, p)
 
 
 def segment_clearance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance (m) of each straight motion a[k] -> b[k] to the nearest obstacle footprint."""
     a = np.atleast_2d(np.asarray(a, dtype=float))
     b = np.atleast_2d(np.asarray(b, dtype=float))
-    geom = _footprints(world)
-    if geom is None:
-        return np.full(len(a), np.inf)
-    out = np.empty(len(a))
-    moving = np.any(a[:, :2] != b[:, :2], axis=1)
-    if moving.any():
-        lines = shapely.linestrings(np.stack([a[moving, :2], b[moving, :2]], axis=1))
-        out[moving] = shapely.distance(geom, lines)
-    if (~moving).any():
-        out[~moving] = shapely.distance(geom, shapely.points(a[~moving, :2]))
+    out = _disc_distance(world, a, b)
+    if world.polygons:
+        moving = np.any(a[:, :2] != b[:, :2], axis=1)
+        geoms = np.empty(len(a), dtype=object)
+        if moving.any():
+            geoms[moving] = shapely.linestrings(np.stack([a[moving, :2], b[moving, :2]], axis=1))
+        if (~moving).any():
+            geoms[~moving] = shapely.points(a[~moving, :2])
+        out = np.minimum(out, _polygon_distance(world, geoms))
     return out
 
 
