@@ -369,3 +369,19 @@ def test_lc_margin_is_the_certified_drop_and_is_reported_at_the_goal():
     assert f"{drop:.4g}" in reason[0].evidence
     # without the LC margin the same goal meets every margin
     assert check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01)).feasible
+
+
+def test_clearances_of_points_and_segments_to_discs_and_polygons():
+    from lcgp_gtsam.model.world import World
+    from lcgp_gtsam.planning.risk import point_clearance, segment_clearance
+
+    square = shapely.Polygon([(10, 0), (12, 0), (12, 2), (10, 2)])
+    world = World.build(
+        2, np.array([[0, 20], [0, 20]]), [square], 0.2, circles=np.array([[5.0, 5.0, 1.0]])
+    )
+    pts = np.array([[5.0, 8.0], [9.0, 1.0], [5.0, 5.5]])
+    np.testing.assert_allclose(point_clearance(world, pts), [2.0, 1.0, 0.0], atol=1e-12)
+    a = np.array([[0.0, 7.0], [8.0, 4.0], [3.0, 3.0]])
+    b = np.array([[10.0, 7.0], [14.0, 4.0], [3.0, 3.0]])
+    want = [1.0, 2.0, math.hypot(2, 2) - 1.0]
+    np.testing.assert_allclose(segment_clearance(world, a, b), want, atol=1e-12)
