@@ -133,7 +133,7 @@ def plan_min_risk(
         "stop_reason": stop,
         "attempts": attempts,
     }
-    timing = {"roadmap": context.setup_time, "search": total - context.setup_time, "total": total}
+    timing = {"setup": context.setup_time, "search": total - context.setup_time, "total": total}
     if best is not None:
         return replace(best, timing=timing, info={**best.info, "min_risk": info})
     fallback = last if last is not None else reference
