@@ -34,6 +34,8 @@ OPTION_FLAGS = {
     "a_bound": "--alpha",
     "distance_budget": "--distance-budget",
     "bound_tolerance": "--bound-tolerance",
+    "risk": "--risk",
+    "crlb_max": "--crlb-max",
 }
 
 _PLANNER_LIST = "<the registered planners>"
@@ -60,16 +62,23 @@ def flag_help(name: str) -> str:
     taking = [(p.name, p.option(name)) for p in planners().values() if p.has_option(name)]
     if not taking:
         return "(no registered planner takes this option)"
-    first = taking[0][1]
-    kinds = {o.kind() for _, o in taking}
-    defaults = {repr(o.default) for _, o in taking}
+
+    def per_planner(text: Any) -> str:
+        """``text`` of each planner's spec, once when they all agree, else per planner."""
+        values = [text(o) for _, o in taking]
+        if len(set(values)) == 1:
+            return values[0]
+        return "; ".join(f"{n}: {v}" for (n, _), v in zip(taking, values, strict=True))
+
     who = ", ".join(n for n, _ in taking)
-    kind = first.kind() if len(kinds) == 1 else "; ".join(f"{n}: {o.kind()}" for n, o in taking)
+    helps = per_planner(lambda o: o.help)
+    kind = per_planner(lambda o: o.kind())
+    defaults = {repr(o.default) for _, o in taking}
     if len(defaults) == 1:
-        default = f"default {first.default!r}"
+        default = f"default {taking[0][1].default!r}"
     else:
         default = "default " + ", ".join(f"{o.default!r} ({n})" for n, o in taking)
-    return f"{who}: {first.help} ({kind}; {default})"
+    return f"{who}: {helps} ({kind}; {default})"
 
 
 def flag_metavar(name: str) -> str:
@@ -220,6 +229,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(result.summary())
     if result.info.get("max_guarantee"):
         print(max_guarantee_line(result.info["max_guarantee"]))
+    if result.info.get("min_risk"):
+        mr = result.info["min_risk"]
+        print(
+            f"min risk: delta {mr['delta_reached']} reached after {len(mr['attempts'])} "
+            f"attempt(s) ({mr['stop_reason']}; budget {mr['distance_budget']} x A* "
+            f"{mr['reference']['mean_path_length_m']} m)"
+        )
     if result.success:
         lam = result.lambda_min
         if lam is not None and len(lam):

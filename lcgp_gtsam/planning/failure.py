@@ -27,13 +27,17 @@ class FailureCause(StrEnum):
     ITERATION_LIMIT = "iteration_limit"
     #: the potential field stopped making progress towards the goals
     LOCAL_MINIMUM = "local_minimum"
-    #: a maximal-guarantee search found no bound met within its distance budget
+    #: a maximal-guarantee (or minimal-risk) search found no plan within its distance budget
     DISTANCE_BUDGET = "distance_budget"
     #: proven before any search (``planning.feasibility``): the start configuration violates
     #: the localizability constraint
     START_LC = "start_lc"
     #: proven: the goal configuration violates the localizability constraint
     GOAL_LC = "goal_lc"
+    #: proven: the start configuration cannot meet the risk margins (``planning.risk``)
+    START_RISK = "start_risk"
+    #: proven: the goal configuration cannot meet the risk margins
+    GOAL_RISK = "goal_risk"
     #: proven: a goal is not connected to its start on the roadmap
     ROADMAP = "roadmap"
     #: proven: a goal is not connected to its start in free space
@@ -67,6 +71,8 @@ _PROVEN = frozenset(
     {
         FailureCause.START_LC,
         FailureCause.GOAL_LC,
+        FailureCause.START_RISK,
+        FailureCause.GOAL_RISK,
         FailureCause.ROADMAP,
         FailureCause.FREE_SPACE,
         FailureCause.SEPARATION,

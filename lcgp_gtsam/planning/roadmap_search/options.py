@@ -73,8 +73,8 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
         "distance_budget",
         float,
         1.10,
-        help="with a 'max' bound: the mean path length may be at most this times that of "
-        "prioritized A* on the same roadmap; None: unlimited",
+        help="with a 'max' bound or risk 'min': the mean path length may be at most this "
+        "times that of prioritized A* on the same roadmap; None: unlimited",
         nullable=True,
         minimum=1.0,
     ),
@@ -87,4 +87,15 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
         above=0.0,
         maximum=1.0,
     ),
+)
+
+#: A*'s distance budget: only used by risk 'min' (LCGP's is among its bound options).
+RISK_BUDGET = OptionSpec(
+    "distance_budget",
+    float,
+    1.10,
+    help="with risk 'min': the mean path length may be at most this times that of plain "
+    "prioritized A* on the same roadmap; None: unlimited",
+    nullable=True,
+    minimum=1.0,
 )

@@ -1,9 +1,11 @@
 """The roadmap planners' registrations: LCGP and prioritized A*, their options and ``run``.
 
 ``run`` plans one scenario with :func:`planner.plan_on_roadmap`, or, for a ``"max"`` bound,
-searches for the largest bound within the distance budget (``planning.max_guarantee``). The
-planning itself is in :mod:`lcgp_gtsam.planning.roadmap_search.planner`, the options (declared
-once, with their defaults and limits) in :mod:`lcgp_gtsam.planning.roadmap_search.options`.
+searches for the largest bound within the distance budget (``planning.max_guarantee``), or,
+for ``risk="min"``, the smallest risk within it (``planning.min_risk``). The planning itself is
+in :mod:`lcgp_gtsam.planning.roadmap_search.planner`, the options (declared once, with their
+defaults and limits) in :mod:`lcgp_gtsam.planning.roadmap_search.options` and
+:mod:`lcgp_gtsam.planning.risk`.
 """
 
 from __future__ import annotations
@@ -11,16 +13,20 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
+from lcgp_gtsam.planning.min_risk import plan_min_risk
 from lcgp_gtsam.planning.prioritized import PRIORITIZED_OPTIONS
 from lcgp_gtsam.planning.registry import PlannerSpec
 from lcgp_gtsam.planning.result import PlanResult
+from lcgp_gtsam.planning.risk import RISK_OPTIONS, RiskSettings, risk_settings
 from lcgp_gtsam.planning.roadmap_search.options import (
     ANCHOR_RELEASE,
     BOUND_OPTIONS,
     OBJECTIVE,
+    RISK_BUDGET,
     search_option,
 )
 from lcgp_gtsam.planning.roadmap_search.planner import (
@@ -36,7 +42,8 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
     Its options are those of its ``PlannerSpec``, defaults and limits there: ``plan()`` checks
     them and passes them all (``PlannerSpec.resolve``). LCGP's ``e_bound`` / ``a_bound``: a
     number replaces the scenario's bound, ``"max"`` plans for the largest bound within
-    ``distance_budget`` (``planning.max_guarantee``). A* has no anchor release and no bounds.
+    ``distance_budget`` (``planning.max_guarantee``); ``risk="min"`` the smallest risk within
+    it (``planning.min_risk``). A* has no anchor release and no bound options.
     """
 
     def run(
@@ -48,9 +55,22 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         time_limit: float | None,
         objective: str,
         search: str,
+        risk: float | str | None,
+        crlb_max: float | None,
+        lc_margin: bool,
+        pair_margin: str,
+        distance_budget: float | None,
         **lcgp: Any,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
+        settings = risk_settings(
+            {
+                "risk": risk,
+                "crlb_max": crlb_max,
+                "lc_margin": lc_margin,
+                "pair_margin": pair_margin,
+            }
+        )
         common: dict[str, Any] = dict(
             order=order,
             max_orderings=max_orderings,
@@ -61,12 +81,26 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             anchor_release=lcgp["anchor_release"] if enforce_lc else 0,
         )
         e_bound, a_bound = (lcgp["e_bound"], lcgp["a_bound"]) if enforce_lc else (None, None)
+        if risk == "min":
+            if "max" in (e_bound, a_bound):
+                raise InputError("risk", "'min' cannot be combined with a 'max' bound")
+            return plan_min_risk(
+                name,
+                with_bounds(scenario, e_bound, a_bound),
+                enforce_lc=enforce_lc,
+                settings=settings or RiskSettings(),
+                distance_budget=distance_budget,
+                deadline=deadline,
+                **common,
+            )
         if "max" in (e_bound, a_bound):
+            if settings is not None:
+                raise InputError("risk", "risk options cannot be combined with a 'max' bound")
             return plan_max_guarantee(
                 scenario,
                 e_bound=e_bound,
                 a_bound=a_bound,
-                distance_budget=lcgp["distance_budget"],
+                distance_budget=distance_budget,
                 bound_tolerance=lcgp["bound_tolerance"],
                 deadline=deadline,
                 **common,
@@ -74,7 +108,13 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         scenario = with_bounds(scenario, e_bound, a_bound)
         context = RoadmapContext.shared(scenario)
         return plan_on_roadmap(
-            name, scenario, context, enforce_lc=enforce_lc, deadline=deadline, **common
+            name,
+            scenario,
+            context,
+            enforce_lc=enforce_lc,
+            deadline=deadline,
+            risk=settings,
+            **common,
         )
 
     run.__name__ = run.__qualname__ = f"plan_{name}"
@@ -96,6 +136,7 @@ PLANNER_SPECS = (
             search_option("sweep"),
             OBJECTIVE,
             *BOUND_OPTIONS,
+            *RISK_OPTIONS,
         ),
         description="localizability-constrained prioritized planning on the roadmap "
         "(the paper's LCGP): the LC holds at every timestep",
@@ -105,7 +146,13 @@ PLANNER_SPECS = (
         function=roadmap_planner("astar", enforce_lc=False),
         motion="roadmap",
         prioritized=True,
-        options=(*PRIORITIZED_OPTIONS, search_option("sipp"), OBJECTIVE),
+        options=(
+            *PRIORITIZED_OPTIONS,
+            search_option("sipp"),
+            OBJECTIVE,
+            *RISK_OPTIONS,
+            RISK_BUDGET,
+        ),
         description="prioritized A* on the same roadmap, without the localizability constraint",
     ),
 )
