@@ -3,11 +3,13 @@ same table serially, on processes, on Dask and after a resume or an interruption
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
 import pandas as pd
 import pytest
+import yaml
 
 from lcgp_gtsam import InputError, evaluate, load_scenario, plan
 from lcgp_gtsam.cli.main import main
@@ -285,3 +287,17 @@ def test_failed_plans_are_rows_without_metrics(tmp_path):
     row = table.iloc[0]
     assert not row["success"] and row["reason"]
     assert math.isnan(row["ale_m"]) and row["trials"] == 0 and row["max_orderings"] == 1
+
+
+def test_a_noise_sigma_setting_keeps_the_scenarios_other_noise_fields(tmp_path):
+    data = load_scenario("case1").to_dict()
+    data["noise"] = {"model": "gaussian", "sigma": 0.25, "bias": 0.3, "outliers": {"rate": 0.05}}
+    (tmp_path / "noisy.yaml").write_text(yaml.safe_dump(data))
+    grid = tmp_path / "grid.yaml"
+    grid.write_text(
+        "name: x\nscenarios: [noisy.yaml]\nplanners: [lcgp]\nsettings: {noise_sigma: [0.1, 0.4]}\n"
+    )
+    noises = [p.scenario.noise for p in load_grid(grid).plans]
+    original = load_scenario(tmp_path / "noisy.yaml").noise
+    assert noises == [dataclasses.replace(original, sigma=s) for s in (0.1, 0.4)]
+    assert [(n.bias, n.outlier_rate) for n in noises] == [(0.3, 0.05), (0.3, 0.05)]

@@ -19,14 +19,14 @@ import hashlib
 import itertools
 import json
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.scenario import Scenario, noise_to_dict
 from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, load_scenario, show
 
 #: Bumped whenever a change would alter the rows of a study, so old point files are not reused.
@@ -417,17 +417,17 @@ def _scenario_with(
     """``scn`` with the scenario settings among ``settings`` applied (validated again)."""
     changes: dict[str, Any] = {}
     constraints = {"e_bound": scn.constraints.e_bound, "a_bound": scn.constraints.a_bound}
-    for key, value in settings:
-        if key in ("e_bound", "a_bound"):
-            constraints[key] = value
-            changes["constraints"] = constraints
-        elif key == "noise_sigma":
-            changes["noise"] = {"model": scn.noise.model, "sigma": value}
-        elif key in ("sensing_radius", "robot_radius"):
-            changes[key] = value
-    if not changes:
-        return scn
     try:
+        for key, value in settings:
+            if key in ("e_bound", "a_bound"):
+                constraints[key] = value
+                changes["constraints"] = constraints
+            elif key == "noise_sigma":  # every other field of the noise is kept
+                changes["noise"] = noise_to_dict(replace(scn.noise, sigma=value))
+            elif key in ("sensing_radius", "robot_radius"):
+                changes[key] = value
+        if not changes:
+            return scn
         return scn.with_changes(**changes)
     except InputError as exc:
         shown = ", ".join(f"{k}={show(v)}" for k, v in settings if k in SCENARIO_SETTINGS)
