@@ -103,7 +103,7 @@ class OldSolver:
         anchor_noise = iso(d, ANCHOR_SIGMA)
         prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
         anchor_idx = np.flatnonzero(setup.anchors).tolist()
-        shared = iso(1, float(setup.sigmas[0])) if setup.noise.gamma == 1 else None
+        shared = iso(1, float(setup.sigmas[0])) if not setup.noise.length_scaled else None
         self.keypairs, self.models, self.priors = [], [], []
         for t in range(T):
             a, b = int(setup.offsets[t]), int(setup.offsets[t + 1])

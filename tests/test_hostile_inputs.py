@@ -403,5 +403,5 @@ def test_range_noise_rejects_sigma_without_finite_weights():
         with pytest.raises(InputError) as info:
             RangeNoise(sigma=sigma)
         assert info.value.field == "noise.sigma"
-    w = RangeNoise(sigma=1e-6).weight(np.ones(3))
+    w = RangeNoise(sigma=1e-6).fisher_weight(np.ones(3))
     assert np.all(np.isfinite(w)) and np.allclose(w, 1e12)

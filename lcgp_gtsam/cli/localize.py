@@ -292,7 +292,6 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import load_plan_dir
     from lcgp_gtsam.io.range_log import simulate_odometry, simulate_range_log
     from lcgp_gtsam.model.noise import RangeNoise
-    from lcgp_gtsam.model.scenario import noise_to_dict
 
     out = Path(args.out)
     _check_out(out, RANGE_LOG_KIND)
@@ -340,7 +339,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         "plan_dir": str(plan_dir),
         "trajectories_sha256": _sha256(plan_dir / "trajectories.csv"),
         "seed": args.seed,
-        "noise": noise_to_dict(noise),
+        "noise": noise.to_dict(),
         "timesteps": int(traj.shape[1]),
         "ranges": len(ranges),
         "odometry_sigma": args.odometry_sigma,

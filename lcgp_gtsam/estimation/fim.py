@@ -118,7 +118,7 @@ def fim_batch(
             + "; a range between them has no defined direction",
         )
     safe = np.where(measured, dist, 1.0)
-    scale = np.where(measured, np.sqrt(noise.weight(safe)) / safe, 0.0)  # sqrt(w) / L
+    scale = np.where(measured, np.sqrt(noise.fisher_weight(safe)) / safe, 0.0)  # sqrt(w) / L
     a = diff * scale[..., None]  # (B, k, n, d): sqrt(w) u, zero for unmeasured pairs
     outer = a[..., :, None] * a[..., None, :]  # (B, k, n, d, d) = w u u^T
     diag = outer.sum(axis=2)  # (B, k, d, d): sum over all neighbors, anchors included
@@ -147,9 +147,7 @@ def fim_numpy(
         return np.zeros((0, 0))
     col = np.full(n, -1, dtype=np.int64)
     col[na] = np.arange(na.shape[0])
-    fim, i, j = assemble_fim(
-        pos, col, r, float(noise.sigma), int(noise.gamma), COINCIDENT_TOLERANCE
-    )
+    fim, i, j = assemble_fim(pos, col, r, *noise.fisher_args, COINCIDENT_TOLERANCE)
     if i >= 0:
         raise InputError(
             "positions",

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
+from lcgp_gtsam.model.noise import fisher_weight
 
 
 @jit
@@ -22,20 +23,21 @@ def assemble_fim(
     pos: np.ndarray,
     col: np.ndarray,
     radius: float,
+    law: int,
     sigma: float,
-    gamma: int,
+    shape: float,
     coincident_tol: float,
 ) -> tuple[np.ndarray, int, int]:
     """(F, i, j) for positions (n, d) whose non-anchors have block ``col[i] >= 0`` (-1 for
-    anchors). (i, j) is the first measured pair closer than ``coincident_tol`` (F is then
-    incomplete), or (-1, -1)."""
+    anchors), each range weighted by ``fisher_weight(law, sigma, shape, L)``
+    (:attr:`~lcgp_gtsam.model.noise.RangeNoise.fisher_args`). (i, j) is the first measured
+    pair closer than ``coincident_tol`` (F is then incomplete), or (-1, -1)."""
     n, d = pos.shape
     k = 0
     for i in range(n):
         if col[i] >= 0:
             k += 1
     fim = np.zeros((k * d, k * d))
-    w_const = 1.0 / sigma**2
     for i in range(n):
         ci = col[i]
         if ci < 0:
@@ -57,7 +59,7 @@ def assemble_fim(
                 continue
             if dist < coincident_tol:
                 return fim, i, j
-            w = w_const if gamma == 1 else 1.0 / (sigma**2 * dist**2)
+            w = fisher_weight(law, sigma, shape, dist)
             scale = math.sqrt(w) / dist
             a0, a1, a2 = d0 * scale, d1 * scale, d2 * scale
             w00, w01, w11 = a0 * a0, a0 * a1, a1 * a1

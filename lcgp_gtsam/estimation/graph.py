@@ -202,10 +202,12 @@ def build_range_graph(
     One ``RangeFactor2``/``RangeFactor3`` per measured pair (also anchor-anchor pairs: they carry
     no information about non-anchors but keep ``pairs`` equal to :func:`measured_pairs`), with
     measured range = true distance when ``ranges`` is None, else ``ranges`` (aligned with
-    ``pairs``). The noise is ``Isotropic.Sigma(1, noise.std(L))`` with L the *true* length: for
-    log-normal ranges the first-order sigma is sigma * L, and the MAP solve uses the true length
-    too, because a weight computed from the noisy range would correlate the weight with the
-    noise and bias the estimate; the planner knows the planned geometry anyway.
+    ``pairs``). The noise is ``Isotropic.Sigma(1, noise.fisher_sigma(L))`` with L the *true*
+    length: the Gaussian range with the range's Fisher information w(L), so that the graph's
+    information at the true positions is the FIM (for a least-squares law it is the range's
+    own noise; for log-normal ranges the first-order sigma is sigma * L). The weight comes
+    from the true length, because a weight computed from the noisy range would correlate the
+    weight with the noise; the planner knows the planned geometry anyway.
 
     Each anchor gets a ``PriorFactorPoint2/3`` with sigma ``anchor_sigma``; pass ``None`` to omit
     them (the FIM is then the plain Hessian of the range factors).
@@ -238,7 +240,7 @@ def build_range_graph(
             )
         if not np.all(np.isfinite(meas)):
             raise InputError("ranges", "contains NaN or infinite values")
-    sigmas = np.asarray(noise.std(lengths), dtype=float).reshape(-1)
+    sigmas = np.asarray(noise.fisher_sigma(lengths), dtype=float).reshape(-1)
 
     keys = np.array([robot_key(i) for i in range(n)], dtype=np.int64)
     graph = gtsam.NonlinearFactorGraph()
@@ -246,7 +248,7 @@ def build_range_graph(
     prior = gtsam.PriorFactorPoint2 if d == 2 else gtsam.PriorFactorPoint3
     isotropic = gtsam.noiseModel.Isotropic.Sigma
     add = graph.add
-    if noise.gamma == 1 and sigmas.size:
+    if not noise.length_scaled and sigmas.size:
         shared = isotropic(1, float(sigmas[0]))
         for (i, j), z in zip(pairs_arr.tolist(), meas.tolist(), strict=True):
             add(factor(int(keys[i]), int(keys[j]), z, shared))

@@ -341,7 +341,7 @@ class IncrementalLCChecker:
         pinv = out[:m_old, :m_old]
         if near.size:
             length = dist[near]
-            a = diff[near] * (np.sqrt(self.noise.weight(length)) / length)[:, None]  # (k, d)
+            a = diff[near] * (np.sqrt(self.noise.fisher_weight(length)) / length)[:, None]  # (k, d)
             cols = (near[:, None] * d + np.arange(d)[None, :]).reshape(-1)
             w = np.einsum("mkp,kp->mk", minv[:, cols].reshape(m_old, near.size, d), a)
             cap = np.einsum("kp,kpl->kl", a, w[cols].reshape(near.size, d, near.size))
@@ -448,7 +448,7 @@ class IncrementalLCChecker:
         coincident = np.zeros(cand.shape[0], dtype=bool)
         coincident[rows[close]] = True
         safe = np.where(close, 1.0, dist)
-        scale = np.sqrt(self.noise.weight(safe)) / safe
+        scale = np.sqrt(self.noise.fisher_weight(safe)) / safe
         vals = diff[:, rows, cols] * scale[None]
         return _Geometry(rows, cols, vals, coincident, int(sq.shape[1]))
 
@@ -613,8 +613,7 @@ class IncrementalLCChecker:
                 self._planned,
                 self._n_na,
                 self.sensing_radius,
-                float(self.noise.sigma),
-                int(self.noise.gamma),
+                *self.noise.fisher_args,
                 COINCIDENT_TOLERANCE,
                 self._beta,
                 self._minv,

@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
+from lcgp_gtsam.model.noise import fisher_weight
 
 
 @jit
@@ -60,8 +61,9 @@ def e_check(
     planned: np.ndarray,
     n_na: int,
     radius: float,
+    law: int,
     sigma: float,
-    gamma: int,
+    shape: float,
     coincident_tol: float,
     beta: float,
     minv: np.ndarray,
@@ -73,13 +75,13 @@ def e_check(
 
     ``minv`` is M^-1 = (F_old - beta I)^-1 over the n_na non-anchors (robot-blocked, index
     j * d + p); with ``n_na == 0`` it is unused and S = A A^T - beta I. ``mu`` bounds
-    lambda_max(M^-1) from above. Returns (c,) booleans.
+    lambda_max(M^-1) from above. ``law, sigma, shape``: the range law's arguments of
+    :func:`~lcgp_gtsam.model.noise.fisher_weight`. Returns (c,) booleans.
     """
     c, d = cand.shape
     n = planned.shape[0]
     out = np.zeros(c, dtype=np.bool_)
     radius_sq = radius * radius * (1.0 + 1e-12)
-    w_const = 1.0 / sigma**2
     a = np.empty((n_na, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
     nb = np.empty(n_na, dtype=np.int64)  # their non-anchor indices
     aug = np.empty((n_na + 3, n_na + 3))
@@ -107,7 +109,7 @@ def e_check(
             if dist < coincident_tol:
                 coincident = True
                 break
-            w = w_const if gamma == 1 else 1.0 / (sigma**2 * dist**2)
+            w = fisher_weight(law, sigma, shape, dist)
             scale = math.sqrt(w) / dist
             a0, a1, a2 = d0 * scale, d1 * scale, d2 * scale
             if j < n_na:

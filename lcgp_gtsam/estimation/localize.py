@@ -32,7 +32,7 @@ from lcgp_gtsam.estimation.localizer import (
     LocalizationStatus,
     Localizer,
 )
-from lcgp_gtsam.model.noise import RangeNoise
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 
 __all__ = ["LocalizationResult", "LocalizationStatus", "localize"]
 
@@ -102,7 +102,13 @@ def localize(
     check_not_coincident(pos, pairs_arr, lengths)
     lm = lm_params or LMSettings(max_iterations, relative_tolerance, absolute_tolerance)
     localizer = Localizer(
-        anc, pos[anc], pairs_arr, noise.std(lengths), lm=lm, anchor_sigma=anchor_sigma
+        anc,
+        pos[anc],
+        pairs_arr,
+        noise.factor_sigma(lengths),
+        lm=lm,
+        anchor_sigma=anchor_sigma,
+        range_model=RangeModel.unless_least_squares(noise),
     )
 
     fim = fim_numpy(pos, anc, r, noise)

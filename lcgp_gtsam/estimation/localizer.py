@@ -352,16 +352,20 @@ class Localizer:
         anchor_sigma: float = ANCHOR_SIGMA,
     ) -> Localizer:
         """The localizer of the network at true ``positions`` (n, d): the pairs closer than
-        ``sensing_radius`` (or ``pairs``), sigmas ``noise.std(true length)``, anchors at their
-        true positions. Coincident robots within range raise ``InputError``."""
+        ``sensing_radius`` (or ``pairs``), sigmas ``noise.factor_sigma(true length)`` and the
+        range factors of the noise's law (:meth:`RangeModel.unless_least_squares`), anchors at
+        their true positions. Coincident robots within range raise ``InputError``."""
         pos = check_positions(positions)
         anc = check_anchors(anchors, pos.shape[0])
         r = check_radius(sensing_radius)
         pairs_arr = measured_pairs(pos, r) if pairs is None else _check_pairs(pairs, len(pos))
         lengths = pair_distances(pos, pairs_arr)
         check_not_coincident(pos, pairs_arr, lengths)
-        sigmas = np.asarray(noise.std(lengths), dtype=float).reshape(-1)
-        return cls(anc, pos[anc], pairs_arr, sigmas, lm=lm, anchor_sigma=anchor_sigma)
+        sigmas = np.asarray(noise.factor_sigma(lengths), dtype=float).reshape(-1)
+        model = RangeModel.unless_least_squares(noise)
+        return cls(
+            anc, pos[anc], pairs_arr, sigmas, lm=lm, anchor_sigma=anchor_sigma, range_model=model
+        )
 
     @property
     def num_robots(self) -> int:

@@ -69,7 +69,7 @@ from lcgp_gtsam.io.range_log import (
 )
 from lcgp_gtsam.io.range_log import odometry_form as frame_odometry_form
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
-from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import Scenario
 
 __all__ = ["ESTIMATORS", "INIT_MODES", "LogLocalization", "localize_log"]
@@ -118,11 +118,9 @@ class LogLocalization:
 
 
 def _sigmas(step_sigmas: np.ndarray, ranges: np.ndarray, model: RangeModel) -> np.ndarray:
-    """Each range's sigma: the log's where given, else the estimator model's."""
-    if model.model == "gaussian":
-        own = np.full(ranges.shape, float(model.sigma))
-    else:
-        own = model.sigma * np.maximum(ranges, MIN_LOGNORMAL_RANGE)
+    """Each range's sigma: the log's where given, else the estimator model's scale of the
+    measured range (floored, for a length-scaled law)."""
+    own = model.scale(np.maximum(ranges, MIN_LOGNORMAL_RANGE))
     return np.where(np.isfinite(step_sigmas), step_sigmas, own)
 
 
@@ -480,7 +478,7 @@ def _trajectory_crlb(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(T, n) per-robot sqrt(trace) CRLB blocks and (T,) traces of the trajectory problem the
     smoothing estimators solve (module docstring), at the true positions."""
-    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    nominal = model.nominal()
     has = None if odometry is None else np.isfinite(odometry).all(axis=-1)
     bound = trajectory_crlb(
         truth,
@@ -502,7 +500,7 @@ def _crlb(
     anc = scenario.anchors
     na = np.flatnonzero(~anc)
     d = scenario.dimension
-    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    nominal = model.nominal()
     T, n = truth.shape[0], truth.shape[1]
     per_robot = np.full((T, n), np.nan)
     trace = np.full(T, np.inf)

@@ -20,24 +20,6 @@ from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 AXES = ("x", "y", "z")
 
 
-def noise_to_dict(noise: RangeNoise) -> dict[str, Any]:
-    """The scenario's ``noise:`` block; the bias, outlier and NLOS keys only when they are not
-    at their defaults (so the plain model's block, and every fingerprint of it, is unchanged)."""
-    d = RangeNoise()
-    out: dict[str, Any] = {"model": noise.model, "sigma": noise.sigma}
-    if noise.bias != d.bias:
-        out["bias"] = noise.bias
-    if noise.outlier_rate != d.outlier_rate:
-        out["outliers"] = {
-            "rate": noise.outlier_rate,
-            "low": noise.outlier_low,
-            "high": noise.outlier_high,
-        }
-    if noise.nlos_bias != d.nlos_bias or noise.nlos_sigma_scale != d.nlos_sigma_scale:
-        out["nlos"] = {"bias": noise.nlos_bias, "sigma_scale": noise.nlos_sigma_scale}
-    return out
-
-
 class ScenarioWarning(UserWarning):
     """A scenario that is usable but outside what the paper's theory assumes."""
 
@@ -226,7 +208,7 @@ class Scenario:
                 for r in self.robots
             ],
             "sensing_radius": self.sensing_radius,
-            "noise": noise_to_dict(self.noise),
+            "noise": self.noise.to_dict(),
             "constraints": {
                 "e_bound": self.constraints.e_bound,
                 "a_bound": self.constraints.a_bound,

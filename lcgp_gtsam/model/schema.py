@@ -12,26 +12,19 @@ import difflib
 import math
 import reprlib
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import shapely
 import yaml
 from scipy.spatial import cKDTree
 
-from lcgp_gtsam.errors import ScenarioError
+from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
-from lcgp_gtsam.model.noise import (
-    BIAS_ESTIMATIONS,
-    MAX_BIAS,
-    NOISE_MODELS,
-    ROBUST_KERNELS,
-    RangeModel,
-    RangeNoise,
-)
+from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.model.scenario import (
     AXES,
     Circle,
@@ -71,6 +64,8 @@ MIN_SIGMA_RELATIVE = 1.0e-9
 #: Largest sigma: Gaussian, this many times the world's largest side; log-normal, this value.
 MAX_SIGMA_RELATIVE = 1.0e3
 MAX_LOGNORMAL_SIGMA = 10.0
+
+T = TypeVar("T")
 
 _SHOW = reprlib.Repr()
 _SHOW.maxstring = 40
@@ -471,55 +466,40 @@ class _Parser:
             )
         return tuple(robots)
 
-    def noise_sigma(
-        self, n: Mapping[str, Any], fld: str, model: str, default: float, bounds: Any
-    ) -> float:
-        if model == "gaussian":  # in metres: relative to the size of the world
+    def built(self, make: Callable[[], T]) -> T:
+        """``make()``, its ``InputError`` (the constructor's own validation) as a
+        ``ScenarioError`` of the same field."""
+        try:
+            return make()
+        except ScenarioError:
+            raise
+        except InputError as exc:
+            raise self.fail(exc.field, exc.problem) from None
+
+    def world_sigma(self, law: RangeNoise | RangeModel, fld: str, bounds: Any) -> None:
+        """The sigma bounds that depend on the world: a sigma in metres relative to the size of
+        the world, a length-scaled law's (relative) sigma at most ``MAX_LOGNORMAL_SIGMA``."""
+        if law.length_scaled:
+            low, high = MIN_SIGMA_RELATIVE, MAX_LOGNORMAL_SIGMA
+        else:
             side = max(hi - lo for lo, hi in bounds)
             low, high = MIN_SIGMA_RELATIVE * side, MAX_SIGMA_RELATIVE * side
-        else:  # log-normal sigma is relative already
-            low, high = MIN_SIGMA_RELATIVE, MAX_LOGNORMAL_SIGMA
-        sigma = self.number(n.get("sigma", default), f"{fld}.sigma", positive=True)
-        if not low <= sigma <= high:
+        if not low <= law.sigma <= high:
             raise self.fail(
-                f"{fld}.sigma", f"must be in [{low:.3g}, {high:.3g}] for this world, got {sigma:g}"
+                f"{fld}.sigma",
+                f"must be in [{low:.3g}, {high:.3g}] for this world, got {law.sigma:g}",
             )
-        return sigma
 
     def noise(self, value: Any, bounds: tuple[tuple[float, float], ...]) -> RangeNoise:
-        allowed = {"model": False, "sigma": False, "bias": False, "outliers": False, "nlos": False}
-        n = self.mapping(value or {}, "noise", allowed)
-        model = n.get("model", "gaussian")
-        if model not in NOISE_MODELS:
-            choices = " or ".join(NOISE_MODELS)
-            raise self.fail("noise.model", f"unknown model {show(model)} (use {choices})")
-        sigma = self.noise_sigma(n, "noise", model, 0.25, bounds)
-        d = RangeNoise()
-        lim = MAX_BIAS
-        bias = self.number(n.get("bias", d.bias), "noise.bias", min_=-lim, max_=lim)
-        fo = "noise.outliers"
-        o = self.mapping(n.get("outliers") or {}, fo, {"rate": False, "low": False, "high": False})
-        rate = self.number(o.get("rate", d.outlier_rate), f"{fo}.rate", min_=0.0, max_=1.0)
-        low = self.number(o.get("low", d.outlier_low), f"{fo}.low", min_=-lim, max_=lim)
-        high = self.number(o.get("high", d.outlier_high), f"{fo}.high", min_=-lim, max_=lim)
-        if low > high:
-            raise self.fail(f"{fo}.low", f"must not exceed {fo}.high ({low:g} > {high:g})")
-        fn = "noise.nlos"
-        nl = self.mapping(n.get("nlos") or {}, fn, {"bias": False, "sigma_scale": False})
-        nlos_bias = self.number(nl.get("bias", d.nlos_bias), f"{fn}.bias", min_=-lim, max_=lim)
-        scale = self.number(
-            nl.get("sigma_scale", d.nlos_sigma_scale), f"{fn}.sigma_scale", positive=True, max_=1e6
-        )
-        return RangeNoise(
-            model=model,
-            sigma=sigma,
-            bias=bias,
-            outlier_rate=rate,
-            outlier_low=low,
-            outlier_high=high,
-            nlos_bias=nlos_bias,
-            nlos_sigma_scale=scale,
-        )
+        """The ``noise:`` block: its keys here, its values checked by ``RangeNoise``."""
+        keys = ("model", "sigma", "nu", "bias", "outliers", "nlos")
+        n = self.mapping(value or {}, "noise", dict.fromkeys(keys, False))
+        fo, fn = "noise.outliers", "noise.nlos"
+        self.mapping(n.get("outliers") or {}, fo, {"rate": False, "low": False, "high": False})
+        self.mapping(n.get("nlos") or {}, fn, {"bias": False, "sigma_scale": False})
+        noise = self.built(lambda: RangeNoise.from_dict(n))
+        self.world_sigma(noise, "noise", bounds)
+        return noise
 
     def estimator(
         self, value: Any, noise: RangeNoise, bounds: tuple[tuple[float, float], ...]
@@ -527,42 +507,12 @@ class _Parser:
         """The ``estimator:`` block; missing keys are matched to the ``noise:`` block."""
         if value is None:
             return None
-        keys = ("model", "sigma", "bias", "robust", "robust_k", "estimate_bias")
+        keys = ("model", "sigma", "nu", "bias", "robust", "robust_k", "estimate_bias")
         allowed = dict.fromkeys((*keys, "bias_prior_sigma"), False)
         e = self.mapping(value, "estimator", allowed)
-        m = RangeModel.matched(noise)
-        model = e.get("model", m.model)
-        if model not in NOISE_MODELS:
-            choices = " or ".join(NOISE_MODELS)
-            raise self.fail("estimator.model", f"unknown model {show(model)} (use {choices})")
-        sigma = self.noise_sigma(e, "estimator", model, noise.sigma, bounds)
-        lim = MAX_BIAS
-        bias = self.number(e.get("bias", m.bias), "estimator.bias", min_=-lim, max_=lim)
-        robust = e.get("robust", m.robust)
-        if robust not in ROBUST_KERNELS:
-            choices = ", ".join(ROBUST_KERNELS)
-            raise self.fail("estimator.robust", f"unknown kernel {show(robust)} (use {choices})")
-        k_raw = e.get("robust_k")
-        k = None if k_raw is None else self.number(k_raw, "estimator.robust_k", positive=True)
-        how = e.get("estimate_bias", m.estimate_bias)
-        if how not in BIAS_ESTIMATIONS:
-            choices = ", ".join(BIAS_ESTIMATIONS)
-            raise self.fail("estimator.estimate_bias", f"unknown value {show(how)} (use {choices})")
-        prior = self.number(
-            e.get("bias_prior_sigma", m.bias_prior_sigma),
-            "estimator.bias_prior_sigma",
-            positive=True,
-            max_=lim,
-        )
-        return RangeModel(
-            model=model,
-            sigma=sigma,
-            bias=bias,
-            robust=robust,
-            robust_k=k,
-            estimate_bias=how,
-            bias_prior_sigma=prior,
-        )
+        model = self.built(lambda: RangeModel.from_dict(e, matched=noise))
+        self.world_sigma(model, "estimator", bounds)
+        return model
 
     def constraints(self, value: Any) -> LocalizabilityConstraint:
         allowed = {

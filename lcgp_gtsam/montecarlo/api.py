@@ -183,6 +183,8 @@ def batched_unsupported(scenario: Scenario) -> str | None:
     (known or estimated) or another model or sigma than the noise's is left to GTSAM.
     """
     model = scenario.range_model
+    if not model.least_squares:
+        return f"the {model.model} range model is not supported"
     if model.robust != "none":
         return f"the estimator's robust kernel ({model.robust}) is not supported"
     if model.estimate_bias != "none":
@@ -190,7 +192,7 @@ def batched_unsupported(scenario: Scenario) -> str | None:
     if model.bias != 0.0:
         return "a known range bias is not supported"
     noise = scenario.noise
-    if (model.model, model.sigma) != (noise.model, noise.sigma):
+    if (model.model, model.sigma, model.nu) != (noise.model, noise.sigma, noise.nu):
         return "an estimator model or sigma other than the noise's is not supported"
     return None
 

@@ -4,9 +4,9 @@ A *trial* k walks the whole plan, t = 0 .. T-1: at each timestep it draws a nois
 measured pair from the scenario's noise model and solves the MAP localization problem of
 docs/localizability.md section 4 with the timestep's
 :class:`~lcgp_gtsam.estimation.localizer.Localizer` (``RangeFactor2/3`` per measured pair with
-sigma = noise.std(true length), ``PriorFactorPoint`` sigma 1e-6 on each anchor, the package's LM
-settings). The trial is one task, because the "previous" start needs the previous timestep's
-estimate. How trials are spread over processes or a Dask cluster is
+sigma = noise.factor_sigma(true length) and the law's loss, ``PriorFactorPoint`` sigma 1e-6 on
+each anchor, the package's LM settings). The trial is one task, because the "previous" start
+needs the previous timestep's estimate. How trials are spread over processes or a Dask cluster is
 :mod:`lcgp_gtsam.montecarlo.executors`' business. With ``solver="batched"`` the same problems
 are solved by :mod:`lcgp_gtsam.montecarlo.batched` instead, all the solves of a chunk of trials
 in one compiled call (:func:`run_trials_batched`), from the same draws.
@@ -175,8 +175,10 @@ def make_setup(
         if T
         else np.zeros(0)
     )
+    if range_model is None:  # a law that is not least squares needs its own factors
+        range_model = RangeModel.unless_least_squares(noise)
     weights_of = noise if range_model is None else range_model
-    sigmas = np.asarray(weights_of.std(lengths), dtype=float).reshape(-1)
+    sigmas = np.asarray(weights_of.factor_sigma(lengths), dtype=float).reshape(-1)
     blocked = None
     if obstacles is not None and noise.needs_world:
         blocked = np.concatenate(
@@ -199,7 +201,7 @@ def make_setup(
         )
         singular = undetermined_timesteps(trajectory, anc)
     # extras only when not at their defaults, so that the default setup keeps its token
-    extra = f"{noise.model}|{noise.sigma!r}|{init}|{init_sigma!r}|{ensemble}"
+    extra = f"{noise.law_key()}|{init}|{init_sigma!r}|{ensemble}"
     extra += "" if solver == "gtsam" else f"|{solver}"
     extra += "" if noise.ideal else f"|{noise!r}"
     extra += "" if range_model is None else f"|{range_model!r}"

@@ -26,7 +26,7 @@ from typing import Any
 import yaml
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.model.scenario import Scenario, noise_to_dict
+from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, load_scenario, show
 
 #: Bumped whenever a change would alter the rows of a study, so old point files are not reused.
@@ -423,7 +423,7 @@ def _scenario_with(
                 constraints[key] = value
                 changes["constraints"] = constraints
             elif key == "noise_sigma":  # every other field of the noise is kept
-                changes["noise"] = noise_to_dict(replace(scn.noise, sigma=value))
+                changes["noise"] = replace(scn.noise, sigma=value).to_dict()
             elif key in ("sensing_radius", "robot_radius"):
                 changes[key] = value
         if not changes:

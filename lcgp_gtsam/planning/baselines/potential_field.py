@@ -65,7 +65,8 @@ def lambda_min_gradient(
 
         lambda = v^T F v = sum_pairs w(L) s^2,   s = u . a,   a = v_i - v_j,   delta = x_i - x_j,
 
-    and with v held fixed, for w = L^(2 - 2 gamma) / sigma^2 (gamma = 1 Gaussian, 2 log-normal),
+    and with v held fixed, writing the weight's elasticity d log w / d log L as 2 - 2 gamma
+    (gamma = 1 for a weight that does not depend on L, 2 for log-normal ranges),
 
         d(w s^2) / d delta = 2 w s / L (a - gamma s u),
 
@@ -93,8 +94,9 @@ def lambda_min_gradient(
     u = delta / safe[..., None]
     a = v[:, None, :] - v[None, :, :]
     s = np.einsum("ijk,ijk->ij", u, a)
-    coef = np.where(measured, 2.0 * noise.weight(safe) * s / safe, 0.0)
-    g = coef[..., None] * (a - noise.gamma * s[..., None] * u)  # g[i, j] = -g[j, i]
+    coef = np.where(measured, 2.0 * noise.fisher_weight(safe) * s / safe, 0.0)
+    gamma = 1.0 - 0.5 * noise.fisher_weight_elasticity(safe)  # w ~ L^(2 - 2 gamma) locally
+    g = coef[..., None] * (a - gamma[..., None] * s[..., None] * u)  # g[i, j] = -g[j, i]
     return lam, g.sum(axis=1)
 
 
