@@ -627,13 +627,10 @@ def _summary(
     texts, counts = np.unique(status[:, ~anc].astype(str), return_counts=True)
     out: dict[str, Any] = {
         "estimator": estimator,
+        # the model's block, with the kernel constant it used and its bias prior spelt out
         "range_model": {
-            "model": model.model,
-            "sigma": model.sigma,
-            "bias": model.bias,
-            "robust": model.robust,
+            **model.to_dict(),
             "robust_k": model.kernel_k,
-            "estimate_bias": model.estimate_bias,
             "bias_prior_sigma": model.bias_prior_sigma,
         },
         "timesteps": log.num_timesteps,
