@@ -104,7 +104,7 @@ def _versions() -> dict[str, str | None]:
 
 def _settings_json(settings: RangeSlamSettings) -> dict[str, Any]:
     out = asdict(settings)
-    out["range_model"] = asdict(settings.range_model)
+    out["range_model"] = settings.range_model.as_fields()
     return out
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -90,7 +90,12 @@ _GAUSSIAN, _LOGNORMAL = (_LAWS[m].code for m in NOISE_MODELS)
 @jit
 def fisher_weight(code: int, sigma: float, shape: float, length: float) -> float:
     """Fisher weight w(L) of one range of true length ``length`` under the law ``code``
-    (:attr:`RangeNoise.fisher_args` gives ``code, sigma, shape``)."""
+    (:attr:`RangeNoise.fisher_args` gives ``code, sigma, shape``).
+
+    The compiled FIM and LC kernels inline it, and numba's cache does not notice a change of
+    a callee in another file: after editing this function, delete the cached ``*.nbi`` /
+    ``*.nbc`` files (or touch the kernel modules) before running a checkout.
+    """
     if code == _LOGNORMAL:
         return 1.0 / (sigma**2 * length**2)
     return 1.0 / sigma**2
@@ -164,11 +169,13 @@ def _choice(value: object, fld: str, choices: tuple[str, ...], what: str = "valu
 
 
 def _floats(obj: object, names: tuple[str, ...]) -> None:
-    """numpy scalars become Python floats: a float32 sigma would otherwise make every weight
-    float32 while GTSAM and the compiled paths compute in double precision."""
+    """Validated numbers become Python floats (a YAML ``1`` is the float ``1.0``, as written
+    back; a float32 sigma would otherwise make every weight float32 while GTSAM and the
+    compiled paths compute in double precision)."""
     for name in names:
-        if isinstance(getattr(obj, name), np.generic):
-            object.__setattr__(obj, name, float(getattr(obj, name)))
+        value = getattr(obj, name)
+        if value is not None and not isinstance(value, bool | str):
+            object.__setattr__(obj, name, float(value))
 
 
 class _RangeLaw:
@@ -180,7 +187,6 @@ class _RangeLaw:
 
     def _check_law(self, block: str) -> None:
         _choice(self.model, f"{block}.model", NOISE_MODELS, "model")
-        _floats(self, ("sigma", "nu"))
         _sigma(self.sigma, f"{block}.sigma")
         shape = _LAWS[self.model].shape
         if shape is None and self.nu is not None:
@@ -190,6 +196,19 @@ class _RangeLaw:
             if self.nu is None:
                 raise InputError(f"{block}.nu", f"required for model {self.model}")
             _positive(self.nu, f"{block}.nu", MAX_NU)
+        _floats(self, ("sigma", "nu"))
+
+    def as_fields(self) -> dict[str, Any]:
+        """Every field by name (``dataclasses.asdict``), an unset ``nu`` left out: records and
+        fingerprints of the laws without a shape parameter keep their layout."""
+        out = asdict(self)  # type: ignore[call-overload]
+        if self.nu is None:
+            del out["nu"]
+        return dict(out)
+
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{k}={v!r}" for k, v in self.as_fields().items())
+        return f"{type(self).__name__}({shown})"
 
     @property
     def law(self) -> _Law:
@@ -255,7 +274,7 @@ def _standard_draws(noise: RangeNoise, rng: np.random.Generator, shape: tuple[in
     return rng.standard_normal(shape)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)  # the repr leaves an unset nu out
 class RangeNoise(_RangeLaw):
     """How ranges are measured: a range law (module docstring) plus optional bias, outliers and
     NLOS effects.
@@ -280,8 +299,6 @@ class RangeNoise(_RangeLaw):
 
     def __post_init__(self) -> None:
         self._check_law("noise")
-        _floats(self, ("bias", "outlier_rate", "outlier_low", "outlier_high", "nlos_bias"))
-        _floats(self, ("nlos_sigma_scale",))
         _bounded(self.bias, "noise.bias", -MAX_BIAS, MAX_BIAS)
         _bounded(self.outlier_rate, "noise.outliers.rate", 0.0, 1.0)
         low = _bounded(self.outlier_low, "noise.outliers.low", -MAX_BIAS, MAX_BIAS)
@@ -292,6 +309,8 @@ class RangeNoise(_RangeLaw):
             )
         _bounded(self.nlos_bias, "noise.nlos.bias", -MAX_BIAS, MAX_BIAS)
         _positive(self.nlos_sigma_scale, "noise.nlos.sigma_scale", 1e6)
+        extras = ("bias", "outlier_rate", "outlier_low", "outlier_high", "nlos_bias")
+        _floats(self, (*extras, "nlos_sigma_scale"))
 
     @property
     def ideal(self) -> bool:
@@ -381,7 +400,7 @@ class RangeNoise(_RangeLaw):
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)  # the repr leaves an unset nu out
 class RangeModel(_RangeLaw):
     """What the estimator assumes of the ranges it is given.
 
@@ -419,6 +438,7 @@ class RangeModel(_RangeLaw):
             _positive(self.robust_k, "estimator.robust_k", 1e6)
         _choice(self.estimate_bias, "estimator.estimate_bias", BIAS_ESTIMATIONS)
         _sigma(self.bias_prior_sigma, "estimator.bias_prior_sigma")
+        _floats(self, ("bias", "robust_k", "bias_prior_sigma"))
 
     @classmethod
     def matched(cls, noise: RangeNoise) -> RangeModel:

@@ -396,7 +396,7 @@ def evaluate(
     if not matched:
         settings["range_model"] = model.to_dict()
     if not scenario.noise.ideal:
-        settings["noise"] = dataclasses.asdict(scenario.noise)
+        settings["noise"] = scenario.noise.as_fields()
     chunk_settings = {**settings, "trials": trials}
     settings_fp = hashlib.sha256(
         json.dumps({**chunk_settings, "setup": setup.token}, sort_keys=True).encode()
