@@ -3,13 +3,22 @@
 One isotropic 1-D Gaussian of the range's sigma, wrapped in ``gtsam.noiseModel.Robust`` with a
 ``gtsam.noiseModel.mEstimator`` Huber, Cauchy or Tukey kernel when the model asks for one. GTSAM
 applies the kernel to the whitened residual (residual / sigma), so the tuning constant is in
-units of sigma. The Localizer and the trajectory smoother build their range factors' noise here.
+units of sigma. A range law that is not least squares brings its own loss here instead
+(:data:`_LAW_LOSSES`): the negative log-likelihood of its whitened residual, so that LM finds
+the maximum-likelihood positions. The Localizer and the trajectory smoother build their range
+factors' noise here.
+
+Student-t ranges (scale sigma, ``nu`` degrees of freedom): with ``e = (r - L) / sigma`` the
+loss is ``rho(e) = (nu + 1) / 2 * log(1 + e^2 / nu)`` (the t density up to a constant) and the
+IRLS weight GTSAM linearizes with is ``rho'(e) / e = (nu + 1) / (nu + e^2)``
+(``gtsam.noiseModel.mEstimator.Custom``).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Any, SupportsFloat, SupportsIndex
 
 import gtsam
 import numpy as np
@@ -26,8 +35,31 @@ _KERNELS: dict[str, Any] = {
 }
 
 
+def _student_t_loss(model: RangeModel) -> Any:
+    """The Student-t negative log-likelihood of the whitened range residual (module docstring)."""
+    nu = float(model.nu)  # type: ignore[arg-type]
+    c = nu + 1.0
+
+    def weight(e: SupportsFloat | SupportsIndex) -> float:
+        x = float(e)
+        return c / (nu + x * x)
+
+    def loss(e: SupportsFloat | SupportsIndex) -> float:
+        x = float(e)
+        return 0.5 * c * math.log1p(x * x / nu)
+
+    return gtsam.noiseModel.mEstimator.Custom(weight, loss)
+
+
+#: The loss of each range law that is not least squares.
+_LAW_LOSSES: dict[str, Callable[[RangeModel], Any]] = {"student_t": _student_t_loss}
+
+
 def robust_kernel(model: RangeModel) -> Any | None:
-    """The ``gtsam.noiseModel.mEstimator`` kernel of ``model`` (None for plain least squares)."""
+    """The ``gtsam.noiseModel.mEstimator`` kernel of ``model``: its law's loss when the law is
+    not least squares, else its robust kernel (None for plain least squares)."""
+    if not model.least_squares:
+        return _LAW_LOSSES[model.model](model)
     k = model.kernel_k
     if k is None:
         return None
@@ -38,7 +70,8 @@ def gtsam_range_noise(model: RangeModel | None, sigma: float) -> gtsam.noiseMode
     """The noise model of one range of standard deviation ``sigma`` (metres) under ``model``.
 
     ``model`` None (or without a kernel) gives ``gtsam.noiseModel.Isotropic.Sigma(1, sigma)``;
-    with a kernel, ``gtsam.noiseModel.Robust.Create(kernel, that isotropic model)``.
+    with a kernel (or a law's own loss), ``gtsam.noiseModel.Robust.Create(kernel, that
+    isotropic model)``.
     """
     s = float(sigma)
     if not (math.isfinite(s) and s > 0):

@@ -82,9 +82,10 @@ class _Law:
 _LAWS: dict[str, _Law] = {
     "gaussian": _Law(code=0, length_scaled=False, least_squares=True),
     "lognormal": _Law(code=1, length_scaled=True, least_squares=True),
+    "student_t": _Law(code=2, length_scaled=False, least_squares=False, shape="nu"),
 }
 NOISE_MODELS: tuple[str, ...] = tuple(_LAWS)
-_GAUSSIAN, _LOGNORMAL = (_LAWS[m].code for m in NOISE_MODELS)
+_GAUSSIAN, _LOGNORMAL, _STUDENT_T = (_LAWS[m].code for m in NOISE_MODELS)
 
 
 @jit
@@ -98,6 +99,8 @@ def fisher_weight(code: int, sigma: float, shape: float, length: float) -> float
     """
     if code == _LOGNORMAL:
         return 1.0 / (sigma**2 * length**2)
+    if code == _STUDENT_T:
+        return (shape + 1.0) / ((shape + 3.0) * sigma**2)
     return 1.0 / sigma**2
 
 
@@ -271,6 +274,8 @@ class _RangeLaw:
 
 def _standard_draws(noise: RangeNoise, rng: np.random.Generator, shape: tuple[int, ...]) -> Any:
     """The law's standard noise of every range (scale 1), drawn first by :meth:`sample`."""
+    if noise.law.shape == "nu":
+        return rng.standard_t(float(noise.nu), shape)  # type: ignore[arg-type]
     return rng.standard_normal(shape)
 
 
