@@ -288,3 +288,21 @@ def test_a_student_t_range_needs_the_matching_gtsam_factor():
         RangeModel("student_t", SIGMA)  # nu is required
     noise = gtsam_range_noise(RangeModel("student_t", SIGMA, nu=NU), SIGMA)
     assert isinstance(noise, gtsam.noiseModel.Robust)
+
+
+def test_the_estimators_nu_is_its_own_and_a_bias_is_treated_as_for_gaussian_ranges(scn):
+    traj = _traj(scn, 2)
+    matched = evaluate(scn, traj, trials=3, seed=4)
+    other = evaluate(scn, traj, trials=3, seed=4, range_model=RangeModel("student_t", 0.2, nu=1.0))
+    assert not np.array_equal(matched.errors["error"], other.errors["error"])
+    assert other.summary["range_model"]["nu"] == 1.0
+    # a biased noise: the matched Monte Carlo estimator solves the nominal law, as for Gaussian
+    # ranges (where a known bias is left to an estimator: block)
+    data = yaml.safe_load(SCENARIO_YAML)
+    for model in ("student_t", "gaussian"):
+        data["noise"] = {"model": model, "sigma": 0.2, "bias": 0.5, "nu": NU}
+        if model == "gaussian":
+            del data["noise"]["nu"]
+        biased = Scenario.from_dict(data)
+        err = evaluate(biased, traj, trials=3, seed=4).errors["error"]
+        assert err.mean() > 0.2  # the 0.5 m bias is not subtracted

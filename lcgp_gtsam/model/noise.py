@@ -455,8 +455,9 @@ class RangeModel(_RangeLaw):
     def unless_least_squares(cls, noise: RangeNoise) -> RangeModel | None:
         """What a localizer is given for ranges drawn from ``noise`` when the caller names no
         estimator: None (plain least squares with the noise's sigmas) for a least-squares law,
-        else the matched model, whose law needs its own loss in the range factors."""
-        return None if noise.least_squares else cls.matched(noise)
+        else the estimator of the nominal law (no bias, like the least-squares path), whose
+        loss the range factors need."""
+        return None if noise.least_squares else cls(noise.model, noise.sigma, nu=noise.nu)
 
     def nominal(self) -> RangeNoise:
         """The plain noise of this model's law (for its Fisher information)."""
