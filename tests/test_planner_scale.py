@@ -20,8 +20,7 @@ from lcgp_gtsam.estimation.lc import IncrementalLCChecker
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.roadmap import build_roadmap
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.planning import plan
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.roadmap_search import sweep
@@ -29,7 +28,7 @@ from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
 from lcgp_gtsam.planning.roadmap_search.planner import resolve_anchor_release
 from lcgp_gtsam.planning.roadmap_search.sipp import NoPath
 from lcgp_gtsam.planning.roadmap_search.validity import ValidSets
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 
 # ----------------------------------------------------------------------------- LC checker

@@ -23,12 +23,11 @@ from lcgp_gtsam.estimation.localizer import Localizer
 from lcgp_gtsam.estimation.log_localization import localize_log
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise, robust_kernel
 from lcgp_gtsam.io.plan_dir import write_trajectories
-from lcgp_gtsam.io.range_log import simulate_range_log
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import parse_scenario
+from lcgp_gtsam.model.scenario import Scenario, parse_scenario
 from lcgp_gtsam.montecarlo import evaluate
+from lcgp_gtsam.montecarlo.range_log_simulation import simulate_range_log
 
 SIGMA, NU = 0.2, 4.0
 #: The Fisher information of a location under Student-t (scale SIGMA, NU degrees of freedom).

@@ -94,8 +94,8 @@ def fisher_weight(code: int, sigma: float, shape: float, length: float) -> float
     (:attr:`RangeNoise.fisher_args` gives ``code, sigma, shape``).
 
     The compiled FIM and LC kernels inline it, and numba's cache does not notice a change of
-    a callee in another file: after editing this function, delete the cached ``*.nbi`` /
-    ``*.nbc`` files (or touch the kernel modules) before running a checkout.
+    a callee in another file: after editing this function, empty the kernel cache (README,
+    ``NUMBA_CACHE_DIR``) or touch the kernel modules.
     """
     if code == _LOGNORMAL:
         return 1.0 / (sigma**2 * length**2)
