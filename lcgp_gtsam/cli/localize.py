@@ -304,7 +304,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
             inputs=input_files(
                 {"scenario": plan_dir / SCENARIO, "trajectories": plan_dir / TRAJECTORIES}
             ),
-            settings={"seed": args.seed, "noise": noise_to_dict(noise)},
+            settings={"seed": args.seed, "noise": noise.to_dict()},
         ),
     }
     write_range_log(

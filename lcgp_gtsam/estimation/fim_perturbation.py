@@ -35,9 +35,9 @@ def pair_bounds(
     ``delta`` together (arrays of the same shape)."""
     length = np.asarray(length, dtype=float)
     delta = np.asarray(delta, dtype=float)
-    w = noise.weight(length)
+    w = noise.fisher_weight(length)
     near = np.maximum(length - delta, 1e-300)
-    bound = (noise.weight(near) - w) + w * np.minimum(1.0, delta / length)
+    bound = (noise.fisher_weight(near) - w) + w * np.minimum(1.0, delta / length)
     bound = np.where(length + delta >= sensing_radius, np.maximum(bound, w), bound)
     return np.where(length <= delta, np.inf, bound)
 

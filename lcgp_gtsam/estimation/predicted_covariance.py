@@ -124,7 +124,7 @@ class CandidateCovariance:
         measured = dist < self.sensing_radius
         coincident = np.any(measured & (dist < COINCIDENT_TOLERANCE), axis=1)
         safe = np.where(measured & (dist >= COINCIDENT_TOLERANCE), dist, 1.0)
-        scale = np.where(measured, np.sqrt(self.noise.weight(safe)) / safe, 0.0)
+        scale = np.where(measured, np.sqrt(self.noise.fisher_weight(safe)) / safe, 0.0)
         return diff * scale[..., None], coincident
 
     def blocks(self, candidates: np.ndarray) -> np.ndarray:
