@@ -245,7 +245,6 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.provenance import file_sha256, input_files, provenance
     from lcgp_gtsam.io.range_log_dir import KIND, write_range_log
     from lcgp_gtsam.model.noise import RangeNoise
-    from lcgp_gtsam.model.scenario import noise_to_dict
     from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
     out = Path(args.out)
@@ -293,7 +292,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         "plan_dir": str(plan_dir),
         "trajectories_sha256": file_sha256(plan_dir / TRAJECTORIES),
         "seed": args.seed,
-        "noise": noise_to_dict(noise),
+        "noise": noise.to_dict(),
         "timesteps": int(traj.shape[1]),
         "ranges": len(ranges),
         "odometry_sigma": args.odometry_sigma,
@@ -305,7 +304,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
             inputs=input_files(
                 {"scenario": plan_dir / SCENARIO, "trajectories": plan_dir / TRAJECTORIES}
             ),
-            settings={"seed": args.seed, "noise": noise_to_dict(noise)},
+            settings={"seed": args.seed, "noise": noise.to_dict()},
         ),
     }
     write_range_log(
