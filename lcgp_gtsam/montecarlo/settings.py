@@ -207,5 +207,5 @@ class EvaluationSettings:
         if isinstance(values.get("unlocalizable"), list):
             values["unlocalizable"] = tuple(values["unlocalizable"])
         if isinstance(values.get("range_model"), Mapping):
-            values["range_model"] = RangeModel(**values["range_model"])
+            values["range_model"] = RangeModel.from_dict(values["range_model"])
         return cls.from_options(**values)
