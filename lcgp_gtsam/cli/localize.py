@@ -110,7 +110,13 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bias", type=float, default=None, help="known range bias (m), subtracted")
     p.add_argument("--estimate-bias", choices=["none", "per_anchor", "per_robot"], default=None)
     p.add_argument("--sigma", type=float, default=None, help="range sigma the estimator assumes")
-    p.add_argument("--estimator", choices=["snapshot", "smoothing", "isam2"], default="snapshot")
+    p.add_argument(
+        "--estimator",
+        choices=["snapshot", "smoothing", "isam2"],
+        default=None,
+        help="snapshot (default for a log), smoothing (default for --pyfg and --dataset) or "
+        "isam2 (online)",
+    )
     p.add_argument(
         "--odometry",
         help="odometry.csv: robot,t,dx,dy[,dz] or robot,t,distance,heading_change "
@@ -124,7 +130,20 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
         help="unicycle odometry: heading change std (rad/step, default 0.05)",
     )
     p.add_argument("--truth", help="truth.csv robot,t,x,y[,z]: only compared with")
-    p.add_argument("--dataset", help="a bundled real dataset instead of a log (plaza1, plaza2)")
+    p.add_argument(
+        "--dataset",
+        help="a bundled real data set instead of a log (plaza1, plaza2, goats15, goats16)",
+    )
+    p.add_argument(
+        "--pyfg", help="a PyFactorGraph .pyfg file (poses, odometry, ranges) to localize"
+    )
+    p.add_argument(
+        "--start",
+        choices=["auto", "file", "ranges"],
+        default="auto",
+        help="--pyfg: where each robot starts: its first pose vertex (file), fitted to its "
+        "beacon ranges (ranges) or auto (ranges when the vertices are only dead reckoning)",
+    )
 
 
 def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
@@ -143,29 +162,64 @@ def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
     return replace(model, **changes) if changes else model
 
 
-def _dataset(args: argparse.Namespace) -> int:
-    try:
-        from lcgp_gtsam.datasets import localize_dataset
-    except ImportError:
-        raise InputError("--dataset", "the bundled datasets are not installed") from None
-    summary = localize_dataset(args.dataset, Path(args.out), progress=args.progress)
-    print(f"dataset {args.dataset}: estimates in {args.out}")
-    for key in ("rmse_m", "dead_reckoning_rmse_m"):
-        if key in summary:
+def _print_summary(what: str, out: str, summary: dict[str, Any]) -> None:
+    print(f"{what}: estimates in {out}")
+    for key in ("rmse_m", "rmse_aligned_m", "dead_reckoning_rmse_m", "range_residual_rms_m"):
+        if isinstance(summary.get(key), float):
             print(f"  {key}: {summary[key]:.3f}")
+
+
+def _dataset(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.datasets.catalog import dataset
+
+    spec = dataset(args.dataset)
+    summary = spec.localize(Path(args.out), args.estimator, args.progress)
+    _print_summary(f"dataset {spec.name}", args.out, summary)
+    return 0
+
+
+def _pyfg(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.datasets.pyfg_localization import localize_pyfg
+    from lcgp_gtsam.estimation.pose_range_smoother import PoseRangeSettings
+
+    if args.estimator == "snapshot":
+        raise InputError("--estimator", "--pyfg takes smoothing or isam2")
+    out = Path(args.out)
+    _check_out(out, LOCALIZE_KIND)
+    robust = "huber" if args.robust is None else args.robust
+    k = None if args.robust_k is None else _finite(args.robust_k, "--robust-k", positive=True)
+    settings = PoseRangeSettings(
+        method="isam2" if args.estimator == "isam2" else "batch",
+        robust=robust,
+        robust_k=k,
+        start=args.start,
+    )
+    _, summary, _ = localize_pyfg(args.pyfg, out, settings=settings, progress=args.progress)
+    records = summary["records"]
+    print(
+        f"{args.pyfg}: {records['poses']} poses of {len(summary['robots'])} robot(s), "
+        f"{records['ranges']} ranges ({summary['estimator']['method']})"
+    )
+    if records["relative_positions"]:
+        print(f"  {records['relative_positions']} EDGE_SE2_XY/SE3_XYZ records not used")
+    _print_summary(str(args.pyfg), args.out, summary)
     return 0
 
 
 @command("localize", "localize a team from a range log (estimates.csv)", _localize_args)
 def cmd_localize(args: argparse.Namespace) -> int:
-    if args.dataset is not None:
-        if args.ranges or args.scenario:
-            raise InputError("--dataset", "give --dataset alone, or --scenario and --ranges")
-        return _dataset(args)
+    if args.dataset is not None or args.pyfg is not None:
+        if args.ranges or args.scenario or (args.dataset and args.pyfg):
+            raise InputError(
+                "--dataset" if args.dataset else "--pyfg",
+                "give --dataset or --pyfg alone, or --scenario and --ranges",
+            )
+        return _dataset(args) if args.dataset is not None else _pyfg(args)
     if not args.scenario:
-        raise InputError("--scenario", "required (or --dataset)")
+        raise InputError("--scenario", "required (or --dataset or --pyfg)")
     if not args.ranges:
-        raise InputError("--ranges", "required (or --dataset)")
+        raise InputError("--ranges", "required (or --dataset or --pyfg)")
+    args.estimator = args.estimator or "snapshot"
     from lcgp_gtsam._atomic import replace_dir
     from lcgp_gtsam.estimation.log_localization import localize_log
     from lcgp_gtsam.io.log_csv import read_log_csv

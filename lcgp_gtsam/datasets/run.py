@@ -30,7 +30,7 @@ from lcgp_gtsam.errors import InputError, LCGPError
 from lcgp_gtsam.estimation.range_slam import RangeSlamResult, RangeSlamSettings, solve_range_slam
 from lcgp_gtsam.model.noise import RangeModel
 
-__all__ = ["dataset_settings", "localize_dataset", "position_rmse"]
+__all__ = ["dataset_settings", "localize_dataset", "position_rmse", "write_localization_folder"]
 
 _RANGE_MODEL_KEYS = {
     "robust": "robust",
@@ -250,3 +250,35 @@ def localize_dataset(
 
     replace_dir(Path(out_dir), build)
     return summary
+
+
+def write_localization_folder(
+    out_dir: Path, estimates: Any, summary: dict[str, Any], figure: Any = None
+) -> Path:
+    """Write a localization folder atomically: ``estimates.csv`` (a frame in the layout of
+    ``lcgp localize``), ``summary.json`` (strict JSON: NaN written as null) and, when
+    ``figure(path)`` is given, ``trajectory.png``."""
+    from lcgp_gtsam._atomic import replace_dir
+
+    text = estimates.to_csv(index=False)
+    body = json.dumps(_strict_json(summary), indent=2, allow_nan=False) + "\n"
+
+    def build(tmp: Path) -> None:
+        (tmp / "estimates.csv").write_text(text)
+        (tmp / "summary.json").write_text(body)
+        if figure is not None:
+            figure(tmp / "trajectory.png")
+
+    return replace_dir(Path(out_dir), build)
+
+
+def _strict_json(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_strict_json(v) for v in value]
+    if isinstance(value, np.generic):
+        return _strict_json(value.item())
+    return value
