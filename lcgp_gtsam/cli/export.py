@@ -1,9 +1,12 @@
 """``lcgp export``: trajectories of a plan or a localization as TUM files (for evo) or a CSV.
 
     lcgp export DIR --format tum|csv --out OUT_DIR [--dt SECONDS]
+    lcgp export LOG_DIR --format pyfg --out FILE.pyfg
 
 DIR is a plan folder (``lcgp plan``) or a localize result folder (``lcgp localize``); the
-formats are in docs/export.md and :mod:`lcgp_gtsam.io.tum`.
+formats are in docs/export.md and :mod:`lcgp_gtsam.io.tum`. ``pyfg`` writes the problem of a
+range-log folder (``lcgp simulate-ranges``) as a PyFactorGraph file
+(:mod:`lcgp_gtsam.io.pyfg_export`), for CORA and PyFactorGraph.
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ def _export_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--format",
         required=True,
-        choices=EXPORT_FORMATS,
+        choices=(*EXPORT_FORMATS, "pyfg"),
         help="tum: one <robot>.tum per robot (timestamp x y z qx qy qz qw, for evo); "
-        "csv: one positions.csv (robot,t,time,x,y,z)",
+        "csv: one positions.csv (robot,t,time,x,y,z); pyfg: a range-log folder's problem as "
+        "one PyFactorGraph file (--out FILE.pyfg)",
     )
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write")
     p.add_argument(
@@ -46,6 +50,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     from lcgp_gtsam.errors import InputError
     from lcgp_gtsam.io.tum import check_dt, export_positions
 
+    if args.format == "pyfg":
+        return _export_pyfg(args)
     dt = None if args.dt is None else check_dt(args.dt, "--dt")
     try:
         summary = export_positions(args.source, args.out, args.format, dt=dt)
@@ -61,5 +67,27 @@ def cmd_export(args: argparse.Namespace) -> int:
     print(
         f"wrote {len(files)} file(s) ({summary['rows']} positions, {summary['format']}) "
         f"and summary.json to {args.out}"
+    )
+    return 0
+
+
+def _export_pyfg(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from lcgp_gtsam.errors import InputError
+    from lcgp_gtsam.io.pyfg import write_pyfg
+    from lcgp_gtsam.io.pyfg_export import range_log_folder_pose_log
+
+    if args.dt is not None:
+        raise InputError("--dt", "not used by --format pyfg (times are t * the scenario's dt)")
+    out = Path(args.out)
+    if out.is_dir():
+        raise InputError("--out", f"{out} is a folder: give the .pyfg file to write")
+    log = range_log_folder_pose_log(args.source)
+    write_pyfg(log, out)
+    c = log.counts()
+    print(
+        f"wrote {out}: {c['poses']} poses of {len(log.robots)} robot(s), {c['beacons']} "
+        f"beacons, {c['odometry']} odometry edges, {c['ranges']} ranges"
     )
     return 0

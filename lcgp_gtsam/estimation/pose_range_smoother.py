@@ -474,11 +474,11 @@ def _build(
         a_pose, b_pose = int(ta) >= 0, int(tb) >= 0
         ka = pose_key(str(a), int(ta)) if a_pose else beacon_key(str(a))
         kb = pose_key(str(b), int(tb)) if b_pose else beacon_key(str(b))
-        rows = [row_of[(str(a), int(ta))]] if a_pose else []
+        ends: list[int] = [row_of[(str(a), int(ta))]] if a_pose else []
         if b_pose:
-            rows.append(row_of[(str(b), int(tb))])
+            ends.append(row_of[(str(b), int(tb))])
         noise = gtsam_range_noise(model, float(s))
-        add(_range_factor(d, ka, kb, a_pose, b_pose, float(z), noise), rows)
+        add(_range_factor(d, ka, kb, a_pose, b_pose, float(z), noise), ends)
     return _Problem(graph, factor_poses, values, start_priors)
 
 

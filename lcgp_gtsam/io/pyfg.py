@@ -92,7 +92,12 @@ class _Reader:
         }
         self.pose_names: set[str] = set()
         self.beacon_set: set[str] = set()
+        self.row_lines: dict[str, list[int]] = {k: [] for k in self.rows}
         self.line = 0
+
+    def put(self, kind: str, row: list[object]) -> None:
+        self.rows[kind].append(row)
+        self.row_lines[kind].append(self.line)
 
     def where(self, field: str) -> str:
         return f"{self.source} line {self.line}: {field}"
@@ -206,7 +211,7 @@ class _Reader:
         if parts[2] in self.pose_names:
             raise InputError(self.where("name"), f"a second pose {parts[2]!r}")
         self.pose_names.add(parts[2])
-        self.rows["poses"].append([robot, t, time, *self.pose_values(parts[3:], d)])
+        self.put("poses", [robot, t, time, *self.pose_values(parts[3:], d)])
 
     def landmark(self, kind: str, parts: list[str]) -> None:
         d = self.set_dimension(kind)
@@ -215,7 +220,7 @@ class _Reader:
         if name in self.beacon_set:
             raise InputError(self.where("name"), f"a second landmark {name!r}")
         self.beacon_set.add(name)
-        self.rows["beacons"].append([name, *self.numbers(parts[2:], ["x", "y", "z"][:d])])
+        self.put("beacons", [name, *self.numbers(parts[2:], ["x", "y", "z"][:d])])
 
     def pose_prior(self, kind: str, parts: list[str]) -> None:
         d = self.set_dimension(kind)
@@ -225,7 +230,7 @@ class _Reader:
         robot, t = self.pose_name(parts[2], "name")
         values = self.pose_values(parts[3 : 3 + n], d)
         cov = self.covariance(parts[3 + n :], 3 if d == 2 else 6)
-        self.rows["pose_priors"].append([robot, t, time, *values, *cov])
+        self.put("pose_priors", [robot, t, time, *values, *cov])
 
     def landmark_prior(self, kind: str, parts: list[str]) -> None:
         d = self.set_dimension(kind)
@@ -234,7 +239,7 @@ class _Reader:
         name = self.beacon_name(parts[2], "name")
         values = self.numbers(parts[3 : 3 + d], ["x", "y", "z"][:d])
         cov = self.covariance(parts[3 + d :], d)
-        self.rows["beacon_priors"].append([name, time, *values, *cov])
+        self.put("beacon_priors", [name, time, *values, *cov])
 
     def edge(self, kind: str, parts: list[str]) -> None:
         d = self.set_dimension(kind)
@@ -245,7 +250,7 @@ class _Reader:
         robot_to, t_to = self.pose_name(parts[3], "to")
         values = self.pose_values(parts[4 : 4 + n], d)
         cov = self.covariance(parts[4 + n :], 3 if d == 2 else 6)
-        self.rows["odometry"].append([robot, t, robot_to, t_to, time, *values, *cov])
+        self.put("odometry", [robot, t, robot_to, t_to, time, *values, *cov])
 
     def edge_xy(self, kind: str, parts: list[str]) -> None:
         d = self.set_dimension(kind)
@@ -255,7 +260,7 @@ class _Reader:
         name = self.beacon_name(parts[3], "landmark")
         values = self.numbers(parts[4 : 4 + d], ["x", "y", "z"][:d])
         cov = self.covariance(parts[4 + d :], d)
-        self.rows["relative_positions"].append([robot, t, name, time, *values, *cov])
+        self.put("relative_positions", [robot, t, name, time, *values, *cov])
 
     def end(self, text: str, field: str) -> tuple[str, int]:
         if _BEACON_NAME.match(text):
@@ -275,31 +280,30 @@ class _Reader:
         variance = self.number(parts[5], "variance")
         if variance <= 0:
             raise InputError(self.where("variance"), f"must be positive, got {parts[5]!r}")
-        self.rows["ranges"].append([ta, a, b, tb, z, math.sqrt(variance), time])
+        self.put("ranges", [ta, a, b, tb, z, math.sqrt(variance), time])
 
     def check_references(self) -> None:
         """Every edge, range and prior names a vertex of the file."""
         poses = self.pose_names
         beacons = self.beacon_set
 
-        def known(name: str, what: str) -> None:
-            pool = beacons if name.startswith(BEACON_PREFIX) else poses
-            if name not in pool:
-                raise InputError(self.source, f"{what} names {name!r}, which has no vertex")
+        def pose(robot: object, t: object) -> str:
+            return str(robot) if int(t) < 0 else f"{robot}{t}"  # type: ignore[call-overload]
 
-        for r in self.rows["odometry"]:
-            known(f"{r[0]}{r[1]}", "an edge")
-            known(f"{r[2]}{r[3]}", "an edge")
-        for r in self.rows["ranges"]:
-            known(str(r[1]) if r[0] == -1 else f"{r[1]}{r[0]}", "a range")
-            known(str(r[2]) if r[3] == -1 else f"{r[2]}{r[3]}", "a range")
-        for r in self.rows["pose_priors"]:
-            known(f"{r[0]}{r[1]}", "a pose prior")
-        for r in self.rows["beacon_priors"]:
-            known(str(r[0]), "a landmark prior")
-        for r in self.rows["relative_positions"]:
-            known(f"{r[0]}{r[1]}", "an EDGE_XY record")
-            known(str(r[2]), "an EDGE_XY record")
+        ends = {
+            "odometry": (lambda r: [pose(r[0], r[1]), pose(r[2], r[3])], "to"),
+            "ranges": (lambda r: [pose(r[1], r[0]), pose(r[2], r[3])], "second"),
+            "pose_priors": (lambda r: [pose(r[0], r[1])], "name"),
+            "beacon_priors": (lambda r: [str(r[0])], "name"),
+            "relative_positions": (lambda r: [pose(r[0], r[1]), str(r[2])], "landmark"),
+        }
+        for kind, (names, field) in ends.items():
+            for row, line in zip(self.rows[kind], self.row_lines[kind], strict=True):
+                for name in names(row):
+                    pool = beacons if name.startswith(BEACON_PREFIX) else poses
+                    if name not in pool:
+                        self.line = line
+                        raise InputError(self.where(field), f"names {name!r}, which has no vertex")
 
     def log(self) -> PoseRangeLog:
         d = self.dimension or 2

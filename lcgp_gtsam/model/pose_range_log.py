@@ -5,8 +5,8 @@ poses (2-D: position and heading; 3-D: position and unit quaternion) and whose o
 relative pose with its covariance, as in the ``.pyfg`` files of PyFactorGraph and CORA. Every
 frame has one row per record, in the order the records came:
 
-    poses              robot,t,time,<pose>                       a pose vertex (robot letter, index t)
-    beacons            robot,x,y[,z]                             a landmark (known beacon), named L<k>
+    poses              robot,t,time,<pose>                       a pose (robot letter, index t)
+    beacons            robot,x,y[,z]                             a landmark, named L<k>
     odometry           robot,t,robot_to,t_to,time,<delta>,cov_*  a relative pose t -> t_to
     ranges             t,robot_a,robot_b,t_b,range,sigma,time    t / t_b the pose index of a / b
                                                                  (-1 at a beacon end)

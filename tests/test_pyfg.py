@@ -1,0 +1,302 @@
+"""PyFactorGraph .pyfg files: reading, writing, localizing, exporting, hostile input."""
+
+from __future__ import annotations
+
+import json
+import math
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from lcgp_gtsam.cli.main import main
+from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, localize_pyfg
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.pose_range_smoother import (
+    PoseRangeSettings,
+    smooth_pose_ranges,
+    vertices_are_dead_reckoning,
+)
+from lcgp_gtsam.io.plan_dir import write_trajectories
+from lcgp_gtsam.io.pyfg import parse_pyfg, pyfg_text, read_pyfg, write_pyfg
+from lcgp_gtsam.io.pyfg_export import range_log_folder_pose_log
+from lcgp_gtsam.io.tum import read_localization_positions
+from lcgp_gtsam.model.pose_range_log import covariance_matrices
+from lcgp_gtsam.model.scenario import load_scenario
+
+SE2 = """\
+VERTEX_SE2 0.5 A0 0.0 0.0 0.0
+VERTEX_SE2 1.5 A1 1.0 0.0 0.5
+VERTEX_SE2 2.5 A2 1.9 0.4 1.0
+VERTEX_SE2 0.5 B0 5.0 5.0 -1.0
+VERTEX_SE2 1.5 B1 5.2 4.1 -1.2
+VERTEX_XY L0 10.0 0.0
+VERTEX_XY L1 0.0 10.0
+VERTEX_SE2:PRIOR 0.5 A0 0.0 0.0 0.0 0.01 0.0 0.0 0.01 0.0 0.001
+VERTEX_XY:PRIOR 0.0 L1 0.0 10.0 0.04 0.01 0.09
+EDGE_SE2 1.0 A0 A1 1.0 0.0 0.5 0.0004 0.0 0.0 0.0009 0.0 0.000004
+EDGE_SE2 2.0 A1 A2 0.95 0.2 0.5 0.0004 0.0001 0.0 0.0004 0.0 0.000004
+EDGE_SE2 1.0 B0 B1 0.9 0.2 -0.2 0.0004 0.0 0.0 0.0004 0.0 0.000004
+EDGE_SE2 3.0 A2 A0 -1.5 1.2 -1.0 0.01 0.0 0.0 0.01 0.0 0.001
+EDGE_SE2_XY 1.5 A1 L0 8.5 -4.0 0.25 0.0 0.25
+EDGE_RANGE 0.5 A0 L0 10.0 0.25
+EDGE_RANGE 1.5 A1 B1 6.1 0.0025
+EDGE_RANGE 2.5 L1 A2 9.8 0.25
+"""
+
+SE3 = """\
+VERTEX_SE3:QUAT 0.0 A0 0.0 0.0 0.0 0.0 0.0 0.0 1.0
+VERTEX_SE3:QUAT 1.0 A1 1.0 0.1 -0.2 0.0 0.0 0.2588190 0.9659258
+VERTEX_XYZ L0 2.5 0.5 1.0
+VERTEX_SE3:QUAT:PRIOR 0.0 A0 0.0 0.0 0.0 0.0 0.0 0.0 1.0 0.01 0.0 0.0 0.0 0.0 0.0 0.01 0.0 0.0 0.0 0.0 0.01 0.0 0.0 0.0 0.04 0.0 0.0 0.04 0.0 0.04
+VERTEX_XYZ:PRIOR 0.0 L0 2.5 0.5 1.0 0.01 0.0 0.0 0.01 0.0 0.01
+EDGE_SE3:QUAT 0.5 A0 A1 1.0 0.1 -0.2 0.0 0.0 0.2588190 0.9659258 0.01 0.0 0.0 0.0 0.0 0.0 0.02 0.0 0.0 0.0 0.0 0.03 0.0 0.0 0.0 0.04 0.0 0.0 0.05 0.0 0.06
+EDGE_SE3_XYZ 1.0 A1 L0 1.4 0.5 1.2 0.1 0.0 0.0 0.1 0.0 0.1
+EDGE_RANGE 1.0 A1 L0 1.92 0.01
+"""  # noqa: E501
+
+
+def _records(text: str) -> list[tuple[str, ...]]:
+    """Each record as its type, names and numbers rounded to 12 significant digits."""
+    out = []
+    for line in text.splitlines():
+        parts = line.split()
+        fields: list[str] = []
+        for p in parts:
+            try:
+                fields.append(f"{float(p):.12g}")
+            except ValueError:
+                fields.append(p)
+        out.append(tuple(fields))
+    return sorted(out)
+
+
+def _goats(name: str) -> Path:
+    return Path(str(resources.files("gtsam") / "Data" / name))
+
+
+@pytest.mark.parametrize("text", [SE2, SE3], ids=["se2", "se3"])
+def test_round_trip_keeps_every_record(text):
+    log = parse_pyfg(text)
+    written = pyfg_text(log)
+    assert _records(written) == _records(text)
+    again = parse_pyfg(written)
+    for name in log.counts():
+        pd.testing.assert_frame_equal(getattr(again, name), getattr(log, name), rtol=1e-12)
+
+
+def test_fields_mean_what_pyfactorgraph_says():
+    log = parse_pyfg(SE2)
+    assert log.dimension == 2 and log.robots == ["A", "B"] and log.beacon_names == ["L0", "L1"]
+    assert log.counts() == {
+        "poses": 5, "beacons": 2, "odometry": 4, "ranges": 3, "pose_priors": 1,
+        "beacon_priors": 1, "relative_positions": 1,
+    }  # fmt: skip
+    r = log.ranges
+    # the last field of EDGE_RANGE is a variance: sigma is its square root
+    np.testing.assert_allclose(r["sigma"], [0.5, 0.05, 0.5])
+    assert r[["t", "robot_a", "robot_b", "t_b"]].values.tolist() == [
+        [0, "A", "L0", -1], [1, "A", "B", 1], [-1, "L1", "A", 2],
+    ]  # fmt: skip
+    cov = covariance_matrices(log.odometry, 2)[1]  # upper triangle, row by row
+    np.testing.assert_allclose(cov, [[4e-4, 1e-4, 0], [1e-4, 4e-4, 0], [0, 0, 4e-6]])
+    prior = covariance_matrices(log.beacon_priors, 2, pose=False)[0]
+    np.testing.assert_allclose(prior, [[0.04, 0.01], [0.01, 0.09]])
+    log3 = parse_pyfg(SE3)
+    assert log3.dimension == 3
+    np.testing.assert_allclose(
+        np.diag(covariance_matrices(log3.odometry, 3)[0]), [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]
+    )
+
+
+@pytest.mark.parametrize("name", ["goats_15.pyfg", "goats_16.pyfg"])
+def test_goats_round_trip(tmp_path, name):
+    path = _goats(name)
+    text = path.read_text()
+    log = read_pyfg(path)
+    kinds = [line.split()[0] for line in text.splitlines() if line.strip()]
+    assert log.counts()["poses"] == kinds.count("VERTEX_SE2")
+    assert log.counts()["ranges"] == kinds.count("EDGE_RANGE")
+    assert log.counts()["odometry"] == kinds.count("EDGE_SE2")
+    assert log.counts()["beacons"] == kinds.count("VERTEX_XY")
+    out = write_pyfg(log, tmp_path / "back.pyfg")
+    assert _records(out.read_text()) == _records(text)
+    # the vertices of these files are the odometry's dead reckoning: no ground truth
+    assert vertices_are_dead_reckoning(log)
+
+
+def _exact_problem(origin_known: bool) -> str:
+    """A robot driving a curve past three beacons; exact odometry and ranges. With
+    ``origin_known`` False the vertices are the dead reckoning from the origin instead."""
+    import gtsam
+
+    rng = np.random.default_rng(3)
+    beacons = np.array([[20.0, 0.0], [0.0, 25.0], [-15.0, -10.0]])
+    true = [gtsam.Pose2(3.0, -2.0, 0.7)]
+    steps = []
+    for _ in range(30):
+        step = gtsam.Pose2(1.0, 0.0, float(rng.uniform(-0.2, 0.2)))
+        steps.append(step)
+        true.append(true[-1].compose(step))
+    vertices = true if origin_known else [gtsam.Pose2()]
+    if not origin_known:
+        for step in steps:
+            vertices.append(vertices[-1].compose(step))
+    lines = [
+        f"VERTEX_SE2 {t}.0 A{t} {p.x()!r} {p.y()!r} {p.theta()!r}" for t, p in enumerate(vertices)
+    ]
+    lines += [f"VERTEX_XY L{k} {b[0]} {b[1]}" for k, b in enumerate(beacons)]
+    for t, s in enumerate(steps):
+        lines.append(
+            f"EDGE_SE2 {t}.0 A{t} A{t + 1} {s.x()!r} {s.y()!r} {s.theta()!r} "
+            "0.0004 0.0 0.0 0.0004 0.0 0.0001"
+        )
+    for t, p in enumerate(true):
+        for k, b in enumerate(beacons):
+            z = float(np.hypot(p.x() - b[0], p.y() - b[1]))
+            lines.append(f"EDGE_RANGE {t}.0 A{t} L{k} {z!r} 0.01")
+    truth = np.array([[p.x(), p.y()] for p in true])
+    return "\n".join(lines) + "\n", truth  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize("method", ["batch", "isam2"])
+def test_exact_data_give_the_truth(method):
+    text, truth = _exact_problem(origin_known=True)
+    log = parse_pyfg(text)
+    # exact odometry makes the vertices equal their dead reckoning: say the start is known
+    est = smooth_pose_ranges(log, PoseRangeSettings(method=method, start="file"))
+    assert est.starts == {"A": "file"}
+    np.testing.assert_allclose(est.positions, truth, atol=1e-4)
+    np.testing.assert_allclose(est.range_residuals, 0.0, atol=1e-4)
+    assert np.isfinite(est.covariances).all()
+
+
+def test_unknown_start_is_found_from_the_ranges():
+    text, truth = _exact_problem(origin_known=False)
+    log = parse_pyfg(text)
+    assert vertices_are_dead_reckoning(log)
+    est = smooth_pose_ranges(log)
+    assert est.starts == {"A": "ranges"}
+    np.testing.assert_allclose(est.positions, truth, atol=1e-3)
+    # the plain LM from the dead reckoning at the wrong origin: only as good as where it starts
+    assert np.max(np.abs(est.dead_reckoning - truth)) > 1.0
+
+
+def test_aligned_rmse_removes_a_rigid_motion():
+    rng = np.random.default_rng(0)
+    truth = rng.normal(size=(20, 2))
+    c, s = math.cos(0.3), math.sin(0.3)
+    moved = truth @ np.array([[c, -s], [s, c]]).T + [4.0, -1.0]
+    assert aligned_rmse(moved, truth) < 1e-9
+    assert np.sqrt(np.mean(np.sum((moved - truth) ** 2, axis=1))) > 1.0
+
+
+def test_goats15_through_the_python_api(tmp_path):
+    _, summary, est = localize_pyfg(_goats("goats_15.pyfg"), tmp_path / "g15")
+    assert summary["kind"] == "lcgp-localize" and summary["starts"] == {"A": "ranges"}
+    assert "rmse_m" not in summary  # no ground truth in the file
+    assert summary["status"] == {"converged": 473}
+    # half the ranges are explained to within 3 sigma (0.75 m), with the file's own odometry
+    assert summary["range_residual_median_abs_m"] < 3 * 0.75
+    res = est.range_residuals
+    assert summary["range_residual_rms_m"] == pytest.approx(float(np.sqrt(np.mean(res**2))))
+    # the dead reckoning from the file's origin is hundreds of metres from the ranges
+    log = read_pyfg(_goats("goats_15.pyfg"))
+    from lcgp_gtsam.estimation.pose_range_smoother import range_residuals
+
+    assert np.median(np.abs(range_residuals(log, est.dead_reckoning))) > 100
+    positions = read_localization_positions(tmp_path / "g15")
+    assert positions.robots == ["A"] and len(positions.frame) == 473
+
+
+def test_cli_localize_dataset_goats16(tmp_path, capsys):
+    out = tmp_path / "g16"
+    assert main(["localize", "--dataset", "goats16", "--out", str(out), "-q"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["dataset"] == "goats16" and summary["records"]["ranges"] == 572
+    est = pd.read_csv(out / "estimates.csv")
+    assert len(est) == 201 and np.isfinite(est[["x", "y", "std_x"]].to_numpy()).all()
+
+
+_V = "VERTEX_SE2 0 A0 0 0 0\n"
+_L = "VERTEX_XY L0 1 1\n"
+HOSTILE = [
+    (_V + "VERTEX_FOO 1 2\n", "line 2: record: unknown record 'VERTEX_FOO'"),
+    ("VERTEX_SE2 0 A0 0 zero 0\n", "line 1: y: not a number: 'zero'"),
+    ("VERTEX_SE2 0 A0 0 0\n", "line 1: VERTEX_SE2: expected 6 fields, got 5"),
+    (_V + _L + "EDGE_RANGE 0 A0 L0 nan 1\n", "line 3: range: must be finite"),
+    (_V + _L + "EDGE_RANGE 0 A0 L0 2 0\n", "line 3: variance: must be positive"),
+    (_V + "EDGE_SE2 0 A0 A1 1 0 0 1 0 0 1 0 1\n", "line 2: to: names 'A1', which has no vertex"),
+    (
+        _V + "VERTEX_SE2 1 A1 1 0 0\nEDGE_SE2 0 A0 A1 1 0 0 1 2 0 1 0 1\n",
+        "line 3: covariance: is not positive definite",
+    ),
+    (_V + "VERTEX_XYZ L0 1 1 1\n", "line 2: record: VERTEX_XYZ is a 3-D record in a 2-D file"),
+    ("VERTEX_SE2 0 L0 0 0 0\n", "line 1: name: not a pose name"),
+]
+
+
+@pytest.mark.parametrize(("text", "message"), HOSTILE)
+def test_hostile_files_are_one_line_errors(tmp_path, capsys, text, message):
+    path = tmp_path / "bad.pyfg"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        read_pyfg(path)
+    code = main(["localize", "--pyfg", str(path), "--out", str(tmp_path / "o"), "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"error: {path} line")
+
+
+def test_missing_file_is_a_one_line_error(tmp_path, capsys):
+    code = main(["localize", "--pyfg", str(tmp_path / "none.pyfg"), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == [f"error: {tmp_path / 'none.pyfg'}: no such .pyfg file"]
+
+
+def _plan(tmp: Path, case_file: Path, steps: int) -> Path:
+    scn = load_scenario(case_file)
+    s = np.linspace(0.0, 1.0, steps)[:, None, None]
+    bend = np.sin(np.pi * s) * np.array([0.0, 3.0])
+    traj = scn.starts[None] * (1 - s) + scn.goals[None] * s + bend
+    traj[:, scn.anchors] = scn.starts[scn.anchors]  # beacons stand still
+    d = tmp / "plan"
+    d.mkdir()
+    (d / "scenario.yaml").write_text(scn.to_yaml())
+    write_trajectories(d / "trajectories.csv", scn.robot_names, np.transpose(traj, (1, 0, 2)))
+    return d
+
+
+def test_simulated_log_exported_to_pyfg_localizes_the_same(tmp_path, case_files, capsys):
+    plan = _plan(tmp_path, case_files[1], 12)
+    log_dir = tmp_path / "log"
+    argv = [
+        "simulate-ranges", str(plan), "--out", str(log_dir), "--odometry-sigma", "0.05",
+        "--odometry-form", "unicycle", "--odometry-heading-sigma", "0.02", "--seed", "4",
+    ]  # fmt: skip
+    assert main(argv) == 0
+    file = tmp_path / "team.pyfg"
+    assert main(["export", str(log_dir), "--format", "pyfg", "--out", str(file)]) == 0
+    in_memory = range_log_folder_pose_log(log_dir)
+    from_file = read_pyfg(file)
+    assert from_file.counts() == in_memory.counts()
+    ranges = pd.read_csv(log_dir / "ranges.csv")
+    assert from_file.counts()["ranges"] == len(ranges)
+    out = tmp_path / "est"
+    assert main(["localize", "--pyfg", str(file), "--out", str(out), "-q"]) == 0
+    _, _, direct = localize_pyfg(in_memory)
+    est = pd.read_csv(out / "estimates.csv")
+    rank = {r: i for i, r in enumerate(in_memory.robots)}
+    order = np.lexsort((in_memory.poses["t"], in_memory.poses["robot"].map(rank)))
+    np.testing.assert_allclose(est[["x", "y"]].to_numpy(), direct.positions[order], atol=1e-6)
+    summary = json.loads((out / "summary.json").read_text())
+    # the truth of the plan is in the vertices: the estimate beats the dead reckoning
+    assert summary["rmse_m"] < summary["dead_reckoning_rmse_m"]
+    capsys.readouterr()
+    # world-frame odometry has no .pyfg record
+    world = tmp_path / "world"
+    assert main([*argv[:3], str(world), "--odometry-sigma", "0.05"]) == 0
+    code = main(["export", str(world), "--format", "pyfg", "--out", str(tmp_path / "w.pyfg")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "unicycle" in err[0]
