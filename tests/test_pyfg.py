@@ -300,3 +300,23 @@ def test_simulated_log_exported_to_pyfg_localizes_the_same(tmp_path, case_files,
     code = main(["export", str(world), "--format", "pyfg", "--out", str(tmp_path / "w.pyfg")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "unicycle" in err[0]
+
+
+def test_beacon_offsets_are_estimated():
+    text, truth = _exact_problem(origin_known=True)
+    offset = {"L0": 0.0, "L1": 2.0, "L2": -1.0}
+    lines = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_RANGE":
+            parts[4] = repr(float(parts[4]) + offset[parts[3]])
+        lines.append(" ".join(parts))
+    log = parse_pyfg("\n".join(lines) + "\n")
+    plain = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
+    assert np.max(np.abs(plain.positions - truth)) > 0.1
+    for method in ("batch", "isam2"):
+        settings = PoseRangeSettings(start="file", beacon_bias=True, method=method)
+        est = smooth_pose_ranges(log, settings)
+        np.testing.assert_allclose(est.positions, truth, atol=1e-3)
+        assert est.beacon_biases == pytest.approx(offset, abs=1e-3)
+        np.testing.assert_allclose(est.range_residuals, 0.0, atol=1e-3)

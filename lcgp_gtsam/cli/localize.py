@@ -188,11 +188,14 @@ def _pyfg(args: argparse.Namespace) -> int:
     _check_out(out, LOCALIZE_KIND)
     robust = "huber" if args.robust is None else args.robust
     k = None if args.robust_k is None else _finite(args.robust_k, "--robust-k", positive=True)
+    if args.estimate_bias == "per_robot":
+        raise InputError("--estimate-bias", "--pyfg estimates per_anchor (per beacon) biases only")
     settings = PoseRangeSettings(
         method="isam2" if args.estimator == "isam2" else "batch",
         robust=robust,
         robust_k=k,
         start=args.start,
+        beacon_bias=args.estimate_bias == "per_anchor",
     )
     _, summary, _ = localize_pyfg(args.pyfg, out, settings=settings, progress=args.progress)
     records = summary["records"]

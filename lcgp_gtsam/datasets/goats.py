@@ -2,11 +2,13 @@
 
 An autonomous underwater vehicle with acoustic ranges to three (2015) or four (2016) beacons
 at surveyed positions. The pose vertices are the dead reckoning of the odometry, so the files
-hold no ground truth: the measure of an estimate is its consistency with the ranges.
+hold no ground truth: the measure of an estimate is its consistency with the ranges. The
+estimator (:data:`SETTINGS`) also estimates one range offset per beacon.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -16,10 +18,13 @@ from lcgp_gtsam.datasets.pyfg_localization import localize_pyfg
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.pose_range_smoother import PoseRangeSettings
 
-__all__ = ["DATASETS", "GOATS_FILES", "goats_file"]
+__all__ = ["DATASETS", "GOATS_FILES", "SETTINGS", "goats_file"]
 
 GOATS_FILES: dict[str, str] = {"goats15": "goats_15.pyfg", "goats16": "goats_16.pyfg"}
 _METHODS = {"smoothing": "batch", "batch": "batch", "isam2": "isam2"}
+#: The estimator of the GOATS data sets: the ranges to each beacon read long by a constant
+#: (acoustic turnaround and sound-speed errors), so one offset per beacon is estimated.
+SETTINGS = PoseRangeSettings(beacon_bias=True)
 
 
 def goats_file(name: str) -> Path:
@@ -39,7 +44,7 @@ def _runner(name: str) -> Any:
         method = _METHODS.get(estimator or "smoothing")
         if method is None:
             raise InputError("--estimator", f"{name} takes smoothing or isam2")
-        settings = PoseRangeSettings(method=method)
+        settings = replace(SETTINGS, method=method)
         _, summary, _ = localize_pyfg(
             goats_file(name), out_dir, settings=settings, name=name, progress=progress
         )

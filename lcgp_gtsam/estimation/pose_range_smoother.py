@@ -42,7 +42,7 @@ import numpy as np
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.localizer import _INDETERMINANT, ANCHOR_SIGMA, LocalizationStatus
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
-from lcgp_gtsam.model.noise import ROBUST_KERNELS, RangeModel
+from lcgp_gtsam.model.noise import BIAS_PRIOR_SIGMA, ROBUST_KERNELS, RangeModel
 from lcgp_gtsam.model.pose_range_log import (
     BEACON_PREFIX,
     PoseRangeLog,
@@ -83,7 +83,9 @@ class PoseRangeSettings:
     ``robust``/``robust_k``: the kernel on the ranges (``none`` for plain least squares);
     ``start_sigmas``: (m, rad) of the prior at a ``file`` start; ``marginals``: covariances
     of the positions; ``max_iterations`` of Levenberg-Marquardt; ``odometry_scale`` multiplies
-    the standard deviations of every relative-pose edge (1: the file's own).
+    the standard deviations of every relative-pose edge (1: the file's own); ``beacon_bias``
+    estimates one range offset per beacon (a zero-mean prior of ``bias_prior_sigma`` m), added
+    to every range to that beacon (:func:`_biased_range_error`).
     """
 
     method: str = "batch"
@@ -95,6 +97,8 @@ class PoseRangeSettings:
     marginals: bool = True
     max_iterations: int = 100
     odometry_scale: float = 1.0
+    beacon_bias: bool = False
+    bias_prior_sigma: float = BIAS_PRIOR_SIGMA
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -127,6 +131,8 @@ class PoseRangeSettings:
             "start_sigmas": list(self.start_sigmas),
             "max_iterations": self.max_iterations,
             "odometry_scale": self.odometry_scale,
+            "beacon_bias": self.beacon_bias,
+            "bias_prior_sigma": self.bias_prior_sigma if self.beacon_bias else None,
         }
 
 
@@ -137,8 +143,9 @@ class PoseRangeEstimate:
     ``positions`` (N, d); ``headings`` (N,) 2-D heading (NaN in 3-D); ``covariances``
     (N, d, d) world-frame position covariances (NaN without marginals); ``status`` (N,) texts;
     ``dead_reckoning`` (N, d) from the first vertices; ``initial`` (N, d) where the solver
-    started; ``range_residuals`` (m,) measured minus estimated range; ``starts``: how each
-    robot started (file, ranges or prior).
+    started; ``range_residuals`` (m,) measured minus estimated range (and estimated bias);
+    ``starts``: how each robot started (file, ranges or prior); ``beacon_biases`` the
+    estimated range offset of each beacon (empty unless estimated).
     """
 
     positions: np.ndarray
@@ -153,6 +160,7 @@ class PoseRangeEstimate:
     final_error: float
     settings: PoseRangeSettings
     notes: list[str] = field(default_factory=list)
+    beacon_biases: dict[str, float] = field(default_factory=dict)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -165,6 +173,35 @@ def pose_key(robot: str, t: int) -> int:
 
 def beacon_key(name: str) -> int:
     return int(gtsam.symbol(BEACON_PREFIX, int(name[len(BEACON_PREFIX) :])))
+
+
+def bias_key(name: str) -> int:
+    return int(gtsam.symbol("b", int(name[len(BEACON_PREFIX) :])))
+
+
+def _biased_range_error(z: float, d: int) -> Any:
+    """Error of a ``gtsam.CustomFactor`` on (pose, beacon, bias): ``|t - b| + bias - z`` with
+    ``t`` the pose's translation; Jacobians: the unit vector rotated into the pose's tangent
+    (translation part; a rotation does not move the translation to first order), minus the
+    unit vector, one."""
+
+    def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
+        kp, kb, kc = this.keys()
+        pose = values.atPose2(kp) if d == 2 else values.atPose3(kp)
+        point = values.atPoint2(kb) if d == 2 else values.atPoint3(kb)
+        diff = _translation(pose) - np.asarray(point, dtype=float)
+        dist = float(np.linalg.norm(diff))
+        if jacobians is not None:
+            unit = diff / dist if dist > 0 else np.zeros(d)
+            rot = np.asarray(pose.rotation().matrix(), dtype=float)
+            local = unit @ rot
+            jp = np.concatenate([local, [0.0]]) if d == 2 else np.concatenate([np.zeros(3), local])
+            jacobians[0] = jp.reshape(1, -1)
+            jacobians[1] = -unit.reshape(1, -1)
+            jacobians[2] = np.ones((1, 1))
+        return np.array([dist + float(values.atVector(kc)[0]) - z])
+
+    return error
 
 
 def _pose(d: int, values: np.ndarray) -> Any:
@@ -365,6 +402,7 @@ class _Problem:
     factor_poses: list[list[int]]  # pose rows each factor of ``graph`` involves
     values: gtsam.Values
     start_priors: dict[str, Any]  # robot -> its start prior factor (isam2: the weak one)
+    final: Any = None  # the solver's final gtsam.Values
 
 
 def _range_factor(
@@ -467,6 +505,11 @@ def _build(
                 [ra, rb],
             )
     model = settings.range_model()
+    if settings.beacon_bias:
+        bias_noise = gtsam.noiseModel.Isotropic.Sigma(1, settings.bias_prior_sigma)
+        for name in log.beacon_names:
+            values.insert(bias_key(name), np.zeros(1))
+            add(gtsam.PriorFactorVector(bias_key(name), np.zeros(1), bias_noise), [])
     r = log.ranges
     for ta, a, b, tb, z, s in zip(
         r["t"], r["robot_a"], r["robot_b"], r["t_b"], r["range"], r["sigma"], strict=True
@@ -478,6 +521,11 @@ def _build(
         if b_pose:
             ends.append(row_of[(str(b), int(tb))])
         noise = gtsam_range_noise(model, float(s))
+        if settings.beacon_bias and a_pose != b_pose:
+            pk, name = (ka, str(b)) if a_pose else (kb, str(a))
+            keys = [pk, beacon_key(name), bias_key(name)]
+            add(gtsam.CustomFactor(noise, keys, _biased_range_error(float(z), d)), ends)
+            continue
         add(_range_factor(d, ka, kb, a_pose, b_pose, float(z), noise), ends)
     return _Problem(graph, factor_poses, values, start_priors)
 
@@ -550,6 +598,7 @@ def _solve_batch(
         result = optimizer.optimize()
         iterations = int(optimizer.iterations())
         error = float(problem.graph.error(result))
+        problem.final = result
     except RuntimeError as exc:
         return None, covs, [_failure(exc)] * n, 0, math.nan, [str(exc).splitlines()[0]]
     poses = [_at(result, d, k) for k in keys]
@@ -605,6 +654,8 @@ def _solve_isam2(
         beacon_values.insert(
             k, problem.values.atPoint2(k) if d == 2 else problem.values.atPoint3(k)
         )
+        if settings.beacon_bias:
+            beacon_values.insert(bias_key(name), np.zeros(1))
     latest: dict[str, tuple[int, Any]] = {}
     for step, row in enumerate(order):
         graph = gtsam.NonlinearFactorGraph()
@@ -635,7 +686,8 @@ def _solve_isam2(
         latest[robot] = (t, pose)
         if progress is not None:
             progress(1)
-    error = float(problem.graph.error(isam.calculateEstimate()))
+    problem.final = isam.calculateEstimate()
+    error = float(problem.graph.error(problem.final))
     return poses, covs, status, n, error, []
 
 
@@ -675,6 +727,10 @@ def smooth_pose_ranges(
         positions = _positions(poses)
         headings = np.array([_heading(d, p) for p in poses])
         residuals = range_residuals(log, positions)
+    biases: dict[str, float] = {}
+    if s.beacon_bias and problem.final is not None:
+        biases = {b: float(problem.final.atVector(bias_key(b))[0]) for b in log.beacon_names}
+        residuals = residuals - _range_biases(log, biases)
     return PoseRangeEstimate(
         positions=positions,
         headings=headings,
@@ -688,4 +744,17 @@ def smooth_pose_ranges(
         final_error=error,
         settings=s,
         notes=notes,
+        beacon_biases=biases,
     )
+
+
+def _range_biases(log: PoseRangeLog, biases: dict[str, float]) -> np.ndarray:
+    """The estimated bias of each range (that of its beacon end; 0 between robots)."""
+    r = log.ranges
+    out = np.zeros(len(r))
+    for k, (ta, a, b, tb) in enumerate(
+        zip(r["t"], r["robot_a"], r["robot_b"], r["t_b"], strict=True)
+    ):
+        if (int(ta) < 0) != (int(tb) < 0):
+            out[k] = biases[str(a) if int(ta) < 0 else str(b)]
+    return out
