@@ -19,6 +19,7 @@ from lcgp_gtsam.estimation.pose_range_smoother import (
     smooth_pose_ranges,
     vertices_are_dead_reckoning,
 )
+from lcgp_gtsam.io.localization_dir import read_localization
 from lcgp_gtsam.io.plan_dir import write_trajectories
 from lcgp_gtsam.io.pyfg import parse_pyfg, pyfg_text, read_pyfg, write_pyfg
 from lcgp_gtsam.io.pyfg_export import range_log_folder_pose_log
@@ -195,7 +196,9 @@ def test_aligned_rmse_removes_a_rigid_motion():
 
 def test_goats15_through_the_python_api(tmp_path):
     _, summary, est = localize_pyfg(_goats("goats_15.pyfg"), tmp_path / "g15")
-    assert summary["kind"] == "lcgp-localize" and summary["starts"] == {"A": "ranges"}
+    written = json.loads((tmp_path / "g15" / "summary.json").read_text())
+    assert written["kind"] == "lcgp-localize" and written["source"] == "dataset"
+    assert summary["starts"] == {"A": "ranges"}
     assert "rmse_m" not in summary  # no ground truth in the file
     assert summary["status"] == {"converged": 473}
     # half the ranges are explained to within 3 sigma (0.75 m), with the file's own odometry
@@ -209,6 +212,9 @@ def test_goats15_through_the_python_api(tmp_path):
     assert np.median(np.abs(range_residuals(log, est.dead_reckoning))) > 100
     positions = read_localization_positions(tmp_path / "g15")
     assert positions.robots == ["A"] and len(positions.frame) == 473
+    folder = read_localization(tmp_path / "g15")
+    assert folder.scenario.robot_names == ["L0", "L1", "L2", "A"]
+    np.testing.assert_allclose(folder.estimates[["x", "y"]].to_numpy(), est.positions)
 
 
 def test_cli_localize_dataset_goats16(tmp_path, capsys):

@@ -3,14 +3,17 @@
 :func:`localize_pyfg` reads a ``.pyfg`` file (or takes a
 :class:`~lcgp_gtsam.model.pose_range_log.PoseRangeLog`), solves it with
 :func:`~lcgp_gtsam.estimation.pose_range_smoother.smooth_pose_ranges` and writes the folder
-of ``lcgp localize`` (:func:`~lcgp_gtsam.datasets.run.write_localization_folder`):
+of ``lcgp localize`` (:func:`~lcgp_gtsam.io.localization_dir.write_localization`, source
+``dataset``):
 
 - ``estimates.csv``: ``robot,t,time,x,y[,z],status,std_*,cov_*`` per pose vertex, with
   ``heading`` (2-D) and, where the file holds ground truth, ``true_*`` and ``error``;
 - ``summary.json``: RMSE per robot and overall (also after a rigid alignment, as evo's ``-a``)
   and the dead reckoning's, where the vertices are ground truth; the range residuals at the
   estimate; the record counts (``EDGE_SE2_XY`` records are counted and not used), settings,
-  the input's SHA-256, versions and time.
+  the input's SHA-256, versions and time;
+- ``scenario.yaml``: the problem as a scenario (:func:`pose_log_scenario`): the beacons as
+  static anchors, each robot from its first to its last vertex.
 
 The vertices are ground truth unless they are the dead reckoning of the odometry
 (:func:`~lcgp_gtsam.estimation.pose_range_smoother.vertices_are_dead_reckoning`); the only
@@ -19,11 +22,8 @@ ground truth an estimate uses is a robot's first vertex, and only with a ``file`
 
 from __future__ import annotations
 
-import hashlib
 import math
-import platform
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -38,17 +38,58 @@ from lcgp_gtsam.estimation.pose_range_smoother import (
     vertices_are_dead_reckoning,
 )
 from lcgp_gtsam.model.pose_range_log import PoseRangeLog
+from lcgp_gtsam.model.scenario import Scenario
 
 __all__ = [
-    "LOCALIZE_KIND",
     "aligned_rmse",
     "estimates_table",
     "localize_pyfg",
+    "pose_log_scenario",
     "pyfg_summary",
 ]
 
-LOCALIZE_KIND = "lcgp-localize"
 _AXES = ("x", "y", "z")
+#: Margin (m) of a problem's scenario world around the vertices and the beacons.
+WORLD_MARGIN = 5.0
+
+
+def pose_log_scenario(
+    log: PoseRangeLog, name: str, positions: np.ndarray | None = None
+) -> Scenario:
+    """A problem as a scenario: its beacons as static anchors, each robot from its first to
+    its last vertex (or of ``positions`` (N, d), the rows of ``log.poses``), in a world
+    spanning them and the beacons; the sensing radius covers the whole world and the range
+    sigma is the ranges' RMS sigma."""
+    d = log.dimension
+    pos = log.positions() if positions is None else positions
+    beacons = log.beacon_positions()
+    points = np.vstack([pos, beacons]) if len(beacons) else pos
+    low = np.floor(points.min(axis=0) - WORLD_MARGIN)
+    high = np.ceil(points.max(axis=0) + WORLD_MARGIN)
+    robots: list[dict[str, Any]] = [
+        {"name": b, "start": p.tolist(), "goal": p.tolist(), "anchor": True}
+        for b, p in zip(log.beacon_names, beacons, strict=True)
+    ]
+    chain = log.poses.assign(_row=np.arange(len(log.poses))).sort_values(["robot", "t"])
+    for robot in log.robots:
+        rows = chain.loc[chain["robot"] == robot, "_row"].to_numpy()
+        robots.append(
+            {"name": robot, "start": pos[rows[0]].tolist(), "goal": pos[rows[-1]].tolist()}
+        )
+    sig = log.range_sigmas()
+    sigma = float(np.sqrt(np.mean(sig**2))) if sig.size else 1.0
+    return Scenario.from_dict(
+        {
+            "name": name,
+            "description": f"{name}: a PyFactorGraph problem (beacons as anchors)",
+            "dimension": d,
+            "bounds": {a: [float(low[k]), float(high[k])] for k, a in enumerate(_AXES[:d])},
+            "robots": robots,
+            "sensing_radius": float(np.ceil(np.linalg.norm(high - low))),
+            "noise": {"model": "gaussian", "sigma": sigma},
+        },
+        source=name,
+    )
 
 
 def aligned_rmse(estimate: np.ndarray, truth: np.ndarray) -> float:
@@ -100,18 +141,6 @@ def estimates_table(log: PoseRangeLog, est: PoseRangeEstimate, has_truth: bool) 
     rank = {r: i for i, r in enumerate(log.robots)}
     order = np.lexsort((frame["t"].to_numpy(), frame["robot"].map(rank).to_numpy()))
     return frame.iloc[order].reset_index(drop=True)
-
-
-def _versions() -> dict[str, str | None]:
-    from lcgp_gtsam._version import __version__
-
-    out: dict[str, str | None] = {"python": platform.python_version(), "lcgp_gtsam": __version__}
-    for name in ("gtsam", "numpy", "scipy", "pandas"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = None
-    return out
 
 
 def pyfg_summary(
@@ -179,19 +208,19 @@ def localize_pyfg(
     ``lcgp localize``. Returns (estimates frame, summary, estimate)."""
     from tqdm.auto import tqdm
 
-    from lcgp_gtsam.datasets.run import write_localization_folder
+    from lcgp_gtsam.io.localization_dir import write_localization
+    from lcgp_gtsam.io.provenance import input_files, provenance
     from lcgp_gtsam.io.pyfg import read_pyfg
 
     inputs: dict[str, Any] = {}
     if isinstance(source, PoseRangeLog):
         log = source
+        label = name or "pose-range-log"
     else:
         path = Path(source)
         log = read_pyfg(path)
-        inputs["pyfg"] = {
-            "path": str(path),
-            "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-        }
+        inputs = input_files({"pyfg": path})
+        label = name or path.stem
     s = PoseRangeSettings() if settings is None else settings
     if not isinstance(s, PoseRangeSettings):
         raise InputError("settings", "expected PoseRangeSettings")
@@ -201,13 +230,19 @@ def localize_pyfg(
     with tqdm(total=len(log.poses), desc="isam2", unit="pose", disable=not show) as bar:
         est = smooth_pose_ranges(log, s, progress=bar.update)
     seconds = time.perf_counter() - start
-    summary: dict[str, Any] = {"kind": LOCALIZE_KIND}
-    if name is not None:
-        summary["dataset"] = name
-    summary["inputs"] = inputs
+    summary: dict[str, Any] = {"dataset": label, "format": "pyfg"}
     summary.update(pyfg_summary(log, est, has_truth, seconds))
-    summary["versions"] = _versions()
+    located = np.isfinite(est.positions).all()
+    scenario = pose_log_scenario(log, label, None if has_truth or not located else est.positions)
+    summary["scenario"] = scenario.name
+    summary.update(provenance(inputs=inputs, settings=s.to_dict()))
     frame = estimates_table(log, est, has_truth)
     if out_dir is not None:
-        write_localization_folder(Path(out_dir), frame, summary)
+        write_localization(
+            Path(out_dir),
+            estimates=frame,
+            scenario_text=scenario.to_yaml(),
+            source="dataset",
+            summary=summary,
+        )
     return frame, summary, est
