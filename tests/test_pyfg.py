@@ -326,3 +326,30 @@ def test_beacon_offsets_are_estimated():
         np.testing.assert_allclose(est.positions, truth, atol=1e-3)
         assert est.beacon_biases == pytest.approx(offset, abs=1e-3)
         np.testing.assert_allclose(est.range_residuals, 0.0, atol=1e-3)
+
+
+def test_relative_positions_of_beacons_correct_a_drifting_odometry():
+    import gtsam
+
+    text, truth = _exact_problem(origin_known=True)
+    beacons = {"L0": (20.0, 0.0), "L1": (0.0, 25.0), "L2": (-15.0, -10.0)}
+    log0 = parse_pyfg(text)
+    poses = log0.poses[["x", "y", "theta"]].to_numpy()
+    lines = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_SE2":  # a heading drift of 0.02 rad per step
+            parts[6] = repr(float(parts[6]) + 0.02)
+        if parts[0] != "EDGE_RANGE":
+            lines.append(" ".join(parts))
+    for t, (x, y, th) in enumerate(poses):
+        for name, b in beacons.items():
+            rel = gtsam.Pose2(x, y, th).transformTo(np.array(b))
+            x_rel, y_rel = float(rel[0]), float(rel[1])
+            lines.append(f"EDGE_SE2_XY {t}.0 A{t} {name} {x_rel!r} {y_rel!r} 1e-4 0 1e-4")
+    log = parse_pyfg("\n".join(lines) + "\n")
+    assert log.counts()["relative_positions"] == 3 * len(poses) and log.counts()["ranges"] == 0
+    used = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
+    unused = smooth_pose_ranges(log, PoseRangeSettings(start="file", relative_positions=False))
+    np.testing.assert_allclose(used.positions, truth, atol=1e-3)
+    assert np.max(np.abs(unused.positions - truth)) > 0.5

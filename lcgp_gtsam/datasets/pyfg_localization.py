@@ -35,6 +35,7 @@ from lcgp_gtsam.estimation.pose_range_smoother import (
     PoseRangeEstimate,
     PoseRangeSettings,
     smooth_pose_ranges,
+    used_relative_positions,
     vertices_are_dead_reckoning,
 )
 from lcgp_gtsam.model.pose_range_log import PoseRangeLog
@@ -154,7 +155,10 @@ def pyfg_summary(
         "dimension": log.dimension,
         "robots": log.robots,
         "records": log.counts(),
-        "unused_records": {"relative_positions": len(log.relative_positions)},
+        "unused_records": {
+            "relative_positions": len(log.relative_positions)
+            - used_relative_positions(log, est.settings)
+        },
         "estimator": est.settings.to_dict(),
         "starts": est.starts,
         "ground_truth": (

@@ -10,7 +10,9 @@ The factor graph of a PyFactorGraph problem, in GTSAM:
   beacon-beacon ``RangeFactor2/3``) with the range's own sigma and, by default, a Huber kernel
   (:func:`~lcgp_gtsam.estimation.range_noise.gtsam_range_noise`);
 * the file's pose and beacon priors; a beacon without a prior is known (a tight prior of
-  ``ANCHOR_SIGMA`` at its vertex).
+  ``ANCHOR_SIGMA`` at its vertex);
+* in 2-D, a ``BearingRangeFactor2D`` per ``EDGE_SE2_XY`` record (a beacon's position seen
+  from a pose), its covariance carried to bearing and range to first order.
 
 Where each robot starts (``start``): ``file`` puts a prior at the robot's first pose vertex
 (as the Plaza estimator uses the ground truth's first pose); ``ranges`` gives it no prior and
@@ -85,7 +87,9 @@ class PoseRangeSettings:
     of the positions; ``max_iterations`` of Levenberg-Marquardt; ``odometry_scale`` multiplies
     the standard deviations of every relative-pose edge (1: the file's own); ``beacon_bias``
     estimates one range offset per beacon (a zero-mean prior of ``bias_prior_sigma`` m), added
-    to every range to that beacon (:func:`_biased_range_error`).
+    to every range to that beacon (:func:`_biased_range_error`); ``relative_positions`` uses
+    the 2-D ``EDGE_SE2_XY`` records (a beacon's position in a pose's frame) as
+    ``BearingRangeFactor2D`` (:func:`_bearing_range`; 3-D ones are not used).
     """
 
     method: str = "batch"
@@ -99,6 +103,7 @@ class PoseRangeSettings:
     odometry_scale: float = 1.0
     beacon_bias: bool = False
     bias_prior_sigma: float = BIAS_PRIOR_SIGMA
+    relative_positions: bool = True
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -133,6 +138,7 @@ class PoseRangeSettings:
             "odometry_scale": self.odometry_scale,
             "beacon_bias": self.beacon_bias,
             "bias_prior_sigma": self.bias_prior_sigma if self.beacon_bias else None,
+            "relative_positions": self.relative_positions,
         }
 
 
@@ -202,6 +208,24 @@ def _biased_range_error(z: float, d: int) -> Any:
         return np.array([dist + float(values.atVector(kc)[0]) - z])
 
     return error
+
+
+def _bearing_range(xy: np.ndarray, cov: np.ndarray) -> tuple[Any, float, Any]:
+    """A relative position (x, y) with covariance as (bearing, range, noise): the covariance
+    carried through the Jacobian of the polar coordinates."""
+    x, y = float(xy[0]), float(xy[1])
+    r = math.hypot(x, y)
+    jac = np.array([[-y / r**2, x / r**2], [x / r, y / r]])
+    polar = jac @ cov @ jac.T
+    return gtsam.Rot2(math.atan2(y, x)), r, gtsam.noiseModel.Gaussian.Covariance(polar)
+
+
+def used_relative_positions(log: PoseRangeLog, settings: PoseRangeSettings) -> int:
+    """How many relative-position records the estimator uses."""
+    if not settings.relative_positions or log.dimension != 2:
+        return 0
+    xy = log.relative_positions[["x", "y"]].to_numpy(dtype=float)
+    return int(np.sum(np.hypot(xy[:, 0], xy[:, 1]) > 0)) if len(xy) else 0
 
 
 def _pose(d: int, values: np.ndarray) -> Any:
@@ -504,6 +528,19 @@ def _build(
                 ),
                 [ra, rb],
             )
+    rel = log.relative_positions
+    if settings.relative_positions and d == 2 and len(rel):
+        covs = covariance_matrices(rel, d, pose=False)
+        xy = rel[["x", "y"]].to_numpy(dtype=float)
+        for robot, t, beacon, m, c in zip(
+            rel["robot"], rel["t"], rel["beacon"], xy, covs, strict=True
+        ):
+            if np.hypot(m[0], m[1]) == 0:
+                continue
+            bearing, dist, noise = _bearing_range(m, c)
+            key = pose_key(str(robot), int(t))
+            seen = gtsam.BearingRangeFactor2D(key, beacon_key(str(beacon)), bearing, dist, noise)
+            add(seen, [row_of[(str(robot), int(t))]])
     model = settings.range_model()
     if settings.beacon_bias:
         bias_noise = gtsam.noiseModel.Isotropic.Sigma(1, settings.bias_prior_sigma)
