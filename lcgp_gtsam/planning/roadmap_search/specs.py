@@ -1,7 +1,8 @@
 """The roadmap planners' registrations: LCGP and prioritized A*, their options and ``run``.
 
 ``run`` plans one scenario with :func:`planner.plan_on_roadmap`, or, for a ``"max"`` bound,
-searches for the largest bound within the distance budget (``planning.max_guarantee``). The
+searches for the largest bound within the distance budget (``planning.max_guarantee``), or,
+for ``risk="min"``, the smallest risk within it (``planning.min_risk``). The
 planning itself is in :mod:`lcgp_gtsam.planning.roadmap_search.planner`.
 """
 
@@ -10,12 +11,15 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
+from lcgp_gtsam.planning.min_risk import plan_min_risk
 from lcgp_gtsam.planning.prioritized import PRIORITIZED_OPTIONS
 from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
 from lcgp_gtsam.planning.result import PlanResult
+from lcgp_gtsam.planning.risk import RISK_OPTIONS, RiskSettings, risk_settings
 from lcgp_gtsam.planning.roadmap_search.planner import (
     SEARCHES,
     RoadmapContext,
@@ -47,8 +51,20 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         a_bound: float | str | None = None,
         distance_budget: float | None = None,
         bound_tolerance: float = 0.1,
+        risk: float | str | None = None,
+        crlb_max: float | None = None,
+        lc_margin: bool = False,
+        pair_margin: str = "rss",
     ) -> PlanResult:
         deadline = Deadline(time_limit)
+        settings = risk_settings(
+            {
+                "risk": risk,
+                "crlb_max": crlb_max,
+                "lc_margin": lc_margin,
+                "pair_margin": pair_margin,
+            }
+        )
         common: dict[str, Any] = dict(
             order=order,
             max_orderings=max_orderings,
@@ -57,7 +73,21 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             search=search,
             anchor_release=anchor_release,
         )
+        if risk == "min":
+            if "max" in (e_bound, a_bound):
+                raise InputError("risk", "'min' cannot be combined with a 'max' bound")
+            return plan_min_risk(
+                name,
+                with_bounds(scenario, e_bound, a_bound),
+                enforce_lc=enforce_lc,
+                settings=settings or RiskSettings(),
+                distance_budget=distance_budget,
+                deadline=deadline,
+                **common,
+            )
         if "max" in (e_bound, a_bound):
+            if settings is not None:
+                raise InputError("risk", "risk options cannot be combined with a 'max' bound")
             return plan_max_guarantee(
                 scenario,
                 e_bound=e_bound,
@@ -70,7 +100,13 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         scenario = with_bounds(scenario, e_bound, a_bound)
         context = RoadmapContext.shared(scenario)
         return plan_on_roadmap(
-            name, scenario, context, enforce_lc=enforce_lc, deadline=deadline, **common
+            name,
+            scenario,
+            context,
+            enforce_lc=enforce_lc,
+            deadline=deadline,
+            risk=settings,
+            **common,
         )
 
     run.__name__ = run.__qualname__ = f"plan_{name}"
@@ -133,8 +169,8 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
         "distance_budget",
         float,
         1.10,
-        help="with a 'max' bound: the mean path length may be at most this times that of "
-        "prioritized A* on the same roadmap; None: unlimited",
+        help="with a 'max' bound or risk 'min': the mean path length may be at most this "
+        "times that of prioritized A* on the same roadmap; None: unlimited",
         nullable=True,
         minimum=1.0,
     ),
@@ -147,6 +183,17 @@ BOUND_OPTIONS: tuple[OptionSpec, ...] = (
         above=0.0,
         maximum=1.0,
     ),
+)
+
+#: A*'s distance budget: only used by risk 'min' (LCGP's is among its bound options).
+_RISK_BUDGET = OptionSpec(
+    "distance_budget",
+    float,
+    1.10,
+    help="with risk 'min': the mean path length may be at most this times that of plain "
+    "prioritized A* on the same roadmap; None: unlimited",
+    nullable=True,
+    minimum=1.0,
 )
 
 # LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
@@ -164,6 +211,7 @@ PLANNER_SPECS = (
             _search_option("sweep"),
             _OBJECTIVE,
             *BOUND_OPTIONS,
+            *RISK_OPTIONS,
         ),
         description="localizability-constrained prioritized planning on the roadmap "
         "(the paper's LCGP): the LC holds at every timestep",
@@ -173,7 +221,13 @@ PLANNER_SPECS = (
         function=roadmap_planner("astar", enforce_lc=False),
         motion="roadmap",
         prioritized=True,
-        options=(*PRIORITIZED_OPTIONS, _search_option("sipp"), _OBJECTIVE),
+        options=(
+            *PRIORITIZED_OPTIONS,
+            _search_option("sipp"),
+            _OBJECTIVE,
+            *RISK_OPTIONS,
+            _RISK_BUDGET,
+        ),
         description="prioritized A* on the same roadmap, without the localizability constraint",
     ),
 )
