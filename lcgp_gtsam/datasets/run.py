@@ -103,7 +103,7 @@ def interpolate_positions(times: np.ndarray, xy: np.ndarray, at: np.ndarray) -> 
 
 def _settings_json(settings: RangeSlamSettings) -> dict[str, Any]:
     out = asdict(settings)
-    out["range_model"] = asdict(settings.range_model)
+    out["range_model"] = settings.range_model.as_fields()
     return out
 
 
