@@ -38,6 +38,7 @@ COMMAND_MODULES = (
     "lcgp_gtsam.cli.plan",
     "lcgp_gtsam.cli.check",
     "lcgp_gtsam.cli.evaluate",
+    "lcgp_gtsam.cli.execute",
     "lcgp_gtsam.cli.plot",
     "lcgp_gtsam.cli.animate",
     "lcgp_gtsam.cli.reproduce",

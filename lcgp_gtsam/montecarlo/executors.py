@@ -20,16 +20,20 @@ import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, run_chunk, solver_for
+from lcgp_gtsam.montecarlo.trials import run_chunk, solver_for
 
 Chunks = list[tuple[list[int], list[np.random.SeedSequence]]]
+#: What runs one chunk: ``run(setup, indices, seeds)`` (default: the Monte Carlo trials'
+#: :func:`~lcgp_gtsam.montecarlo.trials.run_chunk`; other simulations pass their own, a
+#: module-level function so that it pickles).
+ChunkRunner = Callable[[Any, Sequence[int], Sequence[np.random.SeedSequence]], Any]
 
 #: Seconds to wait for a Dask scheduler (environment variable LCGP_DASK_TIMEOUT overrides).
 DASK_TIMEOUT = 10.0
@@ -75,16 +79,17 @@ def auto_chunk_trials(trials: int, parallelism: int, solver: str = "gtsam") -> i
 # In this process
 
 
-def run_serial(setup: TrialSetup, chunks: Chunks) -> Iterator[ChunkResult]:
+def run_serial(setup: Any, chunks: Chunks, run: ChunkRunner | None = None) -> Iterator[Any]:
     """One chunk after the other in the calling process."""
     for trials, seeds in chunks:
-        yield run_chunk(setup, trials, seeds)
+        yield (run or run_chunk)(setup, trials, seeds)
 
 
 # ---------------------------------------------------------------------------------------------
 # Local worker processes
 
-_WORKER_SETUP: TrialSetup | None = None
+_WORKER_SETUP: Any = None
+_WORKER_RUN: ChunkRunner | None = None
 
 
 def _die_with_parent(parent: int) -> None:
@@ -104,19 +109,19 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _init_worker(setup: TrialSetup, parent: int) -> None:
-    global _WORKER_SETUP
+def _init_worker(setup: Any, parent: int, run: ChunkRunner | None = None) -> None:
+    global _WORKER_SETUP, _WORKER_RUN
     # Ctrl-C reaches the whole process group; the parent alone decides what to do with it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent(parent)
-    _WORKER_SETUP = setup
-    if setup.solver == "gtsam" and setup.trajectory is None:
+    _WORKER_SETUP, _WORKER_RUN = setup, run
+    if run is None and setup.solver == "gtsam" and setup.trajectory is None:
         solver_for(setup)  # build the GTSAM structures while the parent is still submitting
 
 
-def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
+def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> Any:
     assert _WORKER_SETUP is not None
-    return run_chunk(_WORKER_SETUP, trials, seeds)
+    return (_WORKER_RUN or run_chunk)(_WORKER_SETUP, trials, seeds)
 
 
 def _mp_context() -> multiprocessing.context.BaseContext:
@@ -125,7 +130,9 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
 
 
-def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[ChunkResult]:
+def run_processes(
+    setup: Any, chunks: Chunks, workers: int, run: ChunkRunner | None = None
+) -> Iterator[Any]:
     """Local worker processes, one chunk of trials per task, the setup sent once per worker.
 
     The pool is started and every task submitted before this returns (before the caller opens
@@ -136,11 +143,11 @@ def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[C
         max_workers=workers,
         mp_context=_mp_context(),
         initializer=_init_worker,
-        initargs=(setup, os.getpid()),
+        initargs=(setup, os.getpid(), run),
     )
     pending = {pool.submit(_worker_chunk, trials, seeds) for trials, seeds in chunks}
 
-    def results() -> Iterator[ChunkResult]:
+    def results() -> Iterator[Any]:
         nonlocal pending
         finished = False
         try:
@@ -212,22 +219,27 @@ def dask_threads(client: Any) -> int:
 
 
 def _dask_chunk(
-    setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
-) -> ChunkResult:
-    return run_chunk(setup, trials, seeds)
+    setup: Any,
+    trials: Sequence[int],
+    seeds: Sequence[np.random.SeedSequence],
+    run: ChunkRunner | None = None,
+) -> Any:
+    return (run or run_chunk)(setup, trials, seeds)
 
 
-def run_dask(setup: TrialSetup, chunks: Chunks, client: Any) -> Iterator[ChunkResult]:
+def run_dask(
+    setup: Any, chunks: Chunks, client: Any, run: ChunkRunner | None = None
+) -> Iterator[Any]:
     """A Dask cluster: the setup scattered once to every worker, one task per chunk."""
     from dask.distributed import as_completed
 
     setup_future = client.scatter(setup, broadcast=True, hash=False)
     futures = [
-        client.submit(_dask_chunk, setup_future, trials, seeds, pure=False)
+        client.submit(_dask_chunk, setup_future, trials, seeds, run, pure=False)
         for trials, seeds in chunks
     ]
 
-    def results() -> Iterator[ChunkResult]:
+    def results() -> Iterator[Any]:
         try:
             for fut in as_completed(futures):
                 yield fut.result()

@@ -1,0 +1,512 @@
+"""``execute``: closed-loop runs of a plan, serial, multi-process or on Dask, and their tables.
+
+The runs come from :mod:`lcgp_gtsam.execution.closed_loop`, their measures from
+:mod:`lcgp_gtsam.execution.measures`; they run on the Monte Carlo's executors
+(:mod:`lcgp_gtsam.montecarlo.executors`). Run k's numbers depend only on (seed, k), and the
+tables are assembled in run order, so 1 worker, N workers, Dask and an interrupted-then-resumed
+execution give identical tables (the replans' planning times aside: they are measured).
+
+Files are not this package's business: a caller that wants resumable chunk files passes a
+``store`` (:class:`RunStore`; :mod:`lcgp_gtsam.io.execution_dir` provides the folder's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import platform
+import sys
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+
+from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.execution.closed_loop import (
+    CONTROLLERS,
+    ESTIMATORS,
+    ExecutionSetup,
+    RunRecord,
+    run_chunk,
+)
+from lcgp_gtsam.execution.measures import EVENT_COLUMNS, RunMeasures, measure_run
+from lcgp_gtsam.execution.replanning import ReplanPolicy
+from lcgp_gtsam.model.noise import RangeModel
+from lcgp_gtsam.model.scenario import AXES, Scenario
+from lcgp_gtsam.montecarlo import metrics
+from lcgp_gtsam.montecarlo.executors import (
+    dask_client,
+    dask_threads,
+    plan_chunks,
+    run_dask,
+    run_processes,
+    run_serial,
+)
+from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
+from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
+
+#: Bumped whenever a change alters the numbers, so stale chunk files are never resumed.
+RESULTS_FORMAT = 1
+#: The per-run figures of runs.csv summarised as mean and 95% CI in summary.json.
+SUMMARY_FIGURES: tuple[str, ...] = (
+    "lc_violating_fraction",
+    "collisions",
+    "intrusions",
+    "bounds_exits",
+    "safe",
+    "min_lambda",
+    "min_separation",
+    "min_clearance",
+    "goal_error_mean",
+    "goal_error_max",
+    "ale",
+    "mle",
+    "availability",
+    "path_length",
+    "replans",
+    "replans_failed",
+)
+REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason"]
+#: Runs per chunk at most: the compiled solver's lockstep wants many, resuming wants few.
+MAX_CHUNK_RUNS = {True: 50, False: 10}
+
+
+class RunStore(Protocol):
+    """Where finished runs are kept while an execution runs (e.g. chunk files of a folder).
+
+    ``start`` returns the runs already finished by an earlier, identical execution (the
+    fingerprints name it); ``save`` keeps the records of one finished chunk.
+    """
+
+    def start(
+        self, plan_fingerprint: str, settings_fingerprint: str, settings: dict[str, Any]
+    ) -> list[RunRecord]: ...
+
+    def save(self, records: list[RunRecord]) -> None: ...
+
+
+@dataclass
+class ExecutionResult:
+    """Outcome of :func:`execute`.
+
+    ``runs``: one row per run; ``timesteps``: one row per run and timestep; ``events``: one
+    row per collision, intrusion, bounds exit and LC-violating timestep (run, t, kind, robots,
+    depth); ``replans``: one row per replan; ``executed``: the tracks (run, robot, t, true
+    position, estimate, planned position, localized). ``summary``: settings, fingerprints,
+    versions and every figure of ``runs`` as mean with its 95% CI over runs (what summary.json
+    holds). ``records``: the raw runs. ``elapsed`` / ``computed_runs``: wall time and runs
+    simulated here (not in any file).
+    """
+
+    summary: dict[str, Any]
+    runs: pd.DataFrame
+    timesteps: pd.DataFrame
+    events: pd.DataFrame
+    replans: pd.DataFrame
+    executed: pd.DataFrame
+    records: list[RunRecord] = field(repr=False, default_factory=list)
+    elapsed: float = 0.0
+    computed_runs: int = 0
+
+    @property
+    def safe_fraction(self) -> float:
+        """Fraction of runs without collision, intrusion or bounds exit."""
+        return float(self.summary["safe_runs"])
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise InputError(name, f"expected an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(name, f"must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def _check_number(value: Any, name: str, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise InputError(name, f"must be a number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (positive and v == 0):
+        kind = "a positive" if positive else "a non-negative"
+        raise InputError(name, f"must be {kind} finite number, got {value!r}")
+    return v
+
+
+def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise InputError(name, f"unknown {name} {value!r} (use {' or '.join(choices)})")
+    return value
+
+
+def _check_plan(scenario: Scenario, trajectories: Any) -> np.ndarray:
+    traj_in = getattr(trajectories, "trajectories", trajectories)  # a PlanResult too
+    try:
+        traj = np.asarray(traj_in, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        kind = type(trajectories).__name__
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
+    n, d = len(scenario.robots), scenario.dimension
+    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d or traj.shape[1] < 1:
+        raise InputError(
+            "trajectories",
+            f"expected shape ({n}, T, {d}) with T >= 1 for the robots of {scenario.name!r}, "
+            f"got {traj.shape}",
+        )
+    if not np.all(np.isfinite(traj)):
+        i, t = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
+        raise InputError(
+            "trajectories",
+            f"robot {scenario.robots[i].name} has a NaN or infinite coordinate at t={t}",
+        )
+    return np.ascontiguousarray(traj)
+
+
+def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
+    """sha256 of trajectories given as an array (no plan folder): their bytes and the
+    scenario's canonical YAML."""
+    h = hashlib.sha256(b"lcgp-execution-trajectories-1\0")
+    a = np.ascontiguousarray(trajectories, dtype=float)
+    h.update(str(a.shape).encode())
+    h.update(a.tobytes())
+    h.update(scenario.to_yaml().encode("utf-8"))
+    return h.hexdigest()
+
+
+def _estimator_model(scenario: Scenario) -> tuple[RangeModel | None, bool]:
+    """(the Localizer's range model, None when plain least squares on the noise's sigmas;
+    whether the compiled solver reproduces it)."""
+    model = scenario.range_model
+    noise = scenario.noise
+    if model.estimate_bias != "none":
+        raise InputError(
+            "estimator.estimate_bias",
+            f"{model.estimate_bias}: estimated range biases are not supported in closed-loop "
+            "execution",
+        )
+    if model.plain and (model.model, model.sigma) == (noise.model, noise.sigma):
+        return None, True
+    return model, False
+
+
+def versions() -> dict[str, str]:
+    """Versions of what produced an execution (recorded in its summary)."""
+    import gtsam
+
+    from lcgp_gtsam import __version__
+
+    return {
+        "lcgp_gtsam": __version__,
+        "gtsam": str(getattr(gtsam, "__version__", "unknown")),
+        "numpy": np.__version__,
+        "pandas": pd.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def execute(
+    scenario: Scenario,
+    trajectories: Any,
+    *,
+    runs: int = 10,
+    seed: int = 0,
+    estimator: str = "snapshot",
+    odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
+    motion_noise: float = 0.05,
+    controller: str = "waypoint",
+    workers: int = 1,
+    dask: Any = None,
+    progress: bool = False,
+    replan_every: int | None = None,
+    replan_on_deviation: float | None = None,
+    planner: str | None = None,
+    planner_options: dict[str, Any] | None = None,
+    plan_fingerprint: str | None = None,
+    chunk_runs: int | None = None,
+    store: RunStore | None = None,
+) -> ExecutionResult:
+    """Closed-loop execution of a plan: ``runs`` runs of the team following ``trajectories``
+    ((n, T, d), or a ``PlanResult``) in ``scenario`` from its own estimates.
+
+    Run k is seeded with ``SeedSequence(seed).spawn(runs)[k]`` (see
+    :mod:`lcgp_gtsam.execution.closed_loop` for what a run does and draws). ``estimator``:
+    "snapshot" (per-timestep MAP from the dead-reckoned prediction, the scenario's
+    ``estimator:`` range model; compiled where the model is plain least squares) or "isam2"
+    (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step).
+    ``motion_noise``: Gaussian std (m) per axis per step of every non-anchor's motion;
+    ``controller``: "waypoint" (command the displacement from the estimate to the next
+    waypoint, at most the roadmap's ``max_edge``). ``workers`` > 1: local processes; ``dask``:
+    a scheduler address or a ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
+
+    Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
+    non-anchor's estimate that far from its planned position) replan the rest of the motion
+    from the current estimates with ``planner`` (default "lcgp") and ``planner_options``
+    (see :mod:`lcgp_gtsam.execution.replanning`).
+
+    ``plan_fingerprint``: the plan's (plan.json ``fingerprint``; computed from the arrays when
+    not given); ``chunk_runs``: runs per task and chunk; ``store``: keeps finished chunks and
+    gives back those of an earlier identical execution (resume). Bad arguments raise
+    ``InputError``.
+    """
+    if not isinstance(scenario, Scenario):
+        raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    traj = _check_plan(scenario, trajectories)
+    runs = _check_int(runs, "runs", 1)
+    seed = _check_int(seed, "seed", 0)
+    workers = _check_int(workers, "workers", 1)
+    estimator = _check_choice(estimator, "estimator", ESTIMATORS)
+    controller = _check_choice(controller, "controller", CONTROLLERS)
+    odometry_sigma = check_odometry_sigma(odometry_sigma)
+    motion_noise = _check_number(motion_noise, "motion_noise", positive=False)
+    if chunk_runs is not None:
+        chunk_runs = _check_int(chunk_runs, "chunk_runs", 1)
+    if scenario.anchors.all():
+        raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to execute")
+    range_model, plain = _estimator_model(scenario)
+    policy = None
+    if replan_every is not None or replan_on_deviation is not None:
+        every = None if replan_every is None else _check_int(replan_every, "replan_every", 1)
+        deviation = None
+        if replan_on_deviation is not None:
+            deviation = _check_number(replan_on_deviation, "replan_on_deviation", positive=True)
+        name = "lcgp" if planner is None else planner
+        if not isinstance(name, str) or not name:
+            raise InputError("planner", f"expected a planner name, got {planner!r}")
+        options = dict(planner_options or {})
+        if not all(isinstance(k, str) for k in options):
+            raise InputError("planner_options", "expected a dict of option names to values")
+        from lcgp_gtsam.planning.registry import get_planner
+
+        get_planner(name).resolve(dict(options))  # an unknown planner or option fails now
+        policy = ReplanPolicy(every, deviation, name, options)
+    if plan_fingerprint is None:
+        plan_fingerprint = arrays_fingerprint(scenario, traj)
+    elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
+        raise InputError("plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}")
+
+    began = time.perf_counter()
+    batched = plain and estimator == "snapshot"
+    setup = ExecutionSetup(
+        scenario=scenario,
+        plan=traj,
+        estimator=estimator,
+        odometry_sigma=odometry_sigma,
+        motion_noise=motion_noise,
+        controller=controller,
+        range_model=range_model,
+        batched=batched,
+        obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
+        max_step=float(scenario.roadmap.max_edge),
+        replanning=policy,
+    )
+    settings: dict[str, Any] = {
+        "scenario": scenario.name,
+        "runs": runs,
+        "seed": seed,
+        "estimator": estimator,
+        "odometry_sigma": odometry_sigma if estimator == "isam2" else None,
+        "motion_noise": motion_noise,
+        "controller": controller,
+        "max_step": setup.max_step,
+        "solver": "batched" if batched else "gtsam",
+        "noise": dataclasses.asdict(scenario.noise),
+        "range_model": scenario.range_model.to_dict(),
+        "replan_every": None if policy is None else policy.every,
+        "replan_on_deviation": None if policy is None else policy.on_deviation,
+        "planner": None if policy is None else policy.planner,
+        "planner_options": None if policy is None else policy.options,
+        "results_format": RESULTS_FORMAT,
+    }
+    settings_fp = hashlib.sha256(
+        json.dumps(
+            {**settings, "scenario_yaml": scenario.to_yaml()}, sort_keys=True, default=str
+        ).encode()
+    ).hexdigest()
+
+    records: dict[int, RunRecord] = {}
+    with _Client(dask) as client:
+        if store is not None:
+            for rec in store.start(plan_fingerprint, settings_fp, settings):
+                if rec.run < runs:
+                    records[rec.run] = rec
+        seeds = np.random.SeedSequence(seed).spawn(runs)
+        todo = [k for k in range(runs) if k not in records]
+        computed = _run(setup, seeds, todo, client, workers, chunk_runs, runs, records, store,
+                        scenario.name, progress)
+    ordered = [records[k] for k in range(runs)]
+    result = assemble(scenario, ordered, settings)
+    result.summary.update(
+        plan_fingerprint=plan_fingerprint,
+        settings_fingerprint=settings_fp,
+        versions=versions(),
+    )
+    result.elapsed = time.perf_counter() - began
+    result.computed_runs = computed
+    return result
+
+
+class _Client:
+    """The Dask client of ``dask`` for the duration of an execution (closed if made here)."""
+
+    def __init__(self, dask: Any) -> None:
+        self.dask = dask
+        self.client: Any = None
+        self.owned = False
+
+    def __enter__(self) -> Any:
+        if self.dask is not None:
+            self.client, self.owned = dask_client(self.dask)
+        return self.client
+
+    def __exit__(self, *exc: object) -> None:
+        if self.owned and self.client is not None:
+            self.client.close()
+
+
+def execute_chunk(
+    setup: ExecutionSetup, runs: Sequence[int], seeds: Sequence[np.random.SeedSequence]
+) -> list[RunRecord]:
+    """The executors' unit of work: simulate the runs and measure them (in the worker)."""
+    records = run_chunk(setup, runs, seeds)
+    for rec in records:
+        rec.measures = measure_run(setup.scenario, rec)
+    return records
+
+
+def _chunk_size(runs: int, parallelism: int, batched: bool) -> int:
+    share = math.ceil(runs / ((2 if batched else 4) * max(1, parallelism)))
+    return max(1, min(MAX_CHUNK_RUNS[batched], share))
+
+
+def _run(
+    setup: ExecutionSetup,
+    seeds: list[np.random.SeedSequence],
+    todo: list[int],
+    client: Any,
+    workers: int,
+    chunk_runs: int | None,
+    runs: int,
+    records: dict[int, RunRecord],
+    store: RunStore | None,
+    name: str,
+    progress: bool,
+) -> int:
+    """Simulate the ``todo`` runs on the chosen executor, keeping each finished chunk."""
+    parallelism = dask_threads(client) if client is not None else workers
+    size = chunk_runs or _chunk_size(runs, parallelism, setup.batched)
+    chunks = plan_chunks(todo, seeds, size)
+    results: Iterable[list[RunRecord]]
+    if not chunks:
+        results = iter(())
+    elif client is not None:
+        results = run_dask(setup, chunks, client, run=execute_chunk)
+    elif workers > 1 and len(chunks) > 1:
+        results = run_processes(setup, chunks, workers, run=execute_chunk)
+    else:
+        results = run_serial(setup, chunks, run=execute_chunk)
+    from tqdm.auto import tqdm
+
+    computed = 0
+    with tqdm(
+        total=runs,
+        initial=len(records),
+        unit="run",
+        desc=name,
+        file=sys.stderr,
+        disable=not progress,
+        dynamic_ncols=True,
+        mininterval=0.5,
+    ) as bar:
+        try:
+            for chunk in results:
+                if store is not None:
+                    store.save(chunk)
+                for rec in chunk:
+                    records[rec.run] = rec
+                computed += len(chunk)
+                bar.update(len(chunk))
+        finally:
+            close = getattr(results, "close", None)
+            if close is not None:
+                close()  # stop the executor now (pool shut down, Dask tasks cancelled)
+    return computed
+
+
+def _executed_frame(scenario: Scenario, records: list[RunRecord]) -> pd.DataFrame:
+    names = np.array(scenario.robot_names, dtype=object)
+    d = scenario.dimension
+    parts = []
+    for rec in records:
+        T, n, _ = rec.true.shape
+        frame: dict[str, Any] = {
+            "run": rec.run,
+            "robot": np.tile(names, T),
+            "t": np.repeat(np.arange(T), n),
+        }
+        for k in range(d):
+            frame[AXES[k]] = rec.true[:, :, k].ravel()
+        for k in range(d):
+            frame[f"est_{AXES[k]}"] = rec.belief[:, :, k].ravel()
+        for k in range(d):
+            frame[f"plan_{AXES[k]}"] = rec.planned[:, :, k].ravel()
+        frame["localized"] = np.repeat(rec.localized, n)
+        parts.append(pd.DataFrame(frame))
+    out = pd.concat(parts, ignore_index=True)
+    order = {name: i for i, name in enumerate(scenario.robot_names)}
+    key = out["robot"].map(order)
+    return out.assign(_k=key).sort_values(["run", "_k", "t"], kind="stable").drop(
+        columns="_k"
+    ).reset_index(drop=True)
+
+
+def assemble(
+    scenario: Scenario, records: list[RunRecord], settings: dict[str, Any]
+) -> ExecutionResult:
+    """The tables and the summary of finished runs (in run order)."""
+    measures: list[RunMeasures] = []
+    for rec in records:
+        if rec.measures is None:  # a run read back from a chunk file
+            rec.measures = measure_run(scenario, rec)
+        measures.append(rec.measures)
+    runs = pd.DataFrame([m.row for m in measures])
+    timesteps = pd.concat([m.timesteps for m in measures], ignore_index=True)
+    event_parts = [m.events for m in measures if len(m.events)]
+    events = (
+        pd.concat(event_parts, ignore_index=True)
+        if event_parts
+        else pd.DataFrame({c: [] for c in EVENT_COLUMNS})
+    )
+    replans = pd.DataFrame(
+        [
+            (rec.run, r.t, r.trigger, r.seconds, r.success, r.reason)
+            for rec in records
+            for r in rec.replans
+        ],
+        columns=REPLAN_COLUMNS,
+    )
+    stats = {name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES}
+    summary: dict[str, Any] = {
+        "kind": "execution",
+        "scenario": scenario.name,
+        "runs": len(records),
+        "safe_runs": float(runs["safe"].mean()),
+        "collisions_per_run": float(runs["collisions"].mean()),
+        "intrusions_per_run": float(runs["intrusions"].mean()),
+        "lc_violating_fraction": float(runs["lc_violating_fraction"].mean()),
+        "ale": stats["ale"]["mean"],
+        "settings": settings,
+        "statistics": stats,
+    }
+    return ExecutionResult(
+        summary=summary,
+        runs=runs,
+        timesteps=timesteps,
+        events=events,
+        replans=replans,
+        executed=_executed_frame(scenario, records),
+        records=records,
+    )

@@ -1,0 +1,93 @@
+"""Receding-horizon replanning during a closed-loop run.
+
+When a replan is due at timestep t - every ``every`` timesteps (t = every, 2 every, ...), or
+when some non-anchor's estimate is farther than ``on_deviation`` metres from its planned
+position at t - the team plans the rest of its motion again, from where it believes it is:
+the scenario with every non-anchor's start replaced by its current estimate and every anchor's
+by its known position (``dataclasses.replace``), the same goals, through
+:func:`lcgp_gtsam.planning.plan` with the same planner and options. On success the new plan
+replaces the remaining one (its first configuration is timestep t); a failed replan (no plan,
+or a start the planner refuses) keeps the old plan. Replans are made only while t is within the original plan's duration
+(t < T - 1), so that a run ends even when every new plan is longer than the replanning
+period. Every replan is recorded with its
+trigger, planning time and outcome. Planning times are wall-clock measurements: they are the
+one output that differs between otherwise identical runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lcgp_gtsam.errors import LCGPError
+from lcgp_gtsam.model.scenario import Scenario
+
+TRIGGERS: tuple[str, ...] = ("every", "deviation")
+
+
+@dataclass(frozen=True)
+class ReplanPolicy:
+    """When to replan (``every`` timesteps, ``on_deviation`` metres; None: never) and with
+    which planner and options."""
+
+    every: int | None
+    on_deviation: float | None
+    planner: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Replan:
+    """One replan: timestep, trigger (``every`` or ``deviation``), planning seconds, whether
+    it gave a plan, and why not (empty on success)."""
+
+    t: int
+    trigger: str
+    seconds: float
+    success: bool
+    reason: str = ""
+
+
+def replan_due(
+    policy: ReplanPolicy, t: int, estimates: np.ndarray, planned: np.ndarray
+) -> str | None:
+    """The trigger of a replan due at timestep ``t`` (> 0), or None. ``estimates`` and
+    ``planned`` (m, d): the non-anchors' estimates and planned positions at t."""
+    if t <= 0:
+        return None
+    if policy.every is not None and t % policy.every == 0:
+        return "every"
+    if policy.on_deviation is not None and estimates.shape[0]:
+        deviation = np.sqrt(np.sum((estimates - planned) ** 2, axis=1))
+        if float(deviation.max()) > policy.on_deviation:
+            return "deviation"
+    return None
+
+
+def replan_from(
+    policy: ReplanPolicy, scenario: Scenario, belief: np.ndarray, t: int, trigger: str
+) -> tuple[np.ndarray | None, Replan]:
+    """Plan again from ``belief`` (n, d): the new (T', n, d) positions (None on failure) and
+    the record of the replan."""
+    from lcgp_gtsam.planning.api import plan
+
+    robots = tuple(
+        dataclasses.replace(r, start=tuple(float(v) for v in belief[i]))
+        for i, r in enumerate(scenario.robots)
+    )
+    restarted = dataclasses.replace(scenario, robots=robots)
+    began = time.perf_counter()
+    try:
+        result = plan(restarted, policy.planner, **policy.options)
+    except LCGPError as exc:  # InputError too: e.g. an estimate inside an obstacle
+        seconds = time.perf_counter() - began
+        return None, Replan(t, trigger, seconds, False, str(exc).splitlines()[0])
+    seconds = time.perf_counter() - began
+    if not result.success:
+        return None, Replan(t, trigger, seconds, False, str(result.reason or "no plan"))
+    new = np.ascontiguousarray(np.transpose(result.trajectories, (1, 0, 2)), dtype=float)
+    return new, Replan(t, trigger, seconds, True)
