@@ -10,6 +10,7 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
 - Planning: ``plan``, ``PlanResult``
 - Verification: ``check_trajectories``
 - Monte Carlo: ``evaluate``, ``EvaluationResult``
+- Closed-loop execution: ``execute``, ``ExecutionResult``
 - Reports: ``reproduce``
 - Errors: ``InputError``, ``LCGPError``
 """
@@ -43,6 +44,8 @@ _LAZY = {
     "check_trajectories": "lcgp_gtsam.verify",
     "evaluate": "lcgp_gtsam.montecarlo.api",
     "EvaluationResult": "lcgp_gtsam.montecarlo.api",
+    "execute": "lcgp_gtsam.execution.api",
+    "ExecutionResult": "lcgp_gtsam.execution.api",
     "reproduce": "lcgp_gtsam.report.reproduce",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
@@ -51,6 +54,7 @@ _LAZY = {
 
 __all__ = [
     "EvaluationResult",
+    "ExecutionResult",
     "InputError",
     "LCGPError",
     "LocalizabilityConstraint",
@@ -68,6 +72,7 @@ __all__ = [
     "bundled_scenarios",
     "check_trajectories",
     "evaluate",
+    "execute",
     "fim_gtsam",
     "load_grid",
     "load_scenario",
@@ -85,6 +90,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.localizer import LocalizationStatus, Localizer
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.estimation.smoother import smooth_trajectory
+    from lcgp_gtsam.execution.api import ExecutionResult, execute
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise

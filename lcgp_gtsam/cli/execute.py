@@ -67,9 +67,7 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
-    p.add_argument(
-        "--resume", action="store_true", help="keep the runs already in DIR/chunks"
-    )
+    p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/chunks")
     p.add_argument(
         "--replan-every",
         metavar="K",
@@ -205,5 +203,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
     print(f"goal error  {ci('goal_error_mean', ' m')}")
     if cfg["replan_every"] is not None or cfg["replan_on_deviation"] is not None:
         print(f"replans     {ci('replans')} per run ({ci('replans_failed')} failed)")
-    print(f"wrote       {out}/ in {result.elapsed:.2f} s ({result.computed_runs} runs computed now)")
+    print(
+        f"wrote       {out}/ in {result.elapsed:.2f} s ({result.computed_runs} runs computed now)"
+    )
     return 0

@@ -3,6 +3,7 @@ or of a localize result folder.
 
     lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
     lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
 
@@ -12,6 +13,8 @@ writes into OUT_DIR (default PLAN_DIR/figures):
     robot_errors.FMT   (with PLAN_DIR/evaluation) each robot's mean error per timestep
     localization.FMT   (a localize result folder, with estimates.csv) estimated and true
                        trajectories with 2-sigma covariance ellipses
+    execution_runK.FMT (an execution folder, `lcgp execute`) planned against executed tracks
+                       of run K with its collisions, intrusions and LC violations marked
 
 A localize result folder is drawn in its scenario: LOCALIZE_DIR/scenario.yaml, else
 ``--scenario``, else the ``scenario`` recorded in LOCALIZE_DIR/summary.json.
@@ -113,6 +116,11 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         help="scenario of a localize result folder that holds no scenario.yaml "
         "(file or bundled name)",
     )
+    p.add_argument(
+        "--run",
+        metavar="K",
+        help="the run drawn from an execution folder (`lcgp execute`; default 0)",
+    )
 
 
 @command(
@@ -122,8 +130,13 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
     _plot_args,
 )
 def cmd_plot(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.io.execution_dir import is_execution_dir
     from lcgp_gtsam.report import figures
 
+    if is_execution_dir(Path(args.plan_dir)):
+        return plot_execution(args)
+    if args.run is not None:
+        raise InputError("--run", "is for an execution folder (`lcgp execute`)")
     if is_localization_dir(Path(args.plan_dir)):
         return plot_localization(args)
     if args.scenario is not None:
@@ -176,6 +189,45 @@ def cmd_plot(args: argparse.Namespace) -> int:
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
         print(f"wrote {out / file}")
+    return 0
+
+
+# -- execution folders -------------------------------------------------------------------------
+
+
+def execution_run(folder: Any, text: str | None) -> int:
+    """``--run``: a run of the execution folder (default: its first)."""
+    runs = folder.run_ids()
+    if text is None:
+        return runs[0]
+    try:
+        run = int(text)
+    except ValueError:
+        raise InputError("--run", f"expected an integer, got {text!r}") from None
+    if run not in runs:
+        raise InputError(
+            "--run", f"no run {run} in {folder.directory} (runs {runs[0]}..{runs[-1]})"
+        )
+    return run
+
+
+def plot_execution(args: argparse.Namespace) -> int:
+    """``lcgp plot`` of an execution folder: figures/execution_run<K>.FMT."""
+    from lcgp_gtsam.io.execution_dir import read_execution
+    from lcgp_gtsam.report.execution_figure import execution_figure
+
+    if args.scenario is not None:
+        raise InputError(
+            "--scenario", "is for a localize result folder; an execution holds its own"
+        )
+    folder = read_execution(args.plan_dir)
+    run = execution_run(folder, args.run)
+    out = Path(args.output) if args.output else Path(args.plan_dir) / "figures"
+    name = f"execution_run{run}.{args.format}"
+    with output_folder(out) as tmp:
+        logger.info("drawing run %d of %s", run, folder.scenario.name)
+        execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
+    print(f"wrote {out / name}")
     return 0
 
 

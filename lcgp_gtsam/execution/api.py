@@ -286,7 +286,9 @@ def execute(
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
-        raise InputError("plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}")
+        raise InputError(
+            "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
+        )
 
     began = time.perf_counter()
     batched = plain and estimator == "snapshot"
@@ -335,8 +337,19 @@ def execute(
                     records[rec.run] = rec
         seeds = np.random.SeedSequence(seed).spawn(runs)
         todo = [k for k in range(runs) if k not in records]
-        computed = _run(setup, seeds, todo, client, workers, chunk_runs, runs, records, store,
-                        scenario.name, progress)
+        computed = _run(
+            setup,
+            seeds,
+            todo,
+            client,
+            workers,
+            chunk_runs,
+            runs,
+            records,
+            store,
+            scenario.name,
+            progress,
+        )
     ordered = [records[k] for k in range(runs)]
     result = assemble(scenario, ordered, settings)
     result.summary.update(
@@ -458,9 +471,12 @@ def _executed_frame(scenario: Scenario, records: list[RunRecord]) -> pd.DataFram
     out = pd.concat(parts, ignore_index=True)
     order = {name: i for i, name in enumerate(scenario.robot_names)}
     key = out["robot"].map(order)
-    return out.assign(_k=key).sort_values(["run", "_k", "t"], kind="stable").drop(
-        columns="_k"
-    ).reset_index(drop=True)
+    return (
+        out.assign(_k=key)
+        .sort_values(["run", "_k", "t"], kind="stable")
+        .drop(columns="_k")
+        .reset_index(drop=True)
+    )
 
 
 def assemble(
@@ -488,7 +504,9 @@ def assemble(
         ],
         columns=REPLAN_COLUMNS,
     )
-    stats = {name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES}
+    stats = {
+        name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES
+    }
     summary: dict[str, Any] = {
         "kind": "execution",
         "scenario": scenario.name,

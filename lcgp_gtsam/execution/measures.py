@@ -11,7 +11,8 @@ Per run and timestep t (a "step" is the motion t -> t + 1, straight at constant 
   the scenario with every robot as an anchor, so that it checks the geometry only (the LC is
   measured above, on the same FIM definition);
 - ``min_separation``: the closest approach of any two robots during step t; ``min_clearance``:
-  the smallest distance of any robot's step t to an obstacle (exact discs and polygons);
+  the smallest distance of any robot's step t to an obstacle (exact discs and polygons;
+  negative inside a disc);
   ``deviation``: the largest distance of a robot from its planned position;
 - the estimation error ``e_t``: the mean over the non-anchors of ``||estimate - true||`` at a
   localized timestep (NaN otherwise), as in :mod:`lcgp_gtsam.montecarlo.metrics`.
@@ -86,7 +87,9 @@ def closest_approach(traj: np.ndarray) -> np.ndarray:
 
 
 def obstacle_clearance(scenario: Scenario, traj: np.ndarray) -> np.ndarray:
-    """(n, S) distance of each robot's step to the nearest obstacle (inf without obstacles)."""
+    """(n, S) distance of each robot's step to the nearest obstacle (inf without obstacles):
+    signed for discs (a step through a disc is negative, by how deep it gets), 0 for a step
+    that touches or enters a polygon."""
     a, b = _steps(traj[..., :2])
     n, S, _ = a.shape
     pa, pb = a.reshape(-1, 2), b.reshape(-1, 2)
@@ -101,7 +104,7 @@ def obstacle_clearance(scenario: Scenario, traj: np.ndarray) -> np.ndarray:
         lines = shapely.linestrings(np.stack([pa, pb + 1e-12], axis=1))
         for poly in polys:
             out = np.minimum(out, shapely.distance(poly, lines))
-    return np.maximum(out, 0.0).reshape(n, S)
+    return out.reshape(n, S)
 
 
 def _outside(scenario: Scenario, point: np.ndarray) -> float:

@@ -7,10 +7,10 @@ the scenario with every non-anchor's start replaced by its current estimate and 
 by its known position (``dataclasses.replace``), the same goals, through
 :func:`lcgp_gtsam.planning.plan` with the same planner and options. On success the new plan
 replaces the remaining one (its first configuration is timestep t); a failed replan (no plan,
-or a start the planner refuses) keeps the old plan. Replans are made only while t is within the original plan's duration
-(t < T - 1), so that a run ends even when every new plan is longer than the replanning
-period. Every replan is recorded with its
-trigger, planning time and outcome. Planning times are wall-clock measurements: they are the
+or a start the planner refuses) keeps the old plan. Replans are made only while t is within
+the original plan's duration (t < T - 1), so that a run ends even when every new plan is
+longer than the replanning period. Every replan is recorded with its trigger, planning time
+and outcome. Planning times are wall-clock measurements: they are the
 one output that differs between otherwise identical runs.
 """
 

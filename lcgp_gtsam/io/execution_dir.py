@@ -68,7 +68,8 @@ def _warn(message: str) -> None:
 
 
 class ExecutionStore:
-    """The ``chunks/`` folder of an execution folder (an :class:`~lcgp_gtsam.execution.RunStore`)."""
+    """The ``chunks/`` folder of an execution folder (a
+    :class:`~lcgp_gtsam.execution.RunStore`)."""
 
     def __init__(self, out_dir: str | Path, resume: bool) -> None:
         self.dir = Path(out_dir) / CHUNK_DIR
@@ -93,7 +94,8 @@ class ExecutionStore:
                 old.get("plan_fingerprint") != plan_fingerprint
                 or old.get("settings_fingerprint") != settings_fingerprint
             ):
-                recorded = old.get("settings") if isinstance(old.get("settings"), dict) else {}
+                given = old.get("settings")
+                recorded: dict[str, Any] = given if isinstance(given, dict) else {}
                 differs = [k for k, v in json_ready(settings).items() if recorded.get(k) != v]
                 if old.get("plan_fingerprint") != plan_fingerprint:
                     differs.insert(0, "the plan executed")
@@ -273,8 +275,11 @@ def read_execution(directory: str | Path) -> ExecutionFolder:
     for name in TABLES:
         dtype = {"robot": str, "robots": str, "reason": str}
         tables[name] = read_csv_table(
-            d / name, missing="missing from the execution folder", dtype=dtype,
-            keep_default_na=False, na_values=[""],
+            d / name,
+            missing="missing from the execution folder",
+            dtype=dtype,
+            keep_default_na=False,
+            na_values=[""],
         )
     return ExecutionFolder(
         directory=d,
