@@ -197,7 +197,7 @@ def versions() -> dict[str, str]:
     """Versions of what produced an execution (recorded in its summary)."""
     import gtsam
 
-    from lcgp_gtsam import __version__
+    from lcgp_gtsam._version import __version__
 
     return {
         "lcgp_gtsam": __version__,

@@ -4,10 +4,11 @@ Per run and timestep t (a "step" is the motion t -> t + 1, straight at constant 
 
 - the LC: lambda_min and trace(F^-1) of the FIM of the true configuration (recorded while the
   run was simulated) against the scenario's bounds (``satisfied_measures``);
-- collisions, obstacle intrusions and bounds exits: the violations
-  :func:`~lcgp_gtsam.verify.check_trajectories` finds in the executed true trajectories with
-  ``motion="continuous"`` (two robots closer than 2 robot_radius at or between timesteps, a step
-  closer than robot_radius to an obstacle, a position outside the bounds). The checker is given
+- collisions, obstacle intrusions and bounds exits: the violations that
+  :func:`~lcgp_gtsam.planning.trajectory_check.check_trajectories` finds in the executed true
+  trajectories with ``motion="continuous"`` (two robots closer than 2 robot_radius at or
+  between timesteps, a step closer than robot_radius to an obstacle, a position outside the
+  bounds). The checker is given
   the scenario with every robot as an anchor, so that it checks the geometry only (the LC is
   measured above, on the same FIM definition);
 - ``min_separation``: the closest approach of any two robots during step t; ``min_clearance``:
@@ -41,7 +42,7 @@ from lcgp_gtsam.execution.clearance_kernel import circle_clearance
 from lcgp_gtsam.execution.closed_loop import RunRecord
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.montecarlo import metrics
-from lcgp_gtsam.verify import check_trajectories
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
 #: The checker's violation kinds counted per run, and their column names.
 GEOMETRY_KINDS = {"collision": "collisions", "obstacle": "intrusions", "bounds": "bounds_exits"}

@@ -37,15 +37,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._atomic import FolderLock, atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.execution import ExecutionResult, execute
 from lcgp_gtsam.execution.closed_loop import RunRecord
 from lcgp_gtsam.execution.replanning import Replan
-from lcgp_gtsam.io.atomic import FolderLock, atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.schema import load_scenario
-from lcgp_gtsam.montecarlo.export import csv_text, json_ready
+from lcgp_gtsam.montecarlo.files import csv_text, json_ready
 
 KIND = "execution"
 SCHEMA_VERSION = 1
