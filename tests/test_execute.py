@@ -312,3 +312,47 @@ def test_plot_of_an_execution_folder(tmp_path, capsys):
     gif = tmp_path / "run.gif"
     assert main(["animate", str(out), "-o", str(gif), "--run", "0", "--hold", "0"]) == 0
     assert gif.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_dask_cluster_gives_the_serial_tables():
+    distributed = pytest.importorskip("dask.distributed")
+    sc = tiny_scenario()
+    serial = execute(sc, safe_plan(), runs=3, seed=4, chunk_runs=1)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        on_dask = execute(
+            sc, safe_plan(), runs=3, seed=4, chunk_runs=1, dask=cluster.scheduler_address
+        )
+    for name in ("runs", "timesteps", "events", "executed"):
+        pd.testing.assert_frame_equal(getattr(serial, name), getattr(on_dask, name))
+
+
+def test_resume_keeps_the_replans_of_finished_runs(tmp_path):
+    sc = tiny_scenario()
+    out = tmp_path / "ex"
+    kw = {"runs": 2, "seed": 1, "chunk_runs": 1, "replan_every": 3, "planner": "lcgp"}
+    first = execute_into(out, sc, safe_plan(), **kw)
+    runs_csv = (out / "runs.csv").read_bytes()
+    (out / SUMMARY).unlink()
+    next((out / CHUNK_DIR).glob("runs-000001-*.npz")).unlink()
+    again = execute_into(out, sc, safe_plan(), resume=True, **kw)
+    assert again.computed_runs == 1
+    assert (out / "runs.csv").read_bytes() == runs_csv
+    cols = ["run", "t", "trigger", "success", "reason"]
+    pd.testing.assert_frame_equal(first.replans[cols], again.replans[cols])
+    assert len(again.replans) == 2
+
+
+@pytest.mark.parametrize(
+    ("trajectories", "problem"),
+    [
+        (np.zeros((4, T, 2)), "expected shape"),
+        (np.full((5, T, 2), np.nan), "NaN"),
+        ("plan.csv", "expected"),
+    ],
+)
+def test_bad_trajectories_are_input_errors(trajectories, problem):
+    with pytest.raises(InputError, match=problem) as err:
+        execute(tiny_scenario(), trajectories)
+    assert err.value.field == "trajectories"
