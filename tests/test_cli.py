@@ -64,6 +64,7 @@ MINIMAL_ARGS = {
     "plan": ["case1", "--out", "x"],
     "check": ["x"],
     "evaluate": ["x"],
+    "execute": ["x", "--out", "y"],
     "plot": ["x"],
     "animate": ["x", "-o", "x.gif"],
     "reproduce": [],

@@ -4,7 +4,9 @@ Trials are grouped into *chunks* of consecutive trial indices (:func:`plan_chunk
 parallel work and of the resumable chunk files. Each executor yields the
 :class:`~lcgp_gtsam.montecarlo.trials.ChunkResult` of every chunk as it finishes; the caller
 stores them by trial index, so the order of completion never affects the output, and because a
-trial's numbers depend only on its seed, neither does the executor.
+trial's numbers depend only on its seed, neither does the executor. Another simulation with
+the same property (the closed-loop execution) passes its own chunk function (``run=``) and
+gets its chunks' results the same way.
 
 Interruption (Ctrl-C): worker processes ignore SIGINT, so only the parent reacts; it cancels
 the chunks that have not started, terminates the workers still running one and shuts the pool
