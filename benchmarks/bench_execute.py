@@ -41,7 +41,7 @@ def machine() -> str:
 
 def load_or_plan(plans: Path, case: int, planner: str) -> tuple[Any, Any]:
     """(scenario, trajectories) of ``caseN-PLANNER`` under ``plans``; planned if missing."""
-    from lcgp_gtsam.model.schema import load_scenario
+    from lcgp_gtsam.model.scenario import load_scenario
     from lcgp_gtsam.planning import plan
 
     d = plans / f"case{case}-{planner}"

@@ -43,8 +43,7 @@ from lcgp_gtsam.execution import ExecutionResult, execute
 from lcgp_gtsam.execution.closed_loop import RunRecord
 from lcgp_gtsam.execution.replanning import Replan
 from lcgp_gtsam.io.csv_table import read_csv_table
-from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.model.schema import load_scenario
+from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.montecarlo.files import csv_text, json_ready
 
 KIND = "execution"
