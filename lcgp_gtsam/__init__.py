@@ -43,8 +43,8 @@ _LAZY = {
     "check_trajectories": "lcgp_gtsam.planning.trajectory_check",
     "evaluate": "lcgp_gtsam.montecarlo.evaluation",
     "EvaluationResult": "lcgp_gtsam.montecarlo.evaluation",
-    "execute": "lcgp_gtsam.execution.api",
-    "ExecutionResult": "lcgp_gtsam.execution.api",
+    "execute": "lcgp_gtsam.execution.runs",
+    "ExecutionResult": "lcgp_gtsam.execution.runs",
     "reproduce": "lcgp_gtsam.report.paper_reproduction",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
@@ -89,7 +89,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.estimation.smoother import smooth_trajectory
     from lcgp_gtsam.estimation.snapshot import localize
-    from lcgp_gtsam.execution.api import ExecutionResult, execute
+    from lcgp_gtsam.execution.runs import ExecutionResult, execute
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise

@@ -199,7 +199,7 @@ def test_resume_after_part_of_the_runs_gives_identical_files(tmp_path):
     for name, data in files.items():
         assert (out / name).read_bytes() == data, name
     summary = json.loads((out / SUMMARY).read_text())
-    assert summary["kind"] == "execution" and summary["schema_version"] == 1
+    assert summary["kind"] == "lcgp-execution" and summary["schema_version"] == 1
     assert summary["settings"]["seed"] == 2 and summary["plan_fingerprint"]
     # other settings are refused, not mixed
     with pytest.raises(InputError, match="different execution"):
@@ -279,7 +279,7 @@ def test_cli_bad_values_get_one_error_line(tmp_path, capsys, extra):
 def test_cli_folders_of_other_kinds(tmp_path, capsys):
     plan = _plan_dir(tmp_path / "plan")
     assert main(["execute", str(tmp_path / "missing"), "--out", str(tmp_path / "o")]) == 2
-    assert "no such plan directory" in capsys.readouterr().err
+    assert "no such folder" in capsys.readouterr().err
     # a plan folder as the output would be overwritten: refused
     assert main(["execute", str(plan), "--out", str(plan)]) == 2
     assert "something other than an execution" in capsys.readouterr().err
@@ -289,7 +289,7 @@ def test_cli_folders_of_other_kinds(tmp_path, capsys):
     # an execution folder is not a plan
     assert main(["execute", str(out), "--out", str(tmp_path / "ex2")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "is an execution folder" in err[0]
+    assert len(err) == 1 and "execution folder" in err[0]
     folder = read_execution(out)
     assert folder.run_ids() == [0, 1]
     assert list(folder.runs.columns[:3]) == ["run", "timesteps", "lc_violating_fraction"]

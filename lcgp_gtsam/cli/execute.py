@@ -103,12 +103,13 @@ def _float(text: str, option: str, *, positive: bool) -> float:
 
 def plan_fingerprint_of(plan_dir: Path, scenario: Any, meta: dict[str, Any]) -> str:
     """plan.json's fingerprint when the folder's files reproduce it, else that of the files."""
-    from lcgp_gtsam.io.plan_dir import TRAJECTORIES, folder_fingerprint, plan_fingerprint
+    from lcgp_gtsam.io.plan_dir import TRAJECTORIES, folder_fingerprint
+    from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 
     stored = meta.get("fingerprint")
     if isinstance(stored, str) and folder_fingerprint(plan_dir, scenario, meta) == stored:
         return stored
-    return plan_fingerprint((plan_dir / TRAJECTORIES).read_bytes(), scenario, None, None)
+    return fingerprint_of_text((plan_dir / TRAJECTORIES).read_bytes(), scenario, None, None)
 
 
 def replan_settings(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
@@ -129,7 +130,8 @@ def replan_settings(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     _execute_args,
 )
 def cmd_execute(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.execution_dir import CHUNK_DIR, execute_into, is_execution_dir
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.execution_dir import CHUNK_DIR, execute_into
     from lcgp_gtsam.io.plan_dir import load_plan_dir
 
     options: dict[str, Any] = {
@@ -149,8 +151,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
             args.replan_on_deviation, "--replan-on-deviation", positive=True
         )
     plan_dir = Path(args.plan_dir)
-    if is_execution_dir(plan_dir):
-        raise InputError(str(plan_dir), "is an execution folder, not a plan directory")
+    folders.require_kind(plan_dir, (folders.PLAN,), "lcgp execute")
     scenario, traj, meta = load_plan_dir(plan_dir)
     if meta.get("success") is False:
         reason = meta.get("reason") or "no reason given"

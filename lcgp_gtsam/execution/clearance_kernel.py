@@ -3,7 +3,7 @@
 A closed-loop run has a few thousand robot steps and a scenario up to a few hundred discs;
 the (segment, disc) distance matrix in numpy is mostly temporary arrays. The loop here keeps
 one running minimum per segment, with the arithmetic of
-:func:`~lcgp_gtsam.execution.measures.obstacle_clearance`'s definition: the distance from the
+:func:`~lcgp_gtsam.execution.run_measures.obstacle_clearance`'s definition: the distance from the
 disc's centre to the segment's closest point (the projection parameter clipped to [0, 1]; a
 segment of zero length is its start point), minus the radius.
 """

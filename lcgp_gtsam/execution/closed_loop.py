@@ -96,7 +96,7 @@ class RunRecord:
     lambda_min: np.ndarray
     trace_inv: np.ndarray
     replans: list[Replan] = field(default_factory=list)
-    #: The run's :class:`~lcgp_gtsam.execution.measures.RunMeasures` once measured.
+    #: The run's :class:`~lcgp_gtsam.execution.run_measures.RunMeasures` once measured.
     measures: Any = field(default=None, repr=False, compare=False)
 
     @property

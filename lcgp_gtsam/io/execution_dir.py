@@ -10,12 +10,12 @@
     OUT/executed.csv     run,robot,t,x,y[,z],est_x,est_y[,est_z],plan_x,plan_y[,plan_z],
                          localized: true track, the team's estimate, the waypoint in force
     OUT/scenario.yaml    the scenario executed (the folder is self-contained)
-    OUT/summary.json     kind "execution", schema version, plan fingerprint, every setting,
+    OUT/summary.json     kind "lcgp-execution", schema version, plan fingerprint, every setting,
                          versions, every figure as mean with its 95% CI over runs
     OUT/chunks/          runs-FIRST-LAST.npz per finished chunk of runs, and manifest.json
 
 Every file is written atomically (temporary name, then rename); summary.json is written last,
-so a folder with a summary.json of kind "execution" is complete. The chunk files make an
+so a folder with a summary.json of kind "lcgp-execution" is complete. The chunk files make an
 interrupted execution resumable: ``--resume`` keeps the runs of chunk files with the same plan
 and settings fingerprints (a manifest of another execution is refused, naming what differs;
 an unreadable chunk is recomputed with a warning) and runs only the missing ones, and since a
@@ -32,21 +32,24 @@ import sys
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from lcgp_gtsam._atomic import FolderLock, atomic_write_bytes, atomic_write_text
 from lcgp_gtsam.errors import InputError
-from lcgp_gtsam.execution import ExecutionResult, execute
-from lcgp_gtsam.execution.closed_loop import RunRecord
-from lcgp_gtsam.execution.replanning import Replan
 from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.evaluation_dir import csv_text
+from lcgp_gtsam.io.provenance import folder_header, provenance
 from lcgp_gtsam.model.scenario import Scenario, load_scenario
-from lcgp_gtsam.montecarlo.files import csv_text, json_ready
+from lcgp_gtsam.montecarlo.files import json_ready
 
-KIND = "execution"
+if TYPE_CHECKING:  # the execution package (and GTSAM) loads only when a folder is written
+    from lcgp_gtsam.execution import ExecutionResult
+    from lcgp_gtsam.execution.closed_loop import RunRecord
+
+KIND = "lcgp-execution"
 SCHEMA_VERSION = 1
 RUNS = "runs.csv"
 TIMESTEPS = "timesteps.csv"
@@ -130,6 +133,9 @@ class ExecutionStore:
         return loaded
 
     def _load(self, path: Path) -> tuple[list[RunRecord] | None, str]:
+        from lcgp_gtsam.execution.closed_loop import RunRecord
+        from lcgp_gtsam.execution.replanning import Replan
+
         try:
             with np.load(path, allow_pickle=False) as data:
                 if str(data["plan_fingerprint"]) != self.plan_fp:
@@ -199,7 +205,14 @@ def write_execution(directory: str | Path, result: ExecutionResult, scenario: Sc
     atomic_write_text(out / REPLANS, csv_text(result.replans))
     atomic_write_text(out / EXECUTED, csv_text(result.executed))
     atomic_write_text(out / SCENARIO, scenario.to_yaml())
-    summary = {"kind": KIND, "schema_version": SCHEMA_VERSION, **result.summary}
+    summary = {
+        **folder_header(KIND, SCHEMA_VERSION),
+        **result.summary,
+        **provenance(
+            inputs={"plan": {"fingerprint": result.summary.get("plan_fingerprint")}},
+            settings=result.summary.get("settings"),
+        ),
+    }
     atomic_write_text(out / SUMMARY, json.dumps(json_ready(summary), indent=2) + "\n")
     return out
 
@@ -214,6 +227,8 @@ def execute_into(
 ) -> ExecutionResult:
     """:func:`~lcgp_gtsam.execution.execute` with its chunk files and tables in ``out_dir``
     (locked while it runs; ``resume`` keeps the runs of an interrupted identical execution)."""
+    from lcgp_gtsam.execution import execute
+
     out = Path(out_dir)
     _check_out(out)
     with FolderLock(out, field="--out"):
@@ -241,7 +256,7 @@ class ExecutionFolder:
 
 
 def is_execution_dir(directory: str | Path) -> bool:
-    """Whether ``directory`` holds a summary.json of kind "execution"."""
+    """Whether ``directory`` holds a summary.json of kind "lcgp-execution"."""
     path = Path(directory) / SUMMARY
     return path.is_file() and _summary_kind(path) == KIND
 

@@ -1,7 +1,7 @@
 """``execute``: closed-loop runs of a plan, serial, multi-process or on Dask, and their tables.
 
 The runs come from :mod:`lcgp_gtsam.execution.closed_loop`, their measures from
-:mod:`lcgp_gtsam.execution.measures`; they run on the Monte Carlo's executors
+:mod:`lcgp_gtsam.execution.run_measures`; they run on the Monte Carlo's executors
 (:mod:`lcgp_gtsam.montecarlo.executors`). Run k's numbers depend only on (seed, k), and the
 tables are assembled in run order, so 1 worker, N workers, Dask and an interrupted-then-resumed
 execution give identical tables (the replans' planning times aside: they are measured).
@@ -34,8 +34,8 @@ from lcgp_gtsam.execution.closed_loop import (
     RunRecord,
     run_chunk,
 )
-from lcgp_gtsam.execution.measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.execution.replanning import ReplanPolicy
+from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario
 from lcgp_gtsam.montecarlo import metrics
@@ -167,14 +167,10 @@ def _check_plan(scenario: Scenario, trajectories: Any) -> np.ndarray:
 
 
 def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
-    """sha256 of trajectories given as an array (no plan folder): their bytes and the
-    scenario's canonical YAML."""
-    h = hashlib.sha256(b"lcgp-execution-trajectories-1\0")
-    a = np.ascontiguousarray(trajectories, dtype=float)
-    h.update(str(a.shape).encode())
-    h.update(a.tobytes())
-    h.update(scenario.to_yaml().encode("utf-8"))
-    return h.hexdigest()
+    """The plan fingerprint of trajectories given as an array (no plan folder, no planner)."""
+    from lcgp_gtsam.model.fingerprint import plan_fingerprint
+
+    return plan_fingerprint(scenario, trajectories)
 
 
 def _estimator_model(scenario: Scenario) -> tuple[RangeModel | None, bool]:
@@ -508,7 +504,7 @@ def assemble(
         name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES
     }
     summary: dict[str, Any] = {
-        "kind": "execution",
+        "kind": "lcgp-execution",
         "scenario": scenario.name,
         "runs": len(records),
         "safe_runs": float(runs["safe"].mean()),
