@@ -298,7 +298,8 @@ def test_plot_bad_inputs_exit_2_with_one_line(plan_dir, tmp_path, capsys):
     empty.mkdir()
     code, _, err = run(["plot", str(empty)], capsys)
     assert code == 2 and one_error_line(err).endswith(
-        "is not a result folder of lcgp (lcgp plot takes a plan, evaluation or localization folder)"
+        "is not a result folder of lcgp (lcgp plot takes a plan, evaluation, localization or "
+        "execution folder)"
     )
     (empty / "trajectories.csv").write_text("robot,t,x,y\n")
     code, _, err = run(["plot", str(empty)], capsys)

@@ -181,9 +181,11 @@ def test_other_kinds_are_refused_in_one_line(kinds, tmp_path, command, capsys):
             argv += ["--format", "csv", "--out", str(tmp_path / "x")]
         code, _, err = run(argv, capsys)
         assert code == 2
-        assert one_error_line(err).endswith(
-            f"is a {name} folder; lcgp {command} takes a plan, evaluation or localization folder"
-        )
+        takes = {
+            "plot": "a plan, evaluation, localization or execution folder",
+            "export": "a plan, evaluation or localization folder",
+        }[command]
+        assert one_error_line(err).endswith(f"is a {name} folder; lcgp {command} takes {takes}")
     assert not (tmp_path / "x").exists()
 
 
