@@ -145,7 +145,7 @@ class _Run:
             blocked = blocked_pairs(self.setup.obstacles, self.x, self.pairs)
         self.ranges = sc.noise.sample(lengths, self.rng, blocked=blocked)
         model = sc.noise if self.setup.range_model is None else self.setup.range_model
-        self.sigmas = np.asarray(model.std(lengths), dtype=float).reshape(-1)
+        self.sigmas = np.asarray(model.factor_sigma(lengths), dtype=float).reshape(-1)
 
     # -- 2. estimate (the GTSAM paths; the batched one is in run_chunk)
     def estimate_gtsam(self, singular: bool) -> None:

@@ -184,7 +184,7 @@ def _estimator_model(scenario: Scenario) -> tuple[RangeModel | None, bool]:
             f"{model.estimate_bias}: estimated range biases are not supported in closed-loop "
             "execution",
         )
-    if model.plain and (model.model, model.sigma) == (noise.model, noise.sigma):
+    if model.plain and (model.model, model.sigma, model.nu) == (noise.model, noise.sigma, noise.nu):
         return None, True
     return model, False
 
