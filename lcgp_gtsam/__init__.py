@@ -10,6 +10,7 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
 - Planning: ``plan``, ``PlanResult``
 - Verification: ``check_trajectories``
 - Monte Carlo: ``evaluate``, ``EvaluationResult``
+- Closed-loop execution: ``execute``, ``ExecutionResult``
 - Reports: ``reproduce``
 - Errors: ``InputError``, ``LCGPError``
 """
@@ -42,6 +43,8 @@ _LAZY = {
     "check_trajectories": "lcgp_gtsam.planning.trajectory_check",
     "evaluate": "lcgp_gtsam.montecarlo.evaluation",
     "EvaluationResult": "lcgp_gtsam.montecarlo.evaluation",
+    "execute": "lcgp_gtsam.execution.runs",
+    "ExecutionResult": "lcgp_gtsam.execution.runs",
     "reproduce": "lcgp_gtsam.report.paper_reproduction",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
@@ -50,6 +53,7 @@ _LAZY = {
 
 __all__ = [
     "EvaluationResult",
+    "ExecutionResult",
     "InputError",
     "LCGPError",
     "LocalizabilityConstraint",
@@ -67,6 +71,7 @@ __all__ = [
     "bundled_scenarios",
     "check_trajectories",
     "evaluate",
+    "execute",
     "fim_gtsam",
     "load_grid",
     "load_scenario",
@@ -84,6 +89,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.estimation.smoother import smooth_trajectory
     from lcgp_gtsam.estimation.snapshot import localize
+    from lcgp_gtsam.execution.runs import ExecutionResult, execute
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise
