@@ -17,7 +17,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lcgp_gtsam"
 
-GROUND = {"errors", "_version", "_jit", "_blas_threads", "_atomic"}
+GROUND = {"errors", "_version", "_jit", "_blas_threads", "_atomic", "_options"}
 LAYERS = {
     "model": 1,
     "estimation": 2,

@@ -37,15 +37,6 @@ from lcgp_gtsam.montecarlo.trial_setup import TrajectoryOptions, TrialSetup
 ESTIMATORS: tuple[str, ...] = ("snapshot", "smoothing", "isam2")
 
 
-def check_estimator(estimator: object) -> str:
-    """``estimator`` if it is one of :data:`ESTIMATORS`, else ``InputError``."""
-    if not isinstance(estimator, str) or estimator not in ESTIMATORS:
-        raise InputError(
-            "estimator", f"unknown estimator {estimator!r} (use {', '.join(ESTIMATORS)})"
-        )
-    return estimator
-
-
 def _steps(setup: TrialSetup, z: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     off = setup.offsets
     return [

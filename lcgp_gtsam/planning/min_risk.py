@@ -26,6 +26,7 @@ from typing import Any
 
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning.budget import Deadline
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.result import PlanResult
 from lcgp_gtsam.planning.risk import RiskSettings
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext, plan_on_roadmap
@@ -58,8 +59,15 @@ def plan_min_risk(
     common: dict[str, Any] = dict(
         order=order, max_orderings=max_orderings, seed=seed, objective=objective
     )
-    reference = plan_on_roadmap(
-        "astar", scenario, context, enforce_lc=False, deadline=deadline, search="sipp", **common
+    reference = plan_on_roadmap(  # plain A* holds no anchor
+        "astar",
+        scenario,
+        context,
+        enforce_lc=False,
+        deadline=deadline,
+        search="sipp",
+        anchor_release=0,
+        **common,
     )
     ref_ad = float(reference.path_lengths().mean()) if reference.success else None
     limit = math.inf if distance_budget is None or ref_ad is None else distance_budget * ref_ad
@@ -138,11 +146,18 @@ def plan_min_risk(
         return replace(best, timing=timing, info={**best.info, "min_risk": info})
     fallback = last if last is not None else reference
     why = attempts[-1]["reason"] if attempts else "no delta could be tried"
+    if stop == "time limit":
+        cause = FailureCause.TIME_LIMIT
+    elif not fallback.success and fallback.cause is not None:
+        cause = fallback.cause  # the last attempt failed: why it did
+    else:
+        cause = FailureCause.DISTANCE_BUDGET  # it planned, over the budget
     return replace(
         fallback,
         planner=name,
         success=False,
         reason=f"no risk delta met within the distance budget: {why}",
+        cause=cause,
         timing=timing,
         info={**fallback.info, "min_risk": info},
     )
