@@ -102,5 +102,6 @@ def require_kind(path: str | Path, accepted: Sequence[str], command: str) -> str
     if kind is None:
         raise InputError(str(d), f"is not a result folder of lcgp ({takes})")
     if kind not in accepted:
-        raise InputError(str(d), f"is a {kind} folder; {takes}")
+        article = "an" if kind[0] in "aeiou" else "a"
+        raise InputError(str(d), f"is {article} {kind} folder; {takes}")
     return kind
