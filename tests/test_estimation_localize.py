@@ -191,7 +191,7 @@ def test_iteration_cap_is_max_iterations_status():
 
 
 def test_status_codes_round_trip_and_texts():
-    texts = ["converged", "max_iterations", "unlocalizable", "failed"]
+    texts = ["converged", "max_iterations", "unlocalizable", "failed", "ambiguous", "inconsistent"]
     assert [s.value for s in LocalizationStatus] == texts
     for code, status in enumerate(LocalizationStatus):
         assert status.code == code and LocalizationStatus.from_code(code) is status
@@ -199,7 +199,8 @@ def test_status_codes_round_trip_and_texts():
         ["failed", "converged"],
         ["max_iterations", "unlocalizable"],
     ]
-    assert sorted(LocalizationStatus.localized_codes().tolist()) == [0, 1]
+    # the existing codes keep their meaning; ambiguous and inconsistent estimates exist
+    assert sorted(LocalizationStatus.localized_codes().tolist()) == [0, 1, 4, 5]
     with pytest.raises(InputError, match="status"):
         LocalizationStatus.from_code(7)
 

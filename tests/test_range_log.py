@@ -204,7 +204,7 @@ def test_snapshot_estimates_are_the_timestep_solves(scn, traj):
     est = res.estimates
     assert list(est.columns) == [
         "robot", "t", "time", "x", "y", "status", "std_x", "std_y", "cov_xy",
-        "true_x", "true_y", "error", "crlb",
+        "true_x", "true_y", "error", "crlb", "alt_x", "alt_y", "nees",
     ]  # fmt: skip
     assert len(est) == 7 * T
     for t in (0, 7, 19):

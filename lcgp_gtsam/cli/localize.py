@@ -103,7 +103,19 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
         help="LM start: previous (default: the previous timestep's estimate), starts (the "
         "scenario starts) or a trajectory CSV robot,t,x,y[,z]",
     )
-    p.add_argument("--robust", choices=["none", "huber", "cauchy", "tukey"], default=None)
+    p.add_argument(
+        "--robust",
+        choices=["none", "huber", "cauchy", "tukey", "gnc"],
+        default=None,
+        help="robust kernel of the range factors, or gnc: graduated non-convexity from several "
+        "hypotheses (snapshot only; the recommended robust snapshot choice)",
+    )
+    p.add_argument(
+        "--gnc-loss",
+        choices=["tls", "gm"],
+        default="tls",
+        help="--robust gnc: truncated least squares (default) or Geman-McClure",
+    )
     p.add_argument(
         "--robust-k", type=float, default=None, help="kernel constant in sigmas (default: 95%%)"
     )
@@ -130,8 +142,10 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
 def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
     model = scenario.range_model
     changes: dict[str, Any] = {}
-    if args.robust is not None:
+    if args.robust is not None and args.robust != "gnc":
         changes["robust"] = args.robust
+    elif args.robust == "gnc":
+        changes["robust"] = "none"
     if args.robust_k is not None:
         changes["robust_k"] = _finite(args.robust_k, "--robust-k", positive=True)
     if args.bias is not None:
@@ -207,6 +221,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         odometry_heading_sigma=heading_sigma,
         truth=truth,
         progress=args.progress,
+        snapshot_method="gnc" if args.robust == "gnc" else "lm",
+        gnc_loss=args.gnc_loss,
     )
     summary = {
         "kind": LOCALIZE_KIND,
@@ -238,6 +254,13 @@ def cmd_localize(args: argparse.Namespace) -> int:
             f"  RMS error {s['rmse_m']:.3f} m, {s['crlb_kind']} CRLB {s['crlb_rms_m']:.3f} m "
             f"(ratio {s['rmse_over_crlb']:.2f}) over {s['errors_compared']} positions"
         )
+        if "nees" in s and s["nees"]["n"]:
+            ne = s["nees"]
+            print(
+                f"  NEES / d {ne['over_d']:.2f} (95% CI {ne['ci95_low'] / ne['d']:.2f}-"
+                f"{ne['ci95_high'] / ne['d']:.2f}; consistent: 1), {100 * ne['inside_95']:.0f}% "
+                f"inside the 95% chi-square bounds"
+            )
         if "crlb_snapshot_rms_m" in s:
             print(
                 f"  snapshot CRLB {s['crlb_snapshot_rms_m']:.3f} m "

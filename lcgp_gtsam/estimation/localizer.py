@@ -58,14 +58,23 @@ class LocalizationStatus(StrEnum):
     """Outcome of one MAP solve; its text is what the evaluation files store.
 
     Result arrays store the small integer :attr:`code` (the position in this definition:
-    converged 0, max_iterations 1, unlocalizable 2, failed 3); :meth:`from_code` and
-    :meth:`decode` turn codes back into statuses.
+    converged 0, max_iterations 1, unlocalizable 2, failed 3, ambiguous 4, inconsistent 5);
+    :meth:`from_code` and :meth:`decode` turn codes back into statuses.
+
+    ``ambiguous`` and ``inconsistent`` are given by the snapshot assessment
+    (:func:`lcgp_gtsam.estimation.robust_snapshot.solve_snapshot`): both carry estimates, but
+    neither is to be trusted like a ``converged`` one.
     """
 
-    CONVERGED = "converged"  # LM stopped on its error tolerances
+    CONVERGED = "converged"  # LM stopped on its error tolerances (and the estimate passed)
     MAX_ITERATIONS = "max_iterations"  # LM used every allowed iteration
     UNLOCALIZABLE = "unlocalizable"  # singular FIM / indeterminant linear system: no unique MAP
     FAILED = "failed"  # GTSAM raised another error or returned non-finite values
+    #: another hypothesis fits the ranges within the chi-square gap (or an undetectable range
+    #: outlier would move the robot freely): the data cannot tell where the robot is
+    AMBIGUOUS = "ambiguous"
+    #: the chi-square test of the (inlier) range residuals rejects the estimate
+    INCONSISTENT = "inconsistent"
 
     @property
     def code(self) -> int:
@@ -75,7 +84,7 @@ class LocalizationStatus(StrEnum):
     @property
     def localized(self) -> bool:
         """Whether a solve with this status produced estimates."""
-        return self in (LocalizationStatus.CONVERGED, LocalizationStatus.MAX_ITERATIONS)
+        return self in _LOCALIZED
 
     @classmethod
     def from_code(cls, code: int) -> LocalizationStatus:
@@ -99,6 +108,14 @@ class LocalizationStatus(StrEnum):
         return np.array([s.code for s in _BY_CODE if s.localized], dtype=np.int8)
 
 
+_LOCALIZED = frozenset(
+    {
+        LocalizationStatus.CONVERGED,
+        LocalizationStatus.MAX_ITERATIONS,
+        LocalizationStatus.AMBIGUOUS,
+        LocalizationStatus.INCONSISTENT,
+    }
+)
 _BY_CODE: tuple[LocalizationStatus, ...] = tuple(LocalizationStatus)
 _CODE_OF: dict[LocalizationStatus, int] = {s: i for i, s in enumerate(_BY_CODE)}
 _TEXTS = np.array([s.value for s in _BY_CODE], dtype=object)
@@ -516,6 +533,10 @@ class Localizer:
         except RuntimeError:  # singular information: no marginal exists
             cov[self._nonanchors] = np.nan
         return cov
+
+    def read(self, values: gtsam.Values) -> np.ndarray:
+        """(n, d) positions of the robots in ``values`` of this graph (anchors as known)."""
+        return self._read(values)
 
     def _read(self, values: gtsam.Values) -> np.ndarray:
         """(n, d) positions of the robots in ``values``, anchors at their known positions.

@@ -44,20 +44,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import partial
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.consistency import nees, nees_summary
 from lcgp_gtsam.estimation.fim import fim_numpy
-from lcgp_gtsam.estimation.localizer import (
-    LMSettings,
-    LocalizationResult,
-    LocalizationStatus,
-    Localizer,
-)
+from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus
+from lcgp_gtsam.estimation.robust_snapshot import GNC_LOSSES, SNAPSHOT_METHODS, solve_snapshot
 from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
@@ -85,15 +81,7 @@ CRLB_KINDS: dict[str, str] = {
 }
 #: Smallest range (m) a log-normal sigma is scaled by (a zero range would give sigma 0).
 MIN_LOGNORMAL_RANGE = 1.0e-3
-#: A robot whose coordinates have more than this weight in the information's null space is
-#: not determined by the timestep's ranges.
-NULL_SPACE_TOLERANCE = 1.0e-6
 _ANCHOR = "anchor"
-#: Robust kernels whose influence falls back to zero: started from the Huber estimate.
-REDESCENDING = ("cauchy", "tukey")
-#: A timestep's solve whose 2 * final error exceeds this chi-square quantile is tried again
-#: from a multilateration start.
-CONSISTENCY_LEVEL = 0.999
 
 
 @dataclass
@@ -115,6 +103,10 @@ class LogLocalization:
     covariances: np.ndarray | None = None
     biases: np.ndarray | None = None
     truth: np.ndarray | None = field(default=None, repr=False)
+    #: (T, n, d) the alternative position of each ``ambiguous`` estimate (NaN where none).
+    alternatives: np.ndarray | None = None
+    #: (T, n) e^T P^-1 e of each estimate against ``truth`` (NaN without covariance or truth).
+    nees: np.ndarray | None = None
 
 
 def _sigmas(step_sigmas: np.ndarray, ranges: np.ndarray, model: RangeModel) -> np.ndarray:
@@ -124,61 +116,6 @@ def _sigmas(step_sigmas: np.ndarray, ranges: np.ndarray, model: RangeModel) -> n
     else:
         own = model.sigma * np.maximum(ranges, MIN_LOGNORMAL_RANGE)
     return np.where(np.isfinite(step_sigmas), step_sigmas, own)
-
-
-def _information(
-    positions: np.ndarray, anchors: np.ndarray, pairs: np.ndarray, sigmas: np.ndarray
-) -> np.ndarray:
-    """(d m, d m) range information of the non-anchors at ``positions`` for these pairs."""
-    n, d = positions.shape
-    na = np.flatnonzero(~anchors)
-    col = np.full(n, -1)
-    col[na] = np.arange(na.size)
-    info = np.zeros((na.size * d, na.size * d))
-    if pairs.shape[0] == 0 or na.size == 0:
-        return info
-    diff = positions[pairs[:, 0]] - positions[pairs[:, 1]]
-    dist = np.linalg.norm(diff, axis=1)
-    unit = np.where(dist[:, None] > 0, diff / np.where(dist > 0, dist, 1.0)[:, None], 0.0)
-    w = 1.0 / sigmas**2
-    outer = w[:, None, None] * unit[:, :, None] * unit[:, None, :]
-    blocks = np.zeros((na.size, na.size, d, d))
-    ci, cj = col[pairs[:, 0]], col[pairs[:, 1]]
-    for a, b, sign in ((ci, ci, 1.0), (cj, cj, 1.0), (ci, cj, -1.0), (cj, ci, -1.0)):
-        keep = (a >= 0) & (b >= 0)
-        np.add.at(blocks, (a[keep], b[keep]), sign * outer[keep])
-    return blocks.transpose(0, 2, 1, 3).reshape(na.size * d, na.size * d)
-
-
-def _undetermined(info: np.ndarray, d: int) -> np.ndarray:
-    """(m,) whether each non-anchor touches the null space of ``info`` (m d square)."""
-    m = info.shape[0] // d
-    if m == 0:
-        return np.zeros(0, dtype=bool)
-    lam, vec = np.linalg.eigh(info)
-    null = lam <= SINGULAR_RTOL * max(1.0, float(lam[-1]))
-    if not null.any():
-        return np.zeros(m, dtype=bool)
-    weight = (vec[:, null] ** 2).sum(axis=1).reshape(m, d).sum(axis=1)
-    return weight > NULL_SPACE_TOLERANCE
-
-
-def _restricted_covariance(info: np.ndarray, keep: np.ndarray, d: int) -> np.ndarray:
-    """(m, d, d) covariances of the kept non-anchors from the information restricted to them
-    (NaN for the others or when it is singular)."""
-    m = keep.shape[0]
-    out = np.full((m, d, d), np.nan)
-    idx = np.flatnonzero(keep)
-    if idx.size == 0:
-        return out
-    cols = (idx[:, None] * d + np.arange(d)[None, :]).reshape(-1)
-    try:
-        inv = np.linalg.inv(info[np.ix_(cols, cols)])
-    except np.linalg.LinAlgError:
-        return out
-    for k, i in enumerate(idx.tolist()):
-        out[i] = inv[k * d : (k + 1) * d, k * d : (k + 1) * d]
-    return out
 
 
 def _init_trajectory(
@@ -201,97 +138,6 @@ def _init_trajectory(
     return arr
 
 
-def _multilaterate(
-    anchors: np.ndarray, start: np.ndarray, pairs: np.ndarray, ranges: np.ndarray
-) -> np.ndarray:
-    """A start from the ranges alone: robots placed one by one (most placed neighbours first)
-    by linear least-squares multilateration from d + 1 or more placed neighbours, or, from
-    exactly d, the circle intersection nearer ``start``; robots that cannot be placed keep
-    ``start``. Repeated ranges of a pair are averaged."""
-    n, d = start.shape
-    pos = start.copy()
-    placed = anchors.copy()
-    if pairs.shape[0] == 0:
-        return pos
-    key = np.minimum(pairs[:, 0], pairs[:, 1]) * n + np.maximum(pairs[:, 0], pairs[:, 1])
-    uniq, inv = np.unique(key, return_inverse=True)
-    mean = np.bincount(inv, weights=ranges) / np.bincount(inv)
-    dist = np.full((n, n), np.nan)
-    dist[uniq // n, uniq % n] = mean
-    dist[uniq % n, uniq // n] = mean
-    while not placed.all():
-        known = np.isfinite(dist) & placed[None, :]
-        count = np.where(placed, -1, known.sum(axis=1))
-        i = int(np.argmax(count))
-        if count[i] < d:
-            break
-        nb = np.flatnonzero(known[i])
-        p, r = pos[nb], dist[i, nb]
-        if nb.size > d:
-            a = 2.0 * (p[1:] - p[0])
-            rhs = r[0] ** 2 - r[1:] ** 2 + (p[1:] ** 2).sum(axis=1) - (p[0] ** 2).sum()
-            x, *_ = np.linalg.lstsq(a, rhs, rcond=None)
-        elif d == 2:
-            x = _circle_intersection(p[0], p[1], r[0], r[1], start[i])
-        else:
-            break
-        if np.all(np.isfinite(x)):
-            pos[i] = x
-        placed[i] = True
-    return pos
-
-
-def _circle_intersection(
-    c0: np.ndarray, c1: np.ndarray, r0: float, r1: float, near: np.ndarray
-) -> np.ndarray:
-    """The intersection of two circles nearer ``near`` (the closest point when they miss)."""
-    base = c1 - c0
-    gap = float(np.linalg.norm(base))
-    if gap == 0:
-        return near.copy()
-    u = base / gap
-    along = (gap**2 + r0**2 - r1**2) / (2 * gap)
-    half = math.sqrt(max(r0**2 - along**2, 0.0))
-    mid = c0 + along * u
-    perp = np.array([-u[1], u[0]])
-    a, b = mid + half * perp, mid - half * perp
-    return a if np.linalg.norm(a - near) <= np.linalg.norm(b - near) else b
-
-
-def _solve_chain(locs: list[Localizer], z: np.ndarray, start: np.ndarray) -> LocalizationResult:
-    """Solve with the first localizer from ``start``, then each next one from the estimate."""
-    res = locs[0].solve(z, start)
-    for loc in locs[1:]:
-        if res.localized:
-            res = loc.solve(z, res.estimates)
-    return res
-
-
-def _consistent(res: LocalizationResult, ranges: int, unknowns: int) -> bool:
-    """Whether the final error passes the chi-square test at :data:`CONSISTENCY_LEVEL`."""
-    from scipy.stats import chi2
-
-    dof = max(ranges - unknowns, 1)
-    return 2.0 * res.final_error <= float(chi2.ppf(CONSISTENCY_LEVEL, dof))
-
-
-def _best_solve(
-    locs: list[Localizer], z: np.ndarray, start: np.ndarray, fallback: Callable[[], np.ndarray]
-) -> LocalizationResult:
-    """The solve from ``start``; only when it fails or its error is inconsistent with the
-    noise, also the solve from ``fallback()``, keeping the one of least final error (a start
-    near the previous estimate is kept otherwise: it settles the flip ambiguities that the
-    ranges alone leave)."""
-    res = _solve_chain(locs, z, start)
-    unknowns = locs[-1].nonanchors.size * locs[-1].dimension
-    if res.localized and _consistent(res, locs[-1].num_pairs, unknowns):
-        return res
-    other = _solve_chain(locs, z, fallback())
-    if other.localized and (not res.localized or other.final_error < res.final_error):
-        return other
-    return res
-
-
 def _snapshot(
     scenario: Scenario,
     log: RangeLog,
@@ -300,7 +146,11 @@ def _snapshot(
     lm: LMSettings | None,
     marginals: bool,
     progress: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, dict[str, int]]:
+    method: str = "lm",
+    loss: str = "tls",
+) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, dict[str, int], np.ndarray
+]:
     from tqdm.auto import tqdm
 
     anc = scenario.anchors
@@ -308,13 +158,12 @@ def _snapshot(
     T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
     given = _init_trajectory(scenario, log, init)
     positions = np.full((T, n, d), np.nan)
+    alternatives = np.full((T, n, d), np.nan)
     status = np.full((T, n), LocalizationStatus.UNLOCALIZABLE.value, dtype=object)
     status[:, anc] = _ANCHOR
     cov = np.full((T, n, d, d), np.nan) if marginals else None
     biases = np.full((T, n), np.nan) if model.estimate_bias != "none" else None
     solves = dict.fromkeys((s.value for s in LocalizationStatus), 0)
-    # a redescending kernel (Cauchy, Tukey) is started from the Huber estimate
-    staged = [replace(model, robust="huber", robust_k=None)] if model.robust in REDESCENDING else []
     last = scenario.starts.copy()
     for k in tqdm(range(T), desc="localize", disable=not progress, leave=False):
         pairs, z, step_sig = log.steps[k]
@@ -327,31 +176,22 @@ def _snapshot(
         else:
             start = scenario.starts.copy()
         start[anc] = apos
-        locs = [Localizer(anc, apos, pairs, sig, lm=lm, range_model=m) for m in [*staged, model]]
-        fallback = partial(_multilaterate, anc, start, pairs, z - model.bias)
-        res = _best_solve(locs, z, start, fallback)
-        solves[res.status.value] += 1
+        res = solve_snapshot(
+            anc, apos, pairs, z, sig, start, method=method, loss=loss, range_model=model, lm=lm
+        )
+        solves[res.solve_status.value] += 1
         positions[k, anc] = apos
-        if not res.localized:
-            status[k, na] = res.status.value
-            continue
-        est = res.estimates
-        info = _information(est, anc, pairs, sig)
-        lost = _undetermined(info, d)
-        ok = na[~lost]
-        positions[k, ok] = est[ok]
-        status[k, ok] = res.status.value
-        status[k, na[lost]] = LocalizationStatus.UNLOCALIZABLE.value
-        last[ok] = est[ok]
+        ok = na[np.isfinite(res.estimates[na, 0])]
+        positions[k, ok] = res.estimates[ok]
+        status[k, na] = [str(s) for s in res.status[na]]
+        alternatives[k] = res.alternatives
+        last[ok] = res.estimates[ok]
         last[anc] = apos
         if biases is not None and res.biases is not None:
             biases[k] = res.biases
         if cov is not None:
-            if lost.any() or biases is not None:
-                cov[k, na] = _restricted_covariance(info, ~lost, d)
-            else:
-                cov[k] = locs[-1].covariances(z, est)
-    return positions, status, cov, biases, solves
+            cov[k, na] = res.covariances[na]
+    return positions, status, cov, biases, solves, alternatives
 
 
 def _smoothed(
@@ -541,6 +381,8 @@ def localize_log(
     marginals: bool = True,
     lm: LMSettings | None = None,
     progress: bool = False,
+    snapshot_method: str = "lm",
+    gnc_loss: str = "tls",
 ) -> LogLocalization:
     """Localize the team of ``scenario`` from a range log (module docstring).
 
@@ -553,6 +395,10 @@ def localize_log(
     marginal std/cov columns. ``truth`` is only compared with, never used to estimate.
     ``odometry_form``: "world" or "unicycle" for an odometry array (a frame's columns say
     which it is); ``odometry_heading_sigma``: the unicycle heading change's sigma (rad/step).
+    ``snapshot_method``: how the snapshot estimator solves each timestep
+    (:func:`~lcgp_gtsam.estimation.robust_snapshot.solve_snapshot`): ``"lm"`` (the range
+    model's kernel) or ``"gnc"`` (graduated non-convexity with ``gnc_loss`` ``"tls"`` or
+    ``"gm"``; the range model's kernel is then not used).
     """
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
@@ -563,6 +409,15 @@ def localize_log(
     model = scenario.range_model if range_model is None else range_model
     if not isinstance(model, RangeModel):
         raise InputError("range_model", "expected a RangeModel or None")
+    if snapshot_method not in SNAPSHOT_METHODS:
+        raise InputError(
+            "snapshot_method",
+            f"unknown method {snapshot_method!r} (use {' or '.join(SNAPSHOT_METHODS)})",
+        )
+    if gnc_loss not in GNC_LOSSES:
+        raise InputError("gnc_loss", f"unknown loss {gnc_loss!r} (use {' or '.join(GNC_LOSSES)})")
+    if snapshot_method == "gnc" and estimator != "snapshot":
+        raise InputError("snapshot_method", "gnc solves snapshots (use --estimator snapshot)")
     log = parse_range_log(scenario, ranges, anchors)
     if isinstance(init, str) and init not in INIT_MODES:
         raise InputError("init", f"unknown mode {init!r} (use starts, previous or a trajectory)")
@@ -575,8 +430,8 @@ def localize_log(
     if estimator == "snapshot":
         if odometry is not None:
             raise InputError("odometry", "the snapshot estimator uses no odometry (use smoothing)")
-        positions, status, cov, biases, solves = _snapshot(
-            scenario, log, model, init, lm, marginals, progress
+        positions, status, cov, biases, solves, alternatives = _snapshot(
+            scenario, log, model, init, lm, marginals, progress, snapshot_method, gnc_loss
         )
     else:
         form = odometry_form_of(odometry, odometry_form)
@@ -593,6 +448,7 @@ def localize_log(
             form,
             odometry_heading_sigma,
         )
+        alternatives = np.full_like(positions, np.nan)
     unicycle = odometry is not None and odometry_form_of(odometry, odometry_form) == "unicycle"
     crlb_rows = crlb_trace = None
     if true_pos is not None:
@@ -604,7 +460,18 @@ def localize_log(
                 scenario, true_pos, model, estimator, odo, odometry_sigma
             )
     frame = estimates_frame(scenario, log.times, positions, status, cov, true_pos, crlb_rows)
+    for k in range(scenario.dimension):
+        frame[f"alt_{'xyz'[k]}"] = alternatives[:, :, k].T.ravel()
     summary = _summary(scenario, log, model, estimator, status, positions, solves, biases)
+    summary["snapshot_method"] = snapshot_method if estimator == "snapshot" else None
+    if snapshot_method == "gnc" and estimator == "snapshot":
+        summary["gnc_loss"] = gnc_loss
+    values = None
+    if true_pos is not None:
+        values = _nees(scenario, positions, true_pos, cov)
+        if cov is not None:
+            frame["nees"] = values.T.ravel()
+            summary["nees"] = _nees_report(scenario, values)
     if true_pos is not None and crlb_trace is not None:
         summary.update(_accuracy(scenario, positions, true_pos, crlb_trace))
         summary["crlb_kind"] = "snapshot" if unicycle else CRLB_KINDS[estimator]
@@ -612,7 +479,33 @@ def localize_log(
             snap = _accuracy(scenario, positions, true_pos, snapshot_trace)
             summary["crlb_snapshot_rms_m"] = snap["crlb_rms_m"]
             summary["rmse_over_snapshot_crlb"] = snap["rmse_over_crlb"]
-    return LogLocalization(frame, summary, log.times, positions, status, cov, biases, true_pos)
+    return LogLocalization(
+        frame, summary, log.times, positions, status, cov, biases, true_pos, alternatives, values
+    )
+
+
+def _nees(
+    scenario: Scenario, positions: np.ndarray, truth: np.ndarray, cov: np.ndarray | None
+) -> np.ndarray:
+    """(T, n) NEES of every non-anchor estimate (NaN for anchors and without covariance)."""
+    out = np.full(positions.shape[:2], np.nan)
+    if cov is None:
+        return out
+    na = ~scenario.anchors
+    out[:, na] = nees(positions[:, na] - truth[:, na], cov[:, na])
+    return out
+
+
+def _nees_report(scenario: Scenario, values: np.ndarray) -> dict[str, Any]:
+    """The NEES summary overall, per timestep (mean / d) and per status."""
+    d = scenario.dimension
+    na = ~scenario.anchors
+    v = values[:, na]
+    report = nees_summary(v, d)
+    with np.errstate(invalid="ignore"):
+        per_t = [float(np.nanmean(row)) / d if np.isfinite(row).any() else None for row in v]
+    report["per_timestep_over_d"] = per_t
+    return report
 
 
 def _summary(
