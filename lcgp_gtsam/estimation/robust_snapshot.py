@@ -104,6 +104,8 @@ CURVATURE_SIGMAS = 3.0
 FLAT_FRACTION = 0.5
 #: Largest factor a covariance axis is inflated by where the cost rises slower than quadratic.
 MAX_INFLATION = 100.0
+#: GNC runs per round of starts at most (the basins of least least-squares cost).
+MAX_GNC_BASINS = 6
 #: Timesteps with more ranges start from multilateration with all of them only.
 MAX_LEAVE_ONE_OUT = 64
 #: Robust kernels whose influence falls back to zero: started from the Huber estimate.
@@ -465,9 +467,11 @@ def _solved(
     prob: _Problem, starts: list[np.ndarray], known: list[_Hypothesis], tol: float
 ) -> list[_Hypothesis]:
     """``known`` and the hypotheses of the descents from ``starts`` into basins not seen
-    before (two estimates closer than ``tol`` everywhere are one: the earlier is kept)."""
+    before (two estimates closer than ``tol`` everywhere are one: the earlier is kept). With
+    GNC only the first start's basin and the :data:`MAX_GNC_BASINS` - 1 others of least
+    least-squares cost are solved further."""
     basins: list[np.ndarray] = [h.result.estimates for h in known]
-    out = list(known)
+    found: list[tuple[LocalizationResult, np.ndarray]] = []
     for s in starts:
         res = prob.descend(s)
         if res is None:
@@ -475,6 +479,12 @@ def _solved(
         if any(np.max(np.abs(res.estimates - b)) <= tol for b in basins):
             continue
         basins.append(res.estimates)
+        found.append((res, s))
+    if prob.method == "gnc" and len(found) > MAX_GNC_BASINS:
+        rest = sorted(found[1:], key=lambda f: f[0].final_error)
+        found = [found[0], *rest[: MAX_GNC_BASINS - 1]]
+    out = list(known)
+    for res, s in found:
         h = prob.hypothesis(res, s)
         if h is None:
             continue
@@ -562,9 +572,9 @@ def _inflate_flat_axes(
     the quadratic model: moving the robot ``CURVATURE_SIGMAS`` sigmas out along the axis (the
     others following as the joint Gaussian says) should raise the cost by
     ``CURVATURE_SIGMAS^2 / 2``; if it rises by less than half of that, the variance of that
-    axis is scaled by the ratio (at most :data:`MAX_INFLATION`). Range-only costs are flatter than quadratic
-    along the weak direction of nearly collinear neighbours, where the linearization is
-    overconfident."""
+    axis is scaled by the ratio (at most :data:`MAX_INFLATION`). Range-only costs are flatter
+    than quadratic along the weak direction of nearly collinear neighbours, where the
+    linearization is overconfident."""
     anc = prob.anchors
     na = np.flatnonzero(~anc)
     d = est.shape[1]
