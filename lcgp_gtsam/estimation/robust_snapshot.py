@@ -6,8 +6,9 @@ neighbours are nearly collinear, and on a network with little redundancy one ran
 pull it there; so the estimate is solved from several hypotheses:
 
 - the prediction (the caller's start, e.g. the previous timestep's estimate);
-- multilateration from all the ranges and, with ``method="gnc"``, from the ranges less one
-  (each range left out once), so that a start exists that no single outlier has touched;
+- multilateration from all the ranges and from the ranges less one (each range left out
+  once; with ``method="gnc"`` and few ranges also each two), so that a start exists that no
+  single (or pair of) outlier(s) has touched;
 - the mirror image of every robot whose inlier neighbours are exactly d or nearly collinear
   (coplanar in 3-D), reflected in their line (plane), from the best estimate of the above.
 
@@ -25,7 +26,8 @@ Each hypothesis is solved by ``method``:
 The best hypothesis is the one of least cost among those whose inlier residuals pass the
 chi-square test (``sum r_k^2 <= chi2_{dof}(CONSISTENCY_LEVEL)``, dof = inliers - unknowns);
 when several are within the ambiguity gap ``chi2_d(AMBIGUITY_LEVEL)`` (in ``2 * cost``) of the
-least cost, the one nearest the prediction is kept. Each non-anchor gets a status:
+least cost, the one that keeps the most ranges, then the one nearest the prediction, is kept.
+Each non-anchor gets a status:
 
 - ``unlocalizable``: its coordinates touch the null space of the inlier information;
 - ``inconsistent``: no hypothesis passes the chi-square test;
@@ -33,7 +35,9 @@ least cost, the one nearest the prediction is kept. Each non-anchor gets a statu
   marginal covariance (the alternative position is reported, and the covariance grows by the
   spread of the alternatives, weighted by ``exp(-cost difference)``), or, when outliers are expected
   (``method="gnc"`` or a robust kernel), one of its inlier ranges is critical: without it the
-  robot would be undetermined, so an outlier on it could not be detected;
+  robot would be undetermined, so an outlier on it could not be detected; a robot that the
+  ranges not touching ambiguous robots leave undetermined (or, when outliers are expected,
+  one of those ranges is critical for) is ambiguous too;
 - ``max_iterations`` / ``converged``: otherwise, by how the final LM solve ended.
 
 Covariances are the marginals (``gtsam.Marginals``) of the inlier graph at the estimate, so a
@@ -44,6 +48,7 @@ undetermined, the others' covariances invert the information restricted to them.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
@@ -104,7 +109,10 @@ CURVATURE_SIGMAS = 3.0
 FLAT_FRACTION = 0.5
 #: Largest factor a covariance axis is inflated by where the cost rises slower than quadratic.
 MAX_INFLATION = 100.0
-#: GNC runs per round of starts at most (the basins of least least-squares cost).
+#: GNC timesteps with at most this many ranges also start from the ranges less each two.
+MAX_LEAVE_TWO_OUT = 16
+#: GNC runs per round of starts at most (from the first start and the consensus estimates of
+#: least robust cost).
 MAX_GNC_BASINS = 6
 #: Timesteps with more ranges start from multilateration with all of them only.
 MAX_LEAVE_ONE_OUT = 64
@@ -276,6 +284,34 @@ class _Problem:
         inliers = np.ones(self.k, dtype=bool)
         return self._hypothesis(res, inliers, float(res.final_error), r)
 
+    def consensus(self, start: np.ndarray) -> _Hypothesis | None:
+        """The ranges that fit ``start`` (whitened cost below the threshold) solved by LM from
+        it, the inliers of the result once more: a hypothesis no range rejected at the start
+        can pull (the outliers a multilateration start left out stay out)."""
+        inliers = 0.5 * self.residuals(start, None) ** 2 <= self.threshold
+        res: LocalizationResult | None = None
+        for _ in range(2):
+            if not inliers.any():
+                return None
+            res = self.inlier_localizer(inliers).solve(self.z[inliers], start)
+            if not res.localized:
+                self.failure = res.status
+                return None
+            r = self.residuals(res.estimates, res.biases)
+            again = 0.5 * r * r <= self.threshold
+            if np.array_equal(again, inliers):
+                break
+            inliers, start = again, res.estimates
+        assert res is not None
+        r = self.residuals(res.estimates, res.biases)
+        inliers = 0.5 * r * r <= self.threshold
+        cost = float(np.minimum(0.5 * r * r, self.threshold).sum())
+        return self._hypothesis(res, inliers, cost, r)
+
+    def hypothesis_gnc(self, start: np.ndarray) -> _Hypothesis | None:
+        """GNC from ``start`` (see the module docstring)."""
+        return self._solve_gnc(start)
+
     def _solve_gnc(self, start: np.ndarray) -> _Hypothesis | None:
         graph = self.full.graph(self.z)
         values = self.full.start_values(start)
@@ -341,13 +377,18 @@ def _mirror_starts(prob: _Problem, hyp: _Hypothesis) -> list[np.ndarray]:
 
 
 def _subset_starts(prob: _Problem, prediction: np.ndarray, z: np.ndarray) -> list[np.ndarray]:
-    """Multilateration from all ranges and from the ranges less each one."""
+    """Multilateration from all ranges, from the ranges less each one and (GNC, few ranges)
+    less each two."""
     starts = [multilaterate(prob.anchors, prediction, prob.pairs, z)]
+    left_out: list[tuple[int, ...]] = []
     if prob.k <= MAX_LEAVE_ONE_OUT:
-        for k in range(prob.k):
-            keep = np.ones(prob.k, dtype=bool)
-            keep[k] = False
-            starts.append(multilaterate(prob.anchors, prediction, prob.pairs[keep], z[keep]))
+        left_out += [(k,) for k in range(prob.k)]
+    if prob.method == "gnc" and prob.k <= MAX_LEAVE_TWO_OUT:
+        left_out += list(itertools.combinations(range(prob.k), 2))
+    for out in left_out:
+        keep = np.ones(prob.k, dtype=bool)
+        keep[list(out)] = False
+        starts.append(multilaterate(prob.anchors, prediction, prob.pairs[keep], z[keep]))
     return starts
 
 
@@ -466,12 +507,32 @@ def solve_snapshot(
 def _solved(
     prob: _Problem, starts: list[np.ndarray], known: list[_Hypothesis], tol: float
 ) -> list[_Hypothesis]:
-    """``known`` and the hypotheses of the descents from ``starts`` into basins not seen
-    before (two estimates closer than ``tol`` everywhere are one: the earlier is kept). With
-    GNC only the first start's basin and the :data:`MAX_GNC_BASINS` - 1 others of least
-    least-squares cost are solved further."""
+    """``known`` and the hypotheses from ``starts`` that end elsewhere than an earlier one (two
+    estimates closer than ``tol`` everywhere are one: the earlier is kept).
+
+    ``lm``: the descent of each start into a basin not seen before. ``gnc``: the consensus
+    hypothesis of each start (:meth:`_Problem.consensus`), then GNC from the first start and
+    from the :data:`MAX_GNC_BASINS` - 1 consensus estimates of least robust cost."""
+    out = list(known)
+
+    def add(h: _Hypothesis | None) -> None:
+        if h is None:
+            return
+        if all(np.max(np.abs(h.result.estimates - o.result.estimates)) > tol for o in out):
+            out.append(h)
+
+    if prob.method == "gnc":
+        fresh: list[_Hypothesis] = []
+        for s in starts:
+            h = prob.consensus(s)
+            if h is not None:
+                fresh.append(h)
+                add(h)
+        ranked = sorted(fresh, key=lambda h: h.cost)[: max(MAX_GNC_BASINS - 1, 0)]
+        for s in [starts[0], *(h.result.estimates for h in ranked)] if starts else []:
+            add(prob.hypothesis_gnc(s))
+        return out
     basins: list[np.ndarray] = [h.result.estimates for h in known]
-    found: list[tuple[LocalizationResult, np.ndarray]] = []
     for s in starts:
         res = prob.descend(s)
         if res is None:
@@ -479,23 +540,13 @@ def _solved(
         if any(np.max(np.abs(res.estimates - b)) <= tol for b in basins):
             continue
         basins.append(res.estimates)
-        found.append((res, s))
-    if prob.method == "gnc" and len(found) > MAX_GNC_BASINS:
-        rest = sorted(found[1:], key=lambda f: f[0].final_error)
-        found = [found[0], *rest[: MAX_GNC_BASINS - 1]]
-    out = list(known)
-    for res, s in found:
-        h = prob.hypothesis(res, s)
-        if h is None:
-            continue
-        if all(np.max(np.abs(h.result.estimates - o.result.estimates)) > tol for o in out):
-            out.append(h)
+        add(prob.hypothesis(res, s))
     return out
 
 
 def _select(hyps: list[_Hypothesis], prediction: np.ndarray) -> _Hypothesis:
     """Least cost among the passing hypotheses (all when none passes); within the ambiguity
-    gap of it, the one nearest the prediction."""
+    gap of it, the one that keeps the most ranges, then the one nearest the prediction."""
     pool = [h for h in hyps if h.passes] or hyps
     least = min(h.cost for h in pool)
     d = prediction.shape[1]
@@ -506,7 +557,7 @@ def _select(hyps: list[_Hypothesis], prediction: np.ndarray) -> _Hypothesis:
         diff = h.result.estimates - prediction
         return float(np.nansum(diff * diff))
 
-    return min(near, key=lambda h: (distance(h), h.cost))
+    return min(near, key=lambda h: (-int(h.inliers.sum()), distance(h), h.cost))
 
 
 def _assess(
@@ -541,6 +592,7 @@ def _assess(
         _flag_alternatives(prob, best, hyps, est, cov, status, alternatives)
         if prob.robust:
             _flag_critical(prob, best, est, lost, status)
+        _flag_dependents(prob, best, est, lost, status)
     status[na[lost]] = LocalizationStatus.UNLOCALIZABLE
     est[na[lost]] = np.nan
     cov[na[lost]] = np.nan
@@ -680,6 +732,41 @@ def _flag_critical(
         for i in na[without & ~lost].tolist():
             if status[i] != LocalizationStatus.AMBIGUOUS:
                 status[i] = LocalizationStatus.AMBIGUOUS
+
+
+def _flag_dependents(
+    prob: _Problem, best: _Hypothesis, est: np.ndarray, lost: np.ndarray, status: np.ndarray
+) -> None:
+    """Robots that the ranges not touching ambiguous robots leave undetermined are ambiguous
+    too: where they are rests on where the ambiguous ones are (repeated until none is added)."""
+    anc = prob.anchors
+    na = np.flatnonzero(~anc)
+    d = est.shape[1]
+    pairs, sig = prob.pairs[best.inliers], prob.sigmas[best.inliers]
+    while True:
+        doubt = np.array([s == LocalizationStatus.AMBIGUOUS for s in status]) | (
+            np.isin(np.arange(len(status)), na[lost])
+        )
+        if not doubt[na].any():
+            return
+        # the doubtful robots count as known: only what the others' ranges say is tested
+        fixed = anc | doubt
+        trusted = ~(doubt[pairs[:, 0]] | doubt[pairs[:, 1]])
+        free = np.flatnonzero(~fixed)
+        if free.size == 0:
+            return
+        tp, ts = pairs[trusted], sig[trusted]
+        without = undetermined(range_information(est, fixed, tp, ts), d)
+        if prob.robust:  # and what one outlier among the trusted ranges could move
+            for k in np.flatnonzero(~(fixed[tp[:, 0]] & fixed[tp[:, 1]])).tolist():
+                keep = np.ones(tp.shape[0], dtype=bool)
+                keep[k] = False
+                without |= undetermined(range_information(est, fixed, tp[keep], ts[keep]), d)
+        added = free[without]
+        if added.size == 0:
+            return
+        for i in added.tolist():
+            status[i] = LocalizationStatus.AMBIGUOUS
 
 
 def _unsolved(prob: _Problem, n: int, d: int, solved: int) -> SnapshotEstimate:
