@@ -262,9 +262,10 @@ def _timesteps_table(steps: int = 12) -> pd.DataFrame:
             "lc_ok": t != 5,
             "mean_error": mean,
             "ci95": np.full(steps, 0.05),
+            "rms_error": 1.2 * mean,
         }
     )
-    frame.loc[7, ["mean_error", "ci95"]] = np.nan  # no localized trial at t = 7
+    frame.loc[7, ["mean_error", "ci95", "rms_error"]] = np.nan  # no localized trial at t = 7
     return frame
 
 
@@ -276,12 +277,17 @@ def test_error_plot_mean_band_crlb_and_violations(no_files):
     np.testing.assert_allclose(mean.get_ydata(), frame["mean_error"])
     (crlb,) = by_gid(ax, "crlb")
     np.testing.assert_allclose(crlb.get_ydata(), frame["crlb"])
+    # the RMS error is what the CRLB bounds: drawn, and labelled apart from the mean
+    (rms,) = by_gid(ax, "rms-error")
+    np.testing.assert_allclose(rms.get_ydata(), frame["rms_error"])
     assert len(by_gid(ax, "ci95")) == 1
     (shade,) = by_gid(ax, "lc-violated")  # one band over the single violating timestep
     x0, x1 = shade.get_window_extent().x0, shade.get_window_extent().x1
     assert ax.transData.inverted().transform([[x0, 0], [x1, 0]])[:, 0] == pytest.approx([4.5, 5.5])
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "LC violated" in labels and "CRLB (RMS bound)" in labels
+    assert "RMS error (bounded by the CRLB)" in labels
+    assert "mean error (not what the CRLB bounds)" in labels
     # without the lc_ok column nothing is shaded
     plain = figures.error_plot(frame.drop(columns="lc_ok"))
     assert by_gid(plain.axes[0], "lc-violated") == []

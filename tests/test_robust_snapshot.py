@@ -209,3 +209,50 @@ def test_snapshot_method_is_checked(outlier_runs):
         localize_log(scn, ranges, snapshot_method="ransac")
     with pytest.raises(InputError, match="snapshot_method"):
         localize_log(scn, ranges, estimator="smoothing", snapshot_method="gnc")
+
+
+# ---------------------------------------------------------------------------------------------
+# the Monte Carlo evaluation reports the NEES of its snapshot estimates
+
+
+def test_evaluate_reports_the_nees_of_gtsam_marginals():
+    from lcgp_gtsam.montecarlo.evaluation import evaluate
+
+    scn = Scenario.from_dict(WELL)
+    s = np.linspace(0.0, 1.0, 4)[:, None, None]
+    traj = scn.starts[None] * (1 - s) + scn.goals[None] * s  # (T, n, d)
+    res = evaluate(scn, traj.transpose(1, 0, 2), trials=40, seed=3)
+    errors = res.errors
+    anchors = scn.anchors
+    for (_trial, t), rows in list(errors.groupby(["trial", "t"]))[:12]:
+        pos = traj[t]
+        pairs = measured_pairs(pos, scn.sensing_radius)
+        est = pos.copy()
+        est[~anchors] = rows[["est_x", "est_y"]].to_numpy()
+        z = pair_distances(pos, pairs)  # the Jacobians at the estimate do not depend on z
+        expected = _marginal_nees(anchors, pos, pairs, z, est)
+        np.testing.assert_allclose(rows["nees"].to_numpy(), expected, rtol=1e-4)
+    ne = res.summary["nees"]
+    values = errors["nees"].to_numpy()
+    assert ne["n"] == len(values)
+    assert ne["over_d"] == pytest.approx(values.mean() / 2)
+    per_t = errors.groupby("t")["nees"].mean().to_numpy() / 2
+    np.testing.assert_allclose(res.timesteps["nees_over_d"].to_numpy(), per_t)
+    assert 0.7 <= ne["over_d"] <= 1.3
+
+
+WELL = {
+    "name": "well-conditioned",
+    "bounds": {"x": [0, 20], "y": [0, 20]},
+    "sensing_radius": 40.0,
+    "noise": {"sigma": SIGMA},
+    "robots": [
+        {"name": "a0", "start": [0, 0], "goal": [0, 0], "anchor": True},
+        {"name": "a1", "start": [20, 0], "goal": [20, 0], "anchor": True},
+        {"name": "a2", "start": [20, 20], "goal": [20, 20], "anchor": True},
+        {"name": "a3", "start": [0, 20], "goal": [0, 20], "anchor": True},
+        {"name": "r0", "start": [6, 7], "goal": [12, 7]},
+        {"name": "r1", "start": [14, 9], "goal": [10, 14]},
+        {"name": "r2", "start": [9, 14], "goal": [6, 10]},
+    ],
+}

@@ -292,6 +292,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     crlb = s["crlb_mean"]
     crlb_txt = "n/a" if not math.isfinite(crlb) else f"{crlb:.4f} m"
     print(f"CRLB       mean {crlb_txt} (per-robot RMS bound); RMS error {s['rms_error']:.4f} m")
+    ne = s.get("nees") or {}
+    if ne.get("n"):
+        print(
+            f"NEES / d   {ne['over_d']:.3f}  (95% CI {ne['ci95_low'] / ne['d']:.3f}-"
+            f"{ne['ci95_high'] / ne['d']:.3f}; 1 when the covariances are honest), "
+            f"{100 * ne['inside_95']:.1f}% inside the 95% chi-square bounds"
+        )
     print(f"LC         {s['lc_violating_timesteps']} timestep(s) violate the constraint")
     undetermined = (
         "with singular F"

@@ -28,6 +28,7 @@ import pandas as pd
 from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.consistency import nees_summary
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel
@@ -551,6 +552,19 @@ def assemble(
         setup.lambda_min[steps], setup.trace_inv[steps], na.shape[0], constraints
     )
     n_unloc = (~localized).sum(axis=0)
+    estimator = settings.get("estimator", "snapshot")
+    if estimator == "snapshot" and setup.ensemble == 1:
+        nees = metrics.snapshot_nees(
+            raw.estimates,
+            setup.positions,
+            setup.anchors,
+            steps,
+            setup.offsets,
+            setup.pairs,
+            setup.sigmas,
+        )
+    else:  # the trajectory trials keep no covariances; an ensemble mean has none
+        nees = np.full(err.shape, np.nan)
 
     timesteps = pd.DataFrame(
         {
@@ -565,6 +579,7 @@ def assemble(
             "n_localized": localized.sum(axis=0),
             "n_unlocalizable": n_unloc,
             "availability": metrics.availability(has_estimate, axis=0),
+            "nees_over_d": metrics.nan_mean(nees.transpose(1, 0, 2).reshape(S, -1), axis=1) / d,
         }
     )
 
@@ -583,6 +598,7 @@ def assemble(
     for k in range(d):
         errors[f"true_{AXES[k]}"] = np.broadcast_to(truth[None, ..., k], (N, S, m)).reshape(-1)
     errors["status"] = LocalizationStatus.decode(np.repeat(raw.status.reshape(-1), m))
+    errors["nees"] = nees.reshape(-1)
 
     iters = raw.iterations.astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -620,6 +636,7 @@ def assemble(
         "crlb_mean": float(finite_bound.mean()) if finite_bound.size else float("nan"),
         "crlb_max": float(finite_bound.max()) if finite_bound.size else float("nan"),
         "rms_error": float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0))),
+        "nees": nees_summary(nees, d),
         "lc_violating_timesteps": int((~lc_ok).sum()),
         "unlocalizable_timesteps": int(singular.sum()),
         "unlocalizable_solves": int((~localized).sum()),

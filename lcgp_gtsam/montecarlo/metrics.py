@@ -19,6 +19,11 @@ Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|
   error at t (``inf`` when F_t is singular); ``RMS_t = sqrt(mean_{k,i} err_{k,t,i}^2)`` over the
   trials that localized t is the empirical quantity it bounds.
 
+- ``NEES_{k,t,i} = e^T P^-1 e`` with e the robot's error and P the covariance the estimator
+  reports for it (snapshot: the inverse range information at the estimate); per timestep its
+  mean over trials and robots divided by d (1 for a consistent estimator), overall with
+  :func:`lcgp_gtsam.estimation.consistency.nees_summary`.
+
 Across trials every statistic is reported as mean, sample standard deviation (ddof = 1) and a
 95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N).
 """
@@ -162,3 +167,44 @@ def rms_per_timestep(errors: np.ndarray) -> np.ndarray:
     err = np.asarray(errors, dtype=float)
     sq = (err * err).reshape(err.shape[0], err.shape[1], -1).transpose(1, 0, 2)
     return np.sqrt(nan_mean(sq.reshape(sq.shape[0], -1), axis=1))
+
+
+def snapshot_nees(
+    estimates: np.ndarray,
+    positions: np.ndarray,
+    anchors: np.ndarray,
+    steps: np.ndarray,
+    offsets: np.ndarray,
+    pairs: np.ndarray,
+    sigmas: np.ndarray,
+) -> np.ndarray:
+    """(N, S, m) NEES ``e^T P^-1 e`` of the snapshot estimates (N, S, m, d), P the inverse of
+    the range information at the estimate (the marginal covariance ``gtsam.Marginals`` gives
+    for Gaussian range factors, the anchors at their true positions ``positions`` (T, n, d));
+    NaN where not localized or the information is singular. Timestep ``steps[s]``'s pairs and
+    sigmas are ``pairs/sigmas[offsets[t]:offsets[t + 1]]``."""
+    from lcgp_gtsam.estimation.consistency import nees
+    from lcgp_gtsam.estimation.range_information import range_information
+
+    est = np.asarray(estimates, dtype=float)
+    N, S, m, d = est.shape
+    out = np.full((N, S, m), np.nan)
+    na = np.flatnonzero(~anchors)
+    for s, t in enumerate(np.asarray(steps).tolist()):
+        a, b = int(offsets[t]), int(offsets[t + 1])
+        p, sig = pairs[a:b], sigmas[a:b]
+        truth = positions[t]
+        for k in range(N):
+            x = est[k, s]
+            if not np.all(np.isfinite(x)):
+                continue
+            full = truth.copy()
+            full[na] = x
+            info = range_information(full, anchors, p, sig)
+            try:
+                cov = np.linalg.inv(info)
+            except np.linalg.LinAlgError:
+                continue
+            blocks = np.stack([cov[i * d : (i + 1) * d, i * d : (i + 1) * d] for i in range(m)])
+            out[k, s] = nees(x - truth[na], blocks)
+    return out

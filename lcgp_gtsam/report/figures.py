@@ -572,13 +572,16 @@ def error_plot(
     title: str | None = None,
     path: str | Path | None = None,
 ) -> Figure:
-    """Mean localization error per timestep with its 95% confidence band, against the CRLB.
+    """RMS localization error per timestep against the CRLB, and the mean error with its 95%
+    confidence band beside it.
 
-    ``timesteps`` is an evaluation's ``timesteps.csv`` (or the ``EvaluationResult``): columns
-    ``t``, ``mean_error``, ``ci95`` (half width of the interval) and ``crlb``; with ``lc_ok``
-    the timesteps that violate the LC are shaded red. Artists: the mean line
-    (``gid="mean-error"``), the band (``gid="ci95"``), the bound (``gid="crlb"``). Timesteps
-    with no localized trial (NaN mean) are gaps.
+    The CRLB bounds the per-robot RMS error, not the mean (which is smaller), so the RMS line
+    is the one to compare with the bound. ``timesteps`` is an evaluation's ``timesteps.csv``
+    (or the ``EvaluationResult``): columns ``t``, ``mean_error``, ``ci95`` (half width of the
+    interval), ``crlb`` and (drawn when present) ``rms_error``; with ``lc_ok`` the timesteps
+    that violate the LC are shaded red. Artists: the RMS line (``gid="rms-error"``), the mean
+    line (``gid="mean-error"``), the band (``gid="ci95"``), the bound (``gid="crlb"``).
+    Timesteps with no localized trial (NaN) are gaps.
     """
     df = _table(timesteps, "timesteps", "timesteps")
     _require_columns(df, "timesteps", ["t", "mean_error", "ci95", "crlb"])
@@ -604,10 +607,23 @@ def error_plot(
         label="95% CI of the mean",
         gid="ci95",
     )
-    ax.plot(t, mean, color=PLANNER_COLORS["lcgp"], lw=1.3, label="mean error", gid="mean-error")
+    ax.plot(
+        t,
+        mean,
+        color=PLANNER_COLORS["lcgp"],
+        lw=1.0,
+        ls=":",
+        label="mean error (not what the CRLB bounds)",
+        gid="mean-error",
+    )
+    if "rms_error" in df:
+        rms = df["rms_error"].to_numpy(float)
+        ax.plot(
+            t, rms, color="0.1", lw=1.4, label="RMS error (bounded by the CRLB)", gid="rms-error"
+        )
     crlb = df["crlb"].to_numpy(float, copy=True)
     crlb[~np.isfinite(crlb)] = np.nan
-    ax.plot(t, crlb, ls="--", color="0.2", lw=1.0, label="CRLB (RMS bound)", gid="crlb")
+    ax.plot(t, crlb, ls="--", color="0.35", lw=1.0, label="CRLB (RMS bound)", gid="crlb")
     ax.set_xlabel("timestep t")
     ax.set_ylabel("localization error (m)")
     ax.set_ylim(bottom=0.0)
