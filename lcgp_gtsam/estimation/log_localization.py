@@ -56,7 +56,7 @@ from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus
 from lcgp_gtsam.estimation.robust_snapshot import GNC_LOSSES, SNAPSHOT_METHODS, solve_snapshot
 from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
 from lcgp_gtsam.model.measures import SINGULAR_RTOL
-from lcgp_gtsam.model.noise import RangeModel, RangeNoise
+from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.range_log import (
     ODOMETRY_FORMS,
     RangeLog,
@@ -110,11 +110,9 @@ class LogLocalization:
 
 
 def _sigmas(step_sigmas: np.ndarray, ranges: np.ndarray, model: RangeModel) -> np.ndarray:
-    """Each range's sigma: the log's where given, else the estimator model's."""
-    if model.model == "gaussian":
-        own = np.full(ranges.shape, float(model.sigma))
-    else:
-        own = model.sigma * np.maximum(ranges, MIN_LOGNORMAL_RANGE)
+    """Each range's sigma: the log's where given, else the estimator model's scale of the
+    measured range (floored, for a length-scaled law)."""
+    own = model.scale(np.maximum(ranges, MIN_LOGNORMAL_RANGE))
     return np.where(np.isfinite(step_sigmas), step_sigmas, own)
 
 
@@ -320,7 +318,7 @@ def _trajectory_crlb(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(T, n) per-robot sqrt(trace) CRLB blocks and (T,) traces of the trajectory problem the
     smoothing estimators solve (module docstring), at the true positions."""
-    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    nominal = model.nominal()
     has = None if odometry is None else np.isfinite(odometry).all(axis=-1)
     bound = trajectory_crlb(
         truth,
@@ -342,7 +340,7 @@ def _crlb(
     anc = scenario.anchors
     na = np.flatnonzero(~anc)
     d = scenario.dimension
-    nominal = RangeNoise(model=model.model, sigma=model.sigma)
+    nominal = model.nominal()
     T, n = truth.shape[0], truth.shape[1]
     per_robot = np.full((T, n), np.nan)
     trace = np.full(T, np.inf)
@@ -522,13 +520,10 @@ def _summary(
     texts, counts = np.unique(status[:, ~anc].astype(str), return_counts=True)
     out: dict[str, Any] = {
         "estimator": estimator,
+        # the model's block, with the kernel constant it used and its bias prior spelt out
         "range_model": {
-            "model": model.model,
-            "sigma": model.sigma,
-            "bias": model.bias,
-            "robust": model.robust,
+            **model.to_dict(),
             "robust_k": model.kernel_k,
-            "estimate_bias": model.estimate_bias,
             "bias_prior_sigma": model.bias_prior_sigma,
         },
         "timesteps": log.num_timesteps,
