@@ -75,7 +75,7 @@ def test_same_seed_gives_byte_identical_files_other_seed_differs(tiny, tmp_path)
     assert a == b
     assert a["errors.csv"] != c["errors.csv"]
     header = a["errors.csv"].decode().splitlines()[0]
-    assert header == "trial,t,robot,error,est_x,est_y,true_x,true_y,status"
+    assert header == "trial,t,robot,error,est_x,est_y,true_x,true_y,status,nees"
     # 4 trials x 5 timesteps x 2 non-anchors
     assert len(a["errors.csv"].decode().splitlines()) == 1 + 4 * 5 * 2
 
@@ -160,7 +160,7 @@ def test_three_dimensional_scenario_has_z_columns(tmp_path):
     )
     res = evaluate_into(tmp_path, scn, straight_trajectories(scn, 3), trials=3)
     header = (tmp_path / "errors.csv").read_text().splitlines()[0]
-    assert header == "trial,t,robot,error,est_x,est_y,est_z,true_x,true_y,true_z,status"
+    assert header == "trial,t,robot,error,est_x,est_y,est_z,true_x,true_y,true_z,status,nees"
     assert res.summary["dimension"] == 3 and np.isfinite(res.summary["ale"]["mean"])
 
 
