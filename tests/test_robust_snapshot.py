@@ -256,3 +256,27 @@ WELL = {
         {"name": "r2", "start": [9, 14], "goal": [6, 10]},
     ],
 }
+
+
+def test_cli_robust_gnc_writes_statuses_and_nees(tmp_path, capsys):
+    from lcgp_gtsam.cli.main import main
+
+    scn = Scenario.from_dict(WELL)
+    s = np.linspace(0.0, 1.0, 3)[:, None, None]
+    traj = scn.starts[None] * (1 - s) + scn.goals[None] * s
+    ranges, anchors, truth = simulate_range_log(scn, traj, 5)
+    (tmp_path / "s.yaml").write_text(scn.to_yaml())
+    for name, frame in (("r", ranges), ("a", anchors), ("t", truth)):
+        frame.to_csv(tmp_path / f"{name}.csv", index=False)
+    base = ["localize", "--scenario", str(tmp_path / "s.yaml"), "--ranges", str(tmp_path / "r.csv")]
+    base += ["--anchors", str(tmp_path / "a.csv"), "--truth", str(tmp_path / "t.csv")]
+    assert main([*base, "--robust", "gnc", "--out", str(tmp_path / "out"), "-q"]) == 0
+    est = pd.read_csv(tmp_path / "out" / "estimates.csv")
+    assert {"alt_x", "alt_y", "nees"} <= set(est.columns)
+    assert set(est["status"]) <= {"anchor", "converged", "ambiguous"}
+    assert "NEES / d" in capsys.readouterr().out
+    code = main(
+        [*base, "--robust", "gnc", "--estimator", "smoothing", "--out", str(tmp_path / "x")]
+    )
+    assert code == 2
+    assert capsys.readouterr().err.strip().startswith("error: --robust:")

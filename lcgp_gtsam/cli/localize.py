@@ -161,6 +161,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
     if init not in ("previous", "starts"):
         inputs["init"] = Path(init)
         init = read_log_csv(init)
+    if args.robust == "gnc" and args.estimator != "snapshot":
+        raise InputError("--robust", "gnc solves snapshots (use huber with smoothing or isam2)")
     result = localize_log(
         scenario,
         ranges,

@@ -24,6 +24,7 @@ from lcgp_gtsam.estimation.localizer import (
     Localizer,
 )
 from lcgp_gtsam.estimation.range_noise import gtsam_range_noise
+from lcgp_gtsam.estimation.robust_snapshot import SnapshotEstimate, solve_snapshot
 from lcgp_gtsam.estimation.smoother import TrajectoryEstimate, smooth_trajectory
 from lcgp_gtsam.estimation.snapshot import localize
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
@@ -39,6 +40,7 @@ __all__ = [
     "RangeGraph",
     "RangeModel",
     "RangeNoise",
+    "SnapshotEstimate",
     "TrajectoryEstimate",
     "a_optimality",
     "build_range_graph",
@@ -54,4 +56,5 @@ __all__ = [
     "robot_key",
     "robot_of_key",
     "smooth_trajectory",
+    "solve_snapshot",
 ]
