@@ -7,9 +7,11 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
   ``World``, ``build_roadmap``, ``bundled_scenarios``
 - Estimation: ``fim_gtsam``, ``localize``, ``Localizer``, ``LocalizationStatus``,
   ``localize_log``, ``LogLocalization``, ``RangeModel``
-- Planning: ``plan``, ``PlanResult``
+- Planning: ``plan``, ``PlanResult``, ``FailureCause``
 - Verification: ``check_trajectories``
+- Monte Carlo: ``evaluate``, ``EvaluationSettings``, ``EvaluationResult``
 - Monte Carlo: ``evaluate``, ``EvaluationResult``
+- Closed-loop execution: ``execute``, ``ExecutionResult``
 - Reports: ``reproduce``
 - Errors: ``InputError``, ``LCGPError``
 """
@@ -39,9 +41,13 @@ _LAZY = {
     "LocalizationStatus": "lcgp_gtsam.estimation.localizer",
     "plan": "lcgp_gtsam.planning.api",
     "PlanResult": "lcgp_gtsam.planning.result",
+    "FailureCause": "lcgp_gtsam.planning.failure",
     "check_trajectories": "lcgp_gtsam.planning.trajectory_check",
     "evaluate": "lcgp_gtsam.montecarlo.evaluation",
     "EvaluationResult": "lcgp_gtsam.montecarlo.evaluation",
+    "EvaluationSettings": "lcgp_gtsam.montecarlo.settings",
+    "execute": "lcgp_gtsam.execution.runs",
+    "ExecutionResult": "lcgp_gtsam.execution.runs",
     "reproduce": "lcgp_gtsam.report.paper_reproduction",
     "smooth_trajectory": "lcgp_gtsam.estimation.smoother",
     "load_grid": "lcgp_gtsam.study",
@@ -50,6 +56,9 @@ _LAZY = {
 
 __all__ = [
     "EvaluationResult",
+    "EvaluationSettings",
+    "ExecutionResult",
+    "FailureCause",
     "InputError",
     "LCGPError",
     "LocalizabilityConstraint",
@@ -67,6 +76,7 @@ __all__ = [
     "bundled_scenarios",
     "check_trajectories",
     "evaluate",
+    "execute",
     "fim_gtsam",
     "load_grid",
     "load_scenario",
@@ -84,6 +94,7 @@ if TYPE_CHECKING:
     from lcgp_gtsam.estimation.log_localization import LogLocalization, localize_log
     from lcgp_gtsam.estimation.smoother import smooth_trajectory
     from lcgp_gtsam.estimation.snapshot import localize
+    from lcgp_gtsam.execution.runs import ExecutionResult, execute
     from lcgp_gtsam.model.bundled import bundled_scenarios
     from lcgp_gtsam.model.constraints import LocalizabilityConstraint
     from lcgp_gtsam.model.noise import RangeModel, RangeNoise
@@ -91,7 +102,9 @@ if TYPE_CHECKING:
     from lcgp_gtsam.model.scenario import Scenario, load_scenario
     from lcgp_gtsam.model.world import World
     from lcgp_gtsam.montecarlo.evaluation import EvaluationResult, evaluate
+    from lcgp_gtsam.montecarlo.settings import EvaluationSettings
     from lcgp_gtsam.planning.api import plan
+    from lcgp_gtsam.planning.failure import FailureCause
     from lcgp_gtsam.planning.result import PlanResult
     from lcgp_gtsam.planning.trajectory_check import check_trajectories
     from lcgp_gtsam.report.paper_reproduction import reproduce

@@ -4,6 +4,7 @@ of an evaluation folder inside a plan directory, or of a localization folder.
     lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
     lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg]
     lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
 
@@ -13,6 +14,8 @@ writes into OUT_DIR (default PLAN_DIR/figures):
     robot_errors.FMT   (with PLAN_DIR/evaluation) each robot's mean error per timestep
     localization.FMT   (a localize result folder, with estimates.csv) estimated and true
                        trajectories with 2-sigma covariance ellipses
+    execution_runK.FMT (an execution folder, `lcgp execute`) planned against executed tracks
+                       of run K with its collisions, intrusions and LC violations marked
 
 A localization folder (``lcgp localize``, of a range log or of a bundled dataset) is drawn in
 its scenario: ``--scenario``, else LOCALIZE_DIR/scenario.yaml, else (a folder written before it
@@ -106,6 +109,11 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         help="scenario of a localize result folder that holds no scenario.yaml "
         "(file or bundled name)",
     )
+    p.add_argument(
+        "--run",
+        metavar="K",
+        help="the run drawn from an execution folder (`lcgp execute`; default 0)",
+    )
 
 
 @command(
@@ -126,8 +134,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.plan_dir import FIGURES
     from lcgp_gtsam.report import figures
 
-    accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION)
+    accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION, folders.EXECUTION)
     kind = folders.require_kind(args.plan_dir, accepted, "lcgp plot")
+    if kind == folders.EXECUTION:
+        return plot_execution(args)
+    if args.run is not None:
+        raise InputError("--run", "is for an execution folder (`lcgp execute`)")
     if kind == folders.LOCALIZATION:
         return plot_localization(args)
     if args.scenario is not None:
@@ -182,7 +194,80 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- localization folders ---------------------------------------------------------------------
+# -- execution folders -------------------------------------------------------------------------
+
+
+def execution_run(folder: Any, text: str | None) -> int:
+    """``--run``: a run of the execution folder (default: its first)."""
+    runs = folder.run_ids()
+    if text is None:
+        return runs[0]
+    try:
+        run = int(text)
+    except ValueError:
+        raise InputError("--run", f"expected an integer, got {text!r}") from None
+    if run not in runs:
+        raise InputError(
+            "--run", f"no run {run} in {folder.directory} (runs {runs[0]}..{runs[-1]})"
+        )
+    return run
+
+
+def plot_execution(args: argparse.Namespace) -> int:
+    """``lcgp plot`` of an execution folder: figures/execution_run<K>.FMT."""
+    from lcgp_gtsam.io.execution_dir import read_execution
+    from lcgp_gtsam.io.plan_dir import FIGURES
+    from lcgp_gtsam.report.execution_figure import execution_figure
+
+    if args.scenario is not None:
+        raise InputError(
+            "--scenario", "is for a localize result folder; an execution holds its own"
+        )
+    folder = read_execution(args.plan_dir)
+    run = execution_run(folder, args.run)
+    out = Path(args.output) if args.output else Path(args.plan_dir) / FIGURES
+    name = f"execution_run{run}.{args.format}"
+    with output_folder(out) as tmp:
+        logger.info("drawing run %d of %s", run, folder.scenario.name)
+        execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
+    print(f"wrote {out / name}")
+    return 0
+
+
+# -- localize result folders ------------------------------------------------------------------
+
+
+def is_localization_dir(directory: Path) -> bool:
+    """A localize result folder: estimates.csv, and no trajectories.csv of a plan."""
+    from lcgp_gtsam.io.plan_dir import TRAJECTORIES
+    from lcgp_gtsam.io.tum import ESTIMATES
+
+    return (directory / ESTIMATES).is_file() and not (directory / TRAJECTORIES).is_file()
+
+
+def localization_scenario(directory: Path, given: str | None) -> Any:
+    """The scenario of a localize result folder: its scenario.yaml, ``--scenario``, or the
+    ``scenario`` its summary.json records (a file or bundled name)."""
+    import json
+
+    from lcgp_gtsam.io.plan_dir import SCENARIO
+    from lcgp_gtsam.io.tum import SUMMARY
+    from lcgp_gtsam.model.scenario import load_scenario
+
+    if given is not None:
+        return load_scenario(given)
+    if (directory / SCENARIO).is_file():
+        return load_scenario(directory / SCENARIO)
+    recorded = None
+    with contextlib.suppress(OSError, ValueError, RecursionError):
+        summary = json.loads((directory / SUMMARY).read_text(encoding="utf-8"))
+        if isinstance(summary, dict) and isinstance(summary.get("scenario"), str):
+            recorded = summary["scenario"]
+    if recorded is not None:
+        with contextlib.suppress(InputError):
+            return load_scenario(recorded)
+    where = f" ({SUMMARY} names {recorded!r}, which cannot be loaded)" if recorded else ""
+    raise InputError(str(directory), f"has no {SCENARIO}{where}: give the scenario with --scenario")
 
 
 def plot_localization(args: argparse.Namespace) -> int:

@@ -9,6 +9,7 @@ Every folder lcgp writes names its kind in its summary (``kind`` in plan.json or
     range-log      lcgp simulate-ranges      (:mod:`lcgp_gtsam.io.range_log_dir`)
     export         lcgp export               (:mod:`lcgp_gtsam.io.tum`)
     study          lcgp study                (:mod:`lcgp_gtsam.io.study_dir`)
+    execution      lcgp execute              (:mod:`lcgp_gtsam.io.execution_dir`)
 
 :func:`folder_kind` reads that, and for folders written before the kinds were recorded tells
 the kind from the files the folder holds; :func:`require_kind` turns a kind a command does not
@@ -25,6 +26,7 @@ from pathlib import Path
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io import (
     evaluation_dir,
+    execution_dir,
     localization_dir,
     plan_dir,
     range_log_dir,
@@ -38,6 +40,7 @@ LOCALIZATION = "localization"
 RANGE_LOG = "range-log"
 EXPORT = "export"
 STUDY = "study"
+EXECUTION = "execution"
 #: Every folder kind, by the ``kind`` its summary records.
 KINDS = {
     plan_dir.KIND: PLAN,
@@ -46,6 +49,7 @@ KINDS = {
     range_log_dir.KIND: RANGE_LOG,
     tum.KIND: EXPORT,
     study_dir.KIND: STUDY,
+    execution_dir.KIND: EXECUTION,
 }
 
 

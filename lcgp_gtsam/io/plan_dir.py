@@ -254,6 +254,7 @@ PLAN_KEYS = (
     "scenario",
     "success",
     "reason",
+    "cause",
     "timing_s",
     "orderings_tried",
     "orderings",
@@ -292,6 +293,7 @@ def plan_json(result: PlanResult) -> dict[str, Any]:
         "scenario": result.scenario.name,
         "success": result.success,
         "reason": result.reason,
+        "cause": None if result.cause is None else result.cause.value,
         "timing_s": {k: round(v, TIMING_DECIMALS) for k, v in result.timing.items()},
         "orderings_tried": result.orderings_tried,
         "orderings": [
@@ -301,7 +303,7 @@ def plan_json(result: PlanResult) -> dict[str, Any]:
                 "failed_robot": a.failed_robot,
                 "failed_timestep": a.failed_timestep,
                 "reason": a.reason,
-                "cause": a.cause,
+                "cause": None if a.cause is None else a.cause.value,
                 "search_time_s": round(a.search_time, 6),
                 "robots_planned": a.robots_planned,
             }
@@ -371,6 +373,7 @@ def plan_from_json(scenario: Scenario, traj: np.ndarray, meta: dict[str, Any]) -
         attempts=attempts,
         timing={k: float(v) for k, v in meta.get("timing_s", {}).items()},
         reason=meta.get("reason"),
+        cause=meta.get("cause"),  # a text; None in folders written before it was recorded
         lambda_min=_profile(meta.get("lambda_min")),
         crlb=_profile(meta.get("crlb")),
         info={k: v for k, v in meta.items() if k not in own},

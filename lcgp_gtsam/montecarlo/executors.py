@@ -4,7 +4,9 @@ Trials are grouped into *chunks* of consecutive trial indices (:func:`plan_chunk
 parallel work and of the resumable chunk files. Each executor yields the
 :class:`~lcgp_gtsam.montecarlo.trials.ChunkResult` of every chunk as it finishes; the caller
 stores them by trial index, so the order of completion never affects the output, and because a
-trial's numbers depend only on its seed, neither does the executor.
+trial's numbers depend only on its seed, neither does the executor. Another simulation with
+the same property (the closed-loop execution) passes its own chunk function (``run=``) and
+gets its chunks' results the same way.
 
 Interruption (Ctrl-C): worker processes ignore SIGINT, so only the parent reacts; it cancels
 the chunks that have not started, terminates the workers still running one and shuts the pool
@@ -16,16 +18,20 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.montecarlo.process_pool import finished, start_pool
-from lcgp_gtsam.montecarlo.trials import ChunkResult, TrialSetup, run_chunk, solver_for
+from lcgp_gtsam.montecarlo.trials import run_chunk, solver_for
 
 Chunks = list[tuple[list[int], list[np.random.SeedSequence]]]
+#: What runs one chunk: ``run(setup, indices, seeds)`` (default: the Monte Carlo trials'
+#: :func:`~lcgp_gtsam.montecarlo.trials.run_chunk`; other simulations pass their own, a
+#: module-level function so that it pickles).
+ChunkRunner = Callable[[Any, Sequence[int], Sequence[np.random.SeedSequence]], Any]
 
 #: Seconds to wait for a Dask scheduler (environment variable LCGP_DASK_TIMEOUT overrides).
 DASK_TIMEOUT = 10.0
@@ -71,37 +77,40 @@ def auto_chunk_trials(trials: int, parallelism: int, solver: str = "gtsam") -> i
 # In this process
 
 
-def run_serial(setup: TrialSetup, chunks: Chunks) -> Iterator[ChunkResult]:
+def run_serial(setup: Any, chunks: Chunks, run: ChunkRunner | None = None) -> Iterator[Any]:
     """One chunk after the other in the calling process."""
     for trials, seeds in chunks:
-        yield run_chunk(setup, trials, seeds)
+        yield (run or run_chunk)(setup, trials, seeds)
 
 
 # ---------------------------------------------------------------------------------------------
 # Local worker processes
 
-_WORKER_SETUP: TrialSetup | None = None
+_WORKER_SETUP: Any = None
+_WORKER_RUN: ChunkRunner | None = None
 
 
-def _init_worker(setup: TrialSetup) -> None:
-    global _WORKER_SETUP
-    _WORKER_SETUP = setup
-    if setup.solver == "gtsam" and setup.trajectory is None:
+def _init_worker(setup: Any, run: ChunkRunner | None = None) -> None:
+    global _WORKER_SETUP, _WORKER_RUN
+    _WORKER_SETUP, _WORKER_RUN = setup, run
+    if run is None and setup.solver == "gtsam" and setup.trajectory is None:
         solver_for(setup)  # build the GTSAM structures while the parent is still submitting
 
 
-def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> ChunkResult:
+def _worker_chunk(trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]) -> Any:
     assert _WORKER_SETUP is not None
-    return run_chunk(_WORKER_SETUP, trials, seeds)
+    return (_WORKER_RUN or run_chunk)(_WORKER_SETUP, trials, seeds)
 
 
-def run_processes(setup: TrialSetup, chunks: Chunks, workers: int) -> Iterator[ChunkResult]:
+def run_processes(
+    setup: Any, chunks: Chunks, workers: int, run: ChunkRunner | None = None
+) -> Iterator[Any]:
     """Local worker processes, one chunk of trials per task, the setup sent once per worker.
 
     The pool is started and every task submitted before this returns (before the caller opens
     its progress bar, whose monitor thread should not exist yet when the workers fork).
     """
-    pool = start_pool(min(workers, len(chunks)), _init_worker, (setup,))
+    pool = start_pool(min(workers, len(chunks)), _init_worker, (setup, run))
     futures = {
         pool.submit(_worker_chunk, trials, seeds): k for k, (trials, seeds) in enumerate(chunks)
     }
@@ -152,22 +161,27 @@ def dask_threads(client: Any) -> int:
 
 
 def _dask_chunk(
-    setup: TrialSetup, trials: Sequence[int], seeds: Sequence[np.random.SeedSequence]
-) -> ChunkResult:
-    return run_chunk(setup, trials, seeds)
+    setup: Any,
+    trials: Sequence[int],
+    seeds: Sequence[np.random.SeedSequence],
+    run: ChunkRunner | None = None,
+) -> Any:
+    return (run or run_chunk)(setup, trials, seeds)
 
 
-def run_dask(setup: TrialSetup, chunks: Chunks, client: Any) -> Iterator[ChunkResult]:
+def run_dask(
+    setup: Any, chunks: Chunks, client: Any, run: ChunkRunner | None = None
+) -> Iterator[Any]:
     """A Dask cluster: the setup scattered once to every worker, one task per chunk."""
     from dask.distributed import as_completed
 
     setup_future = client.scatter(setup, broadcast=True, hash=False)
     futures = [
-        client.submit(_dask_chunk, setup_future, trials, seeds, pure=False)
+        client.submit(_dask_chunk, setup_future, trials, seeds, run, pure=False)
         for trials, seeds in chunks
     ]
 
-    def results() -> Iterator[ChunkResult]:
+    def results() -> Iterator[Any]:
         try:
             for fut in as_completed(futures):
                 yield fut.result()

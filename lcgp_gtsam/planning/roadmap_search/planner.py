@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.roadmap import Roadmap, build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.budget import TIME_LIMIT_CAUSE, Deadline, TimeLimitReached
+from lcgp_gtsam.planning.budget import Deadline, TimeLimitReached
+from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.network import PlannedNetwork
 from lcgp_gtsam.planning.prioritized import (
     RobotPlanner,
@@ -51,11 +51,14 @@ from lcgp_gtsam.planning.risk import (
     roadmap_clearance,
 )
 from lcgp_gtsam.planning.roadmap_search.occupancy import NetworkOccupancy
-from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES, NoPath, SearchStats, search_path
+from lcgp_gtsam.planning.roadmap_search.options import (
+    ANCHOR_RELEASE,
+    OBJECTIVE,
+    search_option,
+)
+from lcgp_gtsam.planning.roadmap_search.sipp import NoPath, SearchStats, search_path
 from lcgp_gtsam.planning.roadmap_search.sweep import sweep_path
 from lcgp_gtsam.planning.roadmap_search.validity import CheckerChain, ValidSets
-
-SEARCHES = ("sweep", "sipp")
 
 
 def roadmap_robot_planner(
@@ -63,26 +66,24 @@ def roadmap_robot_planner(
     roadmap: Roadmap,
     *,
     enforce_lc: bool,
-    objective: str = "distance",
+    objective: str,
+    anchor_release: int | str,
+    search: str,
     stats: dict | None = None,
-    anchor_release: int | str = 0,
-    search: str = "sweep",
     deadline: Deadline | None = None,
     risk: RiskPlanning | None = None,
 ) -> RobotPlanner:
     """A per-robot planner for ``plan_prioritized`` searching (node, t) on ``roadmap``.
 
-    ``search``: ``"sweep"`` (default; ``sweep.sweep_path``, vectorized over the roadmap's
-    edges per timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe
-    intervals). Both return optimal paths for the same objective and both honour
-    ``deadline``; ties between equally good paths may be broken differently. ``risk``: plan
-    with the chance-constraint margins of ``planning.risk``; it records every robot's
-    predicted rho and sigma.
+    ``search``: ``"sweep"`` (``sweep.sweep_path``, vectorized over the roadmap's edges per
+    timestep) or ``"sipp"`` (``sipp.search_path``, label-setting on safe intervals). Both
+    return optimal paths for the same objective and both honour ``deadline``; ties between
+    equally good paths may be broken differently. ``risk``: plan with the chance-constraint
+    margins of ``planning.risk``; it records every robot's predicted rho and sigma. The
+    options are those of the planner's ``PlannerSpec`` (checked here against it too).
     """
-    if search not in SEARCHES:
-        raise InputError("search", f"must be 'sweep' or 'sipp', got {search!r}")
-    if objective not in OBJECTIVES:
-        raise InputError("objective", f"must be 'distance' or 'time', got {objective!r}")
+    search = search_option(search).validate(search)
+    objective = OBJECTIVE.validate(objective)
     heuristics: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     min_sep = 2.0 * scenario.robot_radius
     release = resolve_anchor_release(scenario, roadmap, anchor_release) if enforce_lc else 0
@@ -172,7 +173,9 @@ def roadmap_robot_planner(
             if stats is not None:
                 stats["lc_checks"] += valid.lc_checks
                 _add_risk_stats(stats, robot_risk)
-            raise PlanningFailure(robot.name, exc.timestep, exc.reason, TIME_LIMIT_CAUSE) from None
+            raise PlanningFailure(
+                robot.name, exc.timestep, exc.reason, FailureCause.TIME_LIMIT
+            ) from None
         except NoPath as exc:
             if stats is not None:
                 stats["expanded"] += exc.stats.expanded
@@ -190,7 +193,11 @@ def roadmap_robot_planner(
             )
             blocked = valid.separation_rejections + exc.stats.motion_rejections
             margins = sum(robot_risk.rejections.values()) if robot_risk is not None else 0
-            dominant = "localizability" if valid.lc_rejections + margins > blocked else "collision"
+            dominant = (
+                FailureCause.LOCALIZABILITY
+                if valid.lc_rejections + margins > blocked
+                else FailureCause.COLLISION
+            )
             reason = exc.reason
             if robot_risk is not None:
                 reason += "; risk margins rejected " + ", ".join(
@@ -225,17 +232,17 @@ def failure_cause(
     constrained: bool,
     heuristic: np.ndarray,
     deadline: Deadline | None,
-) -> str:
-    """Why robot i found no path: ``"unreachable"`` (its goal is not connected to its start on
-    the roadmap: no order helps), ``"localizability"`` (a path that only avoids the planned
-    robots exists, so the LC cut it off) or ``"collision"`` (the planned robots block every
-    path). Decided by a second search without the LC, for a robot planned under it.
+) -> FailureCause:
+    """Why robot i found no path: UNREACHABLE (its goal is not connected to its start on the
+    roadmap: no order helps), LOCALIZABILITY (a path that only avoids the planned robots
+    exists, so the LC cut it off) or COLLISION (the planned robots block every path). Decided
+    by a second search without the LC, for a robot planned under it.
     """
     start, goal = roadmap.start_nodes[i], roadmap.goal_nodes[i]
     if not np.isfinite(heuristic[start]):
-        return "unreachable"
+        return FailureCause.UNREACHABLE
     if not constrained:
-        return "collision"
+        return FailureCause.COLLISION
     free = ValidSets(
         roadmap.positions,
         network,
@@ -258,22 +265,22 @@ def failure_cause(
             deadline=deadline,
         )
     except NoPath:
-        return "collision"
+        return FailureCause.COLLISION
     except TimeLimitReached:
-        return "unknown"  # the time ran out while finding out
-    return "localizability"
+        return FailureCause.UNKNOWN  # the time ran out while finding out
+    return FailureCause.LOCALIZABILITY
 
 
 def resolve_anchor_release(scenario: Scenario, roadmap: Roadmap, value: int | str) -> int:
-    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``)."""
+    """The anchors' release time in timesteps for ``anchor_release`` (an int or ``"auto"``,
+    checked against the option's spec)."""
+    value = ANCHOR_RELEASE.validate(value)
     if value == "auto":
         edges = roadmap.graph.edges(data="length")
         lengths = np.array([w for _, _, w in edges], dtype=float)
         if not len(lengths):
             return 0
         return math.ceil(scenario.sensing_radius / float(lengths.mean()))
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise InputError("anchor_release", f"must be a non-negative int or 'auto', got {value!r}")
     return int(value)
 
 
@@ -336,7 +343,7 @@ def plan_on_roadmap(
     seed: int | None,
     objective: str,
     search: str,
-    anchor_release: int | str = 0,
+    anchor_release: int | str,
     risk: RiskSettings | None = None,
 ) -> PlanResult:
     """One prioritized roadmap plan of ``scenario`` on ``context``'s roadmap (built for the same

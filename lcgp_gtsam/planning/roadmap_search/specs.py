@@ -2,8 +2,10 @@
 
 ``run`` plans one scenario with :func:`planner.plan_on_roadmap`, or, for a ``"max"`` bound,
 searches for the largest bound within the distance budget (``planning.max_guarantee``), or,
-for ``risk="min"``, the smallest risk within it (``planning.min_risk``). The
-planning itself is in :mod:`lcgp_gtsam.planning.roadmap_search.planner`.
+for ``risk="min"``, the smallest risk within it (``planning.min_risk``). The planning itself is
+in :mod:`lcgp_gtsam.planning.roadmap_search.planner`, the options (declared once, with their
+defaults and limits) in :mod:`lcgp_gtsam.planning.roadmap_search.options` and
+:mod:`lcgp_gtsam.planning.risk`.
 """
 
 from __future__ import annotations
@@ -17,24 +19,31 @@ from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.max_guarantee import plan_max_guarantee
 from lcgp_gtsam.planning.min_risk import plan_min_risk
 from lcgp_gtsam.planning.prioritized import PRIORITIZED_OPTIONS
-from lcgp_gtsam.planning.registry import OptionSpec, PlannerSpec
+from lcgp_gtsam.planning.registry import PlannerSpec
 from lcgp_gtsam.planning.result import PlanResult
 from lcgp_gtsam.planning.risk import RISK_OPTIONS, RiskSettings, risk_settings
+from lcgp_gtsam.planning.roadmap_search.options import (
+    ANCHOR_RELEASE,
+    BOUND_OPTIONS,
+    OBJECTIVE,
+    RISK_BUDGET,
+    search_option,
+)
 from lcgp_gtsam.planning.roadmap_search.planner import (
-    SEARCHES,
     RoadmapContext,
     plan_on_roadmap,
     with_bounds,
 )
-from lcgp_gtsam.planning.roadmap_search.sipp import OBJECTIVES
 
 
 def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
     """The ``plan()`` function of a roadmap planner: LCGP (``enforce_lc``) or prioritized A*.
 
-    Its options are those of its ``PlannerSpec`` (defaults there); ``plan()`` passes them all.
-    LCGP's ``e_bound`` / ``a_bound``: a number replaces the scenario's bound, ``"max"`` plans
-    for the largest bound within ``distance_budget`` (``planning.max_guarantee``).
+    Its options are those of its ``PlannerSpec``, defaults and limits there: ``plan()`` checks
+    them and passes them all (``PlannerSpec.resolve``). LCGP's ``e_bound`` / ``a_bound``: a
+    number replaces the scenario's bound, ``"max"`` plans for the largest bound within
+    ``distance_budget`` (``planning.max_guarantee``); ``risk="min"`` the smallest risk within
+    it (``planning.min_risk``). A* has no anchor release and no bound options.
     """
 
     def run(
@@ -46,15 +55,12 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         time_limit: float | None,
         objective: str,
         search: str,
-        anchor_release: int | str = 0,
-        e_bound: float | str | None = None,
-        a_bound: float | str | None = None,
-        distance_budget: float | None = None,
-        bound_tolerance: float = 0.1,
-        risk: float | str | None = None,
-        crlb_max: float | None = None,
-        lc_margin: bool = False,
-        pair_margin: str = "rss",
+        risk: float | str | None,
+        crlb_max: float | None,
+        lc_margin: bool,
+        pair_margin: str,
+        distance_budget: float | None,
+        **lcgp: Any,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
         settings = risk_settings(
@@ -71,8 +77,10 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             seed=seed,
             objective=objective,
             search=search,
-            anchor_release=anchor_release,
+            # A* holds no anchor and has no bound options: it plans the scenario's bounds
+            anchor_release=lcgp["anchor_release"] if enforce_lc else 0,
         )
+        e_bound, a_bound = (lcgp["e_bound"], lcgp["a_bound"]) if enforce_lc else (None, None)
         if risk == "min":
             if "max" in (e_bound, a_bound):
                 raise InputError("risk", "'min' cannot be combined with a 'max' bound")
@@ -93,7 +101,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
                 e_bound=e_bound,
                 a_bound=a_bound,
                 distance_budget=distance_budget,
-                bound_tolerance=bound_tolerance,
+                bound_tolerance=lcgp["bound_tolerance"],
                 deadline=deadline,
                 **common,
             )
@@ -113,89 +121,6 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
     return run
 
 
-def _search_option(default: str) -> OptionSpec:
-    return OptionSpec(
-        "search",
-        str,
-        default,
-        SEARCHES,
-        help="the exact (node, t) search: a vectorized time sweep or A* on safe intervals "
-        "(SIPP); the same optimal costs",
-    )
-
-
-_OBJECTIVE = OptionSpec(
-    "objective",
-    str,
-    "distance",
-    OBJECTIVES,
-    help="lexicographic cost: distance travelled then arrival time, or the reverse",
-)
-_ANCHOR_RELEASE = OptionSpec(
-    "anchor_release",
-    int,
-    "auto",
-    help="hold the anchors at their starts for k timesteps so the network forms around "
-    "them; 'auto': one sensing radius of travel; 0: the paper's free anchors",
-    keywords=("auto",),
-    minimum=0,
-)
-
-#: LCGP's bound options: a number replaces the scenario's bound, "max" searches for the largest
-#: one within the distance budget (``planning.max_guarantee``).
-BOUND_OPTIONS: tuple[OptionSpec, ...] = (
-    OptionSpec(
-        "e_bound",
-        float,
-        None,
-        help="E-optimality bound beta (lambda_min(F) >= beta): a number replaces the "
-        "scenario's constraints.e_bound; 'max': the largest bound LCGP meets within "
-        "distance_budget; None: the scenario's",
-        keywords=("max",),
-        nullable=True,
-    ),
-    OptionSpec(
-        "a_bound",
-        float,
-        None,
-        help="A-optimality bound alpha (-trace(F^-1) >= alpha, so <= 0): a number replaces "
-        "the scenario's constraints.a_bound; 'max': the largest alpha LCGP meets within "
-        "distance_budget (with e_bound 'max' too: E first, then A at the E bound reached); "
-        "None: the scenario's",
-        keywords=("max",),
-        nullable=True,
-    ),
-    OptionSpec(
-        "distance_budget",
-        float,
-        1.10,
-        help="with a 'max' bound or risk 'min': the mean path length may be at most this "
-        "times that of prioritized A* on the same roadmap; None: unlimited",
-        nullable=True,
-        minimum=1.0,
-    ),
-    OptionSpec(
-        "bound_tolerance",
-        float,
-        0.1,
-        help="with a 'max' bound: stop when the bracket of the largest bound is narrower "
-        "than this fraction of its upper end",
-        above=0.0,
-        maximum=1.0,
-    ),
-)
-
-#: A*'s distance budget: only used by risk 'min' (LCGP's is among its bound options).
-_RISK_BUDGET = OptionSpec(
-    "distance_budget",
-    float,
-    1.10,
-    help="with risk 'min': the mean path length may be at most this times that of plain "
-    "prioritized A* on the same roadmap; None: unlimited",
-    nullable=True,
-    minimum=1.0,
-)
-
 # LCGP evaluates the LC over the whole forward reachable set anyway, which the vectorized sweep
 # walks at once; A* without the LC explores far less than that, which label-setting A* on safe
 # intervals exploits: hence their different default searches.
@@ -207,9 +132,9 @@ PLANNER_SPECS = (
         prioritized=True,
         options=(
             *PRIORITIZED_OPTIONS,
-            _ANCHOR_RELEASE,
-            _search_option("sweep"),
-            _OBJECTIVE,
+            ANCHOR_RELEASE,
+            search_option("sweep"),
+            OBJECTIVE,
             *BOUND_OPTIONS,
             *RISK_OPTIONS,
         ),
@@ -223,10 +148,10 @@ PLANNER_SPECS = (
         prioritized=True,
         options=(
             *PRIORITIZED_OPTIONS,
-            _search_option("sipp"),
-            _OBJECTIVE,
+            search_option("sipp"),
+            OBJECTIVE,
             *RISK_OPTIONS,
-            _RISK_BUDGET,
+            RISK_BUDGET,
         ),
         description="prioritized A* on the same roadmap, without the localizability constraint",
     ),
