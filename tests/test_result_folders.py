@@ -185,7 +185,10 @@ def test_other_kinds_are_refused_in_one_line(kinds, tmp_path, command, capsys):
             "plot": "a plan, evaluation, localization or execution folder",
             "export": "a plan, evaluation or localization folder",
         }[command]
-        assert one_error_line(err).endswith(f"is a {name} folder; lcgp {command} takes {takes}")
+        article = "an" if name[0] in "aeiou" else "a"
+        assert one_error_line(err).endswith(
+            f"is {article} {name} folder; lcgp {command} takes {takes}"
+        )
     assert not (tmp_path / "x").exists()
 
 
