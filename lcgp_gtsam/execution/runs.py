@@ -37,7 +37,7 @@ from lcgp_gtsam.execution.closed_loop import (
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.model.noise import RangeModel
-from lcgp_gtsam.model.scenario import AXES, Scenario
+from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
 from lcgp_gtsam.montecarlo import metrics
 from lcgp_gtsam.montecarlo.executors import (
     dask_client,
@@ -145,25 +145,7 @@ def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
 
 def _check_plan(scenario: Scenario, trajectories: Any) -> np.ndarray:
     traj_in = getattr(trajectories, "trajectories", trajectories)  # a PlanResult too
-    try:
-        traj = np.asarray(traj_in, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        kind = type(trajectories).__name__
-        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
-    n, d = len(scenario.robots), scenario.dimension
-    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d or traj.shape[1] < 1:
-        raise InputError(
-            "trajectories",
-            f"expected shape ({n}, T, {d}) with T >= 1 for the robots of {scenario.name!r}, "
-            f"got {traj.shape}",
-        )
-    if not np.all(np.isfinite(traj)):
-        i, t = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
-        raise InputError(
-            "trajectories",
-            f"robot {scenario.robots[i].name} has a NaN or infinite coordinate at t={t}",
-        )
-    return np.ascontiguousarray(traj)
+    return np.ascontiguousarray(trajectory_array(scenario, traj_in))
 
 
 def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from lcgp_gtsam.errors import ScenarioError
+from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
@@ -51,6 +51,7 @@ __all__ = [
     "ScenarioWarning",
     "load_scenario",
     "parse_scenario",
+    "trajectory_array",
 ]
 
 
@@ -224,3 +225,26 @@ def parse_scenario(text: str, *, source: str = "scenario") -> Scenario:
     if data is None:
         raise ScenarioError(source, "file is empty")
     return Scenario.from_dict(data, source=source)
+
+
+def trajectory_array(scenario: Scenario, trajectories: object) -> np.ndarray:
+    """``trajectories`` as the (n, T, d) float array of ``scenario``'s robots (T >= 1, finite),
+    or ``InputError`` naming ``trajectories`` and what is wrong (the robot and timestep of a
+    NaN)."""
+    try:
+        traj = np.asarray(trajectories, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        kind = type(trajectories).__name__
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
+    n, d = len(scenario.robots), scenario.dimension
+    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d or traj.shape[1] < 1:
+        raise InputError(
+            "trajectories",
+            f"expected shape ({n}, T, {d}) with T >= 1 for the robots of {scenario.name!r}, "
+            f"got {traj.shape}",
+        )
+    if not np.isfinite(traj).all():
+        i, t = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
+        name = scenario.robots[i].name
+        raise InputError("trajectories", f"robot {name} has a NaN or infinite coordinate at t={t}")
+    return traj

@@ -27,7 +27,7 @@ from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.model.roadmap import build_roadmap
-from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.scenario import Scenario, trajectory_array
 
 Motion = Literal["roadmap", "continuous"]
 #: Positions closer than this are "the same point" (CSV round trip keeps 9 significant digits).
@@ -161,23 +161,7 @@ def _checked_input(scenario: Scenario, trajectories: object, motion: object) -> 
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
     if motion not in ("roadmap", "continuous"):
         raise InputError("motion", f"must be 'roadmap' or 'continuous', got {motion!r:.60}")
-    try:
-        traj = np.asarray(trajectories, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        kind = type(trajectories).__name__
-        raise InputError("trajectories", f"expected an (n, T, d) array, got {kind}") from None
-    n, d = len(scenario.robots), scenario.dimension
-    if traj.ndim != 3 or traj.shape[0] != n or traj.shape[2] != d or traj.shape[1] < 1:
-        raise InputError(
-            "trajectories",
-            f"expected shape ({n}, T, {d}) with T >= 1 for the robots of {scenario.name!r}, "
-            f"got {traj.shape}",
-        )
-    if not np.isfinite(traj).all():
-        i, t = np.argwhere(~np.isfinite(traj).all(axis=2))[0]
-        name = scenario.robots[i].name
-        raise InputError("trajectories", f"robot {name} has a NaN or infinite coordinate at t={t}")
-    return traj
+    return trajectory_array(scenario, trajectories)
 
 
 def check_trajectories(
