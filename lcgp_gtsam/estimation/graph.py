@@ -67,6 +67,18 @@ def check_anchors(anchors: object, n: int, name: str = "anchors") -> np.ndarray:
     return arr
 
 
+def check_planned_network(positions: object, anchors: object) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a planned network that may still be empty: (n, d) positions (n >= 0) and their
+    anchor mask, errors naming ``planned_positions`` / ``planned_anchors``."""
+    pos = np.asarray(positions, dtype=float)
+    if pos.ndim == 2 and pos.shape[0] == 0:
+        if pos.shape[1] not in (2, 3):
+            raise InputError("planned_positions", "dimension must be 2 or 3")
+    else:
+        pos = check_positions(pos, "planned_positions")
+    return pos, check_anchors(anchors, pos.shape[0], "planned_anchors")
+
+
 def check_radius(sensing_radius: float) -> float:
     """Validate the sensing radius (a positive finite number)."""
     r = float(sensing_radius)

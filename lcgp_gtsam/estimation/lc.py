@@ -50,8 +50,7 @@ from lcgp_gtsam.estimation.fim import (
 )
 from lcgp_gtsam.estimation.graph import (
     COINCIDENT_TOLERANCE,
-    check_anchors,
-    check_positions,
+    check_planned_network,
     check_radius,
     norm_last,
 )
@@ -188,14 +187,8 @@ class IncrementalLCChecker:
         screen: bool = True,
         previous: IncrementalLCChecker | None = None,
     ) -> None:
-        pos = np.asarray(planned_positions, dtype=float)
-        if pos.ndim == 2 and pos.shape[0] == 0:
-            if pos.shape[1] not in (2, 3):
-                raise InputError("planned_positions", "dimension must be 2 or 3")
-        else:
-            pos = check_positions(pos, "planned_positions")
-        n, d = pos.shape
-        anchors = check_anchors(planned_anchors, n, "planned_anchors")
+        pos, anchors = check_planned_network(planned_positions, planned_anchors)
+        d = pos.shape[1]
         if not isinstance(constraint, LocalizabilityConstraint):
             raise InputError("constraint", "must be a LocalizabilityConstraint")
         self.positions = pos

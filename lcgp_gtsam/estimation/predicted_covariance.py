@@ -30,6 +30,7 @@ from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.estimation.graph import (
     COINCIDENT_TOLERANCE,
     check_anchors,
+    check_planned_network,
     check_positions,
     check_radius,
 )
@@ -93,14 +94,8 @@ class CandidateCovariance:
         sensing_radius: float,
         noise: RangeNoise,
     ) -> None:
-        pos = np.asarray(planned_positions, dtype=float)
-        if pos.ndim == 2 and pos.shape[0] == 0:
-            if pos.shape[1] not in (2, 3):
-                raise InputError("planned_positions", "dimension must be 2 or 3")
-        else:
-            pos = check_positions(pos, "planned_positions")
-        n, d = pos.shape
-        anc = check_anchors(planned_anchors, n, "planned_anchors")
+        pos, anc = check_planned_network(planned_positions, planned_anchors)
+        d = pos.shape[1]
         self.dimension = d
         self.sensing_radius = check_radius(sensing_radius)
         self.noise = noise
