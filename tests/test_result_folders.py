@@ -175,7 +175,11 @@ def test_export_works_on_every_kind_it_takes(kinds, tmp_path, capsys):
 
 @pytest.mark.parametrize("command", ["plot", "export"])
 def test_other_kinds_are_refused_in_one_line(kinds, tmp_path, command, capsys):
-    for name in ("study", "range-log", "export"):
+    for name, called in (
+        ("study", "a study"),
+        ("range-log", "a range-log"),
+        ("export", "an export"),
+    ):
         argv = [command, str(kinds[name])]
         if command == "export":
             argv += ["--format", "csv", "--out", str(tmp_path / "x")]
@@ -185,10 +189,7 @@ def test_other_kinds_are_refused_in_one_line(kinds, tmp_path, command, capsys):
             "plot": "a plan, evaluation, localization or execution folder",
             "export": "a plan, evaluation or localization folder",
         }[command]
-        article = "an" if name[0] in "aeiou" else "a"
-        assert one_error_line(err).endswith(
-            f"is {article} {name} folder; lcgp {command} takes {takes}"
-        )
+        assert one_error_line(err).endswith(f"is {called} folder; lcgp {command} takes {takes}")
     assert not (tmp_path / "x").exists()
 
 
