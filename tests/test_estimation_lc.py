@@ -438,6 +438,26 @@ def test_updates_are_refactored_after_max_updates():
     np.testing.assert_array_equal(last.check(cands), fresh.check(cands))
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_coincident_planned_robots_are_refused_as_by_the_fim_assembly(d):
+    """Planned robots closer than the coincidence tolerance have no defined FIM: the checker
+    refuses them with the assembly's message (pairs with an anchor, in either index order,
+    and between non-anchors)."""
+    pos, anchors = grid_network(d)
+    noise = RangeNoise("gaussian", 0.25)
+    con = LocalizabilityConstraint(e_bound=0.25)
+    na = np.flatnonzero(~anchors)
+    for i, j in ((int(np.flatnonzero(anchors)[0]), int(na[-1])), (int(na[2]), int(na[5]))):
+        bad = pos.copy()
+        bad[j] = bad[i] + 1e-12
+        with pytest.raises(InputError) as want:
+            fim_numpy(bad, anchors, 8.0, noise)
+        with pytest.raises(InputError) as got:
+            IncrementalLCChecker(bad, anchors, 8.0, noise, con)
+        assert str(got.value) == str(want.value)
+        assert str(got.value).startswith(f"positions: robots {j if anchors[i] else i} and ")
+
+
 def test_fim_old_is_the_planned_networks_fim_on_every_route():
     """E-only checkers rebuild F_old on demand; A and fallback checkers keep it: either way it
     is the planned network's FIM, and lambda_min (which needs it) matches the brute force."""

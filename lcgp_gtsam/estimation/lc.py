@@ -41,7 +41,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import lapack, solve_triangular
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import (
@@ -55,6 +55,7 @@ from lcgp_gtsam.estimation.graph import (
     norm_last,
 )
 from lcgp_gtsam.estimation.lc_kernel import e_check
+from lcgp_gtsam.estimation.lc_update_kernel import fim_rows, row_sums
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.noise import RangeNoise
 
@@ -205,12 +206,14 @@ class IncrementalLCChecker:
         self._m = m
         # Non-anchors first (in index order, matching F_old's blocks), then the anchors.
         self._planned = np.ascontiguousarray(pos[np.concatenate([na, np.flatnonzero(anchors)])])
-        self._fim_old: np.ndarray | None = (
-            fim_numpy(pos, anchors, self.sensing_radius, noise) if n_na else np.zeros((0, 0))
-        )
+        # F_old itself is assembled only when a route needs it (a fresh factorization, the A
+        # route, the fallbacks): an updated M^-1 needs none of it.
+        self._fim_old: np.ndarray | None = None if n_na else np.zeros((0, 0))
+        self._col = np.full(pos.shape[0], -1, dtype=np.int64)
+        self._col[na] = np.arange(n_na)
         # Upper bound on lambda_max(F_old) (Gershgorin: largest absolute row sum), so that the
         # margin tests below need one Cholesky each instead of an eigendecomposition.
-        self._lambda_max_bound = float(np.abs(self.fim_old).sum(axis=1).max()) if m else 0.0
+        self._lambda_max_bound = self._fim_rows(np.zeros(0))[0] if m else 0.0
 
         # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite:
         # lambda_min(F_old) - beta > fallback_rtol * max(lambda_max, beta), tested (with the
@@ -316,62 +319,99 @@ class IncrementalLCChecker:
 
         With the new robot x measuring the non-anchors j (a_j as in the FIM assembly), the old
         non-anchor block becomes P = M + U U^T, U's column j being a_j in block j (Woodbury:
-        P^-1 = M^-1 - W (I + U^T W)^-1 W^T, W = M^-1 U). A non-anchor x adds the border
-        [[P, Q], [Q^T, R - beta I]] (Q and R read from this checker's F_old), whose inverse
-        follows from the d x d Schur complement S = R - beta I - Q^T P^-1 Q.
+        P^-1 = M^-1 - W C^-1 W^T, W = M^-1 U, C = I + U^T W). A non-anchor x adds the border
+        [[P, Q], [Q^T, R - beta I]] with Q = -U A_n^T and R = A A^T, whose d x d Schur
+        complement is S = A_a A_a^T - beta I + A_n C^-1 A_n^T (as in the candidate test), and
+        P^-1 Q = -W C^-1 A_n^T. With C = L L^T, X = W L^-T, B = X L^-1 A_n^T and S = L_S L_S^T:
+
+            M'^-1 = [[M^-1 - X X^T + Y Y^T, B S^-1], [S^-1 B^T, S^-1]],   Y = B L_S^-T,
+
+        one matrix product of M^-1's size; no part of F_old is assembled.
         """
         d, m_old = self.dimension, prev._m
         x = self.positions[-1]
-        na_old = np.flatnonzero(~prev.anchors)
-        diff = prev.positions[na_old] - x  # x_j - x: the FIM assembly's rows are the non-anchors
+        diff = prev.positions - x  # x_j - x: the FIM assembly's rows are the non-anchors
         dist = norm_last(diff)
-        near = np.flatnonzero(dist < self.sensing_radius)
-        if np.any(dist[near] < COINCIDENT_TOLERANCE):
+        near_all = np.flatnonzero(dist < self.sensing_radius)
+        if np.any(dist[near_all] < COINCIDENT_TOLERANCE):
             return None, None
+        near_all_na = near_all[~prev.anchors[near_all]]
+        near = prev._col[near_all_na]  # block indices of the non-anchor neighbours
         minv = prev._minv
         m_new = self._m
-        out = np.empty((m_new, m_new))
-        pinv = out[:m_old, :m_old]
-        if near.size:
-            length = dist[near]
-            a = diff[near] * (np.sqrt(self.noise.fisher_weight(length)) / length)[:, None]  # (k, d)
+        k = near.size
+        length = dist[near_all]
+        a_all = diff[near_all] * (np.sqrt(self.noise.fisher_weight(length)) / length)[:, None]
+        a = a_all[~prev.anchors[near_all]]  # (k, d)
+        if k:
             cols = (near[:, None] * d + np.arange(d)[None, :]).reshape(-1)
-            w = np.einsum("mkp,kp->mk", minv[:, cols].reshape(m_old, near.size, d), a)
-            cap = np.einsum("kp,kpl->kl", a, w[cols].reshape(near.size, d, near.size))
+            w = np.einsum("mkp,kp->mk", minv[:, cols].reshape(m_old, k, d), a)
+            cap = np.einsum("kp,kpl->kl", a, w[cols].reshape(k, d, k))
             cap = 0.5 * (cap + cap.T)
-            cap.flat[:: near.size + 1] += 1.0
-            np.matmul(w, np.linalg.solve(cap, w.T), out=pinv)
-            np.subtract(minv, pinv, out=pinv)
-        else:
-            pinv[...] = minv
-        if not self.anchors[-1]:
-            q = self.fim_old[:m_old, m_old:]  # (m_old, d)
-            r = self.fim_old[m_old:, m_old:] - self._beta * np.eye(d)
-            z = pinv @ q
-            schur = r - q.T @ z
-            schur = 0.5 * (schur + schur.T)
+            cap.flat[:: k + 1] += 1.0
             try:
-                np.linalg.cholesky(schur)
+                chol = np.linalg.cholesky(cap)
             except np.linalg.LinAlgError:
                 return None, None
+            xw = solve_triangular(chol, w.T, lower=True).T  # X = W L^-T, (m_old, k)
+        else:
+            xw = np.zeros((m_old, 0))
+        out = np.empty((m_new, m_new))
+        top = out[:m_old, :m_old]
+        if self.anchors[-1]:
+            np.matmul(xw, xw.T, out=top)
+            np.subtract(minv, top, out=top)
+        else:
+            aa = a_all[prev.anchors[near_all]]
+            schur = aa.T @ aa - self._beta * np.eye(d)
+            if k:
+                l21t = solve_triangular(chol, a, lower=True)  # L^-1 A_n^T, (k, d)
+                schur += l21t.T @ l21t
+                border = xw @ l21t  # W C^-1 A_n^T, (m_old, d)
+            else:
+                border = np.zeros((m_old, d))
+            schur = 0.5 * (schur + schur.T)
+            try:
+                ls = np.linalg.cholesky(schur)
+            except np.linalg.LinAlgError:
+                return None, None
+            yb = solve_triangular(ls, border.T, lower=True).T  # B L_S^-T
+            np.matmul(np.hstack([xw, yb]), np.hstack([xw, -yb]).T, out=top)
+            np.subtract(minv, top, out=top)
             sinv = np.linalg.inv(schur)
-            zs = z @ sinv
-            pinv += zs @ z.T
-            out[:m_old, m_old:] = -zs
-            out[m_old:, :m_old] = -zs.T
+            off = border @ sinv
+            out[:m_old, m_old:] = off
+            out[m_old:, :m_old] = off.T
             out[m_old:, m_old:] = sinv
         # accuracy: the residual of M y = 1 at the level of a fresh factorization's
         shifted_norm = self._lambda_max_bound + self._beta  # >= ||M||_inf
-        y = out.sum(axis=1)
-        res = (self.fim_old @ y - self._beta * y) - 1.0
+        y, rowsum = row_sums(out)
+        res = (self._fim_rows(y)[1] - self._beta * y) - 1.0
         if not np.abs(res).max() <= UPDATE_RTOL * shifted_norm * np.abs(y).max():
             return None, None
         # margin certificate, as in _spd_inverse: lambda_min(M) >= 1 / max row sum of M^-1
-        rowsum = float(np.abs(out).sum(axis=1).max())
         if margin > 0 and not rowsum * margin < 0.5:
             return None, None
         self._generation = prev._generation + 1
         return out, rowsum
+
+    def _fim_rows(self, y: np.ndarray) -> tuple[float, np.ndarray]:
+        """(largest absolute row sum of F_old, F_old y) from the measured pairs; ``y`` empty:
+        the bound only. Raises ``InputError`` for coincident robots, as the assembly does."""
+        bound, fy, i, j = fim_rows(
+            self.positions,
+            self._col,
+            self.sensing_radius,
+            *self.noise.fisher_args,
+            COINCIDENT_TOLERANCE,
+            np.ascontiguousarray(y, dtype=float),
+        )
+        if i >= 0:
+            raise InputError(
+                "positions",
+                f"robots {i} and {j} coincide; a range between them has no defined direction",
+            )
+        return bound, fy
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
