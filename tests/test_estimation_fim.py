@@ -24,6 +24,7 @@ from lcgp_gtsam.estimation import (
     robot_key,
     robot_of_key,
 )
+from lcgp_gtsam.estimation import fim as fim_module
 
 SIGMA = 0.5  # w = 1 / sigma^2 = 4 for Gaussian ranges
 
@@ -210,6 +211,26 @@ def test_fim_profile_edge_cases():
         fim_profile(traj, anchors, 8.0, noise, method="eigen")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="trajectories"):
         fim_profile(traj[:, 0], anchors, 8.0, noise)
+
+
+@pytest.mark.parametrize("chunk_bytes", [1, 3000, 2**40])
+def test_fim_profile_in_chunks_of_timesteps_equals_each_timesteps_own_fim(monkeypatch, chunk_bytes):
+    """However the timesteps are split into chunks (one per chunk at 1 byte), every measure
+    is that of the timestep's own FIM, bit for bit, and a coincidence names its timestep."""
+    rng = np.random.default_rng(4)
+    traj = np.cumsum(rng.normal(0.0, 0.6, (12, 9, 2)), axis=1) + rng.uniform(0, 12, (12, 1, 2))
+    anchors = np.arange(12) % 4 == 0
+    noise = RangeNoise("lognormal", 0.3)
+    monkeypatch.setattr(fim_module, "PROFILE_CHUNK_BYTES", chunk_bytes)
+    lam, trace_inv = fim_profile(traj, anchors, 8.0, noise)
+    for t in range(traj.shape[1]):
+        one_lam, one_tr = fim_profile(traj[:, t : t + 1], anchors, 8.0, noise)
+        assert (lam[t], trace_inv[t]) == (one_lam[0], one_tr[0])
+        f = fim_gtsam(traj[:, t], anchors, 8.0, noise)
+        np.testing.assert_allclose(lam[t], np.linalg.eigvalsh(f)[0], rtol=1e-9, atol=1e-12)
+    traj[7, 6] = traj[2, 6]  # robots 2 and 7 coincide at t = 6 only
+    with pytest.raises(InputError, match="robots 2 and 7 coincide in network 6;"):
+        fim_profile(traj, anchors, 8.0, noise)
 
 
 def test_measured_pairs_strict_and_ordered():

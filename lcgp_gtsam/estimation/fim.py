@@ -35,6 +35,9 @@ from lcgp_gtsam.model.measures import (
 )
 from lcgp_gtsam.model.noise import RangeNoise
 
+#: Target size of one chunk of ``fim_profile``'s per-pair work arrays (bytes).
+PROFILE_CHUNK_BYTES = 32 * 2**20
+
 __all__ = [
     "SINGULAR_RTOL",
     "a_optimality",
@@ -83,12 +86,16 @@ def fim_batch(
     anchors: np.ndarray,
     sensing_radius: float,
     noise: RangeNoise,
+    *,
+    network_offset: int | None = None,
 ) -> np.ndarray:
     """FIMs of B networks that share the anchor set: (B, n, d) positions -> (B, D, D).
 
     Vectorized assembly of the grounded weighted rigidity Laplacian (doc section 1): every
     measured pair adds w u u^T to the diagonal block of each non-anchor end and -w u u^T to the
-    off-diagonal blocks between two non-anchors. Raises ``InputError`` for coincident robots.
+    off-diagonal blocks between two non-anchors. Raises ``InputError`` for coincident robots,
+    naming the network when B > 1 (or, given ``network_offset``, always, as its index plus the
+    offset: the batch is then part of a larger one).
     """
     pb = np.asarray(positions_batch, dtype=float)
     if pb.ndim != 3:
@@ -114,7 +121,11 @@ def fim_batch(
         raise InputError(
             "positions",
             f"robots {int(na[ii])} and {int(jj)} coincide"
-            + (f" in network {int(bb)}" if b > 1 else "")
+            + (
+                f" in network {int(bb) + (network_offset or 0)}"
+                if b > 1 or network_offset is not None
+                else ""
+            )
             + "; a range between them has no defined direction",
         )
     safe = np.where(measured, dist, 1.0)
@@ -204,8 +215,18 @@ def fim_profile(
     if idx.size == 0:
         return lam, trace_inv
     if method == "numpy":
-        fims = fim_batch(positions[idx], anc, sensing_radius, noise)
-    else:
-        fims = np.stack([fim_gtsam(positions[t], anc, sensing_radius, noise) for t in idx])
+        # in chunks of timesteps, so that fim_batch's (B, k, n, d, d) work arrays stay near
+        # PROFILE_CHUNK_BYTES however large the team (each FIM's measures do not depend on
+        # which others share its batch)
+        d = positions.shape[2]
+        per_step = 8 * max(1, int(np.count_nonzero(~anc))) * n * d * d
+        step = max(1, PROFILE_CHUNK_BYTES // per_step)
+        for s in range(0, idx.size, step):
+            part = idx[s : s + step]
+            offset = s if idx.size > 1 else None
+            fims = fim_batch(positions[part], anc, sensing_radius, noise, network_offset=offset)
+            lam[part], trace_inv[part] = spectral_measures(fims)
+        return lam, trace_inv
+    fims = np.stack([fim_gtsam(positions[t], anc, sensing_radius, noise) for t in idx])
     lam[idx], trace_inv[idx] = spectral_measures(fims)
     return lam, trace_inv
