@@ -212,8 +212,9 @@ class IncrementalLCChecker:
         self._col = np.full(pos.shape[0], -1, dtype=np.int64)
         self._col[na] = np.arange(n_na)
         # Upper bound on lambda_max(F_old) (Gershgorin: largest absolute row sum), so that the
-        # margin tests below need one Cholesky each instead of an eigendecomposition.
-        self._lambda_max_bound = self._fim_rows(np.zeros(0))[0] if m else 0.0
+        # margin tests below need one Cholesky each instead of an eigendecomposition; an
+        # update of M^-1 gets it from the pass that computes its residual
+        self._bound: float | None = None if m else 0.0
 
         # E bound: M^-1 with M = F_old - beta I, only when M is safely positive definite:
         # lambda_min(F_old) - beta > fallback_rtol * max(lambda_max, beta), tested (with the
@@ -224,12 +225,12 @@ class IncrementalLCChecker:
         self._mu = math.inf
         self.e_fallback = False
         if constraint.e_active and m:
-            margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
             minv, rowsum = None, None
             if previous is not None and self._extends(previous):
-                minv, rowsum = self._extended_inverse(previous, margin)
+                minv, rowsum = self._extended_inverse(previous, fallback_rtol)
             if minv is None:
                 self._generation = 0
+                margin = fallback_rtol * max(self._lambda_max_bound, self._beta)
                 minv = self._spd_inverse(self.fim_old - self._beta * np.eye(m), margin)
             if minv is None:
                 self.e_fallback = True
@@ -254,6 +255,15 @@ class IncrementalLCChecker:
             # the E route no longer needs F_old (it is rebuilt if asked for): a planner keeps
             # one checker per timestep, so this halves their memory
             self._fim_old = None
+        # coincident planned robots are refused on every route, as by the FIM assembly
+        self._bound = self._lambda_max_bound
+
+    @property
+    def _lambda_max_bound(self) -> float:
+        """Gershgorin upper bound on lambda_max(F_old) (computed once)."""
+        if self._bound is None:
+            self._bound = self._fim_rows(np.zeros(0))[0]
+        return self._bound
 
     @property
     def fim_old(self) -> np.ndarray:
@@ -312,7 +322,7 @@ class IncrementalLCChecker:
         )
 
     def _extended_inverse(
-        self, prev: IncrementalLCChecker, margin: float
+        self, prev: IncrementalLCChecker, fallback_rtol: float
     ) -> tuple[np.ndarray | None, float | None]:
         """M^-1 of this network from ``prev``'s and its largest absolute row sum, or Nones when
         the update is not certified.
@@ -353,7 +363,8 @@ class IncrementalLCChecker:
                 chol = np.linalg.cholesky(cap)
             except np.linalg.LinAlgError:
                 return None, None
-            xw = solve_triangular(chol, w.T, lower=True).T  # X = W L^-T, (m_old, k)
+            # X = W L^-T, (m_old, k)
+            xw = solve_triangular(chol, w.T, lower=True, check_finite=False).T
         else:
             xw = np.zeros((m_old, 0))
         out = np.empty((m_new, m_new))
@@ -365,7 +376,8 @@ class IncrementalLCChecker:
             aa = a_all[prev.anchors[near_all]]
             schur = aa.T @ aa - self._beta * np.eye(d)
             if k:
-                l21t = solve_triangular(chol, a, lower=True)  # L^-1 A_n^T, (k, d)
+                # L^-1 A_n^T, (k, d)
+                l21t = solve_triangular(chol, a, lower=True, check_finite=False)
                 schur += l21t.T @ l21t
                 border = xw @ l21t  # W C^-1 A_n^T, (m_old, d)
             else:
@@ -375,7 +387,7 @@ class IncrementalLCChecker:
                 ls = np.linalg.cholesky(schur)
             except np.linalg.LinAlgError:
                 return None, None
-            yb = solve_triangular(ls, border.T, lower=True).T  # B L_S^-T
+            yb = solve_triangular(ls, border.T, lower=True, check_finite=False).T  # B L_S^-T
             np.matmul(np.hstack([xw, yb]), np.hstack([xw, -yb]).T, out=top)
             np.subtract(minv, top, out=top)
             sinv = np.linalg.inv(schur)
@@ -384,12 +396,14 @@ class IncrementalLCChecker:
             out[m_old:, :m_old] = off.T
             out[m_old:, m_old:] = sinv
         # accuracy: the residual of M y = 1 at the level of a fresh factorization's
-        shifted_norm = self._lambda_max_bound + self._beta  # >= ||M||_inf
         y, rowsum = row_sums(out)
-        res = (self._fim_rows(y)[1] - self._beta * y) - 1.0
+        self._bound, fy = self._fim_rows(y)
+        shifted_norm = self._bound + self._beta  # >= ||M||_inf
+        res = (fy - self._beta * y) - 1.0
         if not np.abs(res).max() <= UPDATE_RTOL * shifted_norm * np.abs(y).max():
             return None, None
         # margin certificate, as in _spd_inverse: lambda_min(M) >= 1 / max row sum of M^-1
+        margin = fallback_rtol * max(self._bound, self._beta)
         if margin > 0 and not rowsum * margin < 0.5:
             return None, None
         self._generation = prev._generation + 1
