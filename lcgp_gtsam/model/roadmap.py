@@ -2,8 +2,11 @@
 
 Halton samples (scipy.stats.qmc) in the bounds shrunk by a margin, kept where a robot fits,
 plus every start and goal; each node is joined to up to ``neighbors`` nearest nodes closer than
-``max_edge`` whose straight segment is collision free. The result is deterministic for a
-scenario: the plain Halton sequence has no randomness, and the scrambled one is seeded.
+``max_edge`` whose straight segment is collision free. With speed limits (``max_speed``),
+edges longer than one timestep's move are split into equal sub-edges
+(:mod:`lcgp_gtsam.model.motion_limits`), so one edge per timestep respects them. The result is
+deterministic for a scenario: the plain Halton sequence has no randomness, and the scrambled
+one is seeded.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from lcgp_gtsam.model.motion_limits import roadmap_step, subdivide_edges
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
 
@@ -117,6 +121,9 @@ def build_roadmap(scenario: Scenario, world: World | None = None) -> Roadmap:
     pairs = np.unique(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1), axis=0)
     free = world.segments_free(positions[pairs[:, 0]], positions[pairs[:, 1]])
     pairs = pairs[free]
+    step = roadmap_step(scenario)
+    if step is not None:  # speed limits: no edge longer than one timestep's move
+        positions, pairs = subdivide_edges(positions, pairs, step)
     lengths = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
 
     graph = nx.Graph()

@@ -78,6 +78,9 @@ class Scenario:
     description: str = ""
     #: Duration of one timestep in seconds: time = t * dt in exported trajectories and estimates.
     dt: float = 1.0
+    #: Speed limit of every robot in m/s (a robot's own ``max_speed`` overrides it); None: no
+    #: limit, one roadmap edge per timestep (see :mod:`lcgp_gtsam.model.motion_limits`).
+    max_speed: float | None = None
 
     # -- derived views ------------------------------------------------------------------------
 
@@ -141,10 +144,7 @@ class Scenario:
             "dimension": self.dimension,
             "bounds": {AXES[k]: list(b) for k, b in enumerate(self.bounds)},
             "obstacles": [ob.to_dict() for ob in self.obstacles],
-            "robots": [
-                {"name": r.name, "start": list(r.start), "goal": list(r.goal), "anchor": r.anchor}
-                for r in self.robots
-            ],
+            "robots": [_robot_dict(r) for r in self.robots],
             "sensing_radius": self.sensing_radius,
             "noise": self.noise.to_dict(),
             "constraints": {
@@ -169,6 +169,8 @@ class Scenario:
             out["estimator"] = self.estimator.to_dict()
         if self.dt != 1.0:  # omitted at its default, so older plans keep their fingerprints
             out["dt"] = self.dt
+        if self.max_speed is not None:  # omitted when unset, like dt
+            out["max_speed"] = self.max_speed
         return out
 
     def to_yaml(self) -> str:
@@ -180,6 +182,18 @@ class Scenario:
         scenario = cls(**scenario_fields(data, source=source))
         check_scenario_geometry(scenario, source=source)
         return scenario
+
+
+def _robot_dict(r: Robot) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "name": r.name,
+        "start": list(r.start),
+        "goal": list(r.goal),
+        "anchor": r.anchor,
+    }
+    if r.max_speed is not None:
+        out["max_speed"] = r.max_speed
+    return out
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -94,6 +94,8 @@ class Robot:
     start: tuple[float, ...]
     goal: tuple[float, ...]
     anchor: bool = False
+    #: This robot's speed limit in m/s (None: the scenario's ``max_speed``, if any).
+    max_speed: float | None = None
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ from scipy.spatial import cKDTree
 
 from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+from lcgp_gtsam.model.motion_limits import MAX_SUBDIVISION
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.model.scenario_parts import (
     AXES,
@@ -186,6 +187,8 @@ _TOP_KEYS = {
     "description": False,
     "estimator": False,
     "dt": False,
+    "max_speed": False,
+    "max_accel": False,
 }
 
 
@@ -319,6 +322,13 @@ class _Parser:
         if not isinstance(description, str):
             raise self.fail("description", "expected a string")
         dt = self.number(top.get("dt", 1.0), "dt", positive=True)
+        max_speed = self.speed(top.get("max_speed"), "max_speed")
+        if "max_accel" in top:
+            raise self.fail(
+                "max_accel",
+                "acceleration limits are not supported yet (max_speed and dt bound the speed)",
+            )
+        self.subdivision(robots, max_speed, dt, roadmap)
         return dict(
             name=name,
             dimension=dim,
@@ -335,7 +345,41 @@ class _Parser:
             order=order,
             description=description,
             dt=dt,
+            max_speed=max_speed,
         )
+
+    def speed(self, value: Any, fld: str) -> float | None:
+        """A speed limit in m/s (None: not given)."""
+        if value is None:
+            return None
+        return self.number(value, fld, positive=True, max_=MAX_COORDINATE)
+
+    def subdivision(
+        self,
+        robots: tuple[Robot, ...],
+        max_speed: float | None,
+        dt: float,
+        roadmap: RoadmapSettings,
+    ) -> None:
+        """The slowest robot's step (speed limit x dt) splits a roadmap edge into at most
+        ``MAX_SUBDIVISION`` sub-edges."""
+        limits = [
+            (r.max_speed, f"robots[{k}].max_speed")
+            for k, r in enumerate(robots)
+            if r.max_speed is not None
+        ]
+        if max_speed is not None:
+            limits.append((max_speed, "max_speed"))
+        if not limits:
+            return
+        speed, fld = min(limits, key=lambda vf: vf[0])
+        if roadmap.max_edge / (speed * dt) > MAX_SUBDIVISION:
+            raise self.fail(
+                fld,
+                f"{speed:g} m/s x dt {dt:g} s = {speed * dt:.3g} m per timestep would split a "
+                f"roadmap edge (up to max_edge {roadmap.max_edge:g} m) into more than "
+                f"{MAX_SUBDIVISION} steps",
+            )
 
     def bounds(self, value: Any, dim: int) -> tuple[tuple[float, float], ...]:
         allowed = {a: True for a in AXES[:dim]}
@@ -392,7 +436,13 @@ class _Parser:
         robots: list[Robot] = []
         for k, item in enumerate(items):
             fld = f"robots[{k}]"
-            keys = {"name": False, "start": True, "goal": True, "anchor": False}
+            keys = {
+                "name": False,
+                "start": True,
+                "goal": True,
+                "anchor": False,
+                "max_speed": False,
+            }
             spec = self.mapping(item, fld, keys)
             name = (
                 self.string(spec["name"], f"{fld}.name", max_len=100) if "name" in spec else f"r{k}"
@@ -403,6 +453,7 @@ class _Parser:
                     start=self.point(spec["start"], f"{fld}.start", dim),
                     goal=self.point(spec["goal"], f"{fld}.goal", dim),
                     anchor=self.boolean(spec.get("anchor", False), f"{fld}.anchor"),
+                    max_speed=self.speed(spec.get("max_speed"), f"{fld}.max_speed"),
                 )
             )
         seen: dict[str, int] = {}

@@ -9,7 +9,8 @@ incremental check. So a planner bug cannot hide behind a shared helper.
 Checks: starts and goals; every step is a roadmap edge or a wait (``motion="roadmap"``) or a
 straight segment (``motion="continuous"``); no step leaves the bounds or passes closer than the
 robot radius to an obstacle; no two robots closer than 2 * robot radius at or between
-timesteps; the LC at every timestep.
+timesteps; no robot faster than its speed limit (``max_speed``, if the scenario gives one); the
+LC at every timestep.
 """
 
 from __future__ import annotations
@@ -32,13 +33,15 @@ from lcgp_gtsam.model.scenario import Scenario, trajectory_array
 Motion = Literal["roadmap", "continuous"]
 #: Positions closer than this are "the same point" (CSV round trip keeps 9 significant digits).
 POSITION_TOL = 1e-6
+#: A step's speed may exceed the limit by this fraction (float round-off of the subdivision).
+SPEED_RTOL = 1e-7
 #: Clearances may fall short of the required value by this much (float round-off).
 CLEARANCE_TOL = 1e-7
 
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str  # start, goal, teleport, bounds, obstacle, collision, lc
+    kind: str  # start, goal, teleport, speed, bounds, obstacle, collision, lc
     t: int  # timestep (for a motion: the step t -> t + 1)
     robots: tuple[str, ...]
     detail: str
@@ -58,6 +61,8 @@ class CheckReport:
     lc_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: robots without a trajectory (a failed plan's partial result): not checked
     unplanned: tuple[str, ...] = ()
+    #: the fastest step of a speed-limited robot as a fraction of its limit (None: no limits)
+    speed_use: float | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -99,6 +104,7 @@ class CheckReport:
         lines += [
             f"  geometry: {'ok' if self.geometry_ok else 'VIOLATED'}"
             + "".join(f", {k} {n}" for k, n in sorted(self.counts.items()) if k != "lc"),
+            *_speed_text(self.speed_use),
             f"  LC: {self.lc_violating_timesteps} of {self.timesteps} timesteps violate it"
             + _lambda_text(self.lambda_min),
             f"  violating timesteps: {self.violating_timesteps}",
@@ -108,6 +114,13 @@ class CheckReport:
         if len(self.violations) > limit:
             lines.append(f"  ... and {len(self.violations) - limit} more")
         return "\n".join(lines)
+
+
+def _speed_text(use: float | None) -> list[str]:
+    if use is None:
+        return []
+    verdict = "ok" if use <= 1 + SPEED_RTOL else "VIOLATED"
+    return [f"  speed: {verdict}, fastest step at {100 * use:.1f}% of its robot's max_speed"]
 
 
 def _lambda_text(lam: np.ndarray) -> str:
@@ -192,6 +205,7 @@ def check_trajectories(
     _check_endpoints(scenario, traj, sel, add)
     if motion == "roadmap" and T > 1:
         _check_roadmap_steps(scenario, traj, sel, add)
+    rep.speed_use = _check_speeds(scenario, traj, sel, add)
     _check_bounds(scenario, traj, sel, add)
     _check_obstacles(scenario, traj, sel, add)
     _check_collisions(scenario, traj, sel, add)
@@ -256,6 +270,42 @@ def _check_roadmap_steps(
                         "share no roadmap edge",
                     )
                 )
+
+
+def _check_speeds(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> float | None:
+    """No robot faster than its speed limit, at or between timesteps; returns the fastest
+    step's speed over its robot's limit (None when no checked robot has a limit).
+
+    A step moves at constant velocity along a straight segment, so the speed during step
+    t -> t + 1 is its length over ``dt``, the same at every instant of the step; it may exceed
+    the limit by a relative ``SPEED_RTOL`` plus ``POSITION_TOL`` metres (positions read back
+    from a CSV). The limits are read from the scenario's fields here, not from the planners'
+    helpers.
+    """
+    names = scenario.robot_names
+    use: float | None = None
+    for i in map(int, np.flatnonzero(sel)):
+        robot = scenario.robots[i]
+        limit = robot.max_speed if robot.max_speed is not None else scenario.max_speed
+        if limit is None:
+            continue
+        bound = limit * scenario.dt
+        steps = np.linalg.norm(np.diff(traj[i], axis=0), axis=1)
+        use = max(use or 0.0, float(steps.max(initial=0.0)) / bound)
+        for t in np.flatnonzero(steps > bound * (1 + SPEED_RTOL) + POSITION_TOL).tolist():
+            speed = steps[t] / scenario.dt
+            add(
+                Violation(
+                    "speed",
+                    t,
+                    (names[i],),
+                    f"moves {steps[t]:.3f} m in step {t}->{t + 1}: {speed:.3f} m/s, "
+                    f"above max_speed {limit:g} m/s (dt {scenario.dt:g} s)",
+                )
+            )
+    return use
 
 
 def _check_bounds(

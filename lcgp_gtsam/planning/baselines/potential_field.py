@@ -39,6 +39,7 @@ import scipy.linalg
 import shapely
 
 from lcgp_gtsam.estimation.fim import fim_numpy
+from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
@@ -218,7 +219,8 @@ def plan_potential_field(
 ) -> PlanResult:
     """Move all robots down the potential, one timestep per iteration, until all are home.
 
-    ``step``: longest move per timestep (m). Gains: ``attraction`` (the pull's constant
+    ``step``: longest move per timestep (m; a robot's speed limit x ``dt`` lowers it for that
+    robot). Gains: ``attraction`` (the pull's constant
     magnitude), ``obstacle_gain``/``obstacle_influence`` (repulsion and its range as clearance,
     m), ``robot_gain``/``robot_influence`` (the same between robot footprints), ``lc_gain`` and
     ``lc_activation`` (the E-optimality barrier acts below lambda_min = lc_activation; default
@@ -252,6 +254,7 @@ def plan_potential_field(
 
     goals = scenario.goals
     min_sep = 2.0 * scenario.robot_radius
+    robot_step = np.minimum(step, step_limits(scenario))  # each robot's speed limit x dt
     x = scenario.starts.copy()
     path = [x.copy()]
     arrived = np.all(x == goals, axis=1)
@@ -271,11 +274,11 @@ def plan_potential_field(
         force, lam = field.total(x)
         lc_active += int(lam < act)
         norm = np.linalg.norm(force, axis=1)
-        length = step * np.minimum(1.0, norm / attraction)
+        length = robot_step * np.minimum(1.0, norm / attraction)
         direction = force / np.maximum(norm, 1e-12)[:, None]
         proposed = x + length[:, None] * direction
         dist_goal = np.linalg.norm(goals - x, axis=1)
-        snap = dist_goal <= step
+        snap = dist_goal <= robot_step
         proposed[snap] = goals[snap]
         proposed[arrived] = x[arrived]
         new = resolve_moves(world, x, proposed, min_sep, max_halvings)

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
 from lcgp_gtsam.planning.budget import Deadline
@@ -191,9 +192,11 @@ def rrt_robot_planner(
     min_sep = 2.0 * scenario.robot_radius
     lo, hi = world.bounds[:, 0], world.bounds[:, 1]
     stats = stats if stats is not None else RRTStats()
+    limits = step_limits(scenario)
 
     def plan_robot(i: int, network: PlannedNetwork) -> np.ndarray:
         robot = scenario.robots[i]
+        robot_step = min(step, float(limits[i]))  # the robot's speed limit x dt, if lower
         rng = np.random.default_rng(np.random.SeedSequence([base_seed, i]))
         start = np.asarray(robot.start, dtype=float)
         goal = np.asarray(robot.goal, dtype=float)
@@ -214,7 +217,7 @@ def rrt_robot_planner(
             """Connect node k to the goal: wait at the node as long as needed, then one step."""
             p, t = tree.pos[k], int(tree.t[k])
             if np.any(goal != p):
-                if np.linalg.norm(goal - p) > step or not world.segment_free(p, goal):
+                if np.linalg.norm(goal - p) > robot_step or not world.segment_free(p, goal):
                     return None
             elif not stay_ok[min(t, end)]:
                 return None
@@ -242,7 +245,7 @@ def rrt_robot_planner(
             p, t = tree.pos[k], int(tree.t[k])
             delta = q - p
             dist = float(np.linalg.norm(delta))
-            new = q.copy() if dist <= step else p + delta * (step / dist)
+            new = q.copy() if dist <= robot_step else p + delta * (robot_step / dist)
             if dist > 0.0 and not world.segment_free(p, new):
                 continue
             if (
@@ -295,7 +298,8 @@ def plan_rrt(
 ) -> PlanResult:
     """Prioritized time-aware RRT for every robot of ``scenario`` (no localizability term).
 
-    ``step`` is the longest motion per timestep (m), ``goal_bias`` the probability of sampling
+    ``step`` is the longest motion per timestep (m; a robot's speed limit x ``dt`` lowers it
+    for that robot), ``goal_bias`` the probability of sampling
     the goal, ``max_iterations`` the sampling budget of one robot's tree. ``seed`` defaults to
     the scenario's; it seeds the trees and the reordering. Timing: ``roadmap`` is the world's
     construction (RRT has no roadmap), ``search`` the tree growth of all orderings. The

@@ -1,0 +1,210 @@
+"""Speed limits (``max_speed`` with ``dt``): the schema, the split roadmap, the planners that
+keep to them and the checker that verifies them, each step measured independently."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lcgp_gtsam.cli.main import main
+from lcgp_gtsam.errors import ScenarioError
+from lcgp_gtsam.io.plan_dir import load_plan_dir
+from lcgp_gtsam.model.motion_limits import speed_limits, subdivide_edges
+from lcgp_gtsam.model.roadmap import build_roadmap
+from lcgp_gtsam.model.scenario import Scenario, load_scenario, parse_scenario
+from lcgp_gtsam.planning.api import plan
+from lcgp_gtsam.planning.trajectory_check import check_trajectories
+
+ROOT = Path(__file__).resolve().parent.parent
+CASE1 = ROOT / "data" / "scenarios" / "case1-rectangle-6robots.yaml"
+
+
+def with_lines(*lines: str) -> str:
+    return CASE1.read_text() + "".join(f"{ln}\n" for ln in lines)
+
+
+def small(**kw) -> Scenario:
+    data = {
+        "name": "small",
+        "bounds": {"x": [0, 10], "y": [0, 10]},
+        "obstacles": [{"circle": {"center": [5, 5], "radius": 1.0}}],
+        "robots": [
+            {"name": "a0", "start": [1, 1], "goal": [9, 9], "anchor": True},
+            {"name": "a1", "start": [1, 3], "goal": [9, 7], "anchor": True},
+            {"name": "a2", "start": [3, 1], "goal": [7, 9], "anchor": True},
+            {"name": "m", "start": [2, 2], "goal": [8, 8]},
+        ],
+        "roadmap": {"samples": 200, "max_edge": 2.0, "neighbors": 6},
+        "constraints": {"e_bound": None},
+    }
+    data.update(kw)
+    return Scenario.from_dict(data)
+
+
+# -- the scenario -----------------------------------------------------------------------------
+
+
+def test_max_speed_round_trips_and_is_omitted_when_unset():
+    plain = load_scenario(CASE1)
+    assert plain.max_speed is None and "max_speed" not in plain.to_dict()
+    assert all("max_speed" not in r for r in plain.to_dict()["robots"])
+    text = with_lines("max_speed: 1.5", "dt: 0.5").replace(
+        "- name: r1\n", "- name: r1\n  max_speed: 0.75\n"
+    )
+    scn = parse_scenario(text)
+    assert scn.max_speed == 1.5 and scn.robots[1].max_speed == 0.75
+    assert parse_scenario(scn.to_yaml()) == scn
+    limits = speed_limits(scn)
+    assert limits[1] == 0.75 and np.all(np.delete(limits, 1) == 1.5)
+    assert np.all(np.isinf(speed_limits(plain)))
+
+
+@pytest.mark.parametrize(
+    ("line", "field", "problem"),
+    [
+        ("max_speed: 0", "max_speed", "must be positive"),
+        ("max_speed: -1", "max_speed", "must be positive"),
+        ("max_speed: fast", "max_speed", "expected a number"),
+        ("max_speed: .inf", "max_speed", "must be finite"),
+        ("max_speed: 0.001", "max_speed", "more than 1000 steps"),
+        ("max_accel: 1.0", "max_accel", "not supported yet"),
+    ],
+)
+def test_bad_motion_limits_are_one_error_line(line, field, problem, tmp_path, capsys):
+    text = with_lines(line)
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text)
+    assert info.value.field == field and problem in info.value.problem
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    assert main(["validate", str(bad)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {field}: ")
+
+
+def test_a_robots_bad_max_speed_names_the_robot():
+    text = with_lines().replace("- name: r1\n", "- name: r1\n  max_speed: -2\n")
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text)
+    assert info.value.field == "robots[1].max_speed"
+
+
+# -- the split roadmap ------------------------------------------------------------------------
+
+
+def test_subdivide_edges_by_hand():
+    positions = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]])
+    pairs = np.array([[0, 1], [1, 2]])
+    pos, out = subdivide_edges(positions, pairs, 1.0)
+    # 0-1 (3 m) becomes 3 pieces through (1, 0) and (2, 0); 1-2 (1 m) stays
+    np.testing.assert_allclose(pos, [[0, 0], [3, 0], [3, 1], [1, 0], [2, 0]])
+    assert out.tolist() == [[0, 3], [3, 4], [1, 4], [1, 2]]
+    # a step a hair under the length does not split (round-off), a clear one does
+    assert len(subdivide_edges(positions, pairs, 3.0 * (1 - 1e-12))[0]) == 3
+    assert len(subdivide_edges(positions, pairs, 2.9)[0]) == 4
+
+
+def test_crossing_edges_meet_at_their_shared_midpoint():
+    # the diagonals of a unit square cross at (0.5, 0.5): one node, four sub-edges
+    positions = np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+    pos, out = subdivide_edges(positions, np.array([[0, 1], [2, 3]]), 0.8)
+    np.testing.assert_allclose(pos, [[0, 0], [1, 1], [1, 0], [0, 1], [0.5, 0.5]])
+    assert sorted(map(tuple, out.tolist())) == [(0, 4), (1, 4), (2, 4), (3, 4)]
+
+
+def test_split_roadmap_covers_the_plain_one_with_short_edges():
+    plain_scn = small()
+    plain = build_roadmap(plain_scn)
+    limited = build_roadmap(small(max_speed=0.4, dt=1.5))  # 0.6 m per timestep
+    step = 0.6
+    lengths = np.array([w for _, _, w in limited.graph.edges(data="length")])
+    assert lengths.max() <= step * (1 + 1e-9) + 1e-6
+    n0 = plain.num_nodes
+    np.testing.assert_array_equal(limited.positions[:n0], plain.positions)
+    assert limited.start_nodes == plain.start_nodes and limited.goal_nodes == plain.goal_nodes
+    # every plain edge is a chain of sub-edges of the same total length (shortest path)
+    for u, v, w in list(plain.graph.edges(data="length"))[::7]:
+        assert limited.distances_to(v)[u] == pytest.approx(w, abs=1e-6)
+    # the intermediate nodes lie on plain edges: roadmap distance between plain nodes unchanged
+    np.testing.assert_allclose(
+        limited.distances_to(plain.goal_nodes[0])[:n0], plain.distances_to(plain.goal_nodes[0])
+    )
+    # a limit slower than any edge needs changes nothing
+    same = build_roadmap(small(max_speed=5.0))
+    np.testing.assert_array_equal(same.positions, plain.positions)
+    assert sorted(same.graph.edges) == sorted(plain.graph.edges)
+
+
+# -- planning and checking --------------------------------------------------------------------
+
+
+def step_speeds(traj: np.ndarray, dt: float) -> np.ndarray:
+    return np.linalg.norm(np.diff(traj, axis=1), axis=2) / dt
+
+
+@pytest.fixture(scope="module")
+def limited_plans(tmp_path_factory) -> dict[str, Path]:
+    """case 1 with max_speed 1.0 m/s and dt 1.0 s, planned by LCGP and A* (``lcgp plan``)."""
+    base = tmp_path_factory.mktemp("limited")
+    scenario = base / "case1-limited.yaml"
+    scenario.write_text(with_lines("max_speed: 1.0", "dt: 1.0"))
+    out = {}
+    for planner in ("lcgp", "astar"):
+        d = base / planner
+        assert main(["plan", str(scenario), "--planner", planner, "--out", str(d), "-q"]) == 0
+        out[planner] = d
+    return out
+
+
+@pytest.mark.parametrize("planner", ["lcgp", "astar"])
+def test_graph_planners_keep_to_max_speed_and_check_verifies_it(planner, limited_plans, capsys):
+    d = limited_plans[planner]
+    scenario, traj, _ = load_plan_dir(d)
+    speeds = step_speeds(traj, scenario.dt)
+    assert speeds.max() <= 1.0 + 1e-6
+    assert speeds.max() > 0.9  # the robots do move at about their limit
+    plain = build_roadmap(load_scenario(CASE1))
+    plain_lengths = np.array([w for _, _, w in plain.graph.edges(data="length")])
+    assert plain_lengths.max() > 1.5  # so the plain roadmap would have been too fast
+    rep = check_trajectories(scenario, traj, motion="roadmap")
+    assert rep.geometry_ok and "speed" not in rep.counts
+    assert rep.speed_use == pytest.approx(speeds.max() / 1.0)
+    capsys.readouterr()
+    main(["check", str(d)])
+    assert "speed: ok" in capsys.readouterr().out
+
+
+def test_check_flags_exactly_the_steps_above_a_lower_limit(limited_plans):
+    scenario, traj, _ = load_plan_dir(limited_plans["astar"])
+    slower = scenario.with_changes(max_speed=0.5)
+    rep = check_trajectories(slower, traj, motion="continuous")
+    speeds = step_speeds(traj, scenario.dt)
+    expected = {
+        (scenario.robot_names[i], t) for i, t in zip(*np.nonzero(speeds > 0.5 + 1e-6), strict=True)
+    }
+    found = {(v.robots[0], v.t) for v in rep.violations if v.kind == "speed"}
+    assert found == expected and expected
+    assert not rep.geometry_ok and rep.speed_use == pytest.approx(speeds.max() / 0.5)
+    # a longer dt makes the same steps slower: no speed violation
+    relaxed = scenario.with_changes(max_speed=0.5, dt=2.0)
+    assert "speed" not in check_trajectories(relaxed, traj, motion="continuous").counts
+
+
+@pytest.mark.parametrize("planner", ["rrt", "potential-field"])
+def test_continuous_planners_keep_to_each_robots_limit(planner):
+    lanes = [  # open space, parallel lanes: the field has no local minimum
+        {"name": n, "start": [1, y], "goal": [9, y], "anchor": n != "m"}
+        for n, y in (("a0", 2), ("a1", 4), ("a2", 6), ("m", 8))
+    ]
+    lanes[3]["max_speed"] = 0.3
+    scn = small(obstacles=[], robots=lanes, max_speed=0.6, dt=1.0)
+    options = {"lc_gain": 0.0} if planner == "potential-field" else {}  # no LC barrier here
+    result = plan(scn, planner=planner, time_limit=60, **options)
+    assert result.success, result.reason
+    speeds = step_speeds(result.trajectories, scn.dt)
+    assert speeds[3].max() <= 0.3 + 1e-9
+    assert np.delete(speeds, 3, axis=0).max() <= 0.6 + 1e-9
+    rep = check_trajectories(scn, result.trajectories, motion="continuous")
+    assert "speed" not in rep.counts and rep.speed_use is not None and rep.speed_use <= 1 + 1e-9
