@@ -208,3 +208,23 @@ def test_continuous_planners_keep_to_each_robots_limit(planner):
     assert np.delete(speeds, 3, axis=0).max() <= 0.6 + 1e-9
     rep = check_trajectories(scn, result.trajectories, motion="continuous")
     assert "speed" not in rep.counts and rep.speed_use is not None and rep.speed_use <= 1 + 1e-9
+
+
+def test_a_speed_limit_is_kept_right_after_planning_the_same_geometry_without_it():
+    # the planners reuse the last scenario's roadmap when the geometry is the same: the limit
+    # (and dt) must give the limited scenario its own, split roadmap
+    plain = small()
+    limited = small(max_speed=0.4, dt=1.5)
+    faster_dt = small(max_speed=0.4, dt=3.0)
+    # (scenario, the longest step allowed, a step longer than the 0.6 m roadmap's the plan takes)
+    for scn, bound, beyond in (
+        (plain, np.inf, True),
+        (limited, 0.6, False),
+        (plain, np.inf, True),
+        (faster_dt, 1.2, True),
+    ):
+        result = plan(scn, planner="astar", time_limit=60)
+        assert result.success, result.reason
+        steps = np.linalg.norm(np.diff(result.trajectories, axis=1), axis=2)
+        assert steps.max() <= bound * (1 + 1e-9) + 1e-9
+        assert (steps.max() > 0.7) == beyond

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from lcgp_gtsam.model.motion_limits import roadmap_step
 from lcgp_gtsam.model.roadmap import Roadmap, build_roadmap
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
@@ -323,9 +324,11 @@ class RoadmapContext:
 
 
 def _geometry_key(scenario: Scenario) -> tuple[Any, ...]:
-    """What the world and the roadmap depend on (not the constraints, noise or name)."""
+    """What the world and the roadmap depend on (not the constraints, noise or name): the
+    geometry and the longest sub-edge that the speed limits allow."""
     s = scenario
-    return (s.dimension, s.bounds, s.obstacles, s.robots, s.robot_radius, s.roadmap, s.seed)
+    step = roadmap_step(s)
+    return (s.dimension, s.bounds, s.obstacles, s.robots, s.robot_radius, s.roadmap, s.seed, step)
 
 
 _LAST_CONTEXT: tuple[tuple[Any, ...], RoadmapContext] | None = None
