@@ -47,6 +47,29 @@ def read_tum(path: Path) -> np.ndarray:
     return np.array([[float(v) for v in ln.split(" ")] for ln in lines]).reshape(-1, 8)
 
 
+def heading_by_hand(xy: np.ndarray) -> np.ndarray:
+    """Row by row: the direction of the robot's next move in x-y, else of its last move, else
+    +x (0)."""
+    moves = [s for s in range(1, len(xy)) if np.any(xy[s, :2] != xy[s - 1, :2])]
+    out = np.zeros(len(xy))
+    for t in range(len(xy)):
+        later = [s for s in moves if s > t]
+        s = later[0] if later else (moves[-1] if moves else None)
+        if s is not None:
+            dx, dy = xy[s, :2] - xy[s - 1, :2]
+            out[t] = np.arctan2(dy, dx)
+    return out
+
+
+def assert_yaw_is_heading(tum: np.ndarray, xy: np.ndarray) -> None:
+    """TUM rows' orientations are unit rotations about z by the heading of ``xy``."""
+    np.testing.assert_array_equal(tum[:, 4:6], 0.0)
+    np.testing.assert_allclose(np.linalg.norm(tum[:, 4:], axis=1), 1.0)
+    yaw = 2.0 * np.arctan2(tum[:, 6], tum[:, 7])
+    diff = np.angle(np.exp(1j * (yaw - heading_by_hand(xy))))
+    np.testing.assert_allclose(diff, 0.0, atol=1e-9)
+
+
 # -- dt in the scenario -----------------------------------------------------------------------
 
 
@@ -118,8 +141,9 @@ def test_tum_files_hold_the_plan_trajectories_at_t_times_dt(plan_dir, tmp_path, 
         np.testing.assert_array_equal(data[:, 0], np.arange(T) * 0.5)  # the scenario's dt
         np.testing.assert_array_equal(data[:, 1:3], traj[i])  # written exactly
         np.testing.assert_array_equal(data[:, 3], 0.0)  # z = 0 in 2-D
-        np.testing.assert_array_equal(data[:, 4:], np.tile([0.0, 0.0, 0.0, 1.0], (T, 1)))
+        np.testing.assert_array_equal(data[:, 4:6], 0.0)  # a rotation about z only
         np.testing.assert_allclose(np.linalg.norm(data[:, 4:], axis=1), 1.0)
+        assert_yaw_is_heading(data, traj[i])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["format"] == "tum" and summary["dt"] == 0.5
     assert summary["source_kind"] == "plan" and summary["rows"] == n * T
@@ -229,7 +253,7 @@ def test_tum_of_a_localization_skips_unlocalized_rows_and_maps_unsafe_names(dim,
         np.testing.assert_array_equal(data[:, 1 : 1 + dim], rows[axes].to_numpy())
         if dim == 2:
             np.testing.assert_array_equal(data[:, 3], 0.0)
-        np.testing.assert_array_equal(data[:, 4:], np.tile([0.0, 0.0, 0.0, 1.0], (len(data), 1)))
+        assert_yaw_is_heading(data, rows[axes].to_numpy())
     estimates = (src / "estimates.csv").read_bytes()
     digest = hashlib.sha256(estimates).hexdigest()
     assert summary["source_fingerprints"] == {"estimates.csv": digest}

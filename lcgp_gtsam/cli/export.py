@@ -1,6 +1,8 @@
-"""``lcgp export``: trajectories of a plan or a localization as TUM files (for evo) or a CSV.
+"""``lcgp export``: trajectories of a plan or a localization as TUM files (for evo), a CSV,
+timed waypoints for a controller or ROS 2 paths in a rosbag2.
 
-    lcgp export DIR --format tum|csv --out OUT_DIR [--dt SECONDS]
+    lcgp export DIR --format tum|csv|waypoints|nav-path --out OUT_DIR [--dt SECONDS]
+                    [--turn-in-place] [--storage mcap|sqlite3]
     lcgp export LOG_DIR --format pyfg --out FILE.pyfg
 
 DIR is a plan folder (``lcgp plan``), an evaluation folder inside one (its plan is exported) or
@@ -34,8 +36,10 @@ def _export_args(p: argparse.ArgumentParser) -> None:
         "--format",
         required=True,
         choices=(*EXPORT_FORMATS, "pyfg"),
-        help="tum: one <robot>.tum per robot (timestamp x y z qx qy qz qw, for evo); "
-        "csv: one positions.csv (robot,t,time,x,y,z); pyfg: a range-log folder's problem as "
+        help="tum: one <robot>.tum per robot (timestamp x y z qx qy qz qw, heading as yaw, "
+        "for evo); csv: one positions.csv (robot,t,time,x,y,z); waypoints: one <robot>.csv "
+        "per robot (time,x,y[,z],heading,speed); nav-path: a rosbag2 'paths' with a ROS 2 "
+        "nav_msgs/msg/Path per robot (needs rosbags); pyfg: a range-log folder's problem as "
         "one PyFactorGraph file (--out FILE.pyfg)",
     )
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write")
@@ -45,6 +49,18 @@ def _export_args(p: argparse.ArgumentParser) -> None:
         metavar="SECONDS",
         help="seconds per timestep (default: the scenario's dt for a plan, the time column "
         "of estimates.csv for a localization)",
+    )
+    p.add_argument(
+        "--turn-in-place",
+        action="store_true",
+        help="waypoints, nav-path: unicycle kinematics, a robot stops and turns in place "
+        "where its heading changes (an extra row at the same time)",
+    )
+    p.add_argument(
+        "--storage",
+        choices=("mcap", "sqlite3"),
+        default=None,
+        help="nav-path: the rosbag2 storage (default mcap)",
     )
 
 
@@ -57,13 +73,27 @@ def cmd_export(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.tum import check_dt, export_positions
 
     if args.format == "pyfg":
+        if args.turn_in_place or args.storage is not None:
+            flag = "--turn-in-place" if args.turn_in_place else "--storage"
+            raise InputError(flag, "not used by --format pyfg")
         folders.require_kind(args.source, (folders.RANGE_LOG,), "lcgp export --format pyfg")
         return _export_pyfg(args)
     accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION)
     folders.require_kind(args.source, accepted, "lcgp export")
     dt = None if args.dt is None else check_dt(args.dt, "--dt")
+    if args.turn_in_place and args.format not in ("waypoints", "nav-path"):
+        raise InputError("--turn-in-place", "applies to --format waypoints and nav-path only")
+    if args.storage is not None and args.format != "nav-path":
+        raise InputError("--storage", "applies to --format nav-path only")
     try:
-        summary = export_positions(args.source, args.out, args.format, dt=dt)
+        summary = export_positions(
+            args.source,
+            args.out,
+            args.format,
+            dt=dt,
+            turn_in_place=args.turn_in_place,
+            storage=args.storage or "mcap",
+        )
     except InputError as exc:
         if exc.field == str(args.out):  # a problem of the output folder: name the option
             raise InputError("--out", f"{args.out}: {exc.problem}") from None
@@ -73,8 +103,11 @@ def cmd_export(args: argparse.Namespace) -> int:
     for robot, name in summary["renamed"].items():
         logger.info("robot %r written as %s", robot, name)
     files = sorted(set(summary["files"].values()))
+    what = f"{len(files)} file(s)"
+    if summary["format"] == "nav-path":
+        what = f"a {summary['storage']} rosbag2 '{summary['bag']}' with {len(files)} path(s)"
     print(
-        f"wrote {len(files)} file(s) ({summary['rows']} positions, {summary['format']}) "
+        f"wrote {what} ({summary['rows']} positions, {summary['format']}) "
         f"and summary.json to {args.out}"
     )
     return 0

@@ -12,12 +12,17 @@ and the export folder, written atomically (:func:`lcgp_gtsam._atomic.replace_dir
 
     <robot>.tum          (format tum) one file per robot: ``timestamp x y z qx qy qz qw``
     positions.csv        (format csv) ``robot,t,time,x,y,z`` for every robot
+    <robot>.csv          (format waypoints) one file per robot: ``time,x,y[,z],heading,speed``
+                         (:mod:`lcgp_gtsam.io.waypoints`)
+    paths/               (format nav-path) a rosbag2 with a ``nav_msgs/msg/Path`` per robot
+                         (:mod:`lcgp_gtsam.io.nav_path`, needs ``rosbags``)
     summary.json         kind lcgp-export, schema_version, what was exported from where:
                          source, its fingerprint, dt, files; provenance (inputs, settings,
                          versions)
 
-Positions only: the orientation of a TUM pose is the identity quaternion ``0 0 0 1`` and z is 0
-in 2-D. A timestep ``t`` is at ``time = t * dt`` seconds.
+The orientation of a TUM pose (and of a waypoint or a ROS pose) is the robot's heading, the
+direction of its next motion, as a rotation about z; z is 0 in 2-D. A timestep ``t`` is at
+``time = t * dt`` seconds.
 """
 
 from __future__ import annotations
@@ -35,13 +40,19 @@ import pandas as pd
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.localization_dir import ESTIMATES, read_estimates, read_summary
 from lcgp_gtsam.io.provenance import file_sha256, folder_header, provenance
+from lcgp_gtsam.io.waypoints import headings, waypoint_table, yaw_quaternions
 from lcgp_gtsam.model.scenario import AXES
 from lcgp_gtsam.model.schema import show
 
-EXPORT_FORMATS = ("tum", "csv")
+EXPORT_FORMATS = ("tum", "csv", "waypoints", "nav-path")
 SUMMARY = "summary.json"
 POSITIONS = "positions.csv"
 TUM_SUFFIX = ".tum"
+WAYPOINTS_SUFFIX = ".csv"
+#: The rosbag2 folder of ``--format nav-path``.
+NAV_PATH_BAG = "paths"
+#: What the orientations of the tum, waypoints and nav-path formats are.
+ORIENTATION = "yaw: rotation about z to the direction of the next motion (heading)"
 #: The comment line opening every TUM file (evo skips lines starting with ``#``).
 TUM_HEADER = "# timestamp tx ty tz qx qy qz qw"
 #: ``summary.json`` ``kind`` of an export folder (an existing one may be replaced).
@@ -294,21 +305,24 @@ def safe_file_stems(names: list[str]) -> dict[str, str]:
 
 
 def tum_text(rows: pd.DataFrame) -> str:
-    """TUM lines (``timestamp x y z 0 0 0 1``, single spaces) of one robot's rows, by time.
+    """TUM lines (``timestamp x y z qx qy qz qw``, single spaces) of one robot's rows, by time;
+    the orientation is the heading (:func:`lcgp_gtsam.io.waypoints.headings`) as a rotation
+    about z.
 
     Numbers are written in their shortest form that reads back exactly.
     """
     ordered = rows.sort_values("time", kind="stable")
+    quat = yaw_quaternions(headings(ordered[["x", "y"]].to_numpy(dtype=float)))
     table = pd.DataFrame(
         {
             "timestamp": ordered["time"].to_numpy(dtype=float),
             "tx": ordered["x"].to_numpy(dtype=float),
             "ty": ordered["y"].to_numpy(dtype=float),
             "tz": ordered["z"].to_numpy(dtype=float),
-            "qx": 0.0,
-            "qy": 0.0,
-            "qz": 0.0,
-            "qw": 1.0,
+            "qx": quat[:, 0],
+            "qy": quat[:, 1],
+            "qz": quat[:, 2],
+            "qw": quat[:, 3],
         }
     )
     body = table.to_csv(sep=" ", header=False, index=False, lineterminator="\n")
@@ -336,17 +350,32 @@ def export_positions(
     fmt: str,
     *,
     dt: float | None = None,
+    turn_in_place: bool = False,
+    storage: str = "mcap",
 ) -> dict[str, Any]:
     """Export a plan folder or a localize result folder to ``out``; returns its summary.json.
 
-    ``fmt`` is ``"tum"`` (one ``<robot>.tum`` per robot that has a position) or ``"csv"``
-    (``positions.csv``). ``dt`` (seconds per timestep) overrides the source's times. ``out``
-    is written atomically; an existing ``out`` is replaced only if it is empty or an earlier
+    ``fmt`` is ``"tum"`` (one ``<robot>.tum`` per robot that has a position), ``"csv"``
+    (``positions.csv``), ``"waypoints"`` (one ``<robot>.csv`` of timed waypoints per robot;
+    ``turn_in_place`` adds the turns of a unicycle) or ``"nav-path"`` (a rosbag2 folder
+    ``paths`` in ``storage`` "mcap" or "sqlite3", the waypoints as ROS 2 paths; needs
+    ``rosbags``). ``dt`` (seconds per timestep) overrides the source's times. ``out`` is
+    written atomically; an existing ``out`` is replaced only if it is empty or an earlier
     export, and it may not be the source folder or hold it.
     """
     if fmt not in EXPORT_FORMATS:
-        choices = " or ".join(EXPORT_FORMATS)
-        raise InputError("format", f"unknown format {show(fmt)} (use {choices})")
+        choices = ", ".join(EXPORT_FORMATS)
+        raise InputError("format", f"unknown format {show(fmt)} (use one of {choices})")
+    if turn_in_place and fmt not in ("waypoints", "nav-path"):
+        raise InputError("turn_in_place", "applies to the waypoints and nav-path formats only")
+    if fmt == "nav-path":
+        from lcgp_gtsam.io.nav_path import STORAGES, _rosbags
+
+        if storage not in STORAGES:
+            raise InputError(
+                "storage", f"must be one of {', '.join(STORAGES)}, got {show(storage)}"
+            )
+        _rosbags()  # missing: one error line now, before anything is read
     src = read_positions(directory, dt)
     target = Path(out)
     source_dir, target_abs = src.directory.resolve(), target.resolve()
@@ -363,19 +392,34 @@ def export_positions(
     frame = src.frame
     files: dict[str, str] = {}
     texts: dict[str, str] = {}
+    present = [r for r in src.robots if r not in set(src.robots_without_positions)]
+    groups = dict(tuple(frame.groupby("robot", sort=False)))
+    tables = {
+        robot: _waypoints_of(groups[robot], src.dimension, turn_in_place)
+        for robot in (present if fmt in ("waypoints", "nav-path") else [])
+    }
     if fmt == "tum":
-        present = [r for r in src.robots if r not in set(src.robots_without_positions)]
         stems = safe_file_stems(present)
-        groups = dict(tuple(frame.groupby("robot", sort=False)))
         for robot in present:
             name = stems[robot] + TUM_SUFFIX
             files[robot] = name
             texts[name] = tum_text(groups[robot])
+    elif fmt == "waypoints":
+        stems = safe_file_stems(present)
+        for robot in present:
+            name = stems[robot] + WAYPOINTS_SUFFIX
+            files[robot] = name
+            texts[name] = tables[robot].to_csv(index=False, lineterminator="\n")
+    elif fmt == "nav-path":
+        from lcgp_gtsam.io.nav_path import topic_names
+
+        files = topic_names(safe_file_stems(present))
     else:
         texts[POSITIONS] = frame[["robot", "t", "time", *AXES]].to_csv(
             index=False, lineterminator="\n"
         )
         files = dict.fromkeys(src.robots, POSITIONS)
+    suffix = {"tum": TUM_SUFFIX, "waypoints": WAYPOINTS_SUFFIX}.get(fmt)
     summary: dict[str, Any] = {
         **folder_header(KIND, SCHEMA_VERSION),
         "format": fmt,
@@ -386,11 +430,11 @@ def export_positions(
         "dt": src.dt,
         "time_from": src.time_from,
         "files": files,
-        "renamed": {r: f for r, f in files.items() if fmt == "tum" and f != r + TUM_SUFFIX},
+        "renamed": {r: f for r, f in files.items() if suffix and f != r + suffix},
         "rows": len(frame),
         "skipped_rows_without_position": src.skipped_rows,
         "robots_without_positions": src.robots_without_positions,
-        "orientation": "identity quaternion (qx qy qz qw = 0 0 0 1)" if fmt == "tum" else None,
+        "orientation": ORIENTATION if fmt != "csv" else None,
         **provenance(
             inputs={
                 name: {"path": str(src.directory / name), "sha256": digest}
@@ -400,11 +444,40 @@ def export_positions(
             settings={"format": fmt, "dt": dt},
         ),
     }
+    if fmt in ("waypoints", "nav-path"):
+        summary["turn_in_place"] = turn_in_place
+        summary["settings"]["turn_in_place"] = turn_in_place
+    if fmt == "nav-path":
+        from lcgp_gtsam.io.nav_path import FRAME_ID, PATH_TYPE
+
+        summary.update(bag=NAV_PATH_BAG, storage=storage, msgtype=PATH_TYPE, frame_id=FRAME_ID)
+        summary["settings"]["storage"] = storage
 
     def build(tmp: Path) -> None:
         for name, text in texts.items():
             (tmp / name).write_text(text, encoding="utf-8")
+        if fmt == "nav-path":
+            from lcgp_gtsam.io.nav_path import write_nav_path_bag
+
+            write_nav_path_bag(tmp / NAV_PATH_BAG, tables, files, storage=storage)
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
 
     replace_dir(target, build)
     return summary
+
+
+def _waypoints_of(rows: pd.DataFrame, dimension: int, turn_in_place: bool) -> pd.DataFrame:
+    """One robot's rows (by time) as a waypoint table (:func:`waypoint_table`)."""
+    ordered = rows.sort_values("time", kind="stable")
+    axes = list(AXES[:dimension])
+    try:
+        return waypoint_table(
+            ordered["time"].to_numpy(dtype=float),
+            ordered[axes].to_numpy(dtype=float),
+            turn_in_place=turn_in_place,
+        )
+    except ValueError:
+        robot = str(ordered["robot"].iloc[0])
+        raise InputError(
+            f"robot {robot}", "two positions share one time: no speed between them"
+        ) from None
