@@ -8,10 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lcgp_gtsam import execute
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import ScenarioError
 from lcgp_gtsam.io.plan_dir import load_plan_dir
-from lcgp_gtsam.model.motion_limits import speed_limits, subdivide_edges
+from lcgp_gtsam.model.motion_limits import speed_limits, step_limits, subdivide_edges
 from lcgp_gtsam.model.roadmap import build_roadmap
 from lcgp_gtsam.model.scenario import Scenario, load_scenario, parse_scenario
 from lcgp_gtsam.planning.api import plan
@@ -69,7 +70,9 @@ def test_max_speed_round_trips_and_is_omitted_when_unset():
         ("max_speed: fast", "max_speed", "expected a number"),
         ("max_speed: .inf", "max_speed", "must be finite"),
         ("max_speed: 0.001", "max_speed", "more than 1000 steps"),
-        ("max_accel: 1.0", "max_accel", "not supported yet"),
+        ("max_accel: 0", "max_accel", "must be positive"),
+        ("max_accel: [1]", "max_accel", "expected a number"),
+        ("max_accel: 0.00001", "max_accel", "more than 1000 steps"),
     ],
 )
 def test_bad_motion_limits_are_one_error_line(line, field, problem, tmp_path, capsys):
@@ -89,6 +92,28 @@ def test_a_robots_bad_max_speed_names_the_robot():
     with pytest.raises(ScenarioError) as info:
         parse_scenario(text)
     assert info.value.field == "robots[1].max_speed"
+    text = with_lines().replace("- name: r1\n", "- name: r1\n  max_accel: 0.000001\n")
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text)
+    assert info.value.field == "robots[1].max_accel"
+    assert "1e-06 m/s^2 x (dt 1 s)^2 / 2" in info.value.problem
+
+
+def test_max_accel_round_trips_and_bounds_the_step_by_hand():
+    plain = load_scenario(CASE1)
+    assert plain.max_accel is None and "max_accel" not in plain.to_dict()
+    text = with_lines("max_speed: 1.5", "max_accel: 2.0", "dt: 0.5").replace(
+        "- name: r1\n", "- name: r1\n  max_accel: 20\n"
+    )
+    scn = parse_scenario(text)
+    assert scn.max_accel == 2.0 and scn.robots[1].max_accel == 20.0
+    assert parse_scenario(scn.to_yaml()) == scn
+    # r1: min(1.5 * 0.5, 20 * 0.25 / 2) = 0.75 m; the others min(0.75, 2 * 0.25 / 2) = 0.25 m
+    steps = step_limits(scn)
+    assert steps[1] == pytest.approx(0.75) and np.allclose(np.delete(steps, 1), 0.25)
+    only_accel = parse_scenario(with_lines("max_accel: 0.5", "dt: 2"))
+    assert np.allclose(step_limits(only_accel), 1.0) and only_accel.max_speed is None
+    assert np.all(np.isinf(step_limits(plain)))
 
 
 # -- the split roadmap ------------------------------------------------------------------------
@@ -228,3 +253,84 @@ def test_a_speed_limit_is_kept_right_after_planning_the_same_geometry_without_it
         steps = np.linalg.norm(np.diff(result.trajectories, axis=1), axis=2)
         assert steps.max() <= bound * (1 + 1e-9) + 1e-9
         assert (steps.max() > 0.7) == beyond
+
+
+# -- acceleration -----------------------------------------------------------------------------
+
+
+def accelerations(traj: np.ndarray, dt: float) -> np.ndarray:
+    """(n, T) change of velocity at every timestep over dt, from rest and back to rest."""
+    n, T, d = traj.shape
+    out = np.zeros((n, T))
+    for i in range(n):
+        for t in range(T):
+            before = (traj[i, t] - traj[i, t - 1]) / dt if t > 0 else np.zeros(d)
+            after = (traj[i, t + 1] - traj[i, t]) / dt if t + 1 < T else np.zeros(d)
+            out[i, t] = np.linalg.norm(after - before) / dt
+    return out
+
+
+def test_check_flags_exactly_the_timesteps_of_too_hard_acceleration(limited_plans, capsys):
+    scenario, traj, _ = load_plan_dir(limited_plans["astar"])
+    acc = accelerations(traj, scenario.dt)
+    limit = 0.6 * acc.max()
+    rep = check_trajectories(scenario.with_changes(max_accel=limit), traj, motion="roadmap")
+    expected = {
+        (scenario.robot_names[i], t) for i, t in zip(*np.nonzero(acc > limit + 1e-6), strict=True)
+    }
+    found = {(v.robots[0], v.t) for v in rep.violations if v.kind == "accel"}
+    assert found == expected and expected
+    assert rep.accel_use == pytest.approx(acc.max() / limit)
+    loose = check_trajectories(scenario.with_changes(max_accel=acc.max() * 1.01), traj)
+    assert "accel" not in loose.counts and loose.accel_use == pytest.approx(1 / 1.01)
+    assert "acceleration: ok" in loose.text()
+
+
+@pytest.mark.parametrize("planner", ["astar", "lcgp", "rrt"])
+def test_planners_keep_to_max_accel(planner):
+    lanes = [
+        {"name": n, "start": [1, y], "goal": [9, y], "anchor": n != "m"}
+        for n, y in (("a0", 2), ("a1", 4), ("a2", 6), ("m", 8))
+    ]
+    # 0.25 m/s^2 with dt 2 s: steps of at most 0.5 m, so at most 0.25 m/s^2 even on a reversal
+    scn = small(obstacles=[], robots=lanes, max_accel=0.25, dt=2.0)
+    result = plan(scn, planner=planner, time_limit=60)
+    assert result.success, result.reason
+    acc = accelerations(result.trajectories, scn.dt)
+    assert acc.max() <= 0.25 * (1 + 1e-9)
+    assert acc.max() > 0.1  # it does accelerate
+    motion = "continuous" if planner == "rrt" else "roadmap"
+    rep = check_trajectories(scn, result.trajectories, motion=motion)
+    assert rep.geometry_ok and rep.accel_use is not None and rep.accel_use <= 1 + 1e-9
+
+
+# -- closed-loop execution --------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("limits", "step"), [({"max_speed": 0.5}, 0.5), ({"max_accel": 0.5}, 0.25)]
+)
+def test_the_controller_never_commands_more_than_the_step_limit(limits, step):
+    # three anchors and one robot told to move 1 m per timestep, faster than its limit allows
+    T = 8
+    robots = [
+        {"name": "a0", "start": [1, 1], "goal": [1, 1], "anchor": True},
+        {"name": "a1", "start": [9, 1], "goal": [9, 1], "anchor": True},
+        {"name": "a2", "start": [1, 9], "goal": [1, 9], "anchor": True},
+        {"name": "m", "start": [2, 5], "goal": [2 + T - 1, 5]},
+    ]
+    precise = {"obstacles": [], "robots": robots, "sensing_radius": 20.0}
+    precise["noise"] = {"model": "gaussian", "sigma": 1e-4}  # estimates at the true positions
+    scn = small(**precise, **limits)
+    traj = np.zeros((4, T, 2))
+    traj[:3] = np.array([[1, 1], [9, 1], [1, 9]])[:, None, :]
+    traj[3, :, 0], traj[3, :, 1] = 2 + np.arange(T), 5
+    res = execute(scn, traj, runs=1, motion_noise=0.0, estimator="snapshot")
+    assert res.summary["settings"]["max_step"] == pytest.approx(step)
+    true = res.records[0].true  # (T, n, d); without motion noise a move is the command
+    moves = np.linalg.norm(np.diff(true[:, 3], axis=0), axis=1)
+    assert moves.max() <= step * (1 + 1e-12)
+    assert moves.min() > 0.99 * step  # always behind its plan: it moves at the limit
+    plain = execute(small(**precise), traj, runs=1, motion_noise=0.0)
+    plain_moves = np.linalg.norm(np.diff(plain.records[0].true[:, 3], axis=0), axis=1)
+    np.testing.assert_allclose(plain_moves, 1.0, atol=1e-3)  # without limits: the plan's pace

@@ -36,6 +36,7 @@ from lcgp_gtsam.execution.closed_loop import (
 )
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
+from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
 from lcgp_gtsam.montecarlo import metrics
@@ -217,8 +218,10 @@ def execute(
     (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step).
     ``motion_noise``: Gaussian std (m) per axis per step of every non-anchor's motion;
     ``controller``: "waypoint" (command the displacement from the estimate to the next
-    waypoint, at most the roadmap's ``max_edge``). ``workers`` > 1: local processes; ``dask``:
-    a scheduler address or a ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
+    waypoint, at most the roadmap's ``max_edge`` and the slowest robot's step limit, see
+    :func:`lcgp_gtsam.model.motion_limits.step_limits`).
+    ``workers`` > 1: local processes; ``dask``: a scheduler address or a
+    ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
 
     Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
     non-anchor's estimate that far from its planned position) replan the rest of the motion
@@ -280,7 +283,8 @@ def execute(
         range_model=range_model,
         batched=batched,
         obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
-        max_step=float(scenario.roadmap.max_edge),
+        # the controller's longest step: the roadmap's, or the slowest robot's step limit
+        max_step=float(min(scenario.roadmap.max_edge, step_limits(scenario).min())),
         replanning=policy,
     )
     settings: dict[str, Any] = {

@@ -1,16 +1,29 @@
-"""Speed limits of a scenario's robots and the roadmap subdivision that enforces them.
+"""Speed and acceleration limits of a scenario's robots and the roadmap subdivision that
+enforces them.
 
-A scenario may give ``max_speed`` (m/s) for all robots and per robot; with ``dt`` (seconds per
-timestep) a robot then moves at most ``max_speed * dt`` metres in one timestep. The graph
-planners move one roadmap edge (or wait) per timestep, so the roadmap enforces the limit: every
-edge longer than the shortest such step is split into equal sub-edges joined by intermediate
-nodes, and every consumer of the roadmap (the time-expanded search, the occupancy tables, the
-checker, the Monte Carlo, which all count one edge per timestep) sees the same timing.
+A scenario may give ``max_speed`` (m/s) and ``max_accel`` (m/s^2) for all robots and per robot;
+with ``dt`` (seconds per timestep) they bound how far a robot moves in one timestep, its
+**step**. A plan moves each robot at constant velocity ``d_k / dt`` along the straight step
+``d_k`` of timestep k, and its acceleration is the change of that velocity from one timestep to
+the next over ``dt``: ``|d_(k+1) - d_k| / dt**2``, starting and ending at rest. Every step at
+most ``s`` long keeps the speed within ``s / dt`` and the acceleration within ``2 s / dt**2``
+(the largest change, a reversal), so a robot keeps to both limits when every step is at most
+
+    step = min(max_speed * dt, max_accel * dt**2 / 2)
+
+(a limit not given is no bound). This bound is what the planners keep to: it is exact for the
+speed and conservative for the acceleration (a plan that never reverses could go faster).
+
+The graph planners move one roadmap edge (or wait) per timestep, so the roadmap enforces the
+limits: every edge longer than the shortest step is split into equal sub-edges joined by
+intermediate nodes, and every consumer of the roadmap (the time-expanded search, the occupancy
+tables, the checker, the Monte Carlo, which all count one edge per timestep) sees the same
+timing.
 
 One roadmap serves every robot, so it is split at the slowest robot's step: a faster robot
-keeps to the slowest one's speed on the roadmap (a conservative choice that keeps one roadmap
+keeps to the slowest one's step on the roadmap (a conservative choice that keeps one roadmap
 and one time axis for all). The continuous planners (RRT, potential field) bound each robot's
-step by its own limit. Without any ``max_speed`` nothing is split and nothing changes.
+step by its own limits. Without any limit nothing is split and nothing changes.
 """
 
 from __future__ import annotations
@@ -33,6 +46,8 @@ class Scenario(Protocol):
     def robots(self) -> Sequence[Robot]: ...
     @property
     def max_speed(self) -> float | None: ...
+    @property
+    def max_accel(self) -> float | None: ...
     @property
     def dt(self) -> float: ...
 
@@ -59,9 +74,22 @@ def speed_limits(scenario: Scenario) -> np.ndarray:
     return out
 
 
+def accel_limits(scenario: Scenario) -> np.ndarray:
+    """Each robot's acceleration limit in m/s^2, file order: its own ``max_accel``, else the
+    scenario's, else ``inf`` (no limit)."""
+    out = np.full(len(scenario.robots), np.inf)
+    for i, r in enumerate(scenario.robots):
+        limit = r.max_accel if r.max_accel is not None else scenario.max_accel
+        if limit is not None:
+            out[i] = limit
+    return out
+
+
 def step_limits(scenario: Scenario) -> np.ndarray:
-    """Each robot's longest move in one timestep (m): ``speed_limits * dt`` (``inf``: none)."""
-    return speed_limits(scenario) * scenario.dt
+    """Each robot's longest move in one timestep (m): ``min(max_speed * dt,
+    max_accel * dt**2 / 2)`` (``inf``: no limit; see the module docstring)."""
+    dt = scenario.dt
+    return np.minimum(speed_limits(scenario) * dt, accel_limits(scenario) * dt * dt / 2)
 
 
 def roadmap_step(scenario: Scenario) -> float | None:

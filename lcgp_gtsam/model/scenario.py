@@ -81,6 +81,9 @@ class Scenario:
     #: Speed limit of every robot in m/s (a robot's own ``max_speed`` overrides it); None: no
     #: limit, one roadmap edge per timestep (see :mod:`lcgp_gtsam.model.motion_limits`).
     max_speed: float | None = None
+    #: Acceleration limit of every robot in m/s^2 (a robot's own ``max_accel`` overrides it);
+    #: None: no limit.
+    max_accel: float | None = None
 
     # -- derived views ------------------------------------------------------------------------
 
@@ -171,6 +174,8 @@ class Scenario:
             out["dt"] = self.dt
         if self.max_speed is not None:  # omitted when unset, like dt
             out["max_speed"] = self.max_speed
+        if self.max_accel is not None:
+            out["max_accel"] = self.max_accel
         return out
 
     def to_yaml(self) -> str:
@@ -193,6 +198,8 @@ def _robot_dict(r: Robot) -> dict[str, Any]:
     }
     if r.max_speed is not None:
         out["max_speed"] = r.max_speed
+    if r.max_accel is not None:
+        out["max_accel"] = r.max_accel
     return out
 
 

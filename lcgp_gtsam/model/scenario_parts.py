@@ -96,6 +96,8 @@ class Robot:
     anchor: bool = False
     #: This robot's speed limit in m/s (None: the scenario's ``max_speed``, if any).
     max_speed: float | None = None
+    #: This robot's acceleration limit in m/s^2 (None: the scenario's ``max_accel``, if any).
+    max_accel: float | None = None
 
 
 @dataclass(frozen=True)

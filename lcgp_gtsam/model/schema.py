@@ -323,12 +323,8 @@ class _Parser:
             raise self.fail("description", "expected a string")
         dt = self.number(top.get("dt", 1.0), "dt", positive=True)
         max_speed = self.speed(top.get("max_speed"), "max_speed")
-        if "max_accel" in top:
-            raise self.fail(
-                "max_accel",
-                "acceleration limits are not supported yet (max_speed and dt bound the speed)",
-            )
-        self.subdivision(robots, max_speed, dt, roadmap)
+        max_accel = self.speed(top.get("max_accel"), "max_accel")
+        self.subdivision(robots, max_speed, max_accel, dt, roadmap)
         return dict(
             name=name,
             dimension=dim,
@@ -346,10 +342,11 @@ class _Parser:
             description=description,
             dt=dt,
             max_speed=max_speed,
+            max_accel=max_accel,
         )
 
     def speed(self, value: Any, fld: str) -> float | None:
-        """A speed limit in m/s (None: not given)."""
+        """A speed (m/s) or acceleration (m/s^2) limit (None: not given)."""
         if value is None:
             return None
         return self.number(value, fld, positive=True, max_=MAX_COORDINATE)
@@ -358,27 +355,36 @@ class _Parser:
         self,
         robots: tuple[Robot, ...],
         max_speed: float | None,
+        max_accel: float | None,
         dt: float,
         roadmap: RoadmapSettings,
     ) -> None:
-        """The slowest robot's step (speed limit x dt) splits a roadmap edge into at most
-        ``MAX_SUBDIVISION`` sub-edges."""
-        limits = [
-            (r.max_speed, f"robots[{k}].max_speed")
-            for k, r in enumerate(robots)
-            if r.max_speed is not None
-        ]
-        if max_speed is not None:
-            limits.append((max_speed, "max_speed"))
-        if not limits:
+        """The shortest step a robot's limits allow in one timestep (``max_speed * dt`` and
+        ``max_accel * dt**2 / 2``, see :mod:`lcgp_gtsam.model.motion_limits`) splits a roadmap
+        edge into at most ``MAX_SUBDIVISION`` sub-edges."""
+        steps: list[tuple[float, str, str]] = []  # step (m), field, how it follows
+        for k, r in enumerate(robots):
+            for key, own, shared in (
+                ("max_speed", r.max_speed, max_speed),
+                ("max_accel", r.max_accel, max_accel),
+            ):
+                value = own if own is not None else shared
+                if value is None:
+                    continue
+                fld = f"robots[{k}].{key}" if own is not None else key
+                if key == "max_speed":
+                    steps.append((value * dt, fld, f"{value:g} m/s x dt {dt:g} s"))
+                else:
+                    how = f"{value:g} m/s^2 x (dt {dt:g} s)^2 / 2"
+                    steps.append((value * dt * dt / 2, fld, how))
+        if not steps:
             return
-        speed, fld = min(limits, key=lambda vf: vf[0])
-        if roadmap.max_edge / (speed * dt) > MAX_SUBDIVISION:
+        step, fld, how = min(steps, key=lambda s: s[0])
+        if roadmap.max_edge / step > MAX_SUBDIVISION:
             raise self.fail(
                 fld,
-                f"{speed:g} m/s x dt {dt:g} s = {speed * dt:.3g} m per timestep would split a "
-                f"roadmap edge (up to max_edge {roadmap.max_edge:g} m) into more than "
-                f"{MAX_SUBDIVISION} steps",
+                f"{how} = {step:.3g} m per timestep would split a roadmap edge (up to max_edge "
+                f"{roadmap.max_edge:g} m) into more than {MAX_SUBDIVISION} steps",
             )
 
     def bounds(self, value: Any, dim: int) -> tuple[tuple[float, float], ...]:
@@ -442,6 +448,7 @@ class _Parser:
                 "goal": True,
                 "anchor": False,
                 "max_speed": False,
+                "max_accel": False,
             }
             spec = self.mapping(item, fld, keys)
             name = (
@@ -454,6 +461,7 @@ class _Parser:
                     goal=self.point(spec["goal"], f"{fld}.goal", dim),
                     anchor=self.boolean(spec.get("anchor", False), f"{fld}.anchor"),
                     max_speed=self.speed(spec.get("max_speed"), f"{fld}.max_speed"),
+                    max_accel=self.speed(spec.get("max_accel"), f"{fld}.max_accel"),
                 )
             )
         seen: dict[str, int] = {}

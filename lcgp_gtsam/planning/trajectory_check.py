@@ -9,8 +9,8 @@ incremental check. So a planner bug cannot hide behind a shared helper.
 Checks: starts and goals; every step is a roadmap edge or a wait (``motion="roadmap"``) or a
 straight segment (``motion="continuous"``); no step leaves the bounds or passes closer than the
 robot radius to an obstacle; no two robots closer than 2 * robot radius at or between
-timesteps; no robot faster than its speed limit (``max_speed``, if the scenario gives one); the
-LC at every timestep.
+timesteps; no robot faster than its speed limit (``max_speed``) or accelerating harder than its
+acceleration limit (``max_accel``), where the scenario gives them; the LC at every timestep.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ CLEARANCE_TOL = 1e-7
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str  # start, goal, teleport, speed, bounds, obstacle, collision, lc
+    kind: str  # start, goal, teleport, speed, accel, bounds, obstacle, collision, lc
     t: int  # timestep (for a motion: the step t -> t + 1)
     robots: tuple[str, ...]
     detail: str
@@ -63,6 +63,8 @@ class CheckReport:
     unplanned: tuple[str, ...] = ()
     #: the fastest step of a speed-limited robot as a fraction of its limit (None: no limits)
     speed_use: float | None = None
+    #: the hardest acceleration of an acceleration-limited robot as a fraction of its limit
+    accel_use: float | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -104,7 +106,8 @@ class CheckReport:
         lines += [
             f"  geometry: {'ok' if self.geometry_ok else 'VIOLATED'}"
             + "".join(f", {k} {n}" for k, n in sorted(self.counts.items()) if k != "lc"),
-            *_speed_text(self.speed_use),
+            *_use_text("speed", "fastest step", "max_speed", self.speed_use),
+            *_use_text("acceleration", "hardest change of velocity", "max_accel", self.accel_use),
             f"  LC: {self.lc_violating_timesteps} of {self.timesteps} timesteps violate it"
             + _lambda_text(self.lambda_min),
             f"  violating timesteps: {self.violating_timesteps}",
@@ -116,11 +119,11 @@ class CheckReport:
         return "\n".join(lines)
 
 
-def _speed_text(use: float | None) -> list[str]:
+def _use_text(what: str, which: str, key: str, use: float | None) -> list[str]:
     if use is None:
         return []
     verdict = "ok" if use <= 1 + SPEED_RTOL else "VIOLATED"
-    return [f"  speed: {verdict}, fastest step at {100 * use:.1f}% of its robot's max_speed"]
+    return [f"  {what}: {verdict}, {which} at {100 * use:.1f}% of its robot's {key}"]
 
 
 def _lambda_text(lam: np.ndarray) -> str:
@@ -206,6 +209,7 @@ def check_trajectories(
     if motion == "roadmap" and T > 1:
         _check_roadmap_steps(scenario, traj, sel, add)
     rep.speed_use = _check_speeds(scenario, traj, sel, add)
+    rep.accel_use = _check_accels(scenario, traj, sel, add)
     _check_bounds(scenario, traj, sel, add)
     _check_obstacles(scenario, traj, sel, add)
     _check_collisions(scenario, traj, sel, add)
@@ -303,6 +307,44 @@ def _check_speeds(
                     (names[i],),
                     f"moves {steps[t]:.3f} m in step {t}->{t + 1}: {speed:.3f} m/s, "
                     f"above max_speed {limit:g} m/s (dt {scenario.dt:g} s)",
+                )
+            )
+    return use
+
+
+def _check_accels(
+    scenario: Scenario, traj: np.ndarray, sel: np.ndarray, add: Callable[[Violation], None]
+) -> float | None:
+    """No robot accelerating harder than its acceleration limit; returns the hardest
+    acceleration over its robot's limit (None when no checked robot has a limit).
+
+    The velocity of step t -> t + 1 is its displacement over ``dt``; the robot starts and ends
+    at rest. The acceleration at timestep t is the change of velocity there over ``dt``:
+    ``|d_t - d_(t-1)| / dt**2`` with ``d_t`` the displacement of step t -> t + 1 (zero before
+    the first step and after the last). Slack as for the speed.
+    """
+    names = scenario.robot_names
+    dt = scenario.dt
+    use: float | None = None
+    for i in map(int, np.flatnonzero(sel)):
+        robot = scenario.robots[i]
+        limit = robot.max_accel if robot.max_accel is not None else scenario.max_accel
+        if limit is None:
+            continue
+        bound = limit * dt * dt  # the largest change of displacement between two steps
+        d = np.diff(traj[i], axis=0)
+        rest = np.zeros((1, traj.shape[2]))
+        change = np.linalg.norm(np.diff(np.vstack([rest, d, rest]), axis=0), axis=1)
+        use = max(use or 0.0, float(change.max(initial=0.0)) / bound)
+        for t in np.flatnonzero(change > bound * (1 + SPEED_RTOL) + 2 * POSITION_TOL).tolist():
+            accel = change[t] / (dt * dt)
+            add(
+                Violation(
+                    "accel",
+                    t,
+                    (names[i],),
+                    f"changes velocity by {change[t] / dt:.3f} m/s at timestep {t}: "
+                    f"{accel:.3f} m/s^2, above max_accel {limit:g} m/s^2 (dt {dt:g} s)",
                 )
             )
     return use
