@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from lcgp_gtsam import execute
@@ -334,3 +335,15 @@ def test_the_controller_never_commands_more_than_the_step_limit(limits, step):
     plain = execute(small(**precise), traj, runs=1, motion_noise=0.0)
     plain_moves = np.linalg.norm(np.diff(plain.records[0].true[:, 3], axis=0), axis=1)
     np.testing.assert_allclose(plain_moves, 1.0, atol=1e-3)  # without limits: the plan's pace
+
+
+def test_the_monte_carlo_runs_on_the_limited_plans_timing(limited_plans, tmp_path):
+    # one row per plan timestep, and the plan's own predicted CRLB and lambda_min per timestep
+    d = limited_plans["lcgp"]
+    out = tmp_path / "evaluation"
+    assert main(["evaluate", str(d), "--trials", "3", "--out", str(out), "-q"]) == 0
+    _, traj, meta = load_plan_dir(d)
+    steps = pd.read_csv(out / "timesteps.csv")
+    assert steps["t"].tolist() == list(range(traj.shape[1]))
+    np.testing.assert_allclose(steps["lambda_min"], meta["lambda_min"], rtol=1e-6)
+    assert steps["lc_ok"].all()  # LCGP kept the LC at every (split) timestep

@@ -4,6 +4,7 @@ bags are read back with ``rosbags`` itself."""
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import sys
 from pathlib import Path
@@ -203,6 +204,7 @@ def test_nav_path_bag_reads_back_with_rosbags(storage, suffix, limited_plan, tmp
     np.testing.assert_allclose(frames["/r0/path"][["x", "y"]].to_numpy(), traj[0], atol=1e-12)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["storage"] == storage and summary["msgtype"] == "nav_msgs/msg/Path"
+    assert summary["versions"]["rosbags"] == importlib.metadata.version("rosbags")
     assert summary["files"] == {r: f"/{r}/path" for r in names}
 
 

@@ -27,6 +27,7 @@ direction of its next motion, as a rotation about z; z is 0 in 2-D. A timestep `
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import math
 import re
@@ -452,6 +453,7 @@ def export_positions(
 
         summary.update(bag=NAV_PATH_BAG, storage=storage, msgtype=PATH_TYPE, frame_id=FRAME_ID)
         summary["settings"]["storage"] = storage
+        summary["versions"]["rosbags"] = importlib.metadata.version("rosbags")
 
     def build(tmp: Path) -> None:
         for name, text in texts.items():
