@@ -16,11 +16,17 @@ they run at the speed of the arithmetic. Every kernel of the package uses :func:
   no per-division check;
 * no ``fastmath``: floating-point operations happen in the order written, so a kernel gives
   the same bits on every run and agrees with the numpy arithmetic it replaces.
+
+Compiling takes seconds, so the first time a kernel of this package is compiled in a process
+(its machine code is not in the cache yet: numba reports a compile only on a cache miss) one
+INFO record announces it on the logger of this module, :data:`COMPILE_LOGGER`; the command
+line shows that record even without ``-v``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -28,9 +34,47 @@ from functools import cache
 from typing import Any, TypeVar, cast
 
 import numba
+from numba.core import event as numba_event
 
 F = TypeVar("F", bound=Callable[..., Any])
 _numba_config: Any = numba.config  # its settings are module attributes, untyped
+
+#: The logger that announces the first compile of a process.
+COMPILE_LOGGER = __name__
+logger = logging.getLogger(COMPILE_LOGGER)
+
+#: About how long compiling every kernel of a plan takes on a cold cache, in seconds, for the
+#: announcement (benchmarks/README.md has the measured times).
+COLD_COMPILE_SECONDS = 10
+
+
+def compile_message() -> str:
+    """The line that announces the first compile."""
+    return (
+        f"compiling the planner's kernels once (about {COLD_COMPILE_SECONDS} s; later runs "
+        "load them from the cache)..."
+    )
+
+
+class _FirstCompile(numba_event.Listener):
+    """Logs :func:`compile_message` when the first kernel of this package compiles."""
+
+    announced = False
+
+    def on_start(self, event: Any) -> None:
+        if _FirstCompile.announced:
+            return
+        data = event.data if isinstance(event.data, dict) else {}
+        func = getattr(data.get("dispatcher"), "py_func", None)
+        if str(getattr(func, "__module__", "")).startswith("lcgp_gtsam."):
+            _FirstCompile.announced = True
+            logger.info(compile_message())
+
+    def on_end(self, event: Any) -> None:
+        return None
+
+
+numba_event.register("numba:compile", _FirstCompile())
 
 
 @cache

@@ -8,7 +8,14 @@ import matplotlib
 import pytest
 from hypothesis import settings
 
+from lcgp_gtsam import _jit
+
 matplotlib.use("Agg")
+
+# The first compile of a process is announced on stderr; tests that compare a command's stderr
+# must not depend on whether an earlier test (or a cold cache) compiled first.
+# test_cli_startup checks the announcement in processes of its own.
+_jit._FirstCompile.announced = True
 
 # Property tests draw their examples from a fixed seed, so a run is the same on every machine
 # and in CI; a test's own @settings still chooses its example count.

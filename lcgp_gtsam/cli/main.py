@@ -1,8 +1,9 @@
 """The ``lcgp`` command line: a thin layer over the public Python API.
 
 Each subcommand lives in its own module (listed in :data:`COMMAND_MODULES`) and registers
-itself in :data:`COMMANDS` with the :func:`command` decorator. This module holds the parser,
-the options every command shares and :func:`main`.
+itself in :data:`COMMANDS` with the :func:`command` decorator when that module is imported,
+which happens only for the command being run. This module holds the parser, the options every
+command shares and :func:`main`.
 
 Every user mistake surfaces as an ``InputError`` and is printed as one line ``error: ...`` with
 exit code 2 (argparse's own complaints too); a planning failure exits 1; success exits 0.
@@ -30,22 +31,69 @@ from lcgp_gtsam.errors import InputError, LCGPError
 Handler = Callable[[argparse.Namespace], int]
 COMMANDS: dict[str, tuple[Callable[[argparse.ArgumentParser], None], Handler, str]] = {}
 
-#: The modules that define the subcommands, in the order ``lcgp --help`` lists them.
-COMMAND_MODULES = (
-    "lcgp_gtsam.cli.scenarios",
-    "lcgp_gtsam.cli.validate",
-    "lcgp_gtsam.cli.show",
-    "lcgp_gtsam.cli.plan",
-    "lcgp_gtsam.cli.check",
-    "lcgp_gtsam.cli.evaluate",
-    "lcgp_gtsam.cli.execute",
-    "lcgp_gtsam.cli.plot",
-    "lcgp_gtsam.cli.animate",
-    "lcgp_gtsam.cli.reproduce",
-    "lcgp_gtsam.cli.study",
-    "lcgp_gtsam.cli.export",
-    "lcgp_gtsam.cli.localize",
-)
+#: Every subcommand, in the order ``lcgp --help`` lists them: the module that defines it and
+#: the one line that lists it. ``lcgp --help`` imports none of the modules and ``lcgp CMD``
+#: imports only CMD's, so starting the command line costs only what the command needs. The
+#: line is the one the module registers with :func:`command` (a test keeps them equal).
+COMMAND_MODULES: dict[str, tuple[str, str]] = {
+    "scenarios": (
+        "lcgp_gtsam.cli.scenarios",
+        "list the bundled scenarios (each name works wherever a scenario file does)",
+    ),
+    "validate": ("lcgp_gtsam.cli.validate", "load and check a scenario, print a summary"),
+    "show": (
+        "lcgp_gtsam.cli.show",
+        "draw a scenario (bounds, obstacles, starts, goals, anchors; 3-D: top and side views)",
+    ),
+    "plan": (
+        "lcgp_gtsam.cli.plan",
+        "plan trajectories and write DIR/{trajectories.csv,plan.json,scenario.yaml}",
+    ),
+    "check": (
+        "lcgp_gtsam.cli.check",
+        "independently verify a plan directory (geometry, collisions, LC)",
+    ),
+    "evaluate": (
+        "lcgp_gtsam.cli.evaluate",
+        "Monte Carlo localization errors (ALE, MLE, AD, CRLB) of a plan",
+    ),
+    "execute": (
+        "lcgp_gtsam.cli.execute",
+        "closed-loop runs of a plan: the team follows it from its own estimates; collisions, "
+        "intrusions and the LC measured at the true positions",
+    ),
+    "plot": (
+        "lcgp_gtsam.cli.plot",
+        "figures of a plan directory (snapshots, lambda_min, the evaluation's errors) or of a "
+        "localize result folder (estimates with covariance ellipses)",
+    ),
+    "animate": (
+        "lcgp_gtsam.cli.animate",
+        "animated GIF of a plan directory (range edges green while the LC holds, red otherwise)",
+    ),
+    "reproduce": (
+        "lcgp_gtsam.cli.reproduce",
+        "plan, check and evaluate the paper's five cases: Table I and figures",
+    ),
+    "study": (
+        "lcgp_gtsam.cli.study",
+        "run a study grid: plan, check and evaluate every grid point",
+    ),
+    "export": (
+        "lcgp_gtsam.cli.export",
+        "export trajectories of a plan or a localization (TUM for evo, CSV)",
+    ),
+    "localize": ("lcgp_gtsam.cli.localize", "localize a team from a range log (estimates.csv)"),
+    "simulate-ranges": (
+        "lcgp_gtsam.cli.localize",
+        "write the range log a plan's team would record",
+    ),
+}
+
+#: Loggers whose INFO records the command line shows without ``-v`` (not with ``-q``): the
+#: announcement of a first compile (``lcgp_gtsam._jit.COMPILE_LOGGER``, named here so that
+#: starting the command line does not import numba).
+ANNOUNCING_LOGGERS = ("lcgp_gtsam._jit",)
 
 #: Help text of every positional argument or option that names a scenario.
 SCENARIO_HELP = "scenario YAML file or bundled name (see `lcgp scenarios`)"
@@ -100,14 +148,26 @@ def _common_options(dest_suffix: str) -> _Parser:
     return p
 
 
-def _load_plugins() -> None:
-    """Import the command modules; each registers its subcommand in ``COMMANDS``."""
-    for module in COMMAND_MODULES:
-        importlib.import_module(module)
+def _load_command(name: str) -> None:
+    """Import the module of command ``name``; it registers the command in ``COMMANDS``."""
+    importlib.import_module(COMMAND_MODULES[name][0])
 
 
-def build_parser() -> argparse.ArgumentParser:
-    _load_plugins()
+def invoked_command(argv: Sequence[str]) -> str | None:
+    """The command named on a command line: its first word that is not an option (the
+    top-level options take no values), if it is a command."""
+    for word in argv:
+        if word == "--":
+            return None
+        if not word.startswith("-"):
+            return word if word in COMMAND_MODULES else None
+    return None
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``lcgp`` parser. Every command is listed; with ``only`` just that command's module
+    is imported and its arguments defined (what one command line needs), else every command's.
+    """
     from lcgp_gtsam._version import __version__
 
     parser = _Parser(
@@ -117,13 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"lcgp-gtsam {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, (add_arguments, handler, help_) in COMMANDS.items():
+    for name, (_module, summary) in COMMAND_MODULES.items():
+        if only is not None and name != only:
+            sub.add_parser(name, help=summary)  # listed, never parsed
+            continue
+        _load_command(name)
+        add_arguments, handler, help_ = COMMANDS[name]
         # "resolve": a command may define one of the common options itself (with the same
         # meaning, e.g. evaluate's --quiet); its own definition then wins. Resolving edits the
         # parent's actions, so every command gets its own copy of them.
         p = sub.add_parser(
             name,
-            help=help_,
+            help=summary,
             description=help_,
             parents=[_common_options("")],
             conflict_handler="resolve",
@@ -175,13 +240,30 @@ class _StderrHandler(logging.Handler):
             self.handleError(record)
 
 
+class _Announcements(logging.Filter):
+    """Passes records at ``level`` and above, and the INFO records of the announcing loggers."""
+
+    def __init__(self, level: int) -> None:
+        super().__init__()
+        self.level = level
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno >= self.level or record.name in ANNOUNCING_LOGGERS
+
+
 @contextlib.contextmanager
-def _messages(level: int) -> Iterator[None]:
-    """Print the package's log records and Python warnings on stderr while the command runs."""
+def _messages(level: int, quiet: bool = False) -> Iterator[None]:
+    """Print the package's log records and Python warnings on stderr while the command runs
+    (and, unless ``quiet``, the announcements of :data:`ANNOUNCING_LOGGERS`)."""
     logger = logging.getLogger(LIBRARY_LOGGER)
-    handler = _StderrHandler(level)
+    handler = _StderrHandler(min(level, logging.INFO) if not quiet else level)
+    handler.addFilter(_Announcements(level))
     handler.setFormatter(_MessageFormatter())
     old_level, old_showwarning = logger.level, warnings.showwarning
+    announcers = [] if quiet else [logging.getLogger(name) for name in ANNOUNCING_LOGGERS]
+    old_announcer_levels = [a.level for a in announcers]
+    for announcer in announcers:
+        announcer.setLevel(min(level, logging.INFO))
 
     def show_warning(message, category, filename, lineno, file=None, line=None):
         print(f"lcgp: warning: {message}", file=sys.stderr)
@@ -194,6 +276,8 @@ def _messages(level: int) -> Iterator[None]:
     finally:
         logger.removeHandler(handler)
         logger.setLevel(old_level)
+        for announcer, old in zip(announcers, old_announcer_levels, strict=True):
+            announcer.setLevel(old)
         warnings.showwarning = old_showwarning
 
 
@@ -202,7 +286,8 @@ def _messages(level: int) -> Iterator[None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (``--help`` and usage errors included)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(only=invoked_command(argv) or "")
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, --version, or a usage error already printed
@@ -212,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return 2
-    with _messages(level):
+    with _messages(level, quiet=args.quiet):
         try:
             return int(args.handler(args))
         except InputError as exc:
