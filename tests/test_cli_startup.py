@@ -53,7 +53,8 @@ def test_help_imports_no_command_and_no_heavy_library():
         "from lcgp_gtsam.cli.main import main\n"
         "with contextlib.redirect_stdout(io.StringIO()) as out:\n"
         "    status = main(['--help'])\n"
-        "print(json.dumps({'status': status, 'help': out.getvalue(), 'modules': sorted(sys.modules)}))"
+        "print(json.dumps({'status': status, 'help': out.getvalue(),\n"
+        "                  'modules': sorted(sys.modules)}))"
     )
     done = _python(code)
     assert done.returncode == 0, done.stderr
