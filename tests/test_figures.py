@@ -78,9 +78,10 @@ def synthetic_plan(scn: Scenario, steps: int = 9) -> np.ndarray:
 
 
 def red_pixels(frame: Image.Image) -> int:
+    """Pixels of the red of violated range edges (not the orange of a robot: g close to b)."""
     rgb = np.asarray(frame.convert("RGB"), dtype=int)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-    return int(np.sum((r > 150) & (r - g > 60) & (r - b > 60)))
+    return int(np.sum((r > 150) & (r - g > 60) & (r - b > 60) & (abs(g - b) < 40)))
 
 
 def is_png(path: Path) -> bool:
@@ -89,6 +90,24 @@ def is_png(path: Path) -> bool:
 
 def by_gid(ax, gid: str) -> list:
     return [a for a in ax.get_children() if a.get_gid() == gid]
+
+
+def legend_labels(legend) -> list[str]:
+    return [t.get_text() for t in legend.get_texts()]
+
+
+def outside(fig: Figure, legend, ax) -> bool:
+    """Whether ``legend`` (drawn) lies outside the data area of ``ax``."""
+    fig.canvas.draw()
+    a, b = legend.get_window_extent(), ax.get_window_extent()
+    return a.x0 >= b.x1 - 1 or a.x1 <= b.x0 + 1 or a.y0 >= b.y1 - 1 or a.y1 <= b.y0 + 1
+
+
+def crop_to(frame: Image.Image, fig: Figure, ax) -> Image.Image:
+    """The part of an animation frame inside ``ax`` (the frame is the figure at its dpi)."""
+    box = ax.get_window_extent()
+    height = frame.size[1]
+    return frame.crop((int(box.x0), int(height - box.y1), int(box.x1), int(height - box.y0)))
 
 
 @pytest.fixture()
@@ -147,6 +166,23 @@ def test_snapshots_returns_a_figure_and_writes_nothing_without_a_path(no_files):
         colour = tuple(edges.get_edgecolor()[0][:3])
         assert colour == (bad_rgba if t == BAD_T else ok_rgba)[:3]
         assert ax.get_title() == f"t = {t}"
+        # the map in metres with a scale bar; every robot's trail in that robot's colour
+        assert ax.get_xlabel() == "x (m)" and ax.get_aspect() == 1.0
+        assert [a.get_text() for a in by_gid(ax, "scale-bar-label")] == ["2 m"]
+        (bar,) = by_gid(ax, "scale-bar")
+        assert np.ptp(bar.get_xdata()) == pytest.approx(2.0)
+        trail_colours = {tuple(c) for c in trails.get_edgecolor()[3:]}
+        assert len(trail_colours) == 2  # r0 and r1 differ
+    assert fig.axes[0].get_ylabel() == "y (m)"
+    (legend,) = fig.legends
+    labels = legend_labels(legend)
+    assert labels[:3] == ["r0", "r1", "anchors a0, a1, a2"]
+    assert {"range (LC holds)", "range (LC violated)", "goal"} <= set(labels)
+    colours = {h.get_label(): to_rgba(h.get_color()) for h in legend.legend_handles}
+    assert colours["anchors a0, a1, a2"] == to_rgba("black")
+    robots = by_gid(fig.axes[0], "robots")[0]
+    assert [tuple(c) for c in robots.get_facecolor()] == [colours["r0"], colours["r1"]]
+    assert all(outside(fig, legend, ax) for ax in fig.axes)
     # explicit flags override the FIM check
     fig = figures.snapshots(scn, traj, timesteps=[0, BAD_T, 8], lc_ok=np.ones(9, bool))
     assert len(fig.axes) == 3
@@ -172,6 +208,8 @@ def test_snapshots_with_a_path_writes_that_file_and_returns_the_figure(tmp_path,
 
 
 def _mle_table() -> pd.DataFrame:
+    """A Table I: four planners on three cases, 20 trials; RRT failed on case 2, no row for the
+    potential field on case 3, no CI for A* on case 1."""
     rows = []
     for case in (1, 2, 3):
         for planner, m in (("lcgp", 0.4), ("astar", 2.0), ("rrt", 9.0), ("potential-field", 1.1)):
@@ -180,30 +218,68 @@ def _mle_table() -> pd.DataFrame:
                 {
                     "case": case,
                     "planner": planner,
+                    "success": True,
+                    "trials": 20,
                     "mle_mean": v,
-                    "mle_ci_low": 0.8 * v,
-                    "mle_ci_high": 1.2 * v,
+                    "mle_ci95_low": 0.8 * v,
+                    "mle_ci95_high": 1.2 * v,
                 }
             )
     df = pd.DataFrame(rows)
     failed = (df["case"] == 2) & (df["planner"] == "rrt")
-    df.loc[failed, ["mle_mean", "mle_ci_low", "mle_ci_high"]] = np.nan
+    df.loc[failed, ["mle_mean", "mle_ci95_low", "mle_ci95_high"]] = np.nan
+    df.loc[failed, ["success", "trials"]] = [False, 0]
     # no row at all for (3, potential-field), and a CI missing for (1, astar)
     df = df[~((df["case"] == 3) & (df["planner"] == "potential-field"))]
-    df.loc[(df["case"] == 1) & (df["planner"] == "astar"), ["mle_ci_low", "mle_ci_high"]] = np.nan
+    no_ci = (df["case"] == 1) & (df["planner"] == "astar")
+    df.loc[no_ci, ["mle_ci95_low", "mle_ci95_high"]] = np.nan
     return df
+
+
+def _bars(ax) -> list:
+    return [p for p in ax.patches if p.get_fill()]
 
 
 @pytest.mark.parametrize("log", [None, False])
 def test_mle_bars_handles_failed_planners(no_files, log):
-    fig = figures.mle_bars(_mle_table(), log=log)
+    table = _mle_table()
+    fig = figures.mle_bars(table, log=log)
     (ax,) = fig.axes
     assert ax.get_yscale() == ("log" if log is None else "linear")  # values span > 30x
-    # 12 slots: 10 bars with a value, 2 hatched boxes (one NaN row, one missing row)
-    bars = [p for p in ax.patches if p.get_fill()]
-    hatched = [p for p in ax.patches if p.get_hatch()]
-    assert len(bars) == 10 and len(hatched) == 2
+    # 12 slots: 10 bars with a value; the failed RRT run is a word, never a bar
+    bars = _bars(ax)
+    assert len(bars) == 10 and not [p for p in ax.patches if p.get_hatch()]
+    assert sorted(round(b.get_height(), 9) for b in bars) == sorted(
+        round(v, 9) for v in table["mle_mean"].dropna()
+    )
+    (failed,) = by_gid(ax, "failed")
+    (missing,) = by_gid(ax, "no-data")
+    assert failed.get_text() == "failed" and missing.get_text() == "no data"
+    # the word stands in the slot of RRT (third of four planners) on case 2
+    width = bars[0].get_width() / 0.9
+    assert failed.get_position()[0] == pytest.approx(1 + 0.5 * width)
     assert [t.get_text() for t in ax.get_xticklabels()] == ["case 1", "case 2", "case 3"]
+    assert ax.get_ylabel() == "max localization error (m)"
+    labels = legend_labels(ax.get_legend())
+    assert labels == ["LCGP", "A*", "RRT", "Potential field", "95% CI of the mean, N = 20 trials"]
+    assert outside(fig, ax.get_legend(), ax)
+
+
+def test_mle_bars_a_failed_row_with_a_value_is_still_no_bar(no_files):
+    table = _mle_table()
+    table.loc[(table["case"] == 1) & (table["planner"] == "lcgp"), "success"] = False
+    fig = figures.mle_bars(table)
+    (ax,) = fig.axes
+    assert len(_bars(ax)) == 9 and len(by_gid(ax, "failed")) == 2
+
+
+def test_mle_bars_reads_old_column_names_with_a_warning(no_files):
+    old = _mle_table().rename(
+        columns={"mle_ci95_low": "mle_ci_low", "mle_ci95_high": "mle_ci_high"}
+    )
+    with pytest.warns(FutureWarning, match="mle_ci_low -> mle_ci95_low"):
+        fig = figures.mle_bars(old)
+    assert len(_bars(fig.axes[0])) == 10
 
 
 def test_mle_bars_all_failed_and_bad_input(tmp_path):
@@ -212,14 +288,14 @@ def test_mle_bars_all_failed_and_bad_input(tmp_path):
             "case": [1, 1],
             "planner": ["lcgp", "custom"],
             "mle_mean": np.nan,
-            "mle_ci_low": np.nan,
-            "mle_ci_high": np.nan,
+            "mle_ci95_low": np.nan,
+            "mle_ci95_high": np.nan,
         }
     )
     out = tmp_path / "none.png"
     assert isinstance(figures.mle_bars(df, path=out), Figure) and is_png(out)
-    with pytest.raises(InputError, match="mle_ci_high"):
-        figures.mle_bars(df.drop(columns="mle_ci_high"))
+    with pytest.raises(InputError, match="mle_ci95_high"):
+        figures.mle_bars(df.drop(columns="mle_ci95_high"))
     with pytest.raises(InputError, match="twice"):
         figures.mle_bars(pd.concat([df, df]))
 
@@ -232,7 +308,9 @@ def test_lambda_min_plot_draws_one_line_per_planner_and_the_bound(no_files):
     }
     fig = figures.lambda_min_plot(profiles, 0.25, title="tiny")
     (ax,) = fig.axes
-    assert ax.get_yscale() == "log" and ax.get_title().startswith("tiny:")
+    assert ax.get_yscale() == "symlog" and ax.get_title().startswith("tiny:")
+    assert ax.get_ylabel() == r"$\lambda_{\min}(F)$ (1/m$^2$)"
+    assert ax.get_ylim()[0] == 0.0 and ax.get_ylim()[1] >= 2.0  # the largest value is shown
     for planner in profiles:
         (line,) = by_gid(ax, f"lambda-min-{planner}")
         assert len(line.get_xdata()) == len(profiles[planner])
@@ -240,7 +318,17 @@ def test_lambda_min_plot_draws_one_line_per_planner_and_the_bound(no_files):
     assert set(bound.get_ydata()) == {0.25} and "0.25" in bound.get_label()
     (floor,) = by_gid(ax, "singular-floor")  # astar's singular steps sit on the floor line
     line = by_gid(ax, "lambda-min-astar")[0]
-    assert line.get_ydata()[2] == line.get_ydata()[3] == floor.get_ydata()[0] < 0.01
+    assert line.get_ydata()[2] == line.get_ydata()[3] == floor.get_ydata()[0] == 0.0
+    assert "LC bound" in " ".join(legend_labels(ax.get_legend()))
+    assert outside(fig, ax.get_legend(), ax)
+
+    # a singular run near 1e-20 does not stretch the axis: the ticks stay near the bound
+    squashed = figures.lambda_min_plot(
+        {"lcgp": [1.0, 0.5], "potential-field": [1e-20, 1e-20]}, 0.25
+    )
+    (ax,) = squashed.axes
+    ticks = [t for t in ax.get_yticks() if t > 0]
+    assert min(ticks) >= 1e-3
 
     # a single profile; no bound and no singular value: neither line
     only_inf = figures.lambda_min_plot(np.full(4, np.inf))
@@ -271,7 +359,7 @@ def _timesteps_table(steps: int = 12) -> pd.DataFrame:
 
 def test_error_plot_mean_band_crlb_and_violations(no_files):
     frame = _timesteps_table()
-    fig = figures.error_plot(frame, title="tiny")
+    fig = figures.error_plot(frame, trials=20, title="tiny")
     (ax,) = fig.axes
     (mean,) = by_gid(ax, "mean-error")
     np.testing.assert_allclose(mean.get_ydata(), frame["mean_error"])
@@ -288,6 +376,8 @@ def test_error_plot_mean_band_crlb_and_violations(no_files):
     assert "LC violated" in labels and "CRLB (RMS bound)" in labels
     assert "RMS error (bounded by the CRLB)" in labels
     assert "mean error (not what the CRLB bounds)" in labels
+    assert "95% CI of the mean error, N = 20 trials" in labels
+    assert ax.get_ylabel() == "localization error (m)" and outside(fig, ax.get_legend(), ax)
     # without the lc_ok column nothing is shaded
     plain = figures.error_plot(frame.drop(columns="lc_ok"))
     assert by_gid(plain.axes[0], "lc-violated") == []
@@ -312,6 +402,24 @@ def test_robot_error_plot_one_line_per_robot(no_files):
         (line,) = by_gid(ax, f"robot-{name}")
         expected = errors[errors["robot"] == name].groupby("t")["error"].mean()
         np.testing.assert_allclose(line.get_ydata(), expected.to_numpy())
+    assert legend_labels(ax.get_legend()) == ["r0", "r1", "r2"]
+    # with the scenario each robot has its colour of the plan's figures
+    scn = small_scenario(
+        robots=[
+            {"name": "a0", "start": [1, 1], "goal": [1, 1], "anchor": True},
+            {"name": "a1", "start": [1, 3], "goal": [1, 3], "anchor": True},
+            {"name": "a2", "start": [3, 1], "goal": [3, 1], "anchor": True},
+            {"name": "r0", "start": [2, 2], "goal": [6, 2]},
+            {"name": "r1", "start": [2, 3], "goal": [6, 3]},
+            {"name": "r2", "start": [2, 4], "goal": [6, 4]},
+        ]
+    )
+    keyed = figures.robot_error_plot(errors, scenario=scn)
+    snap = figures.snapshots(scn, np.repeat(scn.starts[:, None], 2, axis=1), timesteps=[0])
+    dots = by_gid(snap.axes[0], "robots")[0].get_facecolor()
+    for name, dot in zip(("r0", "r1", "r2"), dots, strict=True):
+        (line,) = by_gid(keyed.axes[0], f"robot-{name}")
+        assert to_rgba(line.get_color()) == tuple(dot)
     with pytest.raises(InputError, match="error"):
         figures.robot_error_plot(errors.drop(columns="error"))
 
@@ -341,26 +449,35 @@ def test_animate_gif_colours_the_violating_frame_red(tmp_path):
     assert isinstance(anim, FuncAnimation)
     assert out.read_bytes()[:6] == b"GIF89a" and out.stat().st_size < 2_000_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.gif"]
+    fig = anim._fig
+    (ax,) = fig.axes
     with Image.open(out) as im:
         assert im.n_frames >= steps > 1
+        assert min(im.size) >= 720  # readable: at least 720 px high
         counts = []
         for t in range(steps):
             im.seek(t)
-            counts.append(red_pixels(im))
+            counts.append(red_pixels(crop_to(im, fig, ax)))  # the map, not the key
     assert counts[BAD_T] > 20
     assert max(c for t, c in enumerate(counts) if t != BAD_T) == 0
+    # the last frame drawn: the time stamp, the key outside the map, the map in metres
+    assert f"t = {steps - 1} ({(steps - 1) * scn.dt:g} s)" in ax.get_title()
+    labels = legend_labels(ax.get_legend())
+    assert labels[:3] == ["r0", "r1", "anchors a0, a1, a2"] and "range (LC violated)" in labels
+    assert outside(fig, ax.get_legend(), ax)
+    assert ax.get_xlabel() == "x (m)" and by_gid(ax, "scale-bar")
 
     # explicit flags override the FIM check
     flags = np.ones(steps, bool)
     flags[1] = False
     out2 = tmp_path / "flags.gif"
-    figures.animate(scn, traj, lc_ok=flags, hold_s=0, path=out2)
+    anim2 = figures.animate(scn, traj, lc_ok=flags, hold_s=0, path=out2)
     with Image.open(out2) as im:
         assert im.n_frames == steps
         im.seek(1)
-        assert red_pixels(im) > 20
+        assert red_pixels(crop_to(im, anim2._fig, anim2._fig.axes[0])) > 20
         im.seek(BAD_T)
-        assert red_pixels(im) == 0
+        assert red_pixels(crop_to(im, anim2._fig, anim2._fig.axes[0])) == 0
     with pytest.raises(InputError, match="gif"):
         figures.animate(scn, traj, path=tmp_path / "plan.mp4")
     with pytest.raises(InputError, match="fps"):
@@ -378,8 +495,9 @@ def _sweep() -> tuple[pd.DataFrame, dict]:
             "ad_mean": np.where(ok, 40 + 4 * bounds, np.nan),
         }
     )
-    sweep["mle_ci_low"] = 0.9 * sweep["mle_mean"]
-    sweep["mle_ci_high"] = 1.1 * sweep["mle_mean"]
+    sweep["mle_ci95_low"] = 0.9 * sweep["mle_mean"]
+    sweep["mle_ci95_high"] = 1.1 * sweep["mle_mean"]
+    sweep["trials"] = np.where(ok, 20, 0)
     refs = {
         "astar": {"mle_mean": 3.0, "ad_mean": 38.0},
         "rrt": {"mle_mean": float("nan"), "ad_mean": 52.0},
@@ -392,13 +510,32 @@ def test_tradeoff_marks_failed_bounds(no_files):
     fig = figures.tradeoff(sweep, refs)
     ax_mle, ax_ad = fig.axes
     assert ax_mle.get_xscale() == "log"
-    for ax in (ax_mle, ax_ad):  # the two failed bounds are red crosses in both panels
-        (marks,) = [ln for ln in ax.get_lines() if ln.get_label() == "planning failed"]
-        assert list(marks.get_xdata()) == [1.0, 2.0]
-    labels = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert labels[0] == "LCGP" and "A* (no LC)" in labels
-    linear = sweep.assign(bound=np.linspace(0.0, 1.0, len(sweep)))
+    for ax in (ax_mle, ax_ad):  # the two failed bounds are the word "failed", no point
+        words = by_gid(ax, "failed")
+        assert [w.get_text() for w in words] == ["failed", "failed"]
+        assert [w.get_position()[0] for w in words] == [1.0, 2.0]
+        (lcgp,) = by_gid(ax, "lcgp-sweep")
+        assert list(lcgp.get_xdata()) == [0.05, 0.1, 0.25, 0.5]
+        assert "planning failed" not in [ln.get_label() for ln in ax.get_lines()]
+        assert [t.get_text() for t in ax.get_xticklabels()] == [
+            "0.05",
+            "0.1",
+            "0.25",
+            "0.5",
+            "1",
+            "2",
+        ]
+        assert ax.get_xlabel() == r"E-optimality bound $\beta$ (1/m$^2$)"
+    assert ax_mle.get_ylabel().endswith("(m)") and ax_ad.get_ylabel().endswith("(m)")
+    labels = legend_labels(fig.legends[0])
+    assert labels[0] == "LCGP" and "A* (no LC)" in labels and "RRT (no LC)" in labels
+    assert labels[-1] == "95% CI of the mean, N = 20 trials"
+    assert all(outside(fig, fig.legends[0], ax) for ax in fig.axes)
+    linear = sweep.assign(bound=np.linspace(0.5, 1.0, len(sweep)))
     assert figures.tradeoff(linear).axes[0].get_xscale() == "linear"
+    with_zero = sweep.assign(bound=np.linspace(0.0, 1.0, len(sweep)))  # 0 on a symlog axis
+    (ax, _) = figures.tradeoff(with_zero).axes
+    assert ax.get_xscale() == "symlog" and ax.get_xlim()[0] < 0.0 < 1.0 < ax.get_xlim()[1]
     with pytest.raises(InputError, match="ad_mean"):
         figures.tradeoff(sweep.drop(columns="ad_mean"), refs)
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.colors import to_rgba
 from matplotlib.patches import Ellipse
 
 from lcgp_gtsam.cli.main import main
@@ -133,12 +134,35 @@ def test_figure_draws_one_ellipse_per_robot_and_step_with_the_rows_covariance(sc
     r3 = lines["estimate"][scenario.robot_index("r3")]
     np.testing.assert_array_equal(r3.get_xdata(), est[est["robot"] == "r3"]["x"])
     assert "3-sigma" in ax.get_title() and "t = 0, 4, 8" in ax.get_title()
+    # one colour per robot, named in a key outside the map; the anchors as one black square
+    legend = ax.get_legend()
+    key = dict(zip([t.get_text() for t in legend.get_texts()], legend.legend_handles, strict=True))
+    anchors = [r.name for r in scenario.robots if r.anchor]
+    assert set(movers) <= set(key)
+    assert any(label.startswith("anchor") for label in key)
+    for robot in movers:
+        line = lines["estimate"][scenario.robot_index(robot)]
+        assert to_rgba(line.get_color()) == to_rgba(key[robot].get_color())
+    assert len({to_rgba(key[r].get_color()) for r in movers}) == len(movers)
+    assert anchors and ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "y (m)"
+    fig.canvas.draw()
+    legend_box, map_box = ax.get_legend().get_window_extent(), ax.get_window_extent()
+    assert legend_box.x0 >= map_box.x1 - 1
+    # the error-over-time panel: each robot's distance from its true position
+    err_ax = fig.axes[1]
+    assert err_ax.get_ylabel() == "position error (m)" and err_ax.get_xlabel() == "timestep t"
+    errs = [ln for ln in err_ax.lines if ln.get_gid() == "position-error"]
+    assert len(errs) == len(movers)
+    r3_rows = est[est["robot"] == "r3"]
+    expected = np.hypot(r3_rows["x"] - r3_rows["true_x"], r3_rows["y"] - r3_rows["true_y"])
+    np.testing.assert_allclose(errs[movers.index("r3")].get_ydata(), expected)
 
 
 def test_figure_defaults_saves_only_with_a_path_and_rejects_bad_input(scenario, tmp_path):
     est = estimates_for(scenario)
     fig = localization_figure(scenario, est.drop(columns=["true_x", "true_y"]))
     assert not [ln for ln in fig.axes[0].lines if ln.get_gid() == "truth"]
+    assert len(fig.axes) == 1  # no error panel without true positions
     assert "2-sigma" in fig.axes[0].get_title()
     truth = est[["robot", "t", "true_x", "true_y"]].rename(columns={"true_x": "x", "true_y": "y"})
     out = tmp_path / "loc.png"

@@ -231,8 +231,8 @@ def _figure(data: PlazaData, result: RangeSlamResult, summary: dict[str, Any], p
     for bid, (x, y) in zip(data.beacon_ids, data.beacons, strict=True):
         ax.annotate(str(int(bid)), (x, y), textcoords="offset points", xytext=(5, 5))
     ax.set_title(f"{data.name}: UWB range-only localization")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()

@@ -12,15 +12,19 @@ global registry, and display in a notebook like any returned figure::
     fig = figures.snapshots(scenario, result.trajectories)       # shown inline
     figures.lambda_min_plot({"lcgp": result.lambda_min}, 0.25, path="lam.png")
 
-They are kept small (dpi ~110, PNGs of a few tens of KB) because they are committed for the
-README.
+Sizes, fonts and the file type follow :mod:`lcgp_gtsam.report.style` (``"screen"``: PNGs of
+a few tens of KB for the README; ``"paper"``: serif vector PDFs a column wide, inside
+``style.use_style("paper")``).
 
-Conventions shared by all figures: non-anchors are blue dots, anchors black squares (black, not
-the red of :mod:`lcgp_gtsam.report.drawing`, because red is used here for range edges of a
-network that violates the localizability constraint), obstacles grey; every planner has one colour
-(:data:`PLANNER_COLORS`) and one label (:data:`PLANNER_LABELS`) in every figure. The main
-artists carry a ``gid`` (``"range-edges"``, ``"trails"``, ``"lc-bound"``, ...) so that scripts
-and tests can find them.
+Conventions shared by all figures (see :mod:`lcgp_gtsam.report.style`): maps in metres with
+ticks and a scale bar, every robot in its own colour named in a key, anchors black squares
+(black, not the red of :mod:`lcgp_gtsam.report.drawing`, because red is used here for range
+edges of a network that violates the localizability constraint), obstacles grey, legends
+outside the data; every planner has one colour (:data:`PLANNER_COLORS`) and one label
+(:data:`PLANNER_LABELS`) in every figure; a planner that failed is the word "failed" where its
+data would be; error bars say what they span and over how many trials. The main artists carry
+a ``gid`` (``"range-edges"``, ``"trails"``, ``"lc-bound"``, ``"failed"``, ...) so that
+scripts and tests can find them.
 """
 
 from __future__ import annotations
@@ -38,14 +42,29 @@ from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection, PathCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Patch, Rectangle
+from matplotlib.patches import Patch
+from matplotlib.ticker import NullLocator
 from matplotlib.transforms import blended_transform_factory
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.fim import fim_batch, spectral_measures
+from lcgp_gtsam.io.columns import with_current_names
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.report.canvas import atomic_path, new_figure, save_figure
-from lcgp_gtsam.report.drawing import ROBOT_COLOR, draw_world
+from lcgp_gtsam.report.drawing import draw_world
+from lcgp_gtsam.report.style import (
+    ANCHOR_COLOR,
+    ANCHOR_MARKER,
+    ROBOT_PALETTE,
+    STYLES,
+    ci_label,
+    legend_outside,
+    new_styled_figure,
+    robot_colors,
+    scale_bar,
+    use_style,
+)
+from lcgp_gtsam.report.style import robot_key as style_robot_key
 
 if TYPE_CHECKING:
     from lcgp_gtsam.montecarlo.evaluation import EvaluationResult
@@ -73,9 +92,7 @@ _EXTRA_COLORS = ("tab:gray", "tab:olive", "tab:cyan", "tab:pink")
 LC_OK_COLOR = "tab:green"
 LC_VIOLATED_COLOR = "tab:red"
 #: Anchor marker colour in these figures (see the module docstring).
-FIG_ANCHOR_COLOR = "black"
-
-DPI = 110
+FIG_ANCHOR_COLOR = ANCHOR_COLOR
 
 
 # ---------------------------------------------------------------------------------------------
@@ -172,7 +189,7 @@ def planner_label(planner: str) -> str:
 def _finish(fig: Figure, path: str | Path | None) -> Figure:
     """Save ``fig`` when a path is given; return it either way."""
     if path is not None:
-        out = save_figure(fig, path, dpi=DPI)
+        out = save_figure(fig, path)
         logger.debug("saved %s", out)
     return fig
 
@@ -211,66 +228,74 @@ def _use_log(values: np.ndarray, ratio: float = 30.0) -> bool:
 def _draw_network(
     ax: Axes,
     positions: np.ndarray,
+    colors: Sequence[str],
     anchors: np.ndarray,
     sensing_radius: float,
-    color: str,
+    edge_color: str,
     scale: float = 1.0,
 ) -> tuple[LineCollection, PathCollection, PathCollection]:
     """Range edges and robots of one configuration; returns the artists (for animation).
 
-    ``scale`` enlarges markers and lines (for the low-dpi animation frames).
+    Robots get their own colour (``colors``), anchors are black squares; ``scale`` enlarges
+    markers and lines.
     """
     p = np.asarray(positions, dtype=float)
     pairs = range_pairs(p, sensing_radius)
     xy = p[:, :2]
     edges = LineCollection(
-        xy[pairs], colors=color, lw=0.7 * scale, alpha=0.55, zorder=1, gid="range-edges"
+        xy[pairs], colors=edge_color, lw=0.8 * scale, alpha=0.6, zorder=1, gid="range-edges"
     )
     ax.add_collection(edges)
+    movers = [c for c, a in zip(colors, anchors, strict=True) if not a]
     robots = ax.scatter(
         xy[~anchors, 0],
         xy[~anchors, 1],
-        s=14 * scale**2,
-        c=ROBOT_COLOR,
+        s=18 * scale**2,
+        c=movers if movers else None,
         zorder=3,
         edgecolors="white",
-        linewidths=0.3,
+        linewidths=0.4,
         gid="robots",
     )
     anchor_pts = ax.scatter(
         xy[anchors, 0],
         xy[anchors, 1],
-        s=16 * scale**2,
+        s=20 * scale**2,
         c=FIG_ANCHOR_COLOR,
-        marker="s",
+        marker=ANCHOR_MARKER,
         zorder=3,
         edgecolors="white",
-        linewidths=0.3,
+        linewidths=0.4,
         gid="anchors",
     )
     return edges, robots, anchor_pts
 
 
-def _network_legend_handles(with_ok: bool, with_violated: bool) -> list:
-    handles = [
-        Line2D([], [], ls="", marker="o", ms=4.5, color=ROBOT_COLOR, label="robot"),
-        Line2D([], [], ls="", marker="s", ms=4.5, color=FIG_ANCHOR_COLOR, label="anchor"),
-    ]
+def robot_key(scenario: Scenario, colors: Sequence[str]) -> list[Line2D]:
+    """Legend handles naming every robot of ``scenario`` in its colour, the anchors as one
+    black square (:func:`~lcgp_gtsam.report.style.robot_key`)."""
+    return style_robot_key(scenario.robot_names, scenario.anchors.tolist(), colors)
+
+
+def _network_legend_handles(with_ok: bool, with_violated: bool) -> list[Any]:
+    handles: list[Any] = []
     if with_ok:
         handles.append(Line2D([], [], color=LC_OK_COLOR, lw=1.2, label="range (LC holds)"))
     if with_violated:
         handles.append(Line2D([], [], color=LC_VIOLATED_COLOR, lw=1.2, label="range (LC violated)"))
-    handles.append(Line2D([], [], color="0.3", lw=0.8, alpha=0.5, label="path so far"))
-    handles.append(Line2D([], [], ls="", marker="o", ms=4.5, mfc="none", mec="0.35", label="goal"))
+    handles.append(Line2D([], [], color="0.3", lw=0.8, alpha=0.6, label="path so far"))
+    handles.append(Line2D([], [], ls="", marker="o", ms=5, mfc="none", mec="0.35", label="goal"))
     return handles
 
 
-def _map_axes(ax: Axes, scenario: Scenario) -> None:
+def _map_axes(ax: Axes, scenario: Scenario, *, ylabel: bool = True) -> None:
+    """The world in metres: bounds, obstacles, ticks, axis labels, a scale bar."""
     draw_world(ax, scenario)
-    ax.set_xticks([])
-    ax.set_yticks([])
-    for s in ax.spines.values():
-        s.set_visible(False)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)" if ylabel else "")
+    ax.tick_params(direction="out", length=2.5)
+    (x0, x1) = scenario.bounds[0]
+    scale_bar(ax, x1 - x0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -296,12 +321,13 @@ def snapshots(
 ) -> Figure:
     """A row of map panels of the plan at a few timesteps, like the paper's Fig. 2.
 
-    Each panel shows the obstacles, the robots (anchors as black squares), the range edges
+    Each panel is the world in metres (ticks, a scale bar) with the obstacles, every robot in
+    its own colour (anchors black squares; the key names them), the range edges
     (``gid="range-edges"``: pairs closer than the sensing radius; green while the network
     satisfies the LC, red when it violates it, from ``lc_ok`` or computed from the FIM), each
-    robot's path up to that timestep (``gid="trails"``, one faint line per robot) and the goals
-    (rings). ``timesteps`` defaults to 5 evenly spaced ones from 0 to T - 1. 3-D plans are
-    drawn in the top view (x-y).
+    robot's path up to that timestep in its colour (``gid="trails"``) and the goals (rings).
+    ``timesteps`` defaults to 5 evenly spaced ones from 0 to T - 1. 3-D plans are drawn in
+    the top view (x-y). The legend is below the panels.
     """
     traj = _check_trajectories(scenario, trajectories)
     steps = traj.shape[1]
@@ -313,11 +339,14 @@ def snapshots(
         raise InputError("timesteps", f"{bad[0]} is outside [0, {steps - 1}]")
     ok = _lc_flags(scenario, traj, lc_ok)
     anchors = scenario.anchors
-    fig = new_figure((2.55 * len(ts), 3.05), dpi=DPI, layout="constrained")
-    axes = fig.subplots(1, len(ts), squeeze=False)[0]
+    colors = robot_colors(anchors)
+    (x0, x1), (y0, y1) = scenario.bounds[0], scenario.bounds[1]
+    panel_h = 2.6 * (y1 - y0 + 2) / (x1 - x0 + 2)
+    fig = new_styled_figure(2.6 * len(ts), panel_h + 1.3, wide=len(ts) > 1)
+    axes = fig.subplots(1, len(ts), squeeze=False, sharey=True)[0]
     goals = scenario.goals
-    for ax, t in zip(axes, ts, strict=True):
-        _map_axes(ax, scenario)
+    for k, (ax, t) in enumerate(zip(axes, ts, strict=True)):
+        _map_axes(ax, scenario, ylabel=k == 0)
         ax.scatter(
             goals[:, 0],
             goals[:, 1],
@@ -329,21 +358,18 @@ def snapshots(
         )
         trails = [traj[i, : t + 1, :2] for i in range(traj.shape[0])]
         ax.add_collection(
-            LineCollection(trails, colors="0.3", lw=0.6, alpha=0.4, zorder=1, gid="trails")
+            LineCollection(trails, colors=colors, lw=0.8, alpha=0.6, zorder=1, gid="trails")
         )
         color = LC_OK_COLOR if ok[t] else LC_VIOLATED_COLOR
-        _draw_network(ax, traj[:, t], anchors, scenario.sensing_radius, color)
-        ax.set_title(f"t = {t}", fontsize=9, color="black" if ok[t] else LC_VIOLATED_COLOR)
+        _draw_network(ax, traj[:, t], colors, anchors, scenario.sensing_radius, color)
+        ax.set_title(f"t = {t}", color="black" if ok[t] else LC_VIOLATED_COLOR)
     shown = ok[ts]
-    fig.legend(
-        handles=_network_legend_handles(bool(shown.any()), bool((~shown).any())),
-        loc="outside lower center",
-        ncol=6,
-        fontsize=7,
-        frameon=False,
+    handles = robot_key(scenario, colors) + _network_legend_handles(
+        bool(shown.any()), bool((~shown).any())
     )
+    legend_outside(fig, handles, where="below", ncol=min(len(handles), 2 * len(ts) + 2))
     if title:
-        fig.suptitle(title, fontsize=10)
+        fig.suptitle(title)
     return _finish(fig, path)
 
 
@@ -364,18 +390,35 @@ def _lc_flags(
 # 2. Max localization error per case and planner (paper Fig. 3, with confidence intervals).
 
 
+def _trial_counts(frame: pd.DataFrame, rows: pd.Series | None = None) -> int | str | None:
+    """The N of the error bars: the ``trials`` column of the rows with a value (one number, or
+    a range ``"4-20"`` when they differ); None without the column."""
+    if "trials" not in frame:
+        return None
+    col = frame["trials"] if rows is None else frame.loc[rows, "trials"]
+    values = sorted({int(v) for v in pd.to_numeric(col, errors="coerce").dropna() if v > 0})
+    if not values:
+        return None
+    return values[0] if len(values) == 1 else f"{values[0]}-{values[-1]}"
+
+
 def mle_bars(
     table: pd.DataFrame, *, log: bool | None = None, path: str | Path | None = None
 ) -> Figure:
     """Grouped bars of the max localization error: one group per case, one bar per planner.
 
-    ``table`` has one row per (case, planner) with ``mle_mean``, ``mle_ci_low`` and
-    ``mle_ci_high``; the error bars span the confidence interval. A planner without a value
-    for a case (NaN: planning failed, or no row at all) gets a hatched empty box at the
-    bottom of its slot. ``log`` forces the y scale; by default it is logarithmic when the
-    values span more than a factor 30 (baselines that lose localization are far off).
+    ``table`` has one row per (case, planner) with ``mle_mean``, ``mle_ci95_low`` and
+    ``mle_ci95_high`` (a Table I); the error bars span the 95% confidence interval of the
+    mean, and their legend entry says so with the number of trials (the ``trials`` column,
+    when present). A planner without a value for a case gets no bar: the word "failed" stands
+    in its slot when the row's ``success`` is false, "no data" when there is no value
+    otherwise (``gid="failed"`` / ``"no-data"`` texts). ``log`` forces the y scale; by default
+    it is logarithmic when the values span more than a factor 30 (baselines that lose
+    localization are far off). Tables with the old column names (``mle_ci_low``, ...) are read
+    too, for one release.
     """
-    cols = ["case", "planner", "mle_mean", "mle_ci_low", "mle_ci_high"]
+    table = with_current_names(table, "table")
+    cols = ["case", "planner", "mle_mean", "mle_ci95_low", "mle_ci95_high"]
     _require_columns(table, "table", cols)
     if table.empty:
         raise InputError("table", "has no rows")
@@ -387,18 +430,21 @@ def mle_bars(
     planners = _ordered_planners(table["planner"].tolist())
     mean = np.full((len(planners), len(cases)), np.nan)
     low, high = mean.copy(), mean.copy()
+    failed = np.zeros(mean.shape, dtype=bool)
     for _, row in table.iterrows():
         j, i = planners.index(str(row["planner"])), cases.index(int(row["case"]))
-        mean[j, i], low[j, i], high[j, i] = row["mle_mean"], row["mle_ci_low"], row["mle_ci_high"]
+        mean[j, i] = row["mle_mean"]
+        low[j, i], high[j, i] = row["mle_ci95_low"], row["mle_ci95_high"]
+        failed[j, i] = "success" in row and not bool(row["success"])
+    mean[failed] = np.nan
     has = np.isfinite(mean)
     use_log = _use_log(np.concatenate([mean[has], high[has]])) if log is None else log
 
-    fig = new_figure((max(4.5, 1.25 * len(cases) + 2.0), 3.3), dpi=DPI, layout="constrained")
+    fig = new_styled_figure(max(4.5, 1.25 * len(cases) + 2.6), 3.3, wide=len(cases) > 2)
     ax = fig.add_subplot()
     width = 0.8 / len(planners)
     base = np.arange(len(cases), dtype=float)
     bottom_band = blended_transform_factory(ax.transData, ax.transAxes)
-    any_failed = False
     for j, planner in enumerate(planners):
         color = planner_color(planner, planners)
         x = base + (j - (len(planners) - 1) / 2) * width
@@ -416,20 +462,19 @@ def mle_bars(
             error_kw={"elinewidth": 0.9, "ecolor": "0.15"},
             zorder=2,
         )
-        for xi in x[~ok]:
-            any_failed = True
-            ax.add_patch(
-                Rectangle(
-                    (xi - 0.45 * width, 0.0),
-                    0.9 * width,
-                    0.07,
-                    transform=bottom_band,
-                    fill=False,
-                    hatch="////",
-                    edgecolor=color,
-                    lw=0.8,
-                    zorder=2,
-                )
+        for k in np.flatnonzero(~ok):
+            word, gid = ("failed", "failed") if failed[j, k] else ("no data", "no-data")
+            ax.text(
+                x[k],
+                0.02,
+                word,
+                transform=bottom_band,
+                rotation=90,
+                ha="center",
+                va="bottom",
+                fontsize="x-small",
+                color=color,
+                gid=gid,
             )
     if use_log:
         ax.set_yscale("log")
@@ -450,11 +495,8 @@ def mle_bars(
     ax.grid(axis="y", lw=0.4, alpha=0.5, zorder=0)
     ax.set_axisbelow(True)
     handles, _ = ax.get_legend_handles_labels()
-    if any_failed:
-        handles.append(Patch(fill=False, hatch="////", edgecolor="0.3", label="failed / no data"))
-    fig.legend(
-        handles=handles, fontsize=7, ncol=len(handles), loc="outside upper center", frameon=False
-    )
+    handles.append(Line2D([], [], color="0.15", lw=0.9, label=ci_label(_trial_counts(table))))
+    legend_outside(ax, handles)
     return _finish(fig, path)
 
 
@@ -469,14 +511,17 @@ def lambda_min_plot(
     title: str | None = None,
     path: str | Path | None = None,
 ) -> Figure:
-    """lambda_min(F) of the network over time, one line per planner, log y axis.
+    """lambda_min(F) of the network over time, one line per planner, on a symlog y axis.
 
     ``profiles`` maps planner names to their lambda_min per timestep (``PlanResult.lambda_min``
     or :func:`lambda_min_series`); a single sequence is drawn as one line labelled "plan".
     ``bound`` (the E-optimality bound) is drawn dashed (``gid="lc-bound"``); None or <= 0 draws
-    no bound. Infinite values (no non-anchor in the network) and NaN are skipped; values <= 0
-    (a singular FIM: the network is not localizable) are drawn on a dotted floor line labelled
-    "singular".
+    no bound. The y axis is linear near zero and logarithmic above (symlog, the linear part
+    up to a tenth of the bound), so a network that loses localization (lambda_min near 0 or
+    a rounding error below it) sits at the bottom instead of stretching the axis over twenty
+    decades: values <= 0 (a singular FIM) are drawn at 0, on a dotted line labelled
+    "singular" (``gid="singular-floor"``). Infinite values (no non-anchor in the network) and
+    NaN are skipped. The legend is right of the axes.
     """
     if not isinstance(profiles, Mapping):
         profiles = {"plan": profiles}
@@ -485,11 +530,10 @@ def lambda_min_plot(
     curves = {p: np.asarray(v, dtype=float).reshape(-1) for p, v in profiles.items()}
     finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in curves.values()])
     beta = float(bound) if bound is not None and bound > 0 else None
-    ref = [] if beta is None else [beta]
-    lowest = min([*finite.tolist(), *ref], default=1.0)
-    floor = 10.0 ** (math.floor(math.log10(lowest)) - 1)
+    reference = beta if beta is not None else (float(np.median(finite)) if finite.size else 1.0)
+    linthresh = 10.0 ** math.floor(math.log10(reference)) / 10.0
     order = _ordered_planners(list(curves))
-    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
+    fig = new_styled_figure(6.2, 3.2)
     ax = fig.add_subplot()
     any_singular = False
     for planner in order:
@@ -497,7 +541,7 @@ def lambda_min_plot(
         v[np.isinf(v)] = np.nan
         singular = np.isfinite(v) & (v <= 0)
         any_singular |= bool(singular.any())
-        v[singular] = floor
+        v[singular] = 0.0
         t = np.arange(v.shape[0])
         ax.plot(
             t,
@@ -520,20 +564,23 @@ def lambda_min_plot(
         )
     if any_singular:
         ax.axhline(
-            floor,
+            0.0,
             ls=":",
             color="0.5",
             lw=0.8,
             label=r"singular ($\lambda_{\min} \leq 0$)",
             gid="singular-floor",
         )
-    ax.set_yscale("log")
+    ax.set_yscale("symlog", linthresh=linthresh, linscale=0.5)
+    top = max([*finite.tolist(), *([beta] if beta is not None else []), linthresh])
+    ax.set_ylim(0.0, top * 2.0)
     ax.set_xlabel("timestep t")
-    ax.set_ylabel(r"$\lambda_{\min}(F)$  (E-optimality)")
+    ax.set_ylabel(r"$\lambda_{\min}(F)$ (1/m$^2$)")
     heading = "smallest FIM eigenvalue over the plan"
-    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
+    ax.set_title(f"{title}: {heading}" if title else heading)
     ax.grid(lw=0.4, alpha=0.5, which="major")
-    ax.legend(fontsize=7, framealpha=0.9)
+    handles, _ = ax.get_legend_handles_labels()
+    legend_outside(ax, handles)
     return _finish(fig, path)
 
 
@@ -547,6 +594,15 @@ def _table(data: pd.DataFrame | EvaluationResult, attr: str, name: str) -> pd.Da
     if not isinstance(frame, pd.DataFrame):
         raise InputError(name, f"expected a DataFrame or an EvaluationResult, got {type(data)}")
     return frame
+
+
+def _trials_of(data: Any, trials: int | None) -> int | None:
+    if trials is not None:
+        return int(trials)
+    summary = getattr(data, "summary", None)
+    if isinstance(summary, dict) and isinstance(summary.get("trials"), int):
+        return int(summary["trials"])
+    return None
 
 
 def _shade_violations(ax: Axes, t: np.ndarray, lc_ok: np.ndarray) -> bool:
@@ -569,6 +625,7 @@ def _shade_violations(ax: Axes, t: np.ndarray, lc_ok: np.ndarray) -> bool:
 def error_plot(
     timesteps: pd.DataFrame | EvaluationResult,
     *,
+    trials: int | None = None,
     title: str | None = None,
     path: str | Path | None = None,
 ) -> Figure:
@@ -576,37 +633,37 @@ def error_plot(
     confidence band beside it.
 
     The CRLB bounds the per-robot RMS error, not the mean (which is smaller), so the RMS line
-    is the one to compare with the bound. ``timesteps`` is an evaluation's ``timesteps.csv``
-    (or the ``EvaluationResult``): columns ``t``, ``mean_error``, ``ci95`` (half width of the
-    interval), ``crlb`` and (drawn when present) ``rms_error``; with ``lc_ok`` the timesteps
-    that violate the LC are shaded red. Artists: the RMS line (``gid="rms-error"``), the mean
-    line (``gid="mean-error"``), the band (``gid="ci95"``), the bound (``gid="crlb"``).
-    Timesteps with no localized trial (NaN) are gaps.
+    is the one to compare with the bound; the mean is drawn apart (dotted) and labelled as
+    such. ``timesteps`` is an evaluation's ``timesteps.csv`` (or the ``EvaluationResult``):
+    columns ``t``, ``mean_error``, ``ci95`` (half width of the interval), ``crlb`` and (drawn
+    when present) ``rms_error``; with ``lc_ok`` the timesteps that violate the LC are shaded
+    red. ``trials`` (default: the result's) is the N the band's label names. Artists: the RMS
+    line (``gid="rms-error"``), the mean line (``gid="mean-error"``), the band
+    (``gid="ci95"``), the bound (``gid="crlb"``). Timesteps with no localized trial (NaN) are
+    gaps. The legend is right of the axes.
     """
     df = _table(timesteps, "timesteps", "timesteps")
     _require_columns(df, "timesteps", ["t", "mean_error", "ci95", "crlb"])
     if df.empty:
         raise InputError("timesteps", "has no rows")
+    n = _trials_of(timesteps, trials)
     df = df.sort_values("t")
     t = df["t"].to_numpy(float)
     mean = df["mean_error"].to_numpy(float)
     half = df["ci95"].to_numpy(float)
-    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
+    fig = new_styled_figure(6.6, 3.2)
     ax = fig.add_subplot()
     violated = False
     if "lc_ok" in df:
         violated = _shade_violations(ax, t, df["lc_ok"].astype(bool).to_numpy())
-    band = np.isfinite(half) & np.isfinite(mean)
-    ax.fill_between(
-        t,
-        np.where(band, mean - half, np.nan),
-        np.where(band, mean + half, np.nan),
-        color=PLANNER_COLORS["lcgp"],
-        alpha=0.22,
-        lw=0,
-        label="95% CI of the mean",
-        gid="ci95",
-    )
+    if "rms_error" in df:
+        rms = df["rms_error"].to_numpy(float)
+        ax.plot(
+            t, rms, color="0.1", lw=1.4, label="RMS error (bounded by the CRLB)", gid="rms-error"
+        )
+    crlb = df["crlb"].to_numpy(float, copy=True)
+    crlb[~np.isfinite(crlb)] = np.nan
+    ax.plot(t, crlb, ls="--", color="0.35", lw=1.0, label="CRLB (RMS bound)", gid="crlb")
     ax.plot(
         t,
         mean,
@@ -616,38 +673,44 @@ def error_plot(
         label="mean error (not what the CRLB bounds)",
         gid="mean-error",
     )
-    if "rms_error" in df:
-        rms = df["rms_error"].to_numpy(float)
-        ax.plot(
-            t, rms, color="0.1", lw=1.4, label="RMS error (bounded by the CRLB)", gid="rms-error"
-        )
-    crlb = df["crlb"].to_numpy(float, copy=True)
-    crlb[~np.isfinite(crlb)] = np.nan
-    ax.plot(t, crlb, ls="--", color="0.35", lw=1.0, label="CRLB (RMS bound)", gid="crlb")
+    band = np.isfinite(half) & np.isfinite(mean)
+    ax.fill_between(
+        t,
+        np.where(band, mean - half, np.nan),
+        np.where(band, mean + half, np.nan),
+        color=PLANNER_COLORS["lcgp"],
+        alpha=0.22,
+        lw=0,
+        label=ci_label(n, "mean error"),
+        gid="ci95",
+    )
     ax.set_xlabel("timestep t")
     ax.set_ylabel("localization error (m)")
     ax.set_ylim(bottom=0.0)
     heading = "localization error over the plan"
-    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
+    ax.set_title(f"{title}: {heading}" if title else heading)
     ax.grid(lw=0.4, alpha=0.5)
     handles, _labels = ax.get_legend_handles_labels()
     if violated:
         handles.append(Patch(color=LC_VIOLATED_COLOR, alpha=0.12, label="LC violated"))
-    ax.legend(handles=handles, fontsize=7, framealpha=0.9)
+    legend_outside(ax, handles)
     return _finish(fig, path)
 
 
 def robot_error_plot(
     errors: pd.DataFrame | EvaluationResult,
     *,
+    scenario: Scenario | None = None,
     title: str | None = None,
     path: str | Path | None = None,
 ) -> Figure:
     """Each robot's localization error per timestep, averaged over the trials: one line each.
 
     ``errors`` is an evaluation's ``errors.csv`` (or the ``EvaluationResult``): columns
-    ``t``, ``robot`` and ``error`` (NaN where the robot was not localized). The lines carry
-    ``gid="robot-<name>"``.
+    ``t``, ``robot`` and ``error`` (NaN where the robot was not localized). With
+    ``scenario`` every robot has the colour it has in the plan's figures
+    (:func:`~lcgp_gtsam.report.style.robot_colors`). The lines carry ``gid="robot-<name>"``;
+    the key is right of the axes.
     """
     df = _table(errors, "errors", "errors")
     _require_columns(df, "errors", ["t", "robot", "error"])
@@ -655,9 +718,13 @@ def robot_error_plot(
         raise InputError("errors", "has no rows")
     means = df.groupby(["robot", "t"], sort=False)["error"].mean()
     robots = list(dict.fromkeys(df["robot"].astype(str)))
-    fig = new_figure((5.6, 3.2), dpi=DPI, layout="constrained")
+    if scenario is not None:
+        of = dict(zip(scenario.robot_names, robot_colors(scenario.anchors), strict=True))
+        colors = [of.get(name, "0.5") for name in robots]
+    else:
+        colors = [ROBOT_PALETTE[k % len(ROBOT_PALETTE)] for k in range(len(robots))]
+    fig = new_styled_figure(6.6, 3.2)
     ax = fig.add_subplot()
-    colors = [f"C{k % 10}" for k in range(len(robots))]
     for name, color in zip(robots, colors, strict=True):
         series = means.loc[name].sort_index()
         ax.plot(
@@ -672,15 +739,24 @@ def robot_error_plot(
     ax.set_ylabel("mean localization error (m)")
     ax.set_ylim(bottom=0.0)
     heading = "error of each robot (mean over trials)"
-    ax.set_title(f"{title}: {heading}" if title else heading, fontsize=9)
+    ax.set_title(f"{title}: {heading}" if title else heading)
     ax.grid(lw=0.4, alpha=0.5)
-    if len(robots) <= 12:
-        ax.legend(fontsize=6, framealpha=0.9, ncol=2 if len(robots) > 6 else 1)
+    handles, _ = ax.get_legend_handles_labels()
+    legend_outside(ax, handles, ncol=2 if len(robots) > 12 else 1)
     return _finish(fig, path)
 
 
 # ---------------------------------------------------------------------------------------------
 # 5. Animation of a plan.
+
+#: Animation frames: inches and dots per inch (the map at least 720 px high).
+ANIMATION_SIZE = (9.6, 7.2)
+ANIMATION_DPI = 100
+
+
+def time_stamp(t: int, dt: float) -> str:
+    """The time of timestep ``t``: ``"t = 12 (6 s)"``."""
+    return f"t = {t} ({t * dt:g} s)"
 
 
 def animate(
@@ -690,15 +766,17 @@ def animate(
     fps: int = 8,
     lc_ok: Sequence[bool] | np.ndarray | None = None,
     hold_s: float = 1.0,
-    dpi: int = 70,
+    dpi: int = ANIMATION_DPI,
     path: str | Path | None = None,
 ) -> FuncAnimation:
     """The plan as an animation: one frame per timestep, then the last one held ``hold_s``.
 
-    Range edges are green at timesteps where the network satisfies the LC (``lc_ok[t]``, or
-    computed from the FIM when not given) and red where it violates it; the frame title says
-    which. With ``path`` (a .gif) the animation is written there (about 25 KB per frame at the
-    default size, 4 x 4 in at 70 dpi); either way it is returned, e.g. for
+    The world in metres with a scale bar, every robot in its colour with its path so far,
+    anchors as black squares, the key right of the map. Range edges are green at timesteps
+    where the network satisfies the LC (``lc_ok[t]``, or computed from the FIM when not
+    given) and red where it violates it; the frame title stamps the time (timestep and
+    seconds) and says which. Frames are 960 x 720 px at the default ``dpi``. With ``path`` (a
+    .gif) the animation is written there; either way it is returned, e.g. for
     ``IPython.display.HTML(anim.to_jshtml())`` in a notebook, or ``anim.save("plan.mp4")``.
     """
     from matplotlib.animation import PillowWriter
@@ -713,29 +791,44 @@ def animate(
     steps = traj.shape[1]
     ok = _lc_flags(scenario, traj, lc_ok)
     anchors = scenario.anchors
-    fig = new_figure((4.0, 4.0), dpi=dpi)
-    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=0.92)
-    ax = fig.add_subplot()
-    _map_axes(ax, scenario)
-    goals = scenario.goals
-    ax.scatter(
-        goals[:, 0],
-        goals[:, 1],
-        s=16,
-        facecolors="none",
-        edgecolors="0.35",
-        linewidths=0.6,
-        zorder=2,
-    )
-    edges, robots, anchor_pts = _draw_network(
-        ax,
-        traj[:, 0],
-        anchors,
-        scenario.sensing_radius,
-        LC_OK_COLOR if ok[0] else LC_VIOLATED_COLOR,
-        scale=1.4,
-    )
-    title = ax.set_title("", fontsize=9)
+    colors = robot_colors(anchors)
+    with use_style(STYLES["screen"]):
+        fig = new_figure(ANIMATION_SIZE, dpi=dpi, layout="constrained")
+        ax = fig.add_subplot()
+        _map_axes(ax, scenario)
+        goals = scenario.goals
+        ax.scatter(
+            goals[:, 0],
+            goals[:, 1],
+            s=30,
+            facecolors="none",
+            edgecolors="0.35",
+            linewidths=0.8,
+            zorder=2,
+        )
+        trails = LineCollection(
+            [traj[i, :1, :2] for i in range(traj.shape[0])],
+            colors=colors,
+            lw=1.0,
+            alpha=0.6,
+            zorder=1,
+            gid="trails",
+        )
+        ax.add_collection(trails)
+        edges, robots, anchor_pts = _draw_network(
+            ax,
+            traj[:, 0],
+            colors,
+            anchors,
+            scenario.sensing_radius,
+            LC_OK_COLOR if ok[0] else LC_VIOLATED_COLOR,
+            scale=1.6,
+        )
+        handles = robot_key(scenario, colors) + _network_legend_handles(
+            bool(ok.any()), bool((~ok).any())
+        )
+        legend_outside(ax, handles, ncol=2 if len(handles) > 16 else 1)
+        title = ax.set_title("")
     frames = list(range(steps)) + [steps - 1] * max(0, round(hold_s * fps))
 
     def update(t: int) -> tuple[Any, ...]:
@@ -743,12 +836,13 @@ def animate(
         pairs = range_pairs(pos, scenario.sensing_radius)
         edges.set_segments(pos[:, :2][pairs])
         edges.set_color(LC_OK_COLOR if ok[t] else LC_VIOLATED_COLOR)
+        trails.set_segments([traj[i, : t + 1, :2] for i in range(traj.shape[0])])
         robots.set_offsets(pos[~anchors, :2])
         anchor_pts.set_offsets(pos[anchors, :2])
         state = "LC holds" if ok[t] else "LC violated"
-        title.set_text(f"{scenario.name}   t = {t}   {state}")
+        title.set_text(f"{scenario.name}   {time_stamp(t, scenario.dt)}   {state}")
         title.set_color("black" if ok[t] else LC_VIOLATED_COLOR)
-        return edges, robots, anchor_pts, title
+        return edges, trails, robots, anchor_pts, title
 
     anim = FuncAnimation(
         fig, update, frames=frames, interval=1000.0 / fps, blit=False, repeat=False
@@ -764,6 +858,26 @@ def animate(
 # 6. Trade-off of the E-optimality bound.
 
 
+def _bound_axis(ax: Axes, bound: np.ndarray) -> None:
+    """The bounds on the x axis, each one a labelled tick: logarithmic when they span more
+    than a factor 4, symlog (linear up to the smallest positive bound) when 0 is one of
+    them, linear otherwise; every bound (failed ones too) inside the limits."""
+    positive = bound[bound > 0]
+    spread = positive.size > 1 and positive.max() / positive.min() > 4.0
+    if spread and np.all(bound > 0):
+        ax.set_xscale("log")
+        ax.set_xlim(bound.min() / 1.4, bound.max() * 1.4)
+    elif spread:
+        ax.set_xscale("symlog", linthresh=float(positive.min()), linscale=0.6)
+        ax.set_xlim(min(0.0, bound.min()) - 0.3 * positive.min(), bound.max() * 1.4)
+    else:
+        span = bound.max() - bound.min()
+        pad = 0.05 * span if span > 0 else 0.5
+        ax.set_xlim(bound.min() - pad, bound.max() + pad)
+    ax.set_xticks(bound, [f"{b:g}" for b in bound])
+    ax.xaxis.set_minor_locator(NullLocator())
+
+
 def tradeoff(
     sweep: pd.DataFrame,
     references: Mapping[str, Mapping[str, float]] | None = None,
@@ -772,14 +886,20 @@ def tradeoff(
 ) -> Figure:
     """Max localization error and travelled distance of LCGP against the E-optimality bound.
 
-    ``sweep`` has one row per bound: ``bound``, ``success``, ``mle_mean``, ``mle_ci_low``,
-    ``mle_ci_high``, ``ad_mean`` (optional ``ad_ci_low``/``ad_ci_high`` add error bars to the
-    right panel). ``references`` maps baseline planners (A*, RRT: no LC) to their
-    ``mle_mean`` and ``ad_mean``, drawn as horizontal lines. Bounds where planning failed
-    are marked with a red x at the bottom of both panels.
+    ``sweep`` has one row per bound: ``bound``, ``success``, ``mle_mean``, ``mle_ci95_low``,
+    ``mle_ci95_high``, ``ad_mean`` (optional ``ad_ci95_low``/``ad_ci95_high`` add error bars
+    to the right panel; ``trials`` is the N the error bars' label names) as in tradeoff.csv.
+    ``references`` maps baseline planners (A*, RRT: no LC) to their ``mle_mean`` and
+    ``ad_mean``, drawn as horizontal lines. A bound where planning failed has no point: the
+    word "failed" stands at its place on the x axis (``gid="failed"`` texts); the LCGP line
+    is ``gid="lcgp-sweep"``. Old column
+    names (``mle_ci_low``, ...) are read too, for one release. The legend is below the panels.
     """
+    sweep = with_current_names(sweep, "sweep")
     _require_columns(
-        sweep, "sweep", ["bound", "success", "mle_mean", "mle_ci_low", "mle_ci_high", "ad_mean"]
+        sweep,
+        "sweep",
+        ["bound", "success", "mle_mean", "mle_ci95_low", "mle_ci95_high", "ad_mean"],
     )
     if sweep.empty:
         raise InputError("sweep", "has no rows")
@@ -788,8 +908,8 @@ def tradeoff(
     bound = df["bound"].to_numpy(float)
     success = df["success"].to_numpy(bool)
     ref_order = _ordered_planners(list(references))
-    log_x = bool(np.all(bound > 0)) and _use_log(bound, ratio=20.0)
-    fig = new_figure((8.2, 3.3), dpi=DPI, layout="constrained")
+    n = _trial_counts(df, df["success"].astype(bool))
+    fig = new_styled_figure(8.2, 3.5, wide=True)
     ax_mle, ax_ad = fig.subplots(1, 2)
     lcgp = PLANNER_COLORS["lcgp"]
     panels = (
@@ -799,13 +919,13 @@ def tradeoff(
     for ax, key, ylabel in panels:
         mean = df[f"{key}_mean"].to_numpy(float)
         good = success & np.isfinite(mean)
-        lo_col, hi_col = f"{key}_ci_low", f"{key}_ci_high"
+        lo_col, hi_col = f"{key}_ci95_low", f"{key}_ci95_high"
         yerr = None
         if lo_col in df and hi_col in df:
             lo = np.nan_to_num(mean - df[lo_col].to_numpy(float)).clip(min=0.0)
             hi = np.nan_to_num(df[hi_col].to_numpy(float) - mean).clip(min=0.0)
             yerr = np.vstack([lo[good], hi[good]])
-        ax.errorbar(
+        sweep_line = ax.errorbar(
             bound[good],
             mean[good],
             yerr=yerr,
@@ -817,7 +937,8 @@ def tradeoff(
             elinewidth=0.9,
             label="LCGP",
             zorder=3,
-        )
+        ).lines[0]
+        sweep_line.set_gid("lcgp-sweep")
         values = [*mean[good].tolist()]
         for planner in ref_order:
             v = float(references[planner].get(f"{key}_mean", math.nan))
@@ -832,52 +953,32 @@ def tradeoff(
                 )
         if key == "mle" and _use_log(np.asarray(values)):
             ax.set_yscale("log")
-        failed = bound[~success]
-        if failed.size:
-            ax.autoscale_view()
-            lo, hi = ax.get_ylim()  # room at the bottom for the failure marks
-            if ax.get_yscale() == "log":
-                ax.set_ylim(lo / (hi / lo) ** 0.12, hi)
-            else:
-                ax.set_ylim(lo - 0.12 * (hi - lo), hi)
-            centre = float(np.exp(np.log(failed).mean()) if log_x else failed.mean())
-            band = blended_transform_factory(ax.transData, ax.transAxes)
-            ax.plot(
-                failed,
-                np.full(failed.size, 0.04),
-                "x",
-                color=LC_VIOLATED_COLOR,
-                ms=7,
-                mew=1.8,
+        band = blended_transform_factory(ax.transData, ax.transAxes)
+        for b in bound[~success]:
+            ax.text(
+                b,
+                0.03,
+                "failed",
                 transform=band,
-                clip_on=False,
-                label="planning failed",
-                zorder=4,
-            )
-            ax.annotate(
-                "planning failed",
-                (centre, 0.04),
-                xycoords=band,
-                xytext=(0, 7),
-                textcoords="offset points",
+                rotation=90,
                 ha="center",
-                fontsize=7,
+                va="bottom",
+                fontsize="x-small",
                 color=LC_VIOLATED_COLOR,
+                gid="failed",
             )
-        ax.set_xlabel(r"E-optimality bound $\beta$")
+        ax.set_xlabel(r"E-optimality bound $\beta$ (1/m$^2$)")
         ax.set_ylabel(ylabel)
         ax.grid(lw=0.4, alpha=0.5)
-        if log_x:
-            ax.set_xscale("log")
-        else:
-            span = bound.max() - bound.min()
-            pad = 0.05 * span if span > 0 else 0.5
-            ax.set_xlim(bound.min() - pad, bound.max() + pad)
-    handles, labels = ax_mle.get_legend_handles_labels()
-    first = labels.index("LCGP")  # the sweep first, then the references and the failures
+        _bound_axis(ax, bound)
+    handles, labels = [], []
+    for ax in (ax_mle, ax_ad):  # a reference may have a value in one panel only
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(h)
+                labels.append(label)
+    first = labels.index("LCGP")  # the sweep first, then the references
     handles.insert(0, handles.pop(first))
-    labels.insert(0, labels.pop(first))
-    fig.legend(
-        handles, labels, loc="outside lower center", ncol=len(handles), fontsize=7, frameon=False
-    )
+    handles.append(Line2D([], [], color=lcgp, lw=0.9, label=ci_label(n)))
+    legend_outside(fig, handles, where="below", ncol=len(handles))
     return _finish(fig, path)

@@ -28,23 +28,12 @@ from matplotlib.patches import Ellipse, Patch
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
-from lcgp_gtsam.report.canvas import new_figure, save_figure
+from lcgp_gtsam.report import style
+from lcgp_gtsam.report.canvas import save_figure
 from lcgp_gtsam.report.drawing import OBSTACLE_COLOR, draw_world
 
-#: Anchor markers (black, as in :mod:`lcgp_gtsam.report.figures`).
-ANCHOR_COLOR = "black"
-#: Colours of the non-anchor robots, in order.
-ROBOT_COLORS = (
-    "tab:blue",
-    "tab:orange",
-    "tab:green",
-    "tab:purple",
-    "tab:brown",
-    "tab:pink",
-    "tab:olive",
-    "tab:cyan",
-)
-DPI = 110
+#: Anchor markers (black, as in every figure of :mod:`lcgp_gtsam.report`).
+ANCHOR_COLOR = style.ANCHOR_COLOR
 
 
 def covariance_ellipse(
@@ -142,8 +131,11 @@ def localization_figure(
     positions; without it the ``true_x, true_y`` columns of ``estimates`` are used when present.
     ``ellipse_steps`` (default: 4 timesteps evenly spaced over the estimates) are where ellipses
     are drawn, for every robot that is not an anchor. 3-D scenarios are drawn in the top view
-    with the x-y marginals. Artists carry a ``gid``: ``"estimate"`` and ``"truth"`` lines,
-    ``"covariance-ellipse"`` patches, ``"anchors"``.
+    with the x-y marginals. Every robot has its own colour (anchors black squares), named in
+    the key right of the map. With true positions a second panel below the map (the figure's
+    second axes) draws each robot's position error over time (``gid="position-error"``).
+    Artists carry a ``gid``: ``"estimate"`` and ``"truth"`` lines, ``"covariance-ellipse"``
+    patches, ``"anchors"``.
     """
     xy = ["x", "y"]
     _check_frame(estimates, "estimates", scenario, xy)
@@ -164,16 +156,19 @@ def localization_figure(
     cov_columns = ["std_x", "std_y", "cov_xy"]
     with_cov = set(cov_columns) <= set(est.columns)
 
-    fig = new_figure((6.4, 6.4), dpi=DPI, layout="constrained")
-    ax = fig.add_subplot()
+    if true is not None:
+        fig = style.new_styled_figure(7.6, 8.6)
+        ax, err_ax = fig.subplots(2, 1, height_ratios=[3.0, 1.0])
+    else:
+        fig = style.new_styled_figure(7.6, 6.4)
+        ax, err_ax = fig.add_subplot(), None
     draw_world(ax, scenario)
     anchor_of = dict(zip(scenario.robot_names, scenario.anchors.tolist(), strict=True))
     present = [r for r in scenario.robot_names if r in set(est["robot"].astype(str))]
     est = est.assign(robot=est["robot"].astype(str))
-    colors: dict[str, str] = {}
-    for robot in present:
-        if not anchor_of[robot]:
-            colors[robot] = ROBOT_COLORS[len(colors) % len(ROBOT_COLORS)]
+    colors = dict(
+        zip(scenario.robot_names, style.robot_colors(scenario.anchors.tolist()), strict=True)
+    )
     n_ellipses = 0
     for robot in present:
         anchor = anchor_of[robot]
@@ -185,10 +180,24 @@ def localization_figure(
             ax.plot(
                 q[:, 0], q[:, 1], color=color, lw=0.8, ls="--", alpha=0.7, zorder=2, gid="truth"
             )
+            if err_ax is not None:
+                err_ax.plot(
+                    np.arange(T),
+                    np.linalg.norm(p - q, axis=1),
+                    color=color,
+                    lw=1.0,
+                    gid="position-error",
+                )
         if anchor:
             at = p[steps]
             ax.scatter(
-                at[:, 0], at[:, 1], s=22, c=ANCHOR_COLOR, marker="s", zorder=4, gid="anchors"
+                at[:, 0],
+                at[:, 1],
+                s=22,
+                c=ANCHOR_COLOR,
+                marker=style.ANCHOR_MARKER,
+                zorder=4,
+                gid="anchors",
             )
             continue
         ax.scatter(p[steps, 0], p[steps, 1], s=10, c=color, zorder=4, gid="ellipse-centres")
@@ -221,19 +230,23 @@ def localization_figure(
         )
         if n_ellipses
         else None,
-        Line2D([], [], ls="", marker="s", ms=5, color=ANCHOR_COLOR, label="anchor"),
         Patch(fc=OBSTACLE_COLOR, label="obstacle") if scenario.obstacles else None,
     ]
-    ax.legend(handles=[h for h in handles if h is not None], loc="upper left", fontsize=7)
-    ax.set_xlabel("x (m)", fontsize=8)
-    ax.set_ylabel("y (m)", fontsize=8)
-    ax.tick_params(labelsize=7)
+    key = style.robot_key(present, [anchor_of[r] for r in present], [colors[r] for r in present])
+    style.legend_outside(ax, key + [h for h in handles if h is not None])
+    style.metre_axes(ax)
+    if err_ax is not None:
+        err_ax.set_xlabel("timestep t")
+        err_ax.set_ylabel("position error (m)")
+        err_ax.set_ylim(bottom=0.0)
+        err_ax.grid(lw=0.4, alpha=0.5)
+        err_ax.set_title("distance of each estimate from the true position")
     view = " (top view, x-y marginals)" if scenario.dimension == 3 else ""
     shown = ", ".join(str(s) for s in steps)
     subtitle = f"{n_sigma:g}-sigma marginal covariance ellipses at t = {shown}{view}"
     if not n_ellipses:
         subtitle = f"no covariances to draw{view}"
-    ax.set_title(f"{title or scenario.name}\n{subtitle}", fontsize=9)
+    ax.set_title(f"{title or scenario.name}\n{subtitle}")
     if path is not None:
-        save_figure(fig, path, dpi=DPI)
+        save_figure(fig, path)
     return fig
