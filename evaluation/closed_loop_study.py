@@ -15,7 +15,7 @@ snapshot estimator, ``--isam2-runs`` with iSAM2 fused with 0.1 m odometry. Confi
 
 A configuration that does not plan gets one row saying why (no execution). Every number is
 measured at the true positions of the executed runs (mean over runs with its 95% CI in the
-``*_ci_low`` / ``*_ci_high`` columns): safe runs (no collision, no intrusion, no bounds exit),
+``*_ci95_low`` / ``*_ci95_high`` columns): safe runs (no collision, no intrusion, no bounds exit),
 collisions and intrusions per run, the fraction of timesteps whose true network violates the
 LC, the goal error, MLE and availability of the estimates, the path length.
 """
@@ -57,7 +57,7 @@ def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -
         "config": config,
         "estimator": estimator,
         "runs": runs,
-        "planned": bool(res.success),
+        "success": bool(res.success),
         "planning_time_s": round(res.timing["total"], 3),
         "reason": "" if res.success else str(res.reason),
     }
@@ -67,8 +67,8 @@ def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -
         stats = ex.summary["statistics"].get(key)
         if isinstance(stats, dict):
             row[f"{key}_mean"] = stats["mean"]
-            row[f"{key}_ci_low"] = stats["ci95_low"]
-            row[f"{key}_ci_high"] = stats["ci95_high"]
+            row[f"{key}_ci95_low"] = stats["ci95_low"]
+            row[f"{key}_ci95_high"] = stats["ci95_high"]
     row["replans"] = int(ex.runs["replans"].sum()) if "replans" in ex.runs else 0
     return row
 

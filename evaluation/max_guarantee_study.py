@@ -54,16 +54,16 @@ COLUMNS = [
     "stop_reason",
     "attempts",
     "planning_time_s",
-    "ad_m",
+    "ad_mean",
     "ale_mean",
-    "ale_ci_low",
-    "ale_ci_high",
+    "ale_ci95_low",
+    "ale_ci95_high",
     "mle_mean",
-    "mle_ci_low",
-    "mle_ci_high",
+    "mle_ci95_low",
+    "mle_ci95_high",
     "availability_mean",
-    "availability_ci_low",
-    "availability_ci_high",
+    "availability_ci95_low",
+    "availability_ci95_high",
     "unlocalizable_timesteps",
     "lc_violating_timesteps",
 ]
@@ -106,22 +106,22 @@ def run_case(name: str, trials: int, workers: int) -> list[dict[str, Any]]:
             ev = evaluate(scenario, result.trajectories, trials=trials, seed=0, workers=workers)
             s = ev.summary
             row.update(
-                ad_m=round(float(result.path_lengths().mean()), 3),
+                ad_mean=round(float(result.path_lengths().mean()), 3),
                 ale_mean=s["ale"]["mean"],
-                ale_ci_low=s["ale"]["ci95_low"],
-                ale_ci_high=s["ale"]["ci95_high"],
+                ale_ci95_low=s["ale"]["ci95_low"],
+                ale_ci95_high=s["ale"]["ci95_high"],
                 mle_mean=s["mle"]["mean"],
-                mle_ci_low=s["mle"]["ci95_low"],
-                mle_ci_high=s["mle"]["ci95_high"],
+                mle_ci95_low=s["mle"]["ci95_low"],
+                mle_ci95_high=s["mle"]["ci95_high"],
                 availability_mean=s["availability"]["mean"],
-                availability_ci_low=s["availability"]["ci95_low"],
-                availability_ci_high=s["availability"]["ci95_high"],
+                availability_ci95_low=s["availability"]["ci95_low"],
+                availability_ci95_high=s["availability"]["ci95_high"],
                 unlocalizable_timesteps=s["unlocalizable_timesteps"],
                 lc_violating_timesteps=report.lc_violating_timesteps,
             )
         print(
             f"{name:6s} {variant:16s} success={result.success!s:5s} bound={row['bound']} "
-            f"time={elapsed:.2f}s AD={row.get('ad_m')} MLE={row.get('mle_mean')}"
+            f"time={elapsed:.2f}s AD={row.get('ad_mean')} MLE={row.get('mle_mean')}"
         )
         rows.append(row)
     return rows
@@ -134,18 +134,18 @@ def figure(rows: list[dict[str, Any]], path: Path) -> None:
     lcgp = sorted((r for r in ok if r["planner"] == "lcgp"), key=lambda r: r["bound"] or 0.0)
     if lcgp:
         ax.plot(
-            [r["ad_m"] for r in lcgp],
+            [r["ad_mean"] for r in lcgp],
             [r["mle_mean"] for r in lcgp],
             "-",
             color="0.6",
             label="LCGP, bound increasing",
         )
     for r in ok:
-        err = [[r["mle_mean"] - r["mle_ci_low"]], [r["mle_ci_high"] - r["mle_mean"]]]
+        err = [[r["mle_mean"] - r["mle_ci95_low"]], [r["mle_ci95_high"] - r["mle_mean"]]]
         label = r["variant"] + (f" (beta {r['bound']:.3g})" if r["planner"] == "lcgp" else "")
-        ax.errorbar([r["ad_m"]], [r["mle_mean"]], yerr=err, fmt="o", capsize=3, label=label)
-    ax.set_xlabel("mean distance AD [m]")
-    ax.set_ylabel("MLE [m] (95% CI)")
+        ax.errorbar([r["ad_mean"]], [r["mle_mean"]], yerr=err, fmt="o", capsize=3, label=label)
+    ax.set_xlabel("mean distance AD (m)")
+    ax.set_ylabel("MLE (m), mean and 95% CI")
     ax.set_title(f"{rows[0]['case']}: localization error against path length")
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -36,3 +36,38 @@ CASE_FILES = {
 @pytest.fixture(scope="session")
 def case_files() -> dict[int, Path]:
     return CASE_FILES
+
+
+@pytest.fixture(scope="session")
+def undocumented_columns():
+    """A check of a result table's columns against the one column vocabulary: the names that
+    are not documented in docs/formats.md or not current (an old name is never documented;
+    ``study``: the table is a study.csv / table1.csv, where ``availability`` is an old name).
+
+    A name is documented when docs/formats.md writes it in backticks, or when it is two
+    documented names joined by ``_`` (``ale`` + ``ci95_low``, ``range_model`` + ``sigma``:
+    a nested summary.json key flattened into summary.csv)."""
+    import re
+
+    from lcgp_gtsam.io.columns import RENAMED, current_name
+
+    text = (ROOT / "docs" / "formats.md").read_text(encoding="utf-8")
+    words = {w for w in re.findall(r"`([A-Za-z0-9_]+)`", text) if w not in RENAMED}
+
+    def documented(name: str) -> bool:
+        if name in words:
+            return True
+        parts = name.split("_")
+        return any(
+            "_".join(parts[:k]) in words and "_".join(parts[k:]) in words
+            for k in range(1, len(parts))
+        )
+
+    def check(columns, *, study: bool = False) -> list[str]:
+        return [
+            str(c)
+            for c in columns
+            if not documented(str(c)) or current_name(str(c), study=study) != str(c)
+        ]
+
+    return check

@@ -391,10 +391,10 @@ def test_reproduce_table_shows_availability_beside_ale_and_mle(tmp_path, capsys)
     assert code == 0, err
     row = pd.read_csv(out / "table1.csv").iloc[0]
     summary = json.loads((out / "case2" / "rrt" / "evaluation" / "summary.json").read_text())
-    assert row["availability"] == summary["availability"]["mean"] < 1.0
+    assert row["availability_mean"] == summary["availability"]["mean"] < 1.0
     assert row["availability_ci95_low"] == summary["availability"]["ci95_low"]
     head, _, first = (out / "table1.md").read_text().splitlines()
     cells = [c.strip() for c in head.split("|")]
     col = cells.index("avail.")
     assert cells[col - 1].startswith("MLE")
-    assert first.split("|")[col].strip() == f"{row['availability']:.3f}"
+    assert first.split("|")[col].strip() == f"{row['availability_mean']:.3f}"

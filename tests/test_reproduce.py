@@ -43,24 +43,32 @@ def run(tmp_path_factory):
     return out
 
 
+def test_tables_use_the_documented_column_names(run, undocumented_columns):
+    table = pd.read_csv(run / "table1.csv")
+    assert undocumented_columns(table.columns, study=True) == []
+    tradeoff = pd.read_csv(run / "tradeoff.csv")
+    assert undocumented_columns(tradeoff.columns) == []
+    assert list(tradeoff["trials"]) == [4, 4]
+
+
 def test_table_structure(run):
     table = pd.read_csv(run / "table1.csv")
     assert list(table["planner"]) == ["lcgp", "astar", "potential-field"]
     for col in (
         "planning_time_s",
         "orderings",
-        "ale_m",
-        "mle_m",
-        "ad_m",
+        "ale_mean",
+        "mle_mean",
+        "ad_mean",
         "ale_ci95_low",
         "mle_ci95_high",
         "lc_violating_timesteps",
         "unlocalizable_timesteps",
-        "crlb_mean_m",
-        "variant_ale_m",
-        "paper_ale_m",
-        "paper_mle_m",
-        "paper_ad_m",
+        "crlb_mean",
+        "variant_ale_mean",
+        "paper_ale_mean",
+        "paper_mle_mean",
+        "paper_ad_mean",
     ):
         assert col in table.columns, col
     md = (run / "table1.md").read_text()
@@ -68,7 +76,7 @@ def test_table_structure(run):
     lcgp = table[table["planner"] == "lcgp"].iloc[0]
     assert lcgp["lc_violating_timesteps"] == 0
     assert (
-        lcgp["paper_ale_m"]
+        lcgp["paper_ale_mean"]
         == paper_table().query("case == 1 and planner == 'lcgp'")["ale_m"].iloc[0]
     )
 
@@ -81,15 +89,15 @@ def test_numbers_trace_to_the_per_case_files(run):
         summary = json.loads((d / "evaluation" / "summary.json").read_text())
         row = table.loc[planner]
         assert traj.shape[:2] == (len(scn.robots), row["timesteps"])
-        assert row["ale_m"] == pytest.approx(summary["ale"]["mean"])
-        assert row["mle_m"] == pytest.approx(summary["mle"]["mean"])
+        assert row["ale_mean"] == pytest.approx(summary["ale"]["mean"])
+        assert row["mle_mean"] == pytest.approx(summary["mle"]["mean"])
         assert row["ale_ci95_low"] == pytest.approx(summary["ale"]["ci95_low"])
-        assert row["ad_m"] == pytest.approx(meta["mean_path_length_m"], abs=1e-4)
+        assert row["ad_mean"] == pytest.approx(meta["mean_path_length_m"], abs=1e-4)
         assert row["planning_time_s"] == pytest.approx(meta["timing_s"]["total"], abs=1e-3)
         assert row["orderings"] == meta["orderings_tried"]
         assert summary["trials"] == 4 and row["trials"] == 4
         paper = json.loads((d / "evaluation-paper" / "summary.json").read_text())
-        assert row["variant_ale_m"] == pytest.approx(paper["ale"]["mean"])
+        assert row["variant_ale_mean"] == pytest.approx(paper["ale"]["mean"])
         assert "violating timesteps" in (d / "check.txt").read_text()
 
 

@@ -149,11 +149,11 @@ def test_rows_equal_the_public_api_run_by_hand(serial):
             row = table[(table["planner"] == planner) & (table["seed"] == seed)].iloc[0]
             ev = evaluate(scn, res.trajectories, trials=2, seed=seed)
             assert row["success"] and row["e_bound"] == 0.5 and row["trials"] == 2
-            assert row["ale_m"] == pytest.approx(ev.summary["ale"]["mean"], rel=1e-8)
+            assert row["ale_mean"] == pytest.approx(ev.summary["ale"]["mean"], rel=1e-8)
             assert row["mle_ci95_high"] == pytest.approx(ev.summary["mle"]["ci95_high"], rel=1e-8)
-            assert row["availability"] == pytest.approx(ev.summary["availability"]["mean"])
+            assert row["availability_mean"] == pytest.approx(ev.summary["availability"]["mean"])
             assert row["lc_violating_timesteps"] == rep.lc_violating_timesteps
-            assert row["ad_m"] == pytest.approx(res.path_lengths().mean(), abs=1e-4)
+            assert row["ad_mean"] == pytest.approx(res.path_lengths().mean(), abs=1e-4)
             assert row["timesteps"] == res.num_timesteps
     # the unconstrained baseline is counted against the grid's bound, LCGP meets it
     lcgp, astar = table[table["planner"] == "lcgp"], table[table["planner"] == "astar"]
@@ -216,6 +216,26 @@ def test_resume_reads_finished_points_back_and_recomputes_changed_ones(serial, t
     table = pd.read_csv(copy / "study.csv")
     assert list(table["trials"]) == [3, 3] and list(table["seed"]) == [0, 0]
     assert len(list((copy / "points").iterdir())) == 2
+
+
+def test_points_stored_under_the_old_column_names_are_read_back_under_the_new(serial, tmp_path):
+    import shutil
+
+    from lcgp_gtsam.io.columns import RENAMED, RENAMED_IN_STUDY
+
+    out, _ = serial
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    before = pd.read_csv(copy / "study.csv")
+    back = {new: old for old, new in {**RENAMED, **RENAMED_IN_STUDY}.items()}
+    for path in (copy / "points").iterdir():  # as an older version stored them
+        data = json.loads(path.read_text())
+        data["row"] = {back.get(k, k): v for k, v in data["row"].items()}
+        assert "mle_m" in data["row"] and "availability" in data["row"]
+        path.write_text(json.dumps(data))
+    again = run_study(parse_grid(TINY), copy, resume=True)
+    assert (again.computed_points, again.reused_points) == (0, 4)
+    pd.testing.assert_frame_equal(pd.read_csv(copy / "study.csv"), before)
 
 
 def test_an_interrupted_study_leaves_finished_points_and_resumes(tmp_path, monkeypatch):
@@ -286,7 +306,7 @@ def test_failed_plans_are_rows_without_metrics(tmp_path):
     table = run_study(grid, tmp_path / "f").table
     row = table.iloc[0]
     assert not row["success"] and row["reason"]
-    assert math.isnan(row["ale_m"]) and row["trials"] == 0 and row["max_orderings"] == 1
+    assert math.isnan(row["ale_mean"]) and row["trials"] == 0 and row["max_orderings"] == 1
 
 
 def test_a_noise_sigma_setting_keeps_the_scenarios_other_noise_fields(tmp_path):

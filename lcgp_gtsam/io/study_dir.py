@@ -23,6 +23,7 @@ import pandas as pd
 
 from lcgp_gtsam._atomic import LOCK_NAME, atomic_write_text
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.columns import with_current_names
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
 from lcgp_gtsam.montecarlo.files import json_ready
@@ -83,6 +84,7 @@ def read_study(directory: str | Path) -> StudyFolder:
     """Read the table and summary of a study folder written by :func:`write_study`."""
     d = Path(directory)
     table = read_csv_table(d / STUDY_CSV, missing="no study.csv (an unfinished study?)")
+    table = with_current_names(table, str(d / STUDY_CSV), study=True)
     path = d / SUMMARY_JSON
     try:
         summary = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}

@@ -98,9 +98,9 @@ def _with_paper(table: pd.DataFrame) -> pd.DataFrame:
         columns={
             "planning_time_s": "paper_time_s",
             "orderings": "paper_orderings",
-            "ale_m": "paper_ale_m",
-            "mle_m": "paper_mle_m",
-            "ad_m": "paper_ad_m",
+            "ale_m": "paper_ale_mean",
+            "mle_m": "paper_mle_mean",
+            "ad_m": "paper_ad_mean",
             "note": "paper_note",
         }
     )
@@ -128,12 +128,12 @@ def table_markdown(table: pd.DataFrame) -> str:
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in table.to_dict("records"):
         ale = (
-            f"{_fmt(r['ale_m'])} [{_fmt(r['ale_ci95_low'])}, {_fmt(r['ale_ci95_high'])}]"
+            f"{_fmt(r['ale_mean'])} [{_fmt(r['ale_ci95_low'])}, {_fmt(r['ale_ci95_high'])}]"
             if r["success"]
             else "-"
         )
         mle = (
-            f"{_fmt(r['mle_m'])} [{_fmt(r['mle_ci95_low'])}, {_fmt(r['mle_ci95_high'])}]"
+            f"{_fmt(r['mle_mean'])} [{_fmt(r['mle_ci95_low'])}, {_fmt(r['mle_ci95_high'])}]"
             if r["success"]
             else "-"
         )
@@ -142,9 +142,9 @@ def table_markdown(table: pd.DataFrame) -> str:
             for k, dg in (
                 ("paper_time_s", 3),
                 ("paper_orderings", 0),
-                ("paper_ale_m", 3),
-                ("paper_mle_m", 3),
-                ("paper_ad_m", 2),
+                ("paper_ale_mean", 3),
+                ("paper_mle_mean", 3),
+                ("paper_ad_mean", 2),
             )
         )
         if isinstance(r.get("paper_note"), str) and r["paper_note"]:
@@ -153,10 +153,10 @@ def table_markdown(table: pd.DataFrame) -> str:
         lines.append(
             f"| {r['case']} | {r['robots']} | {r['env']} | {r['planner']} | {ok} | "
             f"{_fmt(r['planning_time_s'])} | {_fmt(r['orderings'], 0)} | {ale} | {mle} | "
-            f"{_fmt(r.get('availability')) if r['success'] else '-'} | "
-            f"{_fmt(r['ad_m'], 2)} | {r['lc_violating_timesteps']} | "
-            f"{_fmt(r['unlocalizable_timesteps'], 0)} | {_fmt(r['crlb_mean_m'])} | "
-            f"{_fmt(r['variant_ale_m'])} / {_fmt(r['variant_mle_m'])} | {paper} |"
+            f"{_fmt(r.get('availability_mean')) if r['success'] else '-'} | "
+            f"{_fmt(r['ad_mean'], 2)} | {r['lc_violating_timesteps']} | "
+            f"{_fmt(r['unlocalizable_timesteps'], 0)} | {_fmt(r['crlb_mean'])} | "
+            f"{_fmt(r['variant_ale_mean'])} / {_fmt(r['variant_mle_mean'])} | {paper} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -307,10 +307,11 @@ def run_tradeoff(
                 for metric in ("ale", "mle", "ad"):
                     st = summary_stat(ev.summary, metric)
                     row[f"{metric}_mean"] = st["mean"]
-                    row[f"{metric}_ci_low"] = st["ci95_low"]
-                    row[f"{metric}_ci_high"] = st["ci95_high"]
+                    row[f"{metric}_ci95_low"] = st["ci95_low"]
+                    row[f"{metric}_ci95_high"] = st["ci95_high"]
                 if res.lambda_min is not None:
                     row["min_lambda_min"] = float(np.min(res.lambda_min))
+                row["trials"] = int(ev.summary["trials"])
             rows.append(row)
             log(
                 f"  trade-off beta={beta:g}: {'ok' if res.success else 'failed'} "
@@ -513,10 +514,7 @@ def make_figures(
         gif = fdir / f"lcgp_case{snap_case}.gif"
         fig.animate(scenarios[snap_case], res.trajectories, path=gif)
         written += [snap, gif]
-    bars = table.rename(
-        columns={"mle_m": "mle_mean", "mle_ci95_low": "mle_ci_low", "mle_ci95_high": "mle_ci_high"}
-    )
-    fig.mle_bars(bars, path=fdir / "mle_by_case.png")
+    fig.mle_bars(table, path=fdir / "mle_by_case.png")
     written.append(fdir / "mle_by_case.png")
     for case, scn in scenarios.items():
         profiles = {
@@ -533,8 +531,8 @@ def make_figures(
             r = table[(table["case"] == sweep_case) & (table["planner"] == p)]
             if len(r) and bool(r["success"].iloc[0]):
                 refs[p] = {
-                    "mle_mean": float(r["mle_m"].iloc[0]),
-                    "ad_mean": float(r["ad_m"].iloc[0]),
+                    "mle_mean": float(r["mle_mean"].iloc[0]),
+                    "ad_mean": float(r["ad_mean"].iloc[0]),
                 }
         trade = fdir / f"tradeoff_case{sweep_case}.png"
         fig.tradeoff(sweep, refs, path=trade)

@@ -25,6 +25,7 @@ import pandas as pd
 
 from lcgp_gtsam._atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.io.columns import current_name
 from lcgp_gtsam.io.evaluation_dir import csv_text
 from lcgp_gtsam.io.plan_dir import CHECK_TXT, PLAN
 from lcgp_gtsam.io.study_dir import (
@@ -237,7 +238,8 @@ def _read_point(points_dir: Path, point: GridPoint) -> tuple[dict[str, Any] | No
         return None, False
     if data.get("fingerprint") != point.fingerprint:
         return None, True
-    return data["row"], False
+    # a point stored before the current column names: its row under the current names
+    return {current_name(str(k), study=True): v for k, v in data["row"].items()}, False
 
 
 def _remove_stale(out: Path, grid: StudyGrid) -> int:

@@ -4,7 +4,7 @@
 trials are seeded), so where it runs (this process, a worker process, a Dask worker) changes
 nothing but the planning time. It writes no file: the caller stores what it returns.
 :func:`outcome_columns` is the one definition of the metric columns of a study row and of a
-Table I row.
+Table I row (named as :mod:`lcgp_gtsam.io.columns` describes).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def outcome_columns(planner: str, res: Any, rep: Any, ev: Any, ev_paper: Any) ->
         "planning_time_s": round(round(res.timing["total"], TIMING_DECIMALS), 4),
         "orderings": res.orderings_tried if prioritized(planner) else None,
         "timesteps": res.num_timesteps,
-        "ad_m": round(float(res.path_lengths().mean()), 4) if res.success else float("nan"),
+        "ad_mean": round(float(res.path_lengths().mean()), 4) if res.success else float("nan"),
         "geometry_ok": rep.geometry_ok,
         "lc_violating_timesteps": rep.lc_violating_timesteps,
         "min_lambda_min": float(np.min(rep.lambda_min)) if len(rep.lambda_min) else float("nan"),
@@ -74,7 +74,7 @@ def outcome_columns(planner: str, res: Any, rep: Any, ev: Any, ev_paper: Any) ->
     for prefix, e in (("", ev), ("variant_", ev_paper)):
         for metric in ("ale", "mle"):
             st = summary_stat(e.summary, metric) if e is not None else summary_stat({}, metric)
-            row[f"{prefix}{metric}_m"] = st["mean"]
+            row[f"{prefix}{metric}_mean"] = st["mean"]
             if not prefix:
                 row[f"{metric}_ci95_low"] = st["ci95_low"]
                 row[f"{metric}_ci95_high"] = st["ci95_high"]
@@ -84,10 +84,10 @@ def outcome_columns(planner: str, res: Any, rep: Any, ev: Any, ev_paper: Any) ->
         if ev is not None
         else summary_stat({}, "availability")
     )
-    row["availability"] = av["mean"]
+    row["availability_mean"] = av["mean"]
     row["availability_ci95_low"] = av["ci95_low"]
     row["availability_ci95_high"] = av["ci95_high"]
-    row["crlb_mean_m"] = ev.summary["crlb_mean"] if ev is not None else float("nan")
+    row["crlb_mean"] = ev.summary["crlb_mean"] if ev is not None else float("nan")
     row["unlocalizable_timesteps"] = ev.summary["unlocalizable_timesteps"] if ev else None
     row["trials"] = ev.summary["trials"] if ev is not None else 0
     return row
