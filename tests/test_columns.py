@@ -5,6 +5,7 @@ with a warning naming each renamed column."""
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -15,6 +16,10 @@ from lcgp_gtsam.io.evaluation_dir import evaluate_into
 from lcgp_gtsam.io.execution_dir import execute_into
 from lcgp_gtsam.io.study_dir import read_study
 from lcgp_gtsam.study import parse_grid, run_study
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The tables the evaluation scripts committed (written by evaluation/*.py and lcgp reproduce).
+DOCS_TABLES = sorted((ROOT / "docs").glob("*.csv"))
 
 
 def test_the_checker_rejects_old_and_unknown_names(undocumented_columns):
@@ -27,6 +32,13 @@ def test_the_checker_rejects_old_and_unknown_names(undocumented_columns):
     ]
     assert undocumented_columns(["availability"]) == []  # one run's value (runs.csv)
     assert undocumented_columns(["availability"], study=True) == ["availability"]
+
+
+@pytest.mark.parametrize("path", DOCS_TABLES, ids=lambda p: p.name)
+def test_the_committed_tables_use_documented_names(path, undocumented_columns):
+    assert DOCS_TABLES
+    columns = pd.read_csv(path, nrows=0).columns
+    assert undocumented_columns(columns, study=path.name == "table1.csv") == []
 
 
 def test_summary_csv_and_runs_csv_use_documented_names(tmp_path, undocumented_columns):
