@@ -5,14 +5,19 @@ A failed plan (plan.json ``success: false``) is PARTIAL: only the robots it plan
 check finds, since a partial plan is not a plan.
 
 The motion model to check against (``--motion auto``) is the one the plan's planner declares
-in the registry (``PlannerSpec.motion``), so a third-party planner's plans are checked right.
+in the registry (``PlannerSpec.motion``), so a third-party planner's plans are checked right,
+and every step is bounded by that planner's own step (its ``step`` option, or the roadmap's
+longest edge). plan.json's ``planner`` is trusted only when the folder's fingerprint verifies
+it; otherwise the motion model is read from the trajectories themselves (roadmap when every
+position is a roadmap node) and steps are bounded by the roadmap's longest edge
+(:func:`lcgp_gtsam.planning.trajectory_check.motion_to_check`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 from lcgp_gtsam.cli.main import command
 
@@ -27,33 +32,28 @@ def _check_args(p: argparse.ArgumentParser) -> None:
         choices=["auto", "roadmap", "continuous"],
         default="auto",
         help="roadmap: every step must be a roadmap edge or a wait; continuous: any "
-        "collision-free straight segment; auto (default): the motion model of plan.json's "
-        "planner (roadmap without a plan.json, continuous for a planner not installed)",
+        "collision-free straight segment up to the planner's step; auto (default): the motion "
+        "model of the planner that made the plan, when the folder's fingerprint verifies "
+        "plan.json, else roadmap if every position is a roadmap node, continuous otherwise",
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
 
 
-def plan_motion(planner: str | None) -> Literal["roadmap", "continuous"]:
-    """The motion model of the planner that wrote a plan (``None``: no plan.json)."""
-    from lcgp_gtsam.planning.registry import planners
-
-    spec = planners().get(planner or "lcgp")
-    return spec.motion if spec is not None else "continuous"
-
-
 @command("check", "independently verify a plan directory (geometry, collisions, LC)", _check_args)
 def cmd_check(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.plan_dir import load_plan_dir
-    from lcgp_gtsam.planning.trajectory_check import check_trajectories
+    from lcgp_gtsam.io.plan_dir import fingerprint_verified, load_plan_dir
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories, motion_to_check
 
     scn, traj, meta = load_plan_dir(args.plan_dir)
-    motion: Literal["roadmap", "continuous"]
-    if args.motion == "auto":
-        motion = plan_motion(meta.get("planner"))
-    else:
-        motion = "roadmap" if args.motion == "roadmap" else "continuous"
+    verified = fingerprint_verified(args.plan_dir, scn, meta)
     planned = planned_mask(meta, scn.robot_names)
-    rep = check_trajectories(scn, traj, motion, planned)
+    options = meta.get("options") if isinstance(meta.get("options"), dict) else None
+    motion, max_step = motion_to_check(
+        scn, traj, meta.get("planner"), options, verified=verified, planned=planned
+    )
+    if args.motion != "auto":
+        motion = "roadmap" if args.motion == "roadmap" else "continuous"
+    rep = check_trajectories(scn, traj, motion, planned, max_step=max_step)
     failed = meta.get("success") is False
     if args.json:
         print(
@@ -61,6 +61,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                 {
                     "scenario": rep.scenario,
                     "motion": rep.motion,
+                    "max_step": rep.max_step,
+                    "planner_verified": verified,
                     "plan_success": not failed,
                     "partial": rep.partial,
                     "unplanned": list(rep.unplanned),
@@ -78,6 +80,11 @@ def cmd_check(args: argparse.Namespace) -> int:
         if failed and not rep.partial:  # every robot moved, yet the planner reported failure
             print(f"FAILED plan (plan.json: success false): {meta.get('reason')}")
         print(rep.text())
+        if meta and not verified:
+            print(
+                f"  note: plan.json's fingerprint does not match the files, so its planner "
+                f"{meta.get('planner')!r} is not trusted (motion model from the trajectories)"
+            )
         for why in meta.get("infeasible") or []:
             print(f"  proven infeasible: {why.get('evidence')}")
     return 0 if rep.ok and not failed else 1

@@ -140,6 +140,23 @@ def folder_fingerprint(directory: str | Path, scenario: Scenario, meta: dict[str
     return fingerprint_of_text(csv, scenario, meta.get("planner"), plan_settings(meta))
 
 
+def fingerprint_verified(directory: str | Path, scenario: Scenario, meta: dict[str, Any]) -> bool:
+    """Whether plan.json's ``fingerprint`` is reproduced by the folder's files and plan.json's
+    planner and settings (so its ``planner`` field says who made these trajectories)."""
+    stored = meta.get("fingerprint")
+    return isinstance(stored, str) and folder_fingerprint(directory, scenario, meta) == stored
+
+
+def current_fingerprint(directory: str | Path, scenario: Scenario, meta: dict[str, Any]) -> str:
+    """The fingerprint readers identify a plan folder's plan by: plan.json's when the files
+    reproduce it (:func:`fingerprint_verified`), else that of trajectories.csv and the scenario
+    alone (no planner: what an evaluation of the files as they are records)."""
+    if fingerprint_verified(directory, scenario, meta):
+        return str(meta["fingerprint"])
+    csv = (Path(directory) / TRAJECTORIES).read_bytes()
+    return fingerprint_of_text(csv, scenario, None, None)
+
+
 def stale_results(directory: str | Path) -> list[str]:
     """Entries of an existing plan directory that are not the plan itself (``evaluation/``,
     figures, ...): results of the plan there, which :func:`write_plan` removes with it."""

@@ -7,17 +7,18 @@ the LC from the GTSAM FIM (the definition: ``fim_profile(method="gtsam")``), not
 incremental check. So a planner bug cannot hide behind a shared helper.
 
 Checks: starts and goals; every step is a roadmap edge or a wait (``motion="roadmap"``) or a
-straight segment (``motion="continuous"``); no step leaves the bounds or passes closer than the
-robot radius to an obstacle; no two robots closer than 2 * robot radius at or between
-timesteps; the LC at every timestep.
+straight segment (``motion="continuous"``) no longer than ``max_step`` (the planner's own step:
+:func:`planner_step_bound`); no step leaves the bounds or passes closer than the robot radius to
+an obstacle; no two robots closer than 2 * robot radius at or between timesteps; the LC at
+every timestep.
 """
 
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import shapely
@@ -38,7 +39,7 @@ CLEARANCE_TOL = 1e-7
 
 @dataclass(frozen=True)
 class Violation:
-    kind: str  # start, goal, teleport, bounds, obstacle, collision, lc
+    kind: str  # start, goal, teleport, step, bounds, obstacle, collision, lc
     t: int  # timestep (for a motion: the step t -> t + 1)
     robots: tuple[str, ...]
     detail: str
@@ -58,6 +59,8 @@ class CheckReport:
     lc_ok: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: robots without a trajectory (a failed plan's partial result): not checked
     unplanned: tuple[str, ...] = ()
+    #: the longest step allowed (m), None: not bounded
+    max_step: float | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -87,8 +90,9 @@ class CheckReport:
         return not self.violations and not self.unplanned
 
     def text(self, limit: int = 10) -> str:
+        bound = "" if self.max_step is None else f" (steps <= {self.max_step:g} m)"
         lines = [
-            f"check {self.scenario}: {self.timesteps} timesteps, motion model {self.motion}",
+            f"check {self.scenario}: {self.timesteps} timesteps, motion model {self.motion}{bound}",
         ]
         if self.unplanned:
             lines = [
@@ -155,6 +159,71 @@ def _planned_mask(planned: np.ndarray | None, n: int) -> np.ndarray:
     return mask
 
 
+def planner_step_bound(
+    scenario: Scenario, planner: str | None, options: Mapping[str, Any] | None = None
+) -> float | None:
+    """The longest step a plan of ``planner`` can make in ``scenario``: a roadmap planner's
+    longest roadmap edge (the scenario's ``roadmap.max_edge``), a continuous planner's ``step``
+    option (from ``options``, else its declared default); None for a planner that is not
+    installed or declares no step."""
+    from lcgp_gtsam.planning.registry import planners
+
+    spec = planners().get(planner) if isinstance(planner, str) else None
+    if spec is None:
+        return None
+    if spec.motion == "roadmap":
+        return float(scenario.roadmap.max_edge)
+    step = (options or {}).get("step")
+    if step is None and spec.has_option("step"):
+        step = spec.option("step").default
+    if isinstance(step, bool) or not isinstance(step, int | float) or not step > 0:
+        return None
+    return float(step)
+
+
+def on_roadmap_nodes(
+    scenario: Scenario, trajectories: np.ndarray, planned: np.ndarray | None = None
+) -> bool:
+    """Whether every position of the (planned) robots is a node of the scenario's roadmap."""
+    traj = trajectory_array(scenario, trajectories)
+    sel = _planned_mask(planned, traj.shape[0])
+    points = traj[sel].reshape(-1, traj.shape[2])
+    if not len(points):
+        return True
+    dist, _ = cKDTree(build_roadmap(scenario).positions).query(points)
+    return bool(np.all(dist <= POSITION_TOL))
+
+
+def motion_to_check(
+    scenario: Scenario,
+    trajectories: np.ndarray,
+    planner: str | None,
+    options: Mapping[str, Any] | None = None,
+    *,
+    verified: bool,
+    planned: np.ndarray | None = None,
+) -> tuple[Motion, float | None]:
+    """(motion model, longest step) to check trajectories against, for a plan that says it was
+    made by ``planner`` with ``options``.
+
+    ``verified`` (the plan's fingerprint reproduces planner and options): that planner's motion
+    model and step (:func:`planner_step_bound`). Otherwise the claim is not trusted: roadmap
+    motion when every position is a roadmap node, else continuous motion with steps no longer
+    than the roadmap's longest edge, or than the claimed planner's step where that is shorter
+    (a claim can only tighten the check).
+    """
+    from lcgp_gtsam.planning.registry import planners
+
+    spec = planners().get(planner) if isinstance(planner, str) else None
+    if verified and spec is not None:
+        return spec.motion, planner_step_bound(scenario, planner, options)
+    if on_roadmap_nodes(scenario, trajectories, planned):
+        return "roadmap", float(scenario.roadmap.max_edge)
+    bound = float(scenario.roadmap.max_edge)
+    claimed = planner_step_bound(scenario, planner, options) if spec is not None else None
+    return "continuous", bound if claimed is None else min(bound, claimed)
+
+
 def _checked_input(scenario: Scenario, trajectories: object, motion: object) -> np.ndarray:
     """The arguments of ``check_trajectories`` validated: ``InputError`` naming the argument."""
     if not isinstance(scenario, Scenario):
@@ -169,8 +238,12 @@ def check_trajectories(
     trajectories: np.ndarray,
     motion: Motion = "roadmap",
     planned: np.ndarray | None = None,
+    max_step: float | None = None,
 ) -> CheckReport:
     """Verify (n, T, d) trajectories against ``scenario`` (see the module docstring).
+
+    ``max_step``: no step may be longer (m; :func:`planner_step_bound` gives a planner's own
+    step); None leaves the step length unbounded.
 
     ``planned`` (n booleans, the ``planned`` of a failed ``PlanResult``) restricts the check to
     those robots: the others have no trajectory (they wait at their starts), so their starts,
@@ -186,12 +259,15 @@ def check_trajectories(
         motion=motion,
         timesteps=T,
         unplanned=tuple(names[i] for i in np.flatnonzero(~sel)),
+        max_step=_checked_step(max_step),
     )
     add = rep.violations.append
 
     _check_endpoints(scenario, traj, sel, add)
     if motion == "roadmap" and T > 1:
         _check_roadmap_steps(scenario, traj, sel, add)
+    if rep.max_step is not None and T > 1:
+        _check_step_length(scenario, traj, sel, rep.max_step, add)
     _check_bounds(scenario, traj, sel, add)
     _check_obstacles(scenario, traj, sel, add)
     _check_collisions(scenario, traj, sel, add)
@@ -256,6 +332,39 @@ def _check_roadmap_steps(
                         "share no roadmap edge",
                     )
                 )
+
+
+def _checked_step(max_step: object) -> float | None:
+    """``max_step`` as a positive float (None: unbounded); ``InputError`` otherwise."""
+    if max_step is None:
+        return None
+    ok = isinstance(max_step, int | float) and not isinstance(max_step, bool)
+    if not ok or not 0 < float(max_step) < np.inf:  # type: ignore[arg-type]
+        raise InputError("max_step", f"must be a positive number or None, got {max_step!r:.60}")
+    return float(max_step)  # type: ignore[arg-type]
+
+
+def _check_step_length(
+    scenario: Scenario,
+    traj: np.ndarray,
+    sel: np.ndarray,
+    max_step: float,
+    add: Callable[[Violation], None],
+) -> None:
+    """No move longer than ``max_step`` (within the position tolerance)."""
+    names = scenario.robot_names
+    length = np.linalg.norm(np.diff(traj, axis=1), axis=2)
+    too_long = (length > max_step + POSITION_TOL) & sel[:, None]
+    for i, t in zip(*np.nonzero(too_long), strict=True):
+        add(
+            Violation(
+                "step",
+                int(t),
+                (names[i],),
+                f"step {t}->{t + 1} moves {length[i, t]:.3f} m, more than the longest step "
+                f"{max_step:g} m",
+            )
+        )
 
 
 def _check_bounds(

@@ -104,11 +104,13 @@ def run_plan_task(task: PlanTask) -> PlanOutcome:
     """Plan, check and evaluate (serially: the parallelism is across tasks)."""
     from lcgp_gtsam.montecarlo import EvaluationSettings, evaluate
     from lcgp_gtsam.planning import get_planner
-    from lcgp_gtsam.planning.trajectory_check import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories, planner_step_bound
 
     cfg = task.config
     res = plan_config(cfg)
-    rep = check_trajectories(cfg.scenario, res.trajectories, get_planner(cfg.planner).motion)
+    step = planner_step_bound(cfg.scenario, cfg.planner, res.info.get("options"))
+    motion = get_planner(cfg.planner).motion
+    rep = check_trajectories(cfg.scenario, res.trajectories, motion, max_step=step)
     outcome = PlanOutcome(result=res, check_text=rep.text(limit=50))
     for seed in task.seeds:
         ev = ev_paper = None
