@@ -10,7 +10,10 @@
   files, never a mix.
 - :class:`FolderLock`: an exclusive lock file (``O_CREAT | O_EXCL``) holding the owner's pid
   and host, so that two commands never write the same folder at once. A lock left behind by a
-  process that no longer runs (same host) is stale and taken over.
+  process of this host that no longer runs is stale and taken over; a lock of another host is
+  never taken over (its pid means nothing here): it is removed by hand once that host's
+  process is known to be gone. :func:`FolderLock.beside` locks a folder that is replaced
+  as a whole (:func:`replace_dir`) with a lock file next to it.
 """
 
 from __future__ import annotations
@@ -102,21 +105,43 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+#: Locks held by this process, by lock file and thread: taking one again nests.
+_held_here: dict[tuple[Path, int], int] = {}
+_held_lock = threading.Lock()
+
+
 class FolderLock:
     """Exclusive lock on a folder, held by this process while the ``with`` block runs.
 
-    Taking a lock that another live process holds raises ``InputError`` naming the folder and
-    the holder (pid and host); a lock file of a dead process on this host is replaced.
+    Taking a lock that another process holds raises ``InputError`` naming the folder and the
+    holder (pid and host); a lock file of a dead process on this host is replaced, one of
+    another host never is. The thread that holds a lock may take it again (nested ``with``
+    blocks); it is released when the outermost one ends.
     """
 
-    def __init__(self, folder: str | Path, field: str | None = None) -> None:
+    def __init__(self, folder: str | Path, field: str | None = None, *, path: Path | None = None):
         self.folder = Path(folder)
-        self.path = self.folder / LOCK_NAME
+        self.path = path if path is not None else self.folder / LOCK_NAME
         self.field = field or str(self.folder)
         self._held = False
 
+    @classmethod
+    def beside(cls, folder: str | Path, field: str | None = None) -> FolderLock:
+        """The lock of a folder that is replaced as a whole: the file ``.NAME.lcgp.lock`` in
+        its parent folder, so that it outlives the folder's replacement."""
+        d = Path(folder)
+        return cls(d, field, path=d.parent / f".{d.name}{LOCK_NAME}")
+
+    def _key(self) -> tuple[Path, int]:
+        return (self.path.absolute(), threading.get_ident())
+
     def acquire(self) -> None:
-        self.folder.mkdir(parents=True, exist_ok=True)
+        with _held_lock:
+            if self._key() in _held_here:
+                _held_here[self._key()] += 1
+                self._held = True
+                return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         me = f"{os.getpid()} {socket.gethostname()} {time.time():.0f}\n"
         for _ in range(3):
             try:
@@ -125,18 +150,27 @@ class FolderLock:
                 holder = self._holder()
                 if holder is None:
                     continue  # removed meanwhile, or stale and removed: try again
-                pid, host = holder
-                raise InputError(
-                    self.field,
-                    f"{self.folder} is being written by another process (pid {pid} on {host}, "
-                    f"lock file {self.path}); wait for it to finish, or delete the lock file "
-                    "if that process is gone",
-                ) from None
+                raise InputError(self.field, self._refusal(*holder)) from None
             with os.fdopen(fd, "w") as fh:
                 fh.write(me)
+            with _held_lock:
+                _held_here[self._key()] = 1
             self._held = True
             return
         raise InputError(self.field, f"could not lock {self.folder} ({self.path} keeps changing)")
+
+    def _refusal(self, pid: int, host: str) -> str:
+        if host not in (socket.gethostname(), "unknown host"):
+            return (
+                f"{self.folder} is locked by pid {pid} on another host, {host} (lock file "
+                f"{self.path}); a lock of another host is never taken over: delete the lock "
+                f"file once that process is known to be gone"
+            )
+        return (
+            f"{self.folder} is being written by another process (pid {pid} on {host}, "
+            f"lock file {self.path}); wait for it to finish, or delete the lock file "
+            "if that process is gone"
+        )
 
     def _holder(self) -> tuple[int, str] | None:
         """(pid, host) of a live holder; None if the lock file is gone or was stale."""
@@ -162,17 +196,27 @@ class FolderLock:
         return pid, host
 
     def holder(self) -> tuple[int, str] | None:
-        """(pid, host) of the live process holding this lock, or None (a stale lock file is
-        removed)."""
+        """(pid, host) of the process holding this lock (live, or of another host), or None:
+        no lock, held by this thread, or stale (a stale lock file is removed)."""
+        with _held_lock:
+            if self._key() in _held_here:
+                return None
         if not self.path.exists():
             return None
         return self._holder()
 
     def release(self) -> None:
-        if self._held:
-            self._held = False
-            with contextlib.suppress(FileNotFoundError):
-                self.path.unlink()
+        if not self._held:
+            return
+        self._held = False
+        with _held_lock:
+            key = self._key()
+            _held_here[key] = _held_here.get(key, 1) - 1
+            if _held_here[key] > 0:
+                return  # an outer block still holds it
+            del _held_here[key]
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
 
     def __enter__(self) -> FolderLock:
         self.acquire()

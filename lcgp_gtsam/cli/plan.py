@@ -204,13 +204,27 @@ def max_guarantee_line(info: dict[str, Any]) -> str:
     "plan", "plan trajectories and write DIR/{trajectories.csv,plan.json,scenario.yaml}", _plan_args
 )
 def cmd_plan(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.plan_dir import stale_results, write_plan
+    from lcgp_gtsam.io.plan_dir import check_plan_target, plan_lock
     from lcgp_gtsam.model.scenario import load_scenario
-    from lcgp_gtsam.planning import get_planner, plan
+    from lcgp_gtsam.planning import get_planner
 
     spec = get_planner(args.planner, field="--planner")
     scn = load_scenario(args.scenario)
     options = planner_options(args, spec, scn)
+    out = Path(args.out)
+    with plan_lock(out, "--out"):  # from before planning: a second writer is refused at once
+        try:
+            check_plan_target(out)
+        except InputError as exc:
+            raise InputError("--out", f"{out}: {exc.problem}") from None
+        return _plan_into(args, spec, scn, options)
+
+
+def _plan_into(args: argparse.Namespace, spec: Any, scn: Any, options: dict[str, Any]) -> int:
+    """Plan and write the plan folder (under its lock), then print the outcome."""
+    from lcgp_gtsam.io.plan_dir import stale_results, write_plan
+    from lcgp_gtsam.planning import plan
+
     try:
         result = plan(scn, spec.name, **options)
     except InputError as exc:

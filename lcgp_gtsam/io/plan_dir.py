@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._atomic import FolderLock, replace_dir
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
@@ -186,9 +187,34 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
     is deleted. plan.json (:func:`plan_json`) carries the plan's ``fingerprint``
     (:func:`lcgp_gtsam.model.fingerprint.plan_fingerprint`).
     """
-    from lcgp_gtsam._atomic import replace_dir
-
     out = Path(directory)
+    with plan_lock(out):
+        check_plan_target(out)
+        meta = plan_json(result)
+        csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(
+            index=False
+        )
+        meta["fingerprint"] = fingerprint_of_text(
+            csv.encode("utf-8"), result.scenario, meta.get("planner"), plan_settings(meta)
+        )
+
+        def build(tmp: Path) -> None:
+            (tmp / SCENARIO).write_text(scenario_text or result.scenario.to_yaml())
+            (tmp / TRAJECTORIES).write_bytes(csv.encode("utf-8"))
+            (tmp / PLAN).write_text(json.dumps(meta, indent=2) + "\n")
+
+        return replace_dir(out, build)
+
+
+def plan_lock(directory: str | Path, field: str | None = None) -> FolderLock:
+    """The lock of plan folder ``directory`` (:meth:`lcgp_gtsam._atomic.FolderLock.beside`:
+    beside the folder, since a plan replaces the folder as a whole); held by ``write_plan``
+    and by ``lcgp plan`` from before planning, so that a second writer is refused."""
+    return FolderLock.beside(directory, field or str(directory))
+
+
+def check_plan_target(out: Path) -> None:
+    """Refuse a folder that holds no plan, or whose results another process is writing."""
     if not _replaceable(out):
         raise InputError(
             str(out),
@@ -196,8 +222,6 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
             "empty folder, so that nothing unrelated in it is replaced",
         )
     if out.is_dir():
-        from lcgp_gtsam._atomic import FolderLock
-
         for sub in (out, *(p for p in out.iterdir() if p.is_dir())):
             holder = FolderLock(sub).holder()
             if holder is not None:
@@ -206,18 +230,6 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
                     f"{sub} is being written by another process (pid {holder[0]} on "
                     f"{holder[1]}); wait for it to finish before planning into {out}",
                 )
-    meta = plan_json(result)
-    csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(index=False)
-    meta["fingerprint"] = fingerprint_of_text(
-        csv.encode("utf-8"), result.scenario, meta.get("planner"), plan_settings(meta)
-    )
-
-    def build(tmp: Path) -> None:
-        (tmp / SCENARIO).write_text(scenario_text or result.scenario.to_yaml())
-        (tmp / TRAJECTORIES).write_bytes(csv.encode("utf-8"))
-        (tmp / PLAN).write_text(json.dumps(meta, indent=2) + "\n")
-
-    return replace_dir(out, build)
 
 
 def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str, Any]]:
