@@ -33,7 +33,7 @@ def test_a_lock_of_another_host_is_never_taken_over(tmp_path):
     out.mkdir()
     pid = dead_pid()  # no such process here; on the other host it may well run
     (out / LOCK_NAME).write_text(f"{pid} another-host.example 0\n")
-    with pytest.raises(InputError, match="another host, another-host.example") as info:
+    with pytest.raises(InputError, match=r"another host, another-host\.example") as info:
         evaluate_into(out, scn, traj, trials=2)
     assert "never taken over" in info.value.problem and "\n" not in str(info.value)
     assert (out / LOCK_NAME).read_text() == f"{pid} another-host.example 0\n"

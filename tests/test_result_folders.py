@@ -134,9 +134,12 @@ def test_plot_works_on_every_kind_it_takes(kinds, tmp_path, capsys):
         out = tmp_path / name
         code, _, err = run(["plot", str(kinds[name]), "-o", str(out)], capsys)
         assert code == 0, (name, err)
-        assert {p.name for p in out.iterdir()} == expected, name
-        for p in out.iterdir():
-            assert p.read_bytes()[:8] == PNG_MAGIC
+        # the figures, and the manifest naming them (what lcgp plot wrote there)
+        assert {p.name for p in out.iterdir()} == {*expected, "figures.json"}, name
+        manifest = json.loads((out / "figures.json").read_text())
+        assert set(manifest["files"]) == expected, name
+        for figure in expected:
+            assert (out / figure).read_bytes()[:8] == PNG_MAGIC
 
 
 def test_export_works_on_every_kind_it_takes(kinds, tmp_path, capsys):

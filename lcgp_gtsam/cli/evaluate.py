@@ -59,6 +59,12 @@ def _evaluate_args(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the trials already in OUT/chunks and run only the missing ones",
     )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT even when it holds files lcgp evaluate did not write (they are "
+        "replaced where the names match); without it such a folder is refused",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -189,13 +195,20 @@ def _inputs(args: argparse.Namespace) -> dict[str, Any]:
 def _load(args: argparse.Namespace) -> tuple[Any, Any, Path]:
     """(scenario, trajectories, default output directory) from DIR or --scenario/--trajectories."""
     from lcgp_gtsam.io.evaluation_dir import EVALUATION
-    from lcgp_gtsam.io.plan_dir import load_plan_dir, read_trajectories
+    from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_lock, read_trajectories
     from lcgp_gtsam.model.scenario import load_scenario
 
     if args.plan_dir is not None:
         if args.scenario or args.trajectories:
             raise InputError(
                 "evaluate", "give a plan directory or --scenario/--trajectories, not both"
+            )
+        holder = plan_lock(args.plan_dir).holder()
+        if holder is not None:
+            raise InputError(
+                str(args.plan_dir),
+                f"is being planned by another process (pid {holder[0]} on {holder[1]}); "
+                "evaluate it once that plan is written",
             )
         scenario, traj, meta = load_plan_dir(args.plan_dir)
         if meta.get("success") is False:
@@ -226,12 +239,14 @@ def _stat(s: dict[str, Any]) -> str:
     "evaluate", "Monte Carlo localization errors (ALE, MLE, AD, CRLB) of a plan", _evaluate_args
 )
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.evaluation_dir import evaluate_into
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.evaluation_dir import check_evaluation_target, evaluate_into
     from lcgp_gtsam.montecarlo.files import CHUNK_DIR
 
     settings = evaluation_settings(args)
     scenario, traj, default_out = _load(args)
     out = Path(args.out) if args.out else default_out
+    check_evaluation_target(out, force=args.force, field="--out", kind_of=folders.folder_kind)
     if not args.out and args.plan_dir is None:  # say where, before the trials run
         print(f"note: writing to {out}/ (next to --trajectories; --out to choose)", file=sys.stderr)
     fingerprint, mismatch = _plan_fingerprint(args, scenario)
@@ -246,6 +261,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=not args.quiet,
             plan_fingerprint=fingerprint,
+            force=args.force,
         )
     except InputError as exc:
         if exc.field in EVALUATION_FLAGS or exc.field in ("resume", "dask"):

@@ -68,6 +68,12 @@ def cmd_export(args: argparse.Namespace) -> int:
         if exc.field == str(args.out):  # a problem of the output folder: name the option
             raise InputError("--out", f"{args.out}: {exc.problem}") from None
         raise
+    if summary.get("plan_fingerprint_verified") is False:
+        logger.warning(
+            "%s: plan.json's fingerprint does not match the files; the export records the "
+            "fingerprint of the files as they are",
+            args.source,
+        )
     for robot in summary["robots_without_positions"]:
         logger.warning("%s has no estimated position; nothing exported for it", robot)
     for robot, name in summary["renamed"].items():

@@ -64,17 +64,69 @@ def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
     return scenario, traj, meta
 
 
-@contextlib.contextmanager
-def output_folder(out: Path) -> Iterator[Path]:
-    """The folder to write into: a temporary one renamed to ``out`` on success if ``out`` is new.
+#: The manifest of a figures folder: which files ``lcgp plot`` wrote there.
+MANIFEST = "figures.json"
+#: ``kind`` of a figures folder (its manifest).
+FIGURES_KIND = "lcgp-figures"
 
-    An existing ``out`` is written into directly (every file is itself written atomically).
-    On an exception a temporary folder is removed and ``out`` is left as it was.
+
+def _manifest_files(out: Path) -> list[str] | None:
+    """The files the manifest of figures folder ``out`` lists; None without a manifest."""
+    import json
+
+    try:
+        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not isinstance(data, dict) or data.get("kind") != FIGURES_KIND:
+        return None
+    files = data.get("files")
+    return [f for f in files if isinstance(f, str)] if isinstance(files, list) else []
+
+
+def check_figures_target(out: Path, force: bool) -> None:
+    """Refuse an output folder holding files ``lcgp plot`` did not write (a user's own
+    snapshots.png: any file its manifest does not list), unless ``force``."""
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.output_check import check_output_folder
+
+    check_output_folder(
+        out,
+        command="lcgp plot",
+        field="--output",
+        own={MANIFEST, *(_manifest_files(out) or [])},
+        written_by_us=lambda d: _manifest_files(d) is not None,
+        force=force,
+        kind_of=folders.folder_kind,
+    )
+
+
+@contextlib.contextmanager
+def output_folder(out: Path, force: bool = False) -> Iterator[tuple[Path, list[str]]]:
+    """The folder to write into, and the list to append the names of the files written to.
+
+    ``out`` is checked first (:func:`check_figures_target`). A new ``out`` is a temporary
+    folder renamed to ``out`` on success; an existing one is written into directly, under its
+    lock (every file is itself written atomically). Either way the manifest (:data:`MANIFEST`)
+    lists every file written there. On an exception a temporary folder is removed and ``out``
+    is left as it was.
     """
+    from lcgp_gtsam._atomic import FolderLock, atomic_write_text
+
+    check_figures_target(out, force)
+
+    def manifest(folder: Path, written: list[str]) -> None:
+        import json
+
+        files = sorted({*(_manifest_files(folder) or []), *written})
+        text = json.dumps({"kind": FIGURES_KIND, "files": files}, indent=2) + "\n"
+        atomic_write_text(folder / MANIFEST, text)
+
+    written: list[str] = []
     if out.exists():
-        if not out.is_dir():
-            raise InputError("--output", f"{out} exists and is not a folder")
-        yield out
+        with FolderLock(out, field="--output"):
+            yield out, written
+            manifest(out, written)
         return
     from lcgp_gtsam.report.canvas import temporary_name
 
@@ -82,8 +134,14 @@ def output_folder(out: Path) -> Iterator[Path]:
     tmp = temporary_name(out)
     tmp.mkdir()
     try:
-        yield tmp
-        os.rename(tmp, out)
+        yield tmp, written
+        manifest(tmp, written)
+        try:
+            os.rename(tmp, out)
+        except OSError:
+            raise InputError(
+                "--output", f"{out} was created by another process meanwhile"
+            ) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -113,6 +171,12 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         "--run",
         metavar="K",
         help="the run drawn from an execution folder (`lcgp execute`; default 0)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT_DIR even when it holds files lcgp plot did not write (figures of "
+        "the same names are replaced); without it such a folder is refused",
     )
 
 
@@ -157,12 +221,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
     timesteps = errors = None
     if evaluation.is_dir() and is_evaluation_dir(evaluation):
         ev = read_evaluation(evaluation)
-        timesteps, errors = ev.timesteps, ev.errors
-        if timesteps is None:
-            logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
+        if _of_this_plan(ev.summary, plan_dir, scenario, meta, evaluation, kind):
+            timesteps, errors = ev.timesteps, ev.errors
+            if timesteps is None:
+                logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
 
-    written: list[str] = []
-    with output_folder(out) as folder:
+    with output_folder(out, args.force) as (folder, written):
 
         def name(stem: str) -> Path:
             written.append(f"{stem}.{fmt}")
@@ -191,7 +255,62 @@ def cmd_plot(args: argparse.Namespace) -> int:
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
         print(f"wrote {out / file}")
+    if timesteps is None:  # error figures of an earlier evaluation would now be stale
+        for file in forget_figures(out, [f"errors.{fmt}", f"robot_errors.{fmt}"]):
+            print(f"removed {out / file} (no evaluation of this plan to draw it from)")
     return 0
+
+
+def forget_figures(out: Path, names: list[str]) -> list[str]:
+    """Remove the figures ``names`` that the manifest of ``out`` lists (files lcgp plot wrote
+    there) and drop them from the manifest; returns those removed."""
+    import json
+
+    from lcgp_gtsam._atomic import atomic_write_text
+
+    listed = _manifest_files(out) or []
+    gone = [n for n in names if n in listed and (out / n).is_file()]
+    for n in gone:
+        (out / n).unlink()
+    if gone:
+        files = [f for f in listed if f not in gone]
+        text = json.dumps({"kind": FIGURES_KIND, "files": files}, indent=2) + "\n"
+        atomic_write_text(out / MANIFEST, text)
+    return gone
+
+
+def _of_this_plan(
+    summary: dict[str, Any],
+    plan_dir: Path,
+    scenario: Any,
+    meta: dict[str, Any],
+    evaluation: Path,
+    kind: str,
+) -> bool:
+    """Whether an evaluation is of the plan the folder holds now (its ``plan_fingerprint`` is
+    one of :func:`lcgp_gtsam.io.plan_dir.plan_identities`). An evaluation of another plan (the
+    plan was edited or replaced since) is refused when it was named, else left out with a
+    warning, so that its errors are never drawn beside another plan."""
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.evaluation_dir import ERRORS
+    from lcgp_gtsam.io.plan_dir import plan_identities
+
+    if not summary and not (evaluation / ERRORS).is_file():
+        return True  # an unfinished run: only its chunk files, nothing to draw
+    recorded = summary.get("plan_fingerprint")
+    if isinstance(recorded, str) and recorded in plan_identities(plan_dir, scenario, meta):
+        return True
+    why = (
+        f"its plan_fingerprint is not the one of {plan_dir}'s files (the plan changed since)"
+        if isinstance(recorded, str)
+        else "it records no plan_fingerprint"
+    )
+    if kind == folders.EVALUATION:
+        raise InputError(
+            str(evaluation), f"is not an evaluation of this plan: {why}; run lcgp evaluate again"
+        )
+    logger.warning("%s is left out: %s; run lcgp evaluate again", evaluation, why)
+    return False
 
 
 # -- execution folders -------------------------------------------------------------------------
@@ -227,7 +346,8 @@ def plot_execution(args: argparse.Namespace) -> int:
     run = execution_run(folder, args.run)
     out = Path(args.output) if args.output else Path(args.plan_dir) / FIGURES
     name = f"execution_run{run}.{args.format}"
-    with output_folder(out) as tmp:
+    with output_folder(out, args.force) as (tmp, written):
+        written.append(name)
         logger.info("drawing run %d of %s", run, folder.scenario.name)
         execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
     print(f"wrote {out / name}")
@@ -280,7 +400,8 @@ def plot_localization(args: argparse.Namespace) -> int:
     folder_read = read_localization(directory, args.scenario)
     out = Path(args.output) if args.output else directory / FIGURES
     name = f"localization.{args.format}"
-    with output_folder(out) as folder:
+    with output_folder(out, args.force) as (folder, written):
+        written.append(name)
         logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:
             localization_figure(folder_read.scenario, folder_read.estimates, path=folder / name)

@@ -16,8 +16,10 @@ reads them back. Every file is written atomically, under the folder's lock.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,9 +29,10 @@ import pandas as pd
 from lcgp_gtsam._atomic import FolderLock, atomic_write_text
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.output_check import check_output_folder
 from lcgp_gtsam.io.provenance import folder_header, provenance
 from lcgp_gtsam.montecarlo.evaluation import EvaluationResult
-from lcgp_gtsam.montecarlo.files import CHUNK_DIR, json_ready
+from lcgp_gtsam.montecarlo.files import CHUNK_DIR, MANIFEST, json_ready
 
 #: ``kind`` of an evaluation folder (summary.json).
 KIND = "lcgp-evaluation"
@@ -44,6 +47,8 @@ TIMESTEPS = "timesteps.csv"
 TRIALS = "trials.csv"
 SUMMARY_JSON = "summary.json"
 SUMMARY_CSV = "summary.csv"
+#: Everything an evaluation folder holds (besides its lock and temporary files).
+OWN_ENTRIES = (ERRORS, TIMESTEPS, TRIALS, SUMMARY_JSON, SUMMARY_CSV, CHUNK_DIR)
 #: Float format of every result table.
 FLOAT_FORMAT = "%.9g"
 #: The summary keys that are settings of the run (recorded again under ``settings``).
@@ -114,18 +119,55 @@ def write_evaluation(
     return out
 
 
+def written_by_evaluate(directory: str | Path) -> bool:
+    """Whether a folder's files are an evaluation's: its summary.json names the kind, or the
+    chunk manifest of a run is there (a run that has not finished)."""
+    d = Path(directory)
+    with contextlib.suppress(InputError):
+        if _summary(d).get("kind") == KIND:
+            return True
+    return (d / CHUNK_DIR / MANIFEST).is_file()
+
+
+def check_evaluation_target(
+    directory: str | Path,
+    *,
+    force: bool = False,
+    field: str = "out_dir",
+    kind_of: Callable[[Path], str | None] | None = None,
+) -> None:
+    """Refuse an output folder that holds anything an evaluation did not write (a user's
+    summary.json or errors.csv, a folder of another kind; ``kind_of`` names the kinds), unless
+    ``force`` (see :func:`lcgp_gtsam.io.output_check.check_output_folder`)."""
+    check_output_folder(
+        directory,
+        command="lcgp evaluate",
+        field=field,
+        own=OWN_ENTRIES,
+        written_by_us=written_by_evaluate,
+        force=force,
+        kind_of=kind_of,
+        own_kind="evaluation",
+    )
+
+
 def evaluate_into(
     directory: str | Path,
     scenario: Any,
     trajectories: Any,
     *,
     inputs: dict[str, Any] | None = None,
+    force: bool = False,
     **options: Any,
 ) -> EvaluationResult:
     """:func:`lcgp_gtsam.montecarlo.evaluate` with its chunk files in ``directory`` (so that
-    ``resume=True`` continues an interrupted run), then :func:`write_evaluation` there."""
+    ``resume=True`` continues an interrupted run), then :func:`write_evaluation` there.
+
+    A ``directory`` holding anything an evaluation did not write is refused unless ``force``
+    (:func:`check_evaluation_target`)."""
     from lcgp_gtsam.montecarlo import evaluate
 
+    check_evaluation_target(directory, force=force)
     result = evaluate(scenario, trajectories, out_dir=directory, **options)
     result.out_dir = write_evaluation(directory, result, inputs)
     return result

@@ -27,7 +27,7 @@ from lcgp_gtsam._atomic import FolderLock, replace_dir
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
-from lcgp_gtsam.model.fingerprint import fingerprint_of_text, trajectories_table
+from lcgp_gtsam.model.fingerprint import fingerprint_of_text, plan_fingerprint, trajectories_table
 from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
 from lcgp_gtsam.model.schema import show
 
@@ -156,6 +156,19 @@ def current_fingerprint(directory: str | Path, scenario: Scenario, meta: dict[st
         return str(meta["fingerprint"])
     csv = (Path(directory) / TRAJECTORIES).read_bytes()
     return fingerprint_of_text(csv, scenario, None, None)
+
+
+def plan_identities(directory: str | Path, scenario: Scenario, meta: dict[str, Any]) -> set[str]:
+    """Every fingerprint that names the plan a folder holds now: :func:`current_fingerprint`,
+    and those of its trajectories without a planner (what an evaluation of the arrays through
+    the Python API records). A result recording another fingerprint is of another plan."""
+    csv = (Path(directory) / TRAJECTORIES).read_bytes()
+    traj = read_trajectories(Path(directory) / TRAJECTORIES, scenario)
+    return {
+        current_fingerprint(directory, scenario, meta),
+        fingerprint_of_text(csv, scenario, None, None),
+        plan_fingerprint(scenario, traj),
+    }
 
 
 def stale_results(directory: str | Path) -> list[str]:

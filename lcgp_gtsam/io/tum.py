@@ -75,6 +75,9 @@ class PositionSource:
     time_from: str
     fingerprints: dict[str, str] = field(default_factory=dict)
     skipped_rows: int = 0
+    #: a plan: whether plan.json's fingerprint is reproduced by the files (``fingerprints``
+    #: then holds it; otherwise the fingerprint of the files alone)
+    plan_verified: bool = False
 
     @property
     def robots_without_positions(self) -> list[str]:
@@ -114,6 +117,12 @@ def source_kind(directory: str | Path) -> SourceKind:
     )
 
 
+def _check_times(last_t: int, step: float, fld: str) -> None:
+    """The timestamps ``t * step`` up to ``last_t`` must be finite numbers."""
+    if not math.isfinite(float(last_t) * step):
+        raise InputError(fld, f"{step:g} s per timestep makes timestep {last_t} infinitely late")
+
+
 def check_dt(dt: Any, fld: str = "dt") -> float:
     """A timestep duration: a finite number of seconds > 0."""
     if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
@@ -126,11 +135,17 @@ def check_dt(dt: Any, fld: str = "dt") -> float:
 
 def read_plan_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
     """A plan folder's trajectories; ``time = t * dt`` with ``dt`` or the scenario's ``dt``."""
-    from lcgp_gtsam.io.plan_dir import TRAJECTORIES, load_plan_dir
+    from lcgp_gtsam.io.plan_dir import (
+        TRAJECTORIES,
+        current_fingerprint,
+        fingerprint_verified,
+        load_plan_dir,
+    )
 
     d = Path(directory)
     scenario, traj, meta = load_plan_dir(d)
     step = scenario.dt if dt is None else check_dt(dt)
+    _check_times(traj.shape[1] - 1, step, "--dt" if dt is not None else f"{d}: dt")
     n, T, dim = traj.shape
     frame = pd.DataFrame(
         {
@@ -141,9 +156,12 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
     frame["time"] = frame["t"].to_numpy(dtype=float) * step
     for k, axis in enumerate(AXES):
         frame[axis] = traj[:, :, k].ravel() if k < dim else 0.0
-    fingerprints = {TRAJECTORIES: file_sha256(d / TRAJECTORIES)}
-    if isinstance(meta.get("fingerprint"), str):
-        fingerprints["plan"] = meta["fingerprint"]
+    # the plan's fingerprint as the files give it (plan.json's only when they reproduce it)
+    fingerprints = {
+        TRAJECTORIES: file_sha256(d / TRAJECTORIES),
+        "plan": current_fingerprint(d, scenario, meta),
+    }
+    verified = fingerprint_verified(d, scenario, meta)
     return PositionSource(
         kind="plan",
         directory=d,
@@ -153,6 +171,7 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
         dt=step,
         time_from="--dt" if dt is not None else "scenario dt",
         fingerprints=fingerprints,
+        plan_verified=verified,
     )
 
 
@@ -188,6 +207,7 @@ def read_localization_positions(directory: str | Path, dt: float | None = None) 
     if dt is not None:
         step, time_from = check_dt(dt), "--dt"
         times = rows["t"].to_numpy(dtype=float) * step
+        _check_times(int(rows["t"].max()) if len(rows) else 0, step, "--dt")
     elif "time" in est.columns:
         step, time_from = None, f"{ESTIMATES} time column"
         times = rows["time"].to_numpy(dtype=float)
@@ -382,6 +402,7 @@ def export_positions(
         "source": str(src.directory),
         "source_kind": src.kind,
         "source_fingerprints": src.fingerprints,
+        "plan_fingerprint_verified": src.plan_verified if src.kind == "plan" else None,
         "dimension": src.dimension,
         "dt": src.dt,
         "time_from": src.time_from,

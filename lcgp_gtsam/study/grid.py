@@ -465,8 +465,15 @@ def _plan_config(
     options = tuple(
         ("seed" if k == PLAN_SEED else k, v) for k, v in chosen if k not in SCENARIO_SETTINGS
     )
+    # the label too: two scenario files of the same content are two plans of the grid
     ident = json.dumps(
-        {"scenario": digest, "planner": spec.name, "options": options, "rules": rules},
+        {
+            "scenario": digest,
+            "label": label,
+            "planner": spec.name,
+            "options": options,
+            "rules": rules,
+        },
         sort_keys=True,
         default=str,
     )

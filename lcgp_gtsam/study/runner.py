@@ -37,7 +37,7 @@ from lcgp_gtsam.io.study_dir import (
 from lcgp_gtsam.montecarlo.files import json_ready
 from lcgp_gtsam.study.dispatch import run_tasks
 from lcgp_gtsam.study.grid import GridPoint, StudyGrid
-from lcgp_gtsam.study.tasks import PlanOutcome, PlanTask, run_plan_task
+from lcgp_gtsam.study.tasks import METRIC_COLUMNS, PlanOutcome, PlanTask, run_plan_task
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +96,7 @@ def run_study(
         rows: dict[int, dict[str, Any]] = {}
         changed = 0
         for point in grid.points:
-            row, other = _read_point(points_dir, point) if resume else (None, False)
+            row, other = _read_point(out, grid, point) if resume else (None, False)
             if row is not None:
                 rows[point.index] = row
             changed += other
@@ -221,10 +221,16 @@ def _store(out: Path, grid: StudyGrid, point: GridPoint, outcome: PlanOutcome) -
     return stored
 
 
-def _read_point(points_dir: Path, point: GridPoint) -> tuple[dict[str, Any] | None, bool]:
-    """(the stored row of ``point`` if its file exists and carries its fingerprint, whether
-    a file of another fingerprint was found)."""
-    path = points_dir / f"{point.id}.json"
+def _read_point(out: Path, grid: StudyGrid, point: GridPoint) -> tuple[dict[str, Any] | None, bool]:
+    """(the stored row of ``point`` if it can be reused, whether a file of another grid or
+    other settings was found).
+
+    A point file is reused only when it carries the point's fingerprint and its row holds
+    every column, with the point's identity as the grid names it now (label, settings,
+    seed); with ``save_plans`` the plan folder must be there too, its fingerprint verified.
+    Anything else is computed again.
+    """
+    path = out / POINTS / f"{point.id}.json"
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -237,7 +243,33 @@ def _read_point(points_dir: Path, point: GridPoint) -> tuple[dict[str, Any] | No
         return None, False
     if data.get("fingerprint") != point.fingerprint:
         return None, True
-    return data["row"], False
+    row: dict[str, Any] = data["row"]
+    identity = json.loads(
+        json.dumps(json_ready({**identity_columns(grid, point), "point_id": point.id}))
+    )
+    missing = [c for c in (*identity, *METRIC_COLUMNS) if c not in row]
+    if missing or set(row) - {*identity, *METRIC_COLUMNS}:
+        what = f"lacks column {missing[0]!r}" if missing else "has columns of another layout"
+        log.warning(f"{path} {what}; computing that point again")
+        return None, False
+    if any(row[k] != v for k, v in identity.items()):
+        return None, True  # the grid names this point otherwise now
+    if grid.save_plans and not _saved_plan_ok(out / PLANS / point.plan.key):
+        return None, True  # plans are saved now: this one is not there (or not this plan)
+    return row, False
+
+
+def _saved_plan_ok(plan_dir: Path) -> bool:
+    """Whether a saved plan folder is complete and its files reproduce its fingerprint."""
+    from lcgp_gtsam.io.plan_dir import fingerprint_verified, load_plan_dir
+
+    if not (plan_dir / PLAN).is_file() or not (plan_dir / CHECK_TXT).is_file():
+        return False
+    try:
+        scenario, _, meta = load_plan_dir(plan_dir)
+    except InputError:
+        return False
+    return fingerprint_verified(plan_dir, scenario, meta)
 
 
 def _remove_stale(out: Path, grid: StudyGrid) -> int:

@@ -37,6 +37,34 @@ class PlanOutcome:
     rows: dict[int, dict[str, Any]] = field(default_factory=dict)
 
 
+#: The metric columns of a row (:func:`outcome_columns`), in the order written.
+METRIC_COLUMNS = (
+    "success",
+    "planning_time_s",
+    "orderings",
+    "timesteps",
+    "ad_m",
+    "geometry_ok",
+    "lc_violating_timesteps",
+    "min_lambda_min",
+    "reason",
+    "ale_m",
+    "ale_ci95_low",
+    "ale_ci95_high",
+    "mle_m",
+    "mle_ci95_low",
+    "mle_ci95_high",
+    "variant_ale_m",
+    "variant_mle_m",
+    "availability",
+    "availability_ci95_low",
+    "availability_ci95_high",
+    "crlb_mean_m",
+    "unlocalizable_timesteps",
+    "trials",
+)
+
+
 def summary_stat(summary: dict[str, Any], key: str) -> dict[str, float]:
     """mean, ci95_low and ci95_high of ``summary[key]`` (NaN where missing)."""
     s = summary.get(key) or {}
