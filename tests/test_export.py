@@ -158,7 +158,11 @@ def test_export_replaces_an_earlier_export_and_nothing_else(plan_dir, tmp_path, 
     mine.mkdir()
     (mine / "notes.txt").write_text("keep")
     code, _, err = run(["export", str(plan_dir), "--format", "csv", "--out", str(mine)], capsys)
-    assert code == 2 and "--out: " in one_error_line(err) and "not an earlier export" in err
+    assert (
+        code == 2
+        and "--out: " in one_error_line(err)
+        and "'notes.txt', which lcgp export did not write" in err
+    )
     assert [p.name for p in mine.iterdir()] == ["notes.txt"]
     code, _, err = run(["export", str(plan_dir), "--format", "csv", "--out", str(plan_dir)], capsys)
     assert code == 2 and "is or holds the source folder" in one_error_line(err)

@@ -56,8 +56,9 @@ def test_a_lock_nests_in_its_thread_and_is_released_by_the_outermost_block(tmp_p
 
 
 def wait_for(path: Path, proc: subprocess.Popen, limit: float = 120.0) -> None:
+    """Until ``path`` exists and holds its line (a lock file is created, then written)."""
     began = time.monotonic()
-    while not path.exists():
+    while not (path.exists() and path.read_text().endswith("\n")):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() - began < limit, f"{path} never appeared"
         time.sleep(0.05)

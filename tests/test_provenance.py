@@ -258,7 +258,7 @@ def test_plan_folder_has_the_modes_of_new_files(hand_plan, tmp_path):
 
 def test_interrupted_plan_write_leaves_the_old_plan_whole(hand_plan, monkeypatch):
     (hand_plan / "evaluation").mkdir()
-    (hand_plan / "evaluation" / "summary.json").write_text("{}")
+    (hand_plan / "evaluation" / "summary.json").write_text('{"kind": "lcgp-evaluation"}')
     before = {p.name: p.read_bytes() for p in hand_plan.iterdir() if p.is_file()}
     scn = load_scenario("case1")
     new = plan(scn, "astar")
@@ -291,7 +291,9 @@ def test_interrupted_plan_write_leaves_the_old_plan_whole(hand_plan, monkeypatch
 def test_plan_into_a_folder_without_a_plan_is_refused(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("mine")
     code, _, err = run(["plan", "case1", "--planner", "astar", "--out", str(tmp_path)], capsys)
-    assert code == 2 and "holds no plan" in err and err.count("\n") == 1
+    assert (
+        code == 2 and "'notes.txt', which lcgp plan did not write" in err and err.count("\n") == 1
+    )
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
 

@@ -362,7 +362,7 @@ def test_cli_simulate_then_localize_round_trip(tmp_path, scn, traj, capsys):
     capsys.readouterr()
     bad = [*argv[:-5], "--out", str(other), "-q"]
     assert main(bad) == 2
-    assert "was not written by this command" in _one_error(capsys.readouterr().err)
+    assert "'notes.txt', which lcgp localize did not write" in _one_error(capsys.readouterr().err)
     assert (other / "notes.txt").read_text() == "keep me"
 
 

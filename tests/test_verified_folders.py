@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import json
 import shutil
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
@@ -15,7 +18,7 @@ import pytest
 from lcgp_gtsam.cli import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.evaluation_dir import evaluate_into
-from lcgp_gtsam.io.plan_dir import load_plan_dir
+from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_lock
 from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.study import parse_grid, run_study
@@ -260,3 +263,108 @@ def test_two_scenario_files_of_the_same_content_are_two_points(tmp_path):
     assert again.reused_points == 2
     table = pd.read_csv(out / "study.csv")
     assert sorted(table["scenario"]) == ["a/case.yaml", "b/case.yaml"]
+
+
+# -- every writer: the same check, the same override, the same lock ---------------------------
+
+
+@pytest.fixture(scope="module")
+def inputs(evaluated, tmp_path_factory) -> dict[str, Path]:
+    """A range log of the plan and a one-point study grid."""
+    root = tmp_path_factory.mktemp("inputs")
+    log = root / "log"
+    assert main(["simulate-ranges", str(evaluated), "--out", str(log), "--seed", "1"]) == 0
+    grid = root / "grid.yaml"
+    grid.write_text(SMALL)
+    return {"log": log, "grid": grid}
+
+
+def commands(plan: Path, inputs: dict[str, Path], out: Path) -> dict[str, list[str]]:
+    log = inputs["log"]
+    return {
+        "plan": ["plan", "case1", "--planner", "astar", "--out", str(out)],
+        "simulate-ranges": ["simulate-ranges", str(plan), "--out", str(out)],
+        "localize": [
+            "localize",
+            "--scenario",
+            str(log / "scenario.yaml"),
+            "--ranges",
+            str(log / "ranges.csv"),
+            "--out",
+            str(out),
+            "-q",
+        ],
+        "export": ["export", str(plan), "--format", "tum", "--out", str(out)],
+        "evaluate": ["evaluate", str(plan), "--trials", "1", "-q", "--out", str(out)],
+        "study": ["study", str(inputs["grid"]), "--out", str(out)],
+        "execute": ["execute", str(plan), "--runs", "1", "--out", str(out), "-q"],
+    }
+
+
+WRITERS = ["plan", "simulate-ranges", "localize", "export", "evaluate", "study", "execute"]
+
+
+@pytest.mark.parametrize("command", WRITERS)
+def test_every_writer_refuses_a_folder_holding_a_users_file(
+    evaluated, inputs, tmp_path, command, capsys
+):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    code, _, err = run(commands(evaluated, inputs, out)[command], capsys)
+    line = one_error_line(err)
+    assert code == 2, err
+    assert f"'notes.txt', which lcgp {command} did not write" in line and "--force" in line
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no lock, no temporary
+
+
+@pytest.mark.parametrize("command", ["plan", "simulate-ranges", "localize", "export"])
+def test_force_writes_beside_a_users_file_and_a_rerun_needs_it_again(
+    evaluated, inputs, tmp_path, command, capsys
+):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine\n")
+    argv = commands(evaluated, inputs, out)[command]
+    code, _, err = run([*argv, "--force"], capsys)
+    assert code == 0, err
+    assert (out / "notes.txt").read_text() == "mine\n"
+    assert len(list(out.iterdir())) > 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    code, _, err = run(argv, capsys)  # the user's file is still there: refused again
+    assert code == 2 and "'notes.txt'" in one_error_line(err)
+    (out / "notes.txt").unlink()
+    code, _, err = run(argv, capsys)  # its own folder: written again
+    assert code == 0, err
+
+
+@pytest.mark.parametrize(("command", "kind"), [("localize", "plan"), ("export", "range-log")])
+def test_a_folder_of_another_kind_is_never_replaced(
+    evaluated, inputs, tmp_path, command, kind, capsys
+):
+    out = tmp_path / "copy"
+    shutil.copytree(evaluated if kind == "plan" else inputs["log"], out)
+    before = snapshot(out)
+    code, _, err = run(commands(evaluated, inputs, out)[command], capsys)
+    line = one_error_line(err)
+    assert code == 2 and f"is a {kind} folder, not lcgp {command}'s" in line
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("command", ["simulate-ranges", "localize", "export"])
+def test_a_writer_that_replaces_a_folder_honours_its_lock(
+    evaluated, inputs, tmp_path, command, capsys
+):
+    out = tmp_path / "out"
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock = plan_lock(out).path  # the lock beside a folder that is replaced as a whole
+        lock.write_text(f"{other.pid} {socket.gethostname()} 0\n")
+        code, _, err = run(commands(evaluated, inputs, out)[command], capsys)
+    finally:
+        other.kill()
+        other.wait()
+    line = one_error_line(err)
+    assert code == 2 and f"pid {other.pid}" in line and not out.exists()
+    lock.unlink()

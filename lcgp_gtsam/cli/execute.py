@@ -69,6 +69,12 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true", help="keep the runs already in DIR/chunks")
     p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into DIR even when it holds files lcgp execute did not write (they are "
+        "left, or replaced where the names match); without it such a folder is refused",
+    )
+    p.add_argument(
         "--replan-every",
         metavar="K",
         help="replan the remaining motion from the current estimates every K timesteps",
@@ -165,6 +171,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
             scenario,
             traj,
             resume=args.resume,
+            force=args.force,
             progress=args.progress,
             plan_fingerprint=plan_fingerprint_of(plan_dir, scenario, meta),
             **options,

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 from lcgp_gtsam.cli.main import command
 
@@ -40,6 +41,12 @@ def _export_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write")
     p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT_DIR even when it holds files lcgp export did not write (its own "
+        "files are replaced, the others left); without it such a folder is refused",
+    )
+    p.add_argument(
         "--dt",
         type=float,
         metavar="SECONDS",
@@ -63,10 +70,13 @@ def cmd_export(args: argparse.Namespace) -> int:
     folders.require_kind(args.source, accepted, "lcgp export")
     dt = None if args.dt is None else check_dt(args.dt, "--dt")
     try:
-        summary = export_positions(args.source, args.out, args.format, dt=dt)
+        summary = export_positions(args.source, args.out, args.format, dt=dt, force=args.force)
     except InputError as exc:
-        if exc.field == str(args.out):  # a problem of the output folder: name the option
-            raise InputError("--out", f"{args.out}: {exc.problem}") from None
+        if exc.field == str(Path(args.out)):  # a problem of the output folder: name the option
+            named = exc.problem.startswith(exc.field)  # the message names the folder already
+            raise InputError(
+                "--out", exc.problem if named else f"{args.out}: {exc.problem}"
+            ) from None
         raise
     if summary.get("plan_fingerprint_verified") is False:
         logger.warning(

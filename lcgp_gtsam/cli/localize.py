@@ -43,6 +43,12 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--out", required=True, help="output folder (estimates.csv, summary.json)")
     p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT even when it holds files this command did not write (its own "
+        "files are replaced, the others left); without it such a folder is refused",
+    )
+    p.add_argument(
         "--init",
         default="previous",
         help="LM start: previous (default: the previous timestep's estimate), starts (the "
@@ -132,6 +138,8 @@ def _dataset(args: argparse.Namespace) -> int:
     from lcgp_gtsam.datasets.catalog import dataset
 
     spec = dataset(args.dataset)
+    if args.force:
+        raise InputError("--force", "not taken with --dataset: give a new or empty --out folder")
     summary = spec.localize(Path(args.out), args.estimator, args.progress)
     _print_summary(f"dataset {spec.name}", args.out, summary)
     return 0
@@ -146,7 +154,7 @@ def _pyfg(args: argparse.Namespace) -> int:
     from lcgp_gtsam.io.localization_dir import KIND, check_output
 
     out = Path(args.out)
-    check_output(out, (KIND,))
+    check_output(out, (KIND,), force=args.force)
     robust = "huber" if args.robust is None else args.robust
     k = None if args.robust_k is None else _finite(args.robust_k, "--robust-k", positive=True)
     if args.estimate_bias == "per_robot":
@@ -158,7 +166,9 @@ def _pyfg(args: argparse.Namespace) -> int:
         start=args.start,
         beacon_bias=args.estimate_bias == "per_anchor",
     )
-    _, summary, _ = localize_pyfg(args.pyfg, out, settings=settings, progress=args.progress)
+    _, summary, _ = localize_pyfg(
+        args.pyfg, out, settings=settings, progress=args.progress, force=args.force
+    )
     records = summary["records"]
     print(
         f"{args.pyfg}: {records['poses']} poses of {len(summary['robots'])} robot(s), "
@@ -197,7 +207,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     from lcgp_gtsam.model.scenario import load_scenario
 
     out = Path(args.out)
-    check_output(out, (KIND,))
+    check_output(out, (KIND,), force=args.force)
     scenario = load_scenario(args.scenario)
     model = _range_model(args, scenario)
     sigma = _finite(args.odometry_sigma, "--odometry-sigma", positive=True)
@@ -256,6 +266,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         scenario_text=scenario_text(args.scenario) or scenario.to_yaml(),
         source="range-log",
         summary=summary,
+        force=args.force,
     )
     s = result.summary
     print(
@@ -291,6 +302,12 @@ def cmd_localize(args: argparse.Namespace) -> int:
 def _simulate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("plan_dir", help="plan directory (scenario.yaml + trajectories.csv)")
     p.add_argument("--out", required=True, help="output folder of the range log")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT even when it holds files this command did not write (its own "
+        "files are replaced, the others left); without it such a folder is refused",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     p.add_argument("--sigma", type=float, default=None, help="range sigma (default: scenario)")
     p.add_argument("--bias", type=float, default=None, help="constant range bias (m)")
@@ -324,15 +341,14 @@ def _simulate_args(p: argparse.ArgumentParser) -> None:
 def cmd_simulate_ranges(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lcgp_gtsam.io.localization_dir import check_output
     from lcgp_gtsam.io.plan_dir import SCENARIO, TRAJECTORIES, load_plan_dir
     from lcgp_gtsam.io.provenance import file_sha256, input_files, provenance
-    from lcgp_gtsam.io.range_log_dir import KIND, write_range_log
+    from lcgp_gtsam.io.range_log_dir import check_range_log_target, write_range_log
     from lcgp_gtsam.model.noise import RangeNoise
     from lcgp_gtsam.montecarlo.range_log_simulation import simulate_odometry_log, simulate_range_log
 
     out = Path(args.out)
-    check_output(out, (KIND,))
+    check_range_log_target(out, force=args.force)
     if args.seed < 0:
         raise InputError("--seed", f"must be a non-negative integer, got {args.seed}")
     scenario, traj, _ = load_plan_dir(args.plan_dir)
@@ -399,6 +415,7 @@ def cmd_simulate_ranges(args: argparse.Namespace) -> int:
         odometry=odometry,
         scenario_text=(plan_dir / SCENARIO).read_text(encoding="utf-8"),
         summary=summary,
+        force=args.force,
     )
     print(
         f"{scenario.name}: {len(ranges)} ranges over {traj.shape[1]} timesteps (seed "

@@ -125,6 +125,13 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
         "--planner", default="lcgp", help="a registered planner (default lcgp; listed below)"
     )
     p.add_argument("--out", required=True, help="plan directory to write")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into --out even when it holds files lcgp plan did not write (they are left; "
+        "the plan's files and the old plan's results are replaced); without it such a folder "
+        "is refused",
+    )
     for name, flag in OPTION_FLAGS.items():
         # no argparse default: a flag left out is the chosen planner's default (plan() fills
         # it in from the spec), and a flag given is checked against that planner's spec
@@ -214,9 +221,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     out = Path(args.out)
     with plan_lock(out, "--out"):  # from before planning: a second writer is refused at once
         try:
-            check_plan_target(out)
+            check_plan_target(out, force=args.force)
         except InputError as exc:
-            raise InputError("--out", f"{out}: {exc.problem}") from None
+            named = exc.problem.startswith(str(out))  # the message names the folder already
+            raise InputError("--out", exc.problem if named else f"{out}: {exc.problem}") from None
         return _plan_into(args, spec, scn, options)
 
 
@@ -234,7 +242,9 @@ def _plan_into(args: argparse.Namespace, spec: Any, scn: Any, options: dict[str,
     stale = stale_results(args.out)
     # a bound option changes the constraints: the folder's scenario.yaml carries the planned ones
     same = result.scenario.constraints == scn.constraints
-    out = write_plan(args.out, result, scenario_text(args.scenario) if same else None)
+    out = write_plan(
+        args.out, result, scenario_text(args.scenario) if same else None, force=args.force
+    )
     if stale:
         print(
             f"note: removed {', '.join(stale)} from {out}/ (results of the plan it replaced)",

@@ -64,38 +64,19 @@ def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
     return scenario, traj, meta
 
 
-#: The manifest of a figures folder: which files ``lcgp plot`` wrote there.
-MANIFEST = "figures.json"
-#: ``kind`` of a figures folder (its manifest).
-FIGURES_KIND = "lcgp-figures"
-
-
-def _manifest_files(out: Path) -> list[str] | None:
-    """The files the manifest of figures folder ``out`` lists; None without a manifest."""
-    import json
-
-    try:
-        data = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError, RecursionError):
-        return None
-    if not isinstance(data, dict) or data.get("kind") != FIGURES_KIND:
-        return None
-    files = data.get("files")
-    return [f for f in files if isinstance(f, str)] if isinstance(files, list) else []
-
-
 def check_figures_target(out: Path, force: bool) -> None:
     """Refuse an output folder holding files ``lcgp plot`` did not write (a user's own
     snapshots.png: any file its manifest does not list), unless ``force``."""
     from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.figures_dir import MANIFEST, manifest_files
     from lcgp_gtsam.io.output_check import check_output_folder
 
     check_output_folder(
         out,
         command="lcgp plot",
         field="--output",
-        own={MANIFEST, *(_manifest_files(out) or [])},
-        written_by_us=lambda d: _manifest_files(d) is not None,
+        own={MANIFEST, *(manifest_files(out) or [])},
+        written_by_us=lambda d: manifest_files(d) is not None,
         force=force,
         kind_of=folders.folder_kind,
     )
@@ -107,26 +88,20 @@ def output_folder(out: Path, force: bool = False) -> Iterator[tuple[Path, list[s
 
     ``out`` is checked first (:func:`check_figures_target`). A new ``out`` is a temporary
     folder renamed to ``out`` on success; an existing one is written into directly, under its
-    lock (every file is itself written atomically). Either way the manifest (:data:`MANIFEST`)
-    lists every file written there. On an exception a temporary folder is removed and ``out``
-    is left as it was.
+    lock (every file is itself written atomically). Either way the manifest
+    (:mod:`lcgp_gtsam.io.figures_dir`) lists every file written there. On an exception a
+    temporary folder is removed and ``out`` is left as it was.
     """
-    from lcgp_gtsam._atomic import FolderLock, atomic_write_text
+    from lcgp_gtsam._atomic import FolderLock
+    from lcgp_gtsam.io.figures_dir import record_written
 
     check_figures_target(out, force)
-
-    def manifest(folder: Path, written: list[str]) -> None:
-        import json
-
-        files = sorted({*(_manifest_files(folder) or []), *written})
-        text = json.dumps({"kind": FIGURES_KIND, "files": files}, indent=2) + "\n"
-        atomic_write_text(folder / MANIFEST, text)
-
     written: list[str] = []
     if out.exists():
         with FolderLock(out, field="--output"):
+            check_figures_target(out, force)  # again, now that no one else writes there
             yield out, written
-            manifest(out, written)
+            record_written(out, written)
         return
     from lcgp_gtsam.report.canvas import temporary_name
 
@@ -135,7 +110,7 @@ def output_folder(out: Path, force: bool = False) -> Iterator[tuple[Path, list[s
     tmp.mkdir()
     try:
         yield tmp, written
-        manifest(tmp, written)
+        record_written(tmp, written)
         try:
             os.rename(tmp, out)
         except OSError:
@@ -255,28 +230,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
         print(f"wrote {out / file}")
+    from lcgp_gtsam.io.figures_dir import forget_figures
+
     if timesteps is None:  # error figures of an earlier evaluation would now be stale
         for file in forget_figures(out, [f"errors.{fmt}", f"robot_errors.{fmt}"]):
             print(f"removed {out / file} (no evaluation of this plan to draw it from)")
     return 0
-
-
-def forget_figures(out: Path, names: list[str]) -> list[str]:
-    """Remove the figures ``names`` that the manifest of ``out`` lists (files lcgp plot wrote
-    there) and drop them from the manifest; returns those removed."""
-    import json
-
-    from lcgp_gtsam._atomic import atomic_write_text
-
-    listed = _manifest_files(out) or []
-    gone = [n for n in names if n in listed and (out / n).is_file()]
-    for n in gone:
-        (out / n).unlink()
-    if gone:
-        files = [f for f in listed if f not in gone]
-        text = json.dumps({"kind": FIGURES_KIND, "files": files}, indent=2) + "\n"
-        atomic_write_text(out / MANIFEST, text)
-    return gone
 
 
 def _of_this_plan(

@@ -26,6 +26,12 @@ def _study_args(p: argparse.ArgumentParser) -> None:
         help="read back the points already finished in --out (same fingerprint) instead of "
         "computing them again",
     )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into --out even when it holds files lcgp study did not write (they are "
+        "left, or replaced where the names match); without it such a folder is refused",
+    )
 
 
 @command("study", "run a study grid: plan, check and evaluate every grid point", _study_args)
@@ -45,6 +51,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             dask=args.dask,
             resume=args.resume,
             progress=args.progress,
+            force=args.force,
             command=["lcgp", *sys.argv[1:]] if sys.argv else None,
         )
     except InputError as exc:

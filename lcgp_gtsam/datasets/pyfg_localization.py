@@ -207,9 +207,12 @@ def localize_pyfg(
     settings: PoseRangeSettings | None = None,
     name: str | None = None,
     progress: bool = False,
+    force: bool = False,
 ) -> tuple[pd.DataFrame, dict[str, Any], PoseRangeEstimate]:
     """Localize a ``.pyfg`` file or a log; write ``out_dir`` (when given) as the folder of
-    ``lcgp localize``. Returns (estimates frame, summary, estimate)."""
+    ``lcgp localize`` (``force``: into a folder holding other files too, see
+    :func:`~lcgp_gtsam.io.localization_dir.write_localization`). Returns (estimates frame,
+    summary, estimate)."""
     from tqdm.auto import tqdm
 
     from lcgp_gtsam.io.localization_dir import write_localization
@@ -248,5 +251,6 @@ def localize_pyfg(
             scenario_text=scenario.to_yaml(),
             source="dataset",
             summary=summary,
+            force=force,
         )
     return frame, summary, est

@@ -169,21 +169,27 @@ class ExecutionStore:
         atomic_write_bytes(self.dir / f"runs-{min(runs):06d}-{max(runs):06d}.npz", buf.getvalue())
 
 
-def _check_out(out: Path) -> None:
-    """Refuse an output folder that holds something other than an execution."""
-    if out.exists() and not out.is_dir():
-        raise InputError("--out", f"{out} exists and is not a folder")
-    if not out.is_dir():
-        return
-    names = {p.name for p in out.iterdir()} - {".lcgp.lock"}
-    if not names or CHUNK_DIR in names:
-        return
-    if SUMMARY in names and _summary_kind(out / SUMMARY) == KIND:
-        return
-    raise InputError(
-        "--out",
-        f"{out} holds something other than an execution (no {SUMMARY} of kind "
-        f"{KIND!r}); give a new or empty folder, so that nothing unrelated is overwritten",
+def _written_by_execute(out: Path) -> bool:
+    """Whether a folder's files are an execution's: summary.json names the kind, or the
+    chunks of a run that has not finished are there."""
+    return _summary_kind(out / SUMMARY) == KIND or (out / CHUNK_DIR / MANIFEST).is_file()
+
+
+def check_execution_target(out: Path, *, force: bool = False) -> None:
+    """Refuse an output folder that holds anything an execution did not write (a folder of
+    another kind, a user's file), unless ``force``."""
+    from lcgp_gtsam.io.folders import folder_kind
+    from lcgp_gtsam.io.output_check import check_output_folder, results_inside
+
+    check_output_folder(
+        out,
+        command="lcgp execute",
+        field="--out",
+        own={*TABLES, SCENARIO, SUMMARY, CHUNK_DIR, *results_inside(out)},
+        written_by_us=_written_by_execute,
+        force=force,
+        kind_of=folder_kind,
+        own_kind="execution",
     )
 
 
@@ -223,15 +229,18 @@ def execute_into(
     trajectories: Any,
     *,
     resume: bool = False,
+    force: bool = False,
     **options: Any,
 ) -> ExecutionResult:
     """:func:`~lcgp_gtsam.execution.execute` with its chunk files and tables in ``out_dir``
-    (locked while it runs; ``resume`` keeps the runs of an interrupted identical execution)."""
+    (locked while it runs; ``resume`` keeps the runs of an interrupted identical execution).
+    A folder holding anything an execution did not write is refused unless ``force``."""
     from lcgp_gtsam.execution import execute
 
     out = Path(out_dir)
-    _check_out(out)
+    check_execution_target(out, force=force)
     with FolderLock(out, field="--out"):
+        check_execution_target(out, force=force)  # again, now that no one else writes there
         store = ExecutionStore(out, resume)
         result = execute(scenario, trajectories, store=store, **options)
         write_execution(out, result, scenario)

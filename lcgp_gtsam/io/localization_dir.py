@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -27,9 +27,9 @@ from typing import Any, Literal
 import numpy as np
 import pandas as pd
 
-from lcgp_gtsam._atomic import replace_dir
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.output_check import check_output_folder, results_inside, write_folder
 from lcgp_gtsam.io.plan_dir import SCENARIO
 from lcgp_gtsam.io.provenance import folder_header
 from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
@@ -44,6 +44,8 @@ ESTIMATES = "estimates.csv"
 SUMMARY = "summary.json"
 #: A dataset localization's overview figure.
 TRAJECTORY_FIGURE = "trajectory.png"
+#: Everything a localization folder holds (besides result folders inside it: figures).
+OWN_ENTRIES = (ESTIMATES, SUMMARY, SCENARIO, TRAJECTORY_FIGURE)
 Source = Literal["range-log", "dataset"]
 SOURCES: tuple[Source, ...] = ("range-log", "dataset")
 
@@ -66,20 +68,31 @@ def _summary_kind(directory: Path) -> Any:
     return None
 
 
-def check_output(out: Path, kinds: tuple[str, ...], flag: str = "--out") -> None:
-    """Refuse an output folder that exists, is not empty and is not a folder of ``kinds``."""
-    if not out.exists():
-        return
-    if not out.is_dir():
-        raise InputError(flag, f"{out} exists and is not a folder")
-    if not any(out.iterdir()):
-        return
-    if _summary_kind(out) not in kinds:
-        raise InputError(
-            flag,
-            f"{out} exists and was not written by this command (no {SUMMARY} of kind "
-            f"{kinds[0]!r}); give a new or empty folder, so that nothing unrelated is replaced",
-        )
+def check_output(
+    out: Path,
+    kinds: tuple[str, ...],
+    flag: str = "--out",
+    *,
+    force: bool = False,
+    own: Collection[str] = OWN_ENTRIES,
+    command: str = "lcgp localize",
+) -> None:
+    """Refuse an output folder that holds anything ``command`` did not write: an entry not in
+    ``own`` (nor a result folder of lcgp inside it: figures), or a folder whose summary.json
+    is not of ``kinds``; unless ``force`` (:func:`lcgp_gtsam.io.output_check.
+    check_output_folder`)."""
+    from lcgp_gtsam.io.folders import KINDS, folder_kind
+
+    check_output_folder(
+        out,
+        command=command,
+        field=flag,
+        own={*own, *results_inside(out)},
+        written_by_us=lambda d: _summary_kind(d) in kinds,
+        force=force,
+        kind_of=folder_kind,
+        own_kind=KINDS.get(kinds[0]),
+    )
 
 
 def is_localization_dir(directory: str | Path) -> bool:
@@ -98,16 +111,18 @@ def write_localization(
     source: Source,
     summary: dict[str, Any],
     extra: Callable[[Path], None] | None = None,
+    force: bool = False,
 ) -> Path:
     """Write a localization folder atomically; returns it.
 
     ``summary`` (the numbers of the run and its provenance) follows the folder's ``kind``,
     ``schema_version`` and ``source`` in summary.json; ``extra`` writes further files into
     the temporary folder (a dataset's figure). An existing folder is replaced only if it is
-    empty or a localization folder.
+    empty or a localization folder holding nothing else (:func:`check_output`), unless
+    ``force``: then the new files replace those of their names and the rest is left.
     """
     target = Path(out)
-    check_output(target, (KIND,))
+    check_output(target, (KIND,), force=force)
     body = {**folder_header(KIND, SCHEMA_VERSION), "source": source, **summary}
     text = json.dumps(json_ready(body), indent=2, allow_nan=False) + "\n"
     csv = estimates.to_csv(index=False, lineterminator="\n")
@@ -119,7 +134,9 @@ def write_localization(
         if extra is not None:
             extra(tmp)
 
-    return replace_dir(target, build)
+    return write_folder(
+        target, build, check=lambda d: check_output(d, (KIND,), force=force), force=force
+    )
 
 
 @dataclass(frozen=True)

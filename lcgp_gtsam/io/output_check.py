@@ -5,20 +5,34 @@ that command writes, *and* shows that the command wrote it (the folder's own sum
 its kind, or a manifest): a user's ``summary.json``, ``errors.csv`` or ``snapshots.png`` of the
 same name, a folder of another kind, or any other file is refused in one line naming the
 first such entry and the override (``--force``), so that nothing is overwritten unseen.
+
+:func:`write_folder` writes a folder that a command replaces as a whole (a localization, a
+range log, an export, a plan) under the lock beside it (:meth:`FolderLock.beside`, the lock
+``lcgp plan`` holds while it plans), checking the folder again under that lock; with
+``force`` the new files are moved into the existing folder one by one and what else it holds
+is left as it is.
 """
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import tempfile
 from collections.abc import Callable, Collection
 from pathlib import Path
 
-from lcgp_gtsam._atomic import LOCK_NAME
+from lcgp_gtsam._atomic import LOCK_NAME, FolderLock, current_umask, replace_dir
 from lcgp_gtsam.errors import InputError
+
+#: Temporary names of the atomic writes: ``.NAME.xxx.tmp`` (a file), ``.NAME.new-xxx`` and
+#: ``.NAME.old-xxx`` (a folder being replaced), ``.NAME.lcgp.lock`` (the lock beside one).
+_IN_PASSING = re.compile(r"^\..+(\.tmp|\.(new|old)-[^/]*|\.lcgp\.lock)$")
 
 
 def _ours_in_passing(name: str) -> bool:
-    """The lock file and the hidden temporary files of an atomic write (``.NAME.xxx``)."""
-    return name == LOCK_NAME or (name.startswith(".") and len(name) > 1)
+    """The lock file and the temporary files and folders of an atomic write."""
+    return name == LOCK_NAME or _IN_PASSING.match(name) is not None
 
 
 def check_output_folder(
@@ -62,3 +76,53 @@ def check_output_folder(
             field,
             f"{d} holds {shown}, which {command} did not write (or not recorded so); {override}",
         )
+
+
+def write_folder(
+    target: str | Path,
+    build: Callable[[Path], None],
+    *,
+    check: Callable[[Path], None],
+    force: bool = False,
+    field: str | None = None,
+) -> Path:
+    """Write folder ``target`` as ``build(tmp)`` fills a temporary folder; returns ``target``.
+
+    Under the lock beside ``target`` (a second writer is refused), ``check(target)`` runs
+    first (it raises ``InputError`` for a folder that may not be written). The folder is then
+    replaced as a whole (:func:`lcgp_gtsam._atomic.replace_dir`), or with ``force`` and an
+    existing folder, each entry ``build`` wrote replaces the entry of its name there and what
+    else the folder holds is left."""
+    out = Path(target)
+    with FolderLock.beside(out, field):
+        check(out)
+        if not (force and out.is_dir() and any(out.iterdir())):
+            return replace_dir(out, build)
+        tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.new-"))
+        try:
+            os.chmod(tmp, 0o777 & ~current_umask())
+            build(tmp)
+            for entry in sorted(tmp.iterdir()):
+                dest = out / entry.name
+                if dest.is_dir() and not dest.is_symlink():
+                    shutil.rmtree(dest)
+                os.replace(entry, dest)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return out
+
+
+def results_inside(folder: str | Path) -> set[str]:
+    """The sub-folders of ``folder`` that are result folders of lcgp (a kind recorded in
+    their summary, or a figures folder's manifest): results of the folder's own data."""
+    from lcgp_gtsam.io.figures_dir import manifest_files
+    from lcgp_gtsam.io.folders import folder_kind
+
+    d = Path(folder)
+    if not d.is_dir():
+        return set()
+    return {
+        p.name
+        for p in d.iterdir()
+        if p.is_dir() and (folder_kind(p) is not None or manifest_files(p) is not None)
+    }

@@ -17,15 +17,17 @@ Readers validate what they read and raise ``InputError`` naming the file and the
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
-from lcgp_gtsam._atomic import FolderLock, replace_dir
+from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
+from lcgp_gtsam.io.output_check import check_output_folder, results_inside, write_folder
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
 from lcgp_gtsam.model.fingerprint import fingerprint_of_text, plan_fingerprint, trajectories_table
 from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
@@ -172,37 +174,36 @@ def plan_identities(directory: str | Path, scenario: Scenario, meta: dict[str, A
 
 
 def stale_results(directory: str | Path) -> list[str]:
-    """Entries of an existing plan directory that are not the plan itself (``evaluation/``,
-    figures, ...): results of the plan there, which :func:`write_plan` removes with it."""
-    d = Path(directory)
-    if not d.is_dir():
-        return []
-    own = {SCENARIO, TRAJECTORIES, PLAN}
-    return sorted(p.name + ("/" if p.is_dir() else "") for p in d.iterdir() if p.name not in own)
+    """The result folders of lcgp inside an existing plan directory (``evaluation/``,
+    ``figures/``, ...): results of the plan there, which :func:`write_plan` removes with it."""
+    return sorted(f"{name}/" for name in results_inside(directory))
 
 
-def _replaceable(d: Path) -> bool:
-    if not d.exists():
-        return True
-    if not d.is_dir():
-        return False
-    names = {p.name for p in d.iterdir()}
-    return not names or bool(names & {PLAN, TRAJECTORIES}) or names <= {SCENARIO}
+def _written_by_plan(d: Path) -> bool:
+    """A plan folder (trajectories.csv; plan.json names the kind), or a folder holding only
+    the scenario to plan."""
+    names = {p.name for p in d.iterdir()} - {SCENARIO}
+    return not names - set(results_inside(d)) or (d / TRAJECTORIES).is_file()
 
 
-def write_plan(directory: str | Path, result: Any, scenario_text: str | None = None) -> Path:
+def write_plan(
+    directory: str | Path, result: Any, scenario_text: str | None = None, *, force: bool = False
+) -> Path:
     """Write a ``PlanResult`` as a plan directory; returns the directory.
 
     The folder is written atomically (:func:`lcgp_gtsam._atomic.replace_dir`): it holds the
     complete new plan or, after a failure or an interrupt, the complete old one. Replacing a
     plan directory removes what else it held (:func:`stale_results`: evaluations of the old
-    plan); a folder that is not empty and holds no plan is refused, so that nothing unrelated
-    is deleted. plan.json (:func:`plan_json`) carries the plan's ``fingerprint``
+    plan); a folder holding anything else (a user's file, a folder of another kind) is refused
+    (:func:`check_plan_target`) unless ``force``: then the plan's three files replace those of
+    their names, the results of the old plan are removed and the rest is left. plan.json
+    (:func:`plan_json`) carries the plan's ``fingerprint``
     (:func:`lcgp_gtsam.model.fingerprint.plan_fingerprint`).
     """
     out = Path(directory)
     with plan_lock(out):
-        check_plan_target(out)
+        check_plan_target(out, force=force)
+        stale = results_inside(out)
         meta = plan_json(result)
         csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(
             index=False
@@ -216,7 +217,10 @@ def write_plan(directory: str | Path, result: Any, scenario_text: str | None = N
             (tmp / TRAJECTORIES).write_bytes(csv.encode("utf-8"))
             (tmp / PLAN).write_text(json.dumps(meta, indent=2) + "\n")
 
-        return replace_dir(out, build)
+        write_folder(out, build, check=lambda d: check_plan_target(d, force=force), force=force)
+        for name in stale:  # the old plan's results (after replace_dir: none left)
+            shutil.rmtree(out / name, ignore_errors=True)
+        return out
 
 
 def plan_lock(directory: str | Path, field: str | None = None) -> FolderLock:
@@ -226,14 +230,10 @@ def plan_lock(directory: str | Path, field: str | None = None) -> FolderLock:
     return FolderLock.beside(directory, field or str(directory))
 
 
-def check_plan_target(out: Path) -> None:
-    """Refuse a folder that holds no plan, or whose results another process is writing."""
-    if not _replaceable(out):
-        raise InputError(
-            str(out),
-            "exists and holds no plan (no plan.json or trajectories.csv); give a new or "
-            "empty folder, so that nothing unrelated in it is replaced",
-        )
+def check_plan_target(out: Path, *, force: bool = False) -> None:
+    """Refuse a folder that holds anything but a plan and the results of that plan (a user's
+    file, a folder of another kind) unless ``force``, or whose results another process is
+    writing."""
     if out.is_dir():
         for sub in (out, *(p for p in out.iterdir() if p.is_dir())):
             holder = FolderLock(sub).holder()
@@ -243,6 +243,18 @@ def check_plan_target(out: Path) -> None:
                     f"{sub} is being written by another process (pid {holder[0]} on "
                     f"{holder[1]}); wait for it to finish before planning into {out}",
                 )
+    from lcgp_gtsam.io.folders import folder_kind
+
+    check_output_folder(
+        out,
+        command="lcgp plan",
+        field=str(out),
+        own={SCENARIO, TRAJECTORIES, PLAN, *results_inside(out)},
+        written_by_us=_written_by_plan,
+        force=force,
+        kind_of=folder_kind,
+        own_kind="plan",
+    )
 
 
 def load_plan_dir(directory: str | Path) -> tuple[Scenario, np.ndarray, dict[str, Any]]:

@@ -19,9 +19,9 @@ from typing import Any
 
 import pandas as pd
 
-from lcgp_gtsam._atomic import replace_dir
 from lcgp_gtsam.io.localization_dir import SUMMARY, check_output, read_summary
 from lcgp_gtsam.io.log_csv import read_log_csv
+from lcgp_gtsam.io.output_check import write_folder
 from lcgp_gtsam.io.plan_dir import SCENARIO
 from lcgp_gtsam.io.provenance import folder_header
 from lcgp_gtsam.model.scenario import Scenario, load_scenario
@@ -35,6 +35,13 @@ RANGES = "ranges.csv"
 ANCHORS = "anchors.csv"
 TRUTH = "truth.csv"
 ODOMETRY = "odometry.csv"
+#: Everything a range-log folder holds (besides result folders inside it).
+OWN_ENTRIES = (RANGES, ANCHORS, TRUTH, ODOMETRY, SCENARIO, SUMMARY)
+
+
+def check_range_log_target(out: Path, *, force: bool = False, flag: str = "--out") -> None:
+    """Refuse an output folder holding anything ``lcgp simulate-ranges`` did not write."""
+    check_output(out, (KIND,), flag, force=force, own=OWN_ENTRIES, command="lcgp simulate-ranges")
 
 
 def write_range_log(
@@ -46,10 +53,12 @@ def write_range_log(
     odometry: pd.DataFrame | None,
     scenario_text: str,
     summary: dict[str, Any],
+    force: bool = False,
 ) -> Path:
-    """Write a range-log folder atomically (an existing one is replaced, nothing else)."""
+    """Write a range-log folder atomically (an existing one is replaced, nothing else; with
+    ``force`` into any folder, the files of other names left as they are)."""
     target = Path(out)
-    check_output(target, (KIND,))
+    check_range_log_target(target, force=force)
     text = json.dumps(json_ready({**folder_header(KIND, SCHEMA_VERSION), **summary}), indent=2)
 
     def build(tmp: Path) -> None:
@@ -61,7 +70,9 @@ def write_range_log(
         (tmp / SCENARIO).write_text(scenario_text, encoding="utf-8")
         (tmp / SUMMARY).write_text(text + "\n", encoding="utf-8")
 
-    return replace_dir(target, build)
+    return write_folder(
+        target, build, check=lambda d: check_range_log_target(d, force=force), force=force
+    )
 
 
 @dataclass(frozen=True)

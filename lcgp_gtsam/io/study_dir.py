@@ -40,18 +40,33 @@ PLANS = "plans"
 OWN_ENTRIES = {STUDY_CSV, SUMMARY_JSON, GRID_YAML, POINTS, PLANS, LOCK_NAME}
 
 
-def check_study_folder(out: Path) -> None:
-    """Refuse a folder that holds something else than a study (nothing unrelated is lost)."""
-    if out.exists() and not out.is_dir():
-        raise InputError("out", f"{out} exists and is not a folder")
-    if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if p.name not in OWN_ENTRIES)
-        if foreign:
-            raise InputError(
-                "out",
-                f"{out} holds {foreign[0]!r}, which is not part of a study; give a new or "
-                "empty folder, or a study folder",
-            )
+def _written_by_study(out: Path) -> bool:
+    """Whether a folder's files are a study's: its summary.json names the kind, or it holds
+    the points of a study that has not finished (``points/``, no summary yet)."""
+    try:
+        data = json.loads((out / SUMMARY_JSON).read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return (out / POINTS).is_dir() and not (out / SUMMARY_JSON).exists()
+    return isinstance(data, dict) and data.get("kind") == KIND
+
+
+def check_study_folder(out: Path, *, force: bool = False) -> None:
+    """Refuse a folder that holds something else than a study (a folder of another kind, a
+    user's file, a summary.json not of a study), unless ``force``, so that nothing unrelated
+    is lost."""
+    from lcgp_gtsam.io.folders import folder_kind
+    from lcgp_gtsam.io.output_check import check_output_folder
+
+    check_output_folder(
+        out,
+        command="lcgp study",
+        field="out",
+        own=OWN_ENTRIES,
+        written_by_us=_written_by_study,
+        force=force,
+        kind_of=folder_kind,
+        own_kind="study",
+    )
 
 
 def write_study(

@@ -335,19 +335,35 @@ def tum_text(rows: pd.DataFrame) -> str:
     return f"{TUM_HEADER}\n{body}"
 
 
-def _replaceable(out: Path) -> bool:
-    """A folder that may be replaced by an export: missing, empty, or an earlier export."""
-    if not out.exists():
-        return True
-    if not out.is_dir():
-        return False
-    if not any(out.iterdir()):
-        return True
+def _exported_files(out: Path) -> list[str] | None:
+    """The files an earlier export's summary.json lists; None when ``out`` holds no export."""
     try:
         data = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
-        return False
-    return isinstance(data, dict) and data.get("kind") == EXPORT_KIND
+        return None
+    if not isinstance(data, dict) or data.get("kind") != EXPORT_KIND:
+        return None
+    files = data.get("files")
+    listed = files.values() if isinstance(files, dict) else []
+    return [f for f in listed if isinstance(f, str)]
+
+
+def check_export_target(out: Path, *, force: bool = False, field: str | None = None) -> None:
+    """Refuse an output folder holding anything an export did not write (a folder of another
+    kind, a file its summary.json does not list), unless ``force``."""
+    from lcgp_gtsam.io.folders import folder_kind
+    from lcgp_gtsam.io.output_check import check_output_folder
+
+    check_output_folder(
+        out,
+        command="lcgp export",
+        field=field or str(out),
+        own={SUMMARY, *(_exported_files(out) or [])},
+        written_by_us=lambda d: _exported_files(d) is not None,
+        force=force,
+        kind_of=folder_kind,
+        own_kind="export",
+    )
 
 
 def export_positions(
@@ -356,13 +372,15 @@ def export_positions(
     fmt: str,
     *,
     dt: float | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Export a plan folder or a localize result folder to ``out``; returns its summary.json.
 
     ``fmt`` is ``"tum"`` (one ``<robot>.tum`` per robot that has a position) or ``"csv"``
     (``positions.csv``). ``dt`` (seconds per timestep) overrides the source's times. ``out``
     is written atomically; an existing ``out`` is replaced only if it is empty or an earlier
-    export, and it may not be the source folder or hold it.
+    export holding nothing else (``force``: any folder, the new files replacing those of their
+    names), and it may not be the source folder or hold it.
     """
     if fmt not in EXPORT_FORMATS:
         choices = " or ".join(EXPORT_FORMATS)
@@ -372,13 +390,8 @@ def export_positions(
     source_dir, target_abs = src.directory.resolve(), target.resolve()
     if target_abs == source_dir or target_abs in source_dir.parents:
         raise InputError(str(target), f"is or holds the source folder {src.directory}")
-    if not _replaceable(target):
-        raise InputError(
-            str(target),
-            "exists and is not an earlier export (no summary.json of lcgp export); give a new "
-            "or empty folder, so that nothing unrelated in it is replaced",
-        )
-    from lcgp_gtsam._atomic import replace_dir
+    check_export_target(target, force=force)
+    from lcgp_gtsam.io.output_check import write_folder
 
     frame = src.frame
     files: dict[str, str] = {}
@@ -427,5 +440,5 @@ def export_positions(
             (tmp / name).write_text(text, encoding="utf-8")
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
 
-    replace_dir(target, build)
+    write_folder(target, build, check=lambda d: check_export_target(d, force=force), force=force)
     return summary

@@ -66,6 +66,7 @@ def run_study(
     resume: bool = False,
     progress: bool = False,
     command: Sequence[str] | None = None,
+    force: bool = False,
 ) -> StudyResult:
     """Run every point of ``grid`` and write the study folder ``out_dir`` (see the module doc).
 
@@ -75,7 +76,9 @@ def run_study(
     ``points/`` carries the same fingerprint are read back, not computed; results of points no
     longer in the grid (another grid, other settings) are removed, never mixed in. Without
     ``resume`` every point is computed again. ``progress``: a bar over grid points on stderr.
-    ``command``: the command line recorded in summary.json. Bad arguments raise InputError.
+    ``command``: the command line recorded in summary.json. A folder holding anything a study
+    did not write is refused unless ``force`` (the study's files are then written beside the
+    others). Bad arguments raise InputError.
     """
     from lcgp_gtsam.montecarlo.executors import dask_client
 
@@ -85,9 +88,10 @@ def run_study(
         raise InputError("workers", f"must be an integer >= 1, got {workers!r}")
     began = time.perf_counter()
     out = Path(out_dir)
-    check_study_folder(out)
+    check_study_folder(out, force=force)
     with contextlib.ExitStack() as stack:
         stack.enter_context(FolderLock(out, field="out"))
+        check_study_folder(out, force=force)  # again, now that no one else writes there
         points_dir = out / POINTS
         if not resume:
             for sub in (POINTS, PLANS):
