@@ -240,6 +240,10 @@ def test_replanning_every_k_and_a_failing_replan_keeps_the_plan():
         ({"estimator": "kalman"}, "estimator"),
         ({"replan_on_deviation": float("inf")}, "replan_on_deviation"),
         ({"replan_every": 0}, "replan_every"),
+        ({"controller": "pid"}, "controller"),
+        ({"controller": "tracking", "gain": 0.0}, "gain"),
+        ({"controller": "tracking", "gain": 1.2}, "gain"),
+        ({"controller": "waypoint", "gain": 0.5}, "gain"),
     ],
 )
 def test_bad_arguments_are_input_errors(kwargs, field):
@@ -266,6 +270,10 @@ def _plan_dir(path: Path) -> Path:
         ["--odometry-sigma", "inf"],
         ["--replan-every", "0"],
         ["--estimator", "kalman"],
+        ["--controller", "pid"],
+        ["--controller", "tracking", "--gain", "1.5"],
+        ["--controller", "tracking", "--gain", "x"],
+        ["--gain", "0.5"],
     ],
 )
 def test_cli_bad_values_get_one_error_line(tmp_path, capsys, extra):

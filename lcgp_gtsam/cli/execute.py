@@ -1,7 +1,8 @@
 """``lcgp execute``: closed-loop runs of a plan, the team following it from its own estimates.
 
     lcgp execute PLAN_DIR --runs N --out DIR [--seed S] [--estimator snapshot|isam2]
-                 [--odometry-sigma S] [--motion-noise S] [--workers N] [--dask ADDR]
+                 [--odometry-sigma S] [--motion-noise S] [--controller waypoint|tracking]
+                 [--gain G] [--workers N] [--dask ADDR]
                  [--resume] [--replan-every K] [--replan-on-deviation D]
 
 Numbers are parsed here, so a bad value is one ``error: ...`` line with exit code 2. Ctrl-C
@@ -32,6 +33,7 @@ _OPTIONS = {
     "replan_every": "--replan-every",
     "replan_on_deviation": "--replan-on-deviation",
     "controller": "--controller",
+    "gain": "--gain",
 }
 
 
@@ -62,8 +64,16 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controller",
         default="waypoint",
-        help="waypoint (default: move from the estimate to the next waypoint, at most the "
-        "roadmap's max_edge per step)",
+        metavar="waypoint|tracking",
+        help="waypoint (default: move from the estimate to the next waypoint) or tracking "
+        "(the planned step plus --gain times the estimated deviation from the plan); at most "
+        "the roadmap's max_edge per step",
+    )
+    p.add_argument(
+        "--gain",
+        metavar="G",
+        help="gain in (0, 1] of --controller tracking (default: the best gain for the plan's "
+        "median CRLB sigma with snapshot, 1 with isam2)",
     )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
@@ -144,6 +154,8 @@ def cmd_execute(args: argparse.Namespace) -> int:
         "controller": args.controller,
         "dask": args.dask,
     }
+    if args.gain is not None:
+        options["gain"] = _float(args.gain, "--gain", positive=True)
     if args.replan_every is not None:
         options["replan_every"] = _int(args.replan_every, "--replan-every", 1)
     if args.replan_on_deviation is not None:
@@ -192,9 +204,12 @@ def cmd_execute(args: argparse.Namespace) -> int:
         return f"{v['mean']:.4g}{unit}"
 
     cfg = s["settings"]
+    control = cfg["controller"]
+    if cfg.get("gain") is not None:
+        control += f" (gain {cfg['gain']:.3g})"
     print(
         f"scenario    {s['scenario']}: {s['runs']} runs, seed {cfg['seed']}, estimator "
-        f"{cfg['estimator']}, motion noise {cfg['motion_noise']:g} m"
+        f"{cfg['estimator']}, controller {control}, motion noise {cfg['motion_noise']:g} m"
     )
     print(f"safe runs   {ci('safe')}")
     print(f"collisions  {ci('collisions')} per run")

@@ -17,9 +17,13 @@ Every timestep t of a run, in this order:
    prediction. ``isam2``: :class:`~lcgp_gtsam.execution.online_isam2.OnlineISAM2`, the
    ranges fused with simulated odometry. Anchors know their positions.
 3. **Replan** (when asked): see :mod:`lcgp_gtsam.execution.replanning`.
-4. **Move** (not after the last timestep): each non-anchor commands the displacement from its
-   estimate to its next waypoint, clipped to the roadmap's ``max_edge`` (``controller
-   "waypoint"``), and moves by it plus Gaussian motion noise, one
+4. **Move** (not after the last timestep): each non-anchor commands a displacement, clipped to
+   the roadmap's ``max_edge``: ``controller "waypoint"`` the displacement from its estimate to
+   its next waypoint, ``p_{t+1} - x^_t``; ``controller "tracking"`` the planned displacement
+   plus a correction toward the plan proportional to the estimated deviation,
+   ``(p_{t+1} - p_t) + g (p_t - x^_t)`` with gain ``g`` (:mod:`lcgp_gtsam.model.tracking`;
+   ``g = 1`` is the waypoint controller). A robot whose plan has ended stays at its goal by
+   the same rule (``p_{t+1} = p_t`` = goal). It moves by the command plus Gaussian motion noise, one
    ``rng.standard_normal((m, d)) * motion_noise`` draw; with ``isam2`` the odometry of the move
    follows, one ``rng.standard_normal((m, d)) * odometry_sigma`` draw. The prediction of the
    next timestep is the estimate plus the command. Anchors move exactly along their plan.
@@ -50,7 +54,7 @@ from lcgp_gtsam.montecarlo.batched import solve_range_batch
 from lcgp_gtsam.montecarlo.line_of_sight import blocked_pairs
 
 ESTIMATORS: tuple[str, ...] = ("snapshot", "isam2")
-CONTROLLERS: tuple[str, ...] = ("waypoint",)
+CONTROLLERS: tuple[str, ...] = ("waypoint", "tracking")
 
 
 @dataclass(frozen=True)
@@ -61,7 +65,8 @@ class ExecutionSetup:
     is not the one matched to the noise (else None); ``batched``: solve snapshots with the
     compiled solver (the model is plain least squares); ``obstacles``: the footprints NLOS
     ranges cross (None when the noise has no NLOS effect); ``max_step`` the controller's
-    largest command (the roadmap's ``max_edge``).
+    largest command (the roadmap's ``max_edge``); ``gain`` the tracking controller's gain
+    (1 for the waypoint controller).
     """
 
     scenario: Scenario
@@ -75,6 +80,7 @@ class ExecutionSetup:
     obstacles: Any
     max_step: float
     replanning: ReplanPolicy | None = None
+    gain: float = 1.0
 
 
 @dataclass
@@ -203,7 +209,11 @@ class _Run:
             self.done = True
             return
         target = self.plan[self.t + 1]
-        command = target[self.na] - belief[self.na]
+        if setup.controller == "tracking":
+            here = self.plan[self.t, self.na]
+            command = (target[self.na] - here) + setup.gain * (here - belief[self.na])
+        else:
+            command = target[self.na] - belief[self.na]
         norm = np.sqrt(np.sum(command * command, axis=1))
         scale = np.where(norm > setup.max_step, setup.max_step / np.maximum(norm, 1e-300), 1.0)
         command = command * scale[:, None]

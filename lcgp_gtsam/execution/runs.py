@@ -36,6 +36,7 @@ from lcgp_gtsam.execution.closed_loop import (
 )
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
+from lcgp_gtsam.execution.tracking_gain import default_gain
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
 from lcgp_gtsam.montecarlo import metrics
@@ -51,7 +52,7 @@ from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
 
 #: Bumped whenever a change alters the numbers, so stale chunk files are never resumed.
-RESULTS_FORMAT = 1
+RESULTS_FORMAT = 2
 #: The per-run figures of runs.csv summarised as mean and 95% CI in summary.json.
 SUMMARY_FIGURES: tuple[str, ...] = (
     "lc_violating_fraction",
@@ -71,6 +72,8 @@ SUMMARY_FIGURES: tuple[str, ...] = (
     "replans",
     "replans_failed",
 )
+#: The figures that are fractions in [0, 1]: their CI is the Wilson score interval.
+FRACTION_FIGURES: frozenset[str] = frozenset({"safe", "lc_violating_fraction", "availability"})
 REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason"]
 #: Runs per chunk at most: the compiled solver's lockstep wants many, resuming wants few.
 MAX_CHUNK_RUNS = {True: 50, False: 10}
@@ -137,6 +140,13 @@ def _check_number(value: Any, name: str, *, positive: bool) -> float:
     return v
 
 
+def _check_gain(value: Any) -> float:
+    g = _check_number(value, "gain", positive=True)
+    if g > 1.0:
+        raise InputError("gain", f"must be in (0, 1], got {value!r}")
+    return g
+
+
 def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise InputError(name, f"unknown {name} {value!r} (use {' or '.join(choices)})")
@@ -196,6 +206,7 @@ def execute(
     odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
     motion_noise: float = 0.05,
     controller: str = "waypoint",
+    gain: float | None = None,
     workers: int = 1,
     dask: Any = None,
     progress: bool = False,
@@ -217,7 +228,11 @@ def execute(
     (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step).
     ``motion_noise``: Gaussian std (m) per axis per step of every non-anchor's motion;
     ``controller``: "waypoint" (command the displacement from the estimate to the next
-    waypoint, at most the roadmap's ``max_edge``). ``workers`` > 1: local processes; ``dask``:
+    waypoint) or "tracking" (the planned displacement plus ``gain`` times the estimated
+    deviation from the plan, :mod:`lcgp_gtsam.model.tracking`), at most the roadmap's
+    ``max_edge``; ``gain`` in (0, 1], by default the best gain of the plan's typical CRLB sigma
+    for the snapshot estimator and 1 for isam2 (:mod:`lcgp_gtsam.execution.tracking_gain`);
+    the gain used is in ``summary["settings"]``. ``workers`` > 1: local processes; ``dask``:
     a scheduler address or a ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
 
     Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
@@ -242,6 +257,10 @@ def execute(
     motion_noise = _check_number(motion_noise, "motion_noise", positive=False)
     if chunk_runs is not None:
         chunk_runs = _check_int(chunk_runs, "chunk_runs", 1)
+    if gain is not None:
+        gain = _check_gain(gain)
+        if controller != "tracking":
+            raise InputError("gain", "is the tracking controller's (use controller 'tracking')")
     if scenario.anchors.all():
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to execute")
     range_model, plain = _estimator_model(scenario)
@@ -268,6 +287,12 @@ def execute(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
         )
 
+    gain_sigma: float | None = None
+    if controller == "waypoint":
+        gain = 1.0
+    elif gain is None:
+        gain, gain_sigma = default_gain(scenario, traj, estimator, motion_noise)
+
     began = time.perf_counter()
     batched = plain and estimator == "snapshot"
     setup = ExecutionSetup(
@@ -282,6 +307,7 @@ def execute(
         obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
         max_step=float(scenario.roadmap.max_edge),
         replanning=policy,
+        gain=float(gain),
     )
     settings: dict[str, Any] = {
         "scenario": scenario.name,
@@ -291,6 +317,8 @@ def execute(
         "odometry_sigma": odometry_sigma if estimator == "isam2" else None,
         "motion_noise": motion_noise,
         "controller": controller,
+        "gain": setup.gain if controller == "tracking" else None,
+        "gain_sigma": gain_sigma,
         "max_step": setup.max_step,
         "solver": "batched" if batched else "gtsam",
         "noise": dataclasses.asdict(scenario.noise),
@@ -483,7 +511,10 @@ def assemble(
         columns=REPLAN_COLUMNS,
     )
     stats = {
-        name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES
+        name: (metrics.fraction_ci if name in FRACTION_FIGURES else metrics.mean_std_ci)(
+            runs[name].to_numpy(dtype=float)
+        )
+        for name in SUMMARY_FIGURES
     }
     summary: dict[str, Any] = {
         "kind": "lcgp-execution",

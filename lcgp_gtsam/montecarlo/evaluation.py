@@ -587,7 +587,7 @@ def assemble(
         "trials": int(N),
         "ale": metrics.mean_std_ci(ale),
         "mle": metrics.mean_std_ci(mle),
-        "availability": metrics.mean_std_ci(availability),
+        "availability": metrics.fraction_ci(availability),
         "unlocalizable": "exclude" if penalty is None else "penalty",
         "unlocalizable_penalty_m": penalty,
         "ad": metrics.mean_std_ci(np.full(N, ad)),

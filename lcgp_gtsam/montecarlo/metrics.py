@@ -25,7 +25,9 @@ Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|
   :func:`lcgp_gtsam.estimation.consistency.nees_summary`.
 
 Across trials every statistic is reported as mean, sample standard deviation (ddof = 1) and a
-95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N).
+95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N);
+a fraction (availability, the share of safe runs) gets the Wilson score interval instead
+(:func:`fraction_ci`), which never leaves [0, 1] and keeps its width at 0 or N successes.
 """
 
 from __future__ import annotations
@@ -69,6 +71,43 @@ def mean_std_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str,
     std = float(np.std(v, ddof=1))
     half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
     return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
+
+
+def wilson_interval(p: float, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``p`` observed in ``n`` trials:
+
+        (p + z^2 / 2n -+ z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n),
+
+    z the standard normal quantile of the confidence level. Always inside [0, 1].
+    """
+    if n <= 0:
+        return float("nan"), float("nan")
+    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
+    z2n = z * z / n
+    centre = (p + z2n / 2) / (1 + z2n)
+    half = z * math.sqrt(max(p * (1 - p), 0.0) / n + z2n / (4 * n)) / (1 + z2n)
+    low = 0.0 if p <= 0.0 else max(0.0, centre - half)
+    high = 1.0 if p >= 1.0 else min(1.0, centre + half)
+    return low, high
+
+
+def fraction_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str, Any]:
+    """:func:`mean_std_ci` of per-trial values in [0, 1] (0/1 outcomes or fractions), with the
+    Wilson score interval of their mean over the ``n`` finite values.
+
+    For 0/1 outcomes this is the Wilson interval of the binomial proportion. For fractions in
+    [0, 1] (e.g. each trial's share of localized timesteps) it is conservative: a variable in
+    [0, 1] with mean p has variance at most p (1 - p), the Bernoulli variance the interval
+    assumes. Raises ``ValueError`` for a finite value outside [0, 1].
+    """
+    out = mean_std_ci(values, confidence)
+    v = np.asarray(values, dtype=float).reshape(-1)
+    v = v[np.isfinite(v)]
+    if v.size and (v.min() < 0.0 or v.max() > 1.0):
+        raise ValueError("fraction_ci needs values in [0, 1]")
+    if out["n"] >= 1:
+        out["ci95_low"], out["ci95_high"] = wilson_interval(out["mean"], out["n"], confidence)
+    return out
 
 
 def ci_half_width(values: np.ndarray, axis: int = 0, confidence: float = CONFIDENCE) -> np.ndarray:
