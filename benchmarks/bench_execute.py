@@ -1,13 +1,17 @@
 """Benchmark of closed-loop execution: speed, and the executed-safety table of the paper cases.
 
-    python benchmarks/bench_execute.py [--plans DIR] [--runs 100] [--table] [--table-runs 10]
+    python benchmarks/bench_execute.py [--plans DIR] [--runs 100] [--isam2-runs 4] [--table]
+        [--table-runs 10]
 
 Plans what is missing under ``--plans`` (``caseN-PLANNER`` folders, as ``lcgp plan caseN
 --planner PLANNER --out DIR`` writes them), then prints, after the machine (CPUs, load
 average):
 
 1. speed: ``--runs`` runs of the case 5 LCGP plan with the snapshot estimator (the compiled
-   solver), wall time with workers=1 and workers=2; and 10 runs with isam2 for reference;
+   solver), wall time with workers=1 and workers=2; and ``--isam2-runs`` runs with isam2
+   (0.1 m odometry, workers=1) twice in the same process, the estimator keeping its whole
+   history (``isam2_window=None``, the former estimator) and the default window, with the
+   largest difference between their estimates;
 2. with ``--table``: cases 1-5 x {lcgp, astar}, ``--table-runs`` runs per plan at the default
    settings (snapshot, motion noise 0.05 m, seed 0): the fraction of true timesteps that
    violate the LC, collisions and intrusions per run, the mean estimation error (ALE) and the
@@ -30,7 +34,10 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import numpy as np  # noqa: E402
+
 from lcgp_gtsam.execution import execute  # noqa: E402
+from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW  # noqa: E402
 from lcgp_gtsam.io.plan_dir import load_plan_dir, write_plan  # noqa: E402
 
 
@@ -54,21 +61,42 @@ def load_or_plan(plans: Path, case: int, planner: str) -> tuple[Any, Any]:
     return scenario, traj
 
 
-def speed(plans: Path, runs: int) -> None:
+def speed(plans: Path, runs: int, isam2_runs: int) -> None:
     scenario, traj = load_or_plan(plans, 5, "lcgp")
     execute(scenario, traj, runs=2)  # compile (or load) the kernels outside the clock
     print(f"\ncase 5 (lcgp plan, {traj.shape[0]} robots, {traj.shape[1]} timesteps):")
     for workers in (1, 2):
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         res = execute(scenario, traj, runs=runs, workers=workers)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
+        busy = f", {cpu:.2f} s CPU" if workers == 1 else ""
         print(
-            f"  snapshot, {runs} runs, workers={workers}: {wall:.2f} s wall "
+            f"  snapshot, {runs} runs, workers={workers}: {wall:.2f} s wall{busy} "
             f"({res.summary['settings']['solver']} solver; {machine()})"
         )
-    t = time.perf_counter()
-    execute(scenario, traj, runs=10, estimator="isam2", workers=2)
-    print(f"  isam2, 10 runs, workers=2: {time.perf_counter() - t:.2f} s wall ({machine()})")
+    print(f"\n  isam2, {isam2_runs} runs, workers=1 (same seeds):")
+    print("  | estimator keeps | wall (s) | CPU (s) | CPU per run (s) | mean ALE (m) | machine |")
+    print("  |---|---|---|---|---|---|")
+    beliefs = {}
+    for window in (None, DEFAULT_ISAM2_WINDOW):
+        t, cpu = time.perf_counter(), time.process_time()
+        res = execute(
+            scenario,
+            traj,
+            runs=isam2_runs,
+            estimator="isam2",
+            odometry_sigma=0.1,
+            isam2_window=window,
+        )
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
+        beliefs[window] = np.stack([rec.belief for rec in res.records])
+        label = "the whole history" if window is None else f"{window} timesteps"
+        print(
+            f"  | {label} | {wall:.2f} | {cpu:.2f} | {cpu / isam2_runs:.2f} | "
+            f"{res.runs['ale'].mean():.4f} | {machine()} |"
+        )
+    diff = float(np.max(np.abs(beliefs[None] - beliefs[DEFAULT_ISAM2_WINDOW])))
+    print(f"  largest difference between the two estimators' estimates: {diff:.2e} m")
 
 
 def table(plans: Path, runs: int) -> None:
@@ -95,13 +123,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plans", type=Path, help="folder of the plans (default: temporary)")
     parser.add_argument("--runs", type=int, default=100)
+    parser.add_argument("--isam2-runs", type=int, default=4)
     parser.add_argument("--table", action="store_true")
     parser.add_argument("--table-runs", type=int, default=10)
     args = parser.parse_args()
     print(machine())
     with tempfile.TemporaryDirectory() as tmp:
         plans = args.plans or Path(tmp)
-        speed(plans, args.runs)
+        speed(plans, args.runs, args.isam2_runs)
         if args.table:
             table(plans, args.table_runs)
 

@@ -244,6 +244,8 @@ def test_replanning_every_k_and_a_failing_replan_keeps_the_plan():
         ({"controller": "tracking", "gain": 0.0}, "gain"),
         ({"controller": "tracking", "gain": 1.2}, "gain"),
         ({"controller": "waypoint", "gain": 0.5}, "gain"),
+        ({"estimator": "isam2", "isam2_window": 0}, "isam2_window"),
+        ({"estimator": "isam2", "isam2_window": 2.5}, "isam2_window"),
     ],
 )
 def test_bad_arguments_are_input_errors(kwargs, field):
@@ -274,6 +276,8 @@ def _plan_dir(path: Path) -> Path:
         ["--controller", "tracking", "--gain", "1.5"],
         ["--controller", "tracking", "--gain", "x"],
         ["--gain", "0.5"],
+        ["--estimator", "isam2", "--isam2-window", "0"],
+        ["--estimator", "isam2", "--isam2-window", "full"],
     ],
 )
 def test_cli_bad_values_get_one_error_line(tmp_path, capsys, extra):

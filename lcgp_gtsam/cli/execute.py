@@ -1,8 +1,8 @@
 """``lcgp execute``: closed-loop runs of a plan, the team following it from its own estimates.
 
     lcgp execute PLAN_DIR --runs N --out DIR [--seed S] [--estimator snapshot|isam2]
-                 [--odometry-sigma S] [--motion-noise S] [--controller waypoint|tracking]
-                 [--gain G] [--workers N] [--dask ADDR]
+                 [--odometry-sigma S] [--isam2-window K|all] [--motion-noise S]
+                 [--controller waypoint|tracking] [--gain G] [--workers N] [--dask ADDR]
                  [--resume] [--replan-every K] [--replan-on-deviation D]
 
 Numbers are parsed here, so a bad value is one ``error: ...`` line with exit code 2. Ctrl-C
@@ -34,6 +34,7 @@ _OPTIONS = {
     "replan_on_deviation": "--replan-on-deviation",
     "controller": "--controller",
     "gain": "--gain",
+    "isam2_window": "--isam2-window",
 }
 
 
@@ -74,6 +75,12 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
         metavar="G",
         help="gain in (0, 1] of --controller tracking (default: the best gain for the plan's "
         "median CRLB sigma with snapshot, 1 with isam2)",
+    )
+    p.add_argument(
+        "--isam2-window",
+        metavar="K|all",
+        help="timesteps of the past --estimator isam2 keeps (older ones are marginalized; "
+        "default 10; all: the whole history)",
     )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
@@ -154,6 +161,10 @@ def cmd_execute(args: argparse.Namespace) -> int:
         "controller": args.controller,
         "dask": args.dask,
     }
+    if args.isam2_window is not None:
+        options["isam2_window"] = (
+            None if args.isam2_window == "all" else _int(args.isam2_window, "--isam2-window", 1)
+        )
     if args.gain is not None:
         options["gain"] = _float(args.gain, "--gain", positive=True)
     if args.replan_every is not None:

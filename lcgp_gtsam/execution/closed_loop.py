@@ -15,7 +15,8 @@ Every timestep t of a run, in this order:
    (:func:`~lcgp_gtsam.montecarlo.batched.solve_range_batch`, GTSAM's rules). A timestep
    whose true FIM is singular, or whose solve fails, is not localized: the team keeps its
    prediction. ``isam2``: :class:`~lcgp_gtsam.execution.online_isam2.OnlineISAM2`, the
-   ranges fused with simulated odometry. Anchors know their positions.
+   ranges fused with simulated odometry over a window of recent timesteps. Anchors know
+   their positions.
 3. **Replan** (when asked): see :mod:`lcgp_gtsam.execution.replanning`.
 4. **Move** (not after the last timestep): each non-anchor commands a displacement, clipped to
    the roadmap's ``max_edge``: ``controller "waypoint"`` the displacement from its estimate to
@@ -46,7 +47,7 @@ from lcgp_gtsam._blas_threads import single_threaded_blas
 from lcgp_gtsam.estimation.fim import fim_profile
 from lcgp_gtsam.estimation.graph import measured_pairs, pair_distances
 from lcgp_gtsam.estimation.localizer import LMSettings, Localizer
-from lcgp_gtsam.execution.online_isam2 import OnlineISAM2
+from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW, OnlineISAM2
 from lcgp_gtsam.execution.replanning import Replan, ReplanPolicy, replan_due, replan_from
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import Scenario
@@ -66,7 +67,8 @@ class ExecutionSetup:
     compiled solver (the model is plain least squares); ``obstacles``: the footprints NLOS
     ranges cross (None when the noise has no NLOS effect); ``max_step`` the controller's
     largest command (the roadmap's ``max_edge``); ``gain`` the tracking controller's gain
-    (1 for the waypoint controller).
+    (1 for the waypoint controller); ``isam2_window`` the timesteps the isam2 estimator keeps
+    (None: the whole history).
     """
 
     scenario: Scenario
@@ -81,6 +83,7 @@ class ExecutionSetup:
     max_step: float
     replanning: ReplanPolicy | None = None
     gain: float = 1.0
+    isam2_window: int | None = DEFAULT_ISAM2_WINDOW
 
 
 @dataclass
@@ -137,7 +140,11 @@ class _Run:
         self.isam = None
         if setup.estimator == "isam2":
             self.isam = OnlineISAM2(
-                self.anchors, sc.dimension, setup.odometry_sigma, setup.range_model
+                self.anchors,
+                sc.dimension,
+                setup.odometry_sigma,
+                setup.range_model,
+                window=setup.isam2_window,
             )
         self.odometry: np.ndarray | None = None
 

@@ -1,4 +1,4 @@
-"""The team's online estimator with odometry: one ``gtsam.ISAM2`` update per timestep.
+"""The team's online estimator with odometry: one ISAM2 update per timestep.
 
 The graph is the one :func:`~lcgp_gtsam.estimation.smoother.smooth_trajectory` builds for its
 ``isam2`` method, fed as the run unfolds (the next timestep's ranges depend on where the team
@@ -10,6 +10,17 @@ position, and one ``BetweenFactorPoint2/3`` per non-anchor and step with its mea
 world-frame displacement. New variables start at the dead-reckoned prediction. After the
 update of t, empty updates relinearize while a step exceeds the relinearization threshold (at
 most ``ISAM2_MAX_RELINEARIZATIONS``), and the filtered estimate of t is read.
+
+The window: a team needs the estimate of the present, not a smoothed history, so by default
+the variables older than ``window`` timesteps are marginalized out
+(``gtsam.IncrementalFixedLagSmoother``, one ISAM2 kept for the whole run). Without it every
+new range moves the smoothed past by more than the relinearization threshold, and each
+update relinearizes and re-eliminates hundreds of past variables: the cost of a timestep
+grows with the length of the run. With a window the cost per timestep is bounded; the
+marginalized past keeps its information (as a linearized prior on the window), so the
+filtered estimates differ from the full history's only by the linearization of that prior
+(sub-millimetre with the default window). ``window=None`` keeps the full history in a plain
+``gtsam.ISAM2``.
 
 A team knows where it starts: each non-anchor gets a weak prior (sigma ``WEAK_PRIOR_SIGMA``)
 at its start position at t = 0. Through the odometry chain this keeps every variable
@@ -35,6 +46,9 @@ from lcgp_gtsam.estimation.smoother import (
 )
 from lcgp_gtsam.model.noise import RangeModel
 
+#: Timesteps of the past kept in the estimator by default (older ones are marginalized out).
+DEFAULT_ISAM2_WINDOW = 10
+
 
 class OnlineISAM2:
     """ISAM2 of one run, updated once per timestep (see the module docstring)."""
@@ -45,11 +59,18 @@ class OnlineISAM2:
         dimension: int,
         odometry_sigma: float,
         range_model: RangeModel | None,
+        window: int | None = DEFAULT_ISAM2_WINDOW,
     ) -> None:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(ISAM2_RELINEARIZE_THRESHOLD)
         params.relinearizeSkip = 1
-        self.isam = gtsam.ISAM2(params)
+        self.window = window
+        self.isam: Any
+        if window is None:
+            self.isam = gtsam.ISAM2(params)
+        else:
+            # a variable of timestep s is kept while t - s < window
+            self.isam = gtsam.IncrementalFixedLagSmoother(float(window) - 0.5, params)
         self.anchors = np.asarray(anchors, dtype=bool)
         self.n = int(self.anchors.shape[0])
         self.d = int(dimension)
@@ -103,8 +124,10 @@ class OnlineISAM2:
             return None
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
+        stamps: dict[int, float] = {}
         for i in range(self.n):
             values.insert(self.key(t, i), np.ascontiguousarray(prediction[i], dtype=float))
+            stamps[self.key(t, i)] = float(t)
         z = np.asarray(ranges, dtype=float) - self.known_bias
         for (i, j), zz, s in zip(pairs.tolist(), z.tolist(), sigmas.tolist(), strict=True):
             graph.add(self.range_factor(self.key(t, i), self.key(t, j), zz, self._noise(s)))
@@ -121,7 +144,10 @@ class OnlineISAM2:
                     self.between(self.key(t - 1, i), self.key(t, i), step, self.odometry_noise)
                 )
         try:
-            self.isam.update(graph, values)
+            if self.window is None:
+                self.isam.update(graph, values)
+            else:
+                self.isam.update(graph, values, stamps)
             for _ in range(ISAM2_MAX_RELINEARIZATIONS):
                 delta = self.isam.getDelta().vector()
                 if not delta.size or float(np.max(np.abs(delta))) <= ISAM2_RELINEARIZE_THRESHOLD:

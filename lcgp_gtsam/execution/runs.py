@@ -34,6 +34,7 @@ from lcgp_gtsam.execution.closed_loop import (
     RunRecord,
     run_chunk,
 )
+from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.execution.tracking_gain import default_gain
@@ -52,7 +53,7 @@ from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
 
 #: Bumped whenever a change alters the numbers, so stale chunk files are never resumed.
-RESULTS_FORMAT = 2
+RESULTS_FORMAT = 3
 #: The per-run figures of runs.csv summarised as mean and 95% CI in summary.json.
 SUMMARY_FIGURES: tuple[str, ...] = (
     "lc_violating_fraction",
@@ -207,6 +208,7 @@ def execute(
     motion_noise: float = 0.05,
     controller: str = "waypoint",
     gain: float | None = None,
+    isam2_window: int | None = DEFAULT_ISAM2_WINDOW,
     workers: int = 1,
     dask: Any = None,
     progress: bool = False,
@@ -225,7 +227,9 @@ def execute(
     :mod:`lcgp_gtsam.execution.closed_loop` for what a run does and draws). ``estimator``:
     "snapshot" (per-timestep MAP from the dead-reckoned prediction, the scenario's
     ``estimator:`` range model; compiled where the model is plain least squares) or "isam2"
-    (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step).
+    (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step, keeping the
+    last ``isam2_window`` timesteps and marginalizing older ones; None keeps the whole history,
+    :mod:`lcgp_gtsam.execution.online_isam2`).
     ``motion_noise``: Gaussian std (m) per axis per step of every non-anchor's motion;
     ``controller``: "waypoint" (command the displacement from the estimate to the next
     waypoint) or "tracking" (the planned displacement plus ``gain`` times the estimated
@@ -257,6 +261,8 @@ def execute(
     motion_noise = _check_number(motion_noise, "motion_noise", positive=False)
     if chunk_runs is not None:
         chunk_runs = _check_int(chunk_runs, "chunk_runs", 1)
+    if isam2_window is not None:
+        isam2_window = _check_int(isam2_window, "isam2_window", 1)
     if gain is not None:
         gain = _check_gain(gain)
         if controller != "tracking":
@@ -308,6 +314,7 @@ def execute(
         max_step=float(scenario.roadmap.max_edge),
         replanning=policy,
         gain=float(gain),
+        isam2_window=isam2_window,
     )
     settings: dict[str, Any] = {
         "scenario": scenario.name,
@@ -315,6 +322,7 @@ def execute(
         "seed": seed,
         "estimator": estimator,
         "odometry_sigma": odometry_sigma if estimator == "isam2" else None,
+        "isam2_window": isam2_window if estimator == "isam2" else None,
         "motion_noise": motion_noise,
         "controller": controller,
         "gain": setup.gain if controller == "tracking" else None,
