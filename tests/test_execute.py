@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from lcgp_gtsam import ExecutionResult, execute, fim_gtsam
+from lcgp_gtsam import ExecutionResult, execute, fim_gtsam, plan
 from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.execution.closed_loop import ExecutionSetup, run_chunk
@@ -368,3 +368,40 @@ def test_bad_trajectories_are_input_errors(trajectories, problem):
     with pytest.raises(InputError, match=problem) as err:
         execute(tiny_scenario(), trajectories)
     assert err.value.field == "trajectories"
+
+
+def test_replans_hold_the_anchors_only_for_what_is_left_of_the_plans_hold():
+    """Anchors that travel 6 m, held 4 timesteps at the start: a replan at t = 4 from the
+    planned positions arrives when the plan does, while a fresh plan from there, holding the
+    anchors 4 timesteps again, arrives later."""
+    sc = tiny_scenario(sigma=1e-4)
+    robots = list(sc.robots)
+    robots[0] = dataclasses.replace(robots[0], goal=(1.0, 7.0))
+    robots[1] = dataclasses.replace(robots[1], goal=(9.0, 7.0))
+    sc = dataclasses.replace(sc, robots=tuple(robots))
+    planned = plan(sc, "lcgp", anchor_release=4)
+    T = planned.trajectories.shape[1]
+    res = execute(
+        sc,
+        planned,
+        runs=1,
+        motion_noise=0.0,
+        replan_every=4,
+        planner="lcgp",
+        planner_options={"anchor_release": "auto"},
+    )
+    assert res.summary["settings"]["anchor_release"] == 4  # the plan's, from its info
+    rp = res.replans
+    assert list(rp["success"]) == [True, True]
+    assert (rp["t"] + rp["timesteps"]).max() <= T  # no replan ends after the plan
+    assert res.records[0].timesteps <= T
+    start = planned.trajectories[:, 4]
+    restarted = dataclasses.replace(
+        sc,
+        robots=tuple(
+            dataclasses.replace(r, start=tuple(float(v) for v in start[i]))
+            for i, r in enumerate(sc.robots)
+        ),
+    )
+    fresh = plan(restarted, "lcgp", anchor_release=4)
+    assert 4 + fresh.trajectories.shape[1] > T

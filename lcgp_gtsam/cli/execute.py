@@ -137,6 +137,9 @@ def replan_settings(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     rules = meta.get("rules")
     if isinstance(rules, str) and rules != "default":
         options["rules"] = rules
+    release = meta.get("anchor_release_timesteps")
+    if options.get("anchor_release") == "auto" and isinstance(release, int):
+        options["anchor_release"] = release  # what "auto" gave the plan
     return (planner if isinstance(planner, str) else "lcgp"), options
 
 

@@ -5,7 +5,14 @@ when some non-anchor's estimate is farther than ``on_deviation`` metres from its
 position at t - the team plans the rest of its motion again, from where it believes it is:
 the scenario with every non-anchor's start replaced by its current estimate and every anchor's
 by its known position (``dataclasses.replace``), the same goals, through
-:func:`lcgp_gtsam.planning.plan` with the same planner and options. On success the new plan
+:func:`lcgp_gtsam.planning.plan` with the same planner and options, but one: a replan
+continues a motion that has already started, so the anchors are held at its start only for
+what is left of the original plan's hold, ``anchor_release = max(0, R - t)`` with ``R`` the
+original plan's release time in timesteps (``ReplanPolicy.anchor_release``; for planners with
+that option). Holding them for the full ``R`` again, as a fresh plan does, delays every
+robot by up to ``R`` timesteps at each replan: replanning every ``K <= R`` timesteps then
+makes no progress at all until the replans stop, and the team loiters in its transitional
+configurations, where the LC is weakest, for twice as long. On success the new plan
 replaces the remaining one (its first configuration is timestep t); a failed replan (no plan,
 or a start the planner refuses) keeps the old plan. Replans are made only while t is within
 the original plan's duration (t < T - 1), so that a run ends even when every new plan is
@@ -38,18 +45,28 @@ class ReplanPolicy:
     on_deviation: float | None
     planner: str
     options: dict[str, Any] = field(default_factory=dict)
+    #: The original plan's anchor release time in timesteps (None: the planner has no
+    #: ``anchor_release`` option).
+    anchor_release: int | None = None
+
+    def options_at(self, t: int) -> dict[str, Any]:
+        """The planner options of a replan at timestep ``t``."""
+        if self.anchor_release is None:
+            return dict(self.options)
+        return {**self.options, "anchor_release": max(0, self.anchor_release - t)}
 
 
 @dataclass(frozen=True)
 class Replan:
     """One replan: timestep, trigger (``every`` or ``deviation``), planning seconds, whether
-    it gave a plan, and why not (empty on success)."""
+    it gave a plan, and why not (empty on success); the new plan's timesteps (0 without)."""
 
     t: int
     trigger: str
     seconds: float
     success: bool
     reason: str = ""
+    timesteps: int = 0
 
 
 def replan_due(
@@ -82,7 +99,7 @@ def replan_from(
     restarted = dataclasses.replace(scenario, robots=robots)
     began = time.perf_counter()
     try:
-        result = plan(restarted, policy.planner, **policy.options)
+        result = plan(restarted, policy.planner, **policy.options_at(t))
     except LCGPError as exc:  # InputError too: e.g. an estimate inside an obstacle
         seconds = time.perf_counter() - began
         return None, Replan(t, trigger, seconds, False, str(exc).splitlines()[0])
@@ -90,4 +107,4 @@ def replan_from(
     if not result.success:
         return None, Replan(t, trigger, seconds, False, str(result.reason or "no plan"))
     new = np.ascontiguousarray(np.transpose(result.trajectories, (1, 0, 2)), dtype=float)
-    return new, Replan(t, trigger, seconds, True)
+    return new, Replan(t, trigger, seconds, True, timesteps=int(new.shape[0]))

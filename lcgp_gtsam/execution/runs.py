@@ -75,7 +75,7 @@ SUMMARY_FIGURES: tuple[str, ...] = (
 )
 #: The figures that are fractions in [0, 1]: their CI is the Wilson score interval.
 FRACTION_FIGURES: frozenset[str] = frozenset({"safe", "lc_violating_fraction", "availability"})
-REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason"]
+REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason", "timesteps"]
 #: Runs per chunk at most: the compiled solver's lockstep wants many, resuming wants few.
 MAX_CHUNK_RUNS = {True: 50, False: 10}
 
@@ -164,6 +164,23 @@ def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
     from lcgp_gtsam.model.fingerprint import plan_fingerprint
 
     return plan_fingerprint(scenario, trajectories)
+
+
+def _anchor_release(scenario: Scenario, trajectories: Any, value: Any) -> int:
+    """The original plan's anchor release time in timesteps: ``value`` when it is a number,
+    else (``"auto"``) the one the plan recorded (a ``PlanResult``'s ``info``) or the one the
+    planner resolves for the scenario's roadmap."""
+    if not isinstance(value, str):
+        return int(value)
+    info = getattr(trajectories, "info", None)
+    if isinstance(info, dict) and isinstance(info.get("anchor_release_timesteps"), int):
+        return int(info["anchor_release_timesteps"])
+    from lcgp_gtsam.planning.roadmap_search.planner import (
+        RoadmapContext,
+        resolve_anchor_release,
+    )
+
+    return resolve_anchor_release(scenario, RoadmapContext.shared(scenario).roadmap, value)
 
 
 def _estimator_model(scenario: Scenario) -> tuple[RangeModel | None, bool]:
@@ -284,8 +301,12 @@ def execute(
             raise InputError("planner_options", "expected a dict of option names to values")
         from lcgp_gtsam.planning.registry import get_planner
 
-        get_planner(name).resolve(dict(options))  # an unknown planner or option fails now
-        policy = ReplanPolicy(every, deviation, name, options)
+        spec = get_planner(name)
+        resolved = spec.resolve(dict(options))  # an unknown planner or option fails now
+        release = None
+        if spec.has_option("anchor_release"):
+            release = _anchor_release(scenario, trajectories, resolved["anchor_release"])
+        policy = ReplanPolicy(every, deviation, name, options, release)
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
@@ -335,6 +356,7 @@ def execute(
         "replan_on_deviation": None if policy is None else policy.on_deviation,
         "planner": None if policy is None else policy.planner,
         "planner_options": None if policy is None else policy.options,
+        "anchor_release": None if policy is None else policy.anchor_release,
         "results_format": RESULTS_FORMAT,
     }
     settings_fp = hashlib.sha256(
@@ -512,7 +534,7 @@ def assemble(
     )
     replans = pd.DataFrame(
         [
-            (rec.run, r.t, r.trigger, r.seconds, r.success, r.reason)
+            (rec.run, r.t, r.trigger, r.seconds, r.success, r.reason, r.timesteps)
             for rec in records
             for r in rec.replans
         ],

@@ -6,7 +6,7 @@
                          deviation, min_separation, min_clearance, violation counts)
     OUT/events.csv       run,t,kind,robots,depth: every collision, intrusion, bounds exit and
                          LC-violating timestep
-    OUT/replans.csv      run,t,trigger,planning_time_s,success,reason: every replan
+    OUT/replans.csv      run,t,trigger,planning_time_s,success,reason,timesteps: every replan
     OUT/executed.csv     run,robot,t,x,y[,z],est_x,est_y[,est_z],plan_x,plan_y[,plan_z],
                          localized: true track, the team's estimate, the waypoint in force
     OUT/scenario.yaml    the scenario executed (the folder is self-contained)
