@@ -1,11 +1,15 @@
 """Closed-loop study: the five paper cases planned, then executed from the team's own estimates.
 
-    python evaluation/closed_loop_study.py [--runs 100] [--isam2-runs 10] [--replan-runs 20]
-        [--workers 2] [--cases 1 2 3 4 5] [--out docs/closed_loop.csv]
+    python evaluation/closed_loop_study.py [--runs 100] [--isam2-runs 20] [--replan-runs 10]
+        [--controller tracking|waypoint] [--workers 2] [--cases 1 2 3 4 5]
+        [--out docs/closed_loop.csv]
 
 Every (case, planner configuration) is planned once with the public API (``plan``), then
 executed with ``execute`` on the same seeds for every configuration: ``--runs`` runs with the
-snapshot estimator, ``--isam2-runs`` with iSAM2 fused with 0.1 m odometry. Configurations:
+snapshot estimator, ``--isam2-runs`` with iSAM2 fused with 0.1 m odometry (``--replan-runs``
+at most for the replanning configurations), every non-anchor following its plan with
+``--controller`` (default ``tracking`` at its default gain: the best gain for the plan's
+typical CRLB sigma with the snapshot estimator, 1 with iSAM2). Configurations:
 
     lcgp              LCGP, default options
     lcgp-risk         LCGP with risk 0.01 (chance-constrained margins, docs/risk.md)
@@ -17,7 +21,9 @@ A configuration that does not plan gets one row saying why (no execution). Every
 measured at the true positions of the executed runs (mean over runs with its 95% CI in the
 ``*_ci_low`` / ``*_ci_high`` columns): safe runs (no collision, no intrusion, no bounds exit),
 collisions and intrusions per run, the fraction of timesteps whose true network violates the
-LC, the goal error, MLE and availability of the estimates, the path length.
+LC, the goal error, MLE and availability of the estimates, the path length; and the
+controller's gain, the mean run length in timesteps, replans per run and their mean planning
+time.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from lcgp_gtsam import execute, load_scenario, plan
@@ -69,7 +76,13 @@ def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -
             row[f"{key}_mean"] = stats["mean"]
             row[f"{key}_ci_low"] = stats["ci95_low"]
             row[f"{key}_ci_high"] = stats["ci95_high"]
-    row["replans"] = int(ex.runs["replans"].sum()) if "replans" in ex.runs else 0
+    cfg = ex.summary["settings"]
+    row["controller"] = cfg["controller"]
+    row["gain"] = cfg["gain"]
+    row["timesteps_mean"] = float(np.mean([rec.timesteps for rec in ex.records]))
+    row["replans_per_run"] = float(ex.runs["replans"].mean())
+    times = ex.replans["planning_time_s"]
+    row["replan_time_s"] = round(float(times.mean()), 3) if len(times) else None
     return row
 
 
@@ -78,8 +91,9 @@ def main() -> None:
     ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     ap.add_argument("--runs", type=int, default=100)
-    ap.add_argument("--isam2-runs", type=int, default=10)
-    ap.add_argument("--replan-runs", type=int, default=20)
+    ap.add_argument("--isam2-runs", type=int, default=20)
+    ap.add_argument("--replan-runs", type=int, default=10)
+    ap.add_argument("--controller", default="tracking", choices=["tracking", "waypoint"])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("docs/closed_loop.csv"))
@@ -103,10 +117,9 @@ def main() -> None:
                         seed=args.seed,
                         estimator=estimator,
                         odometry_sigma=0.1,
+                        controller=args.controller,
                         workers=args.workers,
-                        replan_every=replan_every,
-                        planner=planner,
-                        planner_options=options,
+                        replan_every=replan_every,  # replans use the plan's planner and options
                     )
                 rows.append(_row(case, config, estimator, runs, res, ex))
                 r = rows[-1]

@@ -405,3 +405,9 @@ def test_replans_hold_the_anchors_only_for_what_is_left_of_the_plans_hold():
     )
     fresh = plan(restarted, "lcgp", anchor_release=4)
     assert 4 + fresh.trajectories.shape[1] > T
+    # without a planner or options, replans use the plan's own
+    own = execute(sc, planned, runs=1, motion_noise=0.0, replan_every=4)
+    cfg = own.summary["settings"]
+    assert cfg["planner"] == "lcgp" and cfg["planner_options"] == planned.info["options"]
+    assert cfg["planner_options"]["anchor_release"] == 4 and cfg["anchor_release"] == 4
+    pd.testing.assert_frame_equal(own.runs, res.runs)

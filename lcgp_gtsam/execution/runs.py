@@ -166,6 +166,19 @@ def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
     return plan_fingerprint(scenario, trajectories)
 
 
+def _plan_settings(trajectories: Any) -> tuple[str | None, dict[str, Any] | None]:
+    """The planner and options a ``PlanResult`` was planned with (None, None for arrays)."""
+    name = getattr(trajectories, "planner", None)
+    info = getattr(trajectories, "info", None)
+    if not isinstance(name, str) or not isinstance(info, dict):
+        return None, None
+    options = dict(info.get("options") or {})
+    rules = info.get("rules")
+    if isinstance(rules, str) and rules != "default":
+        options["rules"] = rules
+    return name, options
+
+
 def _anchor_release(scenario: Scenario, trajectories: Any, value: Any) -> int:
     """The original plan's anchor release time in timesteps: ``value`` when it is a number,
     else (``"auto"``) the one the plan recorded (a ``PlanResult``'s ``info``) or the one the
@@ -258,8 +271,9 @@ def execute(
 
     Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
     non-anchor's estimate that far from its planned position) replan the rest of the motion
-    from the current estimates with ``planner`` (default "lcgp") and ``planner_options``
-    (see :mod:`lcgp_gtsam.execution.replanning`).
+    from the current estimates with ``planner`` and ``planner_options``; when neither is given,
+    those a ``PlanResult`` was planned with (its risk and accuracy options too), else "lcgp"
+    with its defaults (see :mod:`lcgp_gtsam.execution.replanning`).
 
     ``plan_fingerprint``: the plan's (plan.json ``fingerprint``; computed from the arrays when
     not given); ``chunk_runs``: runs per task and chunk; ``store``: keeps finished chunks and
@@ -293,10 +307,13 @@ def execute(
         deviation = None
         if replan_on_deviation is not None:
             deviation = _check_number(replan_on_deviation, "replan_on_deviation", positive=True)
-        name = "lcgp" if planner is None else planner
+        name, given = planner, planner_options
+        if name is None and given is None:
+            name, given = _plan_settings(trajectories)
+        name = "lcgp" if name is None else name
         if not isinstance(name, str) or not name:
             raise InputError("planner", f"expected a planner name, got {planner!r}")
-        options = dict(planner_options or {})
+        options = dict(given or {})
         if not all(isinstance(k, str) for k in options):
             raise InputError("planner_options", "expected a dict of option names to values")
         from lcgp_gtsam.planning.registry import get_planner
