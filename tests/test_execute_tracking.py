@@ -71,9 +71,12 @@ def test_deviation_variance_matches_the_tracking_model(gain):
             var_est = np.array([m[2 * k + axis, 2 * k + axis] for m in inv])
             model = tracking_variance_profile(np.sqrt(var_est), gain, 0.05)
             measured = dev[:, :, i, axis].var(axis=0)
-            # a variance from 400 runs has a relative standard error of sqrt(2 / 400) = 7%
-            np.testing.assert_allclose(measured[1:], model[1:], rtol=0.3)
-            assert np.mean(measured[1:] / model[1:]) == pytest.approx(1.0, abs=0.1)
+            # a sample variance of R runs has a relative standard error of sqrt(2 / R): each
+            # timestep within 4 of them, their mean (over T - 1 timesteps, correlated in
+            # time) within 4 / sqrt(2) of them
+            se = np.sqrt(2.0 / runs)
+            np.testing.assert_allclose(measured[1:], model[1:], rtol=4 * se)
+            assert np.mean(measured[1:] / model[1:]) == pytest.approx(1.0, abs=4 * se / np.sqrt(2))
 
 
 def test_default_gain_is_the_best_gain_of_the_median_crlb_sigma():
