@@ -1,7 +1,8 @@
 """``lcgp execute``: closed-loop runs of a plan, the team following it from its own estimates.
 
     lcgp execute PLAN_DIR --runs N --out DIR [--seed S] [--estimator snapshot|isam2]
-                 [--odometry-sigma S] [--motion-noise S] [--workers N] [--dask ADDR]
+                 [--odometry-sigma S] [--isam2-window K|all] [--motion-noise S]
+                 [--controller waypoint|tracking] [--gain G] [--workers N] [--dask ADDR]
                  [--resume] [--replan-every K] [--replan-on-deviation D]
 
 Numbers are parsed here, so a bad value is one ``error: ...`` line with exit code 2. Ctrl-C
@@ -32,6 +33,8 @@ _OPTIONS = {
     "replan_every": "--replan-every",
     "replan_on_deviation": "--replan-on-deviation",
     "controller": "--controller",
+    "gain": "--gain",
+    "isam2_window": "--isam2-window",
 }
 
 
@@ -62,8 +65,22 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controller",
         default="waypoint",
-        help="waypoint (default: move from the estimate to the next waypoint, at most the "
-        "roadmap's max_edge per step)",
+        metavar="waypoint|tracking",
+        help="waypoint (default: move from the estimate to the next waypoint) or tracking "
+        "(the planned step plus --gain times the estimated deviation from the plan); at most "
+        "the roadmap's max_edge per step",
+    )
+    p.add_argument(
+        "--gain",
+        metavar="G",
+        help="gain in (0, 1] of --controller tracking (default: the best gain for the plan's "
+        "median CRLB sigma with snapshot, 1 with isam2)",
+    )
+    p.add_argument(
+        "--isam2-window",
+        metavar="K|all",
+        help="timesteps of the past --estimator isam2 keeps (older ones are marginalized; "
+        "default 10; all: the whole history)",
     )
     p.add_argument("--workers", default="1", help="local worker processes (default 1)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://host:8786")
@@ -126,6 +143,9 @@ def replan_settings(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     rules = meta.get("rules")
     if isinstance(rules, str) and rules != "default":
         options["rules"] = rules
+    release = meta.get("anchor_release_timesteps")
+    if options.get("anchor_release") == "auto" and isinstance(release, int):
+        options["anchor_release"] = release  # what "auto" gave the plan
     return (planner if isinstance(planner, str) else "lcgp"), options
 
 
@@ -150,6 +170,12 @@ def cmd_execute(args: argparse.Namespace) -> int:
         "controller": args.controller,
         "dask": args.dask,
     }
+    if args.isam2_window is not None:
+        options["isam2_window"] = (
+            None if args.isam2_window == "all" else _int(args.isam2_window, "--isam2-window", 1)
+        )
+    if args.gain is not None:
+        options["gain"] = _float(args.gain, "--gain", positive=True)
     if args.replan_every is not None:
         options["replan_every"] = _int(args.replan_every, "--replan-every", 1)
     if args.replan_on_deviation is not None:
@@ -199,9 +225,12 @@ def cmd_execute(args: argparse.Namespace) -> int:
         return f"{v['mean']:.4g}{unit}"
 
     cfg = s["settings"]
+    control = cfg["controller"]
+    if cfg.get("gain") is not None:
+        control += f" (gain {cfg['gain']:.3g})"
     print(
         f"scenario    {s['scenario']}: {s['runs']} runs, seed {cfg['seed']}, estimator "
-        f"{cfg['estimator']}, motion noise {cfg['motion_noise']:g} m"
+        f"{cfg['estimator']}, controller {control}, motion noise {cfg['motion_noise']:g} m"
     )
     print(f"safe runs   {ci('safe')}")
     print(f"collisions  {ci('collisions')} per run")
