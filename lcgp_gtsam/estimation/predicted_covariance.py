@@ -93,7 +93,11 @@ class CandidateCovariance:
         planned_anchors: np.ndarray,
         sensing_radius: float,
         noise: RangeNoise,
+        prior_information: np.ndarray | None = None,
     ) -> None:
+        """``prior_information`` (m,): information (1/m^2) added per axis to each planned
+        non-anchor's own block (a weak prior keeps a network whose members are only
+        assumed, not planned, from being singular); None: none."""
         pos, anc = check_planned_network(planned_positions, planned_anchors)
         d = pos.shape[1]
         self.dimension = d
@@ -103,6 +107,9 @@ class CandidateCovariance:
         self._n_na = len(na)
         self._planned = pos[np.concatenate([na, aa])]  # non-anchors first, as in F_old
         self._fim = fim_numpy(pos, anc, self.sensing_radius, noise) if len(na) else np.zeros((0, 0))
+        if prior_information is not None and len(na):
+            extra = np.repeat(np.asarray(prior_information, dtype=float)[na], d)
+            self._fim = self._fim + np.diag(extra)
         self._finv: np.ndarray | None = None  # (n_na, d, n_na, d), None: F_old singular
         self.singular = False
         if len(na):
@@ -187,3 +194,105 @@ class CandidateCovariance:
             cov = np.einsum("cpk,ck,cqk->cpq", v, 1.0 / lam[ok], v)
             info[ok] = np.linalg.inv(cov)
         return info
+
+
+def _blocks_of(cov: np.ndarray, na: np.ndarray, n: int, d: int) -> np.ndarray:
+    """Every robot's (n, d, d) block of a non-anchor covariance (anchors: zeros)."""
+    out = np.zeros((n, d, d))
+    for k, i in enumerate(na):
+        out[i] = cov[k * d : (k + 1) * d, k * d : (k + 1) * d]
+    return out
+
+
+def _inverse_or_inf(info: np.ndarray) -> np.ndarray:
+    lam, vec = np.linalg.eigh(info)
+    if is_singular_spectrum(lam[0], lam[-1]):
+        return np.full_like(info, np.inf)
+    return (vec / lam) @ vec.T
+
+
+def snapshot_blocks_along(
+    trajectories: np.ndarray, anchors: np.ndarray, sensing_radius: float, noise: RangeNoise
+) -> np.ndarray:
+    """Every robot's snapshot CRLB block at every timestep of a planned team, (n, T, d, d):
+    :func:`crlb_blocks` of each configuration (inf where it is singular, zeros for anchors)."""
+    traj = np.asarray(trajectories, dtype=float)
+    if traj.ndim != 3:
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {traj.shape}")
+    n, T, d = traj.shape
+    out = np.zeros((n, T, d, d))
+    for t in range(T):
+        try:
+            out[:, t] = crlb_blocks(traj[:, t], anchors, sensing_radius, noise)
+        except InputError:  # two robots coincide: no defined direction, no bound
+            out[~np.asarray(anchors, dtype=bool), t] = np.inf
+    return out
+
+
+def filter_covariance_profile(
+    fims: np.ndarray,
+    process_variance: float,
+    prior_information: np.ndarray | None = None,
+) -> np.ndarray:
+    """Predicted covariance of a recursive estimator (Kalman filter, the latest marginal of an
+    iSAM2 smoother) fusing random-walk odometry with each timestep's ranges, (T, M, M).
+
+    The team's information on its current positions follows
+
+        Lambda_0 = prior + FIM_0,   Lambda_t = (Lambda_(t-1)^-1 + Q)^-1 + FIM_t,   Q = q I,
+
+    with FIM_t the ranges' FIM of timestep t (linearized at the planned positions) and q the
+    odometry variance per axis per step; ``(Lambda^-1 + Q)^-1`` is evaluated as
+    ``Q^-1 - Q^-1 (Lambda + Q^-1)^-1 Q^-1``, which needs no inverse of a singular Lambda.
+    The result is Lambda_t^-1 (inf everywhere at a t where Lambda_t is singular). ``prior``:
+    the information on the starts (zeros by default: a conservative choice, more information
+    only shrinks the covariance).
+    """
+    f = np.asarray(fims, dtype=float)
+    if f.ndim != 3 or f.shape[1] != f.shape[2]:
+        raise InputError("fims", f"expected a (T, M, M) array, got {f.shape}")
+    q = float(process_variance)
+    if not np.isfinite(q) or q <= 0.0:
+        raise InputError("odometry_sigma", f"must be > 0, got {process_variance!r}")
+    T, M, _ = f.shape
+    lam = np.zeros((M, M)) if prior_information is None else np.array(prior_information, float)
+    if lam.shape != (M, M):
+        raise InputError("prior_information", f"expected an ({M}, {M}) array, got {lam.shape}")
+    eye = np.eye(M)
+    out = np.empty((T, M, M))
+    for t in range(T):
+        if t > 0:
+            lam = eye / q - np.linalg.inv(lam + eye / q) / (q * q)
+            lam = 0.5 * (lam + lam.T)
+        lam = lam + f[t]
+        out[t] = _inverse_or_inf(lam) if M else lam
+    return out
+
+
+def filter_blocks_along(
+    trajectories: np.ndarray,
+    anchors: np.ndarray,
+    sensing_radius: float,
+    noise: RangeNoise,
+    odometry_sigma: float,
+) -> np.ndarray:
+    """Every robot's block of :func:`filter_covariance_profile` along a planned team,
+    (n, T, d, d) (zeros for anchors, which know their positions)."""
+    traj = np.asarray(trajectories, dtype=float)
+    if traj.ndim != 3:
+        raise InputError("trajectories", f"expected an (n, T, d) array, got {traj.shape}")
+    n, T, d = traj.shape
+    anc = check_anchors(anchors, n)
+    na = np.flatnonzero(~anc)
+    M = len(na) * d
+    fims = np.zeros((T, M, M))
+    for t in range(T):
+        try:
+            fims[t] = fim_numpy(traj[:, t], anc, sensing_radius, noise)
+        except InputError:  # coincident robots: the range carries no usable direction
+            fims[t] = 0.0
+    cov = filter_covariance_profile(fims, float(odometry_sigma) ** 2)
+    out = np.zeros((n, T, d, d))
+    for t in range(T):
+        out[:, t] = _blocks_of(cov[t], na, n, d)
+    return out
