@@ -187,44 +187,62 @@ def footprint_distance(scn: Scenario, a: np.ndarray, b: np.ndarray) -> float:
     return float(geom.distance(seg))
 
 
-@pytest.mark.parametrize("planner", ["lcgp", "astar"])
-@pytest.mark.parametrize("pair_margin", ["rss", "sum"])
-def test_risk_plan_keeps_every_margin_at_gtsam_sigmas(planner, pair_margin):
-    scn = scenario()
-    delta = 0.01
-    res = plan(scn, planner, risk=delta, pair_margin=pair_margin)
-    assert res.success
-    traj = res.trajectories
+def brute_force_bound(
+    scn: Scenario, traj: np.ndarray, gain: float, motion: float, pair_margin: str
+) -> float:
+    """The certificate of docs/risk.md recomputed from scratch: GTSAM sigmas, the deviation
+    recursion written out, every obstacle and pair event with its Gaussian tail."""
     n, T, _ = traj.shape
     r = scn.robot_radius
     sig = final_sigmas(scn, traj)
-    settings = RiskSettings(delta, pair_margin=pair_margin)
-    m = int((~scn.anchors).sum())
-    k = k_at(delta, settings.events(m), np.arange(T), 2)
-    k[0] = 0.0  # the team starts exactly at its starts
-    # the predicted sigmas (at each robot's planning time) bound the final network's
-    pred = res.info["risk"]["predicted"]
-    for i, name in enumerate(scn.robot_names):
-        p = np.array(pred[name]["sigma"])
-        p = np.concatenate([p, np.full(T - len(p), p[-1])])[:T]
-        assert np.all(p >= sig[i] - 1e-9)
-    # plain LCGP passes the block much closer than the margins allow
-    plain = plan(scn, planner)
-    assert res.path_lengths().sum() > plain.path_lengths().sum()
-    for t in range(T - 1):
-        kk = k[t + 1]
-        s = np.maximum(sig[:, t], sig[:, t + 1]) if t > 0 else sig[:, t + 1]
+    u = np.zeros((n, T))
+    for t in range(1, T):
+        u[:, t] = np.sqrt(
+            (1 - gain) ** 2 * u[:, t - 1] ** 2 + gain**2 * sig[:, t - 1] ** 2 + motion**2
+        )
+    u[scn.anchors] = 0.0
+
+    def tail(c: float, sd: float) -> float:
+        if sd == 0:
+            return 0.0 if c >= 0 else 1.0
+        return math.exp(-(max(c, 0.0) ** 2) / (2 * sd * sd))  # chi^2_2 tail
+
+    total = 0.0
+    for t in range(1, T):
+        steps = [t - 1] + ([t] if t < T - 1 else [])
         for i in range(n):
-            if not scn.anchors[i]:
-                clear = footprint_distance(scn, traj[i, t], traj[i, t + 1])
-                dev = max(k[t] * sig[i, t], k[t + 1] * sig[i, t + 1])
-                assert clear >= r + dev - 1e-9
+            c = min(footprint_distance(scn, traj[i, s], traj[i, s + 1]) for s in steps) - r
+            total += tail(c, u[i, t])
             for j in range(i + 1, n):
-                if scn.anchors[i] and scn.anchors[j]:
-                    continue
-                d = float(closest_approach(traj[i, t], traj[i, t + 1], traj[j, t], traj[j, t + 1]))
-                extra = settings.pair_radius(kk, s[i], s[j])
-                assert d >= 2 * r + extra - 1e-9
+                c = min(
+                    float(closest_approach(traj[i, s], traj[i, s + 1], traj[j, s], traj[j, s + 1]))
+                    for s in steps
+                )
+                sd = u[i, t] + u[j, t] if pair_margin == "sum" else math.hypot(u[i, t], u[j, t])
+                total += tail(c - 2 * r, sd)
+    return total
+
+
+@pytest.mark.parametrize(
+    ("planner", "pair_margin", "controller"),
+    [("lcgp", "rss", "waypoint"), ("lcgp", "sum", "tracking"), ("astar", "rss", "tracking")],
+)
+def test_risk_plan_certificate_is_the_brute_force_bound_and_within_delta(
+    planner, pair_margin, controller
+):
+    scn = scenario()
+    delta = 0.01
+    res = plan(scn, planner, risk=delta, pair_margin=pair_margin, controller=controller)
+    assert res.success
+    info = res.info["risk"]
+    gain = info["gain"]
+    assert (gain == 1.0) == (controller == "waypoint")
+    bound = brute_force_bound(scn, res.trajectories, gain, 0.05, pair_margin)
+    assert bound <= delta
+    assert info["certificate"]["bound"] == pytest.approx(bound, rel=1e-4, abs=1e-12)
+    # plain planning passes the block and the other robot far closer: its bound is large
+    plain = plan(scn, planner)
+    assert brute_force_bound(scn, plain.trajectories, gain, 0.05, pair_margin) > 10 * delta
 
 
 def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():
@@ -265,32 +283,33 @@ def test_default_risk_none_is_the_plain_plan_bit_for_bit():
 
 
 def test_goal_that_cannot_meet_the_obstacle_margin_is_reported_before_any_search():
-    # n0's goal hugs the block: 0.3 m of clearance, far less than r + k sigma
-    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.5, 5.0]}]
+    # n0's goal hugs the block: 0.05 m beyond the radius, and the motion noise of its last
+    # step alone (0.05 m per axis) leaves it there with a probability far above delta
+    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.75, 5.0]}]
     scn = scenario(robots)
     assert plan(scn, "lcgp").success
     rep = check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01))
     kinds = [r.kind for r in rep.reasons]
     assert kinds == ["goal_risk"]
     assert rep.reasons[0].robots == ("n0",)
-    assert "n0 obstacle margin" in rep.reasons[0].evidence
+    assert "n0 obstacle: 0.05 m beyond the radius, P >= 0.607" in rep.reasons[0].evidence
     res = plan(scn, "lcgp", risk=0.01)
     assert not res.success and res.attempts == [] and res.orderings_tried == 0
     assert res.info["infeasible"][0]["kind"] == "goal_risk"
-    assert "obstacle margin" in res.reason
+    assert "cannot meet the risk bound" in res.reason
 
 
 def test_cli_reports_infeasible_margins_in_one_line(tmp_path, capsys):
     import yaml
 
-    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.5, 5.0]}]
+    robots = [*ANCHORS, {"name": "n0", "start": [5, 3], "goal": [8.75, 5.0]}]
     scn = scenario(robots)
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(scn.to_dict()))
     assert main(["plan", str(path), "--out", str(tmp_path / "p"), "--risk", "0.01"]) == 1
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if "goal configuration cannot meet" in ln]
-    assert len(lines) == 1 and "n0 obstacle margin" in lines[0]
+    assert len(lines) == 1 and "n0 obstacle" in lines[0]
 
 
 @pytest.mark.parametrize("value", [0, 1, 1.5, -0.1, math.nan, math.inf, "often", True])
@@ -333,42 +352,6 @@ def test_risk_min_finds_a_delta_within_an_unlimited_budget():
     assert info["stop_reason"] == "smallest delta reached" or (
         failed and reached / max(failed) <= 2.0 + 1e-12
     )
-
-
-def test_rss_pair_margins_hold_for_the_exact_relative_covariance():
-    # the "rss" margin stands in for the exact covariance of e_i - e_j (it assumes the two
-    # errors are not negatively correlated): the plan keeps k sqrt(lambda_max) of the exact
-    # relative covariance of the final network (GTSAM's FIM, inverted) at every timestep too
-    scn = scenario()
-    delta = 0.01
-    res = plan(scn, "lcgp", risk=delta)
-    traj, r = res.trajectories, scn.robot_radius
-    free = np.flatnonzero(~scn.anchors)
-    d = scn.dimension
-    k = k_at(delta, RiskSettings(delta).events(len(free)), np.arange(traj.shape[1]), d)
-    for t in range(1, traj.shape[1]):
-        inv = np.linalg.inv(fim_gtsam(traj[:, t], scn.anchors, scn.sensing_radius, scn.noise))
-        for a in range(len(free)):
-            for b in range(a + 1, len(free)):
-                ia, ib = slice(a * d, (a + 1) * d), slice(b * d, (b + 1) * d)
-                rel = inv[ia, ia] + inv[ib, ib] - inv[ia, ib] - inv[ib, ia]
-                dist = np.linalg.norm(traj[free[a], t] - traj[free[b], t])
-                assert dist >= 2 * r + k[t] * math.sqrt(np.linalg.eigvalsh(rel)[-1])
-
-
-def test_lc_margin_is_the_certified_drop_and_is_reported_at_the_goal():
-    scn = scenario()
-    rep = check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01, lc_margin=True))
-    reason = [r for r in rep.reasons if r.kind == "goal_risk"]
-    assert reason and "LC margin" in reason[0].evidence
-    blocks = crlb_blocks(scn.goals, scn.anchors, scn.sensing_radius, scn.noise)
-    m = int((~scn.anchors).sum())
-    k1 = float(k_at(0.01, RiskSettings(0.01).events(m), 1, 2))
-    rho = np.where(scn.anchors, 0.0, k1 * worst_sigma(blocks))
-    drop = lambda_min_drop(scn.goals, scn.anchors, rho, scn.sensing_radius, scn.noise)
-    assert f"{drop:.4g}" in reason[0].evidence
-    # without the LC margin the same goal meets every margin
-    assert check_feasibility(scn, planner="lcgp", risk=RiskSettings(0.01)).feasible
 
 
 def test_clearances_of_points_and_segments_to_discs_and_polygons():

@@ -29,6 +29,9 @@ class FailureCause(StrEnum):
     LOCAL_MINIMUM = "local_minimum"
     #: a maximal-guarantee (or minimal-risk) search found no plan within its distance budget
     DISTANCE_BUDGET = "distance_budget"
+    #: a risk-bounded plan was found but its certified risk bound exceeds delta
+    #: (``planning.risk_certified``)
+    RISK_BOUND = "risk_bound"
     #: proven before any search (``planning.feasibility``): the start configuration violates
     #: the localizability constraint
     START_LC = "start_lc"

@@ -213,22 +213,16 @@ def _configuration_risk(
 ) -> InfeasibilityReason | None:
     """The margins a configuration of the whole team fails (``planning.risk``), as one reason
     naming the robots and the margins; None when it meets them all."""
-    from lcgp_gtsam.estimation.fim_perturbation import lambda_min_drop
-    from lcgp_gtsam.estimation.predicted_covariance import block_rms, block_sigma, crlb_blocks
-    from lcgp_gtsam.planning.risk import k_at, point_clearance
+    from lcgp_gtsam.estimation.predicted_covariance import block_rms, crlb_blocks
+    from lcgp_gtsam.planning.risk import point_clearance
+    from lcgp_gtsam.planning.risk_certificate import goal_floor_events
 
     names = scenario.robot_names
     anchors = scenario.anchors
-    r = scenario.robot_radius
     blocks = crlb_blocks(points, anchors, scenario.sensing_radius, scenario.noise)
-    sigma, rms = block_sigma(blocks), block_rms(blocks)
-    m = int(np.count_nonzero(~anchors))
-    k0 = 0.0
+    rms = block_rms(blocks)
     moving = bool(np.any(scenario.starts != scenario.goals))
     margins = risk.delta is not None and which == "goal" and moving
-    if risk.delta is not None and margins:
-        k0 = float(k_at(risk.delta, risk.events(m), 1, scenario.dimension))
-    rho = np.where(anchors | (k0 == 0.0), 0.0, k0 * np.where(anchors, 0.0, sigma))
     failed: list[str] = []
     culprits: list[str] = []
 
@@ -243,40 +237,31 @@ def _configuration_risk(
                 f"{names[i]} accuracy: CRLB {_fmt(rms[i])} m > crlb_max {risk.crlb_max:g}"
             )
             blame(int(i))
-    if margins:
-        clear = point_clearance(world, points) - r
-        for i in np.flatnonzero(~(clear >= rho)):
-            failed.append(
-                f"{names[i]} obstacle margin: clearance {clear[i] + r:.3g} m < r + k sigma = "
-                f"{r:g} + {k0:.3g} x {_fmt(sigma[i])}"
-            )
-            blame(int(i))
-        dist = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
-        sig = np.where(anchors, 0.0, sigma)
-        need = 2 * r + risk.pair_radius(k0, sig[:, None], sig[None, :])
-        form = "sqrt(sigma_i^2 + sigma_j^2)" if risk.pair_margin == "rss" else "(sigma_i + sigma_j)"
-        for i, j in zip(*np.nonzero(np.triu(~(dist >= need), 1)), strict=True):
-            failed.append(
-                f"{names[i]}-{names[j]} separation margin: {dist[i, j]:.3g} m < "
-                f"2r + k {form} = {_fmt(need[i, j])} m"
-            )
-            blame(int(i), int(j))
-        beta = scenario.constraints.active_e_bound
-        if lc and risk.lc_margin and beta is not None and m:
-            lam, _ = _configuration_lc(scenario, points, which)
-            drop = lambda_min_drop(points, anchors, rho, scenario.sensing_radius, scenario.noise)
-            if not lam >= beta + drop:
+    floor = 0.0
+    if margins and risk.delta is not None:
+        clear = point_clearance(world, points)
+        events = goal_floor_events(scenario, points, clear, risk.motion_noise, risk.pair_margin)
+        floor = sum(e[2] for e in events)
+        if not floor <= risk.delta:
+            for robots, margin, p in sorted(events, key=lambda e: -e[2])[:4]:
+                what = "obstacle" if len(robots) == 1 else "separation"
                 failed.append(
-                    f"LC margin: lambda_min {_fmt(lam)} < beta + D = {beta:g} + {_fmt(drop)}"
+                    f"{'-'.join(names[i] for i in robots)} {what}: {margin:.3g} m beyond the "
+                    f"radius, P >= {p:.3g}"
                 )
+                blame(*robots)
     if not failed:
         return None
     shown = failed[:4] + ([f"{len(failed) - 4} more"] if len(failed) > 4 else [])
-    k_text = f"k_1 = {k0:.3g}, " if margins else ""
-    evidence = (
-        f"the {which} configuration cannot meet the risk margins ({k_text}sigma from "
-        f"the whole team's CRLB, the least any order predicts): {'; '.join(shown)}"
-    )
+    if floor > 0.0 and risk.delta is not None and floor > risk.delta:
+        evidence = (
+            f"the {which} configuration cannot meet the risk bound: held at the last timestep "
+            f"with the least deviation any plan has there (the motion noise alone, "
+            f"{risk.motion_noise:g} m per axis) its events alone have probability bound "
+            f"{floor:.3g} > delta {risk.delta:g}: {'; '.join(shown)}"
+        )
+    else:
+        evidence = f"the {which} configuration cannot meet the risk options: {'; '.join(shown)}"
     kind = FailureCause.START_RISK if which == "start" else FailureCause.GOAL_RISK
     return InfeasibilityReason(kind, tuple(culprits), evidence, "all")
 

@@ -29,6 +29,7 @@ from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.result import PlanResult
 from lcgp_gtsam.planning.risk import RiskSettings
+from lcgp_gtsam.planning.risk_certified import plan_certified
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext, plan_on_roadmap
 
 #: The largest and smallest delta tried.
@@ -75,9 +76,8 @@ def plan_min_risk(
     best: PlanResult | None = None
     last: PlanResult | None = None
 
-    def attempt(delta: float) -> bool:
-        nonlocal best, last
-        result = plan_on_roadmap(
+    def plan_once(risk: RiskSettings | None) -> PlanResult:
+        return plan_on_roadmap(
             name,
             scenario,
             context,
@@ -85,8 +85,14 @@ def plan_min_risk(
             deadline=deadline,
             search=search,
             anchor_release=anchor_release,
-            risk=replace(settings, delta=delta),
+            risk=risk,
             **common,
+        )
+
+    def attempt(delta: float) -> bool:
+        nonlocal best, last
+        result = plan_certified(
+            plan_once, scenario, context.world, replace(settings, delta=delta), deadline
         )
         last = result
         ad = float(result.path_lengths().mean()) if result.success else None

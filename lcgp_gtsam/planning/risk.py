@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -42,11 +42,13 @@ from lcgp_gtsam.estimation.predicted_covariance import (
     CandidateCovariance,
     block_rms,
     block_sigma,
+    crlb_blocks,
 )
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
 from lcgp_gtsam.planning.motion import closest_approach
 from lcgp_gtsam.planning.registry import OptionSpec
+from lcgp_gtsam.planning.risk_deviation import DeviationModel, resolve_gain
 
 #: The risk options of the roadmap planners (``plan(..., risk=..., crlb_max=...)``).
 RISK_OPTIONS: tuple[OptionSpec, ...] = (
@@ -82,6 +84,57 @@ RISK_OPTIONS: tuple[OptionSpec, ...] = (
         "or 2r + k (sigma_i + sigma_j) ('sum': for any correlation)",
     ),
     OptionSpec(
+        "risk_estimator",
+        str,
+        "snapshot",
+        ("snapshot", "isam2"),
+        help="with risk: the estimator the executing team uses: 'snapshot' (each timestep's "
+        "ranges alone, the CRLB) or 'isam2' (ranges fused with odometry, the predicted filter "
+        "covariance)",
+    ),
+    OptionSpec(
+        "odometry_sigma",
+        float,
+        0.1,
+        help="with risk_estimator 'isam2': the odometry's sigma per axis per step (m)",
+        above=0.0,
+    ),
+    OptionSpec(
+        "controller",
+        str,
+        "waypoint",
+        ("waypoint", "tracking"),
+        help="with risk: how the executing robots follow the plan: 'waypoint' (the step from "
+        "the estimate to the next waypoint) or 'tracking' (the planned step plus gain times "
+        "the estimated deviation)",
+    ),
+    OptionSpec(
+        "gain",
+        float,
+        None,
+        help="with controller 'tracking': its gain in (0, 1]; None: the gain of least "
+        "steady deviation at the team's typical predicted sigma (recorded in the plan)",
+        nullable=True,
+        above=0.0,
+        maximum=1.0,
+    ),
+    OptionSpec(
+        "motion_noise",
+        float,
+        0.05,
+        help="with risk: the executing robots' motion noise per axis per step (m)",
+        minimum=0.0,
+    ),
+    OptionSpec(
+        "risk_unplanned",
+        str,
+        "line",
+        ("line", "ignore"),
+        help="with risk: where the search assumes the robots not yet planned when it "
+        "predicts a robot's sigma: 'line' (from start to goal on the straight line at the "
+        "roadmap's max_edge per timestep) or 'ignore' (absent)",
+    ),
+    OptionSpec(
         "lc_margin",
         bool,
         False,
@@ -90,6 +143,20 @@ RISK_OPTIONS: tuple[OptionSpec, ...] = (
         "conservative than the collision margins (docs/risk.md)",
     ),
 )
+
+#: The risk options that describe the executing team (``RiskSettings`` fields).
+EXECUTION_OPTION_NAMES = (
+    "risk_estimator",
+    "odometry_sigma",
+    "controller",
+    "gain",
+    "motion_noise",
+    "risk_unplanned",
+)
+
+#: Information (1/m^2, a 100 m prior) on each robot only assumed by the search, not planned:
+#: keeps the network regular where an assumed robot is out of everybody's range.
+_ASSUMED_PRIOR = 1e-4
 
 #: Sum over t >= 0 of 6 / (pi^2 (t + 1)^2) is 1: the share of delta of timestep t.
 _SERIES = 6.0 / math.pi**2
@@ -104,6 +171,30 @@ class RiskSettings:
     crlb_max: float | None = None
     lc_margin: bool = False
     pair_margin: str = "rss"
+    estimator: str = "snapshot"
+    odometry_sigma: float = 0.1
+    controller: str = "waypoint"
+    #: the gain asked (None: the best, resolved by ``resolved``)
+    gain: float | None = None
+    motion_noise: float = 0.05
+    unplanned: str = "line"
+    #: the uniform margin multiplier of the search (set by the certified planning loop)
+    k_search: float | None = None
+    #: the deviation model, once the gain is resolved (``resolved``)
+    deviation: DeviationModel | None = None
+
+    def resolved(self, scenario: Scenario) -> RiskSettings:
+        """These settings with the deviation model built (the gain resolved from the
+        scenario: the median worst-axis CRLB sigma of the non-anchors of the whole team at
+        the starts and the goals)."""
+        if self.deviation is not None:
+            return self
+        ref = reference_sigma(scenario) if self.gain is None else float("nan")
+        g = resolve_gain(self.controller, self.gain, self.estimator, ref, self.motion_noise)
+        model = DeviationModel(
+            self.estimator, self.controller, g, self.motion_noise, self.odometry_sigma
+        )
+        return replace(self, deviation=model)
 
     def events(self, non_anchors: int) -> int:
         """Events per timestep of the union bound: each non-anchor's error outside k sigma,
@@ -134,12 +225,34 @@ def risk_settings(values: dict[str, Any]) -> RiskSettings | None:
         delta = None
     elif delta is not None and not 0.0 < float(delta) < 1.0:
         raise InputError("risk", f"must be a probability in (0, 1) or 'min', got {delta!r}")
+    gain = values.get("gain")
     return RiskSettings(
         delta,
         crlb_max,
         bool(values.get("lc_margin", False)),
         str(values.get("pair_margin", "rss")),
+        str(values.get("risk_estimator", "snapshot")),
+        float(values.get("odometry_sigma", 0.1)),
+        str(values.get("controller", "waypoint")),
+        None if gain is None else float(gain),
+        float(values.get("motion_noise", 0.05)),
+        str(values.get("risk_unplanned", "line")),
     )
+
+
+def reference_sigma(scenario: Scenario) -> float:
+    """The median worst-axis CRLB sigma of the non-anchors of the whole team at its starts
+    and at its goals (finite ones; inf when none is finite): the sigma the best tracking
+    gain is chosen for."""
+    values = []
+    for pts in (scenario.starts, scenario.goals):
+        try:
+            blocks = crlb_blocks(pts, scenario.anchors, scenario.sensing_radius, scenario.noise)
+        except InputError:
+            continue
+        sig = block_sigma(blocks[~scenario.anchors])
+        values.extend(sig[np.isfinite(sig)].tolist())
+    return float(np.median(values)) if values else float("inf")
 
 
 def k_at(delta: float, events: int, t: np.ndarray | int, dimension: int) -> np.ndarray:
@@ -240,7 +353,10 @@ class RiskPlanning:
         clearance: RoadmapClearance,
     ) -> None:
         self.scenario = scenario
-        self.settings = settings
+        self.settings = settings.resolved(scenario)
+        model = self.settings.deviation
+        assert model is not None
+        self.deviation: DeviationModel = model
         self.clearance = clearance
         self.radius = scenario.robot_radius
         self.n_free = int(np.count_nonzero(~scenario.anchors))
@@ -253,11 +369,31 @@ class RiskPlanning:
         d = self.settings.delta
         if d is None:
             return 0.0
+        if self.settings.k_search is not None:
+            return self.settings.k_search
         k = self._k.get(t)
         if k is None:
             events = self.settings.events(self.n_free)
             k = self._k[t] = float(k_at(d, events, t, self.scenario.dimension))
         return k
+
+    def assumed(self, planned: Sequence[int], robot: int, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (u, d) and anchor flags (u,) the search assumes at timestep t for the
+        robots neither planned nor being planned (``risk_unplanned``): 'line', on the straight
+        line from start to goal at the roadmap's max_edge per timestep; 'ignore': none."""
+        sc = self.scenario
+        d = sc.dimension
+        if self.settings.unplanned == "ignore" or self.settings.delta is None:
+            return np.zeros((0, d)), np.zeros(0, dtype=bool)
+        taken = set(planned) | {robot}
+        rest = [i for i in range(len(sc.robots)) if i not in taken]
+        if not rest:
+            return np.zeros((0, d)), np.zeros(0, dtype=bool)
+        start, goal = sc.starts[rest], sc.goals[rest]
+        span = np.linalg.norm(goal - start, axis=1)
+        reach = t * float(sc.roadmap.max_edge)
+        f = np.where(span > 0, np.minimum(reach / np.where(span > 0, span, 1.0), 1.0), 1.0)
+        return start + f[:, None] * (goal - start), sc.anchors[rest]
 
     def store(self, prefix: Sequence[int], rho: np.ndarray, sigma: np.ndarray) -> None:
         self._rho[tuple(prefix)] = np.asarray(rho, dtype=float)
@@ -318,14 +454,20 @@ class RiskPlanning:
                 "sigma": _ceil6(self._sigma[key]),
                 "rho": _ceil6(self._rho[key]),
             }
+        model = self.deviation
         return {
             "delta": s.delta,
             "crlb_max": s.crlb_max,
             "lc_margin": s.lc_margin,
             "pair_margin": s.pair_margin,
-            "events_per_timestep": s.events(self.n_free),
+            "estimator": model.estimator,
+            "odometry_sigma": model.odometry_sigma if model.estimator == "isam2" else None,
+            "controller": model.controller,
+            "gain": round(model.gain, 6),
+            "motion_noise": model.motion_noise,
+            "unplanned": s.unplanned,
             "non_anchors": self.n_free,
-            "k_0": round(self.k(0), 6),
+            "k_search": round(self.k(1), 6),
             "predicted": predicted,
         }
 
@@ -407,7 +549,15 @@ class RobotRisk:
         cov = self._cov.get(k)
         if cov is None:
             sc = self.planning.scenario
-            cov = CandidateCovariance(others, self.network.anchor_mask, sc.sensing_radius, sc.noise)
+            extra, extra_anchors = self.planning.assumed(self.network.robots, self.robot, k)
+            prior = np.concatenate([np.zeros(len(others)), np.full(len(extra), _ASSUMED_PRIOR)])
+            cov = CandidateCovariance(
+                np.concatenate([others, extra]),
+                np.concatenate([self.network.anchor_mask, extra_anchors]),
+                sc.sensing_radius,
+                sc.noise,
+                prior if len(extra) else None,
+            )
             self._cov[k] = cov
         return cov
 
@@ -429,11 +579,13 @@ class RobotRisk:
         if self.anchor:
             sigma = np.zeros(n)
             rms = np.zeros(n)
-        elif len(others) == 0:
+        elif len(others) == 0 and not len(p.assumed(self.network.robots, self.robot, k)[0]):
             sigma = rms = np.full(n, np.inf)
         else:
             blocks = self._covariance(k, others).blocks(pts)
             sigma, rms = block_sigma(blocks), block_rms(blocks)
+            if p.settings.delta is not None:  # the deviation from the plan, not the error
+                sigma = p.deviation.search_sigma(sigma, k)
         # at t = 0 the team stands at its starts: no deviation yet (unless row 0 is also every
         # later timestep, a network that never moves)
         exact = k == 0 and self.network.end > 0

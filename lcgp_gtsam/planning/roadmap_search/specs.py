@@ -21,7 +21,13 @@ from lcgp_gtsam.planning.min_risk import plan_min_risk
 from lcgp_gtsam.planning.prioritized import PRIORITIZED_OPTIONS
 from lcgp_gtsam.planning.registry import PlannerSpec
 from lcgp_gtsam.planning.result import PlanResult
-from lcgp_gtsam.planning.risk import RISK_OPTIONS, RiskSettings, risk_settings
+from lcgp_gtsam.planning.risk import (
+    EXECUTION_OPTION_NAMES,
+    RISK_OPTIONS,
+    RiskSettings,
+    risk_settings,
+)
+from lcgp_gtsam.planning.risk_certified import plan_certified
 from lcgp_gtsam.planning.roadmap_search.options import (
     ANCHOR_RELEASE,
     BOUND_OPTIONS,
@@ -63,12 +69,14 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         **lcgp: Any,
     ) -> PlanResult:
         deadline = Deadline(time_limit)
+        risk_values = {k: lcgp.pop(k) for k in EXECUTION_OPTION_NAMES if k in lcgp}
         settings = risk_settings(
             {
                 "risk": risk,
                 "crlb_max": crlb_max,
                 "lc_margin": lc_margin,
                 "pair_margin": pair_margin,
+                **risk_values,
             }
         )
         common: dict[str, Any] = dict(
@@ -107,15 +115,21 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
             )
         scenario = with_bounds(scenario, e_bound, a_bound)
         context = RoadmapContext.shared(scenario)
-        return plan_on_roadmap(
-            name,
-            scenario,
-            context,
-            enforce_lc=enforce_lc,
-            deadline=deadline,
-            risk=settings,
-            **common,
-        )
+
+        def plan_once(risk_settings: RiskSettings | None) -> PlanResult:
+            return plan_on_roadmap(
+                name,
+                scenario,
+                context,
+                enforce_lc=enforce_lc,
+                deadline=deadline,
+                risk=risk_settings,
+                **common,
+            )
+
+        if settings is not None and settings.delta is not None:
+            return plan_certified(plan_once, scenario, context.world, settings, deadline)
+        return plan_once(settings)
 
     run.__name__ = run.__qualname__ = f"plan_{name}"
     return run
