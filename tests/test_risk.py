@@ -312,6 +312,27 @@ def test_cli_reports_infeasible_margins_in_one_line(tmp_path, capsys):
     assert len(lines) == 1 and "n0 obstacle" in lines[0]
 
 
+def test_cli_prints_the_certified_bound_of_a_tracking_plan(tmp_path, capsys):
+    import json
+
+    import yaml
+
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(scenario().to_dict()))
+    out_dir = tmp_path / "p"
+    args = ["plan", str(path), "--out", str(out_dir), "--risk", "0.01"]
+    assert main([*args, "-O", "controller=tracking", "-O", "gain=0.4"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("risk:")]
+    risk = json.loads((out_dir / "plan.json").read_text())["risk"]
+    assert risk["controller"] == "tracking" and risk["gain"] == 0.4
+    bound = risk["certificate"]["bound"]
+    assert 0.0 <= bound <= 0.01
+    assert lines == [
+        f"risk: certified P(any collision or intrusion) <= {bound:.3g} (delta 0.01; snapshot "
+        "estimator, tracking controller (gain 0.4), motion noise 0.05 m)"
+    ]
+
+
 @pytest.mark.parametrize("value", [0, 1, 1.5, -0.1, math.nan, math.inf, "often", True])
 def test_hostile_risk_values_are_input_errors(value):
     with pytest.raises(InputError) as err:

@@ -236,6 +236,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
             f"attempt(s) ({mr['stop_reason']}; budget {mr['distance_budget']} x A* "
             f"{mr['reference']['mean_path_length_m']} m)"
         )
+    cert = result.info.get("risk", {}).get("certificate")
+    if cert is not None:
+        print(risk_line(result.info["risk"]))
     if result.success:
         lam = result.lambda_min
         if lam is not None and len(lam):
@@ -254,3 +257,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return 1
     print(f"wrote the partial plan to {out}/")
     return 1
+
+
+def risk_line(risk: dict[str, Any]) -> str:
+    """One line on a risk-bounded plan: its certified bound and the executing team assumed."""
+    team = f"{risk['estimator']} estimator, {risk['controller']} controller"
+    if risk["controller"] == "tracking":
+        team += f" (gain {risk['gain']:g})"
+    if risk.get("odometry_sigma") is not None:
+        team += f", odometry {risk['odometry_sigma']:g} m"
+    bound = risk["certificate"]["bound"]
+    shown = "unbounded" if bound is None else f"<= {bound:.3g}"
+    return (
+        f"risk: certified P(any collision or intrusion) {shown} (delta {risk['delta']:g}; "
+        f"{team}, motion noise {risk['motion_noise']:g} m)"
+    )
