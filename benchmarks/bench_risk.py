@@ -1,36 +1,32 @@
 """Benchmark: risk-bounded planning (``--risk``) against plain LCGP and A* on the paper cases.
 
-Target: planning with ``risk=0.01`` takes at most 3 x plain LCGP's time. Per case it prints
-plain LCGP's and A*'s planning time and mean path length, then LCGP with ``risk=DELTA``:
-success, time, its mean path length against A*'s, and where it does not plan, why (the
-margins that fail: the feasibility report or the failing robot's rejections). ``goal floor``
-is the smallest delta the goal configuration admits even with the whole team's CRLB (the
-least sigma any planning order can predict there) at k_1: below it no plan exists.
-A small open scenario that every planner plans with margins (``crossing``: two robots past a
-block) is timed too, so the time ratio is measured on searches that succeed.
+Target: planning with ``risk=0.01`` takes at most 3 x plain LCGP's time, with a mean path length
+at most 1.15 x A*'s. Per case it prints plain LCGP's planning time and A*'s mean path length,
+then LCGP with ``risk=DELTA`` for each executing team (``--teams``; docs/risk.md): the snapshot
+estimator with the waypoint controller (the default), the snapshot estimator with the tracking
+controller at its best gain, and iSAM2 (odometry 0.1 m) with the waypoint controller. Columns:
+success, time, time / plain LCGP, mean path length / A*'s, the certified bound of the plan
+found (also when it exceeds delta), the searches' k, and where it does not plan, why. ``floor``
+is the goal configuration's own bound at the motion noise alone: above delta no plan exists.
+A small open scenario (``crossing``: two robots past a block) is timed too.
 
-Run: python benchmarks/bench_risk.py [--risk 0.01] [--pair-margin rss|sum] [--min]
-``--min`` also runs ``risk="min"`` (no distance budget) per case: slow.
+Run: python benchmarks/bench_risk.py [--risk 0.01] [--cases 1,2,3,4,5,crossing] [--min]
+``--min`` also runs ``risk="min"`` (no distance budget) per case and team: slow.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import platform
 import time
 from typing import Any
 
-import numpy as np
-from scipy.stats import chi2
-
-from lcgp_gtsam.estimation.predicted_covariance import block_sigma, crlb_blocks
-from lcgp_gtsam.model.bundled import PAPER_CASES
 from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.model.world import World
 from lcgp_gtsam.planning import plan
-from lcgp_gtsam.planning.risk import RiskSettings, point_clearance
+from lcgp_gtsam.planning.risk import point_clearance
+from lcgp_gtsam.planning.risk_certificate import goal_floor_events
 
 
 def crossing() -> Scenario:
@@ -56,27 +52,17 @@ def crossing() -> Scenario:
     )
 
 
-def goal_floor(scn: Scenario, settings: RiskSettings) -> float:
-    """The smallest delta whose k_1 margins the goal configuration meets (whole-team CRLB)."""
-    pts, anchors, r = scn.goals, scn.anchors, scn.robot_radius
-    sigma = np.where(
-        anchors, 0.0, block_sigma(crlb_blocks(pts, anchors, scn.sensing_radius, scn.noise))
-    )
-    world = World.from_scenario(scn)
-    clear = point_clearance(world, pts) - r
-    k_max = math.inf
-    for i in np.flatnonzero(~anchors):
-        k_max = min(k_max, clear[i] / sigma[i])
-    dist = np.linalg.norm(pts[:, None] - pts[None], axis=2)
-    for i in range(len(pts)):
-        for j in range(i + 1, len(pts)):
-            if anchors[i] and anchors[j]:
-                continue
-            unit = float(settings.pair_radius(1.0, sigma[i], sigma[j]))
-            k_max = min(k_max, (dist[i, j] - 2 * r) / unit)
-    events = settings.events(int((~anchors).sum()))
-    share = float(chi2.sf(max(k_max, 0.0) ** 2, scn.dimension))
-    return share * events * math.pi**2 * 4 / 6  # delta_1 = delta 6 / (4 pi^2)
+def goal_floor(scn: Scenario, motion_noise: float) -> float:
+    """The goal configuration's own events at the motion noise alone (``planning.feasibility``)."""
+    clear = point_clearance(World.from_scenario(scn), scn.goals)
+    return sum(e[2] for e in goal_floor_events(scn, scn.goals, clear, motion_noise))
+
+
+TEAMS: dict[str, dict[str, Any]] = {
+    "snapshot": {},
+    "tracking": {"controller": "tracking"},
+    "isam2": {"risk_estimator": "isam2", "odometry_sigma": 0.1},
+}
 
 
 def short(text: str | None, width: int = 600) -> str:
@@ -87,51 +73,51 @@ def short(text: str | None, width: int = 600) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--risk", type=float, default=0.01)
-    ap.add_argument("--pair-margin", default="rss", choices=("rss", "sum"))
-    ap.add_argument("--min", action="store_true", help="also run risk='min' per case")
+    ap.add_argument("--cases", default="1,2,3,4,5,crossing")
+    ap.add_argument("--teams", default=",".join(TEAMS))
+    ap.add_argument("--min", action="store_true", help="also run risk='min' per case and team")
     args = ap.parse_args()
     load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     print(f"machine: {platform.node()} ({os.cpu_count()} CPUs), load before {load}")
-    print(f"risk {args.risk}, pair_margin {args.pair_margin}, other options at their defaults")
-    settings = RiskSettings(args.risk, pair_margin=args.pair_margin)
-    header = (
-        f"{'case':<9} {'lcgp s':>7} {'astar AD':>8} {'risk ok':>7} {'risk s':>7} "
-        f"{'ratio':>6} {'AD/A*':>6} {'goal floor':>10}"
+    print(f"risk {args.risk}, other options at their defaults")
+    print(
+        f"{'case':<9} {'team':<9} {'lcgp s':>7} {'astar AD':>8} {'ok':>5} {'risk s':>7} "
+        f"{'ratio':>6} {'AD/A*':>6} {'bound':>9} {'floor':>9}  k tried"
     )
-    print(header)
-    scenarios = [load_scenario(f"case{k}") for k in PAPER_CASES] + [crossing()]
-    opts: dict[str, Any] = {"risk": args.risk, "pair_margin": args.pair_margin}
-    for scn in scenarios:
+    names = [c.strip() for c in args.cases.split(",")]
+    scenarios = [crossing() if c == "crossing" else load_scenario(f"case{c}") for c in names]
+    for label, scn in zip(names, scenarios, strict=True):
         plain = plan(scn, "lcgp")
         astar = plan(scn, "astar")
-        t0 = time.perf_counter()
-        res = plan(scn, "lcgp", **opts)
-        wall = time.perf_counter() - t0
         ad_ref = float(astar.path_lengths().mean())
-        ratio = res.timing["total"] / plain.timing["total"]
-        ad = f"{res.path_lengths().mean() / ad_ref:.3f}" if res.success else "-"
-        why = "" if res.success else short(res.reason)
-        rej = res.info.get("search", {}).get("risk_rejections")
-        if rej and not res.success:
-            why += f" [rejections {rej}]"
-        label = scn.name.split("-")[0]
-        print(
-            f"{label:<9} {plain.timing['total']:>7.2f} {ad_ref:>8.2f} "
-            f"{res.success!s:>7} {res.timing['total']:>7.2f} {ratio:>6.2f} {ad:>6} "
-            f"{goal_floor(scn, settings):>10.3g}  (wall {wall:.2f} s)"
-        )
-        if why:
-            print(f"  why not: {why}")
-        if args.min:
-            t0 = time.perf_counter()
-            mr = plan(scn, "lcgp", risk="min", distance_budget=None, pair_margin=args.pair_margin)
-            info = mr.info["min_risk"]
-            print(
-                f"  risk min: {mr.success}, delta {info['delta_reached']}, "
-                f"{len(info['attempts'])} attempts, {info['stop_reason']}, "
-                f"{time.perf_counter() - t0:.1f} s"
-                + (f", AD/A* {mr.path_lengths().mean() / ad_ref:.3f}" if mr.success else "")
+        floor = goal_floor(scn, 0.05)
+        for team in args.teams.split(","):
+            opts: dict[str, Any] = {"risk": args.risk, **TEAMS[team]}
+            res = plan(scn, "lcgp", **opts)
+            ratio = res.timing["total"] / plain.timing["total"]
+            ad = f"{res.path_lengths().mean() / ad_ref:.3f}" if res.success else "-"
+            info = res.info.get("risk", {})
+            cert = info.get("certificate", {}).get("bound")
+            ks = ", ".join(
+                f"{a['k']:.2f}{'' if a['success'] else 'x'}" for a in info.get("attempts", [])
             )
+            print(
+                f"{label:<9} {team:<9} {plain.timing['total']:>7.2f} {ad_ref:>8.2f} "
+                f"{res.success!s:>5} {res.timing['total']:>7.2f} {ratio:>6.2f} {ad:>6} "
+                f"{'-' if cert is None else f'{cert:.3g}':>9} {floor:>9.3g}  {ks}"
+            )
+            if not res.success:
+                print(f"  why not: {short(res.reason)}")
+            if args.min:
+                t0 = time.perf_counter()
+                mr = plan(scn, "lcgp", **{**opts, "risk": "min"}, distance_budget=None)
+                mi = mr.info["min_risk"]
+                print(
+                    f"  risk min: {mr.success}, delta {mi['delta_reached']}, "
+                    f"{len(mi['attempts'])} attempts, {mi['stop_reason']}, "
+                    f"{time.perf_counter() - t0:.1f} s"
+                    + (f", AD/A* {mr.path_lengths().mean() / ad_ref:.3f}" if mr.success else "")
+                )
     print(f"load after {', '.join(f'{v:.2f}' for v in os.getloadavg())}")
 
 

@@ -389,3 +389,39 @@ def test_clearances_of_points_and_segments_to_discs_and_polygons():
     b = np.array([[10.0, 7.0], [14.0, 4.0], [3.0, 3.0]])
     want = [1.0, 2.0, math.hypot(2, 2) - 1.0]
     np.testing.assert_allclose(segment_clearance(world, a, b), want, atol=1e-12)
+
+
+def test_certified_loop_raises_k_after_a_large_bound_and_reports_the_best_plan():
+    from dataclasses import replace
+
+    from scipy.stats import chi2
+
+    from lcgp_gtsam.model.world import World
+    from lcgp_gtsam.planning.budget import Deadline
+    from lcgp_gtsam.planning.risk_certificate import certify
+    from lcgp_gtsam.planning.risk_certified import SAFETY, plan_certified
+
+    scn = scenario()
+    plain = plan(scn, "lcgp")  # passes the block and the other robot closely: a large bound
+    asked: list[float] = []
+
+    def plan_once(settings):
+        asked.append(settings.k_search)
+        if len(asked) == 1:
+            return plain
+        return replace(plain, success=False, reason="no path")
+
+    settings = RiskSettings(0.01).resolved(scn)
+    res = plan_certified(plan_once, scn, World.from_scenario(scn), settings, Deadline())
+    cert = certify(scn, World.from_scenario(scn), plain.trajectories, settings.deviation)
+    assert cert.total > 0.01
+    k0 = math.sqrt(chi2.isf(0.01 / 2, 2))  # tail delta / m, m = 2 non-anchors
+    count = cert.total / chi2.sf(k0 * k0, 2)
+    k1 = max(math.sqrt(chi2.isf(0.01 / (SAFETY * count), 2)), 1.05 * k0)
+    assert asked == pytest.approx([k0, k1], rel=1e-9)
+    assert not res.success
+    assert res.info["risk"]["best_bound"] == pytest.approx(cert.total, rel=1e-5)
+    assert [a["success"] for a in res.info["risk"]["attempts"]] == [True, False]
+    assert f"certified P(any collision or intrusion) <= {cert.total:.3g} > delta 0.01" in (
+        res.reason
+    )

@@ -103,14 +103,15 @@ class RiskCertificate:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "bound": _round_up(self.total),
-            "obstacle": _round_up(self.obstacle),
-            "separation": _round_up(self.separation),
+            "bound": round_up(self.total),
+            "obstacle": round_up(self.obstacle),
+            "separation": round_up(self.separation),
             "largest": self.groups,
         }
 
 
-def _round_up(v: float) -> float | None:
+def round_up(v: float) -> float | None:
+    """A probability bound rounded up to 6 significant digits (None: infinite)."""
     if not np.isfinite(v):
         return None
     return float(f"{v * (1.0 + 2e-6):.6g}") if v > 0 else 0.0
@@ -156,7 +157,7 @@ def certify(
             {
                 "kind": kind,
                 "robots": list(robots),
-                "risk": _round_up(total),
+                "risk": round_up(total),
                 "events": int(live.size),
                 "t_first": int(live[0]) + 1,
                 "t_last": int(live[-1]) + 1,

@@ -34,7 +34,7 @@ from lcgp_gtsam.planning.budget import Deadline
 from lcgp_gtsam.planning.failure import FailureCause
 from lcgp_gtsam.planning.result import PlanResult
 from lcgp_gtsam.planning.risk import RiskSettings
-from lcgp_gtsam.planning.risk_certificate import certify
+from lcgp_gtsam.planning.risk_certificate import certify, round_up
 
 MAX_ATTEMPTS = 3
 SAFETY = 1.5
@@ -69,6 +69,8 @@ def plan_certified(
     last: PlanResult | None = None
     certified_any = False
     tried_small = False
+    #: (bound, k, largest events) of the plan with the smallest certified bound so far
+    best: tuple[float, float, str] | None = None
     while len(attempts) < MAX_ATTEMPTS:
         result = plan_once(replace(settings, k_search=k))
         last = result
@@ -86,6 +88,8 @@ def plan_certified(
         )
         certified_any = True
         entry["bound"] = cert.to_dict()["bound"]
+        if best is None or cert.total < best[0]:
+            best = (cert.total, k, cert.text())
         risk_info = {**result.info.get("risk", {}), "certificate": cert.to_dict()}
         if cert.total <= delta:
             return _finish(replace(result, info={**result.info, "risk": risk_info}), attempts, t0)
@@ -110,9 +114,17 @@ def plan_certified(
     reason = last.reason or "no plan"
     if not reason.startswith("risk not certified"):
         reason = f"{reason} (risk margins k tried: {tried})"
+        if best is not None:
+            reason += (
+                f"; the best plan found (k {best[1]:.3g}) has certified P(any collision or "
+                f"intrusion) <= {best[0]:.3g} > delta {delta:g} (largest: {best[2]})"
+            )
     else:
         reason = f"{reason}; k tried: {tried}"
-    return _finish(replace(last, reason=reason), attempts, t0)
+    info = dict(last.info)
+    if best is not None:
+        info["risk"] = {**info.get("risk", {}), "best_bound": round_up(best[0])}
+    return _finish(replace(last, reason=reason, info=info), attempts, t0)
 
 
 def _finish(result: PlanResult, attempts: list[dict[str, Any]], t0: float) -> PlanResult:
