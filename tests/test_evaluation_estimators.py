@@ -253,3 +253,23 @@ def test_cli_estimator_options(tiny, tmp_path, capsys):
         code = cli.main(["evaluate", str(d), "--trials", "1", "--quiet", *bad])
         err = capsys.readouterr().err.strip()
         assert code == 2 and err.startswith(expect) and "\n" not in err, err
+
+
+@pytest.mark.parametrize("estimator", ["smoothing", "isam2"])
+def test_trajectory_estimators_report_the_nees_of_their_marginals(tiny, estimator):
+    """With useless odometry the smoother's marginals are the snapshot ones, so the NEES the
+    trajectory estimators report (from their own marginals) is the snapshot NEES (the inverse
+    range information at the estimate), estimate by estimate."""
+    scn, traj = tiny
+    snap = evaluate(scn, traj, trials=3, seed=7)
+    smooth = evaluate(scn, traj, trials=3, seed=7, estimator=estimator, odometry_sigma=1e5)
+    ours = smooth.errors["nees"].to_numpy()
+    ref = snap.errors["nees"].to_numpy()
+    assert np.isfinite(ours).all() and np.isfinite(ref).all()
+    # (ISAM2 stops relinearizing a little before the batch optimum)
+    np.testing.assert_allclose(ours, ref, rtol=6e-2, atol=1e-3)
+    assert smooth.summary["nees"]["n"] == ours.size
+    assert np.isfinite(smooth.timesteps["nees_over_d"]).all()
+    # real odometry shrinks the covariances: the NEES is still that of the estimate's errors
+    fused = evaluate(scn, traj, trials=3, seed=7, estimator=estimator, odometry_sigma=0.01)
+    assert fused.summary["nees"]["n"] == ours.size

@@ -364,6 +364,8 @@ class _Record:
         if not scenario.noise.ideal:
             numbers["noise"] = scenario.noise.as_fields()
         chunk = {**numbers, "trials": settings.trials}
+        if estimator != "snapshot":  # chunk files with the NEES of the trajectory estimators
+            chunk["trajectory_nees"] = True
         fingerprint = hashlib.sha256(
             json.dumps({**chunk, "setup": setup.token}, sort_keys=True).encode()
         ).hexdigest()
@@ -392,6 +394,7 @@ class _TrialArrays:
         self.estimates = np.full((trials, S, m, d), np.nan)
         self.status = np.full((trials, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
         self.iterations = np.zeros((trials, S), dtype=np.int32)
+        self.nees = np.full((trials, S, m), np.nan) if setup.trajectory is not None else None
         self.done = np.zeros(trials, dtype=bool)
 
     def fill(self, chunk: ChunkResult) -> int:
@@ -401,12 +404,16 @@ class _TrialArrays:
         self.estimates[idx] = chunk.estimates[keep]
         self.status[idx] = chunk.status[keep]
         self.iterations[idx] = chunk.iterations[keep]
+        if self.nees is not None and chunk.nees is not None:
+            self.nees[idx] = chunk.nees[keep]
         new = int(np.sum(~self.done[idx]))
         self.done[idx] = True
         return new
 
     def raw(self) -> ChunkResult:
-        return ChunkResult(np.arange(self.trials), self.estimates, self.status, self.iterations)
+        return ChunkResult(
+            np.arange(self.trials), self.estimates, self.status, self.iterations, self.nees
+        )
 
 
 def _run(
@@ -521,7 +528,9 @@ def assemble(
             setup.pairs,
             setup.sigmas,
         )
-    else:  # the trajectory trials keep no covariances; an ensemble mean has none
+    elif raw.nees is not None:  # the trajectory trials' own marginals
+        nees = np.where(np.isfinite(err), raw.nees, np.nan)
+    else:  # an ensemble mean has no covariance
         nees = np.full(err.shape, np.nan)
 
     timesteps = pd.DataFrame(

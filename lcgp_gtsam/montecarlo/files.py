@@ -1,7 +1,8 @@
 """The resumable trial chunks of an evaluation (result files: :mod:`lcgp_gtsam.io.evaluation_dir`).
 
 While trials run, every finished chunk of trials is saved at once as
-``OUT/chunks/trials-FIRST-LAST.npz`` (raw estimates, status codes, iterations; written to a
+``OUT/chunks/trials-FIRST-LAST.npz`` (raw estimates, status codes, iterations, and the NEES of
+the trajectory estimators; written to a
 temporary name and renamed, so a killed run never leaves a half-written chunk). Next to them
 ``OUT/chunks/manifest.json`` holds the fingerprints of everything the numbers depend on: the
 plan's (trajectories, scenario, planner) and the evaluation settings' (seed, trials, init,
@@ -151,6 +152,7 @@ class ChunkStore:
                     estimates=data["estimates"],
                     status=data["status"],
                     iterations=data["iterations"],
+                    nees=data.get("nees"),
                 )
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             return None, f"unreadable chunk file ({type(exc).__name__})"
@@ -167,19 +169,22 @@ class ChunkStore:
             and chunk.estimates.shape == (k, *self.shape)
             and chunk.status.shape == (k, self.shape[0])
             and chunk.iterations.shape == (k, self.shape[0])
+            and (chunk.nees is None or chunk.nees.shape == (k, *self.shape[:2]))
         )
         return (chunk, "") if ok else (None, "holds arrays of the wrong shape")
 
     def save(self, chunk: ChunkResult) -> None:
         first, last = int(chunk.trials[0]), int(chunk.trials[-1])
         buf = io.BytesIO()
-        np.savez(
-            buf,
-            trials=chunk.trials,
-            estimates=chunk.estimates,
-            status=chunk.status,
-            iterations=chunk.iterations,
-            plan_fingerprint=np.array(self.plan_fingerprint),
-            settings_fingerprint=np.array(self.settings_fingerprint),
-        )
+        arrays: dict[str, np.ndarray] = {
+            "trials": chunk.trials,
+            "estimates": chunk.estimates,
+            "status": chunk.status,
+            "iterations": chunk.iterations,
+            "plan_fingerprint": np.array(self.plan_fingerprint),
+            "settings_fingerprint": np.array(self.settings_fingerprint),
+        }
+        if chunk.nees is not None:
+            arrays["nees"] = chunk.nees
+        np.savez(buf, **arrays)  # type: ignore[arg-type]
         atomic_write_bytes(self.dir / f"trials-{first:06d}-{last:06d}.npz", buf.getvalue())

@@ -8,7 +8,8 @@ perturbation (also the snapshot's draw), then the odometry noise
 trajectory with :func:`~lcgp_gtsam.estimation.smoother.smooth_trajectory`: ``smoothing`` is one
 batch Levenberg-Marquardt solve, ``isam2`` one ISAM2 update per timestep (the estimate at t is
 the filtered one). The output has the snapshot trial's form - (S, m, d) estimates, (S,) status
-codes, (S,) iterations - so metrics, chunk files, resume and executors treat both alike.
+codes, (S,) iterations - so metrics, chunk files, resume and executors treat both alike, plus
+(S, m) the NEES of each estimate with its own marginal covariance.
 
 Starts: ``truth`` the true positions; ``perturbed`` truth plus the perturbation; ``previous``
 dead reckoning, as a robot would start: the true positions at t = 0, then each robot's start at
@@ -28,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.consistency import nees
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
 from lcgp_gtsam.estimation.smoother import first_determined, smooth_trajectory
 from lcgp_gtsam.montecarlo.odometry import simulate_odometry
@@ -77,8 +79,10 @@ def undetermined_timesteps(options: TrajectoryOptions, anchors: np.ndarray) -> n
 
 def run_trajectory_trial(
     setup: TrialSetup, seed: np.random.SeedSequence
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One trial of a trajectory setup: (S, m, d) estimates, (S,) status, (S,) iterations."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One trial of a trajectory setup: (S, m, d) estimates, (S,) status, (S,) iterations and
+    (S, m) the NEES of each estimate with its marginal covariance (``gtsam.Marginals`` of the
+    batch graph; for ISAM2 the filtered marginal right after the update of t)."""
     options = setup.trajectory
     if options is None:
         raise InputError("estimator", "not a trajectory setup (estimator snapshot)")
@@ -105,14 +109,18 @@ def run_trajectory_trial(
         range_model=setup.range_model,
         method=options.method,
         determined_from=options.determined_from,
+        marginals=True,
     )
     steps = setup.steps
     status = res.status[steps].astype(np.int8)
     est = res.estimates[steps][:, na]
     localized = np.isin(status, LocalizationStatus.localized_codes())
     est[~localized] = np.nan
+    values = np.full(est.shape[:2], np.nan)
+    if res.covariances is not None:
+        values = nees(est - pos[steps][:, na], res.covariances[steps][:, na])
     if res.updates is not None:
         iterations = res.updates[steps].astype(np.int32)
     else:
         iterations = np.full(steps.shape[0], res.iterations, dtype=np.int32)
-    return est, status, iterations
+    return est, status, iterations, values

@@ -67,13 +67,16 @@ class ChunkResult:
 
     ``estimates`` (k, S, m, d): non-anchor estimates at the S evaluated timesteps (NaN when not
     localized); ``status`` (k, S) int8 :attr:`LocalizationStatus.code` values; ``iterations``
-    (k, S) LM iterations (summed over the ensemble).
+    (k, S) LM iterations (summed over the ensemble). ``nees`` (k, S, m): the NEES of each
+    estimate with the estimator's own marginal covariance, kept by the trajectory trials
+    (None for the snapshot trials, whose NEES is computed from the estimates).
     """
 
     trials: np.ndarray
     estimates: np.ndarray
     status: np.ndarray
     iterations: np.ndarray
+    nees: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -310,13 +310,23 @@ def run_chunk(
             status=status,
             iterations=iters,
         )
-    run = run_trial
+    trial_ids = np.asarray(trials, dtype=np.int64)
     if setup.trajectory is not None:
-        from lcgp_gtsam.montecarlo.trajectory_trials import run_trajectory_trial as run
+        from lcgp_gtsam.montecarlo.trajectory_trials import run_trajectory_trial
+
+        with single_threaded_blas():
+            runs = [run_trajectory_trial(setup, s) for s in seeds]
+        return ChunkResult(
+            trials=trial_ids,
+            estimates=np.stack([o[0] for o in runs]),
+            status=np.stack([o[1] for o in runs]),
+            iterations=np.stack([o[2] for o in runs]),
+            nees=np.stack([o[3] for o in runs]),
+        )
     with single_threaded_blas():  # small matrices, often beside other workers
-        outs = [run(setup, s) for s in seeds]
+        outs = [run_trial(setup, s) for s in seeds]
     return ChunkResult(
-        trials=np.asarray(trials, dtype=np.int64),
+        trials=trial_ids,
         estimates=np.stack([o[0] for o in outs]),
         status=np.stack([o[1] for o in outs]),
         iterations=np.stack([o[2] for o in outs]),
