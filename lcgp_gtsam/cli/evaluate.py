@@ -297,6 +297,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     crlb = s["crlb_mean"]
     crlb_txt = "n/a" if not math.isfinite(crlb) else f"{crlb:.4f} m"
     print(f"CRLB       mean {crlb_txt} (per-robot RMS bound); RMS error {s['rms_error']:.4f} m")
+    ratio = s.get("rms_over_crlb")
+    if isinstance(ratio, float) and math.isfinite(ratio):
+        flag = "  FAR BELOW THE BOUND: not an accuracy" if s.get("below_crlb") else ""
+        print(
+            f"           RMS error / {s['crlb_kind']} CRLB ({s['crlb_rms']:.4f} m) "
+            f"{ratio:.2f}{flag}"
+        )
     ne = s.get("nees") or {}
     if ne.get("n"):
         print(

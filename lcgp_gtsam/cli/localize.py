@@ -103,6 +103,12 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _robust_k(value: float) -> float:
+    from lcgp_gtsam.model.noise import check_robust_k
+
+    return check_robust_k(value, "--robust-k")
+
+
 def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
     model = scenario.range_model
     changes: dict[str, Any] = {}
@@ -111,7 +117,7 @@ def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
     elif args.robust == "gnc":
         changes["robust"] = "none"
     if args.robust_k is not None:
-        changes["robust_k"] = _finite(args.robust_k, "--robust-k", positive=True)
+        changes["robust_k"] = _robust_k(args.robust_k)
     if args.bias is not None:
         changes["bias"] = _finite(args.bias, "--bias")
     if args.estimate_bias is not None:
@@ -148,7 +154,7 @@ def _pyfg(args: argparse.Namespace) -> int:
     out = Path(args.out)
     check_output(out, (KIND,))
     robust = "huber" if args.robust is None else args.robust
-    k = None if args.robust_k is None else _finite(args.robust_k, "--robust-k", positive=True)
+    k = None if args.robust_k is None else _robust_k(args.robust_k)
     if args.estimate_bias == "per_robot":
         raise InputError("--estimate-bias", "--pyfg estimates per_anchor (per beacon) biases only")
     settings = PoseRangeSettings(
@@ -262,6 +268,11 @@ def cmd_localize(args: argparse.Namespace) -> int:
         f"{scenario.name}: {s['timesteps']} timesteps, {s['ranges']} ranges, "
         f"{s['localized']} robot positions localized ({args.estimator}) -> {out / ESTIMATES}"
     )
+    if s.get("ranges_rejected_anchor_contradiction"):
+        print(
+            f"  {s['ranges_rejected_anchor_contradiction']} range(s) between anchors not used "
+            "(they contradict the anchors' known positions)"
+        )
     if "rmse_m" in s:
         print(
             f"  RMS error {s['rmse_m']:.3f} m, {s['crlb_kind']} CRLB {s['crlb_rms_m']:.3f} m "

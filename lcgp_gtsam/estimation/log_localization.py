@@ -42,6 +42,7 @@ then the CRLB block of timestep t of that problem. The snapshot bound is kept be
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -50,7 +51,9 @@ import numpy as np
 import pandas as pd
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.anchor_ranges import CONTRADICTION_SIGMAS, contradicting_anchor_ranges
 from lcgp_gtsam.estimation.consistency import nees, nees_summary
+from lcgp_gtsam.estimation.degenerate_settings import check_odometry_sigma_scale
 from lcgp_gtsam.estimation.fim import fim_numpy
 from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus
 from lcgp_gtsam.estimation.robust_snapshot import GNC_LOSSES, SNAPSHOT_METHODS, solve_snapshot
@@ -416,7 +419,9 @@ def localize_log(
         raise InputError("gnc_loss", f"unknown loss {gnc_loss!r} (use {' or '.join(GNC_LOSSES)})")
     if snapshot_method == "gnc" and estimator != "snapshot":
         raise InputError("snapshot_method", "gnc solves snapshots (use --estimator snapshot)")
-    log = parse_range_log(scenario, ranges, anchors)
+    log, rejected = _reject_anchor_contradictions(
+        scenario, parse_range_log(scenario, ranges, anchors), model
+    )
     if isinstance(init, str) and init not in INIT_MODES:
         raise InputError("init", f"unknown mode {init!r} (use starts, previous or a trajectory)")
     true_pos = None
@@ -433,6 +438,9 @@ def localize_log(
         )
     else:
         form = odometry_form_of(odometry, odometry_form)
+        if odometry is not None:
+            used = [_sigmas(sig, z, model) for _, z, sig in log.steps]
+            check_odometry_sigma_scale(odometry_sigma, np.concatenate([np.zeros(0), *used]))
         positions, status, cov, biases, solves = _smoothed(
             scenario,
             log,
@@ -461,6 +469,7 @@ def localize_log(
     for k in range(scenario.dimension):
         frame[f"alt_{'xyz'[k]}"] = alternatives[:, :, k].T.ravel()
     summary = _summary(scenario, log, model, estimator, status, positions, solves, biases)
+    summary["ranges_rejected_anchor_contradiction"] = rejected
     summary["snapshot_method"] = snapshot_method if estimator == "snapshot" else None
     if snapshot_method == "gnc" and estimator == "snapshot":
         summary["gnc_loss"] = gnc_loss
@@ -480,6 +489,41 @@ def localize_log(
     return LogLocalization(
         frame, summary, log.times, positions, status, cov, biases, true_pos, alternatives, values
     )
+
+
+def _reject_anchor_contradictions(
+    scenario: Scenario, log: RangeLog, model: RangeModel
+) -> tuple[RangeLog, int]:
+    """The log without the ranges between anchors that contradict their known positions
+    (:mod:`~lcgp_gtsam.estimation.anchor_ranges`), and how many there were (a warning names
+    the count and the first)."""
+    anc = scenario.anchors
+    steps = []
+    rejected = 0
+    first = None
+    for k, (pairs, z, sig) in enumerate(log.steps):
+        bad = contradicting_anchor_ranges(anc, log.anchor_positions[k], pairs, z, sig, model)
+        if bad.any():
+            if first is None:
+                i, j = pairs[np.flatnonzero(bad)[0]].tolist()
+                names = scenario.robot_names
+                first = (int(log.times[k]), names[i], names[j], float(z[bad][0]))
+            rejected += int(bad.sum())
+            keep = ~bad
+            steps.append((pairs[keep], z[keep], sig[keep]))
+        else:
+            steps.append((pairs, z, sig))
+    if first is None:
+        return log, 0
+    t, a, b, value = first
+    warnings.warn(
+        f"{rejected} range(s) between anchors contradict their known positions by more than "
+        f"{CONTRADICTION_SIGMAS:g} sigma and were not used (first: t={t}, {a}-{b}, "
+        f"range {value:g} m)",
+        UserWarning,
+        stacklevel=3,
+    )
+    return replace(log, steps=steps), rejected
 
 
 def _nees(

@@ -53,6 +53,10 @@ BIAS_ESTIMATIONS: tuple[str, ...] = ("none", "per_anchor", "per_robot")
 #: Tuning constant of each robust kernel for 95% asymptotic efficiency under Gaussian noise, in
 #: whitened units (residual / sigma): the usual textbook values.
 DEFAULT_ROBUST_K: dict[str, float] = {"huber": 1.345, "cauchy": 2.3849, "tukey": 4.6851}
+#: The range of a robust kernel's tuning constant, in sigmas of the whitened residual: below it
+#: a kernel rejects (Tukey) or flattens (Huber, Cauchy) nearly every inlier range, so the solve
+#: never moves from its start; above it the kernel is plain least squares.
+ROBUST_K_RANGE = (0.1, 1.0e6)
 #: Sigma range in which 1 / sigma^2 and sigma^2 are both finite, normal floats (the scenario
 #: schema narrows it to the world's size).
 SIGMA_RANGE = (1.0e-100, 1.0e100)
@@ -155,6 +159,25 @@ def _positive(value: object, fld: str, high: float) -> float:
         raise InputError(fld, f"must be positive, got {_show(value)}")
     if v > high:
         raise InputError(fld, f"must be at most {high:g}, got {_show(value)}")
+    return v
+
+
+def check_robust_k(value: object, fld: str = "robust_k") -> float:
+    """A robust kernel constant (sigmas) inside :data:`ROBUST_K_RANGE`, or ``InputError``."""
+    v = _positive(value, fld, math.inf)
+    low, high = ROBUST_K_RANGE
+    if v < low:
+        raise InputError(
+            fld,
+            f"must be at least {low:g} sigma, got {_show(value)} (a smaller kernel constant "
+            "rejects or flattens nearly every range: the solve never leaves its start)",
+        )
+    if v > high:
+        raise InputError(
+            fld,
+            f"must be at most {high:g} sigmas, got {_show(value)} (a larger one is plain "
+            "least squares: use robust none)",
+        )
     return v
 
 
@@ -440,7 +463,7 @@ class RangeModel(_RangeLaw):
                 f"least-squares models (use none)",
             )
         if self.robust_k is not None:
-            _positive(self.robust_k, "estimator.robust_k", 1e6)
+            check_robust_k(self.robust_k, "estimator.robust_k")
         _choice(self.estimate_bias, "estimator.estimate_bias", BIAS_ESTIMATIONS)
         _sigma(self.bias_prior_sigma, "estimator.bias_prior_sigma")
         _floats(self, ("bias", "robust_k", "bias_prior_sigma"))

@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -29,7 +30,9 @@ from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.consistency import nees_summary
+from lcgp_gtsam.estimation.degenerate_settings import check_odometry_sigma_scale
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
+from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.fingerprint import plan_fingerprint as fingerprint_of_plan
 from lcgp_gtsam.model.noise import RangeModel
@@ -256,6 +259,8 @@ def evaluate(
         estimator=settings.estimator,
         odometry_sigma=settings.odometry_sigma,
     )
+    if settings.estimator != "snapshot":
+        check_odometry_sigma_scale(settings.odometry_sigma, setup.sigmas)
     record = _Record.of(scenario, settings, setup, solver_used, model, matched, plan_fingerprint)
     arrays = _TrialArrays(settings.trials, setup)
     with contextlib.ExitStack() as stack:
@@ -278,9 +283,22 @@ def evaluate(
             setup, seeds, todo, client, settings, arrays, store, scenario.name, progress
         )
         result = assemble(scenario, traj, setup, arrays.raw(), record.summary)
+        _warn_below_crlb(result.summary)
         result.elapsed = time.perf_counter() - began
         result.computed_trials = computed
     return result
+
+
+def _warn_below_crlb(summary: dict[str, Any]) -> None:
+    if summary.get("below_crlb"):
+        warnings.warn(
+            f"RMS error {summary['rms_error']:.3g} m is {summary['rms_over_crlb']:.2g} x the "
+            f"{summary['crlb_kind']} CRLB ({summary['crlb_rms']:.3g} m), far below what any "
+            "estimator reaches: the solves did not estimate (they stayed at their start at "
+            "the truth); this result is not an accuracy",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def _check_inputs(
@@ -467,6 +485,48 @@ def _run(
     return computed
 
 
+def _bound_check(
+    scenario: Scenario,
+    setup: TrialSetup,
+    estimator: str,
+    settings: dict[str, Any],
+    err: np.ndarray,
+    snapshot_bound: np.ndarray,
+    rms: float,
+) -> dict[str, Any]:
+    """The RMS Cramer-Rao bound of the estimator over the localized (trial, timestep, robot)
+    errors (snapshot: the snapshot CRLB; smoothing / ISAM2: that of the trajectory problem with
+    the odometry, smoothing or filtering), the RMS error's ratio to it and whether that is
+    implausibly small (:func:`metrics.below_crlb`). The paper variant's estimate is the mean
+    of an ensemble of solves with independent ranges: its bound is the snapshot CRLB divided by
+    the square root of the ensemble size."""
+    steps = setup.steps
+    if estimator == "snapshot":
+        kind, per_t = "snapshot", snapshot_bound / math.sqrt(setup.ensemble)
+    else:
+        kind = "filtering" if estimator == "isam2" else "smoothing"
+        tb = trajectory_crlb(
+            setup.positions,
+            setup.anchors,
+            scenario.sensing_radius,
+            scenario.noise,
+            odometry_sigma=settings.get("odometry_sigma"),
+            kind=kind,
+        )
+        per_t = np.sqrt(tb.trace[steps] / max(int(setup.nonanchors.shape[0]), 1))
+    done = np.isfinite(err)
+    weights = done.sum(axis=(0, 2)).astype(float)  # localized errors per timestep
+    use = np.isfinite(per_t) & (weights > 0)
+    count = int(weights[use].sum())
+    if count == 0:
+        crlb = float("nan")
+    else:
+        crlb = float(np.sqrt(np.sum(weights[use] * per_t[use] ** 2) / count))
+    ratio = rms / crlb if count and crlb > 0 else float("nan")
+    flagged = metrics.below_crlb(rms, crlb, count, setup.dimension) if count else False
+    return {"crlb_kind": kind, "crlb_rms": crlb, "rms_over_crlb": ratio, "below_crlb": flagged}
+
+
 def fim_measures(
     lambda_min: np.ndarray,
     trace_inv: np.ndarray,
@@ -583,6 +643,7 @@ def assemble(
     )
 
     finite_bound = bound[np.isfinite(bound)]
+    rms = float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0)))
     ensemble = setup.ensemble
     c = constraints
     summary: dict[str, Any] = {
@@ -602,7 +663,8 @@ def assemble(
         "ad": metrics.mean_std_ci(np.full(N, ad)),
         "crlb_mean": float(finite_bound.mean()) if finite_bound.size else float("nan"),
         "crlb_max": float(finite_bound.max()) if finite_bound.size else float("nan"),
-        "rms_error": float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0))),
+        "rms_error": rms,
+        **_bound_check(scenario, setup, estimator, settings, err, bound, rms),
         "nees": nees_summary(nees, d),
         "lc_violating_timesteps": int((~lc_ok).sum()),
         "unlocalizable_timesteps": int(singular.sum()),

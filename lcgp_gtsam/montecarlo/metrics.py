@@ -22,7 +22,9 @@ Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|
 - ``NEES_{k,t,i} = e^T P^-1 e`` with e the robot's error and P the covariance the estimator
   reports for it (snapshot: the inverse range information at the estimate); per timestep its
   mean over trials and robots divided by d (1 for a consistent estimator), overall with
-  :func:`lcgp_gtsam.estimation.consistency.nees_summary`.
+  :func:`lcgp_gtsam.estimation.consistency.nees_summary`;
+- an RMS error far below the bound (:func:`below_crlb`) is flagged: no estimator reaches it,
+  one that never left its start at the truth does.
 
 Across trials every statistic is reported as mean, sample standard deviation (ddof = 1) and a
 95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N).
@@ -208,3 +210,22 @@ def snapshot_nees(
             blocks = np.stack([cov[i * d : (i + 1) * d, i * d : (i + 1) * d] for i in range(m)])
             out[k, s] = nees(x - truth[na], blocks)
     return out
+
+
+#: An RMS error below this fraction of the RMS Cramer-Rao bound is flagged whatever the count.
+BELOW_CRLB_RATIO = 0.5
+#: ... and only when chance explains it with probability below this (chi-square of the count).
+BELOW_CRLB_PROBABILITY = 1.0e-6
+
+
+def below_crlb(rms_error: float, crlb_rms: float, count: int, d: int) -> bool:
+    """Whether an RMS error over ``count`` d-dimensional estimates lies implausibly far below
+    the RMS Cramer-Rao bound: ``(rms / crlb)^2`` below both :data:`BELOW_CRLB_RATIO` squared
+    and ``chi2_{count d}(BELOW_CRLB_PROBABILITY) / (count d)``, the value an efficient unbiased
+    estimator's mean squared error ratio reaches with that probability. Such a result is no
+    achievement: the estimator did not estimate (it stayed at a start at the truth)."""
+    if not (math.isfinite(rms_error) and math.isfinite(crlb_rms)) or crlb_rms <= 0 or count <= 0:
+        return False
+    dof = count * d
+    chance = float(scipy.stats.chi2.ppf(BELOW_CRLB_PROBABILITY, dof)) / dof
+    return bool((rms_error / crlb_rms) ** 2 < min(BELOW_CRLB_RATIO**2, chance))
