@@ -283,8 +283,12 @@ def test_keys_and_bad_input():
         smooth_trajectory(ANCHORS, TRUTH[:, :3], steps[:1], TRUTH)
     with pytest.raises(InputError, match="anchor_positions"):
         smooth_trajectory(ANCHORS, TRUTH[:1, :3], steps, TRUTH)
+    # a guess on an anchor (robot 3 at anchor 0's origin) is no data: solved, not refused
+    guessed = smooth_trajectory(ANCHORS, TRUTH[:, :3], steps, np.zeros_like(TRUTH), lm=TIGHT)
+    np.testing.assert_allclose(guessed.estimates[:, 3], TRUTH[:, 3], atol=1e-6)
+    # where determinacy is judged is the caller's: positions there must be apart
     with pytest.raises(InputError, match="coincide"):
-        smooth_trajectory(ANCHORS, TRUTH[:, :3], steps, np.zeros_like(TRUTH))
+        smooth_trajectory(*args, determinacy_at=np.zeros_like(TRUTH))
     with pytest.raises(InputError, match="range_model"):
         smooth_trajectory(*args, range_model="huber")  # type: ignore[arg-type]
 

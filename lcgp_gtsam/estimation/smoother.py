@@ -80,11 +80,16 @@ __all__ = [
     "TrajectoryEstimate",
     "first_determined",
     "initial_headings",
+    "separate_coincident",
     "smooth_trajectory",
     "trajectory_key",
 ]
 
 METHODS: tuple[str, ...] = ("batch", "isam2")
+#: How far (m) :func:`separate_coincident` moves a guessed position off a robot it meets.
+SEPARATION = 1.0e-3
+#: The turn (rad) between the directions in which consecutive robots are moved apart.
+GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 #: Sigma (m) of the prior that keeps an undetermined variable at its initial position. Not
 #: weaker: ISAM2's elimination reports a system whose information spans too many orders of
 #: magnitude (from the anchor priors' 1 / ANCHOR_SIGMA^2 down to this prior's) as indeterminate.
@@ -646,6 +651,37 @@ def initial_headings(init: np.ndarray, moved: float = COINCIDENT_TOLERANCE) -> n
     return out
 
 
+def separate_coincident(
+    positions: np.ndarray, anchors: np.ndarray, steps: Sequence[Step]
+) -> np.ndarray:
+    """``positions`` (T, n, d) with every non-anchor that coincides with a robot it ranges to
+    moved by :data:`SEPARATION` m in a direction of its own (a golden-angle turn per robot
+    index), so that a guess where two robots meet still has a direction for every range.
+
+    An initial guess is no data: where it puts two robots on one point says nothing about
+    what the ranges determine, and the rank of the linearization at a generic point near it
+    does. Anchors (known positions) are never moved; anchors that coincide stay an error of
+    :func:`first_determined`."""
+    pos = np.array(positions, dtype=float)
+    T, n, d = pos.shape
+    turn = np.arange(n) * GOLDEN_ANGLE
+    offset = np.zeros((n, d))
+    offset[:, 0], offset[:, 1] = np.cos(turn), np.sin(turn)
+    if d == 3:
+        offset[:, 2] = np.cos(turn * 0.5)
+        offset /= np.linalg.norm(offset, axis=1, keepdims=True)
+    for t, (p, _, _) in enumerate(steps[:T]):
+        if not p.shape[0]:
+            continue
+        close = norm_last(pos[t, p[:, 0]] - pos[t, p[:, 1]]) < COINCIDENT_TOLERANCE
+        if not close.any():
+            continue
+        moved = np.unique(p[close].ravel())
+        moved = moved[~anchors[moved]]
+        pos[t, moved] += SEPARATION * offset[moved]
+    return pos
+
+
 def smooth_trajectory(
     anchors: np.ndarray,
     anchor_positions: np.ndarray,
@@ -733,6 +769,8 @@ def smooth_trajectory(
         at[:, anc] = apos
         if not np.all(np.isfinite(at)):
             raise InputError("determinacy_at", "contains NaN or infinite coordinates")
+        if determinacy_at is None:
+            at = separate_coincident(at, anc, checked)
         first = first_determined(anc, at, checked, has, causal=method == "isam2")
     builder: _GraphBuilder
     if odometry_kind == "unicycle":
