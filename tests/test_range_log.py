@@ -75,7 +75,6 @@ GOOD = [(0, "a0", "r0", 5.6), (0, "a1", "r0", 14.5), (1, "a2", "r1", 14.0)]
         ([(0, "r0", "r0", 5.0)], "ranges.csv line 2: robot_b", "measured against itself"),
         ([(0.5, "a0", "r0", 5.0)], "ranges.csv line 2: t", "integer"),
         ([(-1, "a0", "r0", 5.0)], "ranges.csv line 2: t", "non-negative"),
-        ([(0, "a0", "r0", 5.0), (5_000_000, "a0", "r0", 5.0)], "ranges.csv", "spans"),
     ],
 )
 def test_bad_ranges_are_one_line(scn, rows, field, text):
@@ -154,11 +153,17 @@ def test_csv_files_read_as_text_names_and_empty_files_fail(tmp_path):
 
 
 def test_static_anchors_and_timesteps(scn):
-    log = parse_range_log(scn, _ranges([(2, "a0", "r0", 5.0), (4, "a1", "r1", 5.0)]))
-    np.testing.assert_array_equal(log.times, [2, 3, 4])
-    assert [s[1].tolist() for s in log.steps] == [[5.0], [], [5.0]]
-    assert log.anchor_positions.shape == (3, 4, 2)
+    ranges = _ranges([(2, "a0", "r0", 5.0), (4, "a1", "r1", 5.0)])
+    log = parse_range_log(scn, ranges)
+    np.testing.assert_array_equal(log.times, [2, 4])  # t = 3 holds no data: no timestep
+    assert [s[1].tolist() for s in log.steps] == [[5.0], [5.0]]
+    assert log.anchor_positions.shape == (2, 4, 2)
     np.testing.assert_array_equal(log.anchor_positions[1], scn.starts[scn.anchors])
+    # odometry linking 2 -> 3 adds t = 3 (empty); the whole span is every integer
+    linked = parse_range_log(scn, ranges, also=np.array([2, 3, 7]))
+    np.testing.assert_array_equal(linked.times, [2, 3, 4])
+    assert [s[1].tolist() for s in linked.steps] == [[5.0], [], [5.0]]
+    np.testing.assert_array_equal(parse_range_log(scn, ranges, span=True).times, [2, 3, 4])
     assert not log.has_sigma and np.isnan(log.steps[0][2]).all()
 
 

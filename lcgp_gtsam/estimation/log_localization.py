@@ -61,6 +61,7 @@ from lcgp_gtsam.model.range_log import (
     ODOMETRY_FORMS,
     RangeLog,
     estimates_frame,
+    odometry_timesteps,
     parse_odometry,
     parse_positions,
     parse_range_log,
@@ -305,7 +306,26 @@ def _odometry_array(
         return parse_odometry(scenario, odometry, log.times)
     if odometry is None:
         return None
-    return np.asarray(odometry, dtype=float)
+    shape = (max(log.num_timesteps - 1, 0), len(scenario.robots), scenario.dimension)
+    try:
+        arr = np.asarray(odometry, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(
+            "odometry",
+            f"expected a frame or a {shape} array of numbers, got {type(odometry).__name__}",
+        ) from None
+    if arr.shape != shape:
+        raise InputError("odometry", f"expected shape {shape}, got {arr.shape}")
+    return arr
+
+
+def _odometry_sigma(value: object) -> float | np.ndarray:
+    """The odometry sigma as a number or an array of numbers (shapes are checked later)."""
+    try:
+        out = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("odometry_sigma", f"expected a positive number, got {value!r}") from None
+    return float(out) if out.ndim == 0 else out
 
 
 def _trajectory_crlb(
@@ -416,7 +436,11 @@ def localize_log(
         raise InputError("gnc_loss", f"unknown loss {gnc_loss!r} (use {' or '.join(GNC_LOSSES)})")
     if snapshot_method == "gnc" and estimator != "snapshot":
         raise InputError("snapshot_method", "gnc solves snapshots (use --estimator snapshot)")
-    log = parse_range_log(scenario, ranges, anchors)
+    if isinstance(odometry, pd.DataFrame):
+        log = parse_range_log(scenario, ranges, anchors, also=odometry_timesteps(odometry))
+    else:
+        log = parse_range_log(scenario, ranges, anchors, span=odometry is not None)
+    odometry_sigma = _odometry_sigma(odometry_sigma)
     if isinstance(init, str) and init not in INIT_MODES:
         raise InputError("init", f"unknown mode {init!r} (use starts, previous or a trajectory)")
     true_pos = None

@@ -88,6 +88,7 @@ def range_log_folder_pose_log(directory: str | Path) -> PoseRangeLog:
         anchors_csv,
         ranges_source=str(d / "ranges.csv"),
         anchors_source=str(d / "anchors.csv"),
+        span=True,
     )
     anc = np.asarray(scenario.anchors, dtype=bool)
     if not np.allclose(rlog.anchor_positions, rlog.anchor_positions[:1], rtol=0, atol=0):

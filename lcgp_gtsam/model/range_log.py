@@ -9,9 +9,12 @@ The formats (docs/formats.md, "Range logs") are tidy tables, one measurement per
     truth.csv      robot,t,x,y[,z]                   every robot at every timestep (optional)
     estimates.csv  robot,t,time,x,y[,z],status,std_*,cov_* [,true_*,error,crlb]
 
-The timesteps of a log are every integer from the first to the last ``t`` of ``ranges.csv``
-(a timestep without any range is allowed). Without ``anchors.csv`` the anchors are static, at
-their scenario starts. Every check raises ``InputError`` whose field names the file and line
+The timesteps of a log are the ``t`` values of ``ranges.csv`` and, with odometry, the
+timesteps its rows link (``t`` and ``t + 1``) between the first and the last ``t`` of
+``ranges.csv``: a ``t`` that no file mentions is no timestep (no estimate, no cost), so the
+work is proportional to the data, not to the span of ``t``. Without ``anchors.csv`` the
+anchors are static, at their scenario starts. Every check raises ``InputError`` whose field
+names the file and line
 (``ranges.csv line 7: range``) and whose problem is one line.
 
 The parsers take pandas frames (so the Python API works on frames built in memory) and return
@@ -39,7 +42,9 @@ __all__ = [
     "ODOMETRY_FORMS",
     "RangeLog",
     "estimates_frame",
+    "log_timesteps",
     "odometry_form",
+    "odometry_timesteps",
     "parse_odometry",
     "parse_positions",
     "parse_range_log",
@@ -61,10 +66,11 @@ Step = tuple[np.ndarray, np.ndarray, np.ndarray]
 class RangeLog:
     """A validated range log in the scenario's robot order.
 
-    ``times`` (T,) the integer timesteps (consecutive); ``anchor_positions`` (T, a, d) the
-    anchors' known positions per timestep (index order); ``steps[k] = (pairs (m, 2) int,
-    ranges (m,), sigmas (m,))`` the ranges of timestep ``times[k]`` in file order (sigmas NaN
-    where ``ranges.csv`` has no sigma column); ``has_sigma`` whether it had one.
+    ``times`` (T,) the integer timesteps, increasing (not always consecutive);
+    ``anchor_positions`` (T, a, d) the anchors' known positions per timestep (index order);
+    ``steps[k] = (pairs (m, 2) int, ranges (m,), sigmas (m,))`` the ranges of timestep
+    ``times[k]`` in file order (sigmas NaN where ``ranges.csv`` has no sigma column);
+    ``has_sigma`` whether it had one.
     """
 
     times: np.ndarray
@@ -90,21 +96,34 @@ def _where(source: str, row: int, column: str) -> str:
     return f"{source} line {row + 2}: {column}"
 
 
-def _require(frame: object, source: str, columns: Sequence[str], optional: Sequence[str]) -> None:
+def _frame(frame: object, source: str) -> pd.DataFrame:
+    """``frame`` if it is a pandas DataFrame whose column names are unique."""
     if not isinstance(frame, pd.DataFrame):
         raise InputError(source, f"expected a pandas DataFrame, got {type(frame).__name__}")
-    missing = [c for c in columns if c not in frame.columns]
+    twice = frame.columns[frame.columns.duplicated()]
+    if len(twice):
+        raise InputError(source, f"has the column {show(twice[0])} twice")
+    return frame
+
+
+def _require(frame: object, source: str, columns: Sequence[str], optional: Sequence[str]) -> None:
+    checked = _frame(frame, source)
+    missing = [c for c in columns if c not in checked.columns]
     if missing:
         layout = ",".join(columns) + "".join(f"[,{c}]" for c in optional)
         raise InputError(source, f"missing column(s) {', '.join(missing)} (expected {layout})")
-    if frame.empty:
+    if checked.empty:
         raise InputError(source, "has no rows")
 
 
 def _numbers(frame: pd.DataFrame, column: str, source: str) -> np.ndarray:
     """A numeric column as floats; a non-number is an error naming its line."""
     raw = frame[column]
-    values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+    try:
+        values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
+    except OverflowError:  # an integer beyond every float
+        row = next((r for r, v in enumerate(raw.tolist()) if _overflows(v)), 0)
+        raise InputError(_where(source, row, column), f"too large: {show(raw.iloc[row])}") from None
     text = raw.astype(str).str.strip().str.lower()
     written_nan = raw.isna().to_numpy() | text.isin(["nan", "-nan", "+nan"]).to_numpy()
     bad = np.isnan(values) & ~written_nan
@@ -112,6 +131,17 @@ def _numbers(frame: pd.DataFrame, column: str, source: str) -> np.ndarray:
         row = int(np.flatnonzero(bad)[0])
         raise InputError(_where(source, row, column), f"not a number: {show(raw.iloc[row])}")
     return values
+
+
+def _overflows(value: object) -> bool:
+    """Whether ``value`` (a cell of a CSV column) is a number too large for a float."""
+    try:
+        float(value)  # type: ignore[arg-type]
+    except OverflowError:
+        return True
+    except (TypeError, ValueError):
+        return False
+    return False
 
 
 def _finite(values: np.ndarray, column: str, source: str) -> None:
@@ -134,9 +164,14 @@ def _timesteps(frame: pd.DataFrame, source: str) -> np.ndarray:
 
 
 def _robots(frame: pd.DataFrame, column: str, scenario: Scenario, source: str) -> np.ndarray:
-    """Robot names of a column as scenario indices; unknown names are errors (did you mean)."""
+    """Robot names of a column as scenario indices, matched exactly as written (spaces
+    included); unknown names are errors (did you mean)."""
     index = {name: i for i, name in enumerate(scenario.robot_names)}
-    names = frame[column].astype(str).str.strip()
+    raw = frame[column]
+    empty = np.flatnonzero(raw.isna().to_numpy())
+    if empty.size:
+        raise InputError(_where(source, int(empty[0]), column), "no robot name")
+    names = raw.astype(str)
     idx = names.map(index)
     if idx.isna().any():
         row = int(np.flatnonzero(idx.isna().to_numpy())[0])
@@ -159,6 +194,29 @@ def _span(t: np.ndarray, source: str) -> np.ndarray:
             f"more than the limit {MAX_LOG_TIMESTEPS:,}",
         )
     return np.arange(first, last + 1, dtype=np.int64)
+
+
+def log_timesteps(
+    t: np.ndarray, also: np.ndarray | None = None, *, span: bool = False, source: str = "ranges"
+) -> np.ndarray:
+    """The timesteps of a log whose ranges are at ``t``: each ``t`` once, with the timesteps
+    ``also`` (those odometry links) between the first and the last ``t``; ``span=True``: every
+    integer from the first to the last ``t`` (at most :data:`MAX_LOG_TIMESTEPS`)."""
+    if span:
+        return _span(t, source)
+    times = np.unique(np.asarray(t, dtype=np.int64))
+    if also is not None and len(also):
+        extra = np.asarray(also, dtype=np.int64)
+        times = np.union1d(times, extra[(extra >= times[0]) & (extra <= times[-1])])
+    return times
+
+
+def _index(times: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(k, found): the index in ``times`` (sorted) of every ``t`` and whether it is there."""
+    k = np.searchsorted(times, t)
+    found = k < times.shape[0]
+    found[found] = times[k[found]] == t[found]
+    return k, found
 
 
 def _axes(frame: pd.DataFrame, scenario: Scenario, prefix: str, source: str) -> list[str]:
@@ -231,7 +289,7 @@ def parse_positions(
     (NaN for the others). Rows of other robots are errors (``what`` names the allowed ones);
     rows at timesteps outside ``times`` are ignored."""
     d = scenario.dimension
-    axes = _axes(frame, scenario, "", source)
+    axes = _axes(_frame(frame, source), scenario, "", source)
     _require(frame, source, ("robot", "t", *axes[:2]), axes[2:])
     idx = _robots(frame, "robot", scenario, source)
     outside = np.flatnonzero(~robots[idx])
@@ -267,8 +325,8 @@ def parse_positions(
             )
     T = times.shape[0]
     out = np.full((T, n, d), np.nan)
-    inside = (t >= times[0]) & (t <= times[-1])
-    out[t[inside] - times[0], idx[inside]] = coords[inside]
+    at, inside = _index(times, t)
+    out[at[inside], idx[inside]] = coords[inside]
     have = np.isfinite(out[..., 0])
     missing = np.argwhere(~have & robots[None, :])
     if missing.size:
@@ -282,8 +340,7 @@ def parse_positions(
 def odometry_form(frame: pd.DataFrame, *, source: str = "odometry.csv") -> str:
     """Which form an odometry frame is in: "unicycle" when it has a ``distance`` or
     ``heading_change`` column, else "world" (``dx,dy[,dz]``); both at once is an error."""
-    if not isinstance(frame, pd.DataFrame):
-        raise InputError(source, f"expected a pandas DataFrame, got {type(frame).__name__}")
+    _frame(frame, source)
     unicycle = any(c in frame.columns for c in UNICYCLE_COLUMNS)
     if unicycle and any(f"d{a}" in frame.columns for a in AXES):
         raise InputError(
@@ -296,7 +353,8 @@ def parse_odometry(
     scenario: Scenario, frame: pd.DataFrame, times: np.ndarray, *, source: str = "odometry.csv"
 ) -> np.ndarray:
     """Validate an odometry frame: ``robot,t,dx,dy[,dz]`` gives (T-1, n, d) world-frame
-    displacements from ``times[k]`` to ``times[k + 1]``; the unicycle form
+    displacements from ``times[k]`` to ``times[k + 1]`` (NaN unless ``times[k + 1]`` is
+    ``times[k] + 1``); the unicycle form
     ``robot,t,distance,heading_change`` (2-D scenarios, :func:`odometry_form` tells which) gives
     (T-1, n, 2) ``(distance, heading_change)`` per step. NaN where a robot has none. Rows at
     the last timestep or outside ``times`` are ignored; anchors' rows are kept (the estimators
@@ -330,9 +388,18 @@ def parse_odometry(
         )
     T = times.shape[0]
     out = np.full((max(T - 1, 0), len(scenario.robots), d), np.nan)
-    inside = (t >= times[0]) & (t < times[-1])
-    out[t[inside] - times[0], idx[inside]] = disp[inside]
+    at, inside = _index(times, t)
+    inside &= at < T - 1
+    inside[inside] = times[at[inside] + 1] == t[inside] + 1
+    out[at[inside], idx[inside]] = disp[inside]
     return out
+
+
+def odometry_timesteps(frame: pd.DataFrame, *, source: str = "odometry.csv") -> np.ndarray:
+    """The timesteps an odometry frame links: ``t`` and ``t + 1`` of every row."""
+    _require(frame, source, ("robot", "t"), ())
+    t = _timesteps(frame, source)
+    return np.unique(np.concatenate([t, t + 1]))
 
 
 def parse_range_log(
@@ -342,13 +409,17 @@ def parse_range_log(
     *,
     ranges_source: str = "ranges.csv",
     anchors_source: str = "anchors.csv",
+    also: np.ndarray | None = None,
+    span: bool = False,
 ) -> RangeLog:
     """Validate a ranges frame and (optional) anchors frame into a :class:`RangeLog`.
 
-    Without ``anchors`` every anchor stands still at its scenario start.
+    Without ``anchors`` every anchor stands still at its scenario start. The log's timesteps
+    are :func:`log_timesteps` of the ranges' ``t`` (with ``also``, or the whole ``span``): a
+    timestep no file mentions costs nothing.
     """
     t, pairs, z, sigma = parse_ranges(scenario, ranges, source=ranges_source)
-    times = _span(t, ranges_source)
+    times = log_timesteps(t, also, span=span, source=ranges_source)
     anc = scenario.anchors
     if anchors is None:
         apos = np.broadcast_to(
