@@ -2,9 +2,10 @@
 back through others.
 
 Layers, lowest first: the ground floor (errors, version, compiled-kernel settings, BLAS
-threads, atomic files), model, estimation, planning and montecarlo (side by side, neither
-importing the other), execution, then io, report, study and datasets, then the CLI; the package
-root only re-exports. Every import counts, at module level or inside a function.
+threads, atomic files, checked input files), model, estimation, planning and montecarlo (side
+by side, neither importing the other), execution, then io, report, study and datasets, then
+the CLI; the package root only re-exports. Every import counts, at module level or inside a
+function.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lcgp_gtsam"
 
-GROUND = {"errors", "_version", "_jit", "_blas_threads", "_atomic", "_options"}
+GROUND = {"errors", "_version", "_jit", "_blas_threads", "_atomic", "_options", "_input_file"}
 LAYERS = {
     "model": 1,
     "estimation": 2,

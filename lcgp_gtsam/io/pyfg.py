@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from lcgp_gtsam._input_file import MAX_DATA_BYTES, read_input_text
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.pose_range_log import (
     BEACON_PREFIX,
@@ -352,16 +353,11 @@ def parse_pyfg(text: str, *, source: str = "<pyfg>") -> PoseRangeLog:
 def read_pyfg(path: str | Path) -> PoseRangeLog:
     """Read a ``.pyfg`` file (errors name the file, line and field)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(str(p), "no such .pyfg file") from None
-    except IsADirectoryError:
-        raise InputError(str(p), "is a folder, not a .pyfg file") from None
-    except UnicodeDecodeError:
-        raise InputError(str(p), "is not a text file") from None
-    except OSError as exc:
-        raise InputError(str(p), f"cannot be read ({exc.strerror})") from None
+    if not p.exists():
+        raise InputError(str(p), "no such .pyfg file")
+    if p.is_dir():
+        raise InputError(str(p), "is a folder, not a .pyfg file")
+    text = read_input_text(p, limit=MAX_DATA_BYTES)
     return parse_pyfg(text, source=str(p))
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from lcgp_gtsam._input_file import read_input_text
 from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.model.bundled import bundled_scenarios, find_bundled, scenario_aliases
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
@@ -201,9 +202,9 @@ def load_scenario(path: str | Path) -> Scenario:
     if p.is_dir():
         raise ScenarioError(src, "is a directory, expected a scenario YAML file")
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(src, f"cannot be read ({exc.__class__.__name__})") from None
+        text = read_input_text(p, source=src)
+    except InputError as exc:
+        raise ScenarioError(exc.field, exc.problem) from None
     return parse_scenario(text, source=src)
 
 

@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from lcgp_gtsam._input_file import read_input_text
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario, load_scenario
 from lcgp_gtsam.model.schema import _SafeLoader, _YAMLLimit, show
@@ -138,14 +139,11 @@ def load_grid(path: str | Path) -> StudyGrid:
         bundled = bundled_grid(src)
         if bundled is not None:
             return parse_grid(bundled.read_text(encoding="utf-8"), source=src)
-    if not p.is_file():
+    if not p.exists():
         close = difflib.get_close_matches(src, list(bundled_grids()), n=1)
         hint = f" (did you mean the bundled study {close[0]!r}?)" if close else ""
         raise InputError(src, f"no such grid file or bundled study{hint}")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(src, f"cannot be read ({exc.__class__.__name__})") from None
+    text = read_input_text(p, source=src)
     return parse_grid(text, source=src, base=p.parent)
 
 
