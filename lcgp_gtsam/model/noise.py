@@ -134,7 +134,10 @@ def _number(value: object, fld: str) -> float:
     """``value`` as a finite float, or ``InputError`` naming ``fld``."""
     if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
         raise InputError(fld, f"expected a number, got {_show(value)}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:
+        raise InputError(fld, f"too large, got {_show(value)}") from None
     if not math.isfinite(v):
         raise InputError(fld, f"must be finite, got {_show(value)}")
     return v

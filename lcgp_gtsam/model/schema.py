@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import math
 import reprlib
+import unicodedata
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
@@ -44,8 +45,14 @@ LEGACY_CONSTRAINT_KEYS = ("e_optimality", "a_optimality")
 MAX_YAML_DEPTH = 32
 #: YAML nodes after expanding every alias (10,000 robots take about 150,000).
 MAX_YAML_NODES = 1_000_000
+#: Largest integer (in size) a YAML file may hold: every integer field (a seed included) fits
+#: in 64 bits, and a longer one would overflow a float or a NumPy integer later.
+MAX_YAML_INT = 2**64 - 1
 #: Robots of one scenario (the planners and the checker hold every pair of some of them).
 MAX_ROBOTS = 10_000
+#: Unicode categories a robot name may not contain: control characters (a carriage return,
+#: a tab, a NUL) and line or paragraph separators.
+_NAME_FORBIDDEN = frozenset({"Cc", "Zl", "Zp"})
 #: Roadmap samples (the roadmap, its edges and the time sweep grow with them).
 MAX_SAMPLES = 200_000
 #: Roadmap neighbors per node.
@@ -139,6 +146,16 @@ class _SafeLoader(yaml.SafeLoader):
             )
         return node
 
+    def construct_yaml_int(self, node: Any) -> int:
+        value = int(super().construct_yaml_int(node))
+        if abs(value) > MAX_YAML_INT:
+            raise _YAMLLimit(
+                "",
+                f"the integer at line {node.start_mark.line + 1} has "
+                f"{len(str(abs(value)))} digits: too large for any field (at most 2**64 - 1)",
+            )
+        return value
+
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
         if isinstance(node, yaml.MappingNode):
             seen: dict[Any, int] = {}
@@ -154,6 +171,9 @@ class _SafeLoader(yaml.SafeLoader):
                     )
                 seen[key] = line
         return super().construct_mapping(node, deep=deep)
+
+
+_SafeLoader.add_constructor("tag:yaml.org,2002:int", _SafeLoader.construct_yaml_int)
 
 
 def scenario_fields(data: Any, *, source: str = "scenario") -> dict[str, Any]:
@@ -231,7 +251,10 @@ class _Parser:
     ) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.fail(fld, f"expected a number, got {show(value)}")
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise self.fail(fld, f"too large, got {show(value)}") from None
         if not math.isfinite(v):
             raise self.fail(fld, f"must be finite, got {show(value)}")
         if positive and v <= 0:
@@ -266,6 +289,17 @@ class _Parser:
         if len(value) > max_len:
             raise self.fail(fld, f"longer than {max_len} characters: {show(value)}")
         return value
+
+    def robot_name(self, value: Any, fld: str) -> str:
+        """A robot's name, kept exactly as written; control characters and line breaks are
+        refused (every file the tool writes must read back to the same name)."""
+        name = self.string(value, fld, max_len=100)
+        bad = next((c for c in name if unicodedata.category(c) in _NAME_FORBIDDEN), None)
+        if bad is not None:
+            raise self.fail(
+                fld, f"{show(name)} contains the control character {bad!r} (U+{ord(bad):04X})"
+            )
+        return name
 
     def point(self, value: Any, fld: str, dim: int) -> tuple[float, ...]:
         if not isinstance(value, Sequence) or isinstance(value, str):
@@ -394,9 +428,7 @@ class _Parser:
             fld = f"robots[{k}]"
             keys = {"name": False, "start": True, "goal": True, "anchor": False}
             spec = self.mapping(item, fld, keys)
-            name = (
-                self.string(spec["name"], f"{fld}.name", max_len=100) if "name" in spec else f"r{k}"
-            )
+            name = self.robot_name(spec["name"], f"{fld}.name") if "name" in spec else f"r{k}"
             robots.append(
                 Robot(
                     name=name,
