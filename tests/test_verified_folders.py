@@ -265,6 +265,22 @@ def test_two_scenario_files_of_the_same_content_are_two_points(tmp_path):
     assert sorted(table["scenario"]) == ["a/case.yaml", "b/case.yaml"]
 
 
+def test_a_replanned_folder_loses_the_check_of_the_old_plan(evaluated, tmp_path, capsys):
+    """``lcgp reproduce`` and a study write check.txt beside a plan: a result of that plan,
+    replaced with it like evaluation/, never refused as a user's file."""
+    out = tmp_path / "plan"
+    shutil.copytree(evaluated, out)
+    (out / "check.txt").write_text("geometry: ok\n")
+    code, _, err = run(["plan", "case1", "--planner", "astar", "--out", str(out)], capsys)
+    assert code == 0, err
+    assert "removed check.txt, evaluation/ from" in err
+    assert sorted(p.name for p in out.iterdir()) == [
+        "plan.json",
+        "scenario.yaml",
+        "trajectories.csv",
+    ]
+
+
 # -- every writer: the same check, the same override, the same lock ---------------------------
 
 

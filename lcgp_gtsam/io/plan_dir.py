@@ -174,15 +174,16 @@ def plan_identities(directory: str | Path, scenario: Scenario, meta: dict[str, A
 
 
 def stale_results(directory: str | Path) -> list[str]:
-    """The result folders of lcgp inside an existing plan directory (``evaluation/``,
-    ``figures/``, ...): results of the plan there, which :func:`write_plan` removes with it."""
-    return sorted(f"{name}/" for name in results_inside(directory))
+    """The results of lcgp inside an existing plan directory (``evaluation/``, ``figures/``,
+    ``check.txt``, ...): results of the plan there, which :func:`write_plan` removes with it."""
+    check = [CHECK_TXT] if (Path(directory) / CHECK_TXT).is_file() else []
+    return sorted([*check, *(f"{name}/" for name in results_inside(directory))])
 
 
 def _written_by_plan(d: Path) -> bool:
     """A plan folder (trajectories.csv; plan.json names the kind), or a folder holding only
     the scenario to plan."""
-    names = {p.name for p in d.iterdir()} - {SCENARIO}
+    names = {p.name for p in d.iterdir()} - {SCENARIO, CHECK_TXT}
     return not names - set(results_inside(d)) or (d / TRAJECTORIES).is_file()
 
 
@@ -203,7 +204,7 @@ def write_plan(
     out = Path(directory)
     with plan_lock(out):
         check_plan_target(out, force=force)
-        stale = results_inside(out)
+        stale = [name.rstrip("/") for name in stale_results(out)]
         meta = plan_json(result)
         csv = trajectories_frame(result.scenario.robot_names, result.trajectories).to_csv(
             index=False
@@ -219,7 +220,10 @@ def write_plan(
 
         write_folder(out, build, check=lambda d: check_plan_target(d, force=force), force=force)
         for name in stale:  # the old plan's results (after replace_dir: none left)
-            shutil.rmtree(out / name, ignore_errors=True)
+            if (out / name).is_dir():
+                shutil.rmtree(out / name, ignore_errors=True)
+            else:
+                (out / name).unlink(missing_ok=True)
         return out
 
 
@@ -249,7 +253,7 @@ def check_plan_target(out: Path, *, force: bool = False) -> None:
         out,
         command="lcgp plan",
         field=str(out),
-        own={SCENARIO, TRAJECTORIES, PLAN, *results_inside(out)},
+        own={SCENARIO, TRAJECTORIES, PLAN, CHECK_TXT, *results_inside(out)},
         written_by_us=_written_by_plan,
         force=force,
         kind_of=folder_kind,
