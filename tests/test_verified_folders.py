@@ -230,7 +230,7 @@ def test_a_point_file_that_lost_its_columns_is_computed_again(tmp_path):
     assert (again.computed_points, again.reused_points) == (1, 0)
     after = pd.read_csv(out / "study.csv")
     assert list(after.columns) == list(before.columns)
-    assert after["ad_m"].tolist() == before["ad_m"].tolist() and after["success"].all()
+    assert after["ad_mean"].tolist() == before["ad_mean"].tolist() and after["success"].all()
     assert first.summary["points"] == again.summary["points"]
 
 
