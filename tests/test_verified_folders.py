@@ -201,6 +201,22 @@ def test_export_records_the_fingerprint_of_the_files(evaluated, tmp_path, capsys
     assert recorded == fingerprint_of_text(csv, scenario, None, None)
 
 
+@pytest.mark.parametrize("fmt", ["tum", "csv", "waypoints", "nav-path"])
+def test_an_export_is_written_again_into_its_own_folder(evaluated, tmp_path, fmt, capsys):
+    """Every format's files (for nav-path: the bag folder) are its own on a second run."""
+    out = tmp_path / fmt
+    argv = ["export", str(evaluated), "--format", fmt, "--out", str(out)]
+    code, _, err = run(argv, capsys)
+    assert code == 0, err
+    first = sorted(p.name for p in out.iterdir())
+    code, _, err = run(argv, capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == first
+    (out / "notes.txt").write_text("mine\n")
+    code, _, err = run(argv, capsys)
+    assert code == 2 and "'notes.txt'" in one_error_line(err)
+
+
 def test_export_refuses_timestamps_that_overflow(evaluated, tmp_path, capsys):
     out = tmp_path / "x"
     argv = ["export", str(evaluated), "--format", "tum", "--out", str(out), "--dt", "1e308"]

@@ -358,6 +358,9 @@ def _exported_files(out: Path) -> list[str] | None:
         return None
     if not isinstance(data, dict) or data.get("kind") != EXPORT_KIND:
         return None
+    if data.get("format") == "nav-path":  # "files" names topics: the bag folder holds them
+        bag = data.get("bag")
+        return [bag] if isinstance(bag, str) else []
     files = data.get("files")
     listed = files.values() if isinstance(files, dict) else []
     return [f for f in listed if isinstance(f, str)]
