@@ -13,7 +13,8 @@
   process of this host that no longer runs is stale and taken over; a lock of another host is
   never taken over (its pid means nothing here): it is removed by hand once that host's
   process is known to be gone. :func:`FolderLock.beside` locks a folder that is replaced
-  as a whole (:func:`replace_dir`) with a lock file next to it.
+  as a whole (:func:`replace_dir`) with a lock file next to it; each of the two locks of a
+  folder is refused while another process holds the other one.
 """
 
 from __future__ import annotations
@@ -132,6 +133,21 @@ class FolderLock:
         d = Path(folder)
         return cls(d, field, path=d.parent / f".{d.name}{LOCK_NAME}")
 
+    def _partner(self) -> FolderLock:
+        """The folder's other lock: the one beside it for a lock inside it, and the other way
+        round. A writer into a folder (its lock inside) and a writer replacing it (its lock
+        beside) each take their own lock, then check the other's: never both at once."""
+        inside = self.folder / LOCK_NAME
+        if self.path == inside:
+            return FolderLock.beside(self.folder, self.field)
+        return FolderLock(self.folder, self.field, path=inside)
+
+    def _refuse_if_partner_held(self) -> None:
+        partner = self._partner()
+        other = partner.holder()
+        if other is not None:  # a writer of the other kind has the folder
+            raise InputError(self.field, partner._refusal(*other))
+
     def _key(self) -> tuple[Path, int]:
         return (self.path.absolute(), threading.get_ident())
 
@@ -141,6 +157,7 @@ class FolderLock:
                 _held_here[self._key()] += 1
                 self._held = True
                 return
+        self._refuse_if_partner_held()  # before the folder is created
         self.path.parent.mkdir(parents=True, exist_ok=True)
         me = f"{os.getpid()} {socket.gethostname()} {time.time():.0f}\n"
         for _ in range(3):
@@ -156,6 +173,11 @@ class FolderLock:
             with _held_lock:
                 _held_here[self._key()] = 1
             self._held = True
+            try:
+                self._refuse_if_partner_held()  # again: it may have come meanwhile
+            except InputError:
+                self.release()
+                raise
             return
         raise InputError(self.field, f"could not lock {self.folder} ({self.path} keeps changing)")
 

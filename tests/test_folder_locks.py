@@ -3,6 +3,7 @@ folder: exactly one is refused), and a lock of another host is never taken over.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -17,7 +18,7 @@ from test_evaluation import make_scenario, straight_trajectories
 from lcgp_gtsam._atomic import LOCK_NAME, FolderLock
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.evaluation_dir import evaluate_into
-from lcgp_gtsam.io.plan_dir import load_plan_result, plan_lock
+from lcgp_gtsam.io.plan_dir import load_plan_result, plan_lock, write_trajectories
 
 
 def dead_pid() -> int:
@@ -91,3 +92,50 @@ def test_two_concurrent_plans_into_one_folder_exactly_one_is_refused(tmp_path):
     assert first.returncode == 0, err1
     assert f"wrote {out}/" in out1
     assert load_plan_result(out).planner == "astar" and not lock.exists()
+
+
+def test_a_writer_into_a_folder_and_one_replacing_it_exclude_each_other(tmp_path):
+    """``lcgp evaluate --out DIR`` (its lock inside DIR) is stopped while it holds DIR;
+    ``lcgp simulate-ranges --out DIR --force`` (which replaces DIR, its lock beside it; no
+    folder check with --force, only the lock) is refused and the evaluation is whole
+    afterwards."""
+    scn = make_scenario()
+    plan_dir = tmp_path / "plan"
+    plan_dir.mkdir()
+    (plan_dir / "scenario.yaml").write_text(scn.to_yaml())
+    write_trajectories(
+        plan_dir / "trajectories.csv", scn.robot_names, straight_trajectories(scn, 6)
+    )
+    out = tmp_path / "shared"
+    cli = [sys.executable, "-m", "lcgp_gtsam"]
+    first = subprocess.Popen(
+        [*cli, "evaluate", str(plan_dir), "--trials", "50", "-q", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        wait_for(FolderLock(out).path, first)
+        os.kill(first.pid, signal.SIGSTOP)
+        second = subprocess.run(
+            [*cli, "simulate-ranges", str(plan_dir), "--out", str(out), "--force"],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        os.kill(first.pid, signal.SIGCONT)
+        _, err1 = first.communicate(timeout=300)
+    finally:
+        if first.poll() is None:
+            os.kill(first.pid, signal.SIGCONT)
+            first.kill()
+            first.wait()
+    assert second.returncode == 2, second.stderr
+    line = second.stderr.strip()
+    assert line.count("\n") == 0 and line.startswith("error: "), line
+    assert f"pid {first.pid}" in line and "Traceback" not in second.stderr
+    assert first.returncode == 0, err1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["kind"] == "lcgp-evaluation" and summary["trials"] == 50
+    assert not (out / "ranges.csv").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan", "shared"]

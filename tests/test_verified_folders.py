@@ -15,10 +15,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from lcgp_gtsam._atomic import LOCK_NAME, FolderLock
 from lcgp_gtsam.cli import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.evaluation_dir import evaluate_into
-from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_lock
+from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.study import parse_grid, run_study
@@ -384,19 +385,34 @@ def test_a_folder_of_another_kind_is_never_replaced(
     assert snapshot(out) == before
 
 
-@pytest.mark.parametrize("command", ["simulate-ranges", "localize", "export"])
-def test_a_writer_that_replaces_a_folder_honours_its_lock(
-    evaluated, inputs, tmp_path, command, capsys
+@pytest.mark.parametrize("where", ["inside", "beside"])
+@pytest.mark.parametrize("command", [*WRITERS, "plot"])
+def test_every_writer_honours_both_locks_of_its_folder(
+    evaluated, inputs, tmp_path, command, where, capsys
 ):
+    """A live process holds the lock inside the folder (a writer into it) or the one beside it
+    (a writer replacing it): every writer is refused in one line naming that process, and
+    writes nothing."""
     out = tmp_path / "out"
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    argv = {**commands(evaluated, inputs, out), "plot": ["plot", str(evaluated), "-o", str(out)]}
+    if where == "inside":
+        out.mkdir()
+        lock = FolderLock(out).path
+    else:
+        lock = FolderLock.beside(out).path
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     try:
-        lock = plan_lock(out).path  # the lock beside a folder that is replaced as a whole
         lock.write_text(f"{other.pid} {socket.gethostname()} 0\n")
-        code, _, err = run(commands(evaluated, inputs, out)[command], capsys)
+        code, _, err = run(argv[command], capsys)
     finally:
         other.kill()
         other.wait()
     line = one_error_line(err)
-    assert code == 2 and f"pid {other.pid}" in line and not out.exists()
+    assert code == 2 and f"pid {other.pid}" in line, err
+    # nothing written: no folder, no temporary, the lock as it was
+    expected = {"out"} if where == "inside" else {lock.name}
+    assert {p.name for p in tmp_path.iterdir()} == expected
+    if where == "inside":
+        assert [p.name for p in out.iterdir()] == [LOCK_NAME]
+    assert lock.read_text() == f"{other.pid} {socket.gethostname()} 0\n"
     lock.unlink()

@@ -106,19 +106,17 @@ def output_folder(out: Path, force: bool = False) -> Iterator[tuple[Path, list[s
     from lcgp_gtsam.report.canvas import temporary_name
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temporary_name(out)
-    tmp.mkdir()
-    try:
-        yield tmp, written
-        record_written(tmp, written)
+    with FolderLock.beside(out, field="--output"):  # the lock of a folder not there yet
+        tmp = temporary_name(out)
+        tmp.mkdir()
         try:
+            yield tmp, written
+            record_written(tmp, written)
+            if out.exists():
+                raise InputError("--output", f"{out} was created by another process meanwhile")
             os.rename(tmp, out)
-        except OSError:
-            raise InputError(
-                "--output", f"{out} was created by another process meanwhile"
-            ) from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _plot_args(p: argparse.ArgumentParser) -> None:
