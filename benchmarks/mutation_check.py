@@ -1,4 +1,4 @@
-"""Threshold mutation check: do the tests notice when a safety threshold is weakened?
+"""Mutation check: do the tests notice when a safety threshold or a safety check is weakened?
 
 Run by hand (not in CI), from the repository root:
 
@@ -39,6 +39,9 @@ class Mutant:
 
 
 THRESHOLD_TESTS = ("tests/test_thresholds.py",)
+HONEST_CHECKS = "tests/test_honest_checks.py"
+FOLDER_LOCKS = "tests/test_folder_locks.py"
+VERIFIED = "tests/test_verified_folders.py"
 MUTANTS = (
     Mutant(
         "planner-separation-halved",
@@ -116,6 +119,63 @@ MUTANTS = (
         "            ok &= np.asarray(lambda_min) >= beta\n",
         "            ok &= np.asarray(lambda_min) >= 0.5 * beta\n",
         (*THRESHOLD_TESTS, "tests/test_estimation_lc.py", "tests/test_planner.py"),
+    ),
+    # -- checks that cannot be talked round, verified folders, locks, the compiled LM
+    Mutant(
+        "verify-roadmap-last-move-skipped",
+        "lcgp_gtsam/planning/trajectory_check.py",
+        "        for t in range(T - 1):\n            u, v = node[i, t], node[i, t + 1]\n",
+        "        for t in range(T - 2):\n            u, v = node[i, t], node[i, t + 1]\n",
+        (HONEST_CHECKS,),
+    ),
+    Mutant(
+        "verify-step-bound-tenfold",
+        "lcgp_gtsam/planning/trajectory_check.py",
+        "    too_long = (length > max_step + POSITION_TOL) & sel[:, None]\n",
+        "    too_long = (length > 10 * max_step + POSITION_TOL) & sel[:, None]\n",
+        (HONEST_CHECKS,),
+    ),
+    Mutant(
+        "check-trusts-the-planner-field",
+        "lcgp_gtsam/planning/trajectory_check.py",
+        "    if verified and spec is not None:\n",
+        "    if spec is not None:\n",
+        (HONEST_CHECKS,),
+    ),
+    Mutant(
+        "lock-of-another-host-taken-over",
+        "lcgp_gtsam/_atomic.py",
+        "        if host == socket.gethostname() and not _pid_alive(pid):\n",
+        "        if not _pid_alive(pid):\n",
+        (FOLDER_LOCKS,),
+    ),
+    Mutant(
+        "lock-inside-and-beside-independent",
+        "lcgp_gtsam/_atomic.py",
+        "        if other is not None:  # a writer of the other kind has the folder\n",
+        "        if False:  # a writer of the other kind has the folder\n",
+        (FOLDER_LOCKS, f"{VERIFIED}::test_every_writer_honours_both_locks_of_its_folder"),
+    ),
+    Mutant(
+        "output-check-foreign-files-ignored",
+        "lcgp_gtsam/io/output_check.py",
+        "    if foreign:\n",
+        "    if False:\n",
+        (f"{VERIFIED}::test_every_writer_refuses_a_folder_holding_a_users_file",),
+    ),
+    Mutant(
+        "study-point-columns-unchecked",
+        "lcgp_gtsam/study/runner.py",
+        "    if missing or set(row) - {*identity, *METRIC_COLUMNS}:\n",
+        "    if False:\n",
+        (f"{VERIFIED}::test_a_point_file_that_lost_its_columns_is_computed_again",),
+    ),
+    Mutant(
+        "batched-lm-relative-decrease-of-the-new-error",
+        "lcgp_gtsam/montecarlo/batched_kernel.py",
+        "        relative = decrease / E_before\n",
+        "        relative = decrease / E\n",
+        ("tests/test_batched_tolerances.py",),
     ),
 )
 
