@@ -248,12 +248,17 @@ def test_plot_writes_snapshots_and_lambda_min(plan_dir, tmp_path, capsys):
     out = tmp_path / "figs"
     code, stdout, err = run(["plot", str(plan_dir), "-o", str(out)], capsys)
     assert code == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["lambda_min.png", "snapshots.png"]
+    # figures.json: the manifest of the figures plot wrote (its folder is verified by it)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "figures.json",
+        "lambda_min.png",
+        "snapshots.png",
+    ]
     assert stdout.splitlines() == [
         f"wrote {out / 'snapshots.png'}",
         f"wrote {out / 'lambda_min.png'}",
     ]
-    for p in out.iterdir():
+    for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 1000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]  # no temporary folder left
 
@@ -263,9 +268,9 @@ def test_plot_adds_the_error_plots_of_an_evaluation(evaluated_dir, capsys):
     assert code == 0, err
     out = evaluated_dir / "figures"  # the default folder
     names = ["errors.svg", "lambda_min.svg", "robot_errors.svg", "snapshots.svg"]
-    assert sorted(p.name for p in out.iterdir()) == names
+    assert sorted(p.name for p in out.iterdir()) == sorted([*names, "figures.json"])
     assert sorted(Path(line.removeprefix("wrote ")).name for line in stdout.splitlines()) == names
-    for p in out.iterdir():
+    for p in out.glob("*.svg"):
         assert b"<svg" in p.read_bytes()[:2000]
 
 
@@ -274,8 +279,16 @@ def test_plot_into_an_existing_folder_replaces_only_its_own_files(plan_dir, tmp_
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     (out / "snapshots.png").write_text("old")
-    assert run(["plot", str(plan_dir), "-o", str(out)], capsys)[0] == 0
-    assert sorted(p.name for p in out.iterdir()) == ["lambda_min.png", "notes.txt", "snapshots.png"]
+    code, _, err = run(["plot", str(plan_dir), "-o", str(out)], capsys)
+    assert code == 2 and "notes.txt" in err and "--force" in err  # a user's file: refused
+    assert (out / "snapshots.png").read_text() == "old"
+    assert run(["plot", str(plan_dir), "-o", str(out), "--force"], capsys)[0] == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "figures.json",
+        "lambda_min.png",
+        "notes.txt",
+        "snapshots.png",
+    ]
     assert (out / "notes.txt").read_text() == "mine"
     assert (out / "snapshots.png").read_bytes()[:8] == PNG_MAGIC
 

@@ -178,8 +178,7 @@ def _written_by_execute(out: Path) -> bool:
 def check_execution_target(out: Path, *, force: bool = False) -> None:
     """Refuse an output folder that holds anything an execution did not write (a folder of
     another kind, a user's file), unless ``force``."""
-    from lcgp_gtsam.io.folders import folder_kind
-    from lcgp_gtsam.io.output_check import check_output_folder, results_inside
+    from lcgp_gtsam.io.output_check import check_output_folder, recorded_kind, results_inside
 
     check_output_folder(
         out,
@@ -188,7 +187,7 @@ def check_execution_target(out: Path, *, force: bool = False) -> None:
         own={*TABLES, SCENARIO, SUMMARY, CHUNK_DIR, *results_inside(out)},
         written_by_us=_written_by_execute,
         force=force,
-        kind_of=folder_kind,
+        kind_of=recorded_kind,
         own_kind="execution",
     )
 

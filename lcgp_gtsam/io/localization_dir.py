@@ -29,7 +29,13 @@ import pandas as pd
 
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
-from lcgp_gtsam.io.output_check import check_output_folder, results_inside, write_folder
+from lcgp_gtsam.io.output_check import (
+    check_output_folder,
+    kind_name,
+    recorded_kind,
+    results_inside,
+    write_folder,
+)
 from lcgp_gtsam.io.plan_dir import SCENARIO
 from lcgp_gtsam.io.provenance import folder_header
 from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
@@ -81,8 +87,6 @@ def check_output(
     ``own`` (nor a result folder of lcgp inside it: figures), or a folder whose summary.json
     is not of ``kinds``; unless ``force`` (:func:`lcgp_gtsam.io.output_check.
     check_output_folder`)."""
-    from lcgp_gtsam.io.folders import KINDS, folder_kind
-
     check_output_folder(
         out,
         command=command,
@@ -90,8 +94,8 @@ def check_output(
         own={*own, *results_inside(out)},
         written_by_us=lambda d: _summary_kind(d) in kinds,
         force=force,
-        kind_of=folder_kind,
-        own_kind=KINDS.get(kinds[0]),
+        kind_of=recorded_kind,
+        own_kind=kind_name(kinds[0]),
     )
 
 

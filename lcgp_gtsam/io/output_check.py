@@ -15,6 +15,8 @@ is left as it is.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import re
 import shutil
@@ -112,11 +114,35 @@ def write_folder(
         return out
 
 
+#: The files in which a result folder records its kind (``lcgp-<kind>``).
+_RECORDS = ("plan.json", "summary.json")
+#: Recorded kinds whose name is not the recorded kind without its ``lcgp-`` prefix.
+_KIND_NAMES = {"lcgp-localize": "localization"}
+
+
+def kind_name(kind: str) -> str:
+    """The name of a recorded kind in messages: ``lcgp-plan`` is a plan folder."""
+    return _KIND_NAMES.get(kind, kind.removeprefix("lcgp-"))
+
+
+def recorded_kind(folder: str | Path) -> str | None:
+    """The kind (:func:`kind_name`) that ``folder`` records in its plan.json or summary.json,
+    None for a folder that records none."""
+    d = Path(folder)
+    for name in _RECORDS:
+        with contextlib.suppress(OSError, ValueError, RecursionError):
+            data = json.loads((d / name).read_text(encoding="utf-8"))
+            kind = data.get("kind") if isinstance(data, dict) else None
+            if isinstance(kind, str) and kind.startswith("lcgp-"):
+                return kind_name(kind)
+    return None
+
+
 def results_inside(folder: str | Path) -> set[str]:
     """The sub-folders of ``folder`` that are result folders of lcgp (a kind recorded in
-    their summary, or a figures folder's manifest): results of the folder's own data."""
+    their plan.json or summary.json, or a figures folder's manifest): results of the folder's
+    own data."""
     from lcgp_gtsam.io.figures_dir import manifest_files
-    from lcgp_gtsam.io.folders import folder_kind
 
     d = Path(folder)
     if not d.is_dir():
@@ -124,5 +150,5 @@ def results_inside(folder: str | Path) -> set[str]:
     return {
         p.name
         for p in d.iterdir()
-        if p.is_dir() and (folder_kind(p) is not None or manifest_files(p) is not None)
+        if p.is_dir() and (recorded_kind(p) is not None or manifest_files(p) is not None)
     }

@@ -27,7 +27,12 @@ import pandas as pd
 from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.csv_table import read_csv_table
-from lcgp_gtsam.io.output_check import check_output_folder, results_inside, write_folder
+from lcgp_gtsam.io.output_check import (
+    check_output_folder,
+    recorded_kind,
+    results_inside,
+    write_folder,
+)
 from lcgp_gtsam.io.provenance import folder_header, provenance, text_sha256
 from lcgp_gtsam.model.fingerprint import fingerprint_of_text, plan_fingerprint, trajectories_table
 from lcgp_gtsam.model.scenario import AXES, Scenario, load_scenario
@@ -247,8 +252,6 @@ def check_plan_target(out: Path, *, force: bool = False) -> None:
                     f"{sub} is being written by another process (pid {holder[0]} on "
                     f"{holder[1]}); wait for it to finish before planning into {out}",
                 )
-    from lcgp_gtsam.io.folders import folder_kind
-
     check_output_folder(
         out,
         command="lcgp plan",
@@ -256,7 +259,7 @@ def check_plan_target(out: Path, *, force: bool = False) -> None:
         own={SCENARIO, TRAJECTORIES, PLAN, CHECK_TXT, *results_inside(out)},
         written_by_us=_written_by_plan,
         force=force,
-        kind_of=folder_kind,
+        kind_of=recorded_kind,
         own_kind="plan",
     )
 

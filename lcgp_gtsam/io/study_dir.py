@@ -55,8 +55,7 @@ def check_study_folder(out: Path, *, force: bool = False) -> None:
     """Refuse a folder that holds something else than a study (a folder of another kind, a
     user's file, a summary.json not of a study), unless ``force``, so that nothing unrelated
     is lost."""
-    from lcgp_gtsam.io.folders import folder_kind
-    from lcgp_gtsam.io.output_check import check_output_folder
+    from lcgp_gtsam.io.output_check import check_output_folder, recorded_kind
 
     check_output_folder(
         out,
@@ -65,7 +64,7 @@ def check_study_folder(out: Path, *, force: bool = False) -> None:
         own=OWN_ENTRIES,
         written_by_us=_written_by_study,
         force=force,
-        kind_of=folder_kind,
+        kind_of=recorded_kind,
         own_kind="study",
     )
 

@@ -369,8 +369,7 @@ def _exported_files(out: Path) -> list[str] | None:
 def check_export_target(out: Path, *, force: bool = False, field: str | None = None) -> None:
     """Refuse an output folder holding anything an export did not write (a folder of another
     kind, a file its summary.json does not list), unless ``force``."""
-    from lcgp_gtsam.io.folders import folder_kind
-    from lcgp_gtsam.io.output_check import check_output_folder
+    from lcgp_gtsam.io.output_check import check_output_folder, recorded_kind
 
     check_output_folder(
         out,
@@ -379,7 +378,7 @@ def check_export_target(out: Path, *, force: bool = False, field: str | None = N
         own={SUMMARY, *(_exported_files(out) or [])},
         written_by_us=lambda d: _exported_files(d) is not None,
         force=force,
-        kind_of=folder_kind,
+        kind_of=recorded_kind,
         own_kind="export",
     )
 
