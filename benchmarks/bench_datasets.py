@@ -17,8 +17,9 @@ Per data set, one row per estimator:
 
 Columns: RMSE against the ground truth (where the file's vertices are one), the same after a
 rigid alignment (evo's ``-a``), the RMS and median of the range residuals at the estimate (less
-the estimated beacon offsets, where estimated), the
-ranges' RMS sigma, and the seconds of the solve. Prints the machine and the load first.
+the estimated beacon offsets, where estimated), the RMS of the residuals within 3 sigmas of
+their range and the count of the others (outliers), the ranges' RMS sigma, and the seconds of
+the solve. Prints the machine and the load first.
 
 Run: ``python benchmarks/bench_datasets.py [--cora /tmp/cora_data] [--plaza] [--no-isam2]``
 """
@@ -38,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from lcgp_gtsam.datasets.goats import SETTINGS as GOATS_SETTINGS
-from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse
+from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, range_inliers
 from lcgp_gtsam.estimation.pose_range_smoother import (
     PoseRangeSettings,
     range_residuals,
@@ -62,7 +63,9 @@ def _row(
     truth: bool,
     seconds: float,
 ) -> str:
-    sig = float(np.sqrt(np.mean(log.range_sigmas() ** 2)))
+    sigmas = log.range_sigmas()
+    sig = float(np.sqrt(np.mean(sigmas**2)))
+    inl = range_inliers(res, sigmas)
     if truth:
         rmse = _rmse(np.linalg.norm(pos - log.positions(), axis=1))
         ali = aligned_rmse(pos, log.positions())
@@ -71,6 +74,7 @@ def _row(
         acc = f"{'-':>8} {'-':>8}"
     return (
         f"| {name:<14} | {est:<14} | {acc} | {_rmse(res):8.3f} | {np.median(np.abs(res)):7.3f} "
+        f"| {inl['range_residual_inlier_rms_m']:7.3f} | {inl['range_outliers']:5d} "
         f"| {sig:6.3f} | {seconds:7.1f} |"
     )
 
@@ -117,7 +121,7 @@ def bench_plaza() -> list[str]:
             seconds = time.perf_counter() - start
         rows.append(
             f"| {name + ' (.mat)':<14} | {'Plaza, batch':<14} | {s['rmse_m']:8.3f} {'-':>8} | "
-            f"{'-':>8} | {'-':>7} | {'-':>6} | {seconds:7.1f} |"
+            f"{'-':>8} | {'-':>7} | {'-':>7} | {'-':>5} | {'-':>6} | {seconds:7.1f} |"
         )
         print(rows[-1], flush=True)
     return rows
@@ -129,6 +133,7 @@ def main() -> None:
     p.add_argument("--plaza", action="store_true", help="also Plaza 1/2 via the Plaza estimator")
     p.add_argument("--no-isam2", action="store_true", help="skip the ISAM2 runs")
     p.add_argument("--isam2-max-poses", type=int, default=3000, help="skip ISAM2 on larger files")
+    p.add_argument("--only", help="comma-separated data set names to run (default: all)")
     args = p.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, "
@@ -138,9 +143,12 @@ def main() -> None:
     files = [("goats15", data / "goats_15.pyfg"), ("goats16", data / "goats_16.pyfg")]
     if args.cora is not None:
         files += [(f.stem, f) for f in sorted(args.cora.rglob("*.pyfg")) if f.stat().st_size]
+    if args.only:
+        keep = set(args.only.split(","))
+        files = [(name, path) for name, path in files if name in keep]
     header = (
         "| data set | estimator | RMSE m | aligned m | range res RMS m | median abs m "
-        "| sigma m | seconds |\n|---|---|---|---|---|---|---|---|"
+        "| inlier RMS m | outliers | sigma m | seconds |\n|---|---|---|---|---|---|---|---|---|---|"
     )
     print(header)
     rows: list[str] = []

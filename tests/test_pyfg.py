@@ -12,10 +12,11 @@ import pandas as pd
 import pytest
 
 from lcgp_gtsam.cli.main import main
-from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, localize_pyfg
+from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, localize_pyfg, range_inliers
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.pose_range_smoother import (
     PoseRangeSettings,
+    ranges_have_outliers,
     smooth_pose_ranges,
     vertices_are_dead_reckoning,
 )
@@ -185,6 +186,58 @@ def test_unknown_start_is_found_from_the_ranges():
     assert np.max(np.abs(est.dead_reckoning - truth)) > 1.0
 
 
+def _noisy_ranges(text: str, seed: int, outlier: float = 0.0) -> str:
+    """``text`` with N(0, 0.1^2) added to every range (the file's sigma) and ``outlier`` m
+    more on the fifth."""
+    rng = np.random.default_rng(seed)
+    lines, k = [], 0
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_RANGE":
+            parts[4] = repr(float(parts[4]) + rng.normal(0.0, 0.1) + (outlier if k == 4 else 0.0))
+            k += 1
+        lines.append(" ".join(parts))
+    return "\n".join(lines) + "\n"
+
+
+def test_outlier_test_is_the_bonferroni_bound_of_gaussian_residuals():
+    from statistics import NormalDist
+
+    sig = np.full(1000, 0.5)
+    # 999 finite residuals (the NaN is not counted): the bound is about 4.06 sigmas
+    bound = NormalDist().inv_cdf(1 - 0.05 / (2 * 999))
+    inliers = np.r_[np.full(999, 0.5 * 4.0), np.nan]
+    assert ranges_have_outliers(inliers, sig) == (False, pytest.approx(bound))
+    one = inliers.copy()
+    one[3] = -0.5 * 4.1
+    assert ranges_have_outliers(one, sig)[0]
+    assert ranges_have_outliers(np.array([np.nan]), np.array([1.0])) == (False, math.inf)
+
+
+def test_without_outliers_the_estimate_is_the_least_squares_one():
+    text, truth = _exact_problem(origin_known=True)
+    log = parse_pyfg(_noisy_ranges(text, 8))
+    plain = smooth_pose_ranges(log, PoseRangeSettings(start="file", robust="none"))
+    ours = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
+    # Gaussian ranges at the file's sigma: least squares is the maximum-likelihood estimate
+    np.testing.assert_allclose(ours.positions, plain.positions, atol=1e-9)
+    np.testing.assert_allclose(ours.covariances, plain.covariances, atol=1e-12)
+    assert any("least-squares estimate" in note for note in ours.notes)
+    # the kernel alone moves the estimate off it
+    kernel = smooth_pose_ranges(log, PoseRangeSettings(start="file", outlier_test=False))
+    assert np.max(np.abs(kernel.positions - plain.positions)) > 1e-6
+    # one range 3 m (30 sigma) long: the test finds it and the robust estimate is kept
+    bad = parse_pyfg(_noisy_ranges(text, 8, outlier=3.0))
+    plain = smooth_pose_ranges(bad, PoseRangeSettings(start="file", robust="none"))
+    ours = smooth_pose_ranges(bad, PoseRangeSettings(start="file"))
+    assert not any("least-squares estimate" in note for note in ours.notes)
+
+    def rmse(p: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.sum((p - truth) ** 2, axis=1))))
+
+    assert rmse(ours.positions) < rmse(plain.positions)
+
+
 def test_aligned_rmse_removes_a_rigid_motion():
     rng = np.random.default_rng(0)
     truth = rng.normal(size=(20, 2))
@@ -192,6 +245,15 @@ def test_aligned_rmse_removes_a_rigid_motion():
     moved = truth @ np.array([[c, -s], [s, c]]).T + [4.0, -1.0]
     assert aligned_rmse(moved, truth) < 1e-9
     assert np.sqrt(np.mean(np.sum((moved - truth) ** 2, axis=1))) > 1.0
+
+
+def test_range_inliers_are_the_residuals_within_three_sigmas():
+    res = np.array([0.1, -0.2, 5.0, -0.31, np.nan])
+    sig = np.array([0.1, 0.1, 1.0, 0.1, 1.0])
+    got = range_inliers(res, sig)
+    assert got["range_outliers"] == 2  # 5.0 > 3 * 1.0 and 0.31 > 3 * 0.1; NaN is neither
+    assert got["range_residual_inlier_rms_m"] == pytest.approx(math.sqrt((0.01 + 0.04) / 2))
+    assert got["range_outlier_sigmas"] == 3.0
 
 
 def test_goats15_through_the_python_api(tmp_path):
@@ -205,6 +267,11 @@ def test_goats15_through_the_python_api(tmp_path):
     assert summary["range_residual_median_abs_m"] < 3 * 0.75
     res = est.range_residuals
     assert summary["range_residual_rms_m"] == pytest.approx(float(np.sqrt(np.mean(res**2))))
+    inlier = np.abs(res) <= 3 * 0.75
+    assert summary["range_outliers"] == int((~inlier).sum())
+    assert summary["range_residual_inlier_rms_m"] == pytest.approx(
+        float(np.sqrt(np.mean(res[inlier] ** 2)))
+    )
     # the dead reckoning from the file's origin is hundreds of metres from the ranges
     log = read_pyfg(_goats("goats_15.pyfg"))
     from lcgp_gtsam.estimation.pose_range_smoother import range_residuals

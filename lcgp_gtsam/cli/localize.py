@@ -123,9 +123,17 @@ def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
 
 def _print_summary(what: str, out: str, summary: dict[str, Any]) -> None:
     print(f"{what}: estimates in {out}")
-    for key in ("rmse_m", "rmse_aligned_m", "dead_reckoning_rmse_m", "range_residual_rms_m"):
+    for key in (
+        "rmse_m",
+        "rmse_aligned_m",
+        "dead_reckoning_rmse_m",
+        "range_residual_rms_m",
+        "range_residual_inlier_rms_m",
+    ):
         if isinstance(summary.get(key), float):
             print(f"  {key}: {summary[key]:.3f}")
+    if isinstance(summary.get("range_outliers"), int):
+        print(f"  range_outliers: {summary['range_outliers']} (beyond 3 sigma)")
 
 
 def _dataset(args: argparse.Namespace) -> int:

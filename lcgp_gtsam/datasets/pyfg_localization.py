@@ -47,11 +47,14 @@ __all__ = [
     "localize_pyfg",
     "pose_log_scenario",
     "pyfg_summary",
+    "range_inliers",
 ]
 
 _AXES = ("x", "y", "z")
 #: Margin (m) of a problem's scenario world around the vertices and the beacons.
 WORLD_MARGIN = 5.0
+#: A range residual beyond this many of its sigmas is counted as an outlier in the summary.
+OUTLIER_SIGMAS = 3.0
 
 
 def pose_log_scenario(
@@ -144,6 +147,20 @@ def estimates_table(log: PoseRangeLog, est: PoseRangeEstimate, has_truth: bool) 
     return frame.iloc[order].reset_index(drop=True)
 
 
+def range_inliers(residuals: np.ndarray, sigmas: np.ndarray) -> dict[str, Any]:
+    """The range residuals within :data:`OUTLIER_SIGMAS` of each range's own sigma: their RMS
+    (``range_residual_inlier_rms_m``) and the count of the others (``range_outliers``), so a
+    few gross errors (acoustic multipath, a non-line-of-sight UWB range) neither hide behind
+    nor dominate the RMS of all residuals."""
+    ok = np.isfinite(residuals)
+    inlier = ok & (np.abs(residuals) <= OUTLIER_SIGMAS * sigmas)
+    return {
+        "range_outlier_sigmas": OUTLIER_SIGMAS,
+        "range_outliers": int(np.sum(ok & ~inlier)),
+        "range_residual_inlier_rms_m": _rmse(residuals[inlier]),
+    }
+
+
 def pyfg_summary(
     log: PoseRangeLog, est: PoseRangeEstimate, has_truth: bool, seconds: float
 ) -> dict[str, Any]:
@@ -180,6 +197,7 @@ def pyfg_summary(
             else math.nan
         ),
         "range_sigma_rms_m": float(np.sqrt(np.mean(sig**2))) if sig.size else math.nan,
+        **range_inliers(res, sig),
         "notes": est.notes,
         "seconds": seconds,
     }

@@ -23,7 +23,12 @@ least d + 1 beacons when the vertices are the dead reckoning of the odometry (th
 no ground truth, :func:`vertices_are_dead_reckoning`), else ``file``. A robot with a pose prior
 of its own in the file gets no start prior.
 
-``method="batch"`` is one Levenberg-Marquardt solve of the whole graph. ``method="isam2"``
+``method="batch"`` is one Levenberg-Marquardt solve of the whole graph; with a kernel it is
+preceded by a least-squares solve whose range residuals are tested for outliers
+(:func:`ranges_have_outliers`): when they hold none, the least-squares solution (the
+maximum-likelihood estimate under the file's Gaussian noise) is the estimate, since a kernel
+could only pull it off the inliers it down-weights; else the robust solve runs from the same
+start. ``method="isam2"``
 adds the poses in time order to ``gtsam.ISAM2`` (each with the factors whose variables are
 then all present), as a robot would run it online; the estimate of a pose is the filtered one,
 read right after its update. ISAM2 needs every update determined, so a ``ranges`` robot gets a
@@ -35,7 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import gtsam
@@ -61,6 +66,7 @@ __all__ = [
     "align_to_beacons",
     "dead_reckoning",
     "range_residuals",
+    "ranges_have_outliers",
     "smooth_pose_ranges",
     "vertices_are_dead_reckoning",
 ]
@@ -74,6 +80,8 @@ WEAK_START_SIGMAS = (10.0, 1.0)
 DEAD_RECKONING_TOLERANCE = 1e-6
 #: Headings tried by :func:`align_to_beacons`.
 ALIGN_HEADINGS = 24
+#: Level of the outlier test of the least-squares range residuals (:func:`ranges_have_outliers`).
+OUTLIER_TEST_ALPHA = 0.05
 #: ISAM2 relinearizes a variable whose linear update exceeds this.
 ISAM2_RELINEARIZE_THRESHOLD = 0.01
 
@@ -89,7 +97,10 @@ class PoseRangeSettings:
     estimates one range offset per beacon (a zero-mean prior of ``bias_prior_sigma`` m), added
     to every range to that beacon (:func:`_biased_range_error`); ``relative_positions`` uses
     the 2-D ``EDGE_SE2_XY`` records (a beacon's position in a pose's frame) as
-    ``BearingRangeFactor2D`` (:func:`_bearing_range`; 3-D ones are not used).
+    ``BearingRangeFactor2D`` (:func:`_bearing_range`; 3-D ones are not used);
+    ``outlier_test`` (batch with a kernel only): solve by least squares first and keep that
+    solution when its range residuals hold no outlier (:func:`ranges_have_outliers`), else
+    solve with the kernel (from the same start).
     """
 
     method: str = "batch"
@@ -104,6 +115,7 @@ class PoseRangeSettings:
     beacon_bias: bool = False
     bias_prior_sigma: float = BIAS_PRIOR_SIGMA
     relative_positions: bool = True
+    outlier_test: bool = True
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -139,6 +151,7 @@ class PoseRangeSettings:
             "beacon_bias": self.beacon_bias,
             "bias_prior_sigma": self.bias_prior_sigma if self.beacon_bias else None,
             "relative_positions": self.relative_positions,
+            "outlier_test": self.outlier_test,
         }
 
 
@@ -645,13 +658,24 @@ def _solve_batch(
         else LocalizationStatus.CONVERGED.value
     )
     if settings.marginals:
-        try:
-            marginals = gtsam.Marginals(problem.graph, result)
-            for i, (k, pose) in enumerate(zip(keys, poses, strict=True)):
-                covs[i] = _world_position_cov(d, pose, marginals.marginalCovariance(k))
-        except RuntimeError as exc:
-            notes.append(f"no marginal covariances: {str(exc).splitlines()[0]}")
+        covs, notes = _marginal_covariances(log, problem, poses)
     return poses, covs, [status] * n, iterations, error, notes
+
+
+def _marginal_covariances(
+    log: PoseRangeLog, problem: _Problem, poses: list[Any]
+) -> tuple[np.ndarray, list[str]]:
+    """(N, d, d) world-frame position covariances at ``problem.final`` (NaN and a note when
+    GTSAM has none)."""
+    d = log.dimension
+    covs = np.full((len(poses), d, d), np.nan)
+    try:
+        marginals = gtsam.Marginals(problem.graph, problem.final)
+        for i, (k, pose) in enumerate(zip(_keys(log), poses, strict=True)):
+            covs[i] = _world_position_cov(d, pose, marginals.marginalCovariance(k))
+    except RuntimeError as exc:
+        return covs, [f"no marginal covariances: {str(exc).splitlines()[0]}"]
+    return covs, []
 
 
 def _isam_order(log: PoseRangeLog) -> np.ndarray:
@@ -728,6 +752,59 @@ def _solve_isam2(
     return poses, covs, status, n, error, []
 
 
+def ranges_have_outliers(
+    residuals: np.ndarray, sigmas: np.ndarray, alpha: float = OUTLIER_TEST_ALPHA
+) -> tuple[bool, float]:
+    """(any outlier, bound): whether some ``|residual| / sigma`` exceeds the two-sided
+    Bonferroni bound ``z = Phi^-1(1 - alpha / (2 m))`` of m Gaussian residuals, the largest that
+    m inliers reach with probability ``1 - alpha`` (Baarda's data snooping with the range's own
+    sigma for the residual's). Without outliers least squares is the maximum-likelihood
+    estimate and a robust kernel could only move it off; NaN residuals are not counted."""
+    from scipy.stats import norm
+
+    ok = np.isfinite(residuals)
+    m = int(ok.sum())
+    if m == 0:
+        return False, math.inf
+    bound = float(norm.isf(alpha / (2 * m)))
+    return bool(np.any(np.abs(residuals[ok]) / sigmas[ok] > bound)), bound
+
+
+def _least_squares_without_outliers(
+    log: PoseRangeLog,
+    settings: PoseRangeSettings,
+    init: list[Any],
+    starts: dict[str, str],
+    chains: dict[str, np.ndarray],
+) -> tuple[tuple[_Problem, tuple[Any, ...]] | None, int]:
+    """((problem, :func:`_solve_batch` result) of the least-squares solve, its iterations) when
+    its range residuals hold no outlier (:func:`ranges_have_outliers`); (None, iterations)
+    when they do or the solve fails."""
+    plain = replace(settings, robust="none", marginals=False)
+    problem = _build(log, plain, init, starts, chains, weak=False)
+    out = _solve_batch(log, problem, plain)
+    poses, iterations = out[0], int(out[3])
+    if poses is None or problem.final is None:
+        return None, iterations
+    residuals = range_residuals(log, _positions(poses))
+    if settings.beacon_bias:
+        biases = {b: float(problem.final.atVector(bias_key(b))[0]) for b in log.beacon_names}
+        residuals = residuals - _range_biases(log, biases)
+    outliers, bound = ranges_have_outliers(residuals, log.range_sigmas())
+    if outliers:
+        return None, iterations
+    covs, notes = out[1], list(out[5])
+    if settings.marginals:
+        covs, more = _marginal_covariances(log, problem, poses)
+        notes += more
+    notes.append(
+        f"no range residual of the least-squares solve beyond {bound:.2f} sigma (no outlier "
+        f"at level {OUTLIER_TEST_ALPHA:g}): the least-squares estimate, without the "
+        f"{settings.robust} kernel"
+    )
+    return (problem, (poses, covs, out[2], iterations, out[4], notes)), iterations
+
+
 def smooth_pose_ranges(
     log: PoseRangeLog,
     settings: PoseRangeSettings | None = None,
@@ -750,11 +827,19 @@ def smooth_pose_ranges(
             if starts[robot] == "ranges":
                 begin[robot] = _aligned_start(log, robot, rows, dr, k)
     init = dead_reckoning(log, begin)
-    problem = _build(log, s, init, starts, chains, weak=s.method == "isam2")
-    if s.method == "batch":
-        poses, covs, status, iterations, error, notes = _solve_batch(log, problem, s)
+    solved = None
+    tested = 0
+    if s.method == "batch" and s.robust != "none" and s.outlier_test:
+        solved, tested = _least_squares_without_outliers(log, s, init, starts, chains)
+    if solved is not None:
+        problem, (poses, covs, status, iterations, error, notes) = solved
     else:
-        poses, covs, status, iterations, error, notes = _solve_isam2(log, problem, s, progress)
+        problem = _build(log, s, init, starts, chains, weak=s.method == "isam2")
+        if s.method == "batch":
+            poses, covs, status, iterations, error, notes = _solve_batch(log, problem, s)
+        else:
+            poses, covs, status, iterations, error, notes = _solve_isam2(log, problem, s, progress)
+        iterations += tested
     n = len(log.poses)
     if poses is None:
         positions = np.full((n, d), np.nan)
