@@ -395,6 +395,71 @@ def test_beacon_offsets_are_estimated():
         np.testing.assert_allclose(est.range_residuals, 0.0, atol=1e-3)
 
 
+def _scaled_ranges(text: str, scale: float, offset: dict[str, float]) -> str:
+    lines = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_RANGE":
+            parts[4] = repr(scale * float(parts[4]) + offset.get(parts[3], 0.0))
+        lines.append(" ".join(parts))
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("method", ["batch", "isam2"])
+def test_a_shared_range_scale_is_estimated(method):
+    text, truth = _exact_problem(origin_known=True)
+    offset = {"L0": 0.0, "L1": 0.5, "L2": -0.3}
+    log = parse_pyfg(_scaled_ranges(text, 1.05, offset))
+    # ranges 5% long: the offsets alone cannot take them up
+    biased = smooth_pose_ranges(log, PoseRangeSettings(start="file", beacon_bias=True))
+    assert np.max(np.abs(biased.positions - truth)) > 0.1
+    assert math.isnan(biased.range_scale)
+    settings = PoseRangeSettings(start="file", beacon_bias=True, range_scale=True, method=method)
+    est = smooth_pose_ranges(log, settings)
+    # the filtered (ISAM2) estimate of an early pose has seen few ranges, so the zero-mean
+    # priors on the scale and the offsets still pull it by millimetres
+    tol = 1e-3 if method == "batch" else 5e-3
+    np.testing.assert_allclose(est.positions, truth, atol=tol)
+    assert est.range_scale == pytest.approx(1.05, abs=1e-4)
+    assert est.beacon_biases == pytest.approx(offset, abs=3e-3)
+    # the residuals are measured less the scaled distance and the offset
+    np.testing.assert_allclose(est.range_residuals, 0.0, atol=tol)
+    # a scale without offsets, on ranges with none
+    only = parse_pyfg(_scaled_ranges(text, 0.97, {}))
+    est = smooth_pose_ranges(only, PoseRangeSettings(start="file", range_scale=True))
+    np.testing.assert_allclose(est.positions, truth, atol=1e-3)
+    assert est.range_scale == pytest.approx(0.97, abs=1e-4) and est.beacon_biases == {}
+
+
+def test_cli_estimates_the_range_scale(tmp_path, capsys):
+    text, _ = _exact_problem(origin_known=True)
+    path = tmp_path / "scaled.pyfg"
+    path.write_text(_scaled_ranges(text, 1.04, {"L1": 0.2}))
+    out = tmp_path / "o"
+    argv = ["localize", "--pyfg", str(path), "--out", str(out), "--start", "file", "-q"]
+    assert main([*argv, "--estimate-scale", "--estimate-bias", "per_anchor"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["range_scale"] == pytest.approx(1.04, abs=1e-4)
+    assert summary["beacon_biases_m"]["L1"] == pytest.approx(0.2, abs=3e-3)
+    assert summary["estimator"]["range_scale"] is True
+    assert summary["range_residual_rms_m"] < 1e-3  # residuals of the calibrated ranges
+    capsys.readouterr()
+    # only --pyfg estimates a scale: elsewhere the flag is refused, not ignored
+    code = main(
+        ["localize", "--dataset", "goats15", "--out", str(tmp_path / "g"), "--estimate-scale"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err == ["error: --estimate-scale: only with --pyfg"]
+
+
+def test_prior_sigmas_must_be_positive():
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InputError, match="scale_prior_sigma"):
+            PoseRangeSettings(scale_prior_sigma=bad)
+        with pytest.raises(InputError, match="bias_prior_sigma"):
+            PoseRangeSettings(bias_prior_sigma=bad)
+
+
 def test_relative_positions_of_beacons_correct_a_drifting_odometry():
     import gtsam
 

@@ -101,6 +101,12 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
         help="--pyfg: where each robot starts: its first pose vertex (file), fitted to its "
         "beacon ranges (ranges) or auto (ranges when the vertices are only dead reckoning)",
     )
+    p.add_argument(
+        "--estimate-scale",
+        action="store_true",
+        help="--pyfg: estimate one scale shared by every range to a beacon (a mis-set "
+        "propagation speed or clock), with --estimate-bias per_anchor the calibration of Plaza",
+    )
 
 
 def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
@@ -165,6 +171,7 @@ def _pyfg(args: argparse.Namespace) -> int:
         robust_k=k,
         start=args.start,
         beacon_bias=args.estimate_bias == "per_anchor",
+        range_scale=args.estimate_scale,
     )
     _, summary, _ = localize_pyfg(args.pyfg, out, settings=settings, progress=args.progress)
     records = summary["records"]
@@ -186,7 +193,11 @@ def cmd_localize(args: argparse.Namespace) -> int:
                 "--dataset" if args.dataset else "--pyfg",
                 "give --dataset or --pyfg alone, or --scenario and --ranges",
             )
+        if args.estimate_scale and args.pyfg is None:
+            raise InputError("--estimate-scale", "only with --pyfg")
         return _dataset(args) if args.dataset is not None else _pyfg(args)
+    if args.estimate_scale:
+        raise InputError("--estimate-scale", "only with --pyfg")
     if not args.scenario:
         raise InputError("--scenario", "required (or --dataset or --pyfg)")
     if not args.ranges:

@@ -198,6 +198,8 @@ def pyfg_summary(
         ),
         "range_sigma_rms_m": float(np.sqrt(np.mean(sig**2))) if sig.size else math.nan,
         **range_inliers(res, sig),
+        "beacon_biases_m": est.beacon_biases,
+        "range_scale": est.range_scale if math.isfinite(est.range_scale) else None,
         "notes": est.notes,
         "seconds": seconds,
     }

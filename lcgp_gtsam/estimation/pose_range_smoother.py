@@ -82,6 +82,10 @@ DEAD_RECKONING_TOLERANCE = 1e-6
 ALIGN_HEADINGS = 24
 #: Level of the outlier test of the least-squares range residuals (:func:`ranges_have_outliers`).
 OUTLIER_TEST_ALPHA = 0.05
+#: Standard deviation of the zero-mean prior on ``s`` of the shared range scale ``1 + s``.
+SCALE_PRIOR_SIGMA = 0.1
+#: Key of the shared range scale (robots are capital letters, so no pose has it).
+SCALE_KEY = int(gtsam.symbol("s", 0))
 #: ISAM2 relinearizes a variable whose linear update exceeds this.
 ISAM2_RELINEARIZE_THRESHOLD = 0.01
 
@@ -98,6 +102,9 @@ class PoseRangeSettings:
     to every range to that beacon (:func:`_biased_range_error`); ``relative_positions`` uses
     the 2-D ``EDGE_SE2_XY`` records (a beacon's position in a pose's frame) as
     ``BearingRangeFactor2D`` (:func:`_bearing_range`; 3-D ones are not used);
+    ``range_scale`` estimates one scale ``1 + s`` shared by every range to a beacon (a
+    mis-set propagation speed or clock; a zero-mean prior of ``scale_prior_sigma`` on ``s``),
+    which multiplies the distance in those ranges (:func:`_biased_range_error`);
     ``outlier_test`` (batch with a kernel only): solve by least squares first and keep that
     solution when its range residuals hold no outlier (:func:`ranges_have_outliers`), else
     solve with the kernel (from the same start).
@@ -116,6 +123,8 @@ class PoseRangeSettings:
     bias_prior_sigma: float = BIAS_PRIOR_SIGMA
     relative_positions: bool = True
     outlier_test: bool = True
+    range_scale: bool = False
+    scale_prior_sigma: float = SCALE_PRIOR_SIGMA
 
     def __post_init__(self) -> None:
         for name, value, allowed in (
@@ -134,6 +143,13 @@ class PoseRangeSettings:
             raise InputError("odometry_scale", "must be a positive number")
         if not (isinstance(self.max_iterations, int) and self.max_iterations > 0):
             raise InputError("max_iterations", "must be a positive integer")
+        sigmas: dict[str, float] = {
+            "bias_prior_sigma": self.bias_prior_sigma,
+            "scale_prior_sigma": self.scale_prior_sigma,
+        }
+        for name, sigma in sigmas.items():
+            if not (math.isfinite(sigma) and sigma > 0):
+                raise InputError(name, "must be a positive number")
 
     def range_model(self) -> RangeModel:
         return RangeModel(robust=self.robust, robust_k=self.robust_k)  # type: ignore[arg-type]
@@ -152,6 +168,8 @@ class PoseRangeSettings:
             "bias_prior_sigma": self.bias_prior_sigma if self.beacon_bias else None,
             "relative_positions": self.relative_positions,
             "outlier_test": self.outlier_test,
+            "range_scale": self.range_scale,
+            "scale_prior_sigma": self.scale_prior_sigma if self.range_scale else None,
         }
 
 
@@ -164,7 +182,8 @@ class PoseRangeEstimate:
     ``dead_reckoning`` (N, d) from the first vertices; ``initial`` (N, d) where the solver
     started; ``range_residuals`` (m,) measured minus estimated range (and estimated bias);
     ``starts``: how each robot started (file, ranges or prior); ``beacon_biases`` the
-    estimated range offset of each beacon (empty unless estimated).
+    estimated range offset of each beacon (empty unless estimated); ``range_scale`` the
+    estimated shared scale ``1 + s`` of the beacon ranges (NaN unless estimated).
     """
 
     positions: np.ndarray
@@ -180,6 +199,7 @@ class PoseRangeEstimate:
     settings: PoseRangeSettings
     notes: list[str] = field(default_factory=list)
     beacon_biases: dict[str, float] = field(default_factory=dict)
+    range_scale: float = math.nan
 
 
 # ---------------------------------------------------------------------------------------------
@@ -198,27 +218,34 @@ def bias_key(name: str) -> int:
     return int(gtsam.symbol("b", int(name[len(BEACON_PREFIX) :])))
 
 
-def _biased_range_error(z: float, d: int) -> Any:
-    """Error of a ``gtsam.CustomFactor`` on (pose, beacon, bias): ``|t - b| + bias - z`` with
-    ``t`` the pose's translation; Jacobians: the unit vector rotated into the pose's tangent
-    (translation part; a rotation does not move the translation to first order), minus the
-    unit vector, one."""
+def _biased_range_error(z: float, d: int, bias: bool = True, scale: bool = False) -> Any:
+    """Error of a ``gtsam.CustomFactor`` on (pose, beacon[, bias][, scale]):
+    ``(1 + s) |t - b| + bias - z`` with ``t`` the pose's translation (``bias`` and ``s`` zero
+    when not keys); Jacobians: ``1 + s`` times the unit vector rotated into the pose's tangent
+    (translation part; a rotation does not move the translation to first order), minus
+    ``1 + s`` times the unit vector, one, the distance."""
 
     def error(this: Any, values: gtsam.Values, jacobians: list[np.ndarray] | None) -> np.ndarray:
-        kp, kb, kc = this.keys()
+        keys = this.keys()
+        kp, kb = keys[0], keys[1]
         pose = values.atPose2(kp) if d == 2 else values.atPose3(kp)
         point = values.atPoint2(kb) if d == 2 else values.atPoint3(kb)
         diff = _translation(pose) - np.asarray(point, dtype=float)
         dist = float(np.linalg.norm(diff))
+        offset = float(values.atVector(keys[2])[0]) if bias else 0.0
+        factor = 1.0 + float(values.atVector(keys[-1])[0]) if scale else 1.0
         if jacobians is not None:
             unit = diff / dist if dist > 0 else np.zeros(d)
             rot = np.asarray(pose.rotation().matrix(), dtype=float)
-            local = unit @ rot
+            local = factor * (unit @ rot)
             jp = np.concatenate([local, [0.0]]) if d == 2 else np.concatenate([np.zeros(3), local])
             jacobians[0] = jp.reshape(1, -1)
-            jacobians[1] = -unit.reshape(1, -1)
-            jacobians[2] = np.ones((1, 1))
-        return np.array([dist + float(values.atVector(kc)[0]) - z])
+            jacobians[1] = -factor * unit.reshape(1, -1)
+            if bias:
+                jacobians[2] = np.ones((1, 1))
+            if scale:
+                jacobians[len(keys) - 1] = np.array([[dist]])
+        return np.array([factor * dist + offset - z])
 
     return error
 
@@ -560,6 +587,10 @@ def _build(
         for name in log.beacon_names:
             values.insert(bias_key(name), np.zeros(1))
             add(gtsam.PriorFactorVector(bias_key(name), np.zeros(1), bias_noise), [])
+    if settings.range_scale:
+        values.insert(SCALE_KEY, np.zeros(1))
+        scale_noise = gtsam.noiseModel.Isotropic.Sigma(1, settings.scale_prior_sigma)
+        add(gtsam.PriorFactorVector(SCALE_KEY, np.zeros(1), scale_noise), [])
     r = log.ranges
     for ta, a, b, tb, z, s in zip(
         r["t"], r["robot_a"], r["robot_b"], r["t_b"], r["range"], r["sigma"], strict=True
@@ -571,10 +602,13 @@ def _build(
         if b_pose:
             ends.append(row_of[(str(b), int(tb))])
         noise = gtsam_range_noise(model, float(s))
-        if settings.beacon_bias and a_pose != b_pose:
+        if (settings.beacon_bias or settings.range_scale) and a_pose != b_pose:
             pk, name = (ka, str(b)) if a_pose else (kb, str(a))
-            keys = [pk, beacon_key(name), bias_key(name)]
-            add(gtsam.CustomFactor(noise, keys, _biased_range_error(float(z), d)), ends)
+            keys = [pk, beacon_key(name)]
+            keys += [bias_key(name)] if settings.beacon_bias else []
+            keys += [SCALE_KEY] if settings.range_scale else []
+            err = _biased_range_error(float(z), d, settings.beacon_bias, settings.range_scale)
+            add(gtsam.CustomFactor(noise, keys, err), ends)
             continue
         add(_range_factor(d, ka, kb, a_pose, b_pose, float(z), noise), ends)
     return _Problem(graph, factor_poses, values, start_priors)
@@ -717,6 +751,8 @@ def _solve_isam2(
         )
         if settings.beacon_bias:
             beacon_values.insert(bias_key(name), np.zeros(1))
+    if settings.range_scale:
+        beacon_values.insert(SCALE_KEY, np.zeros(1))
     latest: dict[str, tuple[int, Any]] = {}
     for step, row in enumerate(order):
         graph = gtsam.NonlinearFactorGraph()
@@ -786,10 +822,9 @@ def _least_squares_without_outliers(
     poses, iterations = out[0], int(out[3])
     if poses is None or problem.final is None:
         return None, iterations
-    residuals = range_residuals(log, _positions(poses))
-    if settings.beacon_bias:
-        biases = {b: float(problem.final.atVector(bias_key(b))[0]) for b in log.beacon_names}
-        residuals = residuals - _range_biases(log, biases)
+    residuals = _calibrated(log, settings, problem.final, range_residuals(log, _positions(poses)))[
+        0
+    ]
     outliers, bound = ranges_have_outliers(residuals, log.range_sigmas())
     if outliers:
         return None, iterations
@@ -850,9 +885,9 @@ def smooth_pose_ranges(
         headings = np.array([_heading(d, p) for p in poses])
         residuals = range_residuals(log, positions)
     biases: dict[str, float] = {}
-    if s.beacon_bias and problem.final is not None:
-        biases = {b: float(problem.final.atVector(bias_key(b))[0]) for b in log.beacon_names}
-        residuals = residuals - _range_biases(log, biases)
+    scale = math.nan
+    if problem.final is not None:
+        residuals, biases, scale = _calibrated(log, s, problem.final, residuals)
     return PoseRangeEstimate(
         positions=positions,
         headings=headings,
@@ -867,7 +902,28 @@ def smooth_pose_ranges(
         settings=s,
         notes=notes,
         beacon_biases=biases,
+        range_scale=scale,
     )
+
+
+def _calibrated(
+    log: PoseRangeLog, settings: PoseRangeSettings, values: Any, residuals: np.ndarray
+) -> tuple[np.ndarray, dict[str, float], float]:
+    """(residuals less the estimated range offsets and scale, the offsets by beacon, the
+    scale ``1 + s`` (NaN when not estimated)): ``z - (1 + s) |t - b| - bias`` of a beacon
+    range, from ``residuals = z - |t - b|``."""
+    dist = log.ranges["range"].to_numpy(dtype=float) - residuals
+    biases: dict[str, float] = {}
+    if settings.beacon_bias:
+        biases = {b: float(values.atVector(bias_key(b))[0]) for b in log.beacon_names}
+        residuals = residuals - _range_biases(log, biases)
+    scale = math.nan
+    if settings.range_scale:
+        s = float(values.atVector(SCALE_KEY)[0])
+        scale = 1.0 + s
+        to_beacon = (log.ranges["t"].to_numpy() < 0) != (log.ranges["t_b"].to_numpy() < 0)
+        residuals = residuals - np.where(to_beacon, s * dist, 0.0)
+    return residuals, biases, scale
 
 
 def _range_biases(log: PoseRangeLog, biases: dict[str, float]) -> np.ndarray:
