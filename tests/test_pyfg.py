@@ -452,6 +452,24 @@ def test_cli_estimates_the_range_scale(tmp_path, capsys):
     assert code == 2 and err == ["error: --estimate-scale: only with --pyfg"]
 
 
+def test_beacons_closer_than_a_robot_are_localized(tmp_path, capsys):
+    # two beacons 0.196 m apart, as in MR.CLAM 5a: the problem is no scenario with a 0.2 m robot
+    text, truth = _exact_problem(origin_known=True)
+    near = np.array([20.0, 0.196])
+    lines = [f"VERTEX_XY L3 {near[0]} {near[1]}"]
+    for t, p in enumerate(truth):
+        lines.append(f"EDGE_RANGE {t}.0 A{t} L3 {float(np.linalg.norm(p - near))!r} 0.01")
+    path = tmp_path / "near.pyfg"
+    path.write_text(text + "\n".join(lines) + "\n")
+    out = tmp_path / "o"
+    assert main(["localize", "--pyfg", str(path), "--out", str(out), "--start", "file", "-q"]) == 0
+    capsys.readouterr()
+    est = pd.read_csv(out / "estimates.csv")
+    np.testing.assert_allclose(est[["x", "y"]].to_numpy(), truth, atol=1e-3)
+    scenario = load_scenario(out / "scenario.yaml")
+    assert 0 < scenario.robot_radius < 0.196 / 2
+
+
 def test_prior_sigmas_must_be_positive():
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(InputError, match="scale_prior_sigma"):

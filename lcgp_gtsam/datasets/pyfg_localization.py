@@ -53,6 +53,8 @@ __all__ = [
 _AXES = ("x", "y", "z")
 #: Margin (m) of a problem's scenario world around the vertices and the beacons.
 WORLD_MARGIN = 5.0
+#: Robot radius (m) of a problem's scenario, unless its beacons and robots start or end closer.
+ROBOT_RADIUS = 0.2
 #: A range residual beyond this many of its sigmas is counted as an outlier in the summary.
 OUTLIER_SIGMAS = 3.0
 
@@ -62,8 +64,9 @@ def pose_log_scenario(
 ) -> Scenario:
     """A problem as a scenario: its beacons as static anchors, each robot from its first to
     its last vertex (or of ``positions`` (N, d), the rows of ``log.poses``), in a world
-    spanning them and the beacons; the sensing radius covers the whole world and the range
-    sigma is the ranges' RMS sigma."""
+    spanning them and the beacons; the sensing radius covers the whole world, the range
+    sigma is the ranges' RMS sigma and the robot radius :data:`ROBOT_RADIUS`, or less than half
+    the smallest gap between two starts or two goals (beacons that stand close together)."""
     d = log.dimension
     pos = log.positions() if positions is None else positions
     beacons = log.beacon_positions()
@@ -82,6 +85,11 @@ def pose_log_scenario(
         )
     sig = log.range_sigmas()
     sigma = float(np.sqrt(np.mean(sig**2))) if sig.size else 1.0
+    radius = ROBOT_RADIUS
+    for which in ("start", "goal"):
+        gap = _smallest_gap(np.array([r[which] for r in robots], dtype=float))
+        if gap > 0:
+            radius = min(radius, 0.45 * gap)
     return Scenario.from_dict(
         {
             "name": name,
@@ -90,10 +98,21 @@ def pose_log_scenario(
             "bounds": {a: [float(low[k]), float(high[k])] for k, a in enumerate(_AXES[:d])},
             "robots": robots,
             "sensing_radius": float(np.ceil(np.linalg.norm(high - low))),
+            "robot_radius": radius,
             "noise": {"model": "gaussian", "sigma": sigma},
         },
         source=name,
     )
+
+
+def _smallest_gap(points: np.ndarray) -> float:
+    """The smallest distance between two of ``points`` (inf for fewer than two)."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < 2:
+        return math.inf
+    dist, _ = cKDTree(points).query(points, k=2)
+    return float(dist[:, 1].min())
 
 
 def aligned_rmse(estimate: np.ndarray, truth: np.ndarray) -> float:
