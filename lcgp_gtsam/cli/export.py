@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+from pathlib import Path
 
 from lcgp_gtsam.cli.main import command
 
@@ -43,6 +44,12 @@ def _export_args(p: argparse.ArgumentParser) -> None:
         "one PyFactorGraph file (--out FILE.pyfg)",
     )
     p.add_argument("--out", required=True, metavar="OUT_DIR", help="folder to write")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT_DIR even when it holds files lcgp export did not write (its own "
+        "files are replaced, the others left); without it such a folder is refused",
+    )
     p.add_argument(
         "--dt",
         type=float,
@@ -93,11 +100,21 @@ def cmd_export(args: argparse.Namespace) -> int:
             dt=dt,
             turn_in_place=args.turn_in_place,
             storage=args.storage or "mcap",
+            force=args.force,
         )
     except InputError as exc:
-        if exc.field == str(args.out):  # a problem of the output folder: name the option
-            raise InputError("--out", f"{args.out}: {exc.problem}") from None
+        if exc.field == str(Path(args.out)):  # a problem of the output folder: name the option
+            named = exc.problem.startswith(exc.field)  # the message names the folder already
+            raise InputError(
+                "--out", exc.problem if named else f"{args.out}: {exc.problem}"
+            ) from None
         raise
+    if summary.get("plan_fingerprint_verified") is False:
+        logger.warning(
+            "%s: plan.json's fingerprint does not match the files; the export records the "
+            "fingerprint of the files as they are",
+            args.source,
+        )
     for robot in summary["robots_without_positions"]:
         logger.warning("%s has no estimated position; nothing exported for it", robot)
     for robot, name in summary["renamed"].items():
