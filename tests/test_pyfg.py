@@ -478,7 +478,9 @@ def test_prior_sigmas_must_be_positive():
             PoseRangeSettings(bias_prior_sigma=bad)
 
 
-def test_relative_positions_of_beacons_correct_a_drifting_odometry():
+def _relative_problem() -> tuple[str, np.ndarray]:
+    """The exact problem with a heading drift in its odometry and, instead of its ranges, the
+    exact relative position of every beacon from every pose (``EDGE_SE2_XY``)."""
     import gtsam
 
     text, truth = _exact_problem(origin_known=True)
@@ -497,9 +499,24 @@ def test_relative_positions_of_beacons_correct_a_drifting_odometry():
             rel = gtsam.Pose2(x, y, th).transformTo(np.array(b))
             x_rel, y_rel = float(rel[0]), float(rel[1])
             lines.append(f"EDGE_SE2_XY {t}.0 A{t} {name} {x_rel!r} {y_rel!r} 1e-4 0 1e-4")
-    log = parse_pyfg("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n", truth
+
+
+def test_relative_positions_of_beacons_correct_a_drifting_odometry():
+    text, truth = _relative_problem()
+    log = parse_pyfg(text)
+    poses = log.poses
     assert log.counts()["relative_positions"] == 3 * len(poses) and log.counts()["ranges"] == 0
     used = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
     unused = smooth_pose_ranges(log, PoseRangeSettings(start="file", relative_positions=False))
     np.testing.assert_allclose(used.positions, truth, atol=1e-3)
     assert np.max(np.abs(unused.positions - truth)) > 0.5
+
+
+def test_cli_says_how_many_relative_positions_it_used(tmp_path, capsys):
+    text, _ = _relative_problem()
+    path = tmp_path / "rel.pyfg"
+    path.write_text(text + "EDGE_SE2_XY 0.0 A0 L0 0.0 0.0 1e-4 0 1e-4\n")
+    assert main(["localize", "--pyfg", str(path), "--out", str(tmp_path / "o"), "-q"]) == 0
+    # the zero relative position has no bearing: the one record not used
+    assert "94 EDGE_SE2_XY/SE3_XYZ records: 93 used, 1 not used" in capsys.readouterr().out

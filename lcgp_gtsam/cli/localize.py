@@ -195,8 +195,13 @@ def _pyfg(args: argparse.Namespace) -> int:
         f"{args.pyfg}: {records['poses']} poses of {len(summary['robots'])} robot(s), "
         f"{records['ranges']} ranges ({summary['estimator']['method']})"
     )
+    unused = summary["unused_records"]["relative_positions"]
     if records["relative_positions"]:
-        print(f"  {records['relative_positions']} EDGE_SE2_XY/SE3_XYZ records not used")
+        used = records["relative_positions"] - unused
+        print(
+            f"  {records['relative_positions']} EDGE_SE2_XY/SE3_XYZ records: {used} used, "
+            f"{unused} not used"
+        )
     _print_summary(str(args.pyfg), args.out, summary)
     return 0
 
