@@ -444,12 +444,6 @@ def test_cli_estimates_the_range_scale(tmp_path, capsys):
     assert summary["estimator"]["range_scale"] is True
     assert summary["range_residual_rms_m"] < 1e-3  # residuals of the calibrated ranges
     capsys.readouterr()
-    # only --pyfg estimates a scale: elsewhere the flag is refused, not ignored
-    code = main(
-        ["localize", "--dataset", "goats15", "--out", str(tmp_path / "g"), "--estimate-scale"]
-    )
-    err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and err == ["error: --estimate-scale: only with --pyfg"]
 
 
 def test_beacons_closer_than_a_robot_are_localized(tmp_path, capsys):
@@ -468,6 +462,37 @@ def test_beacons_closer_than_a_robot_are_localized(tmp_path, capsys):
     np.testing.assert_allclose(est[["x", "y"]].to_numpy(), truth, atol=1e-3)
     scenario = load_scenario(out / "scenario.yaml")
     assert 0 < scenario.robot_radius < 0.196 / 2
+
+
+@pytest.mark.parametrize(
+    ("source", "flags", "message"),
+    [
+        ("dataset", ["--estimate-scale"], "--estimate-scale: not taken with --dataset"),
+        ("dataset", ["--robust", "cauchy"], "--robust: not taken with --dataset"),
+        ("dataset", ["--robust-k", "2"], "--robust-k: not taken with --dataset"),
+        ("dataset", ["--start", "file"], "--start: not taken with --dataset"),
+        ("dataset", ["--sigma", "0.5"], "--sigma: not taken with --dataset"),
+        ("dataset", ["--bias", "0.3"], "--bias: not taken with --dataset"),
+        ("pyfg", ["--sigma", "0.5"], "--sigma: not taken with --pyfg"),
+        ("pyfg", ["--odometry-sigma", "0.5"], "--odometry-sigma: not taken with --pyfg"),
+        ("pyfg", ["--init", "starts"], "--init: not taken with --pyfg"),
+        ("pyfg", ["--truth", "t.csv"], "--truth: not taken with --pyfg"),
+        ("log", ["--estimate-scale"], "--estimate-scale: only with --pyfg"),
+        ("log", ["--start", "ranges"], "--start: only with --pyfg"),
+    ],
+)
+def test_flags_a_source_does_not_take_are_refused(tmp_path, capsys, source, flags, message):
+    out = tmp_path / "o"
+    if source == "dataset":
+        argv = ["localize", "--dataset", "goats15", "--out", str(out), *flags]
+    elif source == "pyfg":
+        argv = ["localize", "--pyfg", str(_goats("goats_15.pyfg")), "--out", str(out), *flags]
+    else:
+        argv = ["localize", "--scenario", "s.yaml", "--ranges", "r.csv", "--out", str(out), *flags]
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"error: {message}")
+    assert not out.exists()  # refused before any work
 
 
 def test_prior_sigmas_must_be_positive():

@@ -154,8 +154,44 @@ def _print_summary(what: str, out: str, summary: dict[str, Any]) -> None:
         print(f"  range_outliers: {summary['range_outliers']} (beyond 3 sigma)")
 
 
+#: Options of a range log (flag attribute: its default) that a .pyfg file or a data set does
+#: not take: given with --pyfg or --dataset they are refused, never silently ignored.
+_LOG_ONLY: dict[str, object] = {
+    "anchors": None,
+    "init": "previous",
+    "bias": None,
+    "sigma": None,
+    "odometry": None,
+    "odometry_sigma": 0.1,
+    "odometry_heading_sigma": 0.05,
+    "truth": None,
+    "gnc_loss": "tls",
+}
+#: Options of --pyfg that a bundled data set does not take (it has its own estimator settings).
+_PYFG_ONLY: dict[str, object] = {
+    "robust": None,
+    "robust_k": None,
+    "estimate_bias": None,
+    "start": "auto",
+    "estimate_scale": False,
+}
+
+
+def _refuse_unused(args: argparse.Namespace, flags: dict[str, object], what: str) -> None:
+    for name, default in flags.items():
+        if getattr(args, name, default) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, f"not taken with {what} (it applies to a range log only)")
+
+
 def _dataset(args: argparse.Namespace) -> int:
     from lcgp_gtsam.datasets.catalog import dataset
+
+    _refuse_unused(args, _LOG_ONLY, "--dataset")
+    for name, default in _PYFG_ONLY.items():
+        if getattr(args, name, default) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, "not taken with --dataset (a data set has its own settings)")
 
     spec = dataset(args.dataset)
     if args.force:
@@ -171,6 +207,7 @@ def _pyfg(args: argparse.Namespace) -> int:
 
     if args.estimator == "snapshot":
         raise InputError("--estimator", "--pyfg takes smoothing or isam2")
+    _refuse_unused(args, _LOG_ONLY, "--pyfg")
     from lcgp_gtsam.io.localization_dir import KIND, check_output
 
     out = Path(args.out)
@@ -214,11 +251,11 @@ def cmd_localize(args: argparse.Namespace) -> int:
                 "--dataset" if args.dataset else "--pyfg",
                 "give --dataset or --pyfg alone, or --scenario and --ranges",
             )
-        if args.estimate_scale and args.pyfg is None:
-            raise InputError("--estimate-scale", "only with --pyfg")
         return _dataset(args) if args.dataset is not None else _pyfg(args)
-    if args.estimate_scale:
-        raise InputError("--estimate-scale", "only with --pyfg")
+    for name, default in (("start", "auto"), ("estimate_scale", False)):
+        if getattr(args, name) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, "only with --pyfg")
     if not args.scenario:
         raise InputError("--scenario", "required (or --dataset or --pyfg)")
     if not args.ranges:
