@@ -47,11 +47,16 @@ __all__ = [
     "localize_pyfg",
     "pose_log_scenario",
     "pyfg_summary",
+    "range_inliers",
 ]
 
 _AXES = ("x", "y", "z")
 #: Margin (m) of a problem's scenario world around the vertices and the beacons.
 WORLD_MARGIN = 5.0
+#: Robot radius (m) of a problem's scenario, unless its beacons and robots start or end closer.
+ROBOT_RADIUS = 0.2
+#: A range residual beyond this many of its sigmas is counted as an outlier in the summary.
+OUTLIER_SIGMAS = 3.0
 
 
 def pose_log_scenario(
@@ -59,8 +64,9 @@ def pose_log_scenario(
 ) -> Scenario:
     """A problem as a scenario: its beacons as static anchors, each robot from its first to
     its last vertex (or of ``positions`` (N, d), the rows of ``log.poses``), in a world
-    spanning them and the beacons; the sensing radius covers the whole world and the range
-    sigma is the ranges' RMS sigma."""
+    spanning them and the beacons; the sensing radius covers the whole world, the range
+    sigma is the ranges' RMS sigma and the robot radius :data:`ROBOT_RADIUS`, or less than half
+    the smallest gap between two starts or two goals (beacons that stand close together)."""
     d = log.dimension
     pos = log.positions() if positions is None else positions
     beacons = log.beacon_positions()
@@ -79,6 +85,11 @@ def pose_log_scenario(
         )
     sig = log.range_sigmas()
     sigma = float(np.sqrt(np.mean(sig**2))) if sig.size else 1.0
+    radius = ROBOT_RADIUS
+    for which in ("start", "goal"):
+        gap = _smallest_gap(np.array([r[which] for r in robots], dtype=float))
+        if gap > 0:
+            radius = min(radius, 0.45 * gap)
     return Scenario.from_dict(
         {
             "name": name,
@@ -87,10 +98,21 @@ def pose_log_scenario(
             "bounds": {a: [float(low[k]), float(high[k])] for k, a in enumerate(_AXES[:d])},
             "robots": robots,
             "sensing_radius": float(np.ceil(np.linalg.norm(high - low))),
+            "robot_radius": radius,
             "noise": {"model": "gaussian", "sigma": sigma},
         },
         source=name,
     )
+
+
+def _smallest_gap(points: np.ndarray) -> float:
+    """The smallest distance between two of ``points`` (inf for fewer than two)."""
+    from scipy.spatial import cKDTree
+
+    if len(points) < 2:
+        return math.inf
+    dist, _ = cKDTree(points).query(points, k=2)
+    return float(dist[:, 1].min())
 
 
 def aligned_rmse(estimate: np.ndarray, truth: np.ndarray) -> float:
@@ -144,6 +166,20 @@ def estimates_table(log: PoseRangeLog, est: PoseRangeEstimate, has_truth: bool) 
     return frame.iloc[order].reset_index(drop=True)
 
 
+def range_inliers(residuals: np.ndarray, sigmas: np.ndarray) -> dict[str, Any]:
+    """The range residuals within :data:`OUTLIER_SIGMAS` of each range's own sigma: their RMS
+    (``range_residual_inlier_rms_m``) and the count of the others (``range_outliers``), so a
+    few gross errors (acoustic multipath, a non-line-of-sight UWB range) neither hide behind
+    nor dominate the RMS of all residuals."""
+    ok = np.isfinite(residuals)
+    inlier = ok & (np.abs(residuals) <= OUTLIER_SIGMAS * sigmas)
+    return {
+        "range_outlier_sigmas": OUTLIER_SIGMAS,
+        "range_outliers": int(np.sum(ok & ~inlier)),
+        "range_residual_inlier_rms_m": _rmse(residuals[inlier]),
+    }
+
+
 def pyfg_summary(
     log: PoseRangeLog, est: PoseRangeEstimate, has_truth: bool, seconds: float
 ) -> dict[str, Any]:
@@ -180,6 +216,9 @@ def pyfg_summary(
             else math.nan
         ),
         "range_sigma_rms_m": float(np.sqrt(np.mean(sig**2))) if sig.size else math.nan,
+        **range_inliers(res, sig),
+        "beacon_biases_m": est.beacon_biases,
+        "range_scale": est.range_scale if math.isfinite(est.range_scale) else None,
         "notes": est.notes,
         "seconds": seconds,
     }
