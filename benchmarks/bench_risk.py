@@ -6,7 +6,8 @@ then LCGP with ``risk=DELTA`` for each executing team (``--teams``; docs/risk.md
 estimator with the waypoint controller (the default), the snapshot estimator with the tracking
 controller at its best gain, and iSAM2 (odometry 0.1 m) with the waypoint controller. Columns:
 success, time, time / plain LCGP, mean path length / A*'s, the certified bound of the plan
-found (also when it exceeds delta), the searches' k, and where it does not plan, why. ``floor``
+returned, or of the best plan found when none was certified within delta, the searches' k (x:
+the search failed), and where it does not plan, why. ``floor``
 is the goal configuration's own bound at the motion noise alone: above delta no plan exists.
 A small open scenario (``crossing``: two robots past a block) is timed too.
 
@@ -97,7 +98,7 @@ def main() -> None:
             ratio = res.timing["total"] / plain.timing["total"]
             ad = f"{res.path_lengths().mean() / ad_ref:.3f}" if res.success else "-"
             info = res.info.get("risk", {})
-            cert = info.get("certificate", {}).get("bound")
+            cert = info.get("certificate", {}).get("bound", info.get("best_bound"))
             ks = ", ".join(
                 f"{a['k']:.2f}{'' if a['success'] else 'x'}" for a in info.get("attempts", [])
             )
