@@ -66,7 +66,7 @@ TEAMS: dict[str, dict[str, Any]] = {
 }
 
 
-def short(text: str | None, width: int = 600) -> str:
+def short(text: str | None, width: int = 1500) -> str:
     text = text or ""
     return text if len(text) <= width else text[: width - 3] + "..."
 

@@ -8,7 +8,9 @@ trajectories (every pair, every obstacle, every step's closest approach).
 from __future__ import annotations
 
 import math
+import re
 
+import networkx as nx
 import numpy as np
 import pytest
 import shapely
@@ -22,7 +24,8 @@ from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning import check_feasibility, plan
 from lcgp_gtsam.planning.motion import closest_approach
-from lcgp_gtsam.planning.risk import RiskSettings, k_at
+from lcgp_gtsam.planning.risk import RiskSettings, k_at, roadmap_clearance, widest_route
+from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> dict:
@@ -188,7 +191,12 @@ def footprint_distance(scn: Scenario, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def brute_force_bound(
-    scn: Scenario, traj: np.ndarray, gain: float, motion: float, pair_margin: str
+    scn: Scenario,
+    traj: np.ndarray,
+    gain: float,
+    motion: float,
+    pair_margin: str,
+    start_sigma: float = 0.0,
 ) -> float:
     """The certificate of docs/risk.md recomputed from scratch: GTSAM sigmas, the deviation
     recursion written out, every obstacle and pair event with its Gaussian tail."""
@@ -200,6 +208,8 @@ def brute_force_bound(
         u[:, t] = np.sqrt(
             (1 - gain) ** 2 * u[:, t - 1] ** 2 + gain**2 * sig[:, t - 1] ** 2 + motion**2
         )
+    # a start off by start_sigma: its share (1 - g)^t d_0 adds to the standard deviation
+    u += start_sigma * (1 - gain) ** np.arange(T)[None, :]
     u[scn.anchors] = 0.0
 
     def tail(c: float, sd: float) -> float:
@@ -243,6 +253,66 @@ def test_risk_plan_certificate_is_the_brute_force_bound_and_within_delta(
     # plain planning passes the block and the other robot far closer: its bound is large
     plain = plan(scn, planner)
     assert brute_force_bound(scn, plain.trajectories, gain, 0.05, pair_margin) > 10 * delta
+
+
+def test_a_replan_from_estimates_is_certified_with_the_estimates_sigma_at_its_start():
+    scn = scenario()
+    delta = 0.01
+    opts = {"risk": delta, "controller": "tracking", "gain": 0.3}
+    res = plan(scn, "lcgp", **opts, start_sigma=0.4)
+    assert res.success
+    info = res.info["risk"]
+    assert info["start_sigma"] == 0.4
+    bound = brute_force_bound(scn, res.trajectories, 0.3, 0.05, "rss", start_sigma=0.4)
+    assert bound <= delta
+    assert info["certificate"]["bound"] == pytest.approx(bound, rel=1e-4, abs=1e-12)
+    # the same plan judged as if the team stood at its starts is bounded by less
+    assert brute_force_bound(scn, res.trajectories, 0.3, 0.05, "rss") < bound
+    with pytest.raises(InputError, match="start_sigma"):
+        plan(scn, "lcgp", **opts, start_sigma=-1.0)
+
+
+GAP = [box(9.5, 0, 10.5, 4.6), box(9.5, 5.4, 10.5, 10)]
+
+
+def test_widest_route_is_the_brute_force_maximin_clearance():
+    scn = scenario([*ANCHORS, {"name": "n0", "start": [5, 5], "goal": [15, 5]}], obstacles=GAP)
+    context = RoadmapContext.shared(scn)
+    roadmap = context.roadmap
+    geom = shapely.union_all([shapely.Polygon(p) for ob in scn.obstacles for p in ob.polygons()])
+    graph = nx.Graph()
+    for a, nbs in enumerate(roadmap.neighbors):
+        for b in nbs:
+            seg = shapely.LineString([roadmap.positions[a], roadmap.positions[b]])
+            graph.add_edge(a, int(b), c=float(geom.distance(seg)))
+    start, goal = int(roadmap.start_nodes[3]), int(roadmap.goal_nodes[3])
+    # the largest c for which start and goal stay connected by edges of clearance >= c
+
+    def connected(c: float) -> bool:
+        sub = graph.edge_subgraph([(u, v) for u, v, d in graph.edges(data=True) if d["c"] >= c])
+        return start in sub and goal in sub and nx.has_path(sub, start, goal)
+
+    best = max(c for c in {d["c"] for *_, d in graph.edges(data=True)} if connected(c))
+    clearance = roadmap_clearance(context.world, roadmap)
+    room, a, b = widest_route(clearance, roadmap, start, goal)
+    assert room == pytest.approx(best, abs=1e-9)
+    # the route must pass the gap: at most half its width from a wall
+    assert room <= 0.4 + 1e-9
+    assert 9.0 <= roadmap.positions[a][0] <= 11.0 or 9.0 <= roadmap.positions[b][0] <= 11.0
+    # the failing risk plan names that room and a margin that does not fit it
+    res = plan(scn, "lcgp", risk=0.01, motion_noise=0.1)
+    assert not res.success
+    found = re.search(
+        r"widest route passes ([0-9.]+) m beyond r at .*?needs k ([0-9.]+) x sd ([0-9.]+) m "
+        r"= ([0-9.]+) m",
+        res.reason,
+    )
+    assert found, res.reason
+    r_room, k, sd, need = (float(v) for v in found.groups())
+    assert r_room == pytest.approx(best - scn.robot_radius, abs=0.006)
+    assert need == pytest.approx(k * sd, abs=0.01)
+    assert need > r_room
+    assert sd >= 0.1  # the motion noise alone
 
 
 def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():

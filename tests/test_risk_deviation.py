@@ -69,6 +69,39 @@ def test_isam2_profile_bounds_fully_correlated_errors_and_is_tight_without_motio
     assert np.all(noisy[1:] >= sim[1:] * 0.98)
 
 
+@pytest.mark.parametrize("gain", [1.0, 0.4])
+def test_a_plan_from_estimates_bounds_the_deviation_of_a_start_off_by_its_estimation_error(gain):
+    # the plan starts at the estimate x_0 + e_0: the true deviation at t = 0 is -e_0, and the
+    # tracking controller sees no deviation at t = 0, so d_1 = d_0 + n_0
+    rng = np.random.default_rng(5)
+    runs = 40_000
+    e0 = SIGMA[0] * rng.standard_normal(runs)
+    d = -e0
+    sim = [d.std()]
+    for t in range(1, len(SIGMA)):
+        e = -d if t == 1 else SIGMA[t - 1] * rng.standard_normal(runs)
+        d = (1.0 - gain) * d - gain * e + 0.05 * rng.standard_normal(runs)
+        sim.append(d.std())
+    model = DeviationModel("snapshot", "tracking", gain, 0.05, start_sigma=float(SIGMA[0]))
+    bound = model.profile(SIGMA)
+    assert bound[0] == pytest.approx(SIGMA[0])
+    assert np.all(bound >= np.array(sim) * 0.98)
+    # starting at the start (no deviation) is bounded by less
+    plain = DeviationModel("snapshot", "tracking", gain, 0.05).profile(SIGMA)
+    assert np.all(plain <= bound)
+    if gain < 1.0:  # the start's deviation fades as (1 - g)^t; the bound is its first step
+        assert bound[1] == pytest.approx(math.hypot(gain * SIGMA[0], 0.05) + 0.6 * SIGMA[0])
+        assert sim[1] == pytest.approx(math.hypot(SIGMA[0], 0.05), rel=0.03)
+    # the search's per-state sigma carries the same term
+    np.testing.assert_allclose(
+        model.search_sigma(np.array([0.3]), 3),
+        DeviationModel("snapshot", "tracking", gain, 0.05).search_sigma(np.array([0.3]), 3)
+        + SIGMA[0] * (1.0 - gain) ** 3,
+    )
+    with pytest.raises(InputError, match="start_sigma"):
+        DeviationModel(start_sigma=-0.1)
+
+
 def test_search_sigma_is_the_profile_of_a_constant_sigma():
     model = DeviationModel("snapshot", "tracking", 0.3, 0.05)
     for t in (0, 1, 2, 7):

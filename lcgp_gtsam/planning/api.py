@@ -26,7 +26,7 @@ from lcgp_gtsam.planning.feasibility import check_feasibility, infeasible_result
 from lcgp_gtsam.planning.registry import ENTRY_POINT_GROUP, RULES, get_planner, planners
 from lcgp_gtsam.planning.registry import rules_preset as _rules_preset
 from lcgp_gtsam.planning.result import PlanResult, guarantee_profiles
-from lcgp_gtsam.planning.risk import risk_settings
+from lcgp_gtsam.planning.risk import recorded_options, risk_settings
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 from lcgp_gtsam.planning.warmup import warm_up
 
@@ -71,7 +71,7 @@ def _plan(scenario: Scenario, planner: str = "lcgp", **options: Any) -> PlanResu
             lam, crlb = guarantee_profiles(result.scenario, result.trajectories, result.planned)
             result.lambda_min = lam if result.lambda_min is None else result.lambda_min
             result.crlb = crlb if result.crlb is None else result.crlb
-    result.info = {**result.info, "rules": rules, "options": values}
+    result.info = {**result.info, "rules": rules, "options": recorded_options(values)}
     return result
 
 

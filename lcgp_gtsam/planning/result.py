@@ -52,6 +52,9 @@ def guarantee_profiles(
     anchors = scenario.anchors
     if planned is not None:
         trajectories, anchors = trajectories[planned], anchors[planned]
+    if len(trajectories) == 0:  # nobody planned (a plan refused before any search)
+        T = np.asarray(trajectories).shape[1] if np.ndim(trajectories) == 3 else 0
+        return np.zeros(T), np.zeros(T)
     lam, trace_inv = fim_profile(
         trajectories, anchors, scenario.sensing_radius, scenario.noise, coincident="singular"
     )

@@ -126,6 +126,15 @@ RISK_OPTIONS: tuple[OptionSpec, ...] = (
         minimum=0.0,
     ),
     OptionSpec(
+        "start_sigma",
+        float,
+        0.0,
+        help="with risk: the worst-axis sigma (m) of every non-anchor's deviation at t = 0: 0 "
+        "when the team stands at its starts; when the starts are the team's estimates (a "
+        "replan during execution), the largest worst-axis sigma of those estimates",
+        minimum=0.0,
+    ),
+    OptionSpec(
         "risk_unplanned",
         str,
         "line",
@@ -151,8 +160,25 @@ EXECUTION_OPTION_NAMES = (
     "controller",
     "gain",
     "motion_noise",
+    "start_sigma",
     "risk_unplanned",
 )
+
+
+def recorded_options(values: dict[str, Any]) -> dict[str, Any]:
+    """The resolved options a plan records: without the executing team's options
+    (``EXECUTION_OPTION_NAMES``) at their defaults when neither ``risk`` nor ``crlb_max`` is
+    set, since they then change nothing (so such a plan records what it did before they
+    existed)."""
+    if values.get("risk") is not None or values.get("crlb_max") is not None:
+        return values
+    defaults = {o.name: o.default for o in RISK_OPTIONS}
+    return {
+        k: v
+        for k, v in values.items()
+        if not (k in EXECUTION_OPTION_NAMES and k in defaults and v == defaults[k])
+    }
+
 
 #: Information (1/m^2, a 100 m prior) on each robot only assumed by the search, not planned:
 #: keeps the network regular where an assumed robot is out of everybody's range.
@@ -178,6 +204,8 @@ class RiskSettings:
     gain: float | None = None
     motion_noise: float = 0.05
     unplanned: str = "line"
+    #: the deviation's worst-axis sigma at t = 0 (a plan from estimates)
+    start_sigma: float = 0.0
     #: the uniform margin multiplier of the search (set by the certified planning loop)
     k_search: float | None = None
     #: the deviation model, once the gain is resolved (``resolved``)
@@ -192,7 +220,12 @@ class RiskSettings:
         ref = reference_sigma(scenario) if self.gain is None else float("nan")
         g = resolve_gain(self.controller, self.gain, self.estimator, ref, self.motion_noise)
         model = DeviationModel(
-            self.estimator, self.controller, g, self.motion_noise, self.odometry_sigma
+            self.estimator,
+            self.controller,
+            g,
+            self.motion_noise,
+            self.odometry_sigma,
+            self.start_sigma,
         )
         return replace(self, deviation=model)
 
@@ -237,6 +270,7 @@ def risk_settings(values: dict[str, Any]) -> RiskSettings | None:
         None if gain is None else float(gain),
         float(values.get("motion_noise", 0.05)),
         str(values.get("risk_unplanned", "line")),
+        float(values.get("start_sigma", 0.0)),
     )
 
 
@@ -465,6 +499,7 @@ class RiskPlanning:
             "controller": model.controller,
             "gain": round(model.gain, 6),
             "motion_noise": model.motion_noise,
+            "start_sigma": model.start_sigma,
             "unplanned": s.unplanned,
             "non_anchors": self.n_free,
             "k_search": round(self.k(1), 6),
@@ -496,6 +531,38 @@ def roadmap_clearance(world: World, roadmap: Any) -> RoadmapClearance:
     clearance = RoadmapClearance.build(world, roadmap.positions, edge_from, edge_to)
     _CLEARANCE_CACHE = (roadmap, world, clearance)
     return clearance
+
+
+def widest_route(
+    clearance: RoadmapClearance, roadmap: Any, start: int, goal: int
+) -> tuple[float, int, int] | None:
+    """The maximin obstacle clearance of a roadmap route from ``start`` to ``goal`` (the
+    bottleneck of the widest route: edges joined from the widest down until both ends are
+    connected) and that edge's two nodes; None when they are not connected."""
+    degree = np.array([len(nb) for nb in roadmap.neighbors], dtype=np.intp)
+    edge_from = np.repeat(np.arange(len(degree), dtype=np.intp), degree)
+    if not degree.sum():
+        return None
+    edge_to = np.concatenate([np.asarray(nb, dtype=np.intp) for nb in roadmap.neighbors])
+    parent = list(range(len(degree)))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    start_room = float(min(clearance.nodes[start], clearance.nodes[goal]))
+    if start == goal:
+        return start_room, start, goal
+    for e in np.argsort(-clearance.edges, kind="stable").tolist():
+        a, b = find(int(edge_from[e])), find(int(edge_to[e]))
+        if a != b:
+            parent[a] = b
+            if find(start) == find(goal):
+                room = min(float(clearance.edges[e]), start_room)
+                return room, int(edge_from[e]), int(edge_to[e])
+    return None
 
 
 class RobotRisk:
@@ -619,6 +686,38 @@ class RobotRisk:
         rho_memo[nodes] = np.where(ok, rho, np.inf)
         sigma_memo[nodes] = sigma
         return ok
+
+    def bottleneck_text(self, roadmap: Any, start: int, goal: int) -> str:
+        """Where the obstacle margin is hardest to meet: the widest route of the roadmap from
+        ``start`` to ``goal`` (its least obstacle clearance beyond r, the room) and the
+        search's predicted deviation sd at that edge's ends; the margin needs k x sd <= room
+        there. '' when the goal is not connected."""
+        p = self.planning
+        found = widest_route(p.clearance, roadmap, start, goal)
+        if found is None:
+            return ""
+        room, edge_from, edge_to = found
+        room -= p.radius
+        at = roadmap.positions[edge_from]
+        sd = np.inf
+        for k in self._sigma:
+            if k == 0 and self.network.end > 0:  # no deviation at the start
+                continue
+            v = self._sigma[k][[edge_from, edge_to]]
+            if np.isfinite(v).any():
+                sd = min(sd, float(np.nanmax(v)))
+        where = "(" + ", ".join(f"{c:.1f}" for c in at) + ")"
+        k1 = p.k(1)
+        if not np.isfinite(sd):
+            return (
+                f"the widest route passes {room:.2f} m beyond r at {where}, which the search "
+                f"never reached (at k {k1:.2f} it needs sd <= {room / k1:.3f} m there)"
+            )
+        return (
+            f"the widest route passes {room:.2f} m beyond r at {where}, where the margin "
+            f"needs k {k1:.2f} x sd {sd:.3f} m = {k1 * sd:.2f} m (sd <= {room / k1:.3f} m "
+            f"would fit)"
+        )
 
     def _lc_margin(
         self, pts: np.ndarray, rho: np.ndarray, k: int, others: np.ndarray, lambda_min: Any

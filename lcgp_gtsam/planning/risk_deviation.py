@@ -19,8 +19,13 @@ The estimation error e_t has, per timestep, a worst-axis standard deviation s_t:
   ``u_(t+1) = sqrt(((1 - g) u_t + g s_t)^2 + q)``, valid for any correlation (with ``g = 1``
   the same as the snapshot's recursion).
 
-Both start at 0 (the team stands at its starts at t = 0); anchors do not deviate. The
-recursions give an upper bound u_t on the worst-axis standard deviation of d_t.
+Both start at 0 when the team stands at its planned starts at t = 0; anchors do not deviate.
+A plan made from the team's *estimates* (a replan during execution) starts at a deviation of
+worst-axis standard deviation ``start_sigma`` (the estimates' errors): d_t is then
+(1 - g)^t d_0 plus the deviation of a start at 0, so by the triangle inequality of standard
+deviations (any correlation of d_0 with the later errors) the bound grows by
+(1 - g)^t ``start_sigma``. The recursions give an upper bound u_t on the worst-axis standard
+deviation of d_t.
 
 :meth:`DeviationModel.profile` is that bound along a given sequence s_t (what the risk
 certificate uses). :meth:`DeviationModel.search_sigma` is what the search uses per state, when
@@ -54,6 +59,8 @@ class DeviationModel:
     gain: float = 1.0
     motion_noise: float = 0.05
     odometry_sigma: float = 0.1
+    #: worst-axis sigma of every non-anchor's deviation at t = 0 (0: it stands at its start)
+    start_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
@@ -68,6 +75,8 @@ class DeviationModel:
             raise InputError("motion_noise", f"must be >= 0, got {self.motion_noise!r}")
         if not (math.isfinite(self.odometry_sigma) and self.odometry_sigma > 0.0):
             raise InputError("odometry_sigma", f"must be > 0, got {self.odometry_sigma!r}")
+        if not (math.isfinite(self.start_sigma) and self.start_sigma >= 0.0):
+            raise InputError("start_sigma", f"must be >= 0, got {self.start_sigma!r}")
 
     @property
     def correlated(self) -> bool:
@@ -91,7 +100,14 @@ class DeviationModel:
                     u = np.sqrt((1.0 - g) ** 2 * u * u + g * g * prev * prev + q)
             out[..., t] = np.where(np.isfinite(prev), u, np.inf)
             u = out[..., t]
-        return out
+        return out + self.start_term(np.arange(s.shape[-1]))
+
+    def start_term(self, t: np.ndarray | int) -> np.ndarray:
+        """(1 - g)^t ``start_sigma``: what a deviation at t = 0 still adds at timestep t."""
+        tt = np.asarray(t, dtype=float)
+        if self.start_sigma == 0.0:
+            return np.zeros(tt.shape)
+        return self.start_sigma * (1.0 - self.gain) ** tt
 
     def search_sigma(
         self, estimate_sigma: np.ndarray, t: int, history_sigma: float | None = None
@@ -106,6 +122,9 @@ class DeviationModel:
         s = np.asarray(estimate_sigma, dtype=float)
         if t <= 0:
             return np.zeros(s.shape)
+        return self._search_sigma(s, t, history_sigma) + self.start_term(t)
+
+    def _search_sigma(self, s: np.ndarray, t: int, history_sigma: float | None) -> np.ndarray:
         g, q = self.gain, self.motion_noise**2
         h = s if history_sigma is None else np.full(s.shape, float(history_sigma))
         with np.errstate(invalid="ignore", over="ignore"):

@@ -204,6 +204,9 @@ def roadmap_robot_planner(
                 reason += "; risk margins rejected " + ", ".join(
                     f"{k} {v}" for k, v in robot_risk.rejections.items()
                 )
+                narrow = robot_risk.bottleneck_text(roadmap, int(roadmap.start_nodes[i]), int(goal))
+                if narrow:
+                    reason += f"; {narrow}"
             raise PlanningFailure(robot.name, exc.timestep, reason, cause, dominant) from None
         if stats is not None:
             stats["expanded"] += st.expanded
