@@ -590,6 +590,8 @@ class RobotRisk:
         self._rows: dict[int, np.ndarray] = {}
         self._planned: dict[tuple[str, int], np.ndarray] = {}
         self.rejections: dict[str, int] = {"obstacle": 0, "separation": 0, "lc": 0, "crlb": 0}
+        #: the same counts per memo row
+        self.row_rejections: dict[int, dict[str, int]] = {}
 
     def planned_sigma(self, t: int) -> np.ndarray:
         """sigma (m,) of the planned robots at t (cached: the network is fixed)."""
@@ -662,11 +664,11 @@ class RobotRisk:
         crlb_max = p.settings.crlb_max
         if crlb_max is not None and not self.anchor:
             bad = ~(rms <= crlb_max)
-            self.rejections["crlb"] += int(bad.sum())
+            self._count(k, "crlb", int(bad.sum()))
             ok &= ~bad
         if p.settings.delta is not None and not exact:
             bad = ok & ~(p.clearance.nodes[nodes] - p.radius >= rho)
-            self.rejections["obstacle"] += int(bad.sum())
+            self._count(k, "obstacle", int(bad.sum()))
             ok &= ~bad
             if len(others) and ok.any():
                 sigma_o = self.planned_sigma(k)
@@ -676,16 +678,27 @@ class RobotRisk:
                     kt, sigma[idx, None], sigma_o[None, :]
                 )
                 bad = ~np.all(dist >= need, axis=1)
-                self.rejections["separation"] += int(bad.sum())
+                self._count(k, "separation", int(bad.sum()))
                 ok[idx[bad]] = False
             if self.lc_bound is not None and not self.anchor and ok.any():
                 idx = np.flatnonzero(ok)
                 passed = self._lc_margin(pts[idx], rho[idx], k, others, lambda_min)
-                self.rejections["lc"] += int((~passed).sum())
+                self._count(k, "lc", int((~passed).sum()))
                 ok[idx[~passed]] = False
         rho_memo[nodes] = np.where(ok, rho, np.inf)
         sigma_memo[nodes] = sigma
         return ok
+
+    def _count(self, k: int, kind: str, n: int) -> None:
+        self.rejections[kind] += n
+        row = self.row_rejections.setdefault(k, dict.fromkeys(self.rejections, 0))
+        row[kind] += n
+
+    def rejections_text(self, k: int) -> str:
+        """The states the margins rejected at memo row k, per margin ('' when none)."""
+        row = self.row_rejections.get(k, {})
+        shown = [f"{kind} {n}" for kind, n in row.items() if n]
+        return ", ".join(shown)
 
     def bottleneck_text(self, roadmap: Any, start: int, goal: int) -> str:
         """Where the obstacle margin is hardest to meet: the widest route of the roadmap from
