@@ -204,7 +204,11 @@ def roadmap_robot_planner(
                 reason += "; risk margins rejected " + ", ".join(
                     f"{k} {v}" for k, v in robot_risk.rejections.items()
                 )
-                at_t = robot_risk.rejections_text(valid.row_of(exc.timestep))
+                at_t = (
+                    robot_risk.rejections_text(valid.row_of(exc.timestep))
+                    if exc.timestep is not None
+                    else ""
+                )
                 if at_t:
                     reason += f" (at t={exc.timestep}: {at_t})"
                 narrow = robot_risk.bottleneck_text(roadmap, int(roadmap.start_nodes[i]), int(goal))
