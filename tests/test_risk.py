@@ -313,6 +313,16 @@ def test_widest_route_is_the_brute_force_maximin_clearance():
     assert need == pytest.approx(k * sd, abs=0.01)
     assert need > r_room
     assert sd >= 0.1  # the motion noise alone
+    # and, at the timestep where it failed, the state that came closest to the obstacle margin
+    found = re.search(
+        r"at t=\d+: obstacle \d+.*?closest .*? has ([0-9.]+) m beyond r, needs ([0-9.]+) m = "
+        r"k ([0-9.]+) x sd ([0-9.]+) m",
+        res.reason,
+    )
+    assert found, res.reason
+    m_room, m_need, m_k, m_sd = (float(v) for v in found.groups())
+    assert m_room < m_need and m_k == pytest.approx(k)
+    assert m_need == pytest.approx(m_k * m_sd, abs=0.01)
 
 
 def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():

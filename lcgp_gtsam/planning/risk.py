@@ -592,6 +592,9 @@ class RobotRisk:
         self.rejections: dict[str, int] = {"obstacle": 0, "separation": 0, "lc": 0, "crlb": 0}
         #: the same counts per memo row
         self.row_rejections: dict[int, dict[str, int]] = {}
+        #: per memo row, the obstacle-rejected state closest to its margin: (room beyond r,
+        #: margin needed, k)
+        self.obstacle_miss: dict[int, tuple[float, float, float]] = {}
 
     def planned_sigma(self, t: int) -> np.ndarray:
         """sigma (m,) of the planned robots at t (cached: the network is fixed)."""
@@ -667,8 +670,11 @@ class RobotRisk:
             self._count(k, "crlb", int(bad.sum()))
             ok &= ~bad
         if p.settings.delta is not None and not exact:
-            bad = ok & ~(p.clearance.nodes[nodes] - p.radius >= rho)
+            room = p.clearance.nodes[nodes] - p.radius
+            bad = ok & ~(room >= rho)
             self._count(k, "obstacle", int(bad.sum()))
+            if bad.any():
+                self._near_miss(k, room[bad], rho[bad], kt)
             ok &= ~bad
             if len(others) and ok.any():
                 sigma_o = self.planned_sigma(k)
@@ -694,11 +700,25 @@ class RobotRisk:
         row = self.row_rejections.setdefault(k, dict.fromkeys(self.rejections, 0))
         row[kind] += n
 
+    def _near_miss(self, k: int, room: np.ndarray, need: np.ndarray, kt: float) -> None:
+        j = int(np.argmax(room - need))
+        prev = self.obstacle_miss.get(k)
+        if prev is None or room[j] - need[j] > prev[0] - prev[1]:
+            self.obstacle_miss[k] = (float(room[j]), float(need[j]), kt)
+
     def rejections_text(self, k: int) -> str:
-        """The states the margins rejected at memo row k, per margin ('' when none)."""
+        """The states the margins rejected at memo row k, per margin, and the obstacle-
+        rejected state that came closest there ('' when none was rejected)."""
         row = self.row_rejections.get(k, {})
-        shown = [f"{kind} {n}" for kind, n in row.items() if n]
-        return ", ".join(shown)
+        text = ", ".join(f"{kind} {n}" for kind, n in row.items() if n)
+        miss = self.obstacle_miss.get(k)
+        if miss is not None:
+            room, need, kt = miss
+            text += (
+                f"; the closest of those the obstacle margin rejected has {max(room, 0.0):.2f} m "
+                f"beyond r, needs {need:.2f} m = k {kt:.2f} x sd {need / kt if kt else 0.0:.3f} m"
+            )
+        return text
 
     def bottleneck_text(self, roadmap: Any, start: int, goal: int) -> str:
         """Where the obstacle margin is hardest to meet: the widest route of the roadmap from
