@@ -455,6 +455,41 @@ def test_risk_min_finds_a_delta_within_an_unlimited_budget():
     )
 
 
+def test_a_smaller_k_after_a_failed_search_is_tried_once_on_its_furthest_order():
+    from dataclasses import replace
+
+    from scipy.stats import chi2
+
+    from lcgp_gtsam.model.world import World
+    from lcgp_gtsam.planning.budget import Deadline
+    from lcgp_gtsam.planning.result import OrderingAttempt
+    from lcgp_gtsam.planning.risk_certified import plan_certified
+
+    scn = scenario()
+    plain = plan(scn, "lcgp")
+    names = scn.robot_names
+    tried = [
+        OrderingAttempt([*names[:3], "n0", "n1"], False, "n0", 3, "no path", robots_planned=3),
+        OrderingAttempt([*names[:3], "n1", "n0"], False, "n0", 5, "no path", robots_planned=4),
+        OrderingAttempt([*names[:3], "n0", "n1"], False, "n1", 2, "no path", robots_planned=4),
+    ]
+    calls: list[tuple[float, dict]] = []
+
+    def plan_once(settings, **overrides):
+        calls.append((settings.k_search, overrides))
+        return replace(plain, success=False, reason="no path", attempts=tried)
+
+    settings = RiskSettings(0.01).resolved(scn)
+    res = plan_certified(plan_once, scn, World.from_scenario(scn), settings, Deadline())
+    assert not res.success
+    k_first = math.sqrt(chi2.isf(0.01 / 2, 2))
+    k_small = math.sqrt(chi2.isf(0.01, 2))
+    assert [k for k, _ in calls] == pytest.approx([k_first, k_small], rel=1e-9)
+    # the first search tries every order; the retry the last of those that planned the most
+    assert calls[0][1] == {}
+    assert calls[1][1] == {"order": [*names[:3], "n0", "n1"], "max_orderings": 1}
+
+
 def test_clearances_of_points_and_segments_to_discs_and_polygons():
     from lcgp_gtsam.model.world import World
     from lcgp_gtsam.planning.risk import point_clearance, segment_clearance
@@ -485,8 +520,9 @@ def test_certified_loop_raises_k_after_a_large_bound_and_reports_the_best_plan()
     plain = plan(scn, "lcgp")  # passes the block and the other robot closely: a large bound
     asked: list[float] = []
 
-    def plan_once(settings):
+    def plan_once(settings, **overrides):
         asked.append(settings.k_search)
+        assert overrides == {}  # raising k after a certificate searches every order again
         if len(asked) == 1:
             return plain
         return replace(plain, success=False, reason="no path")

@@ -76,7 +76,7 @@ def plan_min_risk(
     best: PlanResult | None = None
     last: PlanResult | None = None
 
-    def plan_once(risk: RiskSettings | None) -> PlanResult:
+    def plan_once(risk: RiskSettings | None, **overrides: Any) -> PlanResult:
         return plan_on_roadmap(
             name,
             scenario,
@@ -86,7 +86,7 @@ def plan_min_risk(
             search=search,
             anchor_release=anchor_release,
             risk=risk,
-            **common,
+            **{**common, **overrides},
         )
 
     def attempt(delta: float) -> bool:

@@ -12,7 +12,8 @@ that bound is <= delta. Otherwise k is raised and the search repeated:
   the next k has tail delta / (``SAFETY`` x that count);
 * when a search fails outright, a smaller k cannot be certified more easily than the
   failing one, except when no certificate was computed yet: then k with tail delta is tried
-  once (a single tight event may use all of delta).
+  once (a single tight event may use all of delta), on the one planning order of the failed
+  search that planned the most robots (the reordering there has already been paid for).
 
 At most ``MAX_ATTEMPTS`` searches; ``info["risk"]`` records each attempt (k, outcome, bound)
 and the certificate of the plan returned.
@@ -49,14 +50,15 @@ def _tail_of_k(k: float, dof: int) -> float:
 
 
 def plan_certified(
-    plan_once: Callable[[RiskSettings], PlanResult],
+    plan_once: Callable[..., PlanResult],
     scenario: Scenario,
     world: World,
     settings: RiskSettings,
     deadline: Deadline,
 ) -> PlanResult:
     """Search with uniform margins, certify, raise k until certified (module docstring).
-    ``plan_once(settings)`` plans with ``settings.k_search`` as the margin multiplier."""
+    ``plan_once(settings, **overrides)`` plans with ``settings.k_search`` as the margin
+    multiplier, ``overrides`` replacing planner options (``order``, ``max_orderings``)."""
     assert settings.delta is not None
     t0 = time.perf_counter()
     settings = settings.resolved(scenario)
@@ -71,8 +73,10 @@ def plan_certified(
     tried_small = False
     #: (bound, k, largest events) of the plan with the smallest certified bound so far
     best: tuple[float, float, str] | None = None
+    overrides: dict[str, Any] = {}
     while len(attempts) < MAX_ATTEMPTS:
-        result = plan_once(replace(settings, k_search=k))
+        result = plan_once(replace(settings, k_search=k), **overrides)
+        overrides = {}
         last = result
         entry: dict[str, Any] = {"k": round(k, 6), "success": result.success, "bound": None}
         attempts.append(entry)
@@ -82,6 +86,9 @@ def plan_certified(
             if certified_any or tried_small or small >= k or deadline.expired():
                 break
             tried_small, k = True, small
+            if result.attempts:
+                furthest = max(reversed(result.attempts), key=lambda a: a.robots_planned)
+                overrides = {"order": list(furthest.order), "max_orderings": 1}
             continue
         cert = certify(
             scenario, world, result.trajectories, settings.deviation, settings.pair_margin

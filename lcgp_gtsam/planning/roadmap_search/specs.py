@@ -116,7 +116,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
         scenario = with_bounds(scenario, e_bound, a_bound)
         context = RoadmapContext.shared(scenario)
 
-        def plan_once(risk_settings: RiskSettings | None) -> PlanResult:
+        def plan_once(risk_settings: RiskSettings | None, **overrides: Any) -> PlanResult:
             return plan_on_roadmap(
                 name,
                 scenario,
@@ -124,7 +124,7 @@ def roadmap_planner(name: str, enforce_lc: bool) -> Callable[..., PlanResult]:
                 enforce_lc=enforce_lc,
                 deadline=deadline,
                 risk=risk_settings,
-                **common,
+                **{**common, **overrides},
             )
 
         if settings is not None and settings.delta is not None:
