@@ -411,6 +411,15 @@ def test_cli_prints_the_certified_bound_of_a_tracking_plan(tmp_path, capsys):
         f"risk: certified P(any collision or intrusion) <= {bound:.3g} (delta 0.01; snapshot "
         "estimator, tracking controller (gain 0.4), motion noise 0.05 m)"
     ]
+    # a plan from estimates says how far off its start is assumed
+    again = [*args[:3], str(tmp_path / "q"), *args[4:], "-O", "controller=tracking"]
+    assert main([*again, "-O", "gain=0.4", "-O", "start_sigma=0.2"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("risk:")]
+    risk = json.loads((tmp_path / "q" / "plan.json").read_text())["risk"]
+    assert risk["start_sigma"] == 0.2 and risk["certificate"]["bound"] <= 0.01
+    assert lines and lines[0].endswith(
+        "tracking controller (gain 0.4), start deviation sd 0.2 m, motion noise 0.05 m)"
+    )
 
 
 @pytest.mark.parametrize("value", [0, 1, 1.5, -0.1, math.nan, math.inf, "often", True])

@@ -266,6 +266,8 @@ def risk_line(risk: dict[str, Any]) -> str:
         team += f" (gain {risk['gain']:g})"
     if risk.get("odometry_sigma") is not None:
         team += f", odometry {risk['odometry_sigma']:g} m"
+    if risk.get("start_sigma"):
+        team += f", start deviation sd {risk['start_sigma']:g} m"
     bound = risk["certificate"]["bound"]
     shown = "unbounded" if bound is None else f"<= {bound:.3g}"
     return (
