@@ -125,6 +125,13 @@ def _plan_args(p: argparse.ArgumentParser) -> None:
         "--planner", default="lcgp", help="a registered planner (default lcgp; listed below)"
     )
     p.add_argument("--out", required=True, help="plan directory to write")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into --out even when it holds files lcgp plan did not write (they are left; "
+        "the plan's files and the old plan's results are replaced); without it such a folder "
+        "is refused",
+    )
     for name, flag in OPTION_FLAGS.items():
         # no argparse default: a flag left out is the chosen planner's default (plan() fills
         # it in from the spec), and a flag given is checked against that planner's spec
@@ -204,13 +211,28 @@ def max_guarantee_line(info: dict[str, Any]) -> str:
     "plan", "plan trajectories and write DIR/{trajectories.csv,plan.json,scenario.yaml}", _plan_args
 )
 def cmd_plan(args: argparse.Namespace) -> int:
-    from lcgp_gtsam.io.plan_dir import stale_results, write_plan
+    from lcgp_gtsam.io.plan_dir import check_plan_target, plan_lock
     from lcgp_gtsam.model.scenario import load_scenario
-    from lcgp_gtsam.planning import get_planner, plan
+    from lcgp_gtsam.planning import get_planner
 
     spec = get_planner(args.planner, field="--planner")
     scn = load_scenario(args.scenario)
     options = planner_options(args, spec, scn)
+    out = Path(args.out)
+    with plan_lock(out, "--out"):  # from before planning: a second writer is refused at once
+        try:
+            check_plan_target(out, force=args.force)
+        except InputError as exc:
+            named = exc.problem.startswith(str(out))  # the message names the folder already
+            raise InputError("--out", exc.problem if named else f"{out}: {exc.problem}") from None
+        return _plan_into(args, spec, scn, options)
+
+
+def _plan_into(args: argparse.Namespace, spec: Any, scn: Any, options: dict[str, Any]) -> int:
+    """Plan and write the plan folder (under its lock), then print the outcome."""
+    from lcgp_gtsam.io.plan_dir import stale_results, write_plan
+    from lcgp_gtsam.planning import plan
+
     try:
         result = plan(scn, spec.name, **options)
     except InputError as exc:
@@ -220,7 +242,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
     stale = stale_results(args.out)
     # a bound option changes the constraints: the folder's scenario.yaml carries the planned ones
     same = result.scenario.constraints == scn.constraints
-    out = write_plan(args.out, result, scenario_text(args.scenario) if same else None)
+    out = write_plan(
+        args.out, result, scenario_text(args.scenario) if same else None, force=args.force
+    )
     if stale:
         print(
             f"note: removed {', '.join(stale)} from {out}/ (results of the plan it replaced)",

@@ -14,6 +14,7 @@ import contextlib
 import dataclasses
 import hashlib
 import json
+import math
 import os
 import sys
 import time
@@ -29,7 +30,9 @@ from lcgp_gtsam._atomic import FolderLock
 from lcgp_gtsam._version import __version__
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.consistency import nees_summary
+from lcgp_gtsam.estimation.degenerate_settings import check_odometry_sigma_scale
 from lcgp_gtsam.estimation.localizer import LocalizationStatus
+from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
 from lcgp_gtsam.model.fingerprint import plan_fingerprint as fingerprint_of_plan
 from lcgp_gtsam.model.noise import RangeModel
@@ -256,6 +259,8 @@ def evaluate(
         estimator=settings.estimator,
         odometry_sigma=settings.odometry_sigma,
     )
+    if settings.estimator != "snapshot":
+        check_odometry_sigma_scale(settings.odometry_sigma, setup.sigmas)
     record = _Record.of(scenario, settings, setup, solver_used, model, matched, plan_fingerprint)
     arrays = _TrialArrays(settings.trials, setup)
     with contextlib.ExitStack() as stack:
@@ -278,9 +283,22 @@ def evaluate(
             setup, seeds, todo, client, settings, arrays, store, scenario.name, progress
         )
         result = assemble(scenario, traj, setup, arrays.raw(), record.summary)
+        _warn_below_crlb(result.summary)
         result.elapsed = time.perf_counter() - began
         result.computed_trials = computed
     return result
+
+
+def _warn_below_crlb(summary: dict[str, Any]) -> None:
+    if summary.get("below_crlb"):
+        warnings.warn(
+            f"RMS error {summary['rms_error']:.3g} m is {summary['rms_over_crlb']:.2g} x the "
+            f"{summary['crlb_kind']} CRLB ({summary['crlb_rms']:.3g} m), far below what any "
+            "estimator reaches: the solves did not estimate (they stayed at their start at "
+            "the truth); this result is not an accuracy",
+            UserWarning,
+            stacklevel=3,
+        )
 
 
 def _check_inputs(
@@ -364,6 +382,8 @@ class _Record:
         if not scenario.noise.ideal:
             numbers["noise"] = scenario.noise.as_fields()
         chunk = {**numbers, "trials": settings.trials}
+        if estimator != "snapshot":  # chunk files with the NEES of the trajectory estimators
+            chunk["trajectory_nees"] = True
         fingerprint = hashlib.sha256(
             json.dumps({**chunk, "setup": setup.token}, sort_keys=True).encode()
         ).hexdigest()
@@ -392,6 +412,7 @@ class _TrialArrays:
         self.estimates = np.full((trials, S, m, d), np.nan)
         self.status = np.full((trials, S), LocalizationStatus.UNLOCALIZABLE.code, dtype=np.int8)
         self.iterations = np.zeros((trials, S), dtype=np.int32)
+        self.nees = np.full((trials, S, m), np.nan) if setup.trajectory is not None else None
         self.done = np.zeros(trials, dtype=bool)
 
     def fill(self, chunk: ChunkResult) -> int:
@@ -401,12 +422,16 @@ class _TrialArrays:
         self.estimates[idx] = chunk.estimates[keep]
         self.status[idx] = chunk.status[keep]
         self.iterations[idx] = chunk.iterations[keep]
+        if self.nees is not None and chunk.nees is not None:
+            self.nees[idx] = chunk.nees[keep]
         new = int(np.sum(~self.done[idx]))
         self.done[idx] = True
         return new
 
     def raw(self) -> ChunkResult:
-        return ChunkResult(np.arange(self.trials), self.estimates, self.status, self.iterations)
+        return ChunkResult(
+            np.arange(self.trials), self.estimates, self.status, self.iterations, self.nees
+        )
 
 
 def _run(
@@ -458,6 +483,48 @@ def _run(
             if close is not None:
                 close()  # stop the executor now (pool shut down, Dask tasks cancelled)
     return computed
+
+
+def _bound_check(
+    scenario: Scenario,
+    setup: TrialSetup,
+    estimator: str,
+    settings: dict[str, Any],
+    err: np.ndarray,
+    snapshot_bound: np.ndarray,
+    rms: float,
+) -> dict[str, Any]:
+    """The RMS Cramer-Rao bound of the estimator over the localized (trial, timestep, robot)
+    errors (snapshot: the snapshot CRLB; smoothing / ISAM2: that of the trajectory problem with
+    the odometry, smoothing or filtering), the RMS error's ratio to it and whether that is
+    implausibly small (:func:`metrics.below_crlb`). The paper variant's estimate is the mean
+    of an ensemble of solves with independent ranges: its bound is the snapshot CRLB divided by
+    the square root of the ensemble size."""
+    steps = setup.steps
+    if estimator == "snapshot":
+        kind, per_t = "snapshot", snapshot_bound / math.sqrt(setup.ensemble)
+    else:
+        kind = "filtering" if estimator == "isam2" else "smoothing"
+        tb = trajectory_crlb(
+            setup.positions,
+            setup.anchors,
+            scenario.sensing_radius,
+            scenario.noise,
+            odometry_sigma=settings.get("odometry_sigma"),
+            kind=kind,
+        )
+        per_t = np.sqrt(tb.trace[steps] / max(int(setup.nonanchors.shape[0]), 1))
+    done = np.isfinite(err)
+    weights = done.sum(axis=(0, 2)).astype(float)  # localized errors per timestep
+    use = np.isfinite(per_t) & (weights > 0)
+    count = int(weights[use].sum())
+    if count == 0:
+        crlb = float("nan")
+    else:
+        crlb = float(np.sqrt(np.sum(weights[use] * per_t[use] ** 2) / count))
+    ratio = rms / crlb if count and crlb > 0 else float("nan")
+    flagged = metrics.below_crlb(rms, crlb, count, setup.dimension) if count else False
+    return {"crlb_kind": kind, "crlb_rms": crlb, "rms_over_crlb": ratio, "below_crlb": flagged}
 
 
 def fim_measures(
@@ -521,7 +588,9 @@ def assemble(
             setup.pairs,
             setup.sigmas,
         )
-    else:  # the trajectory trials keep no covariances; an ensemble mean has none
+    elif raw.nees is not None:  # the trajectory trials' own marginals
+        nees = np.where(np.isfinite(err), raw.nees, np.nan)
+    else:  # an ensemble mean has no covariance
         nees = np.full(err.shape, np.nan)
 
     timesteps = pd.DataFrame(
@@ -574,6 +643,7 @@ def assemble(
     )
 
     finite_bound = bound[np.isfinite(bound)]
+    rms = float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0)))
     ensemble = setup.ensemble
     c = constraints
     summary: dict[str, Any] = {
@@ -587,13 +657,14 @@ def assemble(
         "trials": int(N),
         "ale": metrics.mean_std_ci(ale),
         "mle": metrics.mean_std_ci(mle),
-        "availability": metrics.mean_std_ci(availability),
+        "availability": metrics.fraction_ci(availability),
         "unlocalizable": "exclude" if penalty is None else "penalty",
         "unlocalizable_penalty_m": penalty,
         "ad": metrics.mean_std_ci(np.full(N, ad)),
         "crlb_mean": float(finite_bound.mean()) if finite_bound.size else float("nan"),
         "crlb_max": float(finite_bound.max()) if finite_bound.size else float("nan"),
-        "rms_error": float(np.sqrt(metrics.nan_mean((err * err).reshape(-1), axis=0))),
+        "rms_error": rms,
+        **_bound_check(scenario, setup, estimator, settings, err, bound, rms),
         "nees": nees_summary(nees, d),
         "lc_violating_timesteps": int((~lc_ok).sum()),
         "unlocalizable_timesteps": int(singular.sum()),
