@@ -701,6 +701,10 @@ class RobotRisk:
         row[kind] += n
 
     def _near_miss(self, k: int, room: np.ndarray, need: np.ndarray, kt: float) -> None:
+        finite = np.isfinite(need)  # an undefined (nan) or infinite need misses by any room
+        if not finite.any():
+            return
+        room, need = room[finite], need[finite]
         j = int(np.argmax(room - need))
         prev = self.obstacle_miss.get(k)
         if prev is None or room[j] - need[j] > prev[0] - prev[1]:
