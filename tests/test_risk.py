@@ -24,7 +24,13 @@ from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning import check_feasibility, plan
 from lcgp_gtsam.planning.motion import closest_approach
-from lcgp_gtsam.planning.risk import RiskSettings, k_at, roadmap_clearance, widest_route
+from lcgp_gtsam.planning.risk import (
+    RiskSettings,
+    k_at,
+    replan_options,
+    roadmap_clearance,
+    widest_route,
+)
 from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 
 
@@ -323,6 +329,26 @@ def test_widest_route_is_the_brute_force_maximin_clearance():
     m_room, m_need, m_k, m_sd = (float(v) for v in found.groups())
     assert m_room < m_need and m_k == pytest.approx(k)
     assert m_need == pytest.approx(m_k * m_sd, abs=0.01)
+
+
+def test_replan_options_take_the_estimates_largest_sigma():
+    scn = scenario()
+    belief = scn.starts + np.array([[0, 0], [0, 0], [0, 0], [0.3, -0.2], [-0.1, 0.4]])
+    opts = {"risk": 0.01, "controller": "tracking", "gain": 0.3}
+    out = replan_options(opts, scn, belief)
+    expected = worst_sigma(gtsam_blocks(belief, scn.anchors, scn.sensing_radius, scn.noise))
+    assert out["start_sigma"] == pytest.approx(expected[~scn.anchors].max(), rel=1e-9)
+    assert {k: v for k, v in out.items() if k != "start_sigma"} == opts
+    # the team's own sigmas, per robot (the anchors' are ignored) or one for all
+    sig = np.array([9.0, 9.0, 9.0, 0.2, 0.35])
+    assert replan_options(opts, scn, belief, sig)["start_sigma"] == 0.35
+    assert replan_options(opts, scn, belief, 0.25)["start_sigma"] == 0.25
+    # without risk the options are the plan's own
+    assert replan_options({"seed": 3}, scn, belief) == {"seed": 3}
+    with pytest.raises(InputError, match="belief"):
+        replan_options(opts, scn, belief[:3])
+    with pytest.raises(InputError, match="sigma"):
+        replan_options(opts, scn, belief, np.array([0, 0, 0, 0.1, np.nan]))
 
 
 def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():

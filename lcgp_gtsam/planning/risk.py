@@ -180,6 +180,37 @@ def recorded_options(values: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def replan_options(
+    options: dict[str, Any],
+    scenario: Scenario,
+    belief: np.ndarray,
+    sigma: np.ndarray | float | None = None,
+) -> dict[str, Any]:
+    """The options to replan with from the team's estimates ``belief`` (n, d): the plan's own
+    ``options`` (its risk options too), with ``start_sigma`` the largest worst-axis standard
+    deviation of the non-anchors' estimates (docs/risk.md, section 8). ``sigma``: the
+    estimates' worst-axis sigmas, one per robot (n,) or one number, when the executing team
+    knows them (e.g. from iSAM2's marginals); None: the snapshot CRLB of the team at its
+    estimates. Options without ``risk`` are returned unchanged (a copy)."""
+    out = dict(options)
+    if out.get("risk") is None:
+        return out
+    anchors = scenario.anchors
+    pos = np.asarray(belief, dtype=float)
+    if pos.shape != scenario.starts.shape:
+        raise InputError("belief", f"expected shape {scenario.starts.shape}, got {pos.shape}")
+    if sigma is None:
+        values = block_sigma(crlb_blocks(pos, anchors, scenario.sensing_radius, scenario.noise))
+    else:
+        values = np.broadcast_to(np.asarray(sigma, dtype=float), (len(anchors),))
+    free = values[~anchors]
+    worst = float(free.max()) if free.size else 0.0
+    if not (math.isfinite(worst) and worst >= 0.0):
+        raise InputError("sigma", f"the estimates' sigma must be finite and >= 0, got {worst}")
+    out["start_sigma"] = worst
+    return out
+
+
 #: Information (1/m^2, a 100 m prior) on each robot only assumed by the search, not planned:
 #: keeps the network regular where an assumed robot is out of everybody's range.
 _ASSUMED_PRIOR = 1e-4
