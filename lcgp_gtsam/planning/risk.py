@@ -46,6 +46,7 @@ from lcgp_gtsam.estimation.predicted_covariance import (
 )
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
+from lcgp_gtsam.planning.clearance_kernel import disc_segment_distance
 from lcgp_gtsam.planning.motion import closest_approach
 from lcgp_gtsam.planning.registry import OptionSpec
 from lcgp_gtsam.planning.risk_deviation import DeviationModel, resolve_gain
@@ -347,23 +348,17 @@ def _polygon_distance(world: World, geoms: np.ndarray) -> np.ndarray:
 
 def _disc_distance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of each segment a[k] -> b[k] ((x, y) only) to the nearest disc obstacle, in
-    closed form: the centre's distance to the segment minus the radius (0 inside)."""
-    out = np.full(len(a), np.inf)
+    closed form (``clearance_kernel``): the centre's distance to the segment minus the radius
+    (0 inside)."""
     discs = world.circles
     if not len(discs) or not len(a):
-        return out
-    centres, radii = discs[:, :2], discs[:, 2]
-    step = max(1, 2_000_000 // len(discs))
-    for s in range(0, len(a), step):
-        p0, p1 = a[s : s + step, None, :2], b[s : s + step, None, :2]
-        v = p1 - p0
-        w = centres[None] - p0
-        vv = np.broadcast_to((v * v).sum(-1), w.shape[:2])
-        wv = (w * v).sum(-1)
-        f = np.clip(np.divide(wv, vv, out=np.zeros_like(wv), where=vv > 0), 0.0, 1.0)
-        gap = np.sqrt(((w - f[..., None] * v) ** 2).sum(-1)) - radii[None]
-        out[s : s + step] = np.maximum(gap.min(axis=1), 0.0)
-    return out
+        return np.full(len(a), np.inf)
+    return disc_segment_distance(
+        np.ascontiguousarray(a[:, :2], dtype=float),
+        np.ascontiguousarray(b[:, :2], dtype=float),
+        np.ascontiguousarray(discs[:, :2], dtype=float),
+        np.ascontiguousarray(discs[:, 2], dtype=float),
+    )
 
 
 def point_clearance(world: World, points: np.ndarray) -> np.ndarray:
