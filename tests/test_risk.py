@@ -8,7 +8,9 @@ trajectories (every pair, every obstacle, every step's closest approach).
 from __future__ import annotations
 
 import math
+import re
 
+import networkx as nx
 import numpy as np
 import pytest
 import shapely
@@ -22,7 +24,14 @@ from lcgp_gtsam.model.noise import RangeNoise
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.planning import check_feasibility, plan
 from lcgp_gtsam.planning.motion import closest_approach
-from lcgp_gtsam.planning.risk import RiskSettings, k_at
+from lcgp_gtsam.planning.risk import (
+    RiskSettings,
+    k_at,
+    replan_options,
+    roadmap_clearance,
+    widest_route,
+)
+from lcgp_gtsam.planning.roadmap_search.planner import RoadmapContext
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> dict:
@@ -188,7 +197,12 @@ def footprint_distance(scn: Scenario, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def brute_force_bound(
-    scn: Scenario, traj: np.ndarray, gain: float, motion: float, pair_margin: str
+    scn: Scenario,
+    traj: np.ndarray,
+    gain: float,
+    motion: float,
+    pair_margin: str,
+    start_sigma: float = 0.0,
 ) -> float:
     """The certificate of docs/risk.md recomputed from scratch: GTSAM sigmas, the deviation
     recursion written out, every obstacle and pair event with its Gaussian tail."""
@@ -200,6 +214,8 @@ def brute_force_bound(
         u[:, t] = np.sqrt(
             (1 - gain) ** 2 * u[:, t - 1] ** 2 + gain**2 * sig[:, t - 1] ** 2 + motion**2
         )
+    # a start off by start_sigma: its share (1 - g)^t d_0 adds to the standard deviation
+    u += start_sigma * (1 - gain) ** np.arange(T)[None, :]
     u[scn.anchors] = 0.0
 
     def tail(c: float, sd: float) -> float:
@@ -243,6 +259,96 @@ def test_risk_plan_certificate_is_the_brute_force_bound_and_within_delta(
     # plain planning passes the block and the other robot far closer: its bound is large
     plain = plan(scn, planner)
     assert brute_force_bound(scn, plain.trajectories, gain, 0.05, pair_margin) > 10 * delta
+
+
+def test_a_replan_from_estimates_is_certified_with_the_estimates_sigma_at_its_start():
+    scn = scenario()
+    delta = 0.01
+    opts = {"risk": delta, "controller": "tracking", "gain": 0.3}
+    res = plan(scn, "lcgp", **opts, start_sigma=0.4)
+    assert res.success
+    info = res.info["risk"]
+    assert info["start_sigma"] == 0.4
+    bound = brute_force_bound(scn, res.trajectories, 0.3, 0.05, "rss", start_sigma=0.4)
+    assert bound <= delta
+    assert info["certificate"]["bound"] == pytest.approx(bound, rel=1e-4, abs=1e-12)
+    # the same plan judged as if the team stood at its starts is bounded by less
+    assert brute_force_bound(scn, res.trajectories, 0.3, 0.05, "rss") < bound
+    with pytest.raises(InputError, match="start_sigma"):
+        plan(scn, "lcgp", **opts, start_sigma=-1.0)
+
+
+GAP = [box(9.5, 0, 10.5, 4.6), box(9.5, 5.4, 10.5, 10)]
+
+
+def test_widest_route_is_the_brute_force_maximin_clearance():
+    scn = scenario([*ANCHORS, {"name": "n0", "start": [5, 5], "goal": [15, 5]}], obstacles=GAP)
+    context = RoadmapContext.shared(scn)
+    roadmap = context.roadmap
+    geom = shapely.union_all([shapely.Polygon(p) for ob in scn.obstacles for p in ob.polygons()])
+    graph = nx.Graph()
+    for a, nbs in enumerate(roadmap.neighbors):
+        for b in nbs:
+            seg = shapely.LineString([roadmap.positions[a], roadmap.positions[b]])
+            graph.add_edge(a, int(b), c=float(geom.distance(seg)))
+    start, goal = int(roadmap.start_nodes[3]), int(roadmap.goal_nodes[3])
+    # the largest c for which start and goal stay connected by edges of clearance >= c
+
+    def connected(c: float) -> bool:
+        sub = graph.edge_subgraph([(u, v) for u, v, d in graph.edges(data=True) if d["c"] >= c])
+        return start in sub and goal in sub and nx.has_path(sub, start, goal)
+
+    best = max(c for c in {d["c"] for *_, d in graph.edges(data=True)} if connected(c))
+    clearance = roadmap_clearance(context.world, roadmap)
+    room, a, b = widest_route(clearance, roadmap, start, goal)
+    assert room == pytest.approx(best, abs=1e-9)
+    # the route must pass the gap: at most half its width from a wall
+    assert room <= 0.4 + 1e-9
+    assert 9.0 <= roadmap.positions[a][0] <= 11.0 or 9.0 <= roadmap.positions[b][0] <= 11.0
+    # the failing risk plan names that room and a margin that does not fit it
+    res = plan(scn, "lcgp", risk=0.01, motion_noise=0.1)
+    assert not res.success
+    found = re.search(
+        r"widest route passes ([0-9.]+) m beyond r at .*?needs k ([0-9.]+) x sd ([0-9.]+) m "
+        r"= ([0-9.]+) m",
+        res.reason,
+    )
+    assert found, res.reason
+    r_room, k, sd, need = (float(v) for v in found.groups())
+    assert r_room == pytest.approx(best - scn.robot_radius, abs=0.006)
+    assert need == pytest.approx(k * sd, abs=0.01)
+    assert need > r_room
+    assert sd >= 0.1  # the motion noise alone
+    # and, at the timestep where it failed, the state that came closest to the obstacle margin
+    found = re.search(
+        r"at t=\d+: obstacle \d+.*?closest .*? has ([0-9.]+) m beyond r, needs ([0-9.]+) m = "
+        r"k ([0-9.]+) x sd ([0-9.]+) m",
+        res.reason,
+    )
+    assert found, res.reason
+    m_room, m_need, m_k, m_sd = (float(v) for v in found.groups())
+    assert m_room < m_need and m_k == pytest.approx(k)
+    assert m_need == pytest.approx(m_k * m_sd, abs=0.01)
+
+
+def test_replan_options_take_the_estimates_largest_sigma():
+    scn = scenario()
+    belief = scn.starts + np.array([[0, 0], [0, 0], [0, 0], [0.3, -0.2], [-0.1, 0.4]])
+    opts = {"risk": 0.01, "controller": "tracking", "gain": 0.3}
+    out = replan_options(opts, scn, belief)
+    expected = worst_sigma(gtsam_blocks(belief, scn.anchors, scn.sensing_radius, scn.noise))
+    assert out["start_sigma"] == pytest.approx(expected[~scn.anchors].max(), rel=1e-9)
+    assert {k: v for k, v in out.items() if k != "start_sigma"} == opts
+    # the team's own sigmas, per robot (the anchors' are ignored) or one for all
+    sig = np.array([9.0, 9.0, 9.0, 0.2, 0.35])
+    assert replan_options(opts, scn, belief, sig)["start_sigma"] == 0.35
+    assert replan_options(opts, scn, belief, 0.25)["start_sigma"] == 0.25
+    # without risk the options are the plan's own
+    assert replan_options({"seed": 3}, scn, belief) == {"seed": 3}
+    with pytest.raises(InputError, match="belief"):
+        replan_options(opts, scn, belief[:3])
+    with pytest.raises(InputError, match="sigma"):
+        replan_options(opts, scn, belief, np.array([0, 0, 0, 0.1, np.nan]))
 
 
 def test_crlb_max_plan_meets_the_accuracy_target_at_every_timestep():
@@ -331,6 +437,15 @@ def test_cli_prints_the_certified_bound_of_a_tracking_plan(tmp_path, capsys):
         f"risk: certified P(any collision or intrusion) <= {bound:.3g} (delta 0.01; snapshot "
         "estimator, tracking controller (gain 0.4), motion noise 0.05 m)"
     ]
+    # a plan from estimates says how far off its start is assumed
+    again = [*args[:3], str(tmp_path / "q"), *args[4:], "-O", "controller=tracking"]
+    assert main([*again, "-O", "gain=0.4", "-O", "start_sigma=0.2"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("risk:")]
+    risk = json.loads((tmp_path / "q" / "plan.json").read_text())["risk"]
+    assert risk["start_sigma"] == 0.2 and risk["certificate"]["bound"] <= 0.01
+    assert lines and lines[0].endswith(
+        "tracking controller (gain 0.4), start deviation sd 0.2 m, motion noise 0.05 m)"
+    )
 
 
 @pytest.mark.parametrize("value", [0, 1, 1.5, -0.1, math.nan, math.inf, "often", True])
@@ -375,6 +490,41 @@ def test_risk_min_finds_a_delta_within_an_unlimited_budget():
     )
 
 
+def test_a_smaller_k_after_a_failed_search_is_tried_once_on_its_furthest_order():
+    from dataclasses import replace
+
+    from scipy.stats import chi2
+
+    from lcgp_gtsam.model.world import World
+    from lcgp_gtsam.planning.budget import Deadline
+    from lcgp_gtsam.planning.result import OrderingAttempt
+    from lcgp_gtsam.planning.risk_certified import plan_certified
+
+    scn = scenario()
+    plain = plan(scn, "lcgp")
+    names = scn.robot_names
+    tried = [
+        OrderingAttempt([*names[:3], "n0", "n1"], False, "n0", 3, "no path", robots_planned=3),
+        OrderingAttempt([*names[:3], "n1", "n0"], False, "n0", 5, "no path", robots_planned=4),
+        OrderingAttempt([*names[:3], "n0", "n1"], False, "n1", 2, "no path", robots_planned=4),
+    ]
+    calls: list[tuple[float, dict]] = []
+
+    def plan_once(settings, **overrides):
+        calls.append((settings.k_search, overrides))
+        return replace(plain, success=False, reason="no path", attempts=tried)
+
+    settings = RiskSettings(0.01).resolved(scn)
+    res = plan_certified(plan_once, scn, World.from_scenario(scn), settings, Deadline())
+    assert not res.success
+    k_first = math.sqrt(chi2.isf(0.01 / 2, 2))
+    k_small = math.sqrt(chi2.isf(0.01, 2))
+    assert [k for k, _ in calls] == pytest.approx([k_first, k_small], rel=1e-9)
+    # the first search tries every order; the retry the last of those that planned the most
+    assert calls[0][1] == {}
+    assert calls[1][1] == {"order": [*names[:3], "n0", "n1"], "max_orderings": 1}
+
+
 def test_clearances_of_points_and_segments_to_discs_and_polygons():
     from lcgp_gtsam.model.world import World
     from lcgp_gtsam.planning.risk import point_clearance, segment_clearance
@@ -405,8 +555,9 @@ def test_certified_loop_raises_k_after_a_large_bound_and_reports_the_best_plan()
     plain = plan(scn, "lcgp")  # passes the block and the other robot closely: a large bound
     asked: list[float] = []
 
-    def plan_once(settings):
+    def plan_once(settings, **overrides):
         asked.append(settings.k_search)
+        assert overrides == {}  # raising k after a certificate searches every order again
         if len(asked) == 1:
             return plain
         return replace(plain, success=False, reason="no path")
