@@ -3,11 +3,14 @@ keep to them and the checker that verifies them, each step measured independentl
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 from lcgp_gtsam import execute
 from lcgp_gtsam.cli.main import main
@@ -200,22 +203,60 @@ def test_graph_planners_keep_to_max_speed_and_check_verifies_it(planner, limited
     capsys.readouterr()
     main(["check", str(d)])
     assert "speed: ok" in capsys.readouterr().out
+    main(["check", str(d), "--json"])  # A* may violate the LC: exit 1
+    report = json.loads(capsys.readouterr().out)
+    assert report["geometry_ok"] and "speed" not in report["counts"]
+    assert report["speed_use"] == pytest.approx(speeds.max()) and report["accel_use"] is None
 
 
-def test_check_flags_exactly_the_steps_above_a_lower_limit(limited_plans):
-    scenario, traj, _ = load_plan_dir(limited_plans["astar"])
-    slower = scenario.with_changes(max_speed=0.5)
-    rep = check_trajectories(slower, traj, motion="continuous")
-    speeds = step_speeds(traj, scenario.dt)
-    expected = {
-        (scenario.robot_names[i], t) for i, t in zip(*np.nonzero(speeds > 0.5 + 1e-6), strict=True)
-    }
-    found = {(v.robots[0], v.t) for v in rep.violations if v.kind == "speed"}
-    assert found == expected and expected
-    assert not rep.geometry_ok and rep.speed_use == pytest.approx(speeds.max() / 0.5)
-    # a longer dt makes the same steps slower: no speed violation
-    relaxed = scenario.with_changes(max_speed=0.5, dt=2.0)
-    assert "speed" not in check_trajectories(relaxed, traj, motion="continuous").counts
+@pytest.mark.parametrize("planner", ["lcgp", "astar"])
+def test_exported_waypoints_and_paths_never_exceed_max_speed(planner, limited_plans, tmp_path):
+    d = limited_plans[planner]
+    scenario, traj, _ = load_plan_dir(d)
+    T = traj.shape[1]
+    for turn in ([], ["--turn-in-place"]):
+        out = tmp_path / f"waypoints{len(turn)}"
+        assert main(["export", str(d), "--format", "waypoints", *turn, "--out", str(out)]) == 0
+        for i, robot in enumerate(scenario.robot_names):
+            table = pd.read_csv(out / f"{robot}.csv")
+            assert table["time"].iloc[-1] == pytest.approx((T - 1) * 1.0)  # dt 1.0
+            assert table["speed"].max() <= 1.0 + 1e-6
+            # the speed column is the motion between rows: recomputed from the positions
+            moves = np.linalg.norm(np.diff(table[["x", "y"]].to_numpy(), axis=0), axis=1)
+            gaps = np.diff(table["time"].to_numpy())
+            assert np.all(moves[gaps == 0] == 0)  # a turn in place does not move
+            assert np.all(moves[gaps > 0] / gaps[gaps > 0] <= 1.0 + 1e-6)
+            np.testing.assert_allclose(table[["x", "y"]].to_numpy()[[0, -1]], traj[i, [0, -1]])
+    bag = tmp_path / "nav"
+    assert main(["export", str(d), "--format", "nav-path", "--out", str(bag)]) == 0
+    with Reader(bag / "paths") as reader:
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        paths = {
+            conn.topic: store.deserialize_cdr(raw, conn.msgtype)
+            for conn, _, raw in reader.messages()
+        }
+    assert set(paths) == {f"/{r}/path" for r in scenario.robot_names}
+    fastest = 0.0
+    for msg in paths.values():
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses])
+        stamps = np.array([p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in msg.poses])
+        speeds = np.linalg.norm(np.diff(xy, axis=0), axis=1) / np.diff(stamps)
+        fastest = max(fastest, float(speeds.max()))
+    assert 0.9 < fastest <= 1.0 + 1e-6
+
+
+def test_a_step_within_the_read_back_tolerance_is_no_violation():
+    # the anchors stay; m moves 1 m per 1 s step, one step 5e-7 m longer (a CSV round-off)
+    scn = small(max_speed=1.0, dt=1.0)
+    traj = np.repeat(scn.starts[:, None, :], 4, axis=1)
+    m = scn.robot_names.index("m")
+    traj[m] = scn.starts[m] + np.array([[0, 0], [1, 0], [2 + 5e-7, 0], [3, 0]])
+    rep = check_trajectories(scn, traj, motion="continuous")
+    assert "speed" not in rep.counts and rep.speed_use == pytest.approx(1 + 5e-7)
+    assert "speed: ok" in rep.text()
+    traj[m, 2, 0] += 1e-5  # 1.00001 m in one second: flagged, and the line says so
+    rep = check_trajectories(scn, traj, motion="continuous")
+    assert rep.counts.get("speed") == 1 and "speed: VIOLATED" in rep.text()
 
 
 @pytest.mark.parametrize("planner", ["rrt", "potential-field"])

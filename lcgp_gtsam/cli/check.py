@@ -69,6 +69,8 @@ def cmd_check(args: argparse.Namespace) -> int:
                     "lc_violating_timesteps": rep.lc_violating_timesteps,
                     "violating_timesteps": rep.violating_timesteps,
                     "counts": rep.counts,
+                    "speed_use": rep.speed_use,
+                    "accel_use": rep.accel_use,
                     "violations": [str(v) for v in rep.violations],
                 },
                 indent=2,

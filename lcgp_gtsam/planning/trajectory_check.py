@@ -106,8 +106,10 @@ class CheckReport:
         lines += [
             f"  geometry: {'ok' if self.geometry_ok else 'VIOLATED'}"
             + "".join(f", {k} {n}" for k, n in sorted(self.counts.items()) if k != "lc"),
-            *_use_text("speed", "fastest step", "max_speed", self.speed_use),
-            *_use_text("acceleration", "hardest change of velocity", "max_accel", self.accel_use),
+            *self._use_text("speed", "speed", "fastest step", "max_speed", self.speed_use),
+            *self._use_text(
+                "acceleration", "accel", "hardest change of velocity", "max_accel", self.accel_use
+            ),
             f"  LC: {self.lc_violating_timesteps} of {self.timesteps} timesteps violate it"
             + _lambda_text(self.lambda_min),
             f"  violating timesteps: {self.violating_timesteps}",
@@ -118,12 +120,13 @@ class CheckReport:
             lines.append(f"  ... and {len(self.violations) - limit} more")
         return "\n".join(lines)
 
-
-def _use_text(what: str, which: str, key: str, use: float | None) -> list[str]:
-    if use is None:
-        return []
-    verdict = "ok" if use <= 1 + SPEED_RTOL else "VIOLATED"
-    return [f"  {what}: {verdict}, {which} at {100 * use:.1f}% of its robot's {key}"]
+    def _use_text(self, what: str, kind: str, which: str, key: str, use: float | None) -> list[str]:
+        """The line of a motion limit: VIOLATED exactly when a violation of ``kind`` was found
+        (the check's tolerances, not the rounded fraction, decide)."""
+        if use is None:
+            return []
+        verdict = "VIOLATED" if kind in self.counts else "ok"
+        return [f"  {what}: {verdict}, {which} at {100 * use:.1f}% of its robot's {key}"]
 
 
 def _lambda_text(lam: np.ndarray) -> str:
