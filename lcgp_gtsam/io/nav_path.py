@@ -32,7 +32,7 @@ FRAME_ID = "map"
 _TOPIC_UNSAFE = re.compile(r"[^A-Za-z0-9_]")
 
 
-def _rosbags() -> tuple[ModuleType, ModuleType]:
+def require_rosbags() -> tuple[ModuleType, ModuleType]:
     """``rosbags.rosbag2`` and ``rosbags.typesys``, or ``InputError`` saying how to install."""
     try:
         import rosbags.rosbag2 as rosbag2
@@ -104,7 +104,7 @@ def write_nav_path_bag(
     on ``topics[robot]``; each message is logged at its path's first time."""
     if storage not in STORAGES:
         raise InputError("storage", f"must be one of {', '.join(STORAGES)}, got {storage!r:.40}")
-    rosbag2, typesys = _rosbags()
+    rosbag2, typesys = require_rosbags()
     store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
     plugin = rosbag2.StoragePlugin.MCAP if storage == "mcap" else rosbag2.StoragePlugin.SQLITE3
     with rosbag2.Writer(Path(bag), version=9, storage_plugin=plugin) as writer:
@@ -118,7 +118,7 @@ def write_nav_path_bag(
 def read_nav_path_bag(bag: str | Path) -> dict[str, pd.DataFrame]:
     """Every ``nav_msgs/msg/Path`` of a bag, by topic: a frame of its poses with columns
     ``time, x, y, z, qx, qy, qz, qw, frame_id`` (the last message of a topic)."""
-    rosbag2, typesys = _rosbags()
+    rosbag2, typesys = require_rosbags()
     store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
     out: dict[str, pd.DataFrame] = {}
     with rosbag2.Reader(Path(bag)) as reader:

@@ -46,6 +46,8 @@ from lcgp_gtsam.model.scenario import AXES
 from lcgp_gtsam.model.schema import show
 
 EXPORT_FORMATS = ("tum", "csv", "waypoints", "nav-path")
+#: The formats written from timed waypoints (:mod:`lcgp_gtsam.io.waypoints`).
+WAYPOINT_FORMATS = ("waypoints", "nav-path")
 SUMMARY = "summary.json"
 POSITIONS = "positions.csv"
 TUM_SUFFIX = ".tum"
@@ -364,21 +366,48 @@ def export_positions(
     written atomically; an existing ``out`` is replaced only if it is empty or an earlier
     export, and it may not be the source folder or hold it.
     """
+    _check_request(fmt, turn_in_place, storage)
+    src = read_positions(directory, dt)
+    target = Path(out)
+    _check_target(src, target)
+    tables = _waypoint_tables(src, turn_in_place) if fmt in WAYPOINT_FORMATS else {}
+    files, texts = _files_and_texts(src, fmt, tables)
+    summary = _summary(src, fmt, dt, files, turn_in_place, storage)
+
+    def build(tmp: Path) -> None:
+        for name, text in texts.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+        if fmt == "nav-path":
+            from lcgp_gtsam.io.nav_path import write_nav_path_bag
+
+            write_nav_path_bag(tmp / NAV_PATH_BAG, tables, files, storage=storage)
+        (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+
+    from lcgp_gtsam._atomic import replace_dir
+
+    replace_dir(target, build)
+    return summary
+
+
+def _check_request(fmt: str, turn_in_place: bool, storage: str) -> None:
+    """The format and its options, checked before anything is read."""
     if fmt not in EXPORT_FORMATS:
         choices = ", ".join(EXPORT_FORMATS)
         raise InputError("format", f"unknown format {show(fmt)} (use one of {choices})")
-    if turn_in_place and fmt not in ("waypoints", "nav-path"):
+    if turn_in_place and fmt not in WAYPOINT_FORMATS:
         raise InputError("turn_in_place", "applies to the waypoints and nav-path formats only")
     if fmt == "nav-path":
-        from lcgp_gtsam.io.nav_path import STORAGES, _rosbags
+        from lcgp_gtsam.io.nav_path import STORAGES, require_rosbags
 
         if storage not in STORAGES:
             raise InputError(
                 "storage", f"must be one of {', '.join(STORAGES)}, got {show(storage)}"
             )
-        _rosbags()  # missing: one error line now, before anything is read
-    src = read_positions(directory, dt)
-    target = Path(out)
+        require_rosbags()  # missing: one error line now, before anything is read
+
+
+def _check_target(src: PositionSource, target: Path) -> None:
+    """The output folder is not the source (nor holds it) and holds nothing but an export."""
     source_dir, target_abs = src.directory.resolve(), target.resolve()
     if target_abs == source_dir or target_abs in source_dir.parents:
         raise InputError(str(target), f"is or holds the source folder {src.directory}")
@@ -388,38 +417,58 @@ def export_positions(
             "exists and is not an earlier export (no summary.json of lcgp export); give a new "
             "or empty folder, so that nothing unrelated in it is replaced",
         )
-    from lcgp_gtsam._atomic import replace_dir
 
-    frame = src.frame
-    files: dict[str, str] = {}
-    texts: dict[str, str] = {}
-    present = [r for r in src.robots if r not in set(src.robots_without_positions)]
-    groups = dict(tuple(frame.groupby("robot", sort=False)))
-    tables = {
-        robot: _waypoints_of(groups[robot], src.dimension, turn_in_place)
-        for robot in (present if fmt in ("waypoints", "nav-path") else [])
+
+def _present_robots(src: PositionSource) -> list[str]:
+    """The robots with at least one position, in the source's order."""
+    missing = set(src.robots_without_positions)
+    return [r for r in src.robots if r not in missing]
+
+
+def _rows_by_robot(src: PositionSource) -> dict[str, pd.DataFrame]:
+    return dict(tuple(src.frame.groupby("robot", sort=False)))
+
+
+def _waypoint_tables(src: PositionSource, turn_in_place: bool) -> dict[str, pd.DataFrame]:
+    """Every present robot's waypoint table."""
+    rows = _rows_by_robot(src)
+    return {
+        robot: _waypoints_of(rows[robot], src.dimension, turn_in_place)
+        for robot in _present_robots(src)
     }
+
+
+def _files_and_texts(
+    src: PositionSource, fmt: str, tables: dict[str, pd.DataFrame]
+) -> tuple[dict[str, str], dict[str, str]]:
+    """What is written for every robot (a file name, or a topic of the bag) and the text of
+    every file (the bag is written apart)."""
+    present = _present_robots(src)
     if fmt == "tum":
-        stems = safe_file_stems(present)
-        for robot in present:
-            name = stems[robot] + TUM_SUFFIX
-            files[robot] = name
-            texts[name] = tum_text(groups[robot])
-    elif fmt == "waypoints":
-        stems = safe_file_stems(present)
-        for robot in present:
-            name = stems[robot] + WAYPOINTS_SUFFIX
-            files[robot] = name
-            texts[name] = tables[robot].to_csv(index=False, lineterminator="\n")
-    elif fmt == "nav-path":
+        rows = _rows_by_robot(src)
+        files = {r: stem + TUM_SUFFIX for r, stem in safe_file_stems(present).items()}
+        return files, {files[r]: tum_text(rows[r]) for r in present}
+    if fmt == "waypoints":
+        files = {r: stem + WAYPOINTS_SUFFIX for r, stem in safe_file_stems(present).items()}
+        texts = {files[r]: tables[r].to_csv(index=False, lineterminator="\n") for r in present}
+        return files, texts
+    if fmt == "nav-path":
         from lcgp_gtsam.io.nav_path import topic_names
 
-        files = topic_names(safe_file_stems(present))
-    else:
-        texts[POSITIONS] = frame[["robot", "t", "time", *AXES]].to_csv(
-            index=False, lineterminator="\n"
-        )
-        files = dict.fromkeys(src.robots, POSITIONS)
+        return topic_names(safe_file_stems(present)), {}
+    text = src.frame[["robot", "t", "time", *AXES]].to_csv(index=False, lineterminator="\n")
+    return dict.fromkeys(src.robots, POSITIONS), {POSITIONS: text}
+
+
+def _summary(
+    src: PositionSource,
+    fmt: str,
+    dt: float | None,
+    files: dict[str, str],
+    turn_in_place: bool,
+    storage: str,
+) -> dict[str, Any]:
+    """The export folder's summary.json (docs/export.md)."""
     suffix = {"tum": TUM_SUFFIX, "waypoints": WAYPOINTS_SUFFIX}.get(fmt)
     summary: dict[str, Any] = {
         **folder_header(KIND, SCHEMA_VERSION),
@@ -432,7 +481,7 @@ def export_positions(
         "time_from": src.time_from,
         "files": files,
         "renamed": {r: f for r, f in files.items() if suffix and f != r + suffix},
-        "rows": len(frame),
+        "rows": len(src.frame),
         "skipped_rows_without_position": src.skipped_rows,
         "robots_without_positions": src.robots_without_positions,
         "orientation": ORIENTATION if fmt != "csv" else None,
@@ -445,7 +494,7 @@ def export_positions(
             settings={"format": fmt, "dt": dt},
         ),
     }
-    if fmt in ("waypoints", "nav-path"):
+    if fmt in WAYPOINT_FORMATS:
         summary["turn_in_place"] = turn_in_place
         summary["settings"]["turn_in_place"] = turn_in_place
     if fmt == "nav-path":
@@ -454,17 +503,6 @@ def export_positions(
         summary.update(bag=NAV_PATH_BAG, storage=storage, msgtype=PATH_TYPE, frame_id=FRAME_ID)
         summary["settings"]["storage"] = storage
         summary["versions"]["rosbags"] = importlib.metadata.version("rosbags")
-
-    def build(tmp: Path) -> None:
-        for name, text in texts.items():
-            (tmp / name).write_text(text, encoding="utf-8")
-        if fmt == "nav-path":
-            from lcgp_gtsam.io.nav_path import write_nav_path_bag
-
-            write_nav_path_bag(tmp / NAV_PATH_BAG, tables, files, storage=storage)
-        (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-
-    replace_dir(target, build)
     return summary
 
 
