@@ -66,20 +66,22 @@ STEP_RTOL = 1e-9
 def speed_limits(scenario: Scenario) -> np.ndarray:
     """Each robot's speed limit in m/s, file order: its own ``max_speed``, else the scenario's,
     else ``inf`` (no limit)."""
-    out = np.full(len(scenario.robots), np.inf)
-    for i, r in enumerate(scenario.robots):
-        limit = r.max_speed if r.max_speed is not None else scenario.max_speed
-        if limit is not None:
-            out[i] = limit
-    return out
+    return _per_robot(scenario, "max_speed")
 
 
 def accel_limits(scenario: Scenario) -> np.ndarray:
     """Each robot's acceleration limit in m/s^2, file order: its own ``max_accel``, else the
     scenario's, else ``inf`` (no limit)."""
+    return _per_robot(scenario, "max_accel")
+
+
+def _per_robot(scenario: Scenario, key: str) -> np.ndarray:
+    """Every robot's own value of ``key``, else the scenario's, else ``inf``."""
+    shared = getattr(scenario, key)
     out = np.full(len(scenario.robots), np.inf)
-    for i, r in enumerate(scenario.robots):
-        limit = r.max_accel if r.max_accel is not None else scenario.max_accel
+    for i, robot in enumerate(scenario.robots):
+        own = getattr(robot, key)
+        limit = own if own is not None else shared
         if limit is not None:
             out[i] = limit
     return out

@@ -322,9 +322,9 @@ class _Parser:
         if not isinstance(description, str):
             raise self.fail("description", "expected a string")
         dt = self.number(top.get("dt", 1.0), "dt", positive=True)
-        max_speed = self.speed(top.get("max_speed"), "max_speed")
-        max_accel = self.speed(top.get("max_accel"), "max_accel")
-        self.subdivision(robots, max_speed, max_accel, dt, roadmap)
+        max_speed = self.motion_limit(top.get("max_speed"), "max_speed")
+        max_accel = self.motion_limit(top.get("max_accel"), "max_accel")
+        self.check_subdivision(robots, max_speed, max_accel, dt, roadmap)
         return dict(
             name=name,
             dimension=dim,
@@ -345,13 +345,13 @@ class _Parser:
             max_accel=max_accel,
         )
 
-    def speed(self, value: Any, fld: str) -> float | None:
+    def motion_limit(self, value: Any, fld: str) -> float | None:
         """A speed (m/s) or acceleration (m/s^2) limit (None: not given)."""
         if value is None:
             return None
         return self.number(value, fld, positive=True, max_=MAX_COORDINATE)
 
-    def subdivision(
+    def check_subdivision(
         self,
         robots: tuple[Robot, ...],
         max_speed: float | None,
@@ -460,8 +460,8 @@ class _Parser:
                     start=self.point(spec["start"], f"{fld}.start", dim),
                     goal=self.point(spec["goal"], f"{fld}.goal", dim),
                     anchor=self.boolean(spec.get("anchor", False), f"{fld}.anchor"),
-                    max_speed=self.speed(spec.get("max_speed"), f"{fld}.max_speed"),
-                    max_accel=self.speed(spec.get("max_accel"), f"{fld}.max_accel"),
+                    max_speed=self.motion_limit(spec.get("max_speed"), f"{fld}.max_speed"),
+                    max_accel=self.motion_limit(spec.get("max_accel"), f"{fld}.max_accel"),
                 )
             )
         seen: dict[str, int] = {}
