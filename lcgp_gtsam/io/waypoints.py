@@ -76,28 +76,36 @@ def waypoint_table(
     if len(t) > 1 and not np.all(np.diff(t) > 0):
         raise ValueError("waypoint times must increase")
     head = headings(pos)
-    speed = speeds(pos, t)
-    rows_t, rows_p, rows_h, rows_v = [t], [pos], [head], [speed]
+    rows = (t, pos, head, speeds(pos, t))
     if turn_in_place and len(pos) > 1:
-        step = np.diff(pos[:, :2], axis=0)
-        arrived = np.hypot(step[:, 0], step[:, 1]) > STILL  # row k + 1 is reached by a move
-        arrival = np.arctan2(step[:, 1], step[:, 0])
-        turn = np.flatnonzero(arrived & (np.abs(_wrap(head[1:] - arrival)) > STILL)) + 1
-        rows_t.append(t[turn])
-        rows_p.append(pos[turn])
-        rows_h.append(arrival[turn - 1])
-        rows_v.append(np.zeros(len(turn)))
-        # each turn row goes just before the plan row of the same time
-        order = np.argsort(np.concatenate([np.arange(len(t)) * 2 + 1, turn * 2]), kind="stable")
-    else:
-        order = np.arange(len(t))
-    every_p = np.concatenate(rows_p)[order]
-    table = pd.DataFrame({"time": np.concatenate(rows_t)[order]})
+        rows = _with_turns(*rows)
+    every_t, every_p, every_h, every_v = rows
+    table = pd.DataFrame({"time": every_t})
     for k, axis in enumerate("xyz"[: pos.shape[1]]):
         table[axis] = every_p[:, k]
-    table["heading"] = np.concatenate(rows_h)[order]
-    table["speed"] = np.concatenate(rows_v)[order]
+    table["heading"] = every_h
+    table["speed"] = every_v
     return table
+
+
+def _with_turns(
+    t: np.ndarray, pos: np.ndarray, head: np.ndarray, speed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The rows (time, position, heading, speed) with a turn row before every plan row that a
+    move reaches with another heading than it leaves with: same time and position, the
+    arrival heading, speed 0."""
+    step = np.diff(pos[:, :2], axis=0)
+    arrived = np.hypot(step[:, 0], step[:, 1]) > STILL  # row k + 1 is reached by a move
+    arrival = np.arctan2(step[:, 1], step[:, 0])
+    turn = np.flatnonzero(arrived & (np.abs(_wrap(head[1:] - arrival)) > STILL)) + 1
+    # each turn row goes just before the plan row of the same time
+    order = np.argsort(np.concatenate([np.arange(len(t)) * 2 + 1, turn * 2]), kind="stable")
+    return (
+        np.concatenate([t, t[turn]])[order],
+        np.concatenate([pos, pos[turn]])[order],
+        np.concatenate([head, arrival[turn - 1]])[order],
+        np.concatenate([speed, np.zeros(len(turn))])[order],
+    )
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
