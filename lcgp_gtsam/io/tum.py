@@ -89,6 +89,9 @@ class PositionSource:
     time_from: str
     fingerprints: dict[str, str] = field(default_factory=dict)
     skipped_rows: int = 0
+    #: a plan: whether plan.json's fingerprint is reproduced by the files (``fingerprints``
+    #: then holds it; otherwise the fingerprint of the files alone)
+    plan_verified: bool = False
 
     @property
     def robots_without_positions(self) -> list[str]:
@@ -128,6 +131,12 @@ def source_kind(directory: str | Path) -> SourceKind:
     )
 
 
+def _check_times(last_t: int, step: float, fld: str) -> None:
+    """The timestamps ``t * step`` up to ``last_t`` must be finite numbers."""
+    if not math.isfinite(float(last_t) * step):
+        raise InputError(fld, f"{step:g} s per timestep makes timestep {last_t} infinitely late")
+
+
 def check_dt(dt: Any, fld: str = "dt") -> float:
     """A timestep duration: a finite number of seconds > 0."""
     if isinstance(dt, bool) or not isinstance(dt, int | float | np.floating | np.integer):
@@ -140,11 +149,17 @@ def check_dt(dt: Any, fld: str = "dt") -> float:
 
 def read_plan_positions(directory: str | Path, dt: float | None = None) -> PositionSource:
     """A plan folder's trajectories; ``time = t * dt`` with ``dt`` or the scenario's ``dt``."""
-    from lcgp_gtsam.io.plan_dir import TRAJECTORIES, load_plan_dir
+    from lcgp_gtsam.io.plan_dir import (
+        TRAJECTORIES,
+        current_fingerprint,
+        fingerprint_verified,
+        load_plan_dir,
+    )
 
     d = Path(directory)
     scenario, traj, meta = load_plan_dir(d)
     step = scenario.dt if dt is None else check_dt(dt)
+    _check_times(traj.shape[1] - 1, step, "--dt" if dt is not None else f"{d}: dt")
     n, T, dim = traj.shape
     frame = pd.DataFrame(
         {
@@ -155,9 +170,12 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
     frame["time"] = frame["t"].to_numpy(dtype=float) * step
     for k, axis in enumerate(AXES):
         frame[axis] = traj[:, :, k].ravel() if k < dim else 0.0
-    fingerprints = {TRAJECTORIES: file_sha256(d / TRAJECTORIES)}
-    if isinstance(meta.get("fingerprint"), str):
-        fingerprints["plan"] = meta["fingerprint"]
+    # the plan's fingerprint as the files give it (plan.json's only when they reproduce it)
+    fingerprints = {
+        TRAJECTORIES: file_sha256(d / TRAJECTORIES),
+        "plan": current_fingerprint(d, scenario, meta),
+    }
+    verified = fingerprint_verified(d, scenario, meta)
     return PositionSource(
         kind="plan",
         directory=d,
@@ -167,6 +185,7 @@ def read_plan_positions(directory: str | Path, dt: float | None = None) -> Posit
         dt=step,
         time_from="--dt" if dt is not None else "scenario dt",
         fingerprints=fingerprints,
+        plan_verified=verified,
     )
 
 
@@ -202,6 +221,7 @@ def read_localization_positions(directory: str | Path, dt: float | None = None) 
     if dt is not None:
         step, time_from = check_dt(dt), "--dt"
         times = rows["t"].to_numpy(dtype=float) * step
+        _check_times(int(rows["t"].max()) if len(rows) else 0, step, "--dt")
     elif "time" in est.columns:
         step, time_from = None, f"{ESTIMATES} time column"
         times = rows["time"].to_numpy(dtype=float)
@@ -332,19 +352,35 @@ def tum_text(rows: pd.DataFrame) -> str:
     return f"{TUM_HEADER}\n{body}"
 
 
-def _replaceable(out: Path) -> bool:
-    """A folder that may be replaced by an export: missing, empty, or an earlier export."""
-    if not out.exists():
-        return True
-    if not out.is_dir():
-        return False
-    if not any(out.iterdir()):
-        return True
+def _exported_files(out: Path) -> list[str] | None:
+    """The files an earlier export's summary.json lists; None when ``out`` holds no export."""
     try:
         data = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
-        return False
-    return isinstance(data, dict) and data.get("kind") == EXPORT_KIND
+        return None
+    if not isinstance(data, dict) or data.get("kind") != EXPORT_KIND:
+        return None
+    files = data.get("files")
+    listed = files.values() if isinstance(files, dict) else []
+    return [f for f in listed if isinstance(f, str)]
+
+
+def check_export_target(out: Path, *, force: bool = False, field: str | None = None) -> None:
+    """Refuse an output folder holding anything an export did not write (a folder of another
+    kind, a file its summary.json does not list), unless ``force``."""
+    from lcgp_gtsam.io.folders import folder_kind
+    from lcgp_gtsam.io.output_check import check_output_folder
+
+    check_output_folder(
+        out,
+        command="lcgp export",
+        field=field or str(out),
+        own={SUMMARY, *(_exported_files(out) or [])},
+        written_by_us=lambda d: _exported_files(d) is not None,
+        force=force,
+        kind_of=folder_kind,
+        own_kind="export",
+    )
 
 
 def export_positions(
@@ -355,6 +391,7 @@ def export_positions(
     dt: float | None = None,
     turn_in_place: bool = False,
     storage: str = "mcap",
+    force: bool = False,
 ) -> dict[str, Any]:
     """Export a plan folder or a localize result folder to ``out``; returns its summary.json.
 
@@ -364,12 +401,13 @@ def export_positions(
     ``paths`` in ``storage`` "mcap" or "sqlite3", the waypoints as ROS 2 paths; needs
     ``rosbags``). ``dt`` (seconds per timestep) overrides the source's times. ``out`` is
     written atomically; an existing ``out`` is replaced only if it is empty or an earlier
-    export, and it may not be the source folder or hold it.
+    export holding nothing else (``force``: any folder, the new files replacing those of their
+    names), and it may not be the source folder or hold it.
     """
     _check_request(fmt, turn_in_place, storage)
     src = read_positions(directory, dt)
     target = Path(out)
-    _check_target(src, target)
+    _check_target(src, target, force)
     tables = _waypoint_tables(src, turn_in_place) if fmt in WAYPOINT_FORMATS else {}
     files, texts = _files_and_texts(src, fmt, tables)
     summary = _summary(src, fmt, dt, files, turn_in_place, storage)
@@ -383,9 +421,9 @@ def export_positions(
             write_nav_path_bag(tmp / NAV_PATH_BAG, tables, files, storage=storage)
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
 
-    from lcgp_gtsam._atomic import replace_dir
+    from lcgp_gtsam.io.output_check import write_folder
 
-    replace_dir(target, build)
+    write_folder(target, build, check=lambda d: check_export_target(d, force=force), force=force)
     return summary
 
 
@@ -406,17 +444,13 @@ def _check_request(fmt: str, turn_in_place: bool, storage: str) -> None:
         require_rosbags()  # missing: one error line now, before anything is read
 
 
-def _check_target(src: PositionSource, target: Path) -> None:
-    """The output folder is not the source (nor holds it) and holds nothing but an export."""
+def _check_target(src: PositionSource, target: Path, force: bool) -> None:
+    """The output folder is not the source (nor holds it) and holds nothing but an export
+    (:func:`check_export_target`)."""
     source_dir, target_abs = src.directory.resolve(), target.resolve()
     if target_abs == source_dir or target_abs in source_dir.parents:
         raise InputError(str(target), f"is or holds the source folder {src.directory}")
-    if not _replaceable(target):
-        raise InputError(
-            str(target),
-            "exists and is not an earlier export (no summary.json of lcgp export); give a new "
-            "or empty folder, so that nothing unrelated in it is replaced",
-        )
+    check_export_target(target, force=force)
 
 
 def _present_robots(src: PositionSource) -> list[str]:
@@ -476,6 +510,7 @@ def _summary(
         "source": str(src.directory),
         "source_kind": src.kind,
         "source_fingerprints": src.fingerprints,
+        "plan_fingerprint_verified": src.plan_verified if src.kind == "plan" else None,
         "dimension": src.dimension,
         "dt": src.dt,
         "time_from": src.time_from,

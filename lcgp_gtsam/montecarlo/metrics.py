@@ -22,10 +22,14 @@ Definitions (one trial k, evaluated timesteps t, non-anchor set NA with m = |NA|
 - ``NEES_{k,t,i} = e^T P^-1 e`` with e the robot's error and P the covariance the estimator
   reports for it (snapshot: the inverse range information at the estimate); per timestep its
   mean over trials and robots divided by d (1 for a consistent estimator), overall with
-  :func:`lcgp_gtsam.estimation.consistency.nees_summary`.
+  :func:`lcgp_gtsam.estimation.consistency.nees_summary`;
+- an RMS error far below the bound (:func:`below_crlb`) is flagged: no estimator reaches it,
+  one that never left its start at the truth does.
 
 Across trials every statistic is reported as mean, sample standard deviation (ddof = 1) and a
-95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N).
+95 % confidence interval of the mean from the t-distribution, mean +- t_{0.975, N-1} s / sqrt(N);
+a fraction (availability, the share of safe runs) gets the Wilson score interval instead
+(:func:`fraction_ci`), which never leaves [0, 1] and keeps its width at 0 or N successes.
 """
 
 from __future__ import annotations
@@ -69,6 +73,43 @@ def mean_std_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str,
     std = float(np.std(v, ddof=1))
     half = float(scipy.stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
     return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
+
+
+def wilson_interval(p: float, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval of a proportion ``p`` observed in ``n`` trials:
+
+        (p + z^2 / 2n -+ z sqrt(p (1 - p) / n + z^2 / 4n^2)) / (1 + z^2 / n),
+
+    z the standard normal quantile of the confidence level. Always inside [0, 1].
+    """
+    if n <= 0:
+        return float("nan"), float("nan")
+    z = float(scipy.stats.norm.ppf(0.5 + confidence / 2))
+    z2n = z * z / n
+    centre = (p + z2n / 2) / (1 + z2n)
+    half = z * math.sqrt(max(p * (1 - p), 0.0) / n + z2n / (4 * n)) / (1 + z2n)
+    low = 0.0 if p <= 0.0 else max(0.0, centre - half)
+    high = 1.0 if p >= 1.0 else min(1.0, centre + half)
+    return low, high
+
+
+def fraction_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str, Any]:
+    """:func:`mean_std_ci` of per-trial values in [0, 1] (0/1 outcomes or fractions), with the
+    Wilson score interval of their mean over the ``n`` finite values.
+
+    For 0/1 outcomes this is the Wilson interval of the binomial proportion. For fractions in
+    [0, 1] (e.g. each trial's share of localized timesteps) it is conservative: a variable in
+    [0, 1] with mean p has variance at most p (1 - p), the Bernoulli variance the interval
+    assumes. Raises ``ValueError`` for a finite value outside [0, 1].
+    """
+    out = mean_std_ci(values, confidence)
+    v = np.asarray(values, dtype=float).reshape(-1)
+    v = v[np.isfinite(v)]
+    if v.size and (v.min() < 0.0 or v.max() > 1.0):
+        raise ValueError("fraction_ci needs values in [0, 1]")
+    if out["n"] >= 1:
+        out["ci95_low"], out["ci95_high"] = wilson_interval(out["mean"], out["n"], confidence)
+    return out
 
 
 def ci_half_width(values: np.ndarray, axis: int = 0, confidence: float = CONFIDENCE) -> np.ndarray:
@@ -208,3 +249,22 @@ def snapshot_nees(
             blocks = np.stack([cov[i * d : (i + 1) * d, i * d : (i + 1) * d] for i in range(m)])
             out[k, s] = nees(x - truth[na], blocks)
     return out
+
+
+#: An RMS error below this fraction of the RMS Cramer-Rao bound is flagged whatever the count.
+BELOW_CRLB_RATIO = 0.5
+#: ... and only when chance explains it with probability below this (chi-square of the count).
+BELOW_CRLB_PROBABILITY = 1.0e-6
+
+
+def below_crlb(rms_error: float, crlb_rms: float, count: int, d: int) -> bool:
+    """Whether an RMS error over ``count`` d-dimensional estimates lies implausibly far below
+    the RMS Cramer-Rao bound: ``(rms / crlb)^2`` below both :data:`BELOW_CRLB_RATIO` squared
+    and ``chi2_{count d}(BELOW_CRLB_PROBABILITY) / (count d)``, the value an efficient unbiased
+    estimator's mean squared error ratio reaches with that probability. Such a result is no
+    achievement: the estimator did not estimate (it stayed at a start at the truth)."""
+    if not (math.isfinite(rms_error) and math.isfinite(crlb_rms)) or crlb_rms <= 0 or count <= 0:
+        return False
+    dof = count * d
+    chance = float(scipy.stats.chi2.ppf(BELOW_CRLB_PROBABILITY, dof)) / dof
+    return bool((rms_error / crlb_rms) ** 2 < min(BELOW_CRLB_RATIO**2, chance))
