@@ -208,6 +208,24 @@ def test_nav_path_bag_reads_back_with_rosbags(storage, suffix, limited_plan, tmp
     assert summary["files"] == {r: f"/{r}/path" for r in names}
 
 
+def test_an_export_replaces_an_earlier_nav_path_export_and_nothing_else(
+    limited_plan, tmp_path, capsys
+):
+    out = tmp_path / "again"
+    argv = ["export", str(limited_plan), "--format", "nav-path", "--out", str(out)]
+    assert run(argv, capsys)[0] == 0
+    assert run([*argv[:3], "nav-path", "--storage", "sqlite3", *argv[4:]], capsys)[0] == 0
+    assert sorted(p.suffix for p in (out / "paths").iterdir()) == [".db3", ".yaml"]
+    wp = [*argv[:3], "waypoints", *argv[4:]]
+    assert run(wp, capsys)[0] == 0  # a nav-path export is replaced by another format too
+    assert not (out / "paths").exists() and (out / "r0.csv").exists()
+    # a bag folder that no export wrote is not replaced
+    other = tmp_path / "other"
+    (other / "paths").mkdir(parents=True)
+    code, _, err = run([*argv[:5], str(other)], capsys)
+    assert code == 2 and "'paths'" in err and (other / "paths").is_dir()
+
+
 def test_nav_path_without_rosbags_is_one_error_line(limited_plan, tmp_path, capsys, monkeypatch):
     for name in [m for m in sys.modules if m == "rosbags" or m.startswith("rosbags.")]:
         monkeypatch.delitem(sys.modules, name)

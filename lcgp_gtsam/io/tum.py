@@ -353,13 +353,17 @@ def tum_text(rows: pd.DataFrame) -> str:
 
 
 def _exported_files(out: Path) -> list[str] | None:
-    """The files an earlier export's summary.json lists; None when ``out`` holds no export."""
+    """The files an earlier export's summary.json lists (a nav-path export: its bag folder);
+    None when ``out`` holds no export."""
     try:
         data = json.loads((out / SUMMARY).read_text(encoding="utf-8"))
     except (OSError, ValueError, RecursionError):
         return None
     if not isinstance(data, dict) or data.get("kind") != EXPORT_KIND:
         return None
+    if data.get("format") == "nav-path":  # its files are topics of the bag folder
+        bag = data.get("bag")
+        return [bag] if isinstance(bag, str) else []
     files = data.get("files")
     listed = files.values() if isinstance(files, dict) else []
     return [f for f in listed if isinstance(f, str)]
