@@ -361,7 +361,7 @@ def _exported_files(out: Path) -> list[str] | None:
         return None
     if not isinstance(data, dict) or data.get("kind") != EXPORT_KIND:
         return None
-    if data.get("format") == "nav-path":  # its files are topics of the bag folder
+    if data.get("format") == "nav-path":  # "files" names topics: the bag folder holds them
         bag = data.get("bag")
         return [bag] if isinstance(bag, str) else []
     files = data.get("files")
