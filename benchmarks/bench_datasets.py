@@ -13,8 +13,8 @@ Per data set, one row per estimator:
 - ``ours, batch`` and ``ours, isam2``: :func:`smooth_pose_ranges` (Huber ranges, in batch
   behind the outlier test that keeps the least-squares solution when no range is an outlier; a
   robot whose start the file does not know is started from a fit of its dead reckoning to its
-  ranges; on GOATS also one range offset per beacon, the data set's settings). ISAM2 is skipped on files
-  of more than ``--isam2-max-poses`` poses.
+  ranges; on GOATS also one range offset per beacon, the data set's settings). ISAM2 is
+  skipped on files of more than ``--isam2-max-poses`` poses.
 
 Columns: RMSE against the ground truth (where the file's vertices are one), the same after a
 rigid alignment (evo's ``-a``), the RMS and median of the range residuals at the estimate (less
