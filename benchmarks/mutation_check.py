@@ -10,7 +10,8 @@ The repository's working tree is copied to a temporary folder (``.git``, caches 
 output left out) and every mutant is applied to that copy only, one at a time: the line is
 replaced, the mutant's tests run there with ``pytest -x -q`` (the copy's ``lcgp_gtsam`` is
 imported, not the installed one), and the original file is restored in a ``finally`` block.
-A mutant whose tests still pass "survived": no test pins that threshold. The exit code is the
+A mutant whose tests still pass "survived": no test pins that threshold or check. The
+machine and its load are printed first. The exit code is the
 number of survivors (0: every mutant killed).
 """
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import platform
 import shutil
 import subprocess
 import sys
@@ -181,9 +183,11 @@ MUTANTS = (
 
 
 def copy_repository(dest: Path) -> Path:
-    """The working tree (uncommitted edits included) without .git, caches and build output."""
+    """The working tree (uncommitted edits included) without .git, a venv, caches and build
+    output."""
     ignore = shutil.ignore_patterns(
         ".git",
+        ".venv",
         "__pycache__",
         "*.egg-info",
         ".hypothesis",
@@ -260,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         for m in mutants:
             print(f"{m.name}: {m.path}: {m.old.strip()!r} -> {m.new.strip()!r}")
         return 0
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"machine {platform.node()} ({os.cpu_count()} CPUs), load average {load}")
     survivors = []
     with tempfile.TemporaryDirectory(prefix="lcgp-mutation-") as tmp:
         repo = copy_repository(Path(tmp))
