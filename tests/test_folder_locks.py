@@ -132,7 +132,7 @@ def test_a_writer_into_a_folder_and_one_replacing_it_exclude_each_other(tmp_path
             first.wait()
     assert second.returncode == 2, second.stderr
     line = second.stderr.strip()
-    assert line.count("\n") == 0 and line.startswith("error: "), line
+    assert line.count("\n") == 0 and line.startswith(f"error: --out: {out} is being written"), line
     assert f"pid {first.pid}" in line and "Traceback" not in second.stderr
     assert first.returncode == 0, err1
     summary = json.loads((out / "summary.json").read_text())

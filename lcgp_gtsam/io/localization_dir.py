@@ -135,7 +135,11 @@ def write_localization(
             extra(tmp)
 
     return write_folder(
-        target, build, check=lambda d: check_output(d, (KIND,), force=force), force=force
+        target,
+        build,
+        check=lambda d: check_output(d, (KIND,), force=force),
+        force=force,
+        field="--out",
     )
 
 

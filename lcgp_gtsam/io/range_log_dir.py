@@ -71,7 +71,11 @@ def write_range_log(
         (tmp / SUMMARY).write_text(text + "\n", encoding="utf-8")
 
     return write_folder(
-        target, build, check=lambda d: check_range_log_target(d, force=force), force=force
+        target,
+        build,
+        check=lambda d: check_range_log_target(d, force=force),
+        force=force,
+        field="--out",
     )
 
 
