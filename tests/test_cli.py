@@ -4,6 +4,7 @@ one-line errors with exit code 2 for every bad input."""
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import subprocess
@@ -267,6 +268,39 @@ def test_plot_adds_the_error_plots_of_an_evaluation(evaluated_dir, capsys):
     assert sorted(Path(line.removeprefix("wrote ")).name for line in stdout.splitlines()) == names
     for p in out.iterdir():
         assert b"<svg" in p.read_bytes()[:2000]
+    # text stays text in an SVG: the labels, the key and what the error bars are
+    svg = {p.name: p.read_text() for p in out.iterdir()}
+    assert "x (m)" in svg["snapshots.svg"] and "y (m)" in svg["snapshots.svg"]
+    assert "anchors" in svg["snapshots.svg"] and "scale-bar" in svg["snapshots.svg"]
+    summary = json.loads((evaluated_dir / "evaluation" / "summary.json").read_text())
+    assert f"95% CI of the mean error, N = {summary['trials']} trials" in svg["errors.svg"]
+    assert "CRLB (RMS bound)" in svg["errors.svg"]
+    assert "position error" not in svg["errors.svg"]
+
+
+def test_plot_style_paper_writes_column_wide_serif_pdfs(evaluated_dir, tmp_path, capsys):
+    import re
+
+    out = tmp_path / "paper"
+    code, _, err = run(["plot", str(evaluated_dir), "--style", "paper", "-o", str(out)], capsys)
+    assert code == 0, err
+    names = ["errors.pdf", "lambda_min.pdf", "robot_errors.pdf", "snapshots.pdf"]
+    assert sorted(p.name for p in out.iterdir()) == names
+    for p in out.iterdir():
+        data = p.read_bytes()
+        assert data[:5] == b"%PDF-"
+        assert re.search(rb"/BaseFont /[\w+]*Serif", data), p.name  # serif fonts, as text
+        (box,) = re.findall(rb"/MediaBox \[ *0 0 ([0-9.]+) ([0-9.]+) *\]", data)
+        width = float(box[0]) / 72.0  # inches
+        wide = p.name == "snapshots.pdf"  # five panels: two columns wide
+        assert width == pytest.approx(7.16 if wide else 3.5, abs=0.01), p.name
+    code, _, err = run(
+        ["plot", str(evaluated_dir), "--style", "paper", "--format", "png", "-o", str(out)],
+        capsys,
+    )
+    assert code == 0 and (out / "snapshots.png").read_bytes()[:8] == PNG_MAGIC
+    code, _, err = run(["plot", str(evaluated_dir), "--style", "poster"], capsys)
+    assert code == 2 and "--style" in err
 
 
 def test_plot_into_an_existing_folder_replaces_only_its_own_files(plan_dir, tmp_path, capsys):

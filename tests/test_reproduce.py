@@ -112,6 +112,40 @@ def test_tradeoff_file(run):
     assert not (run / "sweep.csv").exists()
 
 
+def test_figures_in_the_paper_style_from_a_resumed_run(run, tmp_path, capsys):
+    """--resume reuses every plan and evaluation; --style paper draws the figures as PDFs a
+    column (or, with several panels, two columns) wide; the animation stays a GIF."""
+    import re
+    import shutil
+
+    from PIL import Image
+
+    out = tmp_path / "again"
+    shutil.copytree(run, out)
+    argv = ["reproduce", "--out", str(out), "--cases", "1", "--trials", "4"]
+    argv += ["--planners", "lcgp,astar,potential-field", "--tradeoff-bounds", "0,0.25"]
+    assert main([*argv, "--resume", "--style", "paper", "-q"]) == 0, capsys.readouterr().err
+    widths = {
+        "snapshots_case1.pdf": 7.16,
+        "mle_by_case.pdf": 3.5,
+        "lambda_min_case1.pdf": 3.5,
+        "tradeoff_case1.pdf": 7.16,
+    }
+    names = sorted(p.name for p in (out / "figures").iterdir())
+    assert names == sorted([*widths, "lcgp_case1.gif"])
+    for name, width in widths.items():
+        data = (out / "figures" / name).read_bytes()
+        (box,) = re.findall(rb"/MediaBox \[ *0 0 ([0-9.]+) ([0-9.]+) *\]", data)
+        assert float(box[0]) / 72.0 == pytest.approx(width, abs=0.01), name
+        assert re.search(rb"/BaseFont /[\w+]*Serif", data), name
+    with Image.open(out / "figures" / "lcgp_case1.gif") as gif:
+        assert min(gif.size) >= 720 and gif.n_frames > 1
+    pd.testing.assert_frame_equal(
+        pd.read_csv(out / "table1.csv").drop(columns="planning_time_s"),
+        pd.read_csv(run / "table1.csv").drop(columns="planning_time_s"),
+    )
+
+
 def test_rows_record_the_default_rules(run):
     """Without --order/--anchor-release/--paper-rules every planner ran with its defaults:
     auto order (and auto anchor release for LCGP), as plan() with no options."""

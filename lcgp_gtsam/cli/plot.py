@@ -1,8 +1,8 @@
 """``lcgp plot``: the figures of a plan directory (and of its evaluation, when there is one),
 of an evaluation folder inside a plan directory, or of a localization folder.
 
-    lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
-    lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
+    lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
     lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
     lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg]
 
@@ -16,6 +16,10 @@ writes into OUT_DIR (default PLAN_DIR/figures):
                        trajectories with 2-sigma covariance ellipses
     execution_runK.FMT (an execution folder, `lcgp execute`) planned against executed tracks
                        of run K with its collisions, intrusions and LC violations marked
+
+``--style paper`` draws the figures of a plan and its evaluation for a paper (serif fonts, one
+or two columns wide; :mod:`lcgp_gtsam.report.style`) and writes them as PDF unless
+``--format`` says otherwise.
 
 A localization folder (``lcgp localize``, of a range log or of a bundled dataset) is drawn in
 its scenario: ``--scenario``, else LOCALIZE_DIR/scenario.yaml, else (a folder written before it
@@ -44,6 +48,17 @@ from lcgp_gtsam.errors import InputError
 logger = logging.getLogger(__name__)
 
 PLOT_FORMATS = ("png", "pdf", "svg")
+#: The figure styles (:data:`lcgp_gtsam.report.style.STYLES`).
+FIGURE_STYLES = ("screen", "paper")
+
+
+def image_format(args: argparse.Namespace) -> str:
+    """``--format``, else the file type of ``--style``."""
+    if args.format:
+        return str(args.format)
+    from lcgp_gtsam.report.style import get_style
+
+    return get_style(args.style, "--style").image_format
 
 
 def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
@@ -102,7 +117,16 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         help="folder for the figures (default PLAN_DIR/figures)",
     )
     p.add_argument(
-        "--format", choices=PLOT_FORMATS, default="png", help="image format (default png)"
+        "--format",
+        choices=PLOT_FORMATS,
+        help="image format (default png; pdf with --style paper)",
+    )
+    p.add_argument(
+        "--style",
+        choices=FIGURE_STYLES,
+        default="screen",
+        help="screen: PNGs for looking at (default); paper: serif fonts at a paper's column "
+        "width, vector PDF",
     )
     p.add_argument(
         "--scenario",
@@ -136,6 +160,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION, folders.EXECUTION)
     kind = folders.require_kind(args.plan_dir, accepted, "lcgp plot")
+    if kind in (folders.EXECUTION, folders.LOCALIZATION) and args.style != "screen":
+        raise InputError("--style", "is for a plan directory and its evaluation")
     if kind == folders.EXECUTION:
         return plot_execution(args)
     if args.run is not None:
@@ -152,17 +178,22 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else plan_dir / FIGURES
     label = f"{figures.planner_label(str(meta.get('planner', 'plan')))}, {scenario.name}"
     planner = str(meta.get("planner", "plan"))
-    fmt = args.format
+    fmt = image_format(args)
 
     timesteps = errors = None
+    trials = None
     if evaluation.is_dir() and is_evaluation_dir(evaluation):
         ev = read_evaluation(evaluation)
         timesteps, errors = ev.timesteps, ev.errors
+        if isinstance(ev.summary.get("trials"), int):
+            trials = int(ev.summary["trials"])
         if timesteps is None:
             logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
 
+    from lcgp_gtsam.report.style import use_style
+
     written: list[str] = []
-    with output_folder(out) as folder:
+    with output_folder(out) as folder, use_style(args.style):
 
         def name(stem: str) -> Path:
             written.append(f"{stem}.{fmt}")
@@ -178,15 +209,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
             title=scenario.name,
             path=name("lambda_min"),
         )
-        for stem, frame, draw, source in (
-            ("errors", timesteps, figures.error_plot, TIMESTEPS),
-            ("robot_errors", errors, figures.robot_error_plot, ERRORS),
+        for stem, frame, draw, source, extra in (
+            ("errors", timesteps, figures.error_plot, TIMESTEPS, {"trials": trials}),
+            ("robot_errors", errors, figures.robot_error_plot, ERRORS, {"scenario": scenario}),
         ):
             if frame is None:
                 continue
             logger.info("drawing %s from %s", stem, source)
             try:
-                draw(frame, title=label, path=name(stem))
+                draw(frame, title=label, path=name(stem), **extra)
             except InputError as exc:  # name the file, not the parameter
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
@@ -226,7 +257,7 @@ def plot_execution(args: argparse.Namespace) -> int:
     folder = read_execution(args.plan_dir)
     run = execution_run(folder, args.run)
     out = Path(args.output) if args.output else Path(args.plan_dir) / FIGURES
-    name = f"execution_run{run}.{args.format}"
+    name = f"execution_run{run}.{image_format(args)}"
     with output_folder(out) as tmp:
         logger.info("drawing run %d of %s", run, folder.scenario.name)
         execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
@@ -279,7 +310,7 @@ def plot_localization(args: argparse.Namespace) -> int:
     directory = Path(args.plan_dir)
     folder_read = read_localization(directory, args.scenario)
     out = Path(args.output) if args.output else directory / FIGURES
-    name = f"localization.{args.format}"
+    name = f"localization.{image_format(args)}"
     with output_folder(out) as folder:
         logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:

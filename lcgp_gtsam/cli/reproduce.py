@@ -116,6 +116,12 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--no-figures", action="store_true")
     p.add_argument(
+        "--style",
+        choices=("screen", "paper"),
+        default="screen",
+        help="figures for the screen (PNG, default) or a paper (serif, column width, PDF)",
+    )
+    p.add_argument(
         "--solver",
         choices=("gtsam", "batched"),
         default="gtsam",
@@ -180,6 +186,7 @@ def _run(args: argparse.Namespace, planners: list[str] | None, bounds: list[floa
         rules="paper" if args.paper_rules else "default",
         resume=args.resume,
         solver=args.solver,
+        figure_style=args.style,
         log=_progress_log(args.quiet),
     )
 

@@ -18,6 +18,7 @@ Layout of ``out``:
     tradeoff.csv              case 3 planned by LCGP at several E-optimality bounds
     tradeoff/beta-<b>/        the plan directory of each bound, with its evaluation/
     figures/*.png, *.gif      snapshots, MLE bars, lambda_min profiles, animation, trade-off
+                              (*.pdf with figure_style="paper")
     case<k>/<planner>/        plan directory (scenario.yaml, trajectories.csv, plan.json,
                               check.txt) with evaluation/ and evaluation-paper/
 """
@@ -353,6 +354,7 @@ def reproduce(
     rules: str = "default",
     resume: bool = False,
     solver: str = "gtsam",
+    figure_style: str = "screen",
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
     """Plan, check and evaluate every case with every planner; write the table and figures.
@@ -368,7 +370,9 @@ def reproduce(
     first case). ``resume``: reuse plan directories already in ``out`` and complete their
     evaluations (finished Monte Carlo chunks are kept), so an interrupted run picks up where
     it stopped. ``solver``: the Monte Carlo MAP solver of every evaluation, "gtsam" (the
-    reference) or "batched" (see ``evaluate``).
+    reference) or "batched" (see ``evaluate``). ``figure_style``: "screen" (PNGs) or "paper"
+    (serif PDFs at a paper's column width, :mod:`lcgp_gtsam.report.style`); the animation is
+    a GIF either way.
 
     Where it runs: every plan first (``workers`` > 1: that many local processes; otherwise
     one after the other here), then the evaluations, their trials on ``workers`` processes.
@@ -377,6 +381,10 @@ def reproduce(
     aside (measured where each plan ran, so under the load of the plans running beside it).
     """
     t_start = time.perf_counter()
+    if figures:
+        from lcgp_gtsam.report.style import get_style
+
+        get_style(figure_style, "figure_style")  # refused before any planning
     unknown = [c for c in cases if c not in PAPER_CASES]
     if unknown:
         raise InputError(
@@ -478,7 +486,9 @@ def reproduce(
 
     written: list[Path] = []
     if figures:
-        written = make_figures(out, table, scenarios, results, tradeoff_df, tradeoff_case)
+        written = make_figures(
+            out, table, scenarios, results, tradeoff_df, tradeoff_case, style=figure_style
+        )
     return ReproduceResult(
         out=out,
         table=table,
@@ -495,8 +505,27 @@ def make_figures(
     results: dict[tuple[int, str], Any],
     sweep: pd.DataFrame | None,
     sweep_case: int,
+    *,
+    style: str = "screen",
 ) -> list[Path]:
-    """Fig. 2-like snapshots, Fig. 3-like MLE bars, lambda_min profiles, a GIF, the trade-off."""
+    """Fig. 2-like snapshots, Fig. 3-like MLE bars, lambda_min profiles, a GIF, the trade-off,
+    in figure style ``style`` (its file type; the GIF is a GIF in any style)."""
+    from lcgp_gtsam.report.style import get_style, use_style
+
+    chosen = get_style(style, "figure_style")
+    with use_style(chosen):
+        return _make_figures(out, table, scenarios, results, sweep, sweep_case, chosen.image_format)
+
+
+def _make_figures(
+    out: Path,
+    table: pd.DataFrame,
+    scenarios: dict[int, Scenario],
+    results: dict[tuple[int, str], Any],
+    sweep: pd.DataFrame | None,
+    sweep_case: int,
+    ext: str,
+) -> list[Path]:
     from lcgp_gtsam.report import figures as fig
 
     fdir = out / FIGURES
@@ -507,22 +536,23 @@ def make_figures(
     snap_case = 2 if (2, "lcgp") in results else next(iter(scenarios), None)
     if snap_case is not None and (snap_case, "lcgp") in results:
         res = results[(snap_case, "lcgp")]
-        snap = fdir / f"snapshots_case{snap_case}.png"
+        snap = fdir / f"snapshots_case{snap_case}.{ext}"
         fig.snapshots(
             scenarios[snap_case], res.trajectories, title=f"LCGP, case {snap_case}", path=snap
         )
         gif = fdir / f"lcgp_case{snap_case}.gif"
         fig.animate(scenarios[snap_case], res.trajectories, path=gif)
         written += [snap, gif]
-    fig.mle_bars(table, path=fdir / "mle_by_case.png")
-    written.append(fdir / "mle_by_case.png")
+    bars = fdir / f"mle_by_case.{ext}"
+    fig.mle_bars(table, path=bars)
+    written.append(bars)
     for case, scn in scenarios.items():
         profiles = {
             p: r.lambda_min
             for (c, p), r in results.items()
             if c == case and r.lambda_min is not None
         }
-        lam_path = fdir / f"lambda_min_case{case}.png"
+        lam_path = fdir / f"lambda_min_case{case}.{ext}"
         fig.lambda_min_plot(profiles, scn.constraints.e_bound, title=scn.name, path=lam_path)
         written.append(lam_path)
     if sweep is not None and len(sweep):
@@ -534,7 +564,7 @@ def make_figures(
                     "mle_mean": float(r["mle_mean"].iloc[0]),
                     "ad_mean": float(r["ad_mean"].iloc[0]),
                 }
-        trade = fdir / f"tradeoff_case{sweep_case}.png"
+        trade = fdir / f"tradeoff_case{sweep_case}.{ext}"
         fig.tradeoff(sweep, refs, path=trade)
         written.append(trade)
     return written

@@ -71,6 +71,7 @@ class Style:
             "legend.fontsize": small,
             "legend.title_fontsize": small,
             "figure.titlesize": self.font_size + 1,
+            "mathtext.fontset": "dejavuserif" if self.font_family == "serif" else "dejavusans",
             "pdf.fonttype": 42,  # TrueType in the PDF: text stays text
             "svg.fonttype": "none",
         }
