@@ -84,16 +84,27 @@ def test_a_command_imports_only_its_own_module():
     assert loaded == {"lcgp_gtsam.cli.main", "lcgp_gtsam.cli.study"}
 
 
-def test_the_first_compile_is_announced_once_and_a_warm_cache_says_nothing(tmp_path):
+def test_the_first_plan_after_an_install_announces_the_compile_and_a_warm_cache_does_not(
+    tmp_path,
+):
+    """An empty kernel cache is what a fresh install has: the first `lcgp plan` says once that
+    it compiles; the next one, with the cache that plan filled, says nothing."""
     cache = tmp_path / "numba-cache"
     cache.mkdir()
     env = {"NUMBA_CACHE_DIR": str(cache)}
-    run = "import sys\nfrom lcgp_gtsam.cli.main import main\nsys.exit(main(['validate', 'case1']))"
-    cold = _python(run, env)
+
+    def plan(out: str) -> subprocess.CompletedProcess[str]:
+        argv = ["plan", "case1", "--out", str(tmp_path / out)]
+        return _python(
+            f"import sys\nfrom lcgp_gtsam.cli.main import main\nsys.exit(main({argv}))", env
+        )
+
+    cold = plan("cold")
     assert cold.returncode == 0, cold.stderr
     assert cold.stderr.splitlines() == [f"lcgp: {_jit.compile_message()}"]
     assert any(cache.iterdir()), "the kernels were cached"
-    warm = _python(run, env)
+    warm = plan("warm")
     assert warm.returncode == 0, warm.stderr
     assert warm.stderr == ""
-    assert warm.stdout == cold.stdout
+    cold_plan = (tmp_path / "cold" / "trajectories.csv").read_bytes()
+    assert (tmp_path / "warm" / "trajectories.csv").read_bytes() == cold_plan
