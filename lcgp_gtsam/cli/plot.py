@@ -3,8 +3,8 @@ of an evaluation folder inside a plan directory, or of a localization folder.
 
     lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
     lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
-    lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
-    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg] [--style ...]
+    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg] [--style ...]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
 
@@ -17,9 +17,8 @@ writes into OUT_DIR (default PLAN_DIR/figures):
     execution_runK.FMT (an execution folder, `lcgp execute`) planned against executed tracks
                        of run K with its collisions, intrusions and LC violations marked
 
-``--style paper`` draws the figures of a plan and its evaluation for a paper (serif fonts, one
-or two columns wide; :mod:`lcgp_gtsam.report.style`) and writes them as PDF unless
-``--format`` says otherwise.
+``--style paper`` draws the figures for a paper (serif fonts, one or two columns wide;
+:mod:`lcgp_gtsam.report.style`) and writes them as PDF unless ``--format`` says otherwise.
 
 A localization folder (``lcgp localize``, of a range log or of a bundled dataset) is drawn in
 its scenario: ``--scenario``, else LOCALIZE_DIR/scenario.yaml, else (a folder written before it
@@ -160,8 +159,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     accepted = (folders.PLAN, folders.EVALUATION, folders.LOCALIZATION, folders.EXECUTION)
     kind = folders.require_kind(args.plan_dir, accepted, "lcgp plot")
-    if kind in (folders.EXECUTION, folders.LOCALIZATION) and args.style != "screen":
-        raise InputError("--style", "is for a plan directory and its evaluation")
     if kind == folders.EXECUTION:
         return plot_execution(args)
     if args.run is not None:
@@ -258,7 +255,9 @@ def plot_execution(args: argparse.Namespace) -> int:
     run = execution_run(folder, args.run)
     out = Path(args.output) if args.output else Path(args.plan_dir) / FIGURES
     name = f"execution_run{run}.{image_format(args)}"
-    with output_folder(out) as tmp:
+    from lcgp_gtsam.report.style import use_style
+
+    with output_folder(out) as tmp, use_style(args.style):
         logger.info("drawing run %d of %s", run, folder.scenario.name)
         execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
     print(f"wrote {out / name}")
@@ -311,7 +310,9 @@ def plot_localization(args: argparse.Namespace) -> int:
     folder_read = read_localization(directory, args.scenario)
     out = Path(args.output) if args.output else directory / FIGURES
     name = f"localization.{image_format(args)}"
-    with output_folder(out) as folder:
+    from lcgp_gtsam.report.style import use_style
+
+    with output_folder(out) as folder, use_style(args.style):
         logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:
             localization_figure(folder_read.scenario, folder_read.estimates, path=folder / name)

@@ -7,6 +7,10 @@ dotted); collisions (a cross midway between the two robots), obstacle intrusions
 at the robot), bounds exits (a square) and LC-violating timesteps (a ring around the team's
 centroid) at the timestep of the event. :func:`execution_animation` shows the same run frame by
 frame.
+
+Both follow :mod:`lcgp_gtsam.report.style`: the world in metres with a scale bar, every robot
+in its own colour named in the key (anchors black squares), the key right of the map; the
+animation's frames are 960 x 720 px with the time stamped in the title.
 """
 
 from __future__ import annotations
@@ -24,7 +28,20 @@ from matplotlib.lines import Line2D
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.report.canvas import atomic_path, new_figure, save_figure
-from lcgp_gtsam.report.drawing import ANCHOR_COLOR, ROBOT_COLOR, draw_world
+from lcgp_gtsam.report.drawing import draw_world
+from lcgp_gtsam.report.style import (
+    ANCHOR_MARKER,
+    ANIMATION_DPI,
+    ANIMATION_SIZE,
+    STYLES,
+    legend_outside,
+    new_styled_figure,
+    robot_colors,
+    robot_key,
+    scale_bar,
+    time_stamp,
+    use_style,
+)
 
 EVENT_STYLE: dict[str, dict[str, Any]] = {
     "collision": {"marker": "X", "color": "crimson", "label": "collision"},
@@ -108,12 +125,12 @@ def _draw_events(ax: Axes, points: dict[str, np.ndarray]) -> list[Any]:
     return artists
 
 
-def _legend(ax: Axes, kinds: set[str]) -> None:
-    handles = [
-        Line2D([], [], color=ROBOT_COLOR, ls="--", lw=1.0, label="planned"),
-        Line2D([], [], color=ROBOT_COLOR, lw=1.4, label="executed (true)"),
-        Line2D([], [], color="0.3", ls=":", lw=0.9, label="estimate"),
-        Line2D([], [], color=ANCHOR_COLOR, lw=1.4, label="anchor"),
+def _legend(ax: Axes, scenario: Scenario, colors: list[str], kinds: set[str]) -> None:
+    """The key right of the map: the line styles, the events that happened, every robot."""
+    handles: list[Any] = [
+        Line2D([], [], color="0.25", ls="--", lw=1.0, label="planned"),
+        Line2D([], [], color="0.25", lw=1.4, label="executed (true)"),
+        Line2D([], [], color="0.25", ls=":", lw=0.9, label="estimate"),
     ]
     for kind in EVENT_STYLE:
         if kind in kinds:
@@ -129,14 +146,48 @@ def _legend(ax: Axes, kinds: set[str]) -> None:
                     label=s["label"],
                 )
             )
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    handles += robot_key(scenario.robot_names, scenario.anchors.tolist(), colors)
+    legend_outside(ax, handles, ncol=2 if len(handles) > 18 else 1)
 
 
 def _axes(ax: Axes, scenario: Scenario) -> None:
+    """The world in metres: obstacles, axis labels, a scale bar."""
     draw_world(ax, scenario)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_aspect("equal")
+    ax.tick_params(direction="out", length=2.5)
+    (x0, x1) = scenario.bounds[0]
+    scale_bar(ax, x1 - x0)
+
+
+def _draw_positions(
+    ax: Axes, positions: np.ndarray, colors: list[str], anchors: np.ndarray
+) -> tuple[Any, Any]:
+    """The robots (dots in their colours) and anchors (black squares) at one timestep."""
+    movers = [c for c, a in zip(colors, anchors, strict=True) if not a]
+    robots = ax.scatter(
+        positions[~anchors, 0],
+        positions[~anchors, 1],
+        s=28,
+        c=movers if movers else None,
+        edgecolors="white",
+        linewidths=0.4,
+        zorder=5,
+        gid="robots",
+    )
+    anchor_pts = ax.scatter(
+        positions[anchors, 0],
+        positions[anchors, 1],
+        s=30,
+        c="black",
+        marker=ANCHOR_MARKER,
+        edgecolors="white",
+        linewidths=0.4,
+        zorder=5,
+        gid="anchors",
+    )
+    return robots, anchor_pts
 
 
 def execution_figure(
@@ -152,21 +203,22 @@ def execution_figure(
     saved to ``path`` when given."""
     true, est, planned = run_tracks(scenario, executed, run)
     anchors = scenario.anchors
-    fig = new_figure((7.5, 5.0), dpi=110)
+    colors = robot_colors(anchors)
+    fig = new_styled_figure(7.5, 5.0)
     ax = fig.add_subplot()
     _axes(ax, scenario)
     for i in range(true.shape[0]):
-        color = ANCHOR_COLOR if anchors[i] else ROBOT_COLOR
+        color = colors[i]
         ax.plot(planned[i, :, 0], planned[i, :, 1], ls="--", lw=1.0, color=color, alpha=0.7)
         ax.plot(true[i, :, 0], true[i, :, 1], lw=1.4, color=color)
         if not anchors[i]:
-            ax.plot(est[i, :, 0], est[i, :, 1], ls=":", lw=0.9, color="0.3")
+            ax.plot(est[i, :, 0], est[i, :, 1], ls=":", lw=0.9, color=color, alpha=0.8)
+    _draw_positions(ax, true[:, -1], colors, anchors)
     points = _event_points(scenario, true, events, run, None)
     _draw_events(ax, points)
-    _legend(ax, {k for k, p in points.items() if len(p)})
+    _legend(ax, scenario, colors, {k for k, p in points.items() if len(p)})
     counts = ", ".join(f"{len(p)} {EVENT_STYLE[k]['label']}" for k, p in points.items() if len(p))
-    ax.set_title(title or f"{scenario.name}, run {run}: {counts or 'no events'}", fontsize=9)
-    fig.tight_layout()
+    ax.set_title(title or f"{scenario.name}, run {run}: {counts or 'no events'}")
     if path is not None:
         save_figure(fig, path)
     return fig
@@ -180,11 +232,12 @@ def execution_animation(
     *,
     fps: int = 8,
     hold_s: float = 1.0,
-    dpi: int = 70,
+    dpi: int = ANIMATION_DPI,
     path: str | Path | None = None,
 ) -> FuncAnimation:
     """``run`` frame by frame: the planned tracks, the executed tracks up to t, the robots at
-    t and the events so far. With ``path`` (a .gif) the animation is written there."""
+    t and the events so far, the time stamped in the title (960 x 720 px at the default
+    ``dpi``). With ``path`` (a .gif) the animation is written there."""
     from matplotlib.animation import PillowWriter
 
     if path is not None and Path(path).suffix.lower() != ".gif":
@@ -193,35 +246,35 @@ def execution_animation(
         raise InputError("fps", f"must be positive, got {fps}")
     true, _est, planned = run_tracks(scenario, executed, run)
     anchors = scenario.anchors
+    colors = robot_colors(anchors)
     T = true.shape[1]
-    fig = new_figure((6.0, 4.5), dpi=dpi)
-    ax = fig.add_subplot()
-    _axes(ax, scenario)
-    lines = []
-    for i in range(true.shape[0]):
-        color = ANCHOR_COLOR if anchors[i] else ROBOT_COLOR
-        ax.plot(planned[i, :, 0], planned[i, :, 1], ls="--", lw=0.8, color=color, alpha=0.5)
-        (line,) = ax.plot([], [], lw=1.3, color=color)
-        lines.append(line)
-    robots = ax.scatter(
-        true[:, 0, 0], true[:, 0, 1], s=18, c=np.where(anchors, 1, 0), cmap="coolwarm", zorder=5
-    )
-    markers = _draw_events(ax, {k: np.zeros((0, 2)) for k in EVENT_STYLE})
     all_points = _event_points(scenario, true, events, run, None)
-    _legend(ax, {k for k, p in all_points.items() if len(p)})
-    title = ax.set_title("", fontsize=9)
-    fig.tight_layout()
+    with use_style(STYLES["screen"]):
+        fig = new_figure(ANIMATION_SIZE, dpi=dpi, layout="constrained")
+        ax = fig.add_subplot()
+        _axes(ax, scenario)
+        lines = []
+        for i in range(true.shape[0]):
+            color = colors[i]
+            ax.plot(planned[i, :, 0], planned[i, :, 1], ls="--", lw=0.8, color=color, alpha=0.5)
+            (line,) = ax.plot([], [], lw=1.3, color=color)
+            lines.append(line)
+        robots, anchor_pts = _draw_positions(ax, true[:, 0], colors, anchors)
+        markers = _draw_events(ax, {k: np.zeros((0, 2)) for k in EVENT_STYLE})
+        _legend(ax, scenario, colors, {k for k, p in all_points.items() if len(p)})
+        title = ax.set_title("")
     frames = list(range(T)) + [T - 1] * max(0, round(hold_s * fps))
 
     def update(t: int) -> tuple[Any, ...]:
         for i, line in enumerate(lines):
             line.set_data(true[i, : t + 1, 0], true[i, : t + 1, 1])
-        robots.set_offsets(true[:, t])
+        robots.set_offsets(true[~anchors, t])
+        anchor_pts.set_offsets(true[anchors, t])
         points = _event_points(scenario, true, events, run, t)
         for artist, kind in zip(markers, EVENT_STYLE, strict=True):
             artist.set_offsets(points[kind])
-        title.set_text(f"{scenario.name}, run {run}, t = {t}")
-        return (*lines, robots, *markers, title)
+        title.set_text(f"{scenario.name}, run {run}   {time_stamp(t, scenario.dt)}")
+        return (*lines, robots, anchor_pts, *markers, title)
 
     anim = FuncAnimation(fig, update, frames=frames, interval=1000.0 / fps, blit=False)
     if path is not None:

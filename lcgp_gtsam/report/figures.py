@@ -55,6 +55,8 @@ from lcgp_gtsam.report.drawing import draw_world
 from lcgp_gtsam.report.style import (
     ANCHOR_COLOR,
     ANCHOR_MARKER,
+    ANIMATION_DPI,
+    ANIMATION_SIZE,
     ROBOT_PALETTE,
     STYLES,
     ci_label,
@@ -62,6 +64,7 @@ from lcgp_gtsam.report.style import (
     new_styled_figure,
     robot_colors,
     scale_bar,
+    time_stamp,
     use_style,
 )
 from lcgp_gtsam.report.style import robot_key as style_robot_key
@@ -748,15 +751,6 @@ def robot_error_plot(
 
 # ---------------------------------------------------------------------------------------------
 # 5. Animation of a plan.
-
-#: Animation frames: inches and dots per inch (the map at least 720 px high).
-ANIMATION_SIZE = (9.6, 7.2)
-ANIMATION_DPI = 100
-
-
-def time_stamp(t: int, dt: float) -> str:
-    """The time of timestep ``t``: ``"t = 12 (6 s)"``."""
-    return f"t = {t} ({t * dt:g} s)"
 
 
 def animate(

@@ -122,6 +122,17 @@ def new_styled_figure(width: float, height: float, *, wide: bool = False) -> Fig
     return new_figure(st.size(width, height, wide=wide), dpi=st.dpi, layout="constrained")
 
 
+#: Animation frames in every style: inches and dots per inch (960 x 720 px, the map at least
+#: 720 px high).
+ANIMATION_SIZE = (9.6, 7.2)
+ANIMATION_DPI = 100
+
+
+def time_stamp(t: int, dt: float) -> str:
+    """The time of timestep ``t`` for an animation's title: ``"t = 12 (6 s)"``."""
+    return f"t = {t} ({t * dt:g} s)"
+
+
 # -- colours and labels ----------------------------------------------------------------------
 
 #: Anchors: black squares in every figure.
