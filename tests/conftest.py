@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -71,3 +74,60 @@ def undocumented_columns():
         ]
 
     return check
+
+
+@dataclass(frozen=True)
+class SvgFigure:
+    """What a matplotlib SVG file shows: its size in inches, the label of every axis (x and y
+    of every panel, in panel order; "" for an axis without one), every legend's entries, and
+    every text and font family in it."""
+
+    width_in: float
+    height_in: float
+    axis_labels: list[str]
+    legend: list[str]
+    texts: list[str]
+    fonts: set[str]
+
+
+def _svg_text(node: ET.Element) -> str:
+    """The text of an element (mathtext is one element per glyph, with no-break spaces)."""
+    return "".join(node.itertext()).replace("\xa0", " ").strip()
+
+
+def read_svg_figure(path: Path) -> SvgFigure:
+    """Open a figure written as SVG (text kept as text) and read it back (:class:`SvgFigure`)."""
+    root = ET.parse(path).getroot()
+    ns = "{http://www.w3.org/2000/svg}"
+
+    def inches(value: str) -> float:
+        assert value.endswith("pt"), value
+        return float(value[:-2]) / 72.0
+
+    labels, legend = [], []
+    for group in root.iter(f"{ns}g"):
+        gid = group.get("id", "")
+        if re.fullmatch(r"matplotlib\.axis_\d+", gid):
+            direct = [c for c in group if re.fullmatch(r"text_\d+", c.get("id", ""))]
+            labels.append(" ".join(_svg_text(c) for c in direct))
+        elif re.fullmatch(r"legend_\d+", gid):
+            entries = [
+                g for g in group.iter(f"{ns}g") if re.fullmatch(r"text_\d+", g.get("id", ""))
+            ]
+            legend += [_svg_text(g) for g in entries]
+    texts = [_svg_text(t) for t in root.iter(f"{ns}text")]
+    fonts = set(re.findall(r"font-family: ?'?([^',;\"]+)", ET.tostring(root, encoding="unicode")))
+    return SvgFigure(
+        width_in=inches(root.get("width", "")),
+        height_in=inches(root.get("height", "")),
+        axis_labels=labels,
+        legend=legend,
+        texts=texts,
+        fonts=fonts,
+    )
+
+
+@pytest.fixture(scope="session")
+def svg_figure():
+    """:func:`read_svg_figure`, for tests that open the figures a command wrote."""
+    return read_svg_figure

@@ -309,7 +309,7 @@ def test_lambda_min_plot_draws_one_line_per_planner_and_the_bound(no_files):
     fig = figures.lambda_min_plot(profiles, 0.25, title="tiny")
     (ax,) = fig.axes
     assert ax.get_yscale() == "symlog" and ax.get_title().startswith("tiny:")
-    assert ax.get_ylabel() == r"$\lambda_{\min}(F)$ (1/m$^2$)"
+    assert ax.get_ylabel() == "λmin(F) (1/m²)"
     assert ax.get_ylim()[0] == 0.0 and ax.get_ylim()[1] >= 2.0  # the largest value is shown
     for planner in profiles:
         (line,) = by_gid(ax, f"lambda-min-{planner}")
@@ -525,7 +525,7 @@ def test_tradeoff_marks_failed_bounds(no_files):
             "1",
             "2",
         ]
-        assert ax.get_xlabel() == r"E-optimality bound $\beta$ (1/m$^2$)"
+        assert ax.get_xlabel() == "E-optimality bound β (1/m²)"
     assert ax_mle.get_ylabel().endswith("(m)") and ax_ad.get_ylabel().endswith("(m)")
     labels = legend_labels(fig.legends[0])
     assert labels[0] == "LCGP" and "A* (no LC)" in labels and "RRT (no LC)" in labels

@@ -43,12 +43,13 @@ from typing import Any
 
 from lcgp_gtsam.cli.main import command
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.report.style import FIGURE_FORMATS, STYLES
 
 logger = logging.getLogger(__name__)
 
-PLOT_FORMATS = ("png", "pdf", "svg")
+PLOT_FORMATS = FIGURE_FORMATS
 #: The figure styles (:data:`lcgp_gtsam.report.style.STYLES`).
-FIGURE_STYLES = ("screen", "paper")
+FIGURE_STYLES = tuple(STYLES)
 
 
 def image_format(args: argparse.Namespace) -> str:

@@ -10,6 +10,7 @@ from typing import Any
 
 from lcgp_gtsam.cli.main import command
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.report.style import FIGURE_FORMATS, STYLES
 
 #: Bounds of the trade-off study when neither --tradeoff-bounds nor its old name is given.
 DEFAULT_TRADEOFF_BOUNDS = "0,0.1,0.25,0.5,1,2,4,8"
@@ -117,9 +118,15 @@ def _reproduce_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true")
     p.add_argument(
         "--style",
-        choices=("screen", "paper"),
+        choices=tuple(STYLES),
         default="screen",
         help="figures for the screen (PNG, default) or a paper (serif, column width, PDF)",
+    )
+    p.add_argument(
+        "--format",
+        choices=FIGURE_FORMATS,
+        help="file type of the figures (default png; pdf with --style paper); the animation "
+        "is a GIF",
     )
     p.add_argument(
         "--solver",
@@ -187,6 +194,7 @@ def _run(args: argparse.Namespace, planners: list[str] | None, bounds: list[floa
         resume=args.resume,
         solver=args.solver,
         figure_style=args.style,
+        figure_format=args.format,
         log=_progress_log(args.quiet),
     )
 

@@ -536,7 +536,7 @@ def lambda_min_plot(
     reference = beta if beta is not None else (float(np.median(finite)) if finite.size else 1.0)
     linthresh = 10.0 ** math.floor(math.log10(reference)) / 10.0
     order = _ordered_planners(list(curves))
-    fig = new_styled_figure(6.2, 3.2)
+    fig = new_styled_figure(6.6, 3.2)
     ax = fig.add_subplot()
     any_singular = False
     for planner in order:
@@ -562,7 +562,7 @@ def lambda_min_plot(
             ls="--",
             color="0.2",
             lw=1.0,
-            label=rf"LC bound $\beta$ = {beta:g}",
+            label=f"LC bound β = {beta:g}",
             gid="lc-bound",
         )
     if any_singular:
@@ -571,14 +571,14 @@ def lambda_min_plot(
             ls=":",
             color="0.5",
             lw=0.8,
-            label=r"singular ($\lambda_{\min} \leq 0$)",
+            label="singular (λmin ≤ 0)",
             gid="singular-floor",
         )
     ax.set_yscale("symlog", linthresh=linthresh, linscale=0.5)
     top = max([*finite.tolist(), *([beta] if beta is not None else []), linthresh])
     ax.set_ylim(0.0, top * 2.0)
     ax.set_xlabel("timestep t")
-    ax.set_ylabel(r"$\lambda_{\min}(F)$ (1/m$^2$)")
+    ax.set_ylabel("λmin(F) (1/m²)")
     heading = "smallest FIM eigenvalue over the plan"
     ax.set_title(f"{title}: {heading}" if title else heading)
     ax.grid(lw=0.4, alpha=0.5, which="major")
@@ -961,7 +961,7 @@ def tradeoff(
                 color=LC_VIOLATED_COLOR,
                 gid="failed",
             )
-        ax.set_xlabel(r"E-optimality bound $\beta$ (1/m$^2$)")
+        ax.set_xlabel("E-optimality bound β (1/m²)")
         ax.set_ylabel(ylabel)
         ax.grid(lw=0.4, alpha=0.5)
         _bound_axis(ax, bound)

@@ -235,6 +235,8 @@ def localization_figure(
     key = style.robot_key(present, [anchor_of[r] for r in present], [colors[r] for r in present])
     style.legend_outside(ax, key + [h for h in handles if h is not None])
     style.metre_axes(ax)
+    (x0, x1) = scenario.bounds[0]
+    style.scale_bar(ax, x1 - x0)
     if err_ax is not None:
         err_ax.set_xlabel("timestep t")
         err_ax.set_ylabel("position error (m)")

@@ -50,6 +50,7 @@ from lcgp_gtsam.planning import get_planner, plan
 from lcgp_gtsam.planning.registry import planners as registered_planners
 from lcgp_gtsam.planning.registry import rules_preset
 from lcgp_gtsam.planning.trajectory_check import check_trajectories
+from lcgp_gtsam.report.style import FIGURE_FORMATS
 from lcgp_gtsam.study.dispatch import run_tasks
 from lcgp_gtsam.study.tasks import outcome_columns, summary_stat
 
@@ -355,6 +356,7 @@ def reproduce(
     resume: bool = False,
     solver: str = "gtsam",
     figure_style: str = "screen",
+    figure_format: str | None = None,
     log: Callable[[str], None] = print,
 ) -> ReproduceResult:
     """Plan, check and evaluate every case with every planner; write the table and figures.
@@ -371,8 +373,8 @@ def reproduce(
     evaluations (finished Monte Carlo chunks are kept), so an interrupted run picks up where
     it stopped. ``solver``: the Monte Carlo MAP solver of every evaluation, "gtsam" (the
     reference) or "batched" (see ``evaluate``). ``figure_style``: "screen" (PNGs) or "paper"
-    (serif PDFs at a paper's column width, :mod:`lcgp_gtsam.report.style`); the animation is
-    a GIF either way.
+    (serif PDFs at a paper's column width, :mod:`lcgp_gtsam.report.style`); ``figure_format``:
+    "png", "pdf" or "svg" instead of the style's file type; the animation is a GIF either way.
 
     Where it runs: every plan first (``workers`` > 1: that many local processes; otherwise
     one after the other here), then the evaluations, their trials on ``workers`` processes.
@@ -385,6 +387,9 @@ def reproduce(
         from lcgp_gtsam.report.style import get_style
 
         get_style(figure_style, "figure_style")  # refused before any planning
+        if figure_format is not None and figure_format not in FIGURE_FORMATS:
+            choices = ", ".join(FIGURE_FORMATS)
+            raise InputError("figure_format", f"expected one of {choices}, got {figure_format!r}")
     unknown = [c for c in cases if c not in PAPER_CASES]
     if unknown:
         raise InputError(
@@ -487,7 +492,14 @@ def reproduce(
     written: list[Path] = []
     if figures:
         written = make_figures(
-            out, table, scenarios, results, tradeoff_df, tradeoff_case, style=figure_style
+            out,
+            table,
+            scenarios,
+            results,
+            tradeoff_df,
+            tradeoff_case,
+            style=figure_style,
+            image_format=figure_format,
         )
     return ReproduceResult(
         out=out,
@@ -507,14 +519,17 @@ def make_figures(
     sweep_case: int,
     *,
     style: str = "screen",
+    image_format: str | None = None,
 ) -> list[Path]:
     """Fig. 2-like snapshots, Fig. 3-like MLE bars, lambda_min profiles, a GIF, the trade-off,
-    in figure style ``style`` (its file type; the GIF is a GIF in any style)."""
+    in figure style ``style``, as files of type ``image_format`` (default: the style's; the
+    GIF is a GIF in any style)."""
     from lcgp_gtsam.report.style import get_style, use_style
 
     chosen = get_style(style, "figure_style")
+    ext = image_format or chosen.image_format
     with use_style(chosen):
-        return _make_figures(out, table, scenarios, results, sweep, sweep_case, chosen.image_format)
+        return _make_figures(out, table, scenarios, results, sweep, sweep_case, ext)
 
 
 def _make_figures(

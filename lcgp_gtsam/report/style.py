@@ -82,6 +82,9 @@ STYLES: dict[str, Style] = {
     "paper": Style("paper", 8.0, "serif", 300.0, 3.5, 7.16, "pdf"),
 }
 
+#: The file types figures are written as (by their suffix).
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
 _current: contextvars.ContextVar[Style] = contextvars.ContextVar(
     "figure_style", default=STYLES["screen"]
 )
