@@ -198,6 +198,12 @@ def test_fim_profile_edge_cases():
     noise = RangeNoise("gaussian", 0.2)
     lam, trace_inv = fim_profile(traj, np.ones(6, dtype=bool), 8.0, noise)
     assert np.isinf(lam).all() and (trace_inv == 0).all()  # nothing to localize
+    # no robot at all (a plan that failed before planning anyone): the same, no exception
+    for method in ("numpy", "gtsam"):
+        lam, trace_inv = fim_profile(
+            np.zeros((0, 4, 2)), np.zeros(0, dtype=bool), 8.0, noise, method=method
+        )
+        assert lam.shape == (4,) and np.isinf(lam).all() and (trace_inv == 0).all()
     traj[4, 1] = traj[3, 1]  # robots 3 and 4 coincide at t = 1
     with pytest.raises(InputError, match="coincide"):
         fim_profile(traj, anchors, 8.0, noise)
