@@ -79,17 +79,44 @@ def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
     return scenario, traj, meta
 
 
-@contextlib.contextmanager
-def output_folder(out: Path) -> Iterator[Path]:
-    """The folder to write into: a temporary one renamed to ``out`` on success if ``out`` is new.
+def check_figures_target(out: Path, force: bool) -> None:
+    """Refuse an output folder holding files ``lcgp plot`` did not write (a user's own
+    snapshots.png: any file its manifest does not list), unless ``force``."""
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.figures_dir import MANIFEST, manifest_files
+    from lcgp_gtsam.io.output_check import check_output_folder
 
-    An existing ``out`` is written into directly (every file is itself written atomically).
-    On an exception a temporary folder is removed and ``out`` is left as it was.
+    check_output_folder(
+        out,
+        command="lcgp plot",
+        field="--output",
+        own={MANIFEST, *(manifest_files(out) or [])},
+        written_by_us=lambda d: manifest_files(d) is not None,
+        force=force,
+        kind_of=folders.folder_kind,
+    )
+
+
+@contextlib.contextmanager
+def output_folder(out: Path, force: bool = False) -> Iterator[tuple[Path, list[str]]]:
+    """The folder to write into, and the list to append the names of the files written to.
+
+    ``out`` is checked first (:func:`check_figures_target`). A new ``out`` is a temporary
+    folder renamed to ``out`` on success; an existing one is written into directly, under its
+    lock (every file is itself written atomically). Either way the manifest
+    (:mod:`lcgp_gtsam.io.figures_dir`) lists every file written there. On an exception a
+    temporary folder is removed and ``out`` is left as it was.
     """
+    from lcgp_gtsam._atomic import FolderLock
+    from lcgp_gtsam.io.figures_dir import record_written
+
+    check_figures_target(out, force)
+    written: list[str] = []
     if out.exists():
-        if not out.is_dir():
-            raise InputError("--output", f"{out} exists and is not a folder")
-        yield out
+        with FolderLock(out, field="--output"):
+            check_figures_target(out, force)  # again, now that no one else writes there
+            yield out, written
+            record_written(out, written)
         return
     from lcgp_gtsam.report.canvas import temporary_name
 
@@ -97,8 +124,14 @@ def output_folder(out: Path) -> Iterator[Path]:
     tmp = temporary_name(out)
     tmp.mkdir()
     try:
-        yield tmp
-        os.rename(tmp, out)
+        yield tmp, written
+        record_written(tmp, written)
+        try:
+            os.rename(tmp, out)
+        except OSError:
+            raise InputError(
+                "--output", f"{out} was created by another process meanwhile"
+            ) from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -137,6 +170,12 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         "--run",
         metavar="K",
         help="the run drawn from an execution folder (`lcgp execute`; default 0)",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into OUT_DIR even when it holds files lcgp plot did not write (figures of "
+        "the same names are replaced); without it such a folder is refused",
     )
 
 
@@ -182,16 +221,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
     trials = None
     if evaluation.is_dir() and is_evaluation_dir(evaluation):
         ev = read_evaluation(evaluation)
-        timesteps, errors = ev.timesteps, ev.errors
-        if isinstance(ev.summary.get("trials"), int):
-            trials = int(ev.summary["trials"])
-        if timesteps is None:
-            logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
+        if _of_this_plan(ev.summary, plan_dir, scenario, meta, evaluation, kind):
+            timesteps, errors = ev.timesteps, ev.errors
+            if isinstance(ev.summary.get("trials"), int):
+                trials = int(ev.summary["trials"])
+            if timesteps is None:
+                logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
 
     from lcgp_gtsam.report.style import use_style
 
-    written: list[str] = []
-    with output_folder(out) as folder, use_style(args.style):
+    with output_folder(out, args.force) as (folder, written), use_style(args.style):
 
         def name(stem: str) -> Path:
             written.append(f"{stem}.{fmt}")
@@ -220,7 +259,46 @@ def cmd_plot(args: argparse.Namespace) -> int:
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
         print(f"wrote {out / file}")
+    from lcgp_gtsam.io.figures_dir import forget_figures
+
+    if timesteps is None:  # error figures of an earlier evaluation would now be stale
+        for file in forget_figures(out, [f"errors.{fmt}", f"robot_errors.{fmt}"]):
+            print(f"removed {out / file} (no evaluation of this plan to draw it from)")
     return 0
+
+
+def _of_this_plan(
+    summary: dict[str, Any],
+    plan_dir: Path,
+    scenario: Any,
+    meta: dict[str, Any],
+    evaluation: Path,
+    kind: str,
+) -> bool:
+    """Whether an evaluation is of the plan the folder holds now (its ``plan_fingerprint`` is
+    one of :func:`lcgp_gtsam.io.plan_dir.plan_identities`). An evaluation of another plan (the
+    plan was edited or replaced since) is refused when it was named, else left out with a
+    warning, so that its errors are never drawn beside another plan."""
+    from lcgp_gtsam.io import folders
+    from lcgp_gtsam.io.evaluation_dir import ERRORS
+    from lcgp_gtsam.io.plan_dir import plan_identities
+
+    if not summary and not (evaluation / ERRORS).is_file():
+        return True  # an unfinished run: only its chunk files, nothing to draw
+    recorded = summary.get("plan_fingerprint")
+    if isinstance(recorded, str) and recorded in plan_identities(plan_dir, scenario, meta):
+        return True
+    why = (
+        f"its plan_fingerprint is not the one of {plan_dir}'s files (the plan changed since)"
+        if isinstance(recorded, str)
+        else "it records no plan_fingerprint"
+    )
+    if kind == folders.EVALUATION:
+        raise InputError(
+            str(evaluation), f"is not an evaluation of this plan: {why}; run lcgp evaluate again"
+        )
+    logger.warning("%s is left out: %s; run lcgp evaluate again", evaluation, why)
+    return False
 
 
 # -- execution folders -------------------------------------------------------------------------
@@ -258,7 +336,8 @@ def plot_execution(args: argparse.Namespace) -> int:
     name = f"execution_run{run}.{image_format(args)}"
     from lcgp_gtsam.report.style import use_style
 
-    with output_folder(out) as tmp, use_style(args.style):
+    with output_folder(out, args.force) as (tmp, written), use_style(args.style):
+        written.append(name)
         logger.info("drawing run %d of %s", run, folder.scenario.name)
         execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
     print(f"wrote {out / name}")
@@ -313,7 +392,8 @@ def plot_localization(args: argparse.Namespace) -> int:
     name = f"localization.{image_format(args)}"
     from lcgp_gtsam.report.style import use_style
 
-    with output_folder(out) as folder, use_style(args.style):
+    with output_folder(out, args.force) as (folder, written), use_style(args.style):
+        written.append(name)
         logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:
             localization_figure(folder_read.scenario, folder_read.estimates, path=folder / name)
