@@ -112,10 +112,10 @@ def test_tradeoff_file(run):
     assert not (run / "sweep.csv").exists()
 
 
-def test_figures_in_the_paper_style_from_a_resumed_run(run, tmp_path, capsys):
-    """--resume reuses every plan and evaluation; --style paper draws the figures as PDFs a
-    column (or, with several panels, two columns) wide; the animation stays a GIF."""
-    import re
+def test_figures_in_the_paper_style_from_a_resumed_run(run, tmp_path, capsys, svg_figure):
+    """--resume reuses every plan and evaluation; --style paper draws every figure a column
+    (or, with several panels, two columns) wide in serif fonts, with its axis labels and its
+    legend (read back from SVG, which keeps text as text); the animation stays a GIF."""
     import shutil
 
     from PIL import Image
@@ -124,22 +124,41 @@ def test_figures_in_the_paper_style_from_a_resumed_run(run, tmp_path, capsys):
     shutil.copytree(run, out)
     argv = ["reproduce", "--out", str(out), "--cases", "1", "--trials", "4"]
     argv += ["--planners", "lcgp,astar,potential-field", "--tradeoff-bounds", "0,0.25"]
-    assert main([*argv, "--resume", "--style", "paper", "-q"]) == 0, capsys.readouterr().err
-    widths = {
-        "snapshots_case1.pdf": 7.16,
-        "mle_by_case.pdf": 3.5,
-        "lambda_min_case1.pdf": 3.5,
-        "tradeoff_case1.pdf": 7.16,
+    argv += ["--resume", "--style", "paper", "--format", "svg", "-q"]
+    assert main(argv) == 0, capsys.readouterr().err
+    planners = ["LCGP", "A*", "Potential field"]
+    ci = "95% CI of the mean, N = 4 trials"
+    bound = "E-optimality bound β (1/m²)"
+    # file: (width in inches, the axis labels in panel order, legend entries)
+    expected = {
+        "snapshots_case1.svg": (
+            7.16,
+            ["x (m)", "y (m)"] + ["x (m)", ""] * 4,
+            ["anchors", "path so far", "goal", "range (LC holds)"],
+        ),
+        "mle_by_case.svg": (3.5, ["", "max localization error (m)"], [*planners, ci]),
+        "lambda_min_case1.svg": (
+            3.5,
+            ["timestep t", "λmin(F) (1/m²)"],
+            [*planners, "LC bound β = 0.25"],
+        ),
+        "tradeoff_case1.svg": (
+            7.16,
+            [bound, "max localization error (m)", bound, "mean distance travelled (m)"],
+            ["LCGP", "A* (no LC)", ci],
+        ),
     }
     names = sorted(p.name for p in (out / "figures").iterdir())
-    assert names == sorted([*widths, "lcgp_case1.gif"])
-    for name, width in widths.items():
-        data = (out / "figures" / name).read_bytes()
-        (box,) = re.findall(rb"/MediaBox \[ *0 0 ([0-9.]+) ([0-9.]+) *\]", data)
-        assert float(box[0]) / 72.0 == pytest.approx(width, abs=0.01), name
-        assert re.search(rb"/BaseFont /[\w+]*Serif", data), name
+    assert names == sorted([*expected, "lcgp_case1.gif"])
+    for name, (width, labels, legend) in expected.items():
+        fig = svg_figure(out / "figures" / name)
+        assert fig.width_in == pytest.approx(width, abs=0.01), name
+        assert fig.fonts == {"DejaVu Serif"}, (name, fig.fonts)
+        assert fig.axis_labels == labels, name
+        for entry in legend:
+            assert any(e.startswith(entry) for e in fig.legend), (name, entry, fig.legend)
     with Image.open(out / "figures" / "lcgp_case1.gif") as gif:
-        assert min(gif.size) >= 720 and gif.n_frames > 1
+        assert gif.size == (960, 720) and gif.n_frames > 1
     pd.testing.assert_frame_equal(
         pd.read_csv(out / "table1.csv").drop(columns="planning_time_s"),
         pd.read_csv(run / "table1.csv").drop(columns="planning_time_s"),
