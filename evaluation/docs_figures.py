@@ -1,8 +1,8 @@
 """Copy the README's figures from an `lcgp reproduce` output folder into docs/figures, small.
 
 The PNGs and the GIF are re-encoded with one palette of 256 colours (octree, no dithering:
-the figures are flat colours, so nothing visible changes) and optimized, which makes them
-about a quarter of their size.
+the figures are flat colours, so nothing visible changes) and optimized; the script prints
+each file's size before and after.
 
 Run from the repository:  lcgp reproduce --out results && python evaluation/docs_figures.py results
 """
