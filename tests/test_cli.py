@@ -24,6 +24,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+def figure_paths(out: Path) -> list[Path]:
+    """The figures in a figures folder, without its manifest (``figures.json``)."""
+    return sorted(p for p in out.iterdir() if p.name != "figures.json")
+
+
 def run(argv: list[str], capsys) -> tuple[int, str, str]:
     code = main(argv)
     out = capsys.readouterr()
@@ -249,12 +254,12 @@ def test_plot_writes_snapshots_and_lambda_min(plan_dir, tmp_path, capsys):
     out = tmp_path / "figs"
     code, stdout, err = run(["plot", str(plan_dir), "-o", str(out)], capsys)
     assert code == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["lambda_min.png", "snapshots.png"]
+    assert [p.name for p in figure_paths(out)] == ["lambda_min.png", "snapshots.png"]
     assert stdout.splitlines() == [
         f"wrote {out / 'snapshots.png'}",
         f"wrote {out / 'lambda_min.png'}",
     ]
-    for p in out.iterdir():
+    for p in figure_paths(out):
         assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 1000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figs"]  # no temporary folder left
 
@@ -264,12 +269,12 @@ def test_plot_adds_the_error_plots_of_an_evaluation(evaluated_dir, capsys):
     assert code == 0, err
     out = evaluated_dir / "figures"  # the default folder
     names = ["errors.svg", "lambda_min.svg", "robot_errors.svg", "snapshots.svg"]
-    assert sorted(p.name for p in out.iterdir()) == names
+    assert [p.name for p in figure_paths(out)] == names
     assert sorted(Path(line.removeprefix("wrote ")).name for line in stdout.splitlines()) == names
-    for p in out.iterdir():
+    for p in figure_paths(out):
         assert b"<svg" in p.read_bytes()[:2000]
     # text stays text in an SVG: the labels, the key and what the error bars are
-    svg = {p.name: p.read_text() for p in out.iterdir()}
+    svg = {p.name: p.read_text() for p in figure_paths(out)}
     assert "x (m)" in svg["snapshots.svg"] and "y (m)" in svg["snapshots.svg"]
     assert "anchors" in svg["snapshots.svg"] and "scale-bar" in svg["snapshots.svg"]
     summary = json.loads((evaluated_dir / "evaluation" / "summary.json").read_text())
@@ -285,8 +290,8 @@ def test_plot_style_paper_writes_column_wide_serif_pdfs(evaluated_dir, tmp_path,
     code, _, err = run(["plot", str(evaluated_dir), "--style", "paper", "-o", str(out)], capsys)
     assert code == 0, err
     names = ["errors.pdf", "lambda_min.pdf", "robot_errors.pdf", "snapshots.pdf"]
-    assert sorted(p.name for p in out.iterdir()) == names
-    for p in out.iterdir():
+    assert [p.name for p in figure_paths(out)] == names
+    for p in figure_paths(out):
         data = p.read_bytes()
         assert data[:5] == b"%PDF-"
         assert re.search(rb"/BaseFont /[\w+]*Serif", data), p.name  # serif fonts, as text
@@ -308,8 +313,12 @@ def test_plot_into_an_existing_folder_replaces_only_its_own_files(plan_dir, tmp_
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     (out / "snapshots.png").write_text("old")
-    assert run(["plot", str(plan_dir), "-o", str(out)], capsys)[0] == 0
-    assert sorted(p.name for p in out.iterdir()) == ["lambda_min.png", "notes.txt", "snapshots.png"]
+    code, _, err = run(["plot", str(plan_dir), "-o", str(out)], capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--force" in err, err
+    assert (out / "snapshots.png").read_text() == "old"  # a user's file: refused, untouched
+    assert run(["plot", str(plan_dir), "-o", str(out), "--force"], capsys)[0] == 0
+    names = [p.name for p in figure_paths(out)]
+    assert names == ["lambda_min.png", "notes.txt", "snapshots.png"]
     assert (out / "notes.txt").read_text() == "mine"
     assert (out / "snapshots.png").read_bytes()[:8] == PNG_MAGIC
 

@@ -98,7 +98,7 @@ def test_every_figure_of_lcgp_plot_has_its_labels_legend_and_size(
         argv = ["plot", str(folders[kind]), "--format", "svg", "--style", style, "-o", str(out)]
         code = main(argv)
         assert code == 0, capsys.readouterr().err
-        assert sorted(p.name for p in out.iterdir()) == sorted(files), kind
+        assert sorted(p.name for p in out.iterdir()) == sorted([*files, "figures.json"]), kind
         for name, (labels, legend) in files.items():
             fig = svg_figure(out / name)
             assert len(fig.axis_labels) == len(labels), (name, fig.axis_labels)

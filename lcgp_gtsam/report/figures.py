@@ -12,8 +12,8 @@ global registry, and display in a notebook like any returned figure::
     fig = figures.snapshots(scenario, result.trajectories)       # shown inline
     figures.lambda_min_plot({"lcgp": result.lambda_min}, 0.25, path="lam.png")
 
-Sizes, fonts and the file type follow :mod:`lcgp_gtsam.report.style` (``"screen"``: PNGs of
-a few tens of KB for the README; ``"paper"``: serif vector PDFs a column wide, inside
+Sizes, fonts and the file type follow :mod:`lcgp_gtsam.report.style` (``"screen"``: PNGs for
+the README and for looking at results; ``"paper"``: serif vector PDFs a column wide, inside
 ``style.use_style("paper")``).
 
 Conventions shared by all figures (see :mod:`lcgp_gtsam.report.style`): maps in metres with
