@@ -18,7 +18,7 @@ Layout of ``out``:
     tradeoff.csv              case 3 planned by LCGP at several E-optimality bounds
     tradeoff/beta-<b>/        the plan directory of each bound, with its evaluation/
     figures/*.png, *.gif      snapshots, MLE bars, lambda_min profiles, animation, trade-off
-                              (*.pdf with figure_style="paper")
+                              (*.pdf with figure_style="paper", or figure_format's type)
     case<k>/<planner>/        plan directory (scenario.yaml, trajectories.csv, plan.json,
                               check.txt) with evaluation/ and evaluation-paper/
 """
