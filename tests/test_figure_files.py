@@ -13,6 +13,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from PIL import Image, ImageSequence
 
@@ -114,6 +115,18 @@ def test_every_figure_of_lcgp_plot_has_its_labels_legend_and_size(
                 assert low <= fig.width_in * chosen.dpi <= high, (name, fig.width_in)
                 assert fig.height_in <= fig.width_in * 1.4, name
                 assert "DejaVu Sans" in fig.fonts, (name, fig.fonts)
+    # the execution figure's title counts run 0's events, each kind in its own words
+    events = pd.read_csv(folders["execution"] / "events.csv")
+    counts = events[events["run"] == 0]["kind"].value_counts()
+    words = {"collision": "collision", "intrusion": "obstacle intrusion", "bounds": "bounds exit"}
+    expected_counts = [
+        f"{counts[k]} {w}{'s' if counts[k] != 1 else ''}" for k, w in words.items() if k in counts
+    ]
+    if "lc" in counts:
+        expected_counts.append(f"{counts['lc']} LC violated")
+    title = svg_figure(tmp_path / "execution" / "execution_run0.svg").texts
+    want = f"{scenario.name}, run 0: {', '.join(expected_counts) or 'no events'}"
+    assert want in title, (want, title)
 
 
 def _frames(path: Path) -> list[np.ndarray]:

@@ -190,6 +190,13 @@ def _draw_positions(
     return robots, anchor_pts
 
 
+def _count(kind: str, n: int) -> str:
+    """``"2 collisions"``, ``"1 bounds exit"``, ``"3 LC violated"``."""
+    label = str(EVENT_STYLE[kind]["label"])
+    plural = n != 1 and kind != "lc"
+    return f"{n} {label}{'s' if plural else ''}"
+
+
 def execution_figure(
     scenario: Scenario,
     executed: pd.DataFrame,
@@ -217,7 +224,7 @@ def execution_figure(
     points = _event_points(scenario, true, events, run, None)
     _draw_events(ax, points)
     _legend(ax, scenario, colors, {k for k, p in points.items() if len(p)})
-    counts = ", ".join(f"{len(p)} {EVENT_STYLE[k]['label']}" for k, p in points.items() if len(p))
+    counts = ", ".join(_count(k, len(p)) for k, p in points.items() if len(p))
     ax.set_title(title or f"{scenario.name}, run {run}: {counts or 'no events'}")
     if path is not None:
         save_figure(fig, path)
