@@ -959,6 +959,8 @@ def tradeoff(
                 va="bottom",
                 fontsize="x-small",
                 color=LC_VIOLATED_COLOR,
+                bbox={"fc": "white", "ec": "none", "pad": 0.6},  # readable over a reference
+                zorder=4,
                 gid="failed",
             )
         ax.set_xlabel("E-optimality bound β (1/m²)")
