@@ -107,6 +107,12 @@ def _localize_args(p: argparse.ArgumentParser) -> None:
         help="--pyfg: where each robot starts: its first pose vertex (file), fitted to its "
         "beacon ranges (ranges) or auto (ranges when the vertices are only dead reckoning)",
     )
+    p.add_argument(
+        "--estimate-scale",
+        action="store_true",
+        help="--pyfg: estimate one scale shared by every range to a beacon (a mis-set "
+        "propagation speed or clock), with --estimate-bias per_anchor the calibration of Plaza",
+    )
 
 
 def _robust_k(value: float) -> float:
@@ -135,13 +141,57 @@ def _range_model(args: argparse.Namespace, scenario: Any) -> Any:
 
 def _print_summary(what: str, out: str, summary: dict[str, Any]) -> None:
     print(f"{what}: estimates in {out}")
-    for key in ("rmse_m", "rmse_aligned_m", "dead_reckoning_rmse_m", "range_residual_rms_m"):
+    for key in (
+        "rmse_m",
+        "rmse_aligned_m",
+        "dead_reckoning_rmse_m",
+        "range_residual_rms_m",
+        "range_residual_inlier_rms_m",
+    ):
         if isinstance(summary.get(key), float):
             print(f"  {key}: {summary[key]:.3f}")
+    if isinstance(summary.get("range_outliers"), int):
+        print(f"  range_outliers: {summary['range_outliers']} (beyond 3 sigma)")
+
+
+#: Options of a range log (flag attribute: its default) that a .pyfg file or a data set does
+#: not take: given with --pyfg or --dataset they are refused, never silently ignored.
+_LOG_ONLY: dict[str, object] = {
+    "anchors": None,
+    "init": "previous",
+    "bias": None,
+    "sigma": None,
+    "odometry": None,
+    "odometry_sigma": 0.1,
+    "odometry_heading_sigma": 0.05,
+    "truth": None,
+    "gnc_loss": "tls",
+}
+#: Options of --pyfg that a bundled data set does not take (it has its own estimator settings).
+_PYFG_ONLY: dict[str, object] = {
+    "robust": None,
+    "robust_k": None,
+    "estimate_bias": None,
+    "start": "auto",
+    "estimate_scale": False,
+}
+
+
+def _refuse_unused(args: argparse.Namespace, flags: dict[str, object], what: str) -> None:
+    for name, default in flags.items():
+        if getattr(args, name, default) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, f"not taken with {what} (it applies to a range log only)")
 
 
 def _dataset(args: argparse.Namespace) -> int:
     from lcgp_gtsam.datasets.catalog import dataset
+
+    _refuse_unused(args, _LOG_ONLY, "--dataset")
+    for name, default in _PYFG_ONLY.items():
+        if getattr(args, name, default) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, "not taken with --dataset (a data set has its own settings)")
 
     spec = dataset(args.dataset)
     if args.force:
@@ -157,6 +207,7 @@ def _pyfg(args: argparse.Namespace) -> int:
 
     if args.estimator == "snapshot":
         raise InputError("--estimator", "--pyfg takes smoothing or isam2")
+    _refuse_unused(args, _LOG_ONLY, "--pyfg")
     from lcgp_gtsam.io.localization_dir import KIND, check_output
 
     out = Path(args.out)
@@ -171,6 +222,7 @@ def _pyfg(args: argparse.Namespace) -> int:
         robust_k=k,
         start=args.start,
         beacon_bias=args.estimate_bias == "per_anchor",
+        range_scale=args.estimate_scale,
     )
     _, summary, _ = localize_pyfg(
         args.pyfg, out, settings=settings, progress=args.progress, force=args.force
@@ -180,8 +232,13 @@ def _pyfg(args: argparse.Namespace) -> int:
         f"{args.pyfg}: {records['poses']} poses of {len(summary['robots'])} robot(s), "
         f"{records['ranges']} ranges ({summary['estimator']['method']})"
     )
+    unused = summary["unused_records"]["relative_positions"]
     if records["relative_positions"]:
-        print(f"  {records['relative_positions']} EDGE_SE2_XY/SE3_XYZ records not used")
+        used = records["relative_positions"] - unused
+        print(
+            f"  {records['relative_positions']} EDGE_SE2_XY/SE3_XYZ records: {used} used, "
+            f"{unused} not used"
+        )
     _print_summary(str(args.pyfg), args.out, summary)
     return 0
 
@@ -195,6 +252,10 @@ def cmd_localize(args: argparse.Namespace) -> int:
                 "give --dataset or --pyfg alone, or --scenario and --ranges",
             )
         return _dataset(args) if args.dataset is not None else _pyfg(args)
+    for name, default in (("start", "auto"), ("estimate_scale", False)):
+        if getattr(args, name) != default:
+            flag = "--" + name.replace("_", "-")
+            raise InputError(flag, "only with --pyfg")
     if not args.scenario:
         raise InputError("--scenario", "required (or --dataset or --pyfg)")
     if not args.ranges:

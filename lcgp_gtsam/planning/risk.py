@@ -46,6 +46,7 @@ from lcgp_gtsam.estimation.predicted_covariance import (
 )
 from lcgp_gtsam.model.scenario import Scenario
 from lcgp_gtsam.model.world import World
+from lcgp_gtsam.planning.clearance_kernel import disc_segment_distance
 from lcgp_gtsam.planning.motion import closest_approach
 from lcgp_gtsam.planning.registry import OptionSpec
 from lcgp_gtsam.planning.risk_deviation import DeviationModel, resolve_gain
@@ -126,6 +127,15 @@ RISK_OPTIONS: tuple[OptionSpec, ...] = (
         minimum=0.0,
     ),
     OptionSpec(
+        "start_sigma",
+        float,
+        0.0,
+        help="with risk: the worst-axis sigma (m) of every non-anchor's deviation at t = 0: 0 "
+        "when the team stands at its starts; when the starts are the team's estimates (a "
+        "replan during execution), the largest worst-axis sigma of those estimates",
+        minimum=0.0,
+    ),
+    OptionSpec(
         "risk_unplanned",
         str,
         "line",
@@ -151,8 +161,56 @@ EXECUTION_OPTION_NAMES = (
     "controller",
     "gain",
     "motion_noise",
+    "start_sigma",
     "risk_unplanned",
 )
+
+
+def recorded_options(values: dict[str, Any]) -> dict[str, Any]:
+    """The resolved options a plan records: without the executing team's options
+    (``EXECUTION_OPTION_NAMES``) at their defaults when neither ``risk`` nor ``crlb_max`` is
+    set, since they then change nothing (so such a plan records what it did before they
+    existed)."""
+    if values.get("risk") is not None or values.get("crlb_max") is not None:
+        return values
+    defaults = {o.name: o.default for o in RISK_OPTIONS}
+    return {
+        k: v
+        for k, v in values.items()
+        if not (k in EXECUTION_OPTION_NAMES and k in defaults and v == defaults[k])
+    }
+
+
+def replan_options(
+    options: dict[str, Any],
+    scenario: Scenario,
+    belief: np.ndarray,
+    sigma: np.ndarray | float | None = None,
+) -> dict[str, Any]:
+    """The options to replan with from the team's estimates ``belief`` (n, d): the plan's own
+    ``options`` (its risk options too), with ``start_sigma`` the largest worst-axis standard
+    deviation of the non-anchors' estimates (docs/risk.md, section 8). ``sigma``: the
+    estimates' worst-axis sigmas, one per robot (n,) or one number, when the executing team
+    knows them (e.g. from iSAM2's marginals); None: the snapshot CRLB of the team at its
+    estimates. Options without ``risk`` are returned unchanged (a copy)."""
+    out = dict(options)
+    if out.get("risk") is None:
+        return out
+    anchors = scenario.anchors
+    pos = np.asarray(belief, dtype=float)
+    if pos.shape != scenario.starts.shape:
+        raise InputError("belief", f"expected shape {scenario.starts.shape}, got {pos.shape}")
+    if sigma is None:
+        values = block_sigma(crlb_blocks(pos, anchors, scenario.sensing_radius, scenario.noise))
+    else:
+        values = np.broadcast_to(np.asarray(sigma, dtype=float), (len(anchors),))
+    free = values[~anchors]
+    worst = float(free.max()) if free.size else 0.0
+    if not (math.isfinite(worst) and worst >= 0.0):
+        raise InputError("sigma", f"the estimates' sigma must be finite and >= 0, got {worst}")
+    out["start_sigma"] = worst
+    return out
+
 
 #: Information (1/m^2, a 100 m prior) on each robot only assumed by the search, not planned:
 #: keeps the network regular where an assumed robot is out of everybody's range.
@@ -178,6 +236,8 @@ class RiskSettings:
     gain: float | None = None
     motion_noise: float = 0.05
     unplanned: str = "line"
+    #: the deviation's worst-axis sigma at t = 0 (a plan from estimates)
+    start_sigma: float = 0.0
     #: the uniform margin multiplier of the search (set by the certified planning loop)
     k_search: float | None = None
     #: the deviation model, once the gain is resolved (``resolved``)
@@ -192,7 +252,12 @@ class RiskSettings:
         ref = reference_sigma(scenario) if self.gain is None else float("nan")
         g = resolve_gain(self.controller, self.gain, self.estimator, ref, self.motion_noise)
         model = DeviationModel(
-            self.estimator, self.controller, g, self.motion_noise, self.odometry_sigma
+            self.estimator,
+            self.controller,
+            g,
+            self.motion_noise,
+            self.odometry_sigma,
+            self.start_sigma,
         )
         return replace(self, deviation=model)
 
@@ -237,6 +302,7 @@ def risk_settings(values: dict[str, Any]) -> RiskSettings | None:
         None if gain is None else float(gain),
         float(values.get("motion_noise", 0.05)),
         str(values.get("risk_unplanned", "line")),
+        float(values.get("start_sigma", 0.0)),
     )
 
 
@@ -282,23 +348,17 @@ def _polygon_distance(world: World, geoms: np.ndarray) -> np.ndarray:
 
 def _disc_distance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of each segment a[k] -> b[k] ((x, y) only) to the nearest disc obstacle, in
-    closed form: the centre's distance to the segment minus the radius (0 inside)."""
-    out = np.full(len(a), np.inf)
+    closed form (``clearance_kernel``): the centre's distance to the segment minus the radius
+    (0 inside)."""
     discs = world.circles
     if not len(discs) or not len(a):
-        return out
-    centres, radii = discs[:, :2], discs[:, 2]
-    step = max(1, 2_000_000 // len(discs))
-    for s in range(0, len(a), step):
-        p0, p1 = a[s : s + step, None, :2], b[s : s + step, None, :2]
-        v = p1 - p0
-        w = centres[None] - p0
-        vv = np.broadcast_to((v * v).sum(-1), w.shape[:2])
-        wv = (w * v).sum(-1)
-        f = np.clip(np.divide(wv, vv, out=np.zeros_like(wv), where=vv > 0), 0.0, 1.0)
-        gap = np.sqrt(((w - f[..., None] * v) ** 2).sum(-1)) - radii[None]
-        out[s : s + step] = np.maximum(gap.min(axis=1), 0.0)
-    return out
+        return np.full(len(a), np.inf)
+    return disc_segment_distance(
+        np.ascontiguousarray(a[:, :2], dtype=float),
+        np.ascontiguousarray(b[:, :2], dtype=float),
+        np.ascontiguousarray(discs[:, :2], dtype=float),
+        np.ascontiguousarray(discs[:, 2], dtype=float),
+    )
 
 
 def point_clearance(world: World, points: np.ndarray) -> np.ndarray:
@@ -465,6 +525,7 @@ class RiskPlanning:
             "controller": model.controller,
             "gain": round(model.gain, 6),
             "motion_noise": model.motion_noise,
+            "start_sigma": model.start_sigma,
             "unplanned": s.unplanned,
             "non_anchors": self.n_free,
             "k_search": round(self.k(1), 6),
@@ -498,6 +559,38 @@ def roadmap_clearance(world: World, roadmap: Any) -> RoadmapClearance:
     return clearance
 
 
+def widest_route(
+    clearance: RoadmapClearance, roadmap: Any, start: int, goal: int
+) -> tuple[float, int, int] | None:
+    """The maximin obstacle clearance of a roadmap route from ``start`` to ``goal`` (the
+    bottleneck of the widest route: edges joined from the widest down until both ends are
+    connected) and that edge's two nodes; None when they are not connected."""
+    degree = np.array([len(nb) for nb in roadmap.neighbors], dtype=np.intp)
+    edge_from = np.repeat(np.arange(len(degree), dtype=np.intp), degree)
+    if not degree.sum():
+        return None
+    edge_to = np.concatenate([np.asarray(nb, dtype=np.intp) for nb in roadmap.neighbors])
+    parent = list(range(len(degree)))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    start_room = float(min(clearance.nodes[start], clearance.nodes[goal]))
+    if start == goal:
+        return start_room, start, goal
+    for e in np.argsort(-clearance.edges, kind="stable").tolist():
+        a, b = find(int(edge_from[e])), find(int(edge_to[e]))
+        if a != b:
+            parent[a] = b
+            if find(start) == find(goal):
+                room = min(float(clearance.edges[e]), start_room)
+                return room, int(edge_from[e]), int(edge_to[e])
+    return None
+
+
 class RobotRisk:
     """The risk conditions of one robot's states and motions against a planned network."""
 
@@ -523,6 +616,11 @@ class RobotRisk:
         self._rows: dict[int, np.ndarray] = {}
         self._planned: dict[tuple[str, int], np.ndarray] = {}
         self.rejections: dict[str, int] = {"obstacle": 0, "separation": 0, "lc": 0, "crlb": 0}
+        #: the same counts per memo row
+        self.row_rejections: dict[int, dict[str, int]] = {}
+        #: per memo row, the obstacle-rejected state closest to its margin: (room beyond r,
+        #: margin needed, k)
+        self.obstacle_miss: dict[int, tuple[float, float, float]] = {}
 
     def planned_sigma(self, t: int) -> np.ndarray:
         """sigma (m,) of the planned robots at t (cached: the network is fixed)."""
@@ -595,11 +693,14 @@ class RobotRisk:
         crlb_max = p.settings.crlb_max
         if crlb_max is not None and not self.anchor:
             bad = ~(rms <= crlb_max)
-            self.rejections["crlb"] += int(bad.sum())
+            self._count(k, "crlb", int(bad.sum()))
             ok &= ~bad
         if p.settings.delta is not None and not exact:
-            bad = ok & ~(p.clearance.nodes[nodes] - p.radius >= rho)
-            self.rejections["obstacle"] += int(bad.sum())
+            room = p.clearance.nodes[nodes] - p.radius
+            bad = ok & ~(room >= rho)
+            self._count(k, "obstacle", int(bad.sum()))
+            if bad.any():
+                self._near_miss(k, room[bad], rho[bad], kt)
             ok &= ~bad
             if len(others) and ok.any():
                 sigma_o = self.planned_sigma(k)
@@ -609,16 +710,77 @@ class RobotRisk:
                     kt, sigma[idx, None], sigma_o[None, :]
                 )
                 bad = ~np.all(dist >= need, axis=1)
-                self.rejections["separation"] += int(bad.sum())
+                self._count(k, "separation", int(bad.sum()))
                 ok[idx[bad]] = False
             if self.lc_bound is not None and not self.anchor and ok.any():
                 idx = np.flatnonzero(ok)
                 passed = self._lc_margin(pts[idx], rho[idx], k, others, lambda_min)
-                self.rejections["lc"] += int((~passed).sum())
+                self._count(k, "lc", int((~passed).sum()))
                 ok[idx[~passed]] = False
         rho_memo[nodes] = np.where(ok, rho, np.inf)
         sigma_memo[nodes] = sigma
         return ok
+
+    def _count(self, k: int, kind: str, n: int) -> None:
+        self.rejections[kind] += n
+        row = self.row_rejections.setdefault(k, dict.fromkeys(self.rejections, 0))
+        row[kind] += n
+
+    def _near_miss(self, k: int, room: np.ndarray, need: np.ndarray, kt: float) -> None:
+        finite = np.isfinite(need)  # an undefined (nan) or infinite need misses by any room
+        if not finite.any():
+            return
+        room, need = room[finite], need[finite]
+        j = int(np.argmax(room - need))
+        prev = self.obstacle_miss.get(k)
+        if prev is None or room[j] - need[j] > prev[0] - prev[1]:
+            self.obstacle_miss[k] = (float(room[j]), float(need[j]), kt)
+
+    def rejections_text(self, k: int) -> str:
+        """The states the margins rejected at memo row k, per margin, and the obstacle-
+        rejected state that came closest there ('' when none was rejected)."""
+        row = self.row_rejections.get(k, {})
+        text = ", ".join(f"{kind} {n}" for kind, n in row.items() if n)
+        miss = self.obstacle_miss.get(k)
+        if miss is not None:
+            room, need, kt = miss
+            text += (
+                f"; the closest of those the obstacle margin rejected has {max(room, 0.0):.2f} m "
+                f"beyond r, needs {need:.2f} m = k {kt:.2f} x sd {need / kt if kt else 0.0:.3f} m"
+            )
+        return text
+
+    def bottleneck_text(self, roadmap: Any, start: int, goal: int) -> str:
+        """Where the obstacle margin is hardest to meet: the widest route of the roadmap from
+        ``start`` to ``goal`` (its least obstacle clearance beyond r, the room) and the
+        search's predicted deviation sd at that edge's ends; the margin needs k x sd <= room
+        there. '' when the goal is not connected."""
+        p = self.planning
+        found = widest_route(p.clearance, roadmap, start, goal)
+        if found is None:
+            return ""
+        room, edge_from, edge_to = found
+        room -= p.radius
+        at = roadmap.positions[edge_from]
+        sd = np.inf
+        for k in self._sigma:
+            if k == 0 and self.network.end > 0:  # no deviation at the start
+                continue
+            v = self._sigma[k][[edge_from, edge_to]]
+            if np.isfinite(v).any():
+                sd = min(sd, float(np.nanmax(v)))
+        where = "(" + ", ".join(f"{c:.1f}" for c in at) + ")"
+        k1 = p.k(1)
+        if not np.isfinite(sd):
+            return (
+                f"the widest route passes {room:.2f} m beyond r at {where}, which the search "
+                f"never reached (at k {k1:.2f} it needs sd <= {room / k1:.3f} m there)"
+            )
+        return (
+            f"the widest route passes {room:.2f} m beyond r at {where}, where the margin "
+            f"needs k {k1:.2f} x sd {sd:.3f} m = {k1 * sd:.2f} m (sd <= {room / k1:.3f} m "
+            f"would fit)"
+        )
 
     def _lc_margin(
         self, pts: np.ndarray, rho: np.ndarray, k: int, others: np.ndarray, lambda_min: Any
