@@ -1,10 +1,10 @@
 """``lcgp plot``: the figures of a plan directory (and of its evaluation, when there is one),
 of an evaluation folder inside a plan directory, or of a localization folder.
 
-    lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg]
-    lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg]
-    lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg]
-    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg]
+    lcgp plot PLAN_DIR [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
+    lcgp plot PLAN_DIR/evaluation [-o OUT_DIR] [--format png|pdf|svg] [--style screen|paper]
+    lcgp plot LOCALIZE_DIR [--scenario S] [-o OUT_DIR] [--format png|pdf|svg] [--style ...]
+    lcgp plot EXEC_DIR [--run K] [-o OUT_DIR] [--format png|pdf|svg] [--style ...]
 
 writes into OUT_DIR (default PLAN_DIR/figures):
 
@@ -16,6 +16,9 @@ writes into OUT_DIR (default PLAN_DIR/figures):
                        trajectories with 2-sigma covariance ellipses
     execution_runK.FMT (an execution folder, `lcgp execute`) planned against executed tracks
                        of run K with its collisions, intrusions and LC violations marked
+
+``--style paper`` draws the figures for a paper (serif fonts, one or two columns wide;
+:mod:`lcgp_gtsam.report.style`) and writes them as PDF unless ``--format`` says otherwise.
 
 A localization folder (``lcgp localize``, of a range log or of a bundled dataset) is drawn in
 its scenario: ``--scenario``, else LOCALIZE_DIR/scenario.yaml, else (a folder written before it
@@ -40,10 +43,22 @@ from typing import Any
 
 from lcgp_gtsam.cli.main import command
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.report.style import FIGURE_FORMATS, STYLES
 
 logger = logging.getLogger(__name__)
 
-PLOT_FORMATS = ("png", "pdf", "svg")
+PLOT_FORMATS = FIGURE_FORMATS
+#: The figure styles (:data:`lcgp_gtsam.report.style.STYLES`).
+FIGURE_STYLES = tuple(STYLES)
+
+
+def image_format(args: argparse.Namespace) -> str:
+    """``--format``, else the file type of ``--style``."""
+    if args.format:
+        return str(args.format)
+    from lcgp_gtsam.report.style import get_style
+
+    return get_style(args.style, "--style").image_format
 
 
 def load_plan(plan_dir: str) -> tuple[Any, Any, dict[str, Any]]:
@@ -133,7 +148,16 @@ def _plot_args(p: argparse.ArgumentParser) -> None:
         help="folder for the figures (default PLAN_DIR/figures)",
     )
     p.add_argument(
-        "--format", choices=PLOT_FORMATS, default="png", help="image format (default png)"
+        "--format",
+        choices=PLOT_FORMATS,
+        help="image format (default png; pdf with --style paper)",
+    )
+    p.add_argument(
+        "--style",
+        choices=FIGURE_STYLES,
+        default="screen",
+        help="screen: PNGs for looking at (default); paper: serif fonts at a paper's column "
+        "width, vector PDF",
     )
     p.add_argument(
         "--scenario",
@@ -189,17 +213,22 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = Path(args.output) if args.output else plan_dir / FIGURES
     label = f"{figures.planner_label(str(meta.get('planner', 'plan')))}, {scenario.name}"
     planner = str(meta.get("planner", "plan"))
-    fmt = args.format
+    fmt = image_format(args)
 
     timesteps = errors = None
+    trials = None
     if evaluation.is_dir() and is_evaluation_dir(evaluation):
         ev = read_evaluation(evaluation)
         if _of_this_plan(ev.summary, plan_dir, scenario, meta, evaluation, kind):
             timesteps, errors = ev.timesteps, ev.errors
+            if isinstance(ev.summary.get("trials"), int):
+                trials = int(ev.summary["trials"])
             if timesteps is None:
                 logger.warning("%s has no %s (unfinished?); no error plots", evaluation, TIMESTEPS)
 
-    with output_folder(out, args.force) as (folder, written):
+    from lcgp_gtsam.report.style import use_style
+
+    with output_folder(out, args.force) as (folder, written), use_style(args.style):
 
         def name(stem: str) -> Path:
             written.append(f"{stem}.{fmt}")
@@ -215,15 +244,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
             title=scenario.name,
             path=name("lambda_min"),
         )
-        for stem, frame, draw, source in (
-            ("errors", timesteps, figures.error_plot, TIMESTEPS),
-            ("robot_errors", errors, figures.robot_error_plot, ERRORS),
+        for stem, frame, draw, source, extra in (
+            ("errors", timesteps, figures.error_plot, TIMESTEPS, {"trials": trials}),
+            ("robot_errors", errors, figures.robot_error_plot, ERRORS, {"scenario": scenario}),
         ):
             if frame is None:
                 continue
             logger.info("drawing %s from %s", stem, source)
             try:
-                draw(frame, title=label, path=name(stem))
+                draw(frame, title=label, path=name(stem), **extra)
             except InputError as exc:  # name the file, not the parameter
                 raise InputError(str(evaluation / source), exc.problem) from None
     for file in written:
@@ -302,8 +331,10 @@ def plot_execution(args: argparse.Namespace) -> int:
     folder = read_execution(args.plan_dir)
     run = execution_run(folder, args.run)
     out = Path(args.output) if args.output else Path(args.plan_dir) / FIGURES
-    name = f"execution_run{run}.{args.format}"
-    with output_folder(out, args.force) as (tmp, written):
+    name = f"execution_run{run}.{image_format(args)}"
+    from lcgp_gtsam.report.style import use_style
+
+    with output_folder(out, args.force) as (tmp, written), use_style(args.style):
         written.append(name)
         logger.info("drawing run %d of %s", run, folder.scenario.name)
         execution_figure(folder.scenario, folder.executed, folder.events, run, path=tmp / name)
@@ -356,8 +387,10 @@ def plot_localization(args: argparse.Namespace) -> int:
     directory = Path(args.plan_dir)
     folder_read = read_localization(directory, args.scenario)
     out = Path(args.output) if args.output else directory / FIGURES
-    name = f"localization.{args.format}"
-    with output_folder(out, args.force) as (folder, written):
+    name = f"localization.{image_format(args)}"
+    from lcgp_gtsam.report.style import use_style
+
+    with output_folder(out, args.force) as (folder, written), use_style(args.style):
         written.append(name)
         logger.info("drawing the localization of %s", folder_read.scenario.name)
         try:
