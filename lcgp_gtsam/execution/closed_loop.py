@@ -66,9 +66,9 @@ class ExecutionSetup:
     is not the one matched to the noise (else None); ``batched``: solve snapshots with the
     compiled solver (the model is plain least squares); ``obstacles``: the footprints NLOS
     ranges cross (None when the noise has no NLOS effect); ``max_step`` the controller's
-    largest command (the roadmap's ``max_edge``); ``gain`` the tracking controller's gain
-    (1 for the waypoint controller); ``isam2_window`` the timesteps the isam2 estimator keeps
-    (None: the whole history).
+    largest command (the roadmap's ``max_edge`` or the slowest robot's step limit); ``gain``
+    the tracking controller's gain (1 for the waypoint controller); ``isam2_window`` the
+    timesteps the isam2 estimator keeps (None: the whole history).
     """
 
     scenario: Scenario

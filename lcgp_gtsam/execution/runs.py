@@ -38,6 +38,7 @@ from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.execution.tracking_gain import default_gain
+from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
 from lcgp_gtsam.montecarlo import metrics
@@ -264,10 +265,12 @@ def execute(
     ``controller``: "waypoint" (command the displacement from the estimate to the next
     waypoint) or "tracking" (the planned displacement plus ``gain`` times the estimated
     deviation from the plan, :mod:`lcgp_gtsam.model.tracking`), at most the roadmap's
-    ``max_edge``; ``gain`` in (0, 1], by default the best gain of the plan's typical CRLB sigma
-    for the snapshot estimator and 1 for isam2 (:mod:`lcgp_gtsam.execution.tracking_gain`);
-    the gain used is in ``summary["settings"]``. ``workers`` > 1: local processes; ``dask``:
-    a scheduler address or a ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
+    ``max_edge`` and the slowest robot's step limit
+    (:func:`lcgp_gtsam.model.motion_limits.step_limits`); ``gain`` in (0, 1], by default the
+    best gain of the plan's typical CRLB sigma for the snapshot estimator and 1 for isam2
+    (:mod:`lcgp_gtsam.execution.tracking_gain`); the gain used is in ``summary["settings"]``.
+    ``workers`` > 1: local processes; ``dask``: a scheduler address or a
+    ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
 
     Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
     non-anchor's estimate that far from its planned position) replan the rest of the motion
@@ -349,7 +352,8 @@ def execute(
         range_model=range_model,
         batched=batched,
         obstacles=obstacle_footprints(scenario) if scenario.noise.needs_world else None,
-        max_step=float(scenario.roadmap.max_edge),
+        # the controller's longest step: the roadmap's, or the slowest robot's step limit
+        max_step=float(min(scenario.roadmap.max_edge, step_limits(scenario).min())),
         replanning=policy,
         gain=float(gain),
         isam2_window=isam2_window,

@@ -22,6 +22,7 @@ from scipy.spatial import cKDTree
 
 from lcgp_gtsam.errors import InputError, ScenarioError
 from lcgp_gtsam.model.constraints import LocalizabilityConstraint
+from lcgp_gtsam.model.motion_limits import MAX_SUBDIVISION
 from lcgp_gtsam.model.noise import RangeModel, RangeNoise
 from lcgp_gtsam.model.scenario_parts import (
     AXES,
@@ -186,6 +187,8 @@ _TOP_KEYS = {
     "description": False,
     "estimator": False,
     "dt": False,
+    "max_speed": False,
+    "max_accel": False,
 }
 
 
@@ -319,6 +322,9 @@ class _Parser:
         if not isinstance(description, str):
             raise self.fail("description", "expected a string")
         dt = self.number(top.get("dt", 1.0), "dt", positive=True)
+        max_speed = self.speed(top.get("max_speed"), "max_speed")
+        max_accel = self.speed(top.get("max_accel"), "max_accel")
+        self.subdivision(robots, max_speed, max_accel, dt, roadmap)
         return dict(
             name=name,
             dimension=dim,
@@ -335,7 +341,51 @@ class _Parser:
             order=order,
             description=description,
             dt=dt,
+            max_speed=max_speed,
+            max_accel=max_accel,
         )
+
+    def speed(self, value: Any, fld: str) -> float | None:
+        """A speed (m/s) or acceleration (m/s^2) limit (None: not given)."""
+        if value is None:
+            return None
+        return self.number(value, fld, positive=True, max_=MAX_COORDINATE)
+
+    def subdivision(
+        self,
+        robots: tuple[Robot, ...],
+        max_speed: float | None,
+        max_accel: float | None,
+        dt: float,
+        roadmap: RoadmapSettings,
+    ) -> None:
+        """The shortest step a robot's limits allow in one timestep (``max_speed * dt`` and
+        ``max_accel * dt**2 / 2``, see :mod:`lcgp_gtsam.model.motion_limits`) splits a roadmap
+        edge into at most ``MAX_SUBDIVISION`` sub-edges."""
+        steps: list[tuple[float, str, str]] = []  # step (m), field, how it follows
+        for k, r in enumerate(robots):
+            for key, own, shared in (
+                ("max_speed", r.max_speed, max_speed),
+                ("max_accel", r.max_accel, max_accel),
+            ):
+                value = own if own is not None else shared
+                if value is None:
+                    continue
+                fld = f"robots[{k}].{key}" if own is not None else key
+                if key == "max_speed":
+                    steps.append((value * dt, fld, f"{value:g} m/s x dt {dt:g} s"))
+                else:
+                    how = f"{value:g} m/s^2 x (dt {dt:g} s)^2 / 2"
+                    steps.append((value * dt * dt / 2, fld, how))
+        if not steps:
+            return
+        step, fld, how = min(steps, key=lambda s: s[0])
+        if roadmap.max_edge / step > MAX_SUBDIVISION:
+            raise self.fail(
+                fld,
+                f"{how} = {step:.3g} m per timestep would split a roadmap edge (up to max_edge "
+                f"{roadmap.max_edge:g} m) into more than {MAX_SUBDIVISION} steps",
+            )
 
     def bounds(self, value: Any, dim: int) -> tuple[tuple[float, float], ...]:
         allowed = {a: True for a in AXES[:dim]}
@@ -392,7 +442,14 @@ class _Parser:
         robots: list[Robot] = []
         for k, item in enumerate(items):
             fld = f"robots[{k}]"
-            keys = {"name": False, "start": True, "goal": True, "anchor": False}
+            keys = {
+                "name": False,
+                "start": True,
+                "goal": True,
+                "anchor": False,
+                "max_speed": False,
+                "max_accel": False,
+            }
             spec = self.mapping(item, fld, keys)
             name = (
                 self.string(spec["name"], f"{fld}.name", max_len=100) if "name" in spec else f"r{k}"
@@ -403,6 +460,8 @@ class _Parser:
                     start=self.point(spec["start"], f"{fld}.start", dim),
                     goal=self.point(spec["goal"], f"{fld}.goal", dim),
                     anchor=self.boolean(spec.get("anchor", False), f"{fld}.anchor"),
+                    max_speed=self.speed(spec.get("max_speed"), f"{fld}.max_speed"),
+                    max_accel=self.speed(spec.get("max_accel"), f"{fld}.max_accel"),
                 )
             )
         seen: dict[str, int] = {}
