@@ -219,7 +219,7 @@ def fim_profile(
         # PROFILE_CHUNK_BYTES however large the team (each FIM's measures do not depend on
         # which others share its batch)
         d = positions.shape[2]
-        per_step = 8 * max(1, int(np.count_nonzero(~anc))) * n * d * d
+        per_step = 8 * max(1, int(np.count_nonzero(~anc))) * max(1, n) * d * d
         step = max(1, PROFILE_CHUNK_BYTES // per_step)
         for s in range(0, idx.size, step):
             part = idx[s : s + step]
