@@ -411,3 +411,63 @@ def test_replans_hold_the_anchors_only_for_what_is_left_of_the_plans_hold():
     assert cfg["planner"] == "lcgp" and cfg["planner_options"] == planned.info["options"]
     assert cfg["planner_options"]["anchor_release"] == 4 and cfg["anchor_release"] == 4
     pd.testing.assert_frame_equal(own.runs, res.runs)
+
+
+def _team_spy(seen: list[dict]):
+    """A planner declaring the risk options that describe the executing team; it records
+    what each call asked for and plans with LCGP's defaults."""
+    from lcgp_gtsam.planning import PlannerSpec
+    from lcgp_gtsam.planning.registry import OptionSpec
+
+    def spy(scenario, **options):
+        seen.append(options)
+        return plan(scenario, "lcgp")
+
+    options = (
+        OptionSpec("risk", float, None, nullable=True),
+        OptionSpec("pair_margin", str, "rss", ("rss", "sum")),
+        OptionSpec("risk_estimator", str, "snapshot", ("snapshot", "isam2")),
+        OptionSpec("odometry_sigma", float, 0.1),
+        OptionSpec("controller", str, "waypoint", ("waypoint", "tracking")),
+        OptionSpec("gain", float, None, nullable=True),
+        OptionSpec("motion_noise", float, 0.05),
+    )
+    return PlannerSpec("team-spy", spy, "roadmap", prioritized=False, options=options)
+
+
+@pytest.mark.parametrize("risk", [0.05, None])
+def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
+    """A plan made with a risk bound for a waypoint team on snapshot estimates, executed by a
+    tracking team on iSAM2 (0.2 m odometry, gain 0.5, motion noise 0.02 m): every replan keeps
+    the bound and the margin option and plans for the executing team; without a risk bound
+    the options stay as they were given."""
+    from lcgp_gtsam.planning import register_planner, unregister_planner
+
+    seen: list[dict] = []
+    register_planner(_team_spy(seen))
+    given = {"risk": risk, "pair_margin": "sum", "controller": "waypoint", "motion_noise": 0.05}
+    try:
+        res = execute(
+            tiny_scenario(sigma=1e-4),
+            safe_plan(),
+            runs=1,
+            motion_noise=0.02,
+            estimator="isam2",
+            odometry_sigma=0.2,
+            controller="tracking",
+            gain=0.5,
+            replan_every=2,
+            planner="team-spy",
+            planner_options=given,
+        )
+    finally:
+        unregister_planner("team-spy")
+    assert len(seen) == len(res.replans) == 2  # t = 2, 4: replans while t < T - 1
+    defaults = {"risk_estimator": "snapshot", "odometry_sigma": 0.1, "gain": None}
+    if risk is None:
+        recorded = given
+    else:
+        team = {"risk_estimator": "isam2", "odometry_sigma": 0.2, "controller": "tracking"}
+        recorded = {**given, **team, "gain": 0.5, "motion_noise": 0.02}
+    assert all(call == {**defaults, **recorded} for call in seen)
+    assert res.summary["settings"]["planner_options"] == recorded

@@ -2,29 +2,32 @@
 
 When a replan is due at timestep t - every ``every`` timesteps (t = every, 2 every, ...), or
 when some non-anchor's estimate is farther than ``on_deviation`` metres from its planned
-position at t - the team plans the rest of its motion again, from where it believes it is:
-the scenario with every non-anchor's start replaced by its current estimate and every anchor's
-by its known position (``dataclasses.replace``), the same goals, through
-:func:`lcgp_gtsam.planning.plan` with the same planner and options, but one: a replan
-continues a motion that has already started, so the anchors are held at its start only for
-what is left of the original plan's hold, ``anchor_release = max(0, R - t)`` with ``R`` the
-original plan's release time in timesteps (``ReplanPolicy.anchor_release``; for planners with
-that option). Holding them for the full ``R`` again, as a fresh plan does, delays every
-robot by up to ``R`` timesteps at each replan: replanning every ``K <= R`` timesteps then
-makes no progress at all until the replans stop, and the team loiters in its transitional
-configurations, where the LC is weakest, for twice as long. On success the new plan
-replaces the remaining one (its first configuration is timestep t); a failed replan (no plan,
-or a start the planner refuses) keeps the old plan. Replans are made only while t is within
-the original plan's duration (t < T - 1), so that a run ends even when every new plan is
-longer than the replanning period. Every replan is recorded with its trigger, planning time
-and outcome. Planning times are wall-clock measurements: they are the
-one output that differs between otherwise identical runs.
+position at t - the team plans the rest of its motion again, from where it believes it is: the
+scenario with every non-anchor's start replaced by its current estimate and every anchor's by
+its known position (``dataclasses.replace``), the same goals, through
+:func:`lcgp_gtsam.planning.plan` with the same planner and options, but one: a replan continues
+a motion that has already started, so the anchors are held at its start only for what is left of
+the original plan's hold, ``anchor_release = max(0, R - t)`` with ``R`` the original plan's
+release time in timesteps (``ReplanPolicy.anchor_release``; for planners with that option).
+Holding them for the full ``R`` again, as a fresh plan does, delays every robot by up to ``R``
+timesteps at each replan: replanning every ``K <= R`` timesteps then makes no progress at all
+until the replans stop, and the team loiters in its transitional configurations, where the LC is
+weakest, for twice as long. A plan made with a risk bound is replanned with the same bound and
+margin options, and with the deviation model of the team that executes it (its estimator,
+odometry, controller, gain and motion noise: ``executing_team_options``), so that each new
+plan's margins are those of the executing team. On success the new plan replaces the remaining
+one (its first configuration is timestep t); a failed replan (no plan, or a start the planner
+refuses) keeps the old plan. Replans are made only while t is within the original plan's
+duration (t < T - 1), so that a run ends even when every new plan is longer than the replanning
+period. Every replan is recorded with its trigger, planning time and outcome. Planning times are
+wall-clock measurements: they are the one output that differs between otherwise identical runs.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +37,39 @@ from lcgp_gtsam.errors import LCGPError
 from lcgp_gtsam.model.scenario import Scenario
 
 TRIGGERS: tuple[str, ...] = ("every", "deviation")
+
+#: The planner options that describe the team executing a risk-bounded plan (its deviation
+#: model) and the execution setting each one takes: a replan's margins are those of the team
+#: as it really executes, whatever the original plan assumed.
+TEAM_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("risk_estimator", "estimator"),
+    ("odometry_sigma", "odometry_sigma"),
+    ("controller", "controller"),
+    ("gain", "gain"),
+    ("motion_noise", "motion_noise"),
+)
+
+
+def executing_team_options(
+    declared: Callable[[str], bool], options: dict[str, Any], team: dict[str, Any]
+) -> dict[str, Any]:
+    """The replan options of a plan made with ``options``: unchanged unless they ask for a
+    risk bound (``risk`` not None), then with every option of :data:`TEAM_OPTIONS` that the
+    planner declares (``declared(name)`` true) set from ``team`` (the execution's estimator,
+    odometry sigma, controller, gain and motion noise; the gain only for the tracking
+    controller, ``odometry_sigma`` only for isam2)."""
+    out = dict(options)
+    if options.get("risk") is None:
+        return out
+    for option, setting in TEAM_OPTIONS:
+        if not declared(option) or setting not in team:
+            continue
+        if option == "gain" and team.get("controller") != "tracking":
+            continue
+        if option == "odometry_sigma" and team.get("estimator") != "isam2":
+            continue
+        out[option] = team[setting]
+    return out
 
 
 @dataclass(frozen=True)

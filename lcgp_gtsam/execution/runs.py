@@ -35,7 +35,7 @@ from lcgp_gtsam.execution.closed_loop import (
     run_chunk,
 )
 from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
-from lcgp_gtsam.execution.replanning import ReplanPolicy
+from lcgp_gtsam.execution.replanning import ReplanPolicy, executing_team_options
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.execution.tracking_gain import default_gain
 from lcgp_gtsam.model.motion_limits import step_limits
@@ -276,7 +276,10 @@ def execute(
     non-anchor's estimate that far from its planned position) replan the rest of the motion
     from the current estimates with ``planner`` and ``planner_options``; when neither is given,
     those a ``PlanResult`` was planned with (its risk and accuracy options too), else "lcgp"
-    with its defaults (see :mod:`lcgp_gtsam.execution.replanning`).
+    with its defaults. With a risk bound, the options describing the executing team (the
+    planner's estimator, odometry, controller, gain and motion noise, where it declares them)
+    are set to this execution's (see :mod:`lcgp_gtsam.execution.replanning`); the replans'
+    options are in ``summary["settings"]["planner_options"]``.
 
     ``plan_fingerprint``: the plan's (plan.json ``fingerprint``; computed from the arrays when
     not given); ``chunk_runs``: runs per task and chunk; ``store``: keeps finished chunks and
@@ -327,6 +330,7 @@ def execute(
         if spec.has_option("anchor_release"):
             release = _anchor_release(scenario, trajectories, resolved["anchor_release"])
         policy = ReplanPolicy(every, deviation, name, options, release)
+        declared = spec.has_option
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
@@ -339,6 +343,16 @@ def execute(
         gain = 1.0
     elif gain is None:
         gain, gain_sigma = default_gain(scenario, traj, estimator, motion_noise)
+    if policy is not None:  # a risk-bounded plan's replans get the executing team's margins
+        team = {
+            "estimator": estimator,
+            "odometry_sigma": odometry_sigma,
+            "controller": controller,
+            "gain": float(gain),
+            "motion_noise": motion_noise,
+        }
+        options = executing_team_options(declared, policy.options, team)
+        policy = dataclasses.replace(policy, options=options)
 
     began = time.perf_counter()
     batched = plain and estimator == "snapshot"
