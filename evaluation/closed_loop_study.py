@@ -2,7 +2,7 @@
 
     python evaluation/closed_loop_study.py [--runs 100] [--isam2-runs 20] [--replan-runs 10]
         [--controller tracking|waypoint] [--workers 2] [--cases 1 2 3 4 5]
-        [--out docs/closed_loop.csv]
+        [--out docs/closed_loop.csv] [--figure docs/closed_loop.png] [--figure-only]
 
 Every (case, planner configuration) is planned once with the public API (``plan``), then
 executed with ``execute`` on the same seeds for every configuration: ``--runs`` runs with the
@@ -87,6 +87,76 @@ def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -
     return row
 
 
+#: The figure's panels: (column prefix, axis label, scale of the values).
+PANELS = (
+    ("safe", "safe runs (%)", 100.0),
+    ("lc_violating_fraction", "true-LC-violating timesteps (%)", 100.0),
+    ("collisions", "collisions per run", 1.0),
+    ("intrusions", "intrusions per run", 1.0),
+)
+
+
+def figure(table: pd.DataFrame, path: Path) -> None:
+    """Bars of the figures of ``PANELS`` per case, one colour per configuration, one row of
+    panels per estimator, with 95% CI error bars; a configuration that did not plan is
+    written as "failed" at its bar."""
+    from matplotlib.patches import Patch
+
+    from lcgp_gtsam.report import style
+
+    estimators = [e for e in ("snapshot", "isam2") if e in set(table["estimator"])]
+    configs = [c for c in CONFIGS if c in set(table["config"])]
+    cases = sorted(set(table["case"]))
+    colors = dict(zip(configs, style.ROBOT_PALETTE, strict=False))
+    fig = style.new_styled_figure(16, 3.4 * len(estimators), wide=True)
+    axes = fig.subplots(len(estimators), len(PANELS), squeeze=False)
+    width = 0.8 / max(1, len(configs))
+    for i, estimator in enumerate(estimators):
+        rows = table[table["estimator"] == estimator]
+        for j, (key, label, scale) in enumerate(PANELS):
+            ax = axes[i][j]
+            for k, config in enumerate(configs):
+                for x, case in enumerate(cases):
+                    pos = x - 0.4 + (k + 0.5) * width
+                    row = rows[(rows["config"] == config) & (rows["case"] == case)]
+                    if row.empty:
+                        continue
+                    r = row.iloc[0]
+                    mean = r.get(f"{key}_mean")
+                    if not r["success"] or mean is None or pd.isna(mean):
+                        ax.text(
+                            pos,
+                            0,
+                            "failed",
+                            rotation=90,
+                            ha="center",
+                            va="bottom",
+                            fontsize="x-small",
+                            color=colors[config],
+                        )
+                        continue
+                    low, high = r[f"{key}_ci95_low"], r[f"{key}_ci95_high"]
+                    err = [[scale * (mean - low)], [scale * (high - mean)]]
+                    ax.bar(
+                        pos,
+                        scale * mean,
+                        width,
+                        color=colors[config],
+                        yerr=err,
+                        error_kw={"elinewidth": 0.8, "capsize": 1.5},
+                    )
+            ax.set_ylim(bottom=0)
+            ax.set_xticks(range(len(cases)), [f"case {c}" for c in cases])
+            ax.set_ylabel(label)
+            runs = sorted({int(n) for n in rows["runs"] if n > 0})
+            n = f"{runs[0]}-{runs[-1]}" if len(runs) > 1 else (runs[0] if runs else None)
+            ax.set_title(f"{estimator}: {style.ci_label(n)}", fontsize="small")
+    handles = [Patch(color=colors[c], label=c) for c in configs]
+    style.legend_outside(fig, handles, where="below", ncol=len(configs))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, nargs="+", default=[1, 2, 3, 4, 5])
@@ -98,7 +168,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("docs/closed_loop.csv"))
+    ap.add_argument("--figure", type=Path, default=Path("docs/closed_loop.png"))
+    ap.add_argument(
+        "--figure-only", action="store_true", help="draw the figure of an existing --out table"
+    )
     args = ap.parse_args()
+    if args.figure_only:
+        figure(pd.read_csv(args.out), args.figure)
+        print(f"wrote {args.figure}")
+        return
     rows: list[dict] = []
     for case in args.cases:
         scenario = load_scenario(f"case{case}")
@@ -137,7 +215,8 @@ def main() -> None:
                 )
                 args.out.parent.mkdir(parents=True, exist_ok=True)
                 pd.DataFrame(rows).to_csv(args.out, index=False)
-    print(f"wrote {args.out}")
+    figure(pd.DataFrame(rows), args.figure)
+    print(f"wrote {args.out} and {args.figure}")
 
 
 if __name__ == "__main__":
