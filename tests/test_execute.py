@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -447,19 +448,21 @@ def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
     register_planner(_team_spy(seen))
     given = {"risk": risk, "pair_margin": "sum", "controller": "waypoint", "motion_noise": 0.05}
     try:
-        res = execute(
-            tiny_scenario(sigma=1e-4),
-            safe_plan(),
-            runs=1,
-            motion_noise=0.02,
-            estimator="isam2",
-            odometry_sigma=0.2,
-            controller="tracking",
-            gain=0.5,
-            replan_every=2,
-            planner="team-spy",
-            planner_options=given,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = execute(
+                tiny_scenario(sigma=1e-4),
+                safe_plan(),
+                runs=1,
+                motion_noise=0.02,
+                estimator="isam2",
+                odometry_sigma=0.2,
+                controller="tracking",
+                gain=0.5,
+                replan_every=2,
+                planner="team-spy",
+                planner_options=given,
+            )
     finally:
         unregister_planner("team-spy")
     assert len(seen) == len(res.replans) == 2  # t = 2, 4: replans while t < T - 1
@@ -471,3 +474,10 @@ def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
         recorded = {**given, **team, "gain": 0.5, "motion_noise": 0.02}
     assert all(call == {**defaults, **recorded} for call in seen)
     assert res.summary["settings"]["planner_options"] == recorded
+    messages = [str(w.message) for w in caught if "risk margins" in str(w.message)]
+    if risk is None:
+        assert messages == []
+    else:  # the options the plan gave that the execution changes, named once
+        assert len(messages) == 1
+        assert "controller 'waypoint' -> 'tracking'" in messages[0]
+        assert "motion_noise 0.05 -> 0.02" in messages[0]

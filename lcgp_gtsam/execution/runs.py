@@ -19,6 +19,7 @@ import math
 import platform
 import sys
 import time
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -352,6 +353,18 @@ def execute(
             "motion_noise": motion_noise,
         }
         options = executing_team_options(declared, policy.options, team)
+        changed = [
+            f"{k} {policy.options[k]!r} -> {v!r}"
+            for k, v in options.items()
+            if k in policy.options and policy.options[k] != v
+        ]
+        if changed:
+            warnings.warn(
+                "the plan's risk margins assume another executing team than this one; "
+                f"replans plan for this one ({', '.join(changed)})",
+                UserWarning,
+                stacklevel=2,
+            )
         policy = dataclasses.replace(policy, options=options)
 
     began = time.perf_counter()
