@@ -37,6 +37,34 @@ class PlanOutcome:
     rows: dict[int, dict[str, Any]] = field(default_factory=dict)
 
 
+#: The metric columns of a row (:func:`outcome_columns`), in the order written.
+METRIC_COLUMNS = (
+    "success",
+    "planning_time_s",
+    "orderings",
+    "timesteps",
+    "ad_mean",
+    "geometry_ok",
+    "lc_violating_timesteps",
+    "min_lambda_min",
+    "reason",
+    "ale_mean",
+    "ale_ci95_low",
+    "ale_ci95_high",
+    "mle_mean",
+    "mle_ci95_low",
+    "mle_ci95_high",
+    "variant_ale_mean",
+    "variant_mle_mean",
+    "availability_mean",
+    "availability_ci95_low",
+    "availability_ci95_high",
+    "crlb_mean",
+    "unlocalizable_timesteps",
+    "trials",
+)
+
+
 def summary_stat(summary: dict[str, Any], key: str) -> dict[str, float]:
     """mean, ci95_low and ci95_high of ``summary[key]`` (NaN where missing)."""
     s = summary.get(key) or {}
@@ -104,11 +132,13 @@ def run_plan_task(task: PlanTask) -> PlanOutcome:
     """Plan, check and evaluate (serially: the parallelism is across tasks)."""
     from lcgp_gtsam.montecarlo import EvaluationSettings, evaluate
     from lcgp_gtsam.planning import get_planner
-    from lcgp_gtsam.planning.trajectory_check import check_trajectories
+    from lcgp_gtsam.planning.trajectory_check import check_trajectories, planner_step_bound
 
     cfg = task.config
     res = plan_config(cfg)
-    rep = check_trajectories(cfg.scenario, res.trajectories, get_planner(cfg.planner).motion)
+    step = planner_step_bound(cfg.scenario, cfg.planner, res.info.get("options"))
+    motion = get_planner(cfg.planner).motion
+    rep = check_trajectories(cfg.scenario, res.trajectories, motion, max_step=step)
     outcome = PlanOutcome(result=res, check_text=rep.text(limit=50))
     for seed in task.seeds:
         ev = ev_paper = None
