@@ -481,3 +481,44 @@ def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
         assert len(messages) == 1
         assert "controller 'waypoint' -> 'tracking'" in messages[0]
         assert "motion_noise 0.05 -> 0.02" in messages[0]
+
+
+def test_risk_replans_take_the_start_sigma_of_the_estimates_from_the_planning_layer(
+    monkeypatch,
+):
+    """A risk replan asks the planning layer's ``replan_options`` for its options from the
+    scenario restarted at the estimates (the start's own error, ``start_sigma``) and plans
+    with what it gives; a replan without a risk bound does not ask."""
+    from lcgp_gtsam.planning import register_planner, risk, unregister_planner
+    from lcgp_gtsam.planning.registry import OptionSpec
+
+    asked: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def replan_options(options, scenario, belief):
+        asked.append((scenario.starts.copy(), np.array(belief, dtype=float)))
+        return {**options, "start_sigma": 0.1 * len(asked)}
+
+    monkeypatch.setattr(risk, "replan_options", replan_options, raising=False)
+    seen: list[dict] = []
+    spec = _team_spy(seen)
+    spec = dataclasses.replace(spec, options=(*spec.options, OptionSpec("start_sigma", float, 0.0)))
+    register_planner(spec)
+    try:
+        runs = {}
+        for bound in (0.05, None):
+            runs[bound] = execute(
+                tiny_scenario(sigma=1e-4),
+                safe_plan(),
+                runs=1,
+                replan_every=2,
+                planner="team-spy",
+                planner_options={"risk": bound},
+            )
+    finally:
+        unregister_planner("team-spy")
+    assert [call["start_sigma"] for call in seen] == pytest.approx([0.1, 0.2, 0.0, 0.0])
+    assert len(asked) == 2  # the two replans of the risk run, none of the other
+    belief = runs[0.05].records[0].belief
+    for (starts, at), t in zip(asked, (2, 4), strict=True):
+        np.testing.assert_array_equal(starts, at)  # restarted at the estimates
+        np.testing.assert_allclose(at, belief[t])  # the team's estimates at the replan

@@ -15,12 +15,14 @@ until the replans stop, and the team loiters in its transitional configurations,
 weakest, for twice as long. A plan made with a risk bound is replanned with the same bound and
 margin options, and with the deviation model of the team that executes it (its estimator,
 odometry, controller, gain and motion noise: ``executing_team_options``), so that each new
-plan's margins are those of the executing team. On success the new plan replaces the remaining
-one (its first configuration is timestep t); a failed replan (no plan, or a start the planner
-refuses) keeps the old plan. Replans are made only while t is within the original plan's
-duration (t < T - 1), so that a run ends even when every new plan is longer than the replanning
-period. Every replan is recorded with its trigger, planning time and outcome. Planning times are
-wall-clock measurements: they are the one output that differs between otherwise identical runs.
+plan's margins are those of the executing team; where the planner takes the start's own
+estimation error (``start_sigma``), the planning layer's ``replan_options`` gives it from the
+estimates. On success the new plan replaces the remaining one (its first configuration is
+timestep t); a failed replan (no plan, or a start the planner refuses) keeps the old plan.
+Replans are made only while t is within the original plan's duration (t < T - 1), so that a run
+ends even when every new plan is longer than the replanning period. Every replan is recorded
+with its trigger, planning time and outcome. Planning times are wall-clock measurements: they
+are the one output that differs between otherwise identical runs.
 """
 
 from __future__ import annotations
@@ -84,6 +86,8 @@ class ReplanPolicy:
     #: The original plan's anchor release time in timesteps (None: the planner has no
     #: ``anchor_release`` option).
     anchor_release: int | None = None
+    #: Whether the planner takes ``start_sigma`` (the start's own estimation error).
+    start_sigma: bool = False
 
     def options_at(self, t: int) -> dict[str, Any]:
         """The planner options of a replan at timestep ``t``."""
@@ -135,7 +139,10 @@ def replan_from(
     restarted = dataclasses.replace(scenario, robots=robots)
     began = time.perf_counter()
     try:
-        result = plan(restarted, policy.planner, **policy.options_at(t))
+        options = policy.options_at(t)
+        if policy.start_sigma and options.get("risk") is not None:
+            options = _from_estimates(options, restarted, belief)
+        result = plan(restarted, policy.planner, **options)
     except LCGPError as exc:  # InputError too: e.g. an estimate inside an obstacle
         seconds = time.perf_counter() - began
         return None, Replan(t, trigger, seconds, False, str(exc).splitlines()[0])
@@ -144,3 +151,13 @@ def replan_from(
         return None, Replan(t, trigger, seconds, False, str(result.reason or "no plan"))
     new = np.ascontiguousarray(np.transpose(result.trajectories, (1, 0, 2)), dtype=float)
     return new, Replan(t, trigger, seconds, True, timesteps=int(new.shape[0]))
+
+
+def _from_estimates(options: dict[str, Any], scenario: Scenario, belief: np.ndarray) -> dict:
+    """A risk replan's options from the team's estimates: the planning layer's
+    ``replan_options`` (the start's estimation error as ``start_sigma``, from the CRLB at
+    the estimates), where the planning layer provides it; else the options unchanged."""
+    from lcgp_gtsam.planning import risk
+
+    make = getattr(risk, "replan_options", None)
+    return dict(options) if make is None else dict(make(options, scenario, belief))

@@ -330,7 +330,9 @@ def execute(
         release = None
         if spec.has_option("anchor_release"):
             release = _anchor_release(scenario, trajectories, resolved["anchor_release"])
-        policy = ReplanPolicy(every, deviation, name, options, release)
+        policy = ReplanPolicy(
+            every, deviation, name, options, release, spec.has_option("start_sigma")
+        )
         declared = spec.has_option
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
