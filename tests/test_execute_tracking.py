@@ -117,3 +117,29 @@ def test_execution_summary_gives_fractions_wilson_intervals():
     assert st["mean"] == 1.0 and st["ci95_high"] == 1.0
     assert st["ci95_low"] == pytest.approx(wilson_interval(1.0, 3)[0])
     assert st["ci95_low"] < 0.5  # three runs say little, unlike a zero-width t-interval
+
+
+def test_a_risk_plan_for_the_tracking_controller_is_executed_at_the_gain_it_assumes(tmp_path):
+    """A plan made with a risk bound for the tracking controller records the gain its margins
+    assume; execute (API and CLI) uses that gain unless one is given."""
+    import json
+
+    from lcgp_gtsam import plan as make_plan
+    from lcgp_gtsam.cli.main import main
+    from lcgp_gtsam.io.plan_dir import write_plan
+
+    sc = tiny_scenario(sigma=0.05)
+    planned = make_plan(sc, "lcgp", risk=0.01, controller="tracking")
+    assumed = planned.info["risk"]["gain"]
+    own = execute(sc, planned.trajectories, runs=1, controller="tracking")
+    assert own.summary["settings"]["gain"] != pytest.approx(assumed)  # the plan-free default
+    res = execute(sc, planned, runs=1, controller="tracking")
+    assert res.summary["settings"]["gain"] == pytest.approx(assumed)
+    given = execute(sc, planned, runs=1, controller="tracking", gain=0.4)
+    assert given.summary["settings"]["gain"] == 0.4
+    write_plan(tmp_path / "plan", planned)
+    out = tmp_path / "ex"
+    argv = ["execute", str(tmp_path / "plan"), "--runs", "1", "--controller", "tracking"]
+    assert main([*argv, "--out", str(out), "-q"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["settings"]["gain"] == pytest.approx(assumed)

@@ -73,8 +73,9 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--gain",
         metavar="G",
-        help="gain in (0, 1] of --controller tracking (default: the best gain for the plan's "
-        "median CRLB sigma with snapshot, 1 with isam2)",
+        help="gain in (0, 1] of --controller tracking (default: the gain a --risk plan's "
+        "margins assume, else the best gain for the plan's median CRLB sigma with snapshot, "
+        "1 with isam2)",
     )
     p.add_argument(
         "--isam2-window",
@@ -190,6 +191,12 @@ def cmd_execute(args: argparse.Namespace) -> int:
         raise InputError(str(plan_dir), f"holds a failed plan ({reason}); nothing to execute")
     if "replan_every" in options or "replan_on_deviation" in options:
         options["planner"], options["planner_options"] = replan_settings(meta)
+    if args.gain is None and args.controller == "tracking":
+        from lcgp_gtsam.execution.tracking_gain import planned_gain
+
+        plan_gain = planned_gain(meta.get("risk"))  # the gain a risk plan's margins assume
+        if plan_gain is not None:
+            options["gain"] = plan_gain
     out = Path(args.out)
     try:
         result = execute_into(

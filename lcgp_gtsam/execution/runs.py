@@ -38,7 +38,7 @@ from lcgp_gtsam.execution.closed_loop import (
 from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
 from lcgp_gtsam.execution.replanning import ReplanPolicy, executing_team_options
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
-from lcgp_gtsam.execution.tracking_gain import default_gain
+from lcgp_gtsam.execution.tracking_gain import default_gain, planned_gain
 from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
@@ -345,7 +345,10 @@ def execute(
     if controller == "waypoint":
         gain = 1.0
     elif gain is None:
-        gain, gain_sigma = default_gain(scenario, traj, estimator, motion_noise)
+        info = getattr(trajectories, "info", None)
+        gain = planned_gain(info.get("risk") if isinstance(info, dict) else None)
+        if gain is None:
+            gain, gain_sigma = default_gain(scenario, traj, estimator, motion_noise)
     if policy is not None:  # a risk-bounded plan's replans get the executing team's margins
         team = {
             "estimator": estimator,

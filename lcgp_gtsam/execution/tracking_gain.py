@@ -12,9 +12,15 @@ that are independent from one timestep to the next, which a filter fusing odomet
 have: its errors are correlated in time, so a gain below 1 averages them down less than the
 model says. With gain 1 the deviation is ``-e_t + n_t`` whatever the correlation, and the
 filter itself already averages the ranges of past timesteps.
+
+A plan made with a risk bound for the tracking controller records the gain its margins assume
+(:func:`planned_gain`); executing it with the tracking controller uses that gain unless one
+is given, so that the team moves as the margins were computed for.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -56,3 +62,14 @@ def default_gain(
     if not np.isfinite(sigma) or motion_noise <= 0.0:
         return 1.0, sigma if np.isfinite(sigma) else None
     return best_tracking_gain(sigma, motion_noise), sigma
+
+
+def planned_gain(risk: Any) -> float | None:
+    """The tracking gain a risk plan's margins assume (a plan's ``info["risk"]``, plan.json's
+    ``risk``: its ``controller`` "tracking" and its ``gain`` in (0, 1]), else None."""
+    if not isinstance(risk, dict) or risk.get("controller") != "tracking":
+        return None
+    gain = risk.get("gain")
+    if isinstance(gain, bool) or not isinstance(gain, int | float):
+        return None
+    return float(gain) if 0.0 < gain <= 1.0 else None
