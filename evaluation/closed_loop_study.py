@@ -46,6 +46,9 @@ CONFIGS: dict[str, tuple[str, dict[str, Any], int | None]] = {
     "astar": ("astar", {}, None),
     "rrt": ("rrt", {}, None),
 }
+#: The executing team's odometry (iSAM2) and motion noise, per axis per step (m).
+ODOMETRY_SIGMA = 0.1
+MOTION_NOISE = 0.05
 METRICS = (
     "safe",
     "collisions",
@@ -56,6 +59,17 @@ METRICS = (
     "availability",
     "path_length",
 )
+
+
+def team(controller: str, estimator: str) -> dict[str, Any]:
+    """The risk options describing the team that executes the plan (docs/risk.md): its
+    controller (at the gain the planner chooses), estimator, odometry and motion noise."""
+    return {
+        "controller": controller,
+        "risk_estimator": estimator,
+        "odometry_sigma": ODOMETRY_SIGMA,
+        "motion_noise": MOTION_NOISE,
+    }
 
 
 def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -> dict:
@@ -180,10 +194,17 @@ def main() -> None:
     rows: list[dict] = []
     for case in args.cases:
         scenario = load_scenario(f"case{case}")
+        plans: dict[tuple, Any] = {}
         for config in args.configs:
             planner, options, replan_every = CONFIGS[config]
-            res = plan(scenario, planner, **options)
             for estimator, runs in (("snapshot", args.runs), ("isam2", args.isam2_runs)):
+                asked = dict(options)
+                if "risk" in asked:  # margins for the team that executes the plan
+                    asked.update(team(args.controller, estimator))
+                key = (planner, tuple(sorted(asked.items())))
+                if key not in plans:
+                    plans[key] = plan(scenario, planner, **asked)
+                res = plans[key]
                 if replan_every is not None:
                     runs = min(runs, args.replan_runs)
                 ex = None
@@ -195,7 +216,8 @@ def main() -> None:
                         runs=runs,
                         seed=args.seed,
                         estimator=estimator,
-                        odometry_sigma=0.1,
+                        odometry_sigma=ODOMETRY_SIGMA,
+                        motion_noise=MOTION_NOISE,
                         controller=args.controller,
                         workers=args.workers,
                         replan_every=replan_every,  # replans use the plan's planner and options
