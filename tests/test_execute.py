@@ -446,7 +446,13 @@ def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
 
     seen: list[dict] = []
     register_planner(_team_spy(seen))
-    given = {"risk": risk, "pair_margin": "sum", "controller": "waypoint", "motion_noise": 0.05}
+    given = {
+        "risk": risk,
+        "pair_margin": "sum",
+        "controller": "waypoint",
+        "gain": None,
+        "motion_noise": 0.05,
+    }
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -481,6 +487,7 @@ def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
         assert len(messages) == 1
         assert "controller 'waypoint' -> 'tracking'" in messages[0]
         assert "motion_noise 0.05 -> 0.02" in messages[0]
+        assert "gain" not in messages[0]  # left to the planner (None): nothing assumed
 
 
 def test_risk_replans_take_the_start_sigma_of_the_estimates_from_the_planning_layer(

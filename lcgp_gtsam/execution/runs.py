@@ -361,7 +361,8 @@ def execute(
         changed = [
             f"{k} {policy.options[k]!r} -> {v!r}"
             for k, v in options.items()
-            if k in policy.options and policy.options[k] != v
+            # an option left to the planner (None, e.g. its gain) assumed nothing
+            if policy.options.get(k) is not None and policy.options[k] != v
         ]
         if changed:
             warnings.warn(
