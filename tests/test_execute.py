@@ -295,7 +295,8 @@ def test_cli_folders_of_other_kinds(tmp_path, capsys):
     assert "no such folder" in capsys.readouterr().err
     # a plan folder as the output would be overwritten: refused
     assert main(["execute", str(plan), "--out", str(plan)]) == 2
-    assert "is a plan folder, not lcgp execute's" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds 'trajectories.csv', which lcgp execute did not write" in err[0]
     out = tmp_path / "ex"
     assert main(["execute", str(plan), "--runs", "2", "--out", str(out), "-q"]) == 0
     capsys.readouterr()
