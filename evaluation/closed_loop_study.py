@@ -22,8 +22,8 @@ measured at the true positions of the executed runs (mean over runs with its 95%
 ``*_ci95_low`` / ``*_ci95_high`` columns): safe runs (no collision, no intrusion, no bounds exit),
 collisions and intrusions per run, the fraction of timesteps whose true network violates the
 LC, the goal error, MLE and availability of the estimates, the path length; and the
-controller's gain, the mean run length in timesteps, replans per run and their mean planning
-time.
+controller's gain, the mean run length in timesteps, replans per run, failed replans and their
+mean planning time.
 """
 
 from __future__ import annotations
@@ -96,6 +96,7 @@ def _row(case: int, config: str, estimator: str, runs: int, res: Any, ex: Any) -
     row["timesteps_mean"] = float(np.mean([rec.timesteps for rec in ex.records]))
     row["replans"] = int(ex.runs["replans"].sum()) if "replans" in ex.runs else 0
     row["replans_per_run"] = float(ex.runs["replans"].mean())
+    row["replans_failed"] = int(ex.runs["replans_failed"].sum())
     times = ex.replans["planning_time_s"]
     row["replan_time_s"] = round(float(times.mean()), 3) if len(times) else None
     return row
