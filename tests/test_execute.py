@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -294,7 +295,8 @@ def test_cli_folders_of_other_kinds(tmp_path, capsys):
     assert "no such folder" in capsys.readouterr().err
     # a plan folder as the output would be overwritten: refused
     assert main(["execute", str(plan), "--out", str(plan)]) == 2
-    assert "is a plan folder, not lcgp execute's" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "holds 'trajectories.csv', which lcgp execute did not write" in err[0]
     out = tmp_path / "ex"
     assert main(["execute", str(plan), "--runs", "2", "--out", str(out), "-q"]) == 0
     capsys.readouterr()
@@ -411,3 +413,120 @@ def test_replans_hold_the_anchors_only_for_what_is_left_of_the_plans_hold():
     assert cfg["planner"] == "lcgp" and cfg["planner_options"] == planned.info["options"]
     assert cfg["planner_options"]["anchor_release"] == 4 and cfg["anchor_release"] == 4
     pd.testing.assert_frame_equal(own.runs, res.runs)
+
+
+def _team_spy(seen: list[dict]):
+    """A planner declaring the risk options that describe the executing team; it records
+    what each call asked for and plans with LCGP's defaults."""
+    from lcgp_gtsam.planning import PlannerSpec
+    from lcgp_gtsam.planning.registry import OptionSpec
+
+    def spy(scenario, **options):
+        seen.append(options)
+        return plan(scenario, "lcgp")
+
+    options = (
+        OptionSpec("risk", float, None, nullable=True),
+        OptionSpec("pair_margin", str, "rss", ("rss", "sum")),
+        OptionSpec("risk_estimator", str, "snapshot", ("snapshot", "isam2")),
+        OptionSpec("odometry_sigma", float, 0.1),
+        OptionSpec("controller", str, "waypoint", ("waypoint", "tracking")),
+        OptionSpec("gain", float, None, nullable=True),
+        OptionSpec("motion_noise", float, 0.05),
+    )
+    return PlannerSpec("team-spy", spy, "roadmap", prioritized=False, options=options)
+
+
+@pytest.mark.parametrize("risk", [0.05, None])
+def test_replans_of_a_risk_plan_describe_the_team_that_executes_it(risk):
+    """A plan made with a risk bound for a waypoint team on snapshot estimates, executed by a
+    tracking team on iSAM2 (0.2 m odometry, gain 0.5, motion noise 0.02 m): every replan keeps
+    the bound and the margin option and plans for the executing team; without a risk bound
+    the options stay as they were given."""
+    from lcgp_gtsam.planning import register_planner, unregister_planner
+
+    seen: list[dict] = []
+    register_planner(_team_spy(seen))
+    given = {
+        "risk": risk,
+        "pair_margin": "sum",
+        "controller": "waypoint",
+        "gain": None,
+        "motion_noise": 0.05,
+    }
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = execute(
+                tiny_scenario(sigma=1e-4),
+                safe_plan(),
+                runs=1,
+                motion_noise=0.02,
+                estimator="isam2",
+                odometry_sigma=0.2,
+                controller="tracking",
+                gain=0.5,
+                replan_every=2,
+                planner="team-spy",
+                planner_options=given,
+            )
+    finally:
+        unregister_planner("team-spy")
+    assert len(seen) == len(res.replans) == 2  # t = 2, 4: replans while t < T - 1
+    defaults = {"risk_estimator": "snapshot", "odometry_sigma": 0.1, "gain": None}
+    if risk is None:
+        recorded = given
+    else:
+        team = {"risk_estimator": "isam2", "odometry_sigma": 0.2, "controller": "tracking"}
+        recorded = {**given, **team, "gain": 0.5, "motion_noise": 0.02}
+    assert all(call == {**defaults, **recorded} for call in seen)
+    assert res.summary["settings"]["planner_options"] == recorded
+    messages = [str(w.message) for w in caught if "risk margins" in str(w.message)]
+    if risk is None:
+        assert messages == []
+    else:  # the options the plan gave that the execution changes, named once
+        assert len(messages) == 1
+        assert "controller 'waypoint' -> 'tracking'" in messages[0]
+        assert "motion_noise 0.05 -> 0.02" in messages[0]
+        assert "gain" not in messages[0]  # left to the planner (None): nothing assumed
+
+
+def test_risk_replans_take_the_start_sigma_of_the_estimates_from_the_planning_layer(
+    monkeypatch,
+):
+    """A risk replan asks the planning layer's ``replan_options`` for its options from the
+    scenario restarted at the estimates (the start's own error, ``start_sigma``) and plans
+    with what it gives; a replan without a risk bound does not ask."""
+    from lcgp_gtsam.planning import register_planner, risk, unregister_planner
+    from lcgp_gtsam.planning.registry import OptionSpec
+
+    asked: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def replan_options(options, scenario, belief):
+        asked.append((scenario.starts.copy(), np.array(belief, dtype=float)))
+        return {**options, "start_sigma": 0.1 * len(asked)}
+
+    monkeypatch.setattr(risk, "replan_options", replan_options, raising=False)
+    seen: list[dict] = []
+    spec = _team_spy(seen)
+    spec = dataclasses.replace(spec, options=(*spec.options, OptionSpec("start_sigma", float, 0.0)))
+    register_planner(spec)
+    try:
+        runs = {}
+        for bound in (0.05, None):
+            runs[bound] = execute(
+                tiny_scenario(sigma=1e-4),
+                safe_plan(),
+                runs=1,
+                replan_every=2,
+                planner="team-spy",
+                planner_options={"risk": bound},
+            )
+    finally:
+        unregister_planner("team-spy")
+    assert [call["start_sigma"] for call in seen] == pytest.approx([0.1, 0.2, 0.0, 0.0])
+    assert len(asked) == 2  # the two replans of the risk run, none of the other
+    belief = runs[0.05].records[0].belief
+    for (starts, at), t in zip(asked, (2, 4), strict=True):
+        np.testing.assert_array_equal(starts, at)  # restarted at the estimates
+        np.testing.assert_allclose(at, belief[t])  # the team's estimates at the replan
