@@ -38,9 +38,9 @@ import numpy as np
 import pandas as pd
 import shapely
 
-from lcgp_gtsam.execution.clearance_kernel import circle_clearance
 from lcgp_gtsam.execution.closed_loop import RunRecord
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.segment_clearance import circle_clearance
 from lcgp_gtsam.montecarlo import metrics
 from lcgp_gtsam.planning.trajectory_check import check_trajectories
 
