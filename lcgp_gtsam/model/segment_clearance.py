@@ -1,11 +1,11 @@
 """Distance of straight segments to disc obstacles, compiled.
 
-A closed-loop run has a few thousand robot steps and a scenario up to a few hundred discs;
-the (segment, disc) distance matrix in numpy is mostly temporary arrays. The loop here keeps
-one running minimum per segment, with the arithmetic of
-:func:`~lcgp_gtsam.execution.run_measures.obstacle_clearance`'s definition: the distance from the
-disc's centre to the segment's closest point (the projection parameter clipped to [0, 1]; a
-segment of zero length is its start point), minus the radius.
+For each segment p0 -> p1 and disc (centre c, radius r): with v = p1 - p0 and w = c - p0, the
+closest point of the segment to c is p0 + s v, s = clip((w . v) / (v . v), 0, 1) (s = 0 for a
+segment of zero length), and the gap is |w - s v| - r: negative inside the disc, by how deep.
+A segment's clearance is its least gap over the discs. The loop keeps one running minimum per
+segment instead of the (segment, disc) matrix of temporaries a numpy formula needs. Used by
+the risk planner's roadmap clearances and by the clearance of executed steps.
 """
 
 from __future__ import annotations

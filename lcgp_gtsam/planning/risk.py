@@ -45,8 +45,8 @@ from lcgp_gtsam.estimation.predicted_covariance import (
     crlb_blocks,
 )
 from lcgp_gtsam.model.scenario import Scenario
+from lcgp_gtsam.model.segment_clearance import circle_clearance
 from lcgp_gtsam.model.world import World
-from lcgp_gtsam.planning.clearance_kernel import disc_segment_distance
 from lcgp_gtsam.planning.motion import closest_approach
 from lcgp_gtsam.planning.registry import OptionSpec
 from lcgp_gtsam.planning.risk_deviation import DeviationModel, resolve_gain
@@ -348,17 +348,17 @@ def _polygon_distance(world: World, geoms: np.ndarray) -> np.ndarray:
 
 def _disc_distance(world: World, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of each segment a[k] -> b[k] ((x, y) only) to the nearest disc obstacle, in
-    closed form (``clearance_kernel``): the centre's distance to the segment minus the radius
-    (0 inside)."""
+    closed form (:func:`~lcgp_gtsam.model.segment_clearance.circle_clearance`): the centre's
+    distance to the segment minus the radius (0 inside)."""
     discs = world.circles
     if not len(discs) or not len(a):
         return np.full(len(a), np.inf)
-    return disc_segment_distance(
+    gap = circle_clearance(
         np.ascontiguousarray(a[:, :2], dtype=float),
         np.ascontiguousarray(b[:, :2], dtype=float),
-        np.ascontiguousarray(discs[:, :2], dtype=float),
-        np.ascontiguousarray(discs[:, 2], dtype=float),
+        np.ascontiguousarray(discs[:, :3], dtype=float),
     )
+    return np.maximum(gap, 0.0)
 
 
 def point_clearance(world: World, points: np.ndarray) -> np.ndarray:
