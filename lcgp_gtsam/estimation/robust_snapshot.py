@@ -10,7 +10,10 @@ pull it there; so the estimate is solved from several hypotheses:
   once; with ``method="gnc"`` and few ranges also each two), so that a start exists that no
   single (or pair of) outlier(s) has touched;
 - the mirror image of every robot whose inlier neighbours are exactly d or nearly collinear
-  (coplanar in 3-D), reflected in their line (plane), from the best estimate of the above.
+  (coplanar in 3-D), reflected in their line (plane), from the best estimate of the above;
+- multi-robot flips (2-D): every non-anchor on one side of the line through two robots
+  reflected in it (or each connected group of them), and each two mirror images together:
+  the few that fit the ranges best a few Gauss-Newton steps from the reflected start.
 
 Each hypothesis is solved by ``method``:
 
@@ -43,7 +46,10 @@ Each non-anchor gets a status:
 Covariances are the marginals (``gtsam.Marginals``) of the inlier graph at the estimate, so a
 range the robust estimator rejected no longer shrinks them; with a kernel that down-weights
 ranges (Huber, ...) the weighted information is the one inverted. Where some robot is
-undetermined, the others' covariances invert the information restricted to them.
+undetermined, the others' covariances invert the information restricted to them. Each
+robot's covariance is then widened to the spread of its profile posterior (the robot held at
+points around its estimate, the others re-solved) where that is much wider: a range-only cost
+whose valley bends is far wider than its linearization at the estimate.
 """
 
 from __future__ import annotations
@@ -99,16 +105,22 @@ COLLINEAR_RATIO = 0.15
 #: Random restarts around the first round's best estimate, and their spread (a fraction of
 #: the median measured range).
 RESTARTS = 4
+#: Multi-robot flips (the robots on one side of a line through two robots, reflected in it)
+#: solved per timestep: those of least robust cost a few Gauss-Newton steps from the flip.
+FLIP_STARTS = 6
+#: Gauss-Newton steps from each flip before the flips are ranked.
+FLIP_STEPS = 3
 #: Starts along each robot's weakest axis, this many of its marginal sigmas out.
 WEAK_AXIS_SIGMAS = (4.0, 8.0)
 RESTART_SPREAD = 0.25
-#: Covariances are checked along their axes this many sigmas out.
-CURVATURE_SIGMAS = 3.0
-#: An axis is inflated only where the cost rises by less than this fraction of the quadratic
-#: model's rise (a well-modelled covariance stays the exact marginal).
-FLAT_FRACTION = 0.5
-#: Largest factor a covariance axis is inflated by where the cost rises slower than quadratic.
-MAX_INFLATION = 100.0
+#: Gauss-Newton steps of the other robots when one is held off its estimate.
+PROFILE_STEPS = 4
+#: Radii (sigmas of the robot's covariance) at which its profile posterior is probed.
+PROFILE_RADII = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0)
+#: A direction is probed no further than a profile rise of this.
+PROFILE_CUTOFF = 12.0
+#: A covariance is widened where the profile's second moment exceeds it by this factor.
+PROFILE_EXCESS = 1.5
 #: GNC timesteps with at most this many ranges also start from the ranges less each two.
 MAX_LEAVE_TWO_OUT = 16
 #: GNC runs per round of starts at most (from the first start and the consensus estimates of
@@ -352,9 +364,21 @@ def _mirror_starts(prob: _Problem, hyp: _Hypothesis) -> list[np.ndarray]:
     """The estimate with one robot reflected in the line (plane) of its inlier neighbours, for
     each robot whose neighbours are exactly d or nearly collinear (coplanar)."""
     est = hyp.result.estimates
+    out = []
+    for i, moved in _mirror_moves(prob, hyp).items():
+        start = est.copy()
+        start[i] = moved
+        out.append(start)
+    return out
+
+
+def _mirror_moves(prob: _Problem, hyp: _Hypothesis) -> dict[int, np.ndarray]:
+    """Robot -> its estimate reflected in the line (plane) of its inlier neighbours, for each
+    robot whose neighbours are exactly d or nearly collinear (coplanar)."""
+    est = hyp.result.estimates
     d = est.shape[1]
     pairs = prob.pairs[hyp.inliers]
-    out = []
+    out: dict[int, np.ndarray] = {}
     for i in np.flatnonzero(~prob.anchors).tolist():
         nb = np.unique(np.concatenate([pairs[pairs[:, 0] == i, 1], pairs[pairs[:, 1] == i, 0]]))
         if nb.size < d or nb.size == 0:
@@ -370,10 +394,81 @@ def _mirror_starts(prob: _Problem, hyp: _Hypothesis) -> list[np.ndarray]:
         offset = float(np.dot(est[i] - centre, normal))
         if abs(offset) < 1e-9:
             continue
-        start = est.copy()
-        start[i] = est[i] - 2.0 * offset * normal
-        out.append(start)
+        out[i] = est[i] - 2.0 * offset * normal
     return out
+
+
+def _flip_starts(prob: _Problem, hyp: _Hypothesis) -> list[np.ndarray]:
+    """Multi-robot flips (2-D): for the line through each two robots' estimates, the estimate
+    with every non-anchor on one side of it reflected in the line (and, where they fall
+    apart, each connected component of them in the range graph); the :data:`FLIP_STARTS`
+    of least robust cost :data:`FLIP_STEPS` Gauss-Newton steps from the reflected start. A
+    group of robots held to the rest by ranges to nearly collinear robots fits its ranges as
+    well mirrored, which no single robot's mirror image reaches. Ranked with them: each two
+    robots of :func:`_mirror_moves` reflected together."""
+    est = hyp.result.estimates
+    n, d = est.shape
+    if d != 2 or prob.k == 0 or FLIP_STARTS <= 0:
+        return []
+    free = np.flatnonzero(~prob.anchors)
+    p, q = prob.pairs[:, 0], prob.pairs[:, 1]
+    target = prob.z - float(prob.model.bias)
+    scale = float(np.median(prob.z)) if prob.z.size else 1.0
+    found: list[tuple[float, np.ndarray]] = []
+    movable = ~prob.anchors
+    inlier_pairs = prob.pairs[hyp.inliers]
+
+    def rank(x: np.ndarray) -> float:
+        # the robust cost a few Gauss-Newton steps from the flip: flips that are one basin
+        # are told apart from those that break ranges
+        _, y = _gauss_newton(x, movable, prob.pairs, target, prob.sigmas, FLIP_STEPS)
+        r = (np.linalg.norm(y[p] - y[q], axis=1) - target) / prob.sigmas
+        return float(np.minimum(0.5 * r * r, prob.threshold).sum())
+
+    for u, v in itertools.combinations(range(n), 2):
+        along = est[v] - est[u]
+        length = float(np.linalg.norm(along))
+        if not np.isfinite(length) or length < 1e-6 * max(scale, 1e-12):
+            continue
+        normal = np.array([-along[1], along[0]]) / length
+        offset = (est[free] - est[u]) @ normal
+        for side in (1.0, -1.0):
+            on_side = side * offset > 1e-9 * max(scale, 1e-12)
+            group = free[on_side]
+            if group.size == 0:
+                continue
+            parts = _components(group, inlier_pairs)
+            for part in [group, *parts] if len(parts) > 1 else [group]:
+                x = est.copy()
+                x[part] -= 2.0 * ((est[part] - est[u]) @ normal)[:, None] * normal
+                found.append((rank(x), x))
+    # two robots flipped together, each in the line of its own neighbours
+    mirrored = _mirror_moves(prob, hyp)
+    for (i, a), (j, b) in itertools.combinations(mirrored.items(), 2):
+        x = est.copy()
+        x[i], x[j] = a, b
+        found.append((rank(x), x))
+    found.sort(key=lambda c: c[0])
+    return [x for _, x in found[:FLIP_STARTS]]
+
+
+def _components(group: np.ndarray, pairs: np.ndarray) -> list[np.ndarray]:
+    """The connected components of the robots ``group`` in the graph of ``pairs``."""
+    label = {int(i): int(i) for i in group}
+
+    def root(i: int) -> int:
+        while label[i] != i:
+            label[i] = label[label[i]]
+            i = label[i]
+        return i
+
+    for a, b in pairs.tolist():
+        if a in label and b in label:
+            label[root(a)] = root(b)
+    parts: dict[int, list[int]] = {}
+    for i in label:
+        parts.setdefault(root(i), []).append(i)
+    return [np.array(sorted(v), dtype=np.int64) for v in parts.values()]
 
 
 def _subset_starts(prob: _Problem, prediction: np.ndarray, z: np.ndarray) -> list[np.ndarray]:
@@ -492,6 +587,7 @@ def solve_snapshot(
         first = _select(hyps, pred)
         mirrors = [
             *_mirror_starts(prob, first),
+            *_flip_starts(prob, first),
             *_weak_axis_starts(prob, first),
             *_restart_starts(prob, first, restarts, seed),
         ]
@@ -581,7 +677,8 @@ def _assess(
         if not np.all(np.isfinite(cov[na])):
             cov[na] = restricted_covariance(info, ~lost, d)
 
-    _inflate_flat_axes(prob, best, est, cov, info, lost)
+    linear = cov.copy()  # the marginals before the profile widens them
+    _inflate_to_profile(prob, best, est, cov, info, lost)
     base = best.result.status
     status = np.full(n, base, dtype=object)
     status[anc] = LocalizationStatus.CONVERGED
@@ -589,7 +686,7 @@ def _assess(
     if not best.passes:
         status[na] = LocalizationStatus.INCONSISTENT
     else:
-        _flag_alternatives(prob, best, hyps, est, cov, status, alternatives)
+        _flag_alternatives(prob, best, hyps, est, cov, linear, status, alternatives)
         if prob.robust:
             _flag_critical(prob, best, est, lost, status)
         _flag_dependents(prob, best, est, lost, status)
@@ -612,7 +709,18 @@ def _assess(
     )
 
 
-def _inflate_flat_axes(
+def _directions(d: int) -> np.ndarray:
+    """Unit directions the profile is probed along: 12 angles in 2-D, the 26 neighbours of a
+    cube's centre in 3-D."""
+    if d == 2:
+        a = np.arange(12) * (2.0 * math.pi / 12)
+        return np.stack([np.cos(a), np.sin(a)], axis=1)
+    grid = np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=d)))
+    grid = grid[np.any(grid != 0.0, axis=1)]
+    return grid / np.linalg.norm(grid, axis=1, keepdims=True)
+
+
+def _inflate_to_profile(
     prob: _Problem,
     best: _Hypothesis,
     est: np.ndarray,
@@ -620,13 +728,18 @@ def _inflate_flat_axes(
     info: np.ndarray,
     lost: np.ndarray,
 ) -> None:
-    """Inflate each robot's covariance along an axis where the inlier cost rises slower than
-    the quadratic model: moving the robot ``CURVATURE_SIGMAS`` sigmas out along the axis (the
-    others following as the joint Gaussian says) should raise the cost by
-    ``CURVATURE_SIGMAS^2 / 2``; if it rises by less than half of that, the variance of that
-    axis is scaled by the ratio (at most :data:`MAX_INFLATION`). Range-only costs are flatter
-    than quadratic along the weak direction of nearly collinear neighbours, where the
-    linearization is overconfident."""
+    """Inflate each robot's covariance to the spread of its profile posterior where that is
+    much wider than the covariance says.
+
+    The robot is held at points around its estimate - along :func:`_directions` of the frame
+    whitened by its covariance, at :data:`PROFILE_RADII` sigmas - with the other robots
+    re-solved (:func:`_profile_cost`); ``exp(-rise)`` of the profile cost, times the polar
+    volume element, weights each point. Where the second moment of these points about the
+    estimate exceeds the covariance by more than :data:`PROFILE_EXCESS` along an axis (in the
+    whitened frame), the covariance is widened to it along that axis. A range-only cost whose
+    valley bends (a robot free to swing on an arc about a neighbour) is far wider than its
+    linearization at the estimate: without this its far-off estimates look certain. Along a
+    direction, points beyond a rise of :data:`PROFILE_CUTOFF` are not probed."""
     anc = prob.anchors
     na = np.flatnonzero(~anc)
     d = est.shape[1]
@@ -641,38 +754,123 @@ def _inflate_flat_axes(
         return
     pairs, sig = prob.pairs[best.inliers], prob.sigmas[best.inliers]
     target = prob.z[best.inliers] - float(prob.model.bias)
-    p, q = pairs[:, 0], pairs[:, 1]
-
-    def cost(x: np.ndarray) -> float:
-        r = (np.linalg.norm(x[p] - x[q], axis=1) - target) / sig
-        return 0.5 * float(r @ r)
-
-    base = cost(est)
-    quadratic = 0.5 * CURVATURE_SIGMAS**2
     rows = na[idx]
+    base = _profile_cost(est, np.zeros(est.shape[0], dtype=bool), pairs, target, sig, 0)
+    dirs = _directions(d)
+    radii = np.asarray(PROFILE_RADII, dtype=float)
+    edges = np.concatenate([[0.0], 0.5 * (radii[1:] + radii[:-1]), [radii[-1]]])
+    # the estimate itself stands for the ball of half the first radius, each radius for its
+    # shell (volumes per unit solid angle)
+    edges[0] = 0.5 * radii[0]
+    centre = edges[0] ** d / d
+    shell = (edges[1:] ** d - edges[:-1] ** d) / d
     for a, i in enumerate(rows.tolist()):
-        block = joint[a * d : (a + 1) * d, a * d : (a + 1) * d]
         c = cov[i]
         if not np.all(np.isfinite(c)):
             continue
         lam, vec = np.linalg.eigh(c)
+        if np.any(lam <= 0):
+            continue
+        root = vec * np.sqrt(lam)  # c = root @ root.T
+        block = joint[a * d : (a + 1) * d, a * d : (a + 1) * d]
         gain = joint[:, a * d : (a + 1) * d] @ np.linalg.inv(block)
-        changed = False
-        for j in range(d):
-            if lam[j] <= 0:
-                continue
-            delta = CURVATURE_SIGMAS * math.sqrt(lam[j]) * vec[:, j]
-            shift = (gain @ delta).reshape(-1, d)
-            rise = math.inf
-            for sign in (1.0, -1.0):
+        free = np.zeros(est.shape[0], dtype=bool)
+        free[rows] = True
+        free[i] = False
+        total = centre * len(dirs)
+        moment = np.zeros((d, d))
+        for u in dirs:
+            for r, w in zip(radii.tolist(), shell.tolist(), strict=True):
+                white = r * u
+                delta = root @ white
                 x = est.copy()
-                x[rows] += sign * shift
-                rise = min(rise, cost(x) - base)
-            if rise < FLAT_FRACTION * quadratic:
-                lam[j] *= min(quadratic / max(rise, quadratic / MAX_INFLATION), MAX_INFLATION)
-                changed = True
-        if changed:
-            cov[i] = (vec * lam) @ vec.T
+                x[rows] += (gain @ delta).reshape(-1, d)
+                x[i] = est[i] + delta
+                rise = max(_profile_cost(x, free, pairs, target, sig) - base, 0.0)
+                weight = w * math.exp(-rise)
+                total += weight
+                moment += weight * np.outer(white, white)
+                if rise > PROFILE_CUTOFF:
+                    break
+        spread = moment / total
+        mu, axes = np.linalg.eigh(spread)
+        if mu[-1] <= PROFILE_EXCESS:
+            continue
+        widened = (axes * np.maximum(mu, 1.0)) @ axes.T
+        cov[i] = root @ widened @ root.T
+
+
+def _profile_cost(
+    x: np.ndarray,
+    free: np.ndarray,
+    pairs: np.ndarray,
+    target: np.ndarray,
+    sig: np.ndarray,
+    steps: int = PROFILE_STEPS,
+) -> float:
+    """The least-squares range cost ``sum r^2 / 2`` at ``x`` after at most ``steps`` damped
+    Gauss-Newton steps over the robots ``free`` (the others held), each step taken only when
+    it lowers the cost."""
+    return _gauss_newton(x, free, pairs, target, sig, steps)[0]
+
+
+def _gauss_newton(
+    x: np.ndarray,
+    free: np.ndarray,
+    pairs: np.ndarray,
+    target: np.ndarray,
+    sig: np.ndarray,
+    steps: int,
+) -> tuple[float, np.ndarray]:
+    """:func:`_profile_cost` and where it ends."""
+    p, q = pairs[:, 0], pairs[:, 1]
+    n, d = x.shape
+    x = x.copy()
+
+    def residuals(y: np.ndarray) -> np.ndarray:
+        return np.asarray((np.linalg.norm(y[p] - y[q], axis=1) - target) / sig)
+
+    r = residuals(x)
+    cost = 0.5 * float(r @ r)
+    cols = (np.flatnonzero(free)[:, None] * d + np.arange(d)[None, :]).reshape(-1)
+    if cols.size == 0:
+        return cost, x
+    damping = 1e-6
+    for _ in range(steps):
+        diff = x[p] - x[q]
+        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-12)
+        u = diff / (dist * sig)[:, None]
+        jac = np.zeros((p.size, n * d))
+        rows = np.arange(p.size)
+        for c in range(d):
+            jac[rows, p * d + c] += u[:, c]
+            jac[rows, q * d + c] -= u[:, c]
+        jf = jac[:, cols]
+        hess = jf.T @ jf
+        grad = jf.T @ r
+        moved = False
+        for _attempt in range(4):
+            try:
+                dx = np.linalg.solve(
+                    hess
+                    + damping * np.eye(cols.size) * max(1.0, float(np.trace(hess)) / cols.size),
+                    -grad,
+                )
+            except np.linalg.LinAlgError:
+                damping *= 10.0
+                continue
+            y = x.copy()
+            y.reshape(-1)[cols] += dx
+            ry = residuals(y)
+            cy = 0.5 * float(ry @ ry)
+            if cy < cost:
+                x, r, cost, moved = y, ry, cy, True
+                damping = max(damping / 10.0, 1e-9)
+                break
+            damping *= 10.0
+        if not moved:
+            break
+    return cost, x
 
 
 def _flag_alternatives(
@@ -681,10 +879,14 @@ def _flag_alternatives(
     hyps: list[_Hypothesis],
     est: np.ndarray,
     cov: np.ndarray,
+    near: np.ndarray,
     status: np.ndarray,
     alternatives: np.ndarray,
 ) -> None:
-    """Robots that a passing hypothesis within the gap puts elsewhere: ambiguous."""
+    """Robots that a passing hypothesis within the gap puts elsewhere: ambiguous. Elsewhere is
+    judged with ``near``, the marginals at the estimate before the profile widened them (a
+    rival in a bent valley is a distinct position although the widened covariance reaches
+    it); ``cov`` grows by the rivals' spread."""
     d = est.shape[1]
     gap = 0.5 * float(chi2.ppf(AMBIGUITY_LEVEL, d))
     distinct = float(chi2.ppf(DISTINCT_LEVEL, d))
@@ -692,7 +894,7 @@ def _flag_alternatives(
     na = np.flatnonzero(~prob.anchors)
     # a covariance no smaller than the median range variance: alternatives closer than the
     # noise are the same estimate
-    shape = np.where(np.isfinite(cov[na]).all(axis=(1, 2))[:, None, None], cov[na], 0.0)
+    shape = np.where(np.isfinite(near[na]).all(axis=(1, 2))[:, None, None], near[na], 0.0)
     shape = shape + floor * np.eye(d)[None]
     rivals = sorted(
         (h for h in hyps if h is not best and h.passes and h.cost - best.cost <= gap),
