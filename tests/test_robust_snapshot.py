@@ -40,6 +40,29 @@ def test_collinear_neighbours_flip_is_ambiguous_with_the_mirror_image():
         assert out.covariances[3, 1, 1] > 4.0**2 / 2
 
 
+def test_two_robot_flip_is_never_converged_at_the_mirror_image():
+    # r3 and r4 range to the anchors a0, a1 on the x axis and to each other only: the pair
+    # mirrored in the x axis fits every range exactly, which no single robot's mirror image
+    # does (each robot's neighbours include the other, off the axis)
+    anchors = np.array([True, True, True, False, False])
+    pos = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 30.0], [3.0, -2.0], [7.0, -3.0]])
+    pairs = np.array([[0, 3], [1, 3], [0, 4], [1, 4], [3, 4]])
+    z = pair_distances(pos, pairs)
+    mirror = pos * np.array([1.0, -1.0])
+    prediction = pos.copy()
+    prediction[3:] = mirror[3:] + 0.2  # the prediction on the wrong side
+    for method in ("lm", "gnc"):
+        out = solve_snapshot(anchors, pos[anchors], pairs, z, SIGMA, prediction, method=method)
+        for i in (3, 4):
+            assert out.status[i] == LocalizationStatus.AMBIGUOUS
+            # one of the two fits is the estimate, the other its alternative
+            found = {tuple(np.round(out.estimates[i], 3)), tuple(np.round(out.alternatives[i], 3))}
+            assert found == {tuple(pos[i]), tuple(mirror[i])}
+            err = out.estimates[i] - pos[i]
+            if nees(err, out.covariances[i]) > 5.0**2:
+                assert out.status[i] != LocalizationStatus.CONVERGED
+
+
 def test_extra_range_settles_the_flip():
     anchors = np.array([True, True, True, False])
     pos = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 12.0], [5.0, 4.0]])
