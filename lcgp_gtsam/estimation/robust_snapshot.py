@@ -121,6 +121,12 @@ PROFILE_RADII = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 13.0)
 PROFILE_CUTOFF = 12.0
 #: A covariance is widened where the profile's second moment exceeds it by this factor.
 PROFILE_EXCESS = 1.5
+#: The profile is probed only for robots whose cost, moved this many sigmas out along each
+#: axis of their covariance (the others following as the joint Gaussian says), rises by less
+#: than ``PROFILE_GATE[0]`` or more than ``PROFILE_GATE[1]`` times the quadratic model's rise:
+#: where the cost is quadratic out there, the linearization is the profile.
+PROFILE_GATE_SIGMAS = 3.0
+PROFILE_GATE = (0.8, 1.25)
 #: GNC timesteps with at most this many ranges also start from the ranges less each two.
 MAX_LEAVE_TWO_OUT = 16
 #: GNC runs per round of starts at most (from the first start and the consensus estimates of
@@ -774,6 +780,8 @@ def _inflate_to_profile(
         root = vec * np.sqrt(lam)  # c = root @ root.T
         block = joint[a * d : (a + 1) * d, a * d : (a + 1) * d]
         gain = joint[:, a * d : (a + 1) * d] @ np.linalg.inv(block)
+        if _quadratic_out_there(est, rows, i, root, gain, pairs, target, sig, base):
+            continue
         free = np.zeros(est.shape[0], dtype=bool)
         free[rows] = True
         free[i] = False
@@ -798,6 +806,36 @@ def _inflate_to_profile(
             continue
         widened = (axes * np.maximum(mu, 1.0)) @ axes.T
         cov[i] = root @ widened @ root.T
+
+
+def _quadratic_out_there(
+    est: np.ndarray,
+    rows: np.ndarray,
+    i: int,
+    root: np.ndarray,
+    gain: np.ndarray,
+    pairs: np.ndarray,
+    target: np.ndarray,
+    sig: np.ndarray,
+    base: float,
+) -> bool:
+    """Whether the cost rises as the quadratic model says (within :data:`PROFILE_GATE`) with
+    robot ``i`` moved :data:`PROFILE_GATE_SIGMAS` sigmas out along each axis of its covariance
+    (``root``, a square root of it), the robots ``rows`` following by ``gain``."""
+    d = est.shape[1]
+    p, q = pairs[:, 0], pairs[:, 1]
+    quadratic = 0.5 * PROFILE_GATE_SIGMAS**2
+    for j in range(d):
+        for sign in (1.0, -1.0):
+            delta = sign * PROFILE_GATE_SIGMAS * root[:, j]
+            x = est.copy()
+            x[rows] += (gain @ delta).reshape(-1, d)
+            x[i] = est[i] + delta
+            r = (np.linalg.norm(x[p] - x[q], axis=1) - target) / sig
+            ratio = (0.5 * float(r @ r) - base) / quadratic
+            if not PROFILE_GATE[0] <= ratio <= PROFILE_GATE[1]:
+                return False
+    return True
 
 
 def _profile_cost(
