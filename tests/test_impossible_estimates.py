@@ -191,3 +191,22 @@ def test_below_crlb_is_a_chi_square_tail():
     edge = np.sqrt(scipy.stats.chi2.ppf(1e-6, 2 * n) / (2 * n))
     assert below_crlb(0.99 * edge, 1.0, n, 2) and not below_crlb(1.01 * edge, 1.0, n, 2)
     assert not below_crlb(float("nan"), 1.0, 10, 2) and not below_crlb(0.1, 0.0, 10, 2)
+
+
+@pytest.mark.parametrize("estimator", ["smoothing", "isam2"])
+def test_a_guess_that_puts_two_robots_together_is_no_refusal(estimator):
+    """The coincidence check applies to the data, not to the initial guess: a moving anchor
+    that ends where a non-anchor starts (its guess at every timestep without odometry) was
+    refused with "robots 0 and 4 coincide at timestep 19"."""
+    spec = json.loads(json.dumps(SCENARIO))
+    spec["robots"][0]["goal"] = spec["robots"][4]["start"]  # a0 moves to r0's start
+    scn = Scenario.from_dict(spec)
+    s = np.linspace(0.0, 1.0, T)[:, None, None]
+    traj = scn.starts[None] * (1 - s) + scn.goals[None] * s
+    ranges, anchors, truth = simulate_range_log(scn, traj, seed=3)
+    res = localize_log(scn, ranges, anchors, estimator=estimator, truth=truth)
+    frame = res.estimates
+    robots = frame[frame["status"] != "anchor"]
+    assert len(robots) == T * 3 and robots["x"].notna().all()
+    # every estimate within 5 of its own sigmas of the truth (noise 0.25 m, 4 anchors)
+    assert (robots["nees"] < 25.0).all()
