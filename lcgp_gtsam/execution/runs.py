@@ -34,8 +34,10 @@ from lcgp_gtsam.execution.closed_loop import (
     RunRecord,
     run_chunk,
 )
+from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
 from lcgp_gtsam.execution.replanning import ReplanPolicy
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
+from lcgp_gtsam.execution.tracking_gain import default_gain
 from lcgp_gtsam.model.motion_limits import step_limits
 from lcgp_gtsam.model.noise import RangeModel
 from lcgp_gtsam.model.scenario import AXES, Scenario, trajectory_array
@@ -52,7 +54,7 @@ from lcgp_gtsam.montecarlo.line_of_sight import obstacle_footprints
 from lcgp_gtsam.montecarlo.odometry import DEFAULT_ODOMETRY_SIGMA, check_odometry_sigma
 
 #: Bumped whenever a change alters the numbers, so stale chunk files are never resumed.
-RESULTS_FORMAT = 1
+RESULTS_FORMAT = 3
 #: The per-run figures of runs.csv summarised as mean and 95% CI in summary.json.
 SUMMARY_FIGURES: tuple[str, ...] = (
     "lc_violating_fraction",
@@ -72,7 +74,9 @@ SUMMARY_FIGURES: tuple[str, ...] = (
     "replans",
     "replans_failed",
 )
-REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason"]
+#: The figures that are fractions in [0, 1]: their CI is the Wilson score interval.
+FRACTION_FIGURES: frozenset[str] = frozenset({"safe", "lc_violating_fraction", "availability"})
+REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason", "timesteps"]
 #: Runs per chunk at most: the compiled solver's lockstep wants many, resuming wants few.
 MAX_CHUNK_RUNS = {True: 50, False: 10}
 
@@ -138,6 +142,13 @@ def _check_number(value: Any, name: str, *, positive: bool) -> float:
     return v
 
 
+def _check_gain(value: Any) -> float:
+    g = _check_number(value, "gain", positive=True)
+    if g > 1.0:
+        raise InputError("gain", f"must be in (0, 1], got {value!r}")
+    return g
+
+
 def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise InputError(name, f"unknown {name} {value!r} (use {' or '.join(choices)})")
@@ -154,6 +165,36 @@ def arrays_fingerprint(scenario: Scenario, trajectories: np.ndarray) -> str:
     from lcgp_gtsam.model.fingerprint import plan_fingerprint
 
     return plan_fingerprint(scenario, trajectories)
+
+
+def _plan_settings(trajectories: Any) -> tuple[str | None, dict[str, Any] | None]:
+    """The planner and options a ``PlanResult`` was planned with (None, None for arrays)."""
+    name = getattr(trajectories, "planner", None)
+    info = getattr(trajectories, "info", None)
+    if not isinstance(name, str) or not isinstance(info, dict):
+        return None, None
+    options = dict(info.get("options") or {})
+    rules = info.get("rules")
+    if isinstance(rules, str) and rules != "default":
+        options["rules"] = rules
+    return name, options
+
+
+def _anchor_release(scenario: Scenario, trajectories: Any, value: Any) -> int:
+    """The original plan's anchor release time in timesteps: ``value`` when it is a number,
+    else (``"auto"``) the one the plan recorded (a ``PlanResult``'s ``info``) or the one the
+    planner resolves for the scenario's roadmap."""
+    if not isinstance(value, str):
+        return int(value)
+    info = getattr(trajectories, "info", None)
+    if isinstance(info, dict) and isinstance(info.get("anchor_release_timesteps"), int):
+        return int(info["anchor_release_timesteps"])
+    from lcgp_gtsam.planning.roadmap_search.planner import (
+        RoadmapContext,
+        resolve_anchor_release,
+    )
+
+    return resolve_anchor_release(scenario, RoadmapContext.shared(scenario).roadmap, value)
 
 
 def _estimator_model(scenario: Scenario) -> tuple[RangeModel | None, bool]:
@@ -197,6 +238,8 @@ def execute(
     odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
     motion_noise: float = 0.05,
     controller: str = "waypoint",
+    gain: float | None = None,
+    isam2_window: int | None = DEFAULT_ISAM2_WINDOW,
     workers: int = 1,
     dask: Any = None,
     progress: bool = False,
@@ -215,18 +258,25 @@ def execute(
     :mod:`lcgp_gtsam.execution.closed_loop` for what a run does and draws). ``estimator``:
     "snapshot" (per-timestep MAP from the dead-reckoned prediction, the scenario's
     ``estimator:`` range model; compiled where the model is plain least squares) or "isam2"
-    (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step).
+    (ISAM2 with simulated odometry of ``odometry_sigma`` m per axis per step, keeping the
+    last ``isam2_window`` timesteps and marginalizing older ones; None keeps the whole history,
+    :mod:`lcgp_gtsam.execution.online_isam2`).
     ``motion_noise``: Gaussian std (m) per axis per step of every non-anchor's motion;
     ``controller``: "waypoint" (command the displacement from the estimate to the next
-    waypoint, at most the roadmap's ``max_edge`` and the slowest robot's step limit, see
-    :func:`lcgp_gtsam.model.motion_limits.step_limits`).
+    waypoint) or "tracking" (the planned displacement plus ``gain`` times the estimated
+    deviation from the plan, :mod:`lcgp_gtsam.model.tracking`), at most the roadmap's
+    ``max_edge`` and the slowest robot's step limit
+    (:func:`lcgp_gtsam.model.motion_limits.step_limits`); ``gain`` in (0, 1], by default the
+    best gain of the plan's typical CRLB sigma for the snapshot estimator and 1 for isam2
+    (:mod:`lcgp_gtsam.execution.tracking_gain`); the gain used is in ``summary["settings"]``.
     ``workers`` > 1: local processes; ``dask``: a scheduler address or a
     ``dask.distributed.Client`` instead. ``progress``: a tqdm bar.
 
     Replanning: ``replan_every`` (timesteps) and/or ``replan_on_deviation`` (metres: some
     non-anchor's estimate that far from its planned position) replan the rest of the motion
-    from the current estimates with ``planner`` (default "lcgp") and ``planner_options``
-    (see :mod:`lcgp_gtsam.execution.replanning`).
+    from the current estimates with ``planner`` and ``planner_options``; when neither is given,
+    those a ``PlanResult`` was planned with (its risk and accuracy options too), else "lcgp"
+    with its defaults (see :mod:`lcgp_gtsam.execution.replanning`).
 
     ``plan_fingerprint``: the plan's (plan.json ``fingerprint``; computed from the arrays when
     not given); ``chunk_runs``: runs per task and chunk; ``store``: keeps finished chunks and
@@ -245,6 +295,12 @@ def execute(
     motion_noise = _check_number(motion_noise, "motion_noise", positive=False)
     if chunk_runs is not None:
         chunk_runs = _check_int(chunk_runs, "chunk_runs", 1)
+    if isam2_window is not None:
+        isam2_window = _check_int(isam2_window, "isam2_window", 1)
+    if gain is not None:
+        gain = _check_gain(gain)
+        if controller != "tracking":
+            raise InputError("gain", "is the tracking controller's (use controller 'tracking')")
     if scenario.anchors.all():
         raise InputError("scenario", f"{scenario.name!r} has no non-anchor robot to execute")
     range_model, plain = _estimator_model(scenario)
@@ -254,22 +310,35 @@ def execute(
         deviation = None
         if replan_on_deviation is not None:
             deviation = _check_number(replan_on_deviation, "replan_on_deviation", positive=True)
-        name = "lcgp" if planner is None else planner
+        name, given = planner, planner_options
+        if name is None and given is None:
+            name, given = _plan_settings(trajectories)
+        name = "lcgp" if name is None else name
         if not isinstance(name, str) or not name:
             raise InputError("planner", f"expected a planner name, got {planner!r}")
-        options = dict(planner_options or {})
+        options = dict(given or {})
         if not all(isinstance(k, str) for k in options):
             raise InputError("planner_options", "expected a dict of option names to values")
         from lcgp_gtsam.planning.registry import get_planner
 
-        get_planner(name).resolve(dict(options))  # an unknown planner or option fails now
-        policy = ReplanPolicy(every, deviation, name, options)
+        spec = get_planner(name)
+        resolved = spec.resolve(dict(options))  # an unknown planner or option fails now
+        release = None
+        if spec.has_option("anchor_release"):
+            release = _anchor_release(scenario, trajectories, resolved["anchor_release"])
+        policy = ReplanPolicy(every, deviation, name, options, release)
     if plan_fingerprint is None:
         plan_fingerprint = arrays_fingerprint(scenario, traj)
     elif not isinstance(plan_fingerprint, str) or not plan_fingerprint:
         raise InputError(
             "plan_fingerprint", f"expected a non-empty string, got {plan_fingerprint!r}"
         )
+
+    gain_sigma: float | None = None
+    if controller == "waypoint":
+        gain = 1.0
+    elif gain is None:
+        gain, gain_sigma = default_gain(scenario, traj, estimator, motion_noise)
 
     began = time.perf_counter()
     batched = plain and estimator == "snapshot"
@@ -286,6 +355,8 @@ def execute(
         # the controller's longest step: the roadmap's, or the slowest robot's step limit
         max_step=float(min(scenario.roadmap.max_edge, step_limits(scenario).min())),
         replanning=policy,
+        gain=float(gain),
+        isam2_window=isam2_window,
     )
     settings: dict[str, Any] = {
         "scenario": scenario.name,
@@ -293,8 +364,11 @@ def execute(
         "seed": seed,
         "estimator": estimator,
         "odometry_sigma": odometry_sigma if estimator == "isam2" else None,
+        "isam2_window": isam2_window if estimator == "isam2" else None,
         "motion_noise": motion_noise,
         "controller": controller,
+        "gain": setup.gain if controller == "tracking" else None,
+        "gain_sigma": gain_sigma,
         "max_step": setup.max_step,
         "solver": "batched" if batched else "gtsam",
         "noise": dataclasses.asdict(scenario.noise),
@@ -303,6 +377,7 @@ def execute(
         "replan_on_deviation": None if policy is None else policy.on_deviation,
         "planner": None if policy is None else policy.planner,
         "planner_options": None if policy is None else policy.options,
+        "anchor_release": None if policy is None else policy.anchor_release,
         "results_format": RESULTS_FORMAT,
     }
     settings_fp = hashlib.sha256(
@@ -480,14 +555,17 @@ def assemble(
     )
     replans = pd.DataFrame(
         [
-            (rec.run, r.t, r.trigger, r.seconds, r.success, r.reason)
+            (rec.run, r.t, r.trigger, r.seconds, r.success, r.reason, r.timesteps)
             for rec in records
             for r in rec.replans
         ],
         columns=REPLAN_COLUMNS,
     )
     stats = {
-        name: metrics.mean_std_ci(runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES
+        name: (metrics.fraction_ci if name in FRACTION_FIGURES else metrics.mean_std_ci)(
+            runs[name].to_numpy(dtype=float)
+        )
+        for name in SUMMARY_FIGURES
     }
     summary: dict[str, Any] = {
         "kind": "lcgp-execution",
