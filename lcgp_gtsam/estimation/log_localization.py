@@ -55,7 +55,6 @@ from lcgp_gtsam.estimation.anchor_ranges import CONTRADICTION_SIGMAS, contradict
 from lcgp_gtsam.estimation.consistency import nees, nees_summary
 from lcgp_gtsam.estimation.degenerate_settings import check_odometry_sigma_scale
 from lcgp_gtsam.estimation.fim import fim_numpy
-from lcgp_gtsam.estimation.graph import COINCIDENT_TOLERANCE
 from lcgp_gtsam.estimation.localizer import LMSettings, LocalizationStatus
 from lcgp_gtsam.estimation.robust_snapshot import GNC_LOSSES, SNAPSHOT_METHODS, solve_snapshot
 from lcgp_gtsam.estimation.trajectory_crlb import trajectory_crlb
@@ -232,7 +231,6 @@ def _smoothed(
     else:
         start = given
     start[:, anc] = log.anchor_positions
-    _apart(start, anc, steps_in)
     method = "batch" if estimator == "smoothing" else "isam2"
     out = smooth_trajectory(
         anc,
@@ -263,45 +261,6 @@ def _smoothed(
     return positions, status, out.covariances, None, solves
 
 
-#: A non-anchor whose initial guess coincides with another robot's is moved this fraction of
-#: the median range sigma away (a guess is no datum: two robots at one point in it must not
-#: be refused as coincident, and a range between them needs a direction to be linearized).
-APART_FRACTION = 0.1
-
-
-def _apart(
-    start: np.ndarray,
-    anchors: np.ndarray,
-    steps: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
-) -> None:
-    """Move, in place, each non-anchor of the (T, n, d) guess ``start`` that coincides with
-    another robot it has a range to at that timestep by :data:`APART_FRACTION` of the median
-    range sigma, in a direction of its own (the golden angle times its index)."""
-    sigmas = [s for _, _, s in steps if len(s)]
-    scale = APART_FRACTION * (float(np.median(np.concatenate(sigmas))) if sigmas else 1.0)
-    d = start.shape[2]
-    for t, (pairs, _, _) in enumerate(steps):
-        if t >= start.shape[0] or not len(pairs):
-            continue
-        for _ in range(start.shape[1]):  # a move can meet a third robot: repeat until none
-            p = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-            gap = np.linalg.norm(start[t, p[:, 0]] - start[t, p[:, 1]], axis=1)
-            close = gap <= COINCIDENT_TOLERANCE * max(1.0, scale)
-            if not close.any():
-                break
-            i, j = p[int(np.argmax(close))]
-            mover = int(j) if not anchors[j] else int(i)
-            if anchors[mover]:
-                break  # two anchors: the data's own coincidence, refused downstream
-            angle = 2.399963229728653 * (mover + 1)
-            direction = np.zeros(d)
-            direction[0], direction[1] = math.cos(angle), math.sin(angle)
-            if d == 3:
-                direction[2] = 0.5
-                direction /= np.linalg.norm(direction)
-            start[t, mover] += scale * direction
-
-
 def _snapshot_start(
     smooth: Callable[..., Any],
     scenario: Scenario,
@@ -315,7 +274,6 @@ def _snapshot_start(
     T, n, d = log.num_timesteps, len(scenario.robots), scenario.dimension
     start = np.broadcast_to(scenario.starts, (T, n, d)).copy()
     start[:, scenario.anchors] = log.anchor_positions
-    _apart(start, scenario.anchors, steps)
     plain = replace(model, estimate_bias="none")
     pre = smooth(
         scenario.anchors,
