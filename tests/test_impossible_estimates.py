@@ -210,3 +210,15 @@ def test_a_guess_that_puts_two_robots_together_is_no_refusal(estimator):
     assert len(robots) == T * 3 and robots["x"].notna().all()
     # every estimate within 5 of its own sigmas of the truth (noise 0.25 m, 4 anchors)
     assert (robots["nees"] < 25.0).all()
+
+
+def test_a_scenario_with_a_tiny_kernel_constant_is_one_line(tmp_path, capsys):
+    """``estimator: {robust: tukey, robust_k: 0.01}`` in a plan's scenario evaluated to "ALE
+    0.0000 m" (the solve never left the truth start); it is refused with one line."""
+    _, _, d = _plan(tmp_path)
+    text = (d / "scenario.yaml").read_text()
+    (d / "scenario.yaml").write_text(text + "estimator:\n  robust: tukey\n  robust_k: 0.01\n")
+    assert main(["evaluate", str(d), "--trials", "1", "-q", "--out", str(tmp_path / "ev")]) == 2
+    line = _one_error(capsys.readouterr().err)
+    assert "estimator.robust_k" in line and "at least 0.1 sigma" in line, line
+    assert not (tmp_path / "ev").exists()
