@@ -745,7 +745,9 @@ def _inflate_to_profile(
     whitened frame), the covariance is widened to it along that axis. A range-only cost whose
     valley bends (a robot free to swing on an arc about a neighbour) is far wider than its
     linearization at the estimate: without this its far-off estimates look certain. Along a
-    direction, points beyond a rise of :data:`PROFILE_CUTOFF` are not probed."""
+    direction, points beyond a rise of :data:`PROFILE_CUTOFF` are not probed. Robots whose
+    cost is quadratic out to :data:`PROFILE_GATE_SIGMAS` (:func:`_quadratic_out_there`) are not
+    probed at all."""
     anc = prob.anchors
     na = np.flatnonzero(~anc)
     d = est.shape[1]
