@@ -15,10 +15,11 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from lcgp_gtsam._atomic import LOCK_NAME, FolderLock
 from lcgp_gtsam.cli import main
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.io.evaluation_dir import evaluate_into
-from lcgp_gtsam.io.plan_dir import load_plan_dir, plan_lock
+from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.model.fingerprint import fingerprint_of_text
 from lcgp_gtsam.model.scenario import load_scenario
 from lcgp_gtsam.study import parse_grid, run_study
@@ -201,6 +202,22 @@ def test_export_records_the_fingerprint_of_the_files(evaluated, tmp_path, capsys
     assert recorded == fingerprint_of_text(csv, scenario, None, None)
 
 
+@pytest.mark.parametrize("fmt", ["tum", "csv", "waypoints", "nav-path"])
+def test_an_export_is_written_again_into_its_own_folder(evaluated, tmp_path, fmt, capsys):
+    """Every format's files (for nav-path: the bag folder) are its own on a second run."""
+    out = tmp_path / fmt
+    argv = ["export", str(evaluated), "--format", fmt, "--out", str(out)]
+    code, _, err = run(argv, capsys)
+    assert code == 0, err
+    first = sorted(p.name for p in out.iterdir())
+    code, _, err = run(argv, capsys)
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == first
+    (out / "notes.txt").write_text("mine\n")
+    code, _, err = run(argv, capsys)
+    assert code == 2 and "'notes.txt'" in one_error_line(err)
+
+
 def test_export_refuses_timestamps_that_overflow(evaluated, tmp_path, capsys):
     out = tmp_path / "x"
     argv = ["export", str(evaluated), "--format", "tum", "--out", str(out), "--dt", "1e308"]
@@ -230,7 +247,7 @@ def test_a_point_file_that_lost_its_columns_is_computed_again(tmp_path):
     assert (again.computed_points, again.reused_points) == (1, 0)
     after = pd.read_csv(out / "study.csv")
     assert list(after.columns) == list(before.columns)
-    assert after["ad_m"].tolist() == before["ad_m"].tolist() and after["success"].all()
+    assert after["ad_mean"].tolist() == before["ad_mean"].tolist() and after["success"].all()
     assert first.summary["points"] == again.summary["points"]
 
 
@@ -263,6 +280,22 @@ def test_two_scenario_files_of_the_same_content_are_two_points(tmp_path):
     assert again.reused_points == 2
     table = pd.read_csv(out / "study.csv")
     assert sorted(table["scenario"]) == ["a/case.yaml", "b/case.yaml"]
+
+
+def test_a_replanned_folder_loses_the_check_of_the_old_plan(evaluated, tmp_path, capsys):
+    """``lcgp reproduce`` and a study write check.txt beside a plan: a result of that plan,
+    replaced with it like evaluation/, never refused as a user's file."""
+    out = tmp_path / "plan"
+    shutil.copytree(evaluated, out)
+    (out / "check.txt").write_text("geometry: ok\n")
+    code, _, err = run(["plan", "case1", "--planner", "astar", "--out", str(out)], capsys)
+    assert code == 0, err
+    assert "removed check.txt, evaluation/ from" in err
+    assert sorted(p.name for p in out.iterdir()) == [
+        "plan.json",
+        "scenario.yaml",
+        "trajectories.csv",
+    ]
 
 
 # -- every writer: the same check, the same override, the same lock ---------------------------
@@ -352,19 +385,34 @@ def test_a_folder_of_another_kind_is_never_replaced(
     assert snapshot(out) == before
 
 
-@pytest.mark.parametrize("command", ["simulate-ranges", "localize", "export"])
-def test_a_writer_that_replaces_a_folder_honours_its_lock(
-    evaluated, inputs, tmp_path, command, capsys
+@pytest.mark.parametrize("where", ["inside", "beside"])
+@pytest.mark.parametrize("command", [*WRITERS, "plot"])
+def test_every_writer_honours_both_locks_of_its_folder(
+    evaluated, inputs, tmp_path, command, where, capsys
 ):
+    """A live process holds the lock inside the folder (a writer into it) or the one beside it
+    (a writer replacing it): every writer is refused in one line naming that process, and
+    writes nothing."""
     out = tmp_path / "out"
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    argv = {**commands(evaluated, inputs, out), "plot": ["plot", str(evaluated), "-o", str(out)]}
+    if where == "inside":
+        out.mkdir()
+        lock = FolderLock(out).path
+    else:
+        lock = FolderLock.beside(out).path
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     try:
-        lock = plan_lock(out).path  # the lock beside a folder that is replaced as a whole
         lock.write_text(f"{other.pid} {socket.gethostname()} 0\n")
-        code, _, err = run(commands(evaluated, inputs, out)[command], capsys)
+        code, _, err = run(argv[command], capsys)
     finally:
         other.kill()
         other.wait()
     line = one_error_line(err)
-    assert code == 2 and f"pid {other.pid}" in line and not out.exists()
+    assert code == 2 and f"pid {other.pid}" in line, err
+    # nothing written: no folder, no temporary, the lock as it was
+    expected = {"out"} if where == "inside" else {lock.name}
+    assert {p.name for p in tmp_path.iterdir()} == expected
+    if where == "inside":
+        assert [p.name for p in out.iterdir()] == [LOCK_NAME]
+    assert lock.read_text() == f"{other.pid} {socket.gethostname()} 0\n"
     lock.unlink()
