@@ -17,8 +17,11 @@ Per candidate the pipeline is (every stage exact; compiled, one candidate at a t
 2. Cauchy interlacing: lambda_min(F_new) <= lambda_min(A A^T) (the candidate's own diagonal
    block), so A A^T - beta I not PSD -> reject.
 3. A lower bound needing no product with M^-1: U's columns (a_j in robot j's block) are
-   disjoint, so U^T U = D = diag(|a_j|^2) and G <= mu D for any mu >= lambda_max(M^-1) (here
-   its Gershgorin bound, kept from the setup). Inversion is operator monotone, so
+   disjoint, so U^T U = D = diag(|a_j|^2) and G <= mu D for any mu at least lambda_max of the
+   principal submatrix of M^-1 over the candidate's neighbors (here the largest absolute row
+   sum of M^-1 over their rows: a Gershgorin bound of that submatrix, from the setup, so that
+   the weakest part of a large network does not loosen the bound everywhere). Inversion is
+   operator monotone, so
    (I + G)^-1 >= (I + mu D)^-1 and S >= A_a A_a^T - beta I + sum_j a_j a_j^T / (1 + mu |a_j|^2):
    O(k) per candidate. In a large, well-conditioned network this alone accepts most of the
    candidates that reach it.
@@ -44,6 +47,7 @@ import numpy as np
 from scipy.linalg import lapack, solve_triangular
 
 from lcgp_gtsam.errors import InputError
+from lcgp_gtsam.estimation.cell_grid import build_grid
 from lcgp_gtsam.estimation.fim import (
     fim_numpy,
     is_singular_spectrum,
@@ -206,6 +210,10 @@ class IncrementalLCChecker:
         self._m = m
         # Non-anchors first (in index order, matching F_old's blocks), then the anchors.
         self._planned = np.ascontiguousarray(pos[np.concatenate([na, np.flatnonzero(anchors)])])
+        # cell grids for the range queries of the compiled kernels (built when first needed):
+        # of the planned robots in the order above, and in their own order
+        self._planned_grid: tuple[np.ndarray, ...] | None = None
+        self._positions_grid: tuple[np.ndarray, ...] | None = None
         # F_old itself is assembled only when a route needs it (a fresh factorization, the A
         # route, the fallbacks): an updated M^-1 needs none of it.
         self._fim_old: np.ndarray | None = None if n_na else np.zeros((0, 0))
@@ -222,7 +230,8 @@ class IncrementalLCChecker:
         self._beta = float(constraint.e_bound) if constraint.e_active else 0.0  # type: ignore[arg-type]
         self._minv = np.zeros((0, 0))  # M^-1, robot-blocked like F_old
         self._generation = 0  # updates of M^-1 since its last factorization
-        self._mu = math.inf
+        # per non-anchor, bounds on the absolute row sums of its rows of M^-1 (bound stage)
+        self._mu = np.full(n_na, math.inf)
         self.e_fallback = False
         if constraint.e_active and m:
             minv, rowsum = None, None
@@ -236,11 +245,12 @@ class IncrementalLCChecker:
                 self.e_fallback = True
             else:
                 self._minv = minv
-                # mu >= lambda_max(M^-1) (Gershgorin), widened against the rounding of the
-                # computed inverse, for the bound stage
+                # the absolute row sums of each robot's rows (Gershgorin bounds of the
+                # submatrices the bound stage needs), widened against the rounding of the
+                # computed inverse
                 if rowsum is None:
-                    rowsum = float(np.abs(minv).sum(axis=1).max())
-                self._mu = rowsum * (1.0 + 1e-6)
+                    rowsum = np.abs(minv).sum(axis=1)
+                self._mu = rowsum.reshape(n_na, d).max(axis=1) * (1.0 + 1e-6)
 
         # A bound (and the A value): F_old^-1 and F_old^-2 for the Woodbury route, prepared
         # lazily so that E-only checkers (the common case) do not pay for them.
@@ -323,9 +333,9 @@ class IncrementalLCChecker:
 
     def _extended_inverse(
         self, prev: IncrementalLCChecker, fallback_rtol: float
-    ) -> tuple[np.ndarray | None, float | None]:
-        """M^-1 of this network from ``prev``'s and its largest absolute row sum, or Nones when
-        the update is not certified.
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """M^-1 of this network from ``prev``'s and its absolute row sums, or Nones when the
+        update is not certified.
 
         With the new robot x measuring the non-anchors j (a_j as in the FIM assembly), the old
         non-anchor block becomes P = M + U U^T, U's column j being a_j in block j (Woodbury:
@@ -404,7 +414,7 @@ class IncrementalLCChecker:
             return None, None
         # margin certificate, as in _spd_inverse: lambda_min(M) >= 1 / max row sum of M^-1
         margin = fallback_rtol * max(self._bound, self._beta)
-        if margin > 0 and not rowsum * margin < 0.5:
+        if margin > 0 and not float(rowsum.max()) * margin < 0.5:
             return None, None
         self._generation = prev._generation + 1
         return out, rowsum
@@ -412,6 +422,8 @@ class IncrementalLCChecker:
     def _fim_rows(self, y: np.ndarray) -> tuple[float, np.ndarray]:
         """(largest absolute row sum of F_old, F_old y) from the measured pairs; ``y`` empty:
         the bound only. Raises ``InputError`` for coincident robots, as the assembly does."""
+        if self._positions_grid is None:
+            self._positions_grid = build_grid(self.positions, self.sensing_radius)
         bound, fy, i, j = fim_rows(
             self.positions,
             self._col,
@@ -419,6 +431,7 @@ class IncrementalLCChecker:
             *self.noise.fisher_args,
             COINCIDENT_TOLERANCE,
             np.ascontiguousarray(y, dtype=float),
+            *self._positions_grid,
         )
         if i >= 0:
             raise InputError(
@@ -655,6 +668,8 @@ class IncrementalLCChecker:
         con = self.constraint
         if con.e_active and not self.e_fallback:
             # compiled: coincidence, Lemma 1, interlacing, bound and exact Schur stages
+            if self._planned_grid is None:
+                self._planned_grid = build_grid(self._planned, self.sensing_radius)
             ok = e_check(
                 cand,
                 self._planned,
@@ -667,6 +682,7 @@ class IncrementalLCChecker:
                 self._mu,
                 _BOUND_MARGIN_RTOL,
                 self.screen,
+                *self._planned_grid,
             )
             if con.a_active:
                 idx = np.flatnonzero(ok)

@@ -10,8 +10,13 @@ docstring (docs/localizability.md, section 3), run per candidate in compiled cod
    robot is rejected;
 2. Lemma 1: fewer than d ranges -> F_new singular -> reject;
 3. Cauchy interlacing: ``A A^T - beta I`` (the candidate's own block) not PSD -> reject;
-4. the lower bound that needs no product with M^-1 (``mu >= lambda_max(M^-1)``):
-   ``c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2)`` PSD with the safety margin -> accept;
+4. the lower bound that needs no product with M^-1: with ``mu`` at least lambda_max of the
+   principal submatrix of M^-1 over the candidate's non-anchor neighbours,
+   ``c0 + sum_j a_j a_j^T / (1 + mu |a_j|^2)`` PSD with the safety margin -> accept. Here
+   ``mu`` is the largest of the neighbours' ``mu_j``, each at least the absolute row sums of
+   robot j's rows of M^-1: a Gershgorin bound of that submatrix (its rows are parts of those
+   rows), so a candidate far from the network's weakest part gets a much tighter bound than
+   the one of the whole M^-1;
 5. the exact Schur test: with ``G = U^T M^-1 U`` over the candidate's own non-anchor
    neighbours (k of them), the Cholesky factor ``L`` of ``I + G`` (positive definite, so the
    factorization cannot fail) carried on through the rows of ``A_n`` gives
@@ -29,6 +34,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
+from lcgp_gtsam.estimation.cell_grid import near
 from lcgp_gtsam.model.noise import fisher_weight
 
 
@@ -67,16 +73,22 @@ def e_check(
     coincident_tol: float,
     beta: float,
     minv: np.ndarray,
-    mu: float,
+    mu: np.ndarray,
     margin_rtol: float,
     screen: bool,
+    grid: np.ndarray,
+    grid_start: np.ndarray,
+    grid_items: np.ndarray,
 ) -> np.ndarray:
     """E test of every candidate (c, d) against the planned network (n, d), non-anchors first.
 
     ``minv`` is M^-1 = (F_old - beta I)^-1 over the n_na non-anchors (robot-blocked, index
-    j * d + p); with ``n_na == 0`` it is unused and S = A A^T - beta I. ``mu`` bounds
-    lambda_max(M^-1) from above. ``law, sigma, shape``: the range law's arguments of
-    :func:`~lcgp_gtsam.model.noise.fisher_weight`. Returns (c,) booleans.
+    j * d + p); with ``n_na == 0`` it is unused and S = A A^T - beta I. ``mu[j]`` bounds
+    the absolute row sums of non-anchor j's rows of M^-1 from above. ``law, sigma, shape``:
+    the range law's arguments of :func:`~lcgp_gtsam.model.noise.fisher_weight`.
+    ``grid, grid_start, grid_items``: the :func:`~lcgp_gtsam.estimation.cell_grid.build_grid`
+    of ``planned`` for ``radius`` (only the planned robots near a candidate are visited, in
+    index order). Returns (c,) booleans.
     """
     c, d = cand.shape
     n = planned.shape[0]
@@ -85,6 +97,7 @@ def e_check(
     a = np.empty((n_na, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
     nb = np.empty(n_na, dtype=np.int64)  # their non-anchor indices
     aug = np.empty((n_na + 3, n_na + 3))
+    close = np.empty(n, dtype=np.int64)
     for i in range(c):
         # 1. ranges; non-anchor pairs into a[:k], anchors summed into c0 directly
         k = 0
@@ -92,7 +105,9 @@ def e_check(
         coincident = False
         c00 = c01 = c02 = c11 = c12 = c22 = 0.0  # A_a A_a^T
         n00 = n01 = n02 = n11 = n12 = n22 = 0.0  # A_n A_n^T
-        for j in range(n):
+        n_close = near(cand[i, 0], cand[i, 1], grid, grid_start, grid_items, close)
+        for t in range(n_close):
+            j = close[t]
             d0 = cand[i, 0] - planned[j, 0]
             d1 = cand[i, 1] - planned[j, 1]
             sq = d0 * d0 + d1 * d1
@@ -150,13 +165,16 @@ def e_check(
             big = max(big, abs(c02 + n02), abs(c12 + n12), abs(c22 + n22))
         margin = margin_rtol * (big + beta)
         if screen:
+            mu_near = 0.0
+            for q in range(k):
+                mu_near = max(mu_near, mu[nb[q]])
             x00 = x01 = x02 = x11 = x12 = x22 = 0.0
             for q in range(k):
                 a0, a1, a2 = a[q, 0], a[q, 1], a[q, 2]
                 sqn = a0 * a0 + a1 * a1
                 if d == 3:
                     sqn += a2 * a2
-                f = 1.0 / (1.0 + mu * sqn)
+                f = 1.0 / (1.0 + mu_near * sqn)
                 x00 += a0 * a0 * f
                 x01 += a0 * a1 * f
                 x11 += a1 * a1 * f

@@ -5,8 +5,8 @@ one matrix product, three things that do not need the dense F_old of the planned
 
 * a Gershgorin upper bound on lambda_max(F_old) (the largest absolute row sum of F_old);
 * the product F_old y for the residual of the updated inverse;
-* the signed and absolute row sums of the updated M^-1 (the residual's y and the margin
-  certificate).
+* the signed and absolute row sums of the updated M^-1 (the residual's y, the margin
+  certificate and the per-robot bounds of the bound stage).
 
 F_old is a sum of one ``w u u^T`` term per measured pair, so the first two are one pass over
 the pairs (``O(non-anchors * n)`` distance tests, ``O(pairs)`` arithmetic) instead of the ``O(m^2)``
@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
+from lcgp_gtsam.estimation.cell_grid import near
 from lcgp_gtsam.model.noise import fisher_weight
 
 
@@ -34,6 +35,9 @@ def fim_rows(
     shape: float,
     coincident_tol: float,
     y: np.ndarray,
+    grid: np.ndarray,
+    grid_start: np.ndarray,
+    grid_items: np.ndarray,
 ) -> tuple[float, np.ndarray, int, int]:
     """(bound, F y, i, j) for the FIM F of positions (n, d) whose non-anchors have block
     ``col[i] >= 0`` (-1 for anchors).
@@ -41,7 +45,8 @@ def fim_rows(
     ``bound`` is the largest absolute row sum of F (>= lambda_max(F)); ``F y`` is computed
     when ``y`` has one entry per row of F (else an empty array is returned). (i, j) is the
     first measured pair closer than ``coincident_tol`` (the results are then incomplete), or
-    (-1, -1).
+    (-1, -1). ``grid, grid_start, grid_items``: the
+    :func:`~lcgp_gtsam.estimation.cell_grid.build_grid` of ``pos`` for ``radius``.
     """
     n, d = pos.shape
     k = 0
@@ -53,13 +58,16 @@ def fim_rows(
     fy = np.zeros(m if do_y else 0)
     absrow = np.zeros(m)
     diag = np.zeros((k, 3, 3))
-    # each measured pair once, from its first non-anchor end: O(non-anchors * n) distance
-    # tests, however many anchors there are
+    close = np.empty(n, dtype=np.int64)
+    # each measured pair once, from its first non-anchor end, the second end among the robots
+    # of the grid cells around the first (in index order)
     for i in range(n):
         ci = col[i]
         if ci < 0:
             continue
-        for j in range(n):
+        n_close = near(pos[i, 0], pos[i, 1], grid, grid_start, grid_items, close)
+        for t in range(n_close):
+            j = close[t]
             cj = col[j]
             if j == i or (cj >= 0 and j < i):
                 continue
@@ -134,11 +142,11 @@ def fim_rows(
 
 
 @jit
-def row_sums(mat: np.ndarray) -> tuple[np.ndarray, float]:
-    """(mat 1, the largest absolute row sum of mat) in one pass, for a square matrix."""
+def row_sums(mat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(mat 1, the absolute row sums of mat) in one pass, for a square matrix."""
     m = mat.shape[0]
     y = np.zeros(m)
-    big = 0.0
+    absolute = np.zeros(m)
     for i in range(m):
         s = 0.0
         t = 0.0
@@ -147,6 +155,5 @@ def row_sums(mat: np.ndarray) -> tuple[np.ndarray, float]:
             s += v
             t += abs(v)
         y[i] = s
-        if t > big:
-            big = t
-    return y, big
+        absolute[i] = t
+    return y, absolute
