@@ -104,6 +104,20 @@ MUTANTS = (
         ("tests/test_lc_adversarial.py", "tests/test_estimation_lc.py"),
     ),
     Mutant(
+        "lc-bound-mu-dropped",
+        "lcgp_gtsam/estimation/lc_kernel.py",
+        "                mu_near = max(mu_near, mu[nb[q]])\n",
+        "                mu_near = min(mu_near, mu[nb[q]])\n",
+        ("tests/test_estimation_lc.py", "tests/test_lc_adversarial.py"),
+    ),
+    Mutant(
+        "grid-cells-narrower-than-the-radius",
+        "lcgp_gtsam/estimation/cell_grid.py",
+        "    cell = radius * (1.0 + CELL_RTOL)\n",
+        "    cell = 0.5 * radius\n",
+        ("tests/test_cell_grid.py", "tests/test_estimation_lc.py"),
+    ),
+    Mutant(
         "lc-update-residual-unchecked",
         "lcgp_gtsam/estimation/lc.py",
         "UPDATE_RTOL = 1e-12\n",
