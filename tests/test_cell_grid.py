@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lcgp_gtsam.estimation.cell_grid import build_grid, near
+from lcgp_gtsam.estimation.cell_grid import block_of, build_grid
 
 
 def _within(points: np.ndarray, x: np.ndarray, radius: float) -> np.ndarray:
@@ -14,10 +14,9 @@ def _within(points: np.ndarray, x: np.ndarray, radius: float) -> np.ndarray:
 
 
 def _near(points: np.ndarray, x: np.ndarray, radius: float) -> np.ndarray:
-    grid = build_grid(points, radius)
-    out = np.empty(len(points), dtype=np.int64)
-    count = near(float(x[0]), float(x[1]), *grid, out)
-    return out[:count].copy()
+    geometry, start, items = build_grid(points, radius)
+    lo, hi = block_of(float(x[0]), float(x[1]), geometry, start)
+    return items[lo:hi].copy()
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -54,7 +53,7 @@ def test_far_points_degenerate_and_empty_grids():
     # a long thin team: the cells are widened so that the grid stays small, still correct
     line = np.column_stack([np.linspace(0.0, 1e6, 50), np.zeros(50)])
     geometry, _start, items = build_grid(line, 1e-3)
-    assert geometry[3] * geometry[4] <= 4 * 50 + 17
-    assert sorted(items) == list(range(50))
+    assert (geometry[3] - 2) * (geometry[4] - 2) <= 4 * 50 + 17
+    assert sorted(set(items)) == list(range(50))
     for x in line:
         assert set(_within(line, x, 1e-3)) <= set(_near(line, x, 1e-3))

@@ -34,7 +34,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
-from lcgp_gtsam.estimation.cell_grid import near
+from lcgp_gtsam.estimation.cell_grid import block_of
 from lcgp_gtsam.model.noise import fisher_weight
 
 
@@ -91,13 +91,11 @@ def e_check(
     index order). Returns (c,) booleans.
     """
     c, d = cand.shape
-    n = planned.shape[0]
     out = np.zeros(c, dtype=np.bool_)
     radius_sq = radius * radius * (1.0 + 1e-12)
     a = np.empty((n_na, 3))  # the candidate's a_j (rows 0..k-1: non-anchor neighbours)
     nb = np.empty(n_na, dtype=np.int64)  # their non-anchor indices
     aug = np.empty((n_na + 3, n_na + 3))
-    close = np.empty(n, dtype=np.int64)
     for i in range(c):
         # 1. ranges; non-anchor pairs into a[:k], anchors summed into c0 directly
         k = 0
@@ -105,9 +103,9 @@ def e_check(
         coincident = False
         c00 = c01 = c02 = c11 = c12 = c22 = 0.0  # A_a A_a^T
         n00 = n01 = n02 = n11 = n12 = n22 = 0.0  # A_n A_n^T
-        n_close = near(cand[i, 0], cand[i, 1], grid, grid_start, grid_items, close)
-        for t in range(n_close):
-            j = close[t]
+        lo, hi = block_of(cand[i, 0], cand[i, 1], grid, grid_start)
+        for t in range(lo, hi):
+            j = grid_items[t]
             d0 = cand[i, 0] - planned[j, 0]
             d1 = cand[i, 1] - planned[j, 1]
             sq = d0 * d0 + d1 * d1

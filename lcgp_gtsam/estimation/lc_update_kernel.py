@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from lcgp_gtsam._jit import jit
-from lcgp_gtsam.estimation.cell_grid import near
+from lcgp_gtsam.estimation.cell_grid import block_of
 from lcgp_gtsam.model.noise import fisher_weight
 
 
@@ -58,16 +58,15 @@ def fim_rows(
     fy = np.zeros(m if do_y else 0)
     absrow = np.zeros(m)
     diag = np.zeros((k, 3, 3))
-    close = np.empty(n, dtype=np.int64)
     # each measured pair once, from its first non-anchor end, the second end among the robots
     # of the grid cells around the first (in index order)
     for i in range(n):
         ci = col[i]
         if ci < 0:
             continue
-        n_close = near(pos[i, 0], pos[i, 1], grid, grid_start, grid_items, close)
-        for t in range(n_close):
-            j = close[t]
+        lo, hi = block_of(pos[i, 0], pos[i, 1], grid, grid_start)
+        for t in range(lo, hi):
+            j = grid_items[t]
             cj = col[j]
             if j == i or (cj >= 0 and j < i):
                 continue
