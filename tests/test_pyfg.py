@@ -12,10 +12,11 @@ import pandas as pd
 import pytest
 
 from lcgp_gtsam.cli.main import main
-from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, localize_pyfg
+from lcgp_gtsam.datasets.pyfg_localization import aligned_rmse, localize_pyfg, range_inliers
 from lcgp_gtsam.errors import InputError
 from lcgp_gtsam.estimation.pose_range_smoother import (
     PoseRangeSettings,
+    ranges_have_outliers,
     smooth_pose_ranges,
     vertices_are_dead_reckoning,
 )
@@ -185,6 +186,58 @@ def test_unknown_start_is_found_from_the_ranges():
     assert np.max(np.abs(est.dead_reckoning - truth)) > 1.0
 
 
+def _noisy_ranges(text: str, seed: int, outlier: float = 0.0) -> str:
+    """``text`` with N(0, 0.1^2) added to every range (the file's sigma) and ``outlier`` m
+    more on the fifth."""
+    rng = np.random.default_rng(seed)
+    lines, k = [], 0
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_RANGE":
+            parts[4] = repr(float(parts[4]) + rng.normal(0.0, 0.1) + (outlier if k == 4 else 0.0))
+            k += 1
+        lines.append(" ".join(parts))
+    return "\n".join(lines) + "\n"
+
+
+def test_outlier_test_is_the_bonferroni_bound_of_gaussian_residuals():
+    from statistics import NormalDist
+
+    sig = np.full(1000, 0.5)
+    # 999 finite residuals (the NaN is not counted): the bound is about 4.06 sigmas
+    bound = NormalDist().inv_cdf(1 - 0.05 / (2 * 999))
+    inliers = np.r_[np.full(999, 0.5 * 4.0), np.nan]
+    assert ranges_have_outliers(inliers, sig) == (False, pytest.approx(bound))
+    one = inliers.copy()
+    one[3] = -0.5 * 4.1
+    assert ranges_have_outliers(one, sig)[0]
+    assert ranges_have_outliers(np.array([np.nan]), np.array([1.0])) == (False, math.inf)
+
+
+def test_without_outliers_the_estimate_is_the_least_squares_one():
+    text, truth = _exact_problem(origin_known=True)
+    log = parse_pyfg(_noisy_ranges(text, 8))
+    plain = smooth_pose_ranges(log, PoseRangeSettings(start="file", robust="none"))
+    ours = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
+    # Gaussian ranges at the file's sigma: least squares is the maximum-likelihood estimate
+    np.testing.assert_allclose(ours.positions, plain.positions, atol=1e-9)
+    np.testing.assert_allclose(ours.covariances, plain.covariances, atol=1e-12)
+    assert any("least-squares estimate" in note for note in ours.notes)
+    # the kernel alone moves the estimate off it
+    kernel = smooth_pose_ranges(log, PoseRangeSettings(start="file", outlier_test=False))
+    assert np.max(np.abs(kernel.positions - plain.positions)) > 1e-6
+    # one range 3 m (30 sigma) long: the test finds it and the robust estimate is kept
+    bad = parse_pyfg(_noisy_ranges(text, 8, outlier=3.0))
+    plain = smooth_pose_ranges(bad, PoseRangeSettings(start="file", robust="none"))
+    ours = smooth_pose_ranges(bad, PoseRangeSettings(start="file"))
+    assert not any("least-squares estimate" in note for note in ours.notes)
+
+    def rmse(p: np.ndarray) -> float:
+        return float(np.sqrt(np.mean(np.sum((p - truth) ** 2, axis=1))))
+
+    assert rmse(ours.positions) < rmse(plain.positions)
+
+
 def test_aligned_rmse_removes_a_rigid_motion():
     rng = np.random.default_rng(0)
     truth = rng.normal(size=(20, 2))
@@ -192,6 +245,15 @@ def test_aligned_rmse_removes_a_rigid_motion():
     moved = truth @ np.array([[c, -s], [s, c]]).T + [4.0, -1.0]
     assert aligned_rmse(moved, truth) < 1e-9
     assert np.sqrt(np.mean(np.sum((moved - truth) ** 2, axis=1))) > 1.0
+
+
+def test_range_inliers_are_the_residuals_within_three_sigmas():
+    res = np.array([0.1, -0.2, 5.0, -0.31, np.nan])
+    sig = np.array([0.1, 0.1, 1.0, 0.1, 1.0])
+    got = range_inliers(res, sig)
+    assert got["range_outliers"] == 2  # 5.0 > 3 * 1.0 and 0.31 > 3 * 0.1; NaN is neither
+    assert got["range_residual_inlier_rms_m"] == pytest.approx(math.sqrt((0.01 + 0.04) / 2))
+    assert got["range_outlier_sigmas"] == 3.0
 
 
 def test_goats15_through_the_python_api(tmp_path):
@@ -205,6 +267,11 @@ def test_goats15_through_the_python_api(tmp_path):
     assert summary["range_residual_median_abs_m"] < 3 * 0.75
     res = est.range_residuals
     assert summary["range_residual_rms_m"] == pytest.approx(float(np.sqrt(np.mean(res**2))))
+    inlier = np.abs(res) <= 3 * 0.75
+    assert summary["range_outliers"] == int((~inlier).sum())
+    assert summary["range_residual_inlier_rms_m"] == pytest.approx(
+        float(np.sqrt(np.mean(res[inlier] ** 2)))
+    )
     # the dead reckoning from the file's origin is hundreds of metres from the ranges
     log = read_pyfg(_goats("goats_15.pyfg"))
     from lcgp_gtsam.estimation.pose_range_smoother import range_residuals
@@ -328,7 +395,117 @@ def test_beacon_offsets_are_estimated():
         np.testing.assert_allclose(est.range_residuals, 0.0, atol=1e-3)
 
 
-def test_relative_positions_of_beacons_correct_a_drifting_odometry():
+def _scaled_ranges(text: str, scale: float, offset: dict[str, float]) -> str:
+    lines = []
+    for line in text.splitlines():
+        parts = line.split()
+        if parts[0] == "EDGE_RANGE":
+            parts[4] = repr(scale * float(parts[4]) + offset.get(parts[3], 0.0))
+        lines.append(" ".join(parts))
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("method", ["batch", "isam2"])
+def test_a_shared_range_scale_is_estimated(method):
+    text, truth = _exact_problem(origin_known=True)
+    offset = {"L0": 0.0, "L1": 0.5, "L2": -0.3}
+    log = parse_pyfg(_scaled_ranges(text, 1.05, offset))
+    # ranges 5% long: the offsets alone cannot take them up
+    biased = smooth_pose_ranges(log, PoseRangeSettings(start="file", beacon_bias=True))
+    assert np.max(np.abs(biased.positions - truth)) > 0.1
+    assert math.isnan(biased.range_scale)
+    settings = PoseRangeSettings(start="file", beacon_bias=True, range_scale=True, method=method)
+    est = smooth_pose_ranges(log, settings)
+    # the filtered (ISAM2) estimate of an early pose has seen few ranges, so the zero-mean
+    # priors on the scale and the offsets still pull it by millimetres
+    tol = 1e-3 if method == "batch" else 5e-3
+    np.testing.assert_allclose(est.positions, truth, atol=tol)
+    assert est.range_scale == pytest.approx(1.05, abs=1e-4)
+    assert est.beacon_biases == pytest.approx(offset, abs=3e-3)
+    # the residuals are measured less the scaled distance and the offset
+    np.testing.assert_allclose(est.range_residuals, 0.0, atol=tol)
+    # a scale without offsets, on ranges with none
+    only = parse_pyfg(_scaled_ranges(text, 0.97, {}))
+    est = smooth_pose_ranges(only, PoseRangeSettings(start="file", range_scale=True))
+    np.testing.assert_allclose(est.positions, truth, atol=1e-3)
+    assert est.range_scale == pytest.approx(0.97, abs=1e-4) and est.beacon_biases == {}
+
+
+def test_cli_estimates_the_range_scale(tmp_path, capsys):
+    text, _ = _exact_problem(origin_known=True)
+    path = tmp_path / "scaled.pyfg"
+    path.write_text(_scaled_ranges(text, 1.04, {"L1": 0.2}))
+    out = tmp_path / "o"
+    argv = ["localize", "--pyfg", str(path), "--out", str(out), "--start", "file", "-q"]
+    assert main([*argv, "--estimate-scale", "--estimate-bias", "per_anchor"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["range_scale"] == pytest.approx(1.04, abs=1e-4)
+    assert summary["beacon_biases_m"]["L1"] == pytest.approx(0.2, abs=3e-3)
+    assert summary["estimator"]["range_scale"] is True
+    assert summary["range_residual_rms_m"] < 1e-3  # residuals of the calibrated ranges
+    capsys.readouterr()
+
+
+def test_beacons_closer_than_a_robot_are_localized(tmp_path, capsys):
+    # two beacons 0.196 m apart, as in MR.CLAM 5a: the problem is no scenario with a 0.2 m robot
+    text, truth = _exact_problem(origin_known=True)
+    near = np.array([20.0, 0.196])
+    lines = [f"VERTEX_XY L3 {near[0]} {near[1]}"]
+    for t, p in enumerate(truth):
+        lines.append(f"EDGE_RANGE {t}.0 A{t} L3 {float(np.linalg.norm(p - near))!r} 0.01")
+    path = tmp_path / "near.pyfg"
+    path.write_text(text + "\n".join(lines) + "\n")
+    out = tmp_path / "o"
+    assert main(["localize", "--pyfg", str(path), "--out", str(out), "--start", "file", "-q"]) == 0
+    capsys.readouterr()
+    est = pd.read_csv(out / "estimates.csv")
+    np.testing.assert_allclose(est[["x", "y"]].to_numpy(), truth, atol=1e-3)
+    scenario = load_scenario(out / "scenario.yaml")
+    assert 0 < scenario.robot_radius < 0.196 / 2
+
+
+@pytest.mark.parametrize(
+    ("source", "flags", "message"),
+    [
+        ("dataset", ["--estimate-scale"], "--estimate-scale: not taken with --dataset"),
+        ("dataset", ["--robust", "cauchy"], "--robust: not taken with --dataset"),
+        ("dataset", ["--robust-k", "2"], "--robust-k: not taken with --dataset"),
+        ("dataset", ["--start", "file"], "--start: not taken with --dataset"),
+        ("dataset", ["--sigma", "0.5"], "--sigma: not taken with --dataset"),
+        ("dataset", ["--bias", "0.3"], "--bias: not taken with --dataset"),
+        ("pyfg", ["--sigma", "0.5"], "--sigma: not taken with --pyfg"),
+        ("pyfg", ["--odometry-sigma", "0.5"], "--odometry-sigma: not taken with --pyfg"),
+        ("pyfg", ["--init", "starts"], "--init: not taken with --pyfg"),
+        ("pyfg", ["--truth", "t.csv"], "--truth: not taken with --pyfg"),
+        ("log", ["--estimate-scale"], "--estimate-scale: only with --pyfg"),
+        ("log", ["--start", "ranges"], "--start: only with --pyfg"),
+    ],
+)
+def test_flags_a_source_does_not_take_are_refused(tmp_path, capsys, source, flags, message):
+    out = tmp_path / "o"
+    if source == "dataset":
+        argv = ["localize", "--dataset", "goats15", "--out", str(out), *flags]
+    elif source == "pyfg":
+        argv = ["localize", "--pyfg", str(_goats("goats_15.pyfg")), "--out", str(out), *flags]
+    else:
+        argv = ["localize", "--scenario", "s.yaml", "--ranges", "r.csv", "--out", str(out), *flags]
+    code = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"error: {message}")
+    assert not out.exists()  # refused before any work
+
+
+def test_prior_sigmas_must_be_positive():
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InputError, match="scale_prior_sigma"):
+            PoseRangeSettings(scale_prior_sigma=bad)
+        with pytest.raises(InputError, match="bias_prior_sigma"):
+            PoseRangeSettings(bias_prior_sigma=bad)
+
+
+def _relative_problem() -> tuple[str, np.ndarray]:
+    """The exact problem with a heading drift in its odometry and, instead of its ranges, the
+    exact relative position of every beacon from every pose (``EDGE_SE2_XY``)."""
     import gtsam
 
     text, truth = _exact_problem(origin_known=True)
@@ -347,9 +524,24 @@ def test_relative_positions_of_beacons_correct_a_drifting_odometry():
             rel = gtsam.Pose2(x, y, th).transformTo(np.array(b))
             x_rel, y_rel = float(rel[0]), float(rel[1])
             lines.append(f"EDGE_SE2_XY {t}.0 A{t} {name} {x_rel!r} {y_rel!r} 1e-4 0 1e-4")
-    log = parse_pyfg("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n", truth
+
+
+def test_relative_positions_of_beacons_correct_a_drifting_odometry():
+    text, truth = _relative_problem()
+    log = parse_pyfg(text)
+    poses = log.poses
     assert log.counts()["relative_positions"] == 3 * len(poses) and log.counts()["ranges"] == 0
     used = smooth_pose_ranges(log, PoseRangeSettings(start="file"))
     unused = smooth_pose_ranges(log, PoseRangeSettings(start="file", relative_positions=False))
     np.testing.assert_allclose(used.positions, truth, atol=1e-3)
     assert np.max(np.abs(unused.positions - truth)) > 0.5
+
+
+def test_cli_says_how_many_relative_positions_it_used(tmp_path, capsys):
+    text, _ = _relative_problem()
+    path = tmp_path / "rel.pyfg"
+    path.write_text(text + "EDGE_SE2_XY 0.0 A0 L0 0.0 0.0 1e-4 0 1e-4\n")
+    assert main(["localize", "--pyfg", str(path), "--out", str(tmp_path / "o"), "-q"]) == 0
+    # the zero relative position has no bearing: the one record not used
+    assert "94 EDGE_SE2_XY/SE3_XYZ records: 93 used, 1 not used" in capsys.readouterr().out
