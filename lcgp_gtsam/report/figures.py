@@ -12,8 +12,8 @@ global registry, and display in a notebook like any returned figure::
     fig = figures.snapshots(scenario, result.trajectories)       # shown inline
     figures.lambda_min_plot({"lcgp": result.lambda_min}, 0.25, path="lam.png")
 
-Sizes, fonts and the file type follow :mod:`lcgp_gtsam.report.style` (``"screen"``: PNGs of
-a few tens of KB for the README; ``"paper"``: serif vector PDFs a column wide, inside
+Sizes, fonts and the file type follow :mod:`lcgp_gtsam.report.style` (``"screen"``: PNGs for
+the README and for looking at results; ``"paper"``: serif vector PDFs a column wide, inside
 ``style.use_style("paper")``).
 
 Conventions shared by all figures (see :mod:`lcgp_gtsam.report.style`): maps in metres with
@@ -55,6 +55,8 @@ from lcgp_gtsam.report.drawing import draw_world
 from lcgp_gtsam.report.style import (
     ANCHOR_COLOR,
     ANCHOR_MARKER,
+    ANIMATION_DPI,
+    ANIMATION_SIZE,
     ROBOT_PALETTE,
     STYLES,
     ci_label,
@@ -62,6 +64,7 @@ from lcgp_gtsam.report.style import (
     new_styled_figure,
     robot_colors,
     scale_bar,
+    time_stamp,
     use_style,
 )
 from lcgp_gtsam.report.style import robot_key as style_robot_key
@@ -533,7 +536,7 @@ def lambda_min_plot(
     reference = beta if beta is not None else (float(np.median(finite)) if finite.size else 1.0)
     linthresh = 10.0 ** math.floor(math.log10(reference)) / 10.0
     order = _ordered_planners(list(curves))
-    fig = new_styled_figure(6.2, 3.2)
+    fig = new_styled_figure(6.6, 3.2)
     ax = fig.add_subplot()
     any_singular = False
     for planner in order:
@@ -559,7 +562,7 @@ def lambda_min_plot(
             ls="--",
             color="0.2",
             lw=1.0,
-            label=rf"LC bound $\beta$ = {beta:g}",
+            label=f"LC bound β = {beta:g}",
             gid="lc-bound",
         )
     if any_singular:
@@ -568,14 +571,14 @@ def lambda_min_plot(
             ls=":",
             color="0.5",
             lw=0.8,
-            label=r"singular ($\lambda_{\min} \leq 0$)",
+            label="singular (λmin ≤ 0)",
             gid="singular-floor",
         )
     ax.set_yscale("symlog", linthresh=linthresh, linscale=0.5)
     top = max([*finite.tolist(), *([beta] if beta is not None else []), linthresh])
     ax.set_ylim(0.0, top * 2.0)
     ax.set_xlabel("timestep t")
-    ax.set_ylabel(r"$\lambda_{\min}(F)$ (1/m$^2$)")
+    ax.set_ylabel("λmin(F) (1/m²)")
     heading = "smallest FIM eigenvalue over the plan"
     ax.set_title(f"{title}: {heading}" if title else heading)
     ax.grid(lw=0.4, alpha=0.5, which="major")
@@ -748,15 +751,6 @@ def robot_error_plot(
 
 # ---------------------------------------------------------------------------------------------
 # 5. Animation of a plan.
-
-#: Animation frames: inches and dots per inch (the map at least 720 px high).
-ANIMATION_SIZE = (9.6, 7.2)
-ANIMATION_DPI = 100
-
-
-def time_stamp(t: int, dt: float) -> str:
-    """The time of timestep ``t``: ``"t = 12 (6 s)"``."""
-    return f"t = {t} ({t * dt:g} s)"
 
 
 def animate(
@@ -965,9 +959,11 @@ def tradeoff(
                 va="bottom",
                 fontsize="x-small",
                 color=LC_VIOLATED_COLOR,
+                bbox={"fc": "white", "ec": "none", "pad": 0.6},  # readable over a reference
+                zorder=4,
                 gid="failed",
             )
-        ax.set_xlabel(r"E-optimality bound $\beta$ (1/m$^2$)")
+        ax.set_xlabel("E-optimality bound β (1/m²)")
         ax.set_ylabel(ylabel)
         ax.grid(lw=0.4, alpha=0.5)
         _bound_axis(ax, bound)
