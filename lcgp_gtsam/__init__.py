@@ -10,7 +10,6 @@ need neither GTSAM nor the planners; ``dir(lcgp_gtsam)`` and type checkers see e
 - Planning: ``plan``, ``PlanResult``, ``FailureCause``
 - Verification: ``check_trajectories``
 - Monte Carlo: ``evaluate``, ``EvaluationSettings``, ``EvaluationResult``
-- Monte Carlo: ``evaluate``, ``EvaluationResult``
 - Closed-loop execution: ``execute``, ``ExecutionResult``
 - Reports: ``reproduce``
 - Errors: ``InputError``, ``LCGPError``
