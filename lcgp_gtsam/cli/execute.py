@@ -45,28 +45,26 @@ def _execute_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", default="0", help="seed of numpy SeedSequence (default 0)")
     p.add_argument(
         "--estimator",
-        default="snapshot",
         metavar="snapshot|isam2",
         help="the team's estimator: snapshot (default: per-timestep MAP from the "
-        "dead-reckoned prediction) or isam2 (ISAM2 with simulated odometry)",
+        "dead-reckoned prediction) or isam2 (ISAM2 with simulated odometry); a --risk plan's "
+        "default is the estimator its certificate assumes, like the other team settings",
     )
     p.add_argument(
         "--odometry-sigma",
-        default="0.1",
         metavar="S",
         help="std (m) per axis per step of the odometry of --estimator isam2 (default 0.1)",
     )
     p.add_argument(
         "--motion-noise",
-        default="0.05",
         metavar="S",
         help="std (m) per axis per step of every non-anchor's motion (default 0.05)",
     )
     p.add_argument(
         "--controller",
-        default="waypoint",
         metavar="waypoint|tracking",
-        help="waypoint (default: move from the estimate to the next waypoint) or tracking "
+        help="waypoint (default, or a --risk plan's controller: move from the estimate to the "
+        "next waypoint) or tracking "
         "(the planned step plus --gain times the estimated deviation from the plan); at most "
         "the roadmap's max_edge per step",
     )
@@ -157,6 +155,7 @@ def replan_settings(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
     _execute_args,
 )
 def cmd_execute(args: argparse.Namespace) -> int:
+    from lcgp_gtsam.execution.planned_team import planned_team, warn_team_departures
     from lcgp_gtsam.io import folders
     from lcgp_gtsam.io.execution_dir import CHUNK_DIR, execute_into
     from lcgp_gtsam.io.plan_dir import load_plan_dir
@@ -165,12 +164,15 @@ def cmd_execute(args: argparse.Namespace) -> int:
         "runs": _int(args.runs, "--runs", 1),
         "seed": _int(args.seed, "--seed", 0),
         "workers": _int(args.workers, "--workers", 1),
-        "odometry_sigma": _float(args.odometry_sigma, "--odometry-sigma", positive=True),
-        "motion_noise": _float(args.motion_noise, "--motion-noise", positive=False),
-        "estimator": args.estimator,
-        "controller": args.controller,
         "dask": args.dask,
     }
+    if args.odometry_sigma is not None:
+        options["odometry_sigma"] = _float(args.odometry_sigma, "--odometry-sigma", positive=True)
+    if args.motion_noise is not None:
+        options["motion_noise"] = _float(args.motion_noise, "--motion-noise", positive=False)
+    for key in ("estimator", "controller"):
+        if getattr(args, key) is not None:
+            options[key] = getattr(args, key)
     if args.isam2_window is not None:
         options["isam2_window"] = (
             None if args.isam2_window == "all" else _int(args.isam2_window, "--isam2-window", 1)
@@ -191,12 +193,14 @@ def cmd_execute(args: argparse.Namespace) -> int:
         raise InputError(str(plan_dir), f"holds a failed plan ({reason}); nothing to execute")
     if "replan_every" in options or "replan_on_deviation" in options:
         options["planner"], options["planner_options"] = replan_settings(meta)
-    if args.gain is None and args.controller == "tracking":
-        from lcgp_gtsam.execution.tracking_gain import planned_gain
-
-        plan_gain = planned_gain(meta.get("risk"))  # the gain a risk plan's margins assume
-        if plan_gain is not None:
-            options["gain"] = plan_gain
+    # a risk plan's certificate holds for the team it assumes: unset settings are that team's
+    team = planned_team(meta.get("risk"))
+    warn_team_departures(team, options)
+    for key, value in team.items():
+        if options.get(key) is None and (
+            key != "gain" or options.get("controller") in (None, "tracking")
+        ):
+            options[key] = value
     out = Path(args.out)
     try:
         result = execute_into(

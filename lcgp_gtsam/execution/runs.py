@@ -36,6 +36,7 @@ from lcgp_gtsam.execution.closed_loop import (
     run_chunk,
 )
 from lcgp_gtsam.execution.online_isam2 import DEFAULT_ISAM2_WINDOW
+from lcgp_gtsam.execution.planned_team import planned_team, warn_team_departures
 from lcgp_gtsam.execution.replanning import ReplanPolicy, executing_team_options
 from lcgp_gtsam.execution.run_measures import EVENT_COLUMNS, RunMeasures, measure_run
 from lcgp_gtsam.execution.tracking_gain import default_gain, planned_gain
@@ -235,10 +236,10 @@ def execute(
     *,
     runs: int = 10,
     seed: int = 0,
-    estimator: str = "snapshot",
-    odometry_sigma: float = DEFAULT_ODOMETRY_SIGMA,
-    motion_noise: float = 0.05,
-    controller: str = "waypoint",
+    estimator: str | None = None,
+    odometry_sigma: float | None = None,
+    motion_noise: float | None = None,
+    controller: str | None = None,
     gain: float | None = None,
     isam2_window: int | None = DEFAULT_ISAM2_WINDOW,
     workers: int = 1,
@@ -282,6 +283,12 @@ def execute(
     are set to this execution's (see :mod:`lcgp_gtsam.execution.replanning`); the replans'
     options are in ``summary["settings"]["planner_options"]``.
 
+    The team: ``estimator``, ``odometry_sigma``, ``motion_noise``, ``controller`` and ``gain``
+    left None take the values a risk-bounded ``PlanResult``'s certificate assumes
+    (:mod:`lcgp_gtsam.execution.planned_team`), else "snapshot", 0.1 m, 0.05 m, "waypoint"
+    and the default gain; set otherwise for a risk plan, a warning says that its certificate
+    does not cover this execution.
+
     ``plan_fingerprint``: the plan's (plan.json ``fingerprint``; computed from the arrays when
     not given); ``chunk_runs``: runs per task and chunk; ``store``: keeps finished chunks and
     gives back those of an earlier identical execution (resume). Bad arguments raise
@@ -290,6 +297,22 @@ def execute(
     if not isinstance(scenario, Scenario):
         raise InputError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
     traj = _check_plan(scenario, trajectories)
+    info = getattr(trajectories, "info", None)
+    team = planned_team(info.get("risk") if isinstance(info, dict) else None)
+    chosen: dict[str, Any] = {
+        "estimator": estimator,
+        "odometry_sigma": odometry_sigma,
+        "controller": controller,
+        "gain": gain,
+        "motion_noise": motion_noise,
+    }
+    warn_team_departures(team, chosen)
+    estimator = team.get("estimator", "snapshot") if estimator is None else estimator
+    controller = team.get("controller", "waypoint") if controller is None else controller
+    if odometry_sigma is None:
+        odometry_sigma = team.get("odometry_sigma", DEFAULT_ODOMETRY_SIGMA)
+    if motion_noise is None:
+        motion_noise = team.get("motion_noise", 0.05)
     runs = _check_int(runs, "runs", 1)
     seed = _check_int(seed, "seed", 0)
     workers = _check_int(workers, "workers", 1)
