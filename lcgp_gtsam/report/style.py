@@ -71,6 +71,7 @@ class Style:
             "legend.fontsize": small,
             "legend.title_fontsize": small,
             "figure.titlesize": self.font_size + 1,
+            "mathtext.fontset": "dejavuserif" if self.font_family == "serif" else "dejavusans",
             "pdf.fonttype": 42,  # TrueType in the PDF: text stays text
             "svg.fonttype": "none",
         }
@@ -80,6 +81,9 @@ STYLES: dict[str, Style] = {
     "screen": Style("screen", 9.0, "sans-serif", 110.0, None, None, "png"),
     "paper": Style("paper", 8.0, "serif", 300.0, 3.5, 7.16, "pdf"),
 }
+
+#: The file types figures are written as (by their suffix).
+FIGURE_FORMATS = ("png", "pdf", "svg")
 
 _current: contextvars.ContextVar[Style] = contextvars.ContextVar(
     "figure_style", default=STYLES["screen"]
@@ -119,6 +123,17 @@ def new_styled_figure(width: float, height: float, *, wide: bool = False) -> Fig
 
     st = current_style()
     return new_figure(st.size(width, height, wide=wide), dpi=st.dpi, layout="constrained")
+
+
+#: Animation frames in every style: inches and dots per inch (960 x 720 px, the map at least
+#: 720 px high).
+ANIMATION_SIZE = (9.6, 7.2)
+ANIMATION_DPI = 100
+
+
+def time_stamp(t: int, dt: float) -> str:
+    """The time of timestep ``t`` for an animation's title: ``"t = 12 (6 s)"``."""
+    return f"t = {t} ({t * dt:g} s)"
 
 
 # -- colours and labels ----------------------------------------------------------------------
