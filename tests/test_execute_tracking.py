@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.stats
 
 from lcgp_gtsam import execute, fim_gtsam
 from lcgp_gtsam.model.tracking import best_tracking_gain, tracking_variance_profile
-from lcgp_gtsam.montecarlo.metrics import fraction_ci, wilson_interval
+from lcgp_gtsam.montecarlo.metrics import fraction_ci, nonnegative_ci, wilson_interval
 from tests.test_execute import safe_plan, tiny_scenario
 
 
@@ -108,6 +109,19 @@ def test_wilson_interval_hand_values():
     assert 0.0 <= ci["ci95_low"] < 0.9 < ci["ci95_high"] <= 1.0
     with pytest.raises(ValueError):
         fraction_ci(np.array([0.5, 1.5]))
+
+
+def test_a_count_interval_stops_at_zero_and_keeps_its_upper_end():
+    # one collision in 100 runs: the t-interval 0.01 -+ t_{0.975,99} * 0.1 / 10 reaches below 0
+    values = np.array([0.0] * 99 + [1.0])
+    half = scipy.stats.t.ppf(0.975, 99) * np.std(values, ddof=1) / 10
+    ci = nonnegative_ci(values)
+    assert 0.01 - half < 0.0
+    assert ci["ci95_low"] == 0.0 and ci["ci95_high"] == pytest.approx(0.01 + half)
+    wide = nonnegative_ci(np.array([4.0, 5.0, 6.0]))  # far from 0: the plain t-interval
+    assert wide["ci95_low"] == pytest.approx(5.0 - scipy.stats.t.ppf(0.975, 2) / np.sqrt(3))
+    with pytest.raises(ValueError):
+        nonnegative_ci(np.array([1.0, -0.5]))
 
 
 def test_execution_summary_gives_fractions_wilson_intervals():

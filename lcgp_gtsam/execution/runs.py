@@ -78,6 +78,10 @@ SUMMARY_FIGURES: tuple[str, ...] = (
 )
 #: The figures that are fractions in [0, 1]: their CI is the Wilson score interval.
 FRACTION_FIGURES: frozenset[str] = frozenset({"safe", "lc_violating_fraction", "availability"})
+#: The figures that count events per run: their CI stops at 0 (:func:`metrics.nonnegative_ci`).
+COUNT_FIGURES: frozenset[str] = frozenset(
+    {"collisions", "intrusions", "bounds_exits", "replans", "replans_failed"}
+)
 REPLAN_COLUMNS = ["run", "t", "trigger", "planning_time_s", "success", "reason", "timesteps"]
 #: Runs per chunk at most: the compiled solver's lockstep wants many, resuming wants few.
 MAX_CHUNK_RUNS = {True: 50, False: 10}
@@ -228,6 +232,16 @@ def versions() -> dict[str, str]:
         "pandas": pd.__version__,
         "python": platform.python_version(),
     }
+
+
+def _figure_ci(name: str, values: np.ndarray) -> dict[str, Any]:
+    """Mean, std and 95% CI over runs of one summary figure: the Wilson interval for a
+    fraction, a t-interval cut at 0 for a count, the t-interval otherwise."""
+    if name in FRACTION_FIGURES:
+        return metrics.fraction_ci(values)
+    if name in COUNT_FIGURES:
+        return metrics.nonnegative_ci(values)
+    return metrics.mean_std_ci(values)
 
 
 def execute(
@@ -617,12 +631,7 @@ def assemble(
         ],
         columns=REPLAN_COLUMNS,
     )
-    stats = {
-        name: (metrics.fraction_ci if name in FRACTION_FIGURES else metrics.mean_std_ci)(
-            runs[name].to_numpy(dtype=float)
-        )
-        for name in SUMMARY_FIGURES
-    }
+    stats = {name: _figure_ci(name, runs[name].to_numpy(dtype=float)) for name in SUMMARY_FIGURES}
     summary: dict[str, Any] = {
         "kind": "lcgp-execution",
         "scenario": scenario.name,

@@ -75,6 +75,19 @@ def mean_std_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str,
     return {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half, "n": n}
 
 
+def nonnegative_ci(values: np.ndarray, confidence: float = CONFIDENCE) -> dict[str, Any]:
+    """:func:`mean_std_ci` of values that cannot be negative (counts, distances), with the
+    interval cut at 0: the mean of such values is not below 0, so intersecting the t-interval
+    with [0, inf) keeps its coverage. Raises ``ValueError`` for a negative finite value."""
+    v = np.asarray(values, dtype=float).reshape(-1)
+    if np.any(v[np.isfinite(v)] < 0.0):
+        raise ValueError("nonnegative_ci needs values >= 0")
+    out = mean_std_ci(v, confidence)
+    if math.isfinite(out["ci95_low"]):
+        out["ci95_low"] = max(0.0, out["ci95_low"])
+    return out
+
+
 def wilson_interval(p: float, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """Wilson score interval of a proportion ``p`` observed in ``n`` trials:
 
