@@ -271,3 +271,11 @@ def test_an_old_dataset_folder_says_how_to_renew_it(kinds, tmp_path, capsys):
     (old / "summary.json").write_text(json.dumps(summary))
     code, _, err = run(["plot", str(old), "-o", str(tmp_path / "f")], capsys)
     assert code == 2 and "lcgp localize --dataset plaza2" in one_error_line(err)
+
+
+def test_every_kind_is_named_in_messages_as_folder_kind_names_it():
+    """The writers name a folder's recorded kind (output_check.kind_name) as folder_kind does."""
+    from lcgp_gtsam.io.folders import KINDS
+    from lcgp_gtsam.io.output_check import kind_name
+
+    assert {kind: kind_name(kind) for kind in KINDS} == KINDS

@@ -19,6 +19,7 @@ from lcgp_gtsam.cli.main import main
 from lcgp_gtsam.io.nav_path import read_nav_path_bag
 from lcgp_gtsam.io.plan_dir import load_plan_dir
 from lcgp_gtsam.io.waypoints import headings, waypoint_table
+from tests.test_export import heading_by_hand
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE1 = ROOT / "data" / "scenarios" / "case1-rectangle-6robots.yaml"
@@ -29,19 +30,6 @@ def run(argv: list[str], capsys) -> tuple[int, str, str]:
     code = main(argv)
     out = capsys.readouterr()
     return code, out.out, out.err
-
-
-def heading_by_hand(xy: np.ndarray) -> np.ndarray:
-    """Row by row: the direction of the next move in x-y, else of the last move, else 0."""
-    moves = [s for s in range(1, len(xy)) if np.any(xy[s, :2] != xy[s - 1, :2])]
-    out = np.zeros(len(xy))
-    for t in range(len(xy)):
-        later = [s for s in moves if s > t]
-        s = later[0] if later else (moves[-1] if moves else None)
-        if s is not None:
-            dx, dy = xy[s, :2] - xy[s - 1, :2]
-            out[t] = np.arctan2(dy, dx)
-    return out
 
 
 def same_angle(a, b) -> bool:

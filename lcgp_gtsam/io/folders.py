@@ -18,8 +18,6 @@ take into one line naming the kinds it does take.
 
 from __future__ import annotations
 
-import contextlib
-import json
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,6 +31,7 @@ from lcgp_gtsam.io import (
     study_dir,
     tum,
 )
+from lcgp_gtsam.io.output_check import recorded_kind
 
 PLAN = "plan"
 EVALUATION = "evaluation"
@@ -53,23 +52,14 @@ KINDS = {
 }
 
 
-def _recorded_kind(path: Path) -> str | None:
-    for name in (plan_dir.PLAN, localization_dir.SUMMARY):
-        with contextlib.suppress(OSError, ValueError, RecursionError):
-            data = json.loads((path / name).read_text(encoding="utf-8"))
-            if isinstance(data, dict) and data.get("kind") in KINDS:
-                return KINDS[data["kind"]]
-    return None
-
-
 def folder_kind(path: str | Path) -> str | None:
     """The kind of result folder ``path`` is (one of the values of :data:`KINDS`), or None
     for a folder that is none of them (or not a folder)."""
     d = Path(path)
     if not d.is_dir():
         return None
-    recorded = _recorded_kind(d)
-    if recorded is not None:
+    recorded = recorded_kind(d)  # the kind its plan.json or summary.json records
+    if recorded in KINDS.values():
         return recorded
     has = {p.name for p in d.iterdir()}
     if plan_dir.TRAJECTORIES in has and localization_dir.ESTIMATES not in has:
